@@ -1,0 +1,317 @@
+"""FMI glue shared by every flexcosim FMU: variables from one table, checks, state, errors.
+
+The equations live in each FMU's pure modules; this module is the thin layer between them and
+pythonfmu's ``Fmi2Slave``, written once. ``flexcosim build`` ships it inside each FMU under a
+name of that FMU's own (``flexcosim_<folder>_glue.py``, e.g. ``flexcosim_plant_glue``): all
+pythonfmu FMUs in one process share one interpreter, so two FMUs carrying a module of the same
+name would collide (design/toolchain.md). The adapters import it under that name.
+
+What the glue does for an adapter that declares ``VARIABLES`` and implements four hooks:
+
+- registers every variable (value references follow the table's order) with getters and
+  setters; the build reads the same table for units, descriptions and ModelStructure, so each
+  fact is declared once;
+- validates every parameter when initialisation ends; a bad one is logged at fmi2Error,
+  naming the parameter and its allowed range, and the call fails;
+- rejects a NaN or infinite input at a step with a message naming the FMU, the instance, the
+  variable and the time;
+- computes outputs lazily: a setter of an input marks them stale, a getter of an output
+  refreshes them once, so direct-feedthrough outputs always reflect the current inputs;
+- saves and restores the whole internal state (fmi2GetFMUstate/SetFMUstate, serialisable).
+
+pythonfmu 0.7.0 turns every Python exception into ``fmi2Fatal`` (its C++ wrapper has no way to
+return ``fmi2Error`` from Python), so the failing call returns fmi2Fatal after our fmi2Error log
+message; the host process keeps running and other instances are unaffected. pythonfmu also
+forwards log messages only to hosts that turned logging on, so ``fail`` writes the message to
+standard error as well.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+
+
+class Variable:
+    """One FMI variable of a flexcosim FMU: the single declaration of its name and meaning.
+
+    ``kind``: "Real" or "Integer". ``causality``: parameter, calculatedParameter, input, output
+    or local. ``depends_on`` (outputs only): the names of the inputs the output depends on
+    directly (direct feedthrough); an empty tuple means it depends on the state only.
+    """
+
+    __slots__ = (
+        "causality",
+        "depends_on",
+        "description",
+        "kind",
+        "name",
+        "start",
+        "unit",
+        "variability",
+    )
+
+    def __init__(
+        self,
+        name: str,
+        causality: str,
+        unit: str,
+        description: str,
+        start: float | int = 0.0,
+        kind: str = "Real",
+        variability: str | None = None,
+        depends_on: tuple[str, ...] = (),
+    ) -> None:
+        self.name = name
+        self.kind = kind
+        self.causality = causality
+        if variability is None:
+            variability = {
+                "parameter": "fixed",
+                "calculatedParameter": "fixed",
+                "input": "continuous" if kind == "Real" else "discrete",
+                "output": "continuous" if kind == "Real" else "discrete",
+                "local": "continuous",
+            }[causality]
+        self.variability = variability
+        self.unit = unit
+        self.description = description
+        self.start = start
+        self.depends_on = depends_on
+
+
+_PINNED_LIBRARIES: dict[str, Any] = {}
+
+
+def pin_own_binary(resources: str | None, model_identifier: str) -> None:
+    """Keep this FMU's shared library loaded for the life of the process.
+
+    Measured here: a Python host that unloads a pythonfmu binary after fmi2FreeInstance (FMPy's
+    ``simulate_fmu`` and ``fmpy simulate`` do, by dlclose) corrupts the heap, and the process
+    aborts at exit ("corrupted double-linked list"), because the interpreter outlives code and
+    data of the unloaded library. Taking one more reference to the already loaded library
+    (RTLD_NOLOAD: nothing new is loaded) makes the host's unload a no-op. Best effort: a host
+    that never loaded the binary this way (none known) simply skips it.
+    """
+    if not resources:
+        return
+    root = Path(resources).resolve().parent / "binaries"
+    if sys.platform.startswith("linux"):
+        candidates = [root / "linux64" / f"{model_identifier}.so"]
+        mode = getattr(os, "RTLD_NOLOAD", 0) | getattr(os, "RTLD_NOW", 2)
+    elif sys.platform == "darwin":
+        candidates = [root / "darwin64" / f"{model_identifier}.dylib"]
+        mode = getattr(os, "RTLD_NOLOAD", 0) | getattr(os, "RTLD_NOW", 2)
+    else:
+        candidates = [root / "win64" / f"{model_identifier}.dll"]
+        mode = 0
+    for path in candidates:
+        key = str(path)
+        if key in _PINNED_LIBRARIES or not path.exists():
+            continue
+        try:
+            _PINNED_LIBRARIES[key] = ctypes.CDLL(key, mode=mode)
+        except OSError:
+            pass
+
+
+_CAUSALITY = {
+    "parameter": Fmi2Causality.parameter,
+    "calculatedParameter": Fmi2Causality.calculatedParameter,
+    "input": Fmi2Causality.input,
+    "output": Fmi2Causality.output,
+    "local": Fmi2Causality.local,
+}
+_VARIABILITY = {
+    "fixed": Fmi2Variability.fixed,
+    "tunable": Fmi2Variability.tunable,
+    "continuous": Fmi2Variability.continuous,
+    "discrete": Fmi2Variability.discrete,
+}
+
+
+class FlexcosimSlave(Fmi2Slave):
+    """Base of the flexcosim FMU adapters.
+
+    Subclasses set ``VARIABLES`` (a tuple of ``Variable``) and implement:
+
+    - ``check_parameters(values) -> list[str]``: problems with the parameter values;
+    - ``start_model(values)``: build the model and its initial state from valid parameters;
+    - ``compute_outputs(time) -> dict``: every output for the current state and inputs;
+    - ``advance(time, step)``: advance the internal state from time to time + step;
+    - ``model_state() -> dict`` and ``restore_model_state(dict)``: the internal state.
+
+    Inputs and parameters are plain attributes named like the variables (set by the FMI
+    setters); outputs are stored in ``self.output_values``.
+    """
+
+    VARIABLES: tuple[Variable, ...] = ()
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        pin_own_binary(self.resources, type(self).__name__)
+        self.parameter_names = tuple(
+            v.name for v in self.VARIABLES if v.causality == "parameter"
+        )
+        self.input_names = tuple(v.name for v in self.VARIABLES if v.causality == "input")
+        self.output_values: dict[str, float] = {}
+        self.outputs_stale = True
+        self.model_started = False
+        self.time = 0.0
+        for var in self.VARIABLES:
+            self.register_declared(var)
+
+    # -- registration ----------------------------------------------------------------------
+    def register_declared(self, var: Variable) -> None:
+        """Register one declared variable with pythonfmu, with the getter/setter it needs."""
+        name = var.name
+        causality = var.causality
+        if causality in ("parameter", "input"):
+            self.__dict__[name] = var.start
+
+            def getter(name: str = name) -> Any:
+                return self.__dict__[name]
+
+            def setter(value: Any, name: str = name) -> None:
+                self.__dict__[name] = value
+                self.outputs_stale = True
+
+        else:
+            def getter(name: str = name) -> Any:
+                if self.outputs_stale:
+                    self.refresh_outputs()
+                return self.output_values[name]
+
+            setter = None
+        cls = Real if var.kind == "Real" else Integer
+        options: dict[str, Any] = {
+            "causality": _CAUSALITY[causality],
+            "variability": _VARIABILITY[var.variability],
+            "description": var.description,
+            "getter": getter,
+            "setter": setter,
+        }
+        if causality == "calculatedParameter":
+            options["initial"] = Fmi2Initial.calculated
+        self.register_variable(cls(name, **options), nested=False)
+
+    # -- values ----------------------------------------------------------------------------
+    def parameter_values(self) -> dict[str, Any]:
+        """The current parameter values by name."""
+        return {name: self.__dict__[name] for name in self.parameter_names}
+
+    def fail(self, message: str) -> None:
+        """Log ``message`` at fmi2Error and abort the current FMI call.
+
+        pythonfmu forwards log messages to the host only when the host turned logging on
+        (fmi2Instantiate's loggingOn or fmi2SetDebugLogging). So that the reason reaches the
+        user of a host that did not (``fmpy simulate`` without --debug-logging, say), the same
+        single line also goes to the process's standard error.
+        """
+        text = f"{self.modelName} '{self.instance_name}': {message}"
+        self.log(text, Fmi2Status.error)
+        print(text, file=sys.stderr, flush=True)
+        raise RuntimeError(text)
+
+    def ensure_started(self) -> None:
+        """Build the model from the current parameters if not done yet (or still in init)."""
+        if self.model_started:
+            return
+        values = self.parameter_values()
+        problems = []
+        for name, value in values.items():
+            if isinstance(value, float) and not math.isfinite(value):
+                problems.append(f"parameter {name} = {value} is not finite")
+        if not problems:
+            problems = self.check_parameters(values)
+        if problems:
+            self.fail("; ".join(problems))
+        self.start_model(values)
+
+    def refresh_outputs(self) -> None:
+        """Recompute every output for the current state and inputs."""
+        if not self.model_started:
+            # Initialisation mode: outputs follow the parameters set so far.
+            self.ensure_started()
+            self.model_started = False
+        self.check_inputs(self.time)
+        self.output_values = self.compute_outputs(self.time)
+        self.outputs_stale = False
+
+    def check_inputs(self, time: float) -> None:
+        """Fail with a message naming the variable and the time if an input is not finite."""
+        for name in self.input_names:
+            value = self.__dict__[name]
+            if not math.isfinite(value):
+                self.fail(f"input {name} = {value} is not finite at t = {time!r} s")
+
+    # -- FMI hooks --------------------------------------------------------------------------
+    def enter_initialization_mode(self) -> None:
+        self.model_started = False
+        self.outputs_stale = True
+
+    def exit_initialization_mode(self) -> None:
+        self.model_started = False
+        self.ensure_started()
+        self.model_started = True
+        self.outputs_stale = True
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if not self.model_started:
+            self.fail("doStep called before initialisation ended")
+        if not (step_size > 0.0 and math.isfinite(step_size)):
+            self.fail(f"communication step size {step_size} at t = {current_time!r} s: must be > 0")
+        self.check_inputs(current_time)
+        try:
+            self.advance(current_time, step_size)
+        except (ArithmeticError, ValueError) as error:
+            self.fail(f"step from t = {current_time!r} s failed: {error}")
+        self.time = current_time + step_size
+        self.outputs_stale = True
+        return True
+
+    def _get_fmu_state(self) -> dict[str, Any]:
+        return {
+            "variables": {name: self.__dict__[name]
+                          for name in self.parameter_names + self.input_names},
+            "time": self.time,
+            "model_started": self.model_started,
+            "model": self.model_state() if self.model_started else None,
+        }
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        for name, value in state["variables"].items():
+            self.__dict__[name] = value
+        self.time = state["time"]
+        self.model_started = False
+        if state["model_started"]:
+            self.ensure_started()
+            self.restore_model_state(state["model"])
+            self.model_started = True
+        self.outputs_stale = True
+
+    # -- to be implemented by the adapter ---------------------------------------------------
+    def check_parameters(self, values: dict[str, Any]) -> list[str]:
+        raise NotImplementedError
+
+    def start_model(self, values: dict[str, Any]) -> None:
+        raise NotImplementedError
+
+    def compute_outputs(self, time: float) -> dict[str, float]:
+        raise NotImplementedError
+
+    def advance(self, time: float, step: float) -> None:
+        raise NotImplementedError
+
+    def model_state(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def restore_model_state(self, state: dict[str, Any]) -> None:
+        raise NotImplementedError

@@ -1,0 +1,486 @@
+"""Equations of the single flexible-link manipulator (pure Python, standard library only).
+
+This module is the plant of ``design/plant.md``: an assumed-modes Euler-Bernoulli link,
+clamped at a rigid hub, moving in a horizontal plane, with 1 to 3 clamped-free modes, a tip
+mass, modal damping, hub friction, a non-symmetric input saturation the controller does not
+know, the paper's disturbance applied through ``M_r*`` and an extra torque input.
+
+It knows nothing of FMI: the FMU adapter (``flexlink_plant_fmu.py``) and the tests call it
+directly. It is shipped inside ``FlexibleLinkPlant.fmu`` as a top-level module, hence the
+project-unique name.
+
+State vector (a flat ``list`` of floats, length ``2 + 2 N``)::
+
+    x = [theta, dtheta, delta_1 .. delta_N, ddelta_1 .. ddelta_N]
+
+Equations of motion (Lagrange, plant.md)::
+
+    (J_t + d'M d) theta'' + h'd'' + 2 theta' d'M d' + b_hub theta' = tau_total
+    h theta'' + M d'' - theta'^2 M d + D d' + K d = 0
+
+``M = rho L I + m_tip u u'`` (``u_i = phi_i(L)``) is a diagonal plus a rank-one matrix, so
+``M^-1`` is applied in closed form (Sherman-Morrison) and the Schur complement gives the
+paper's eq. (39): ``theta'' = (tau_total - C_r* - K_f* d) / M_r*(d)``. No general linear
+algebra library is needed, which keeps every evaluation a few dozen float operations.
+
+Why a class: the constant matrices (``h``, ``M^-1 h``, ``K``, ``D``) are computed once from the
+parameters; every method is then a function of (time, state, input) only.
+"""
+
+from __future__ import annotations
+
+import math
+
+# Roots of 1 + cos(b) cosh(b) = 0 (clamped-free beam), plant.md.
+MODE_ROOTS = (1.8751040687, 4.6940911330, 7.8547574382)
+
+#: Default parameters: plant.md's "paper scale" plant with Example 1's scenario, so that the
+#: FMU used as it is is the plant of the paper's Example 1.
+DEFAULT_PARAMETERS: dict[str, float] = {
+    "J_hub": 0.1,
+    "L": 1.0,
+    "rho": 0.2,
+    "EI": 1.0,
+    "m_tip": 0.0,
+    "n_modes": 2,
+    "zeta": 0.01,
+    "b_hub": 0.0,
+    "tau_min": -10.5,
+    "tau_max": 10.0,
+    "d_cos": 0.1,
+    "d_sin": 0.3,
+    "d_omega": 1.0,
+    "theta0": 1.0,
+    "dtheta0": 1.0,
+}
+
+#: Allowed range of each parameter, as (predicate, text). The text is what an error says.
+PARAMETER_RANGES: dict[str, tuple] = {
+    "J_hub": (lambda v: v > 0.0, "J_hub > 0"),
+    "L": (lambda v: v > 0.0, "L > 0"),
+    "rho": (lambda v: v > 0.0, "rho > 0"),
+    "EI": (lambda v: v > 0.0, "EI > 0"),
+    "m_tip": (lambda v: v >= 0.0, "m_tip >= 0"),
+    "n_modes": (lambda v: v in (1, 2, 3), "n_modes in 1..3"),
+    "zeta": (lambda v: v >= 0.0, "zeta >= 0"),
+    "b_hub": (lambda v: v >= 0.0, "b_hub >= 0"),
+    "tau_min": (lambda v: True, "tau_min < tau_max"),
+    "tau_max": (lambda v: True, "tau_max > tau_min"),
+    "d_cos": (lambda v: True, "any finite value"),
+    "d_sin": (lambda v: True, "any finite value"),
+    "d_omega": (lambda v: True, "any finite value"),
+    "theta0": (lambda v: True, "any finite value"),
+    "dtheta0": (lambda v: True, "any finite value"),
+}
+
+
+def validate_parameters(values: dict[str, float]) -> list[str]:
+    """Return one message per invalid parameter, naming it, its value and its allowed range.
+
+    An empty list means the parameters describe a valid plant. NaN and infinity are rejected
+    for every parameter; ``tau_min >= tau_max`` is reported on ``tau_min``.
+    """
+    problems = []
+    for name, (predicate, allowed) in PARAMETER_RANGES.items():
+        value = values[name]
+        if not math.isfinite(value):
+            problems.append(f"parameter {name} = {value} is not finite: allowed {allowed}")
+        elif not predicate(value):
+            problems.append(f"parameter {name} = {value} is out of range: allowed {allowed}")
+    tau_min, tau_max = values["tau_min"], values["tau_max"]
+    if math.isfinite(tau_min) and math.isfinite(tau_max) and tau_min >= tau_max:
+        problems.append(
+            f"parameter tau_min = {tau_min} is out of range: allowed tau_min < tau_max "
+            f"(tau_max = {tau_max})"
+        )
+    return problems
+
+
+def mode_shape_at_tip(i: int) -> float:
+    """phi_i(L) for the clamped-free mode i (0-based): 2 (-1)^i, closed form of plant.md."""
+    return 2.0 if i % 2 == 0 else -2.0
+
+
+class FlexibleLinkModel:
+    """The flexible-link plant for one parameter set: derivatives, outputs and energy.
+
+    ``values`` holds the parameters of ``DEFAULT_PARAMETERS`` (missing ones take the default).
+    The constructor raises ``ValueError`` with every problem of ``validate_parameters``.
+    """
+
+    __slots__ = (
+        "J_t",
+        "a",
+        "b_hub",
+        "c",
+        "d_cos",
+        "d_omega",
+        "d_sin",
+        "dmp",
+        "dtheta0",
+        "g0",
+        "h",
+        "hMh",
+        "k",
+        "length",
+        "m_tip",
+        "n",
+        "omega_clamped",
+        "sm_den",
+        "tau_max",
+        "tau_min",
+        "theta0",
+        "u",
+    )
+
+    def __init__(self, values: dict[str, float] | None = None) -> None:
+        p = dict(DEFAULT_PARAMETERS)
+        if values:
+            p.update(values)
+        problems = validate_parameters(p)
+        if problems:
+            raise ValueError("; ".join(problems))
+        n = int(p["n_modes"])
+        length, rho, ei = p["L"], p["rho"], p["EI"]
+        m_tip, zeta = p["m_tip"], p["zeta"]
+        self.n = n
+        self.length = length
+        self.tau_min, self.tau_max = p["tau_min"], p["tau_max"]
+        self.d_cos, self.d_sin, self.d_omega = p["d_cos"], p["d_sin"], p["d_omega"]
+        self.b_hub = p["b_hub"]
+        self.theta0, self.dtheta0 = p["theta0"], p["dtheta0"]
+        self.J_t = p["J_hub"] + rho * length**3 / 3.0 + m_tip * length**2
+        self.a = rho * length                      # diagonal part of M
+        self.m_tip = m_tip                         # rank-one part of M: m_tip u u'
+        self.u = [mode_shape_at_tip(i) for i in range(n)]
+        self.omega_clamped = [
+            (MODE_ROOTS[i] / length) ** 2 * math.sqrt(ei / rho) for i in range(n)
+        ]
+        self.h = [
+            rho * 2.0 * length**2 / MODE_ROOTS[i] ** 2 + m_tip * length * self.u[i]
+            for i in range(n)
+        ]
+        self.k = [w * w * self.a for w in self.omega_clamped]
+        self.dmp = [2.0 * zeta * w * self.a for w in self.omega_clamped]
+        self.sm_den = self.a + m_tip * sum(ui * ui for ui in self.u)
+        self.c = self.solve_mass(self.h)           # M^-1 h, constant
+        self.hMh = sum(hi * ci for hi, ci in zip(self.h, self.c))
+        self.g0 = 1.0 / (self.J_t - self.hMh)
+
+    # -- linear algebra in closed form ------------------------------------------------------
+    def solve_mass(self, v: list[float]) -> list[float]:
+        """M^-1 v for M = a I + m_tip u u' (Sherman-Morrison)."""
+        m = self.m_tip
+        if m == 0.0:
+            inv_a = 1.0 / self.a
+            return [vi * inv_a for vi in v]
+        uv = sum(ui * vi for ui, vi in zip(self.u, v))
+        corr = m * uv / self.sm_den
+        inv_a = 1.0 / self.a
+        return [(vi - corr * ui) * inv_a for vi, ui in zip(v, self.u)]
+
+    def mass_times(self, v: list[float]) -> list[float]:
+        """M v."""
+        m = self.m_tip
+        a = self.a
+        if m == 0.0:
+            return [a * vi for vi in v]
+        uv = m * sum(ui * vi for ui, vi in zip(self.u, v))
+        return [a * vi + uv * ui for vi, ui in zip(v, self.u)]
+
+    # -- the model ---------------------------------------------------------------------------
+    def initial_state(self) -> list[float]:
+        """x(0): theta0, dtheta0, undeflected and at rest (plant.md's example scenarios)."""
+        return [self.theta0, self.dtheta0] + [0.0] * (2 * self.n)
+
+    def saturate(self, tau: float) -> float:
+        """sat(tau): clip to [tau_min, tau_max] (non-symmetric, eq. 2 of the paper)."""
+        if tau > self.tau_max:
+            return self.tau_max
+        if tau < self.tau_min:
+            return self.tau_min
+        return tau
+
+    def disturbance(self, t: float, theta: float) -> float:
+        """d(theta, t) = d_cos cos(d_omega t) + d_sin sin(theta), an acceleration [rad/s2]."""
+        return self.d_cos * math.cos(self.d_omega * t) + self.d_sin * math.sin(theta)
+
+    def reduced_inertia(self, delta: list[float]) -> float:
+        """M_r*(delta) = J_t + delta' M delta - h' M^-1 h."""
+        md = self.mass_times(delta)
+        return self.J_t + sum(di * mi for di, mi in zip(delta, md)) - self.hMh
+
+    def hub_acceleration(
+        self, t: float, x: list[float], tau_applied: float, tau_ext: float
+    ) -> tuple[float, float]:
+        """(theta'', tau_total) at state x with the saturated torque tau_applied."""
+        n = self.n
+        w = x[1]
+        delta = x[2:2 + n]
+        ddelta = x[2 + n:]
+        md = self.mass_times(delta)
+        c = self.c
+        mr = self.J_t - self.hMh
+        coriolis = 0.0
+        hd = 0.0
+        elastic = 0.0
+        for i in range(n):
+            mr += delta[i] * md[i]
+            coriolis += ddelta[i] * md[i]
+            hd += self.h[i] * delta[i]
+            elastic += c[i] * (self.k[i] * delta[i] + self.dmp[i] * ddelta[i])
+        tau_total = tau_applied + tau_ext + mr * self.disturbance(t, x[0])
+        c_r = 2.0 * w * coriolis + self.b_hub * w + w * w * hd
+        return (tau_total - c_r + elastic) / mr, tau_total
+
+    def derivatives(self, t: float, x: list[float], tau: float, tau_ext: float) -> list[float]:
+        """dx/dt for the commanded torque tau (saturated here) and the extra torque tau_ext."""
+        return self.derivatives_applied(t, x, self.saturate(tau), tau_ext)
+
+    def derivatives_applied(
+        self, t: float, x: list[float], tau_applied: float, tau_ext: float
+    ) -> list[float]:
+        """dx/dt for an already saturated torque (the integrators call this: saturate once)."""
+        n = self.n
+        w = x[1]
+        ddtheta, _ = self.hub_acceleration(t, x, tau_applied, tau_ext)
+        delta = x[2:2 + n]
+        ddelta = x[2 + n:]
+        # d'' = -c theta'' + theta'^2 d - M^-1 (D d' + K d)
+        rhs = [self.dmp[i] * ddelta[i] + self.k[i] * delta[i] for i in range(n)]
+        minv = self.solve_mass(rhs)
+        w2 = w * w
+        c = self.c
+        return (
+            [w, ddtheta]
+            + ddelta
+            + [w2 * delta[i] - c[i] * ddtheta - minv[i] for i in range(n)]
+        )
+
+    def tip_deflection(self, x: list[float]) -> float:
+        """w(L, t) = sum phi_i(L) delta_i [m]."""
+        n = self.n
+        return sum(self.u[i] * x[2 + i] for i in range(n))
+
+    def energy(self, x: list[float]) -> float:
+        """E = 1/2 (J_t + d'Md) w^2 + w h'd' + 1/2 d''M d' + 1/2 d'K d [J] (plant.md)."""
+        n = self.n
+        w = x[1]
+        delta = x[2:2 + n]
+        ddelta = x[2 + n:]
+        md = self.mass_times(delta)
+        mdd = self.mass_times(ddelta)
+        dmd = sum(di * mi for di, mi in zip(delta, md))
+        return (
+            0.5 * (self.J_t + dmd) * w * w
+            + w * sum(hi * vi for hi, vi in zip(self.h, ddelta))
+            + 0.5 * sum(vi * mi for vi, mi in zip(ddelta, mdd))
+            + 0.5 * sum(ki * di * di for ki, di in zip(self.k, delta))
+        )
+
+    def power_dissipated(self, x: list[float]) -> float:
+        """Dissipation b_hub w^2 + d''D d' [W]: dE/dt = w tau_total - power_dissipated."""
+        n = self.n
+        w = x[1]
+        return self.b_hub * w * w + sum(
+            self.dmp[i] * x[2 + n + i] ** 2 for i in range(n)
+        )
+
+    def outputs(self, t: float, x: list[float], tau: float, tau_ext: float) -> dict[str, float]:
+        """Every output of the FMU at (t, x) with the current inputs (plant.md, interfaces.md).
+
+        ``Omega = theta'' - g0 sat(tau)``: the lumped disturbance the observer estimates.
+        """
+        tau_applied = self.saturate(tau)
+        ddtheta, tau_total = self.hub_acceleration(t, x, tau_applied, tau_ext)
+        tip = self.tip_deflection(x)
+        return {
+            "theta": x[0],
+            "dtheta": x[1],
+            "ddtheta": ddtheta,
+            "tip_deflection": tip,
+            "tip_angle": x[0] + tip / self.length,
+            "tau_applied": tau_applied,
+            "tau_total": tau_total,
+            "Omega": ddtheta - self.g0 * tau_applied,
+            "energy": self.energy(x),
+            "power_dissipated": self.power_dissipated(x),
+        }
+
+
+# -- integration across one communication step ------------------------------------------------
+
+def rk4_advance(
+    model: FlexibleLinkModel,
+    t: float,
+    x: list[float],
+    step: float,
+    tau: float,
+    tau_ext: float,
+    max_internal_step: float,
+) -> list[float]:
+    """Advance x from t to t + step with classical RK4, inputs held (zero-order hold).
+
+    The step is split into ``ceil(step / max_internal_step)`` equal substeps, so any
+    communication step works and the last substep ends exactly at t + step. The substep time
+    is computed as ``t + k * hs`` (never accumulated), so no drift builds up.
+    """
+    tau_applied = model.saturate(tau)
+    n_sub = max(1, math.ceil(step / max_internal_step - 1e-12))
+    hs = step / n_sub
+    f = model.derivatives_applied
+    dim = len(x)
+    rng = range(dim)
+    for k in range(n_sub):
+        tk = t + k * hs
+        k1 = f(tk, x, tau_applied, tau_ext)
+        x2 = [x[i] + 0.5 * hs * k1[i] for i in rng]
+        k2 = f(tk + 0.5 * hs, x2, tau_applied, tau_ext)
+        x3 = [x[i] + 0.5 * hs * k2[i] for i in rng]
+        k3 = f(tk + 0.5 * hs, x3, tau_applied, tau_ext)
+        x4 = [x[i] + hs * k3[i] for i in rng]
+        k4 = f(tk + hs, x4, tau_applied, tau_ext)
+        h6 = hs / 6.0
+        x = [x[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in rng]
+    return x
+
+
+# Dormand-Prince 5(4) tableau (Hairer, Norsett & Wanner, Solving ODEs I, table 5.2).
+_A21 = 1 / 5
+_A31, _A32 = 3 / 40, 9 / 40
+_A41, _A42, _A43 = 44 / 45, -56 / 15, 32 / 9
+_A51, _A52, _A53, _A54 = 19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729
+_A61, _A62, _A63, _A64, _A65 = 9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656
+_B1, _B3, _B4, _B5, _B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
+# error coefficients b - b_hat
+_E1, _E3, _E4, _E5, _E6, _E7 = (
+    71 / 57600, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40,
+)
+
+
+def dopri5_advance(
+    model: FlexibleLinkModel,
+    t: float,
+    x: list[float],
+    step: float,
+    tau: float,
+    tau_ext: float,
+    rtol: float,
+    atol: float,
+    h_try: float,
+    max_internal_step: float,
+) -> tuple[list[float], float]:
+    """Advance x from t to t + step with adaptive Dormand-Prince 5(4); returns (x, h_next).
+
+    Error per step is controlled in the max norm scaled by ``atol + rtol |x|`` with the usual
+    step-size controller (safety 0.9, factor limits 0.2..5). ``h_try`` is the step proposed by
+    the previous call (part of the FMU state, so that a restored state reproduces a run bit for
+    bit); internal steps never exceed ``max_internal_step`` and the last one is cut to end
+    exactly at t + step.
+    """
+    tau_applied = model.saturate(tau)
+    f = model.derivatives_applied
+    t_end = t + step
+    dim = len(x)
+    rng = range(dim)
+    h = min(h_try if h_try > 0.0 else step, max_internal_step, step)
+    tc = t
+    k1 = f(tc, x, tau_applied, tau_ext)
+    h_next = h
+    for _ in range(1_000_000):
+        remaining = t_end - tc
+        if remaining <= 1e-15 * max(1.0, abs(t_end)):
+            break
+        last = h >= remaining
+        hh = remaining if last else h
+        y2 = [x[i] + hh * _A21 * k1[i] for i in rng]
+        k2 = f(tc + hh / 5, y2, tau_applied, tau_ext)
+        y3 = [x[i] + hh * (_A31 * k1[i] + _A32 * k2[i]) for i in rng]
+        k3 = f(tc + 3 * hh / 10, y3, tau_applied, tau_ext)
+        y4 = [x[i] + hh * (_A41 * k1[i] + _A42 * k2[i] + _A43 * k3[i]) for i in rng]
+        k4 = f(tc + 4 * hh / 5, y4, tau_applied, tau_ext)
+        y5 = [
+            x[i] + hh * (_A51 * k1[i] + _A52 * k2[i] + _A53 * k3[i] + _A54 * k4[i])
+            for i in rng
+        ]
+        k5 = f(tc + 8 * hh / 9, y5, tau_applied, tau_ext)
+        y6 = [
+            x[i] + hh * (_A61 * k1[i] + _A62 * k2[i] + _A63 * k3[i] + _A64 * k4[i]
+                         + _A65 * k5[i])
+            for i in rng
+        ]
+        k6 = f(tc + hh, y6, tau_applied, tau_ext)
+        xn = [
+            x[i] + hh * (_B1 * k1[i] + _B3 * k3[i] + _B4 * k4[i] + _B5 * k5[i] + _B6 * k6[i])
+            for i in rng
+        ]
+        k7 = f(tc + hh, xn, tau_applied, tau_ext)
+        err = 0.0
+        for i in rng:
+            ei = hh * (_E1 * k1[i] + _E3 * k3[i] + _E4 * k4[i] + _E5 * k5[i] + _E6 * k6[i]
+                       + _E7 * k7[i])
+            sc = atol + rtol * max(abs(x[i]), abs(xn[i]))
+            r = abs(ei) / sc
+            if r > err:
+                err = r
+        if err != err:  # NaN: the state blew up
+            raise ArithmeticError(f"non-finite state in the adaptive integrator at t = {tc}")
+        factor = 5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 * err ** -0.2))
+        if err <= 1.0:
+            tc = t_end if last else tc + hh
+            x = xn
+            k1 = k7  # first-same-as-last
+            if not last:
+                h = min(hh * factor, max_internal_step)
+                h_next = h
+            else:
+                # keep the controller's proposal, not the truncated last step
+                h_next = min(max(h, hh) * (factor if hh >= h else 1.0), max_internal_step)
+        else:
+            h = hh * max(0.2, factor)
+            if h < 1e-14 * max(1.0, abs(tc)):
+                raise ArithmeticError(f"step size underflow in the adaptive integrator at t = {tc}")
+    return x, h_next
+
+
+def symmetric_eigenvalues(matrix: list[list[float]]) -> list[float]:
+    """Eigenvalues of a small symmetric matrix by cyclic Jacobi rotations, ascending."""
+    a = [row[:] for row in matrix]
+    n = len(a)
+    for _ in range(100):
+        off = sum(a[i][j] ** 2 for i in range(n) for j in range(n) if i != j)
+        if off < 1e-30 * max(1e-300, sum(a[i][i] ** 2 for i in range(n))):
+            break
+        for p in range(n):
+            for q in range(p + 1, n):
+                if a[p][q] == 0.0:
+                    continue
+                theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q])
+                t = math.copysign(1.0, theta) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(n):
+                    akp, akq = a[k][p], a[k][q]
+                    a[k][p], a[k][q] = c * akp - s * akq, s * akp + c * akq
+                for k in range(n):
+                    apk, aqk = a[p][k], a[q][k]
+                    a[p][k], a[q][k] = c * apk - s * aqk, s * apk + c * aqk
+    return sorted(a[i][i] for i in range(n))
+
+
+def linearised_frequencies(model: FlexibleLinkModel) -> list[float]:
+    """Natural frequencies [rad/s] of the hub-plus-link system linearised at rest, hub free.
+
+    With theta free, the hub row gives theta'' = -h'd''/J_t, so the modes obey
+    (M - h h'/J_t) d'' + K d = 0. The symmetric form K^-1/2 (M - h h'/J_t) K^-1/2 has
+    eigenvalues 1/w^2. For the default plant this gives 10.05 and 49.68 rad/s (plant.md).
+    """
+    n = model.n
+    mass = [[0.0] * n for _ in range(n)]
+    for i in range(n):
+        for j in range(n):
+            m_ij = (model.a if i == j else 0.0) + model.m_tip * model.u[i] * model.u[j]
+            mass[i][j] = m_ij - model.h[i] * model.h[j] / model.J_t
+    scale = [1.0 / math.sqrt(k) for k in model.k]
+    sym = [[scale[i] * mass[i][j] * scale[j] for j in range(n)] for i in range(n)]
+    return sorted(1.0 / math.sqrt(mu) for mu in symmetric_eigenvalues(sym))
