@@ -41,6 +41,13 @@ def test_derivatives_match_dense_reference(n_modes: int, m_tip: float) -> None:
         theirs = reference.rhs(t, np.array(x), tau, tau_ext)
         assert np.allclose(ours, theirs, rtol=1e-9, atol=1e-9 * np.abs(theirs).max())
         assert model.energy(x) == pytest.approx(reference.energy(np.array(x)), rel=1e-9)
+        out = model.outputs(t, x, tau, tau_ext)
+        assert out["energy"] == pytest.approx(model.energy(x), rel=1e-12)
+        assert out["power_dissipated"] == pytest.approx(model.power_dissipated(x), rel=1e-12)
+        assert out["ddtheta"] == ours[1]
+        # phi_i(L) evaluated from cosh/cos loses ~1e-11 to cancellation at b_3 = 7.85
+        assert out["tip_angle"] == pytest.approx(
+            x[0] + float(reference.phi_tip @ np.array(x[2:2 + n_modes])) / 1.0, abs=1e-10)
     assert model.g0 == pytest.approx(reference.g0, rel=1e-9)
 
 

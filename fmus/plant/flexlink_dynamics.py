@@ -113,6 +113,8 @@ class FlexibleLinkModel:
         "a",
         "b_hub",
         "c",
+        "cd",
+        "ck",
         "d_cos",
         "d_omega",
         "d_sin",
@@ -124,6 +126,7 @@ class FlexibleLinkModel:
         "k",
         "length",
         "m_tip",
+        "mr0",
         "n",
         "omega_clamped",
         "sm_den",
@@ -165,7 +168,10 @@ class FlexibleLinkModel:
         self.sm_den = self.a + m_tip * sum(ui * ui for ui in self.u)
         self.c = self.solve_mass(self.h)           # M^-1 h, constant
         self.hMh = sum(hi * ci for hi, ci in zip(self.h, self.c))
-        self.g0 = 1.0 / (self.J_t - self.hMh)
+        self.mr0 = self.J_t - self.hMh             # M_r*(0)
+        self.g0 = 1.0 / self.mr0
+        self.ck = [ci * ki for ci, ki in zip(self.c, self.k)]
+        self.cd = [ci * di for ci, di in zip(self.c, self.dmp)]
 
     # -- linear algebra in closed form ------------------------------------------------------
     def solve_mass(self, v: list[float]) -> list[float]:
@@ -210,29 +216,6 @@ class FlexibleLinkModel:
         md = self.mass_times(delta)
         return self.J_t + sum(di * mi for di, mi in zip(delta, md)) - self.hMh
 
-    def hub_acceleration(
-        self, t: float, x: list[float], tau_applied: float, tau_ext: float
-    ) -> tuple[float, float]:
-        """(theta'', tau_total) at state x with the saturated torque tau_applied."""
-        n = self.n
-        w = x[1]
-        delta = x[2:2 + n]
-        ddelta = x[2 + n:]
-        md = self.mass_times(delta)
-        c = self.c
-        mr = self.J_t - self.hMh
-        coriolis = 0.0
-        hd = 0.0
-        elastic = 0.0
-        for i in range(n):
-            mr += delta[i] * md[i]
-            coriolis += ddelta[i] * md[i]
-            hd += self.h[i] * delta[i]
-            elastic += c[i] * (self.k[i] * delta[i] + self.dmp[i] * ddelta[i])
-        tau_total = tau_applied + tau_ext + mr * self.disturbance(t, x[0])
-        c_r = 2.0 * w * coriolis + self.b_hub * w + w * w * hd
-        return (tau_total - c_r + elastic) / mr, tau_total
-
     def derivatives(self, t: float, x: list[float], tau: float, tau_ext: float) -> list[float]:
         """dx/dt for the commanded torque tau (saturated here) and the extra torque tau_ext."""
         return self.derivatives_applied(t, x, self.saturate(tau), tau_ext)
@@ -240,22 +223,52 @@ class FlexibleLinkModel:
     def derivatives_applied(
         self, t: float, x: list[float], tau_applied: float, tau_ext: float
     ) -> list[float]:
-        """dx/dt for an already saturated torque (the integrators call this: saturate once)."""
+        """dx/dt for an already saturated torque (the integrators call this: saturate once).
+
+        The hot path of every co-simulation: written out with precomputed products
+        (``ck = c K``, ``cd = c D``) and sums over the N <= 3 modes, no helper calls.
+        """
         n = self.n
         w = x[1]
-        ddtheta, _ = self.hub_acceleration(t, x, tau_applied, tau_ext)
         delta = x[2:2 + n]
         ddelta = x[2 + n:]
-        # d'' = -c theta'' + theta'^2 d - M^-1 (D d' + K d)
-        rhs = [self.dmp[i] * ddelta[i] + self.k[i] * delta[i] for i in range(n)]
-        minv = self.solve_mass(rhs)
-        w2 = w * w
-        c = self.c
-        return (
-            [w, ddtheta]
-            + ddelta
-            + [w2 * delta[i] - c[i] * ddtheta - minv[i] for i in range(n)]
+        a = self.a
+        m = self.m_tip
+        d_dot_d = 0.0
+        dd_dot_d = 0.0
+        hd = 0.0
+        elastic = 0.0
+        for di, vi, hi, cki, cdi in zip(delta, ddelta, self.h, self.ck, self.cd):
+            d_dot_d += di * di
+            dd_dot_d += vi * di
+            hd += hi * di
+            elastic += cki * di + cdi * vi
+        if m != 0.0:
+            u = self.u
+            ud = sum(ui * di for ui, di in zip(u, delta))
+            uv = sum(ui * vi for ui, vi in zip(u, ddelta))
+            dmd = a * d_dot_d + m * ud * ud
+            vmd = a * dd_dot_d + m * uv * ud
+        else:
+            dmd = a * d_dot_d
+            vmd = a * dd_dot_d
+        mr = self.mr0 + dmd
+        tau_total = tau_applied + tau_ext + mr * (
+            self.d_cos * math.cos(self.d_omega * t) + self.d_sin * math.sin(x[0])
         )
+        ddtheta = (tau_total - (2.0 * vmd + self.b_hub + w * hd) * w + elastic) / mr
+        # d'' = -c theta'' + theta'^2 d - M^-1 (D d' + K d)
+        rhs = [dmp * vi + k * di for dmp, vi, k, di in zip(self.dmp, ddelta, self.k, delta)]
+        w2 = w * w
+        inv_a = 1.0 / a
+        if m != 0.0:
+            corr = m * sum(ui * ri for ui, ri in zip(self.u, rhs)) / self.sm_den
+            rhs = [ri - corr * ui for ri, ui in zip(rhs, self.u)]
+        out = [w, ddtheta]
+        out.extend(ddelta)
+        out.extend([w2 * di - ci * ddtheta - ri * inv_a
+                    for di, ci, ri in zip(delta, self.c, rhs)])
+        return out
 
     def tip_deflection(self, x: list[float]) -> float:
         """w(L, t) = sum phi_i(L) delta_i [m]."""
@@ -268,43 +281,68 @@ class FlexibleLinkModel:
         w = x[1]
         delta = x[2:2 + n]
         ddelta = x[2 + n:]
-        md = self.mass_times(delta)
-        mdd = self.mass_times(ddelta)
-        dmd = sum(di * mi for di, mi in zip(delta, md))
+        a = self.a
+        dmd = a * sum(di * di for di in delta)
+        vmv = a * sum(vi * vi for vi in ddelta)
+        if self.m_tip != 0.0:
+            ud = sum(ui * di for ui, di in zip(self.u, delta))
+            uv = sum(ui * vi for ui, vi in zip(self.u, ddelta))
+            dmd += self.m_tip * ud * ud
+            vmv += self.m_tip * uv * uv
         return (
             0.5 * (self.J_t + dmd) * w * w
             + w * sum(hi * vi for hi, vi in zip(self.h, ddelta))
-            + 0.5 * sum(vi * mi for vi, mi in zip(ddelta, mdd))
+            + 0.5 * vmv
             + 0.5 * sum(ki * di * di for ki, di in zip(self.k, delta))
         )
 
     def power_dissipated(self, x: list[float]) -> float:
         """Dissipation b_hub w^2 + d''D d' [W]: dE/dt = w tau_total - power_dissipated."""
-        n = self.n
         w = x[1]
         return self.b_hub * w * w + sum(
-            self.dmp[i] * x[2 + n + i] ** 2 for i in range(n)
+            di * vi * vi for di, vi in zip(self.dmp, x[2 + self.n:])
         )
 
     def outputs(self, t: float, x: list[float], tau: float, tau_ext: float) -> dict[str, float]:
         """Every output of the FMU at (t, x) with the current inputs (plant.md, interfaces.md).
 
         ``Omega = theta'' - g0 sat(tau)``: the lumped disturbance the observer estimates.
+        Energy, dissipation, tip deflection and M_r* come from one pass over the modes (this
+        runs once per communication step, so it is written out like the derivatives).
         """
         tau_applied = self.saturate(tau)
-        ddtheta, tau_total = self.hub_acceleration(t, x, tau_applied, tau_ext)
-        tip = self.tip_deflection(x)
+        ddtheta = self.derivatives_applied(t, x, tau_applied, tau_ext)[1]
+        n = self.n
+        w = x[1]
+        a = self.a
+        d_dot_d = v_dot_v = hv = elastic = dissipated = tip = ud = uv = 0.0
+        for i in range(n):
+            di = x[2 + i]
+            vi = x[2 + n + i]
+            ui = self.u[i]
+            d_dot_d += di * di
+            v_dot_v += vi * vi
+            hv += self.h[i] * vi
+            elastic += self.k[i] * di * di
+            dissipated += self.dmp[i] * vi * vi
+            tip += ui * di
+            ud += ui * di
+            uv += ui * vi
+        m = self.m_tip
+        dmd = a * d_dot_d + m * ud * ud
+        vmv = a * v_dot_v + m * uv * uv
+        tau_total = tau_applied + tau_ext + (self.mr0 + dmd) * self.disturbance(t, x[0])
         return {
             "theta": x[0],
-            "dtheta": x[1],
+            "dtheta": w,
             "ddtheta": ddtheta,
             "tip_deflection": tip,
             "tip_angle": x[0] + tip / self.length,
             "tau_applied": tau_applied,
             "tau_total": tau_total,
             "Omega": ddtheta - self.g0 * tau_applied,
-            "energy": self.energy(x),
-            "power_dissipated": self.power_dissipated(x),
+            "energy": 0.5 * (self.J_t + dmd) * w * w + w * hv + 0.5 * vmv + 0.5 * elastic,
+            "power_dissipated": self.b_hub * w * w + dissipated,
         }
 
 
@@ -328,20 +366,16 @@ def rk4_advance(
     tau_applied = model.saturate(tau)
     n_sub = max(1, math.ceil(step / max_internal_step - 1e-12))
     hs = step / n_sub
+    half = 0.5 * hs
+    h6 = hs / 6.0
     f = model.derivatives_applied
-    dim = len(x)
-    rng = range(dim)
     for k in range(n_sub):
         tk = t + k * hs
         k1 = f(tk, x, tau_applied, tau_ext)
-        x2 = [x[i] + 0.5 * hs * k1[i] for i in rng]
-        k2 = f(tk + 0.5 * hs, x2, tau_applied, tau_ext)
-        x3 = [x[i] + 0.5 * hs * k2[i] for i in rng]
-        k3 = f(tk + 0.5 * hs, x3, tau_applied, tau_ext)
-        x4 = [x[i] + hs * k3[i] for i in rng]
-        k4 = f(tk + hs, x4, tau_applied, tau_ext)
-        h6 = hs / 6.0
-        x = [x[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in rng]
+        k2 = f(tk + half, [xi + half * ki for xi, ki in zip(x, k1)], tau_applied, tau_ext)
+        k3 = f(tk + half, [xi + half * ki for xi, ki in zip(x, k2)], tau_applied, tau_ext)
+        k4 = f(tk + hs, [xi + hs * ki for xi, ki in zip(x, k3)], tau_applied, tau_ext)
+        x = [xi + h6 * (a + 2.0 * (b + c) + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
     return x
 
 

@@ -1,0 +1,47 @@
+"""`make bench`: run every benchmark, print the tables, write benchmarks/results/*.json.
+
+Usage: python benchmarks/run_benchmarks.py [--build build] [--only plant ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+import bench_plant  # noqa: E402
+
+BENCHMARKS = {"plant": bench_plant}
+
+
+def machine() -> str:
+    import os
+
+    return (f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+            f"{platform.platform()}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="flexcosim benchmarks")
+    parser.add_argument("--build", default="build")
+    parser.add_argument("--only", nargs="*", choices=sorted(BENCHMARKS))
+    args = parser.parse_args(argv)
+    out = HERE / "results"
+    out.mkdir(exist_ok=True)
+    print(f"machine: {machine()}\n")
+    for name in args.only or BENCHMARKS:
+        module = BENCHMARKS[name]
+        result = module.run(Path(args.build))
+        result["machine"] = machine()
+        (out / f"{name}.json").write_text(json.dumps(result, indent=2))
+        print(f"## {name}\n\n{module.report(result)}\n", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
