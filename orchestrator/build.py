@@ -41,6 +41,8 @@ class FmuSpec:
 
 FMU_SPECS: tuple[FmuSpec, ...] = (
     FmuSpec("FlexibleLinkPlant", "plant", "flexlink_plant_fmu.py", ("flexlink_dynamics.py",)),
+    FmuSpec("ReferenceGenerator", "reference", "reference_generator_fmu.py",
+            ("reference_trajectories.py",)),
 )
 
 #: SI unit definitions: name -> exponents of the FMI base units (kg, m, s, A, K, mol, cd, rad).

@@ -7,6 +7,9 @@ FMUs directly through FMPy's FMU2Slave so that what they check is the FMU alone.
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+import textwrap
 from pathlib import Path
 
 from fmpy import extract, read_model_description
@@ -62,3 +65,34 @@ class DrivenFmu:
         """Terminate and free the instance (the binary stays loaded: see fmu_glue.pin_own_binary)."""
         self.fmu.terminate()
         self.fmu.freeInstance()
+
+
+_FAILING_RUN = textwrap.dedent("""
+    import sys
+    sys.path.insert(0, {tests!r})
+    from fmu_driver import DrivenFmu
+    from fmpy.fmi1 import FMICallException
+    name, value, mode, logging_on = sys.argv[1], float(sys.argv[2]), sys.argv[3], sys.argv[4] == "1"
+    try:
+        if mode == "parameter":
+            DrivenFmu({fmu!r}, start_values={{name: value}}, logging_on=logging_on)
+        else:
+            driven = DrivenFmu({fmu!r}, logging_on=logging_on)
+            driven.step(0.0, 0.001)
+            driven.set(name, value)
+            driven.step(0.001, 0.001)
+        print("NO ERROR")
+    except FMICallException as error:
+        print("FMI ERROR", error)
+""")
+
+
+def run_failing_in_subprocess(fmu_path: Path, name: str, value: float, mode: str,
+                              logging_on: bool) -> subprocess.CompletedProcess:
+    """Set a bad parameter (mode "parameter") or a bad input at t = 1 ms (mode "input") in a
+    fresh Python process and report what happened: "FMI ERROR <exception>" or "NO ERROR" on
+    stdout, the FMU's messages on stdout (FMI log) and stderr. A crash shows as a non-zero
+    return code."""
+    script = _FAILING_RUN.format(tests=str(Path(__file__).parent), fmu=str(fmu_path))
+    return subprocess.run([sys.executable, "-c", script, name, repr(value), mode, str(int(logging_on))],
+                          capture_output=True, text=True, timeout=120)

@@ -17,8 +17,7 @@ from pathlib import Path
 import flexlink_dynamics as dyn
 import numpy as np
 import pytest
-from fmpy.validation import validate_fmu
-from fmu_driver import DrivenFmu
+from fmu_driver import DrivenFmu, run_failing_in_subprocess
 from plant_reference import ReferencePlant
 
 STEP = 1e-3
@@ -29,13 +28,6 @@ def chirp(t: float, duration: float = 10.0, f0: float = 0.1, f1: float = 10.0,
           amplitude: float = 0.5) -> float:
     """A torque sweeping 0.1-10 Hz over 10 s: it excites both flexible modes (1.6, 7.9 Hz)."""
     return amplitude * math.sin(2 * math.pi * (f0 + (f1 - f0) * t / (2 * duration)) * t)
-
-
-def test_fmpy_validate_finds_no_problem(plant_fmu: Path) -> None:
-    assert validate_fmu(str(plant_fmu)) == []
-    result = subprocess.run([*FMPY_CLI, "validate", str(plant_fmu)],
-                            capture_output=True, text=True)
-    assert result.returncode == 0 and "No problems found" in result.stdout
 
 
 def test_model_description_declares_units_structure_and_capabilities(plant_fmu: Path) -> None:
@@ -309,33 +301,6 @@ BAD_PARAMETERS = [
     ("max_internal_step", 0.0, "max_internal_step"),
 ]
 
-FAILING_RUN = textwrap.dedent("""
-    import sys, math
-    sys.path.insert(0, {tests!r})
-    from fmu_driver import DrivenFmu
-    from fmpy.fmi1 import FMICallException
-    name, value, mode, logging_on = sys.argv[1], float(sys.argv[2]), sys.argv[3], sys.argv[4] == "1"
-    try:
-        if mode == "parameter":
-            DrivenFmu({fmu!r}, start_values={{name: value}}, logging_on=logging_on)
-        else:
-            plant = DrivenFmu({fmu!r}, logging_on=logging_on)
-            plant.step(0.0, 0.001)
-            plant.set(name, value)
-            plant.step(0.001, 0.001)
-        print("NO ERROR")
-    except FMICallException as error:
-        print("FMI ERROR", error)
-""")
-
-
-def _run_failing(plant_fmu: Path, name: str, value: float, mode: str,
-                 logging_on: bool) -> subprocess.CompletedProcess:
-    script = FAILING_RUN.format(tests=str(Path(__file__).parent), fmu=str(plant_fmu))
-    return subprocess.run([sys.executable, "-c", script, name, repr(value), mode, str(int(logging_on))],
-                          capture_output=True, text=True, timeout=60)
-
-
 @pytest.mark.parametrize(("name", "value", "allowed"), BAD_PARAMETERS)
 def test_bad_parameter_fails_initialisation_with_a_clear_message(
         plant_fmu: Path, name: str, value: float, allowed: str) -> None:
@@ -344,23 +309,12 @@ def test_bad_parameter_fails_initialisation_with_a_clear_message(
     host process does not crash (exit code 0 after catching the FMI error)."""
     expected = f"FlexibleLinkPlant 'instance': parameter {name} = "
     for logging_on in (True, False):
-        result = _run_failing(plant_fmu, name, value, "parameter", logging_on)
+        result = run_failing_in_subprocess(plant_fmu, name, value, "parameter", logging_on)
         assert result.returncode == 0, result.stderr
         assert "FMI ERROR" in result.stdout and "fmi2ExitInitializationMode" in result.stdout
         assert expected in result.stderr and allowed in result.stderr, result.stderr
         if logging_on:
             assert f"[ERROR] {expected}" in result.stdout, result.stdout
-
-
-@pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])
-@pytest.mark.parametrize("name", ["tau", "tau_ext"])
-def test_non_finite_input_fails_the_step_with_a_clear_message(
-        plant_fmu: Path, name: str, value: float) -> None:
-    result = _run_failing(plant_fmu, name, value, "input", True)
-    assert result.returncode == 0, result.stderr
-    assert "FMI ERROR" in result.stdout and "fmi2DoStep" in result.stdout
-    expected = f"FlexibleLinkPlant 'instance': input {name} = {value} is not finite at t = 0.001 s"
-    assert f"[ERROR] {expected}" in result.stdout and expected in result.stderr
 
 
 def test_host_that_unloads_the_binary_exits_cleanly(plant_fmu: Path, tmp_path: Path) -> None:

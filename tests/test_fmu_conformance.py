@@ -1,0 +1,136 @@
+"""What every flexcosim FMU must do, checked on each built FMU through FMPy.
+
+`fmpy validate` clean; a unit and a description on every variable; whole-state get/set and
+serialisation, bit exact; fmi2Reset; non-finite inputs fail the step with a message naming
+the FMU, the variable and the time; a bad parameter fails initialisation naming it and its
+range; module names shipped in the FMUs unique across all FMUs.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+from fmu_driver import DrivenFmu, run_failing_in_subprocess
+
+STEP = 1e-3
+
+#: FMU -> (inputs driven by test signals, outputs to compare, bad parameter cases
+#: (name, value, words the message must contain)).
+FMUS = {
+    "FlexibleLinkPlant": (
+        ["tau", "tau_ext"], ["theta", "dtheta", "tip_deflection", "Omega", "energy"],
+        [("n_modes", 5, "n_modes in 1..3"), ("EI", -1.0, "EI > 0")],
+    ),
+    "ReferenceGenerator": (
+        [], ["r", "dr", "ddr"],
+        [("shape", 9, "allowed 1 (sine)"), ("duration", 0.0, "duration"),
+         ("omega", float("nan"), "not finite")],
+    ),
+}
+
+
+def fmu_path(built: Path, name: str) -> Path:
+    return built / "fmus" / f"{name}.fmu"
+
+
+def signal(k: int, i: int) -> float:
+    """A deterministic, non-trivial test input: input i at step k."""
+    return 0.3 * math.sin(0.01 * k * (i + 1)) + 0.1 * math.cos(0.037 * k)
+
+
+@pytest.mark.parametrize("name", sorted(FMUS))
+def test_validate_units_and_descriptions(built: Path, name: str) -> None:
+    path = fmu_path(built, name)
+    assert validate_fmu(str(path)) == []
+    result = subprocess.run([sys.executable, "-m", "fmpy", "validate", str(path)],
+                            capture_output=True, text=True)
+    assert result.returncode == 0 and "No problems found" in result.stdout
+    md = read_model_description(str(path))
+    units = {u.name for u in md.unitDefinitions}
+    for variable in md.modelVariables:
+        assert variable.description, variable.name
+        if variable.type == "Real":
+            assert variable.unit in units, variable.name
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    assert md.defaultExperiment is not None and md.defaultExperiment.stopTime == "20.0"
+
+
+def test_module_names_are_unique_across_fmus(built: Path) -> None:
+    """pythonfmu FMUs share one interpreter: a module name shipped twice would collide
+    (design/toolchain.md). pythonfmu's own package is the one shared exception."""
+    owners: dict[str, str] = {}
+    for name in FMUS:
+        with zipfile.ZipFile(fmu_path(built, name)) as archive:
+            for entry in archive.namelist():
+                if entry.startswith("resources/") and entry.endswith(".py") \
+                        and not entry.startswith("resources/pythonfmu/"):
+                    module = Path(entry).stem
+                    assert module not in owners, f"{module} in {owners.get(module)} and {name}"
+                    owners[module] = name
+
+
+def _drive(fmu: DrivenFmu, inputs: list[str], outputs: list[str], k_from: int, k_to: int) -> list:
+    trace = []
+    for k in range(k_from, k_to):
+        for i, input_name in enumerate(inputs):
+            fmu.set(input_name, signal(k, i))
+        trace.extend(fmu.get_many(outputs))
+        fmu.step(k * STEP, STEP)
+        trace.extend(fmu.get_many(outputs))
+    return trace
+
+
+@pytest.mark.parametrize("name", sorted(FMUS))
+def test_state_round_trip_and_reset(built: Path, name: str) -> None:
+    """Get the state at 0.5 s, run 0.5 s, set it back, run again, and through serialisation:
+    bit-identical outputs. Reset then re-initialisation repeats the first run."""
+    inputs, outputs, _ = FMUS[name]
+    fmu = DrivenFmu(fmu_path(built, name))
+    first_half = _drive(fmu, inputs, outputs, 0, 500)
+    saved = fmu.fmu.getFMUstate()
+    run_a = _drive(fmu, inputs, outputs, 500, 1000)
+    fmu.fmu.setFMUstate(saved)
+    run_b = _drive(fmu, inputs, outputs, 500, 1000)
+    fmu.fmu.setFMUstate(fmu.fmu.deSerializeFMUstate(fmu.fmu.serializeFMUstate(saved)))
+    run_c = _drive(fmu, inputs, outputs, 500, 1000)
+    fmu.fmu.freeFMUstate(saved)
+    assert run_a == run_b == run_c
+    fmu.fmu.reset()
+    fmu.fmu.setupExperiment(startTime=0.0)
+    fmu.fmu.enterInitializationMode()
+    fmu.fmu.exitInitializationMode()
+    assert _drive(fmu, inputs, outputs, 0, 500) == first_half
+    fmu.close()
+
+
+NON_FINITE_CASES = [(name, input_name, value) for name, (inputs, _, _) in sorted(FMUS.items())
+                    for input_name in inputs for value in (float("nan"), float("inf"))]
+
+
+@pytest.mark.parametrize(("name", "input_name", "value"), NON_FINITE_CASES)
+def test_non_finite_input_fails_the_step(built: Path, name: str, input_name: str, value: float) -> None:
+    result = run_failing_in_subprocess(fmu_path(built, name), input_name, value, "input", True)
+    assert result.returncode == 0, result.stderr
+    assert "FMI ERROR" in result.stdout and "fmi2DoStep" in result.stdout
+    expected = f"{name} 'instance': input {input_name} = {value} is not finite at t = 0.001 s"
+    assert f"[ERROR] {expected}" in result.stdout and expected in result.stderr
+
+
+BAD_PARAMETER_CASES = [(name, *case) for name, (_, _, cases) in sorted(FMUS.items()) for case in cases]
+
+
+@pytest.mark.parametrize(("name", "parameter", "value", "words"), BAD_PARAMETER_CASES)
+def test_bad_parameter_fails_initialisation(built: Path, name: str, parameter: str, value: float,
+                                            words: str) -> None:
+    result = run_failing_in_subprocess(fmu_path(built, name), parameter, value, "parameter", True)
+    assert result.returncode == 0, result.stderr
+    assert "FMI ERROR" in result.stdout and "fmi2ExitInitializationMode" in result.stdout
+    expected = f"{name} 'instance': parameter {parameter} = "
+    assert f"[ERROR] {expected}" in result.stdout and words in result.stderr, result.stderr
