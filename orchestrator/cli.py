@@ -21,6 +21,67 @@ def _cmd_build(args: argparse.Namespace) -> None:
         print(path)
 
 
+def _parse_assignment(text: str) -> tuple[str, str]:
+    reference, sep, value = text.partition("=")
+    if not sep or "." not in reference:
+        raise CliError(f"--set {text}: expected component.variable=value")
+    return reference.strip(), value.strip()
+
+
+def _parse_value(value: str) -> float | int | bool | str:
+    for convert in (int, float):
+        try:
+            return convert(value)
+        except ValueError:
+            pass
+    if value.lower() in ("true", "false"):
+        return value.lower() == "true"
+    return value
+
+
+def load_system(path: str, assignments: list[str] | None = None):
+    """Read an .ssp/.ssd (or unpacked folder) and apply ``component.variable=value`` overrides."""
+    from orchestrator.ssp import read_system
+
+    if not Path(path).exists():
+        raise CliError(f"{path}: no such file or folder")
+    system = read_system(path)
+    for text in assignments or []:
+        reference, value = _parse_assignment(text)
+        system.set_parameter(reference, _parse_value(value))
+    return system
+
+
+def _cmd_run(args: argparse.Namespace) -> None:
+    from orchestrator.master import Master
+    from orchestrator.progress import ProgressBar
+    from orchestrator.recorder import write_csv
+
+    system = load_system(args.ssp, args.set)
+    for text in args.component_step or []:
+        name, _, multiple = text.partition("=")
+        if name not in system.components or not multiple.isdigit():
+            raise CliError(f"--component-step {text}: expected COMPONENT=N with N a positive integer")
+        system.components[name].step_multiple = int(multiple)
+    master = Master(system, step_size=args.step, algorithm=args.algorithm,
+                    output_interval=args.output_interval)
+    bar = ProgressBar(f"{Path(args.ssp).name}")
+    result = master.run(stop_time=args.stop_time, progress=bar)
+    bar.close()
+    output = Path(args.output) if args.output else Path(Path(args.ssp).stem + ".csv")
+    write_csv(result.data, output)
+    print(f"{output}: {len(result.data)} rows, {result.n_steps} steps of {result.step_size:g} s "
+          f"({result.algorithm}) in {result.wall_time:.2f} s")
+    if args.plot:
+        from orchestrator.plotting import plot_run
+
+        print(plot_run(result.data, args.plot, title=f"{Path(args.ssp).name} ({result.algorithm}, "
+                                                      f"h = {result.step_size:g} s)"))
+    if result.error is not None:
+        raise CliError(f"{result.error} (the {len(result.data)} rows recorded up to then are in "
+                       f"{output})")
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     parser = argparse.ArgumentParser(
@@ -31,6 +92,20 @@ def make_parser() -> argparse.ArgumentParser:
     build = sub.add_parser("build", help="build the FMUs into DIR/fmus/")
     build.add_argument("--out", default="build", help="output folder (default: build)")
     build.set_defaults(func=_cmd_build)
+
+    run = sub.add_parser("run", help="run one co-simulation of an SSP system")
+    run.add_argument("ssp", help=".ssp archive, .ssd file or unpacked SSP folder")
+    run.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
+    run.add_argument("--step", type=float, help="macro step [s]; default: the OSP annotation")
+    run.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"], default="jacobi")
+    run.add_argument("--output", help="CSV file (FMPy format); default: <name>.csv")
+    run.add_argument("--output-interval", type=float, help="recording interval [s] (multiple of the step)")
+    run.add_argument("--plot", help="PNG file with the main signals")
+    run.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
+                     help="override a parameter (repeatable)")
+    run.add_argument("--component-step", action="append", metavar="COMPONENT=N",
+                     help="multi-rate: COMPONENT steps every N macro steps (repeatable)")
+    run.set_defaults(func=_cmd_run)
     return parser
 
 
@@ -39,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
     try:
         args.func(args)
-    except (CliError, OSError, ValueError, RuntimeError) as error:
+    except (CliError, OSError, ValueError, RuntimeError, KeyError) as error:
         print(f"flexcosim {args.command}: error: {error}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -1,0 +1,412 @@
+"""Master algorithms: fixed macro step, Jacobi or Gauss-Seidel coupling, multi-rate.
+
+Time is an integer step counter: the k-th communication point is ``t0 + k h``, never a sum of
+steps, so no drift builds up; when the stop time is not a multiple of ``h`` the last step is
+shortened to land on it exactly. Components step at an integer multiple ``m`` of the base
+step (``Component.step_multiple``): a component is at a communication point when ``k % m ==
+0`` and then steps ``m h`` (cut at the stop time). Between its points its outputs hold.
+
+At every communication point values are exchanged, then every component at a point steps:
+
+- **jacobi**: every component at a point is read (``fmi2GetReal``), the values go to the
+  connected inputs, every input is set (``fmi2SetReal``). A direct-feedthrough output (the
+  controller's ``u``) is read before its inputs are updated, so it reaches its consumers with a
+  delay of one step: the classic parallel scheme, the one libcosim's fixed-step algorithm runs.
+- **gauss-seidel**: values propagate in dependency order within the communication point.
+  Components whose connected outputs do not depend on their inputs (the plant) are read
+  first; then the others, in topological order of the connections, get their inputs set and
+  are read, so a feedthrough output is computed from inputs of the same instant (no delay);
+  last, the inputs of the first group are set. A cycle of feedthrough components is an
+  algebraic loop and is refused. The steps themselves then run with all inputs held (zero-order
+  hold), as a sampled-data system does.
+
+Recorded rows at t_k hold the outputs with the inputs that apply from t_k: a component whose
+recorded outputs depend on inputs set after it was read is read once more on recorded steps.
+
+The hot loop allocates nothing and looks nothing up by name: value references, ctypes arrays
+and the transfer plan are built once, each component gets one fmi2SetReal and one
+fmi2GetReal per step (plus the recording re-read above), and FMPy's ctypes functions are
+called directly (orchestrator.slave).
+"""
+
+from __future__ import annotations
+
+import math
+import time as wallclock
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from orchestrator.recorder import Recorder
+from orchestrator.slave import CosimError, FmuCache, Slave
+from orchestrator.system import System, SystemDefinitionError
+
+ALGORITHMS = ("jacobi", "gauss-seidel")
+
+
+@dataclass
+class RunResult:
+    """What a run produced: the recorded rows, and the error that ended it, if any."""
+
+    data: np.ndarray
+    algorithm: str
+    step_size: float
+    stop_time: float
+    n_steps: int
+    wall_time: float
+    error: CosimError | None = None
+    log: dict[str, list[str]] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+def _steps(start: float, stop: float, step: float) -> tuple[int, float]:
+    """(number of full steps, length of a final shorter step or 0) from start to stop."""
+    span = stop - start
+    n_full = math.floor(span / step * (1.0 + 1e-12))
+    remainder = span - n_full * step
+    if remainder <= 1e-9 * step:
+        return n_full, 0.0
+    return n_full, remainder
+
+
+class Master:
+    """Runs a ``System`` with a fixed base step and a coupling algorithm."""
+
+    def __init__(self, system: System, step_size: float | None = None, algorithm: str = "jacobi",
+                 record: list[str] | None = None, output_interval: float | None = None,
+                 init_tolerance: float = 1e-12, max_init_iterations: int = 50) -> None:
+        if algorithm not in ALGORITHMS:
+            raise SystemDefinitionError(
+                f"unknown algorithm '{algorithm}': choose {' or '.join(ALGORITHMS)}")
+        step = step_size if step_size is not None else system.step_size
+        if step is None:
+            raise SystemDefinitionError("no step size: give one or set it in the system "
+                                        "(DefaultExperiment OSP annotation)")
+        if not (step > 0.0 and math.isfinite(step)):
+            raise SystemDefinitionError(f"step size {step} must be a positive number")
+        if not system.components:
+            raise SystemDefinitionError("the system has no components")
+        self.system = system
+        self.step_size = float(step)
+        self.algorithm = algorithm
+        self.record_request = record
+        self.output_interval = output_interval
+        self.init_tolerance = init_tolerance
+        self.max_init_iterations = max_init_iterations
+
+    # -- set-up ------------------------------------------------------------------------------
+    def _check_connections(self, slaves: dict[str, Slave]) -> None:
+        seen_inputs = set()
+        for connection in self.system.connections:
+            source = slaves[connection.start_component]
+            target = slaves[connection.end_component]
+            out_var = source.variables.get(connection.start_variable)
+            in_var = target.variables.get(connection.end_variable)
+            if out_var is None:
+                raise SystemDefinitionError(
+                    f"connection {connection}: {connection.start_component} "
+                    f"({source.md.modelName}) has no variable '{connection.start_variable}'")
+            if in_var is None:
+                raise SystemDefinitionError(
+                    f"connection {connection}: {connection.end_component} "
+                    f"({target.md.modelName}) has no variable '{connection.end_variable}'")
+            if out_var.causality != "output":
+                raise SystemDefinitionError(
+                    f"connection {connection}: '{connection.start_variable}' is not an output "
+                    f"(causality {out_var.causality})")
+            if in_var.causality != "input":
+                raise SystemDefinitionError(
+                    f"connection {connection}: '{connection.end_variable}' is not an input "
+                    f"(causality {in_var.causality})")
+            key = (connection.end_component, connection.end_variable)
+            if key in seen_inputs:
+                raise SystemDefinitionError(f"input {key[0]}.{key[1]} is connected twice")
+            seen_inputs.add(key)
+
+    def _check_parameters(self, slaves: dict[str, Slave]) -> None:
+        for name, component in self.system.components.items():
+            for parameter in component.parameters:
+                var = slaves[name].variables.get(parameter)
+                if var is None:
+                    raise SystemDefinitionError(
+                        f"parameter {name}.{parameter}: {slaves[name].md.modelName} has no "
+                        f"variable '{parameter}'")
+                if var.causality not in ("parameter", "input") and var.initial != "exact":
+                    raise SystemDefinitionError(
+                        f"parameter {name}.{parameter}: causality {var.causality} cannot be set")
+
+    def _record_columns(self, slaves: dict[str, Slave]) -> list[tuple[str, str]]:
+        if self.record_request is None:
+            return [(name, v.name) for name, slave in slaves.items()
+                    for v in slave.md.modelVariables if v.causality == "output" and v.type == "Real"]
+        columns = []
+        for reference in self.record_request:
+            component, _, variable = reference.partition(".")
+            if component not in slaves:
+                raise SystemDefinitionError(f"record {reference}: unknown component '{component}'")
+            var = slaves[component].variables.get(variable)
+            if var is None or var.type != "Real":
+                raise SystemDefinitionError(f"record {reference}: no Real variable '{variable}'")
+            columns.append((component, variable))
+        return columns
+
+    @staticmethod
+    def _depends_on_inputs(slave: Slave, outputs: list[str], inputs: set[str]) -> bool:
+        """Whether any of ``outputs`` depends directly on one of the connected ``inputs``."""
+        if not inputs:
+            return False
+        dependencies = {u.variable.name: u.dependencies for u in slave.md.outputs}
+        for name in outputs:
+            deps = dependencies.get(name)
+            if deps is None:  # not declared: depends on every input (FMI 2.0 default)
+                return True
+            if any(d.name in inputs for d in deps):
+                return True
+        return False
+
+    def _gauss_seidel_order(self, slaves: dict[str, Slave], connected_out: dict[str, list[str]],
+                            connected_in: dict[str, set[str]]) -> tuple[list[str], list[str]]:
+        """(read-first components, feedthrough components in topological order)."""
+        feedthrough = {name for name in slaves
+                       if self._depends_on_inputs(slaves[name], connected_out[name], connected_in[name])}
+        first = [name for name in slaves if name not in feedthrough]
+        incoming = {name: set() for name in feedthrough}
+        for connection in self.system.connections:
+            if connection.end_component in feedthrough and connection.start_component in feedthrough:
+                incoming[connection.end_component].add(connection.start_component)
+        order = []
+        ready = [name for name in slaves if name in feedthrough and not incoming[name]]
+        while ready:
+            name = ready.pop(0)
+            order.append(name)
+            for other in slaves:
+                if other in incoming and name in incoming[other]:
+                    incoming[other].discard(name)
+                    if not incoming[other] and other not in order and other not in ready:
+                        ready.append(other)
+        if len(order) != len(feedthrough):
+            loop = sorted(feedthrough - set(order))
+            raise SystemDefinitionError(
+                f"algebraic loop through direct feedthrough between {', '.join(loop)}: "
+                "Gauss-Seidel needs an order; use jacobi")
+        return first, order
+
+    # -- the run -----------------------------------------------------------------------------
+    def run(self, stop_time: float | None = None, start_time: float | None = None,
+            progress: Callable[[float], None] | None = None) -> RunResult:
+        """Initialise, step to the stop time, and return the recorded result.
+
+        An FMU error or a non-finite recorded value ends the run: ``RunResult.error`` says
+        which component, call and time, and ``RunResult.data`` holds the rows recorded so far.
+        """
+        system = self.system
+        t0 = system.start_time if start_time is None else start_time
+        t_stop = stop_time if stop_time is not None else system.stop_time
+        if t_stop is None:
+            raise SystemDefinitionError("no stop time: give one or set the DefaultExperiment")
+        h = self.step_size
+        if not t_stop > t0:
+            raise SystemDefinitionError(f"stop time {t_stop} must be after the start time {t0}")
+        if h > t_stop - t0 + 1e-12 * abs(t_stop):
+            raise SystemDefinitionError(
+                f"step size {h} is larger than the simulated time {t_stop - t0}")
+        n_full, last_step = _steps(t0, t_stop, h)
+        n_points = n_full + (1 if last_step else 0)
+        if self.output_interval is None:
+            interval_steps = 1
+        else:
+            ratio = self.output_interval / h
+            interval_steps = max(1, round(ratio))
+            if abs(ratio - interval_steps) > 1e-9 * max(1.0, ratio):
+                raise SystemDefinitionError(
+                    f"output interval {self.output_interval} is not a multiple of the step {h}")
+
+        cache = FmuCache()
+        slaves: dict[str, Slave] = {}
+        wall_start = wallclock.perf_counter()
+        recorder = None
+        error = None
+        try:
+            for name, component in system.components.items():
+                slaves[name] = Slave(component, cache)
+            self._check_connections(slaves)
+            self._check_parameters(slaves)
+            columns = self._record_columns(slaves)
+            names = list(slaves)
+            index = {name: i for i, name in enumerate(names)}
+            slave_list = [slaves[n] for n in names]
+            connected_in = {n: set() for n in names}
+            connected_out = {n: [] for n in names}
+            for c in system.connections:
+                connected_in[c.end_component].add(c.end_variable)
+                if c.start_variable not in connected_out[c.start_component]:
+                    connected_out[c.start_component].append(c.start_variable)
+            inputs = {n: [] for n in names}
+            for c in system.connections:
+                if c.end_variable not in inputs[c.end_component]:
+                    inputs[c.end_component].append(c.end_variable)
+            outputs = {n: list(connected_out[n]) for n in names}
+            for component, variable in columns:
+                if variable not in outputs[component]:
+                    outputs[component].append(variable)
+            for n in names:
+                slaves[n].prepare(inputs[n], outputs[n])
+            # transfer plan: per source slave, (output index, target slave, input index)
+            transfers: list[list[tuple[int, Slave, int]]] = [[] for _ in names]
+            for c in system.connections:
+                source = slaves[c.start_component]
+                target = slaves[c.end_component]
+                transfers[index[c.start_component]].append(
+                    (source.output_names.index(c.start_variable), target,
+                     target.input_names.index(c.end_variable)))
+            record_plan = [(slaves[comp], slaves[comp].output_names.index(var)) for comp, var in columns]
+            multiples = [system.components[n].step_multiple for n in names]
+
+            if self.algorithm == "gauss-seidel":
+                first, ordered = self._gauss_seidel_order(slaves, connected_out, connected_in)
+                exchange = self._gauss_seidel_exchange(
+                    [slaves[n] for n in first], [slaves[n] for n in ordered], transfers, index)
+                late_inputs = {n for n in first if inputs[n]}
+            else:
+                exchange = self._jacobi_exchange(slave_list, transfers)
+                late_inputs = {n for n in names if inputs[n]}
+            # re-read on recorded steps: components whose recorded outputs depend on inputs
+            # set after they were read
+            reread = [slaves[n] for n in names if n in late_inputs and self._depends_on_inputs(
+                slaves[n], [v for c, v in columns if c == n], set(inputs[n]))]
+
+            recorder = Recorder([f"{c}.{v}" for c, v in columns],
+                                n_points // interval_steps + 3, interval_steps)
+
+            # initialisation
+            for slave in slave_list:
+                slave.instantiate(t0, t_stop)
+            for slave in slave_list:
+                slave.enter_initialization_mode()
+                for parameter, value in slave.component.parameters.items():
+                    slave.set_start_value(parameter, value)
+            self._initialize(slave_list, transfers)
+            for slave in slave_list:
+                slave.exit_initialization_mode()
+
+            due_all = [True] * len(slave_list)
+            exchange(due_all)
+            self._record(recorder, t0, record_plan, reread)
+
+            # the loop: which components are at a communication point repeats with the
+            # least common multiple of the step multiples, so the patterns are built once
+            period = math.lcm(*multiples)
+            patterns = [[k % m == 0 for m in multiples] for k in range(period)]
+            stepping = [(slave, multiples[i]) for i, slave in enumerate(slave_list)]
+            progress_every = max(1, n_points // 100)
+            for k in range(n_points):
+                t = t0 + k * h
+                due = patterns[k % period]
+                for i, (slave, m) in enumerate(stepping):
+                    if due[i]:
+                        slave_end = t0 + (k + m) * h
+                        if k + m >= n_points:
+                            slave_end = t_stop
+                        slave.do_step(t, slave_end - t)
+                k_next = k + 1
+                end = t_stop if k_next == n_points else t0 + k_next * h
+                exchange(due_all if k_next == n_points else patterns[k_next % period])
+                if k_next % interval_steps == 0 or k_next == n_points:
+                    self._record(recorder, end, record_plan, reread)
+                if progress is not None and k_next % progress_every == 0:
+                    progress(k_next / n_points)
+        except CosimError as failure:
+            error = failure
+        finally:
+            logs = {name: list(slave.log) for name, slave in slaves.items()}
+            for slave in slaves.values():
+                try:
+                    slave.terminate()
+                except Exception:
+                    pass
+            cache.cleanup()
+        data = recorder.result() if recorder is not None else np.zeros(0, dtype=[("time", float)])
+        return RunResult(data=data, algorithm=self.algorithm, step_size=h, stop_time=t_stop,
+                         n_steps=n_points, wall_time=wallclock.perf_counter() - wall_start,
+                         error=error, log=logs)
+
+    def _initialize(self, slaves: list[Slave], transfers) -> None:
+        """Propagate connected outputs to inputs in initialisation mode until they settle."""
+        previous = None
+        for _ in range(self.max_init_iterations):
+            for slave in slaves:
+                slave.get_outputs()
+            for i, slave in enumerate(slaves):
+                for out_index, target, in_index in transfers[i]:
+                    target.input_values[in_index] = slave.output_values[out_index]
+            for slave in slaves:
+                slave.set_inputs()
+            current = [v for slave in slaves for v in slave.input_values]
+            if previous is not None and all(
+                    abs(a - b) <= self.init_tolerance * max(1.0, abs(a))
+                    for a, b in zip(current, previous)):
+                return
+            previous = current
+        raise CosimError("system", "initialisation", None,
+                         f"connected values did not settle in {self.max_init_iterations} iterations")
+
+    @staticmethod
+    def _jacobi_exchange(slaves: list[Slave], transfers):
+        plan = list(zip(slaves, transfers))
+
+        def exchange(due: list[bool]) -> None:
+            for i, (slave, _) in enumerate(plan):
+                if due[i]:
+                    slave.get_outputs()
+            for i, (slave, targets) in enumerate(plan):
+                if due[i]:
+                    values = slave.output_values
+                    for out_index, target, in_index in targets:
+                        target.input_values[in_index] = values[out_index]
+            for i, (slave, _) in enumerate(plan):
+                if due[i]:
+                    slave.set_inputs()
+
+        return exchange
+
+    @staticmethod
+    def _gauss_seidel_exchange(first: list[Slave], ordered: list[Slave], transfers, index):
+        all_slaves = first + ordered
+        position = {id(s): index[s.name] for s in all_slaves}
+        first_plan = [(position[id(s)], s, transfers[position[id(s)]]) for s in first]
+        ordered_plan = [(position[id(s)], s, transfers[position[id(s)]]) for s in ordered]
+
+        def exchange(due: list[bool]) -> None:
+            for i, slave, targets in first_plan:
+                if due[i]:
+                    slave.get_outputs()
+                    values = slave.output_values
+                    for out_index, target, in_index in targets:
+                        target.input_values[in_index] = values[out_index]
+            for i, slave, targets in ordered_plan:
+                if due[i]:
+                    slave.set_inputs()
+                    slave.get_outputs()
+                    values = slave.output_values
+                    for out_index, target, in_index in targets:
+                        target.input_values[in_index] = values[out_index]
+            for i, slave, _ in first_plan:
+                if due[i]:
+                    slave.set_inputs()
+
+        return exchange
+
+    @staticmethod
+    def _record(recorder: Recorder, t: float, plan, reread: list[Slave]) -> None:
+        for slave in reread:
+            slave.get_outputs()
+        values = [slave.output_values[i] for slave, i in plan]
+        for (slave, i), value in zip(plan, values):
+            if value - value != 0.0:  # NaN or infinity
+                raise CosimError(slave.name, "output check", t,
+                                 f"{slave.output_names[i]} = {value} is not finite")
+        recorder.record(t, values)

@@ -1,0 +1,68 @@
+"""Sample chosen variables of a running system into a structured numpy array.
+
+Columns are ``time`` then one per recorded variable named ``component.variable`` (the CSV
+format of interfaces.md, which is FMPy's: a quoted header, ``time`` first). The array is
+allocated once for the whole run; ``record`` writes one row in place. If a run fails, the rows
+recorded so far are what ``result()`` returns, so they can still be written.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+class Recorder:
+    """Rows of (time, values...) at every ``interval_steps``-th base step."""
+
+    def __init__(self, columns: list[str], n_rows: int, interval_steps: int = 1) -> None:
+        if interval_steps < 1:
+            raise ValueError("the output interval must be a positive multiple of the step")
+        self.columns = list(columns)
+        self.interval_steps = interval_steps
+        self.data = np.zeros((max(n_rows, 1), len(columns) + 1))
+        self.n_rows = 0
+
+    def record(self, time: float, values: list[float]) -> None:
+        """Append one row (the caller decides when: every interval, and at the stop time)."""
+        if self.n_rows == self.data.shape[0]:
+            self.data = np.concatenate([self.data, np.zeros_like(self.data)])
+        row = self.data[self.n_rows]
+        row[0] = time
+        row[1:] = values
+        self.n_rows += 1
+
+    def result(self) -> np.ndarray:
+        """The recorded rows as a structured array with fields time, component.variable..."""
+        dtype = np.dtype([("time", np.float64)] + [(name, np.float64) for name in self.columns])
+        rows = self.data[:self.n_rows]
+        out = np.empty(self.n_rows, dtype=dtype)
+        for index, name in enumerate(dtype.names):
+            out[name] = rows[:, index]
+        return out
+
+
+def write_csv(result: np.ndarray, path: str | Path) -> Path:
+    """Write a structured array as CSV in FMPy's format (quoted header, full precision)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    names = result.dtype.names
+    with open(path, "w") as handle:
+        handle.write(",".join(f'"{name}"' for name in names) + "\n")
+        columns = [result[name] for name in names]
+        for i in range(len(result)):
+            handle.write(",".join(repr(float(column[i])) for column in columns) + "\n")
+    return path
+
+
+def read_csv(path: str | Path) -> np.ndarray:
+    """Read a CSV written by ``write_csv`` (or by FMPy) back into a structured array."""
+    with open(path) as handle:
+        header = handle.readline().strip()
+    names = [name.strip('"') for name in header.split(",")]
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    out = np.empty(data.shape[0], dtype=[(name, np.float64) for name in names])
+    for index, name in enumerate(names):
+        out[name] = data[:, index]
+    return out

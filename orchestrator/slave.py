@@ -1,0 +1,239 @@
+"""One FMU instance behind a small, fast interface built on FMPy's low-level functions.
+
+The master calls a ``Slave`` a few times per macro step: ``set_inputs`` (one fmi2SetReal for
+all connected inputs), ``do_step`` and ``get_outputs`` (one fmi2GetReal for all needed
+outputs). Value references and ctypes arrays are prepared once; the calls go straight to the
+ctypes functions FMPy loaded (``FMU2Slave._functions``), skipping its per-call Python wrapper,
+and the status is checked here.
+
+Any status other than fmi2OK raises ``CosimError`` naming the component, the FMI call, the
+time and the FMU's own log messages (the slave instantiates with logging on and keeps the
+messages it receives). The FMU's binary is never unloaded: a pythonfmu binary unloaded from a
+Python process corrupts the heap (see fmus/common/fmu_glue.py).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2StepFinishedTYPE,
+)
+from fmpy.model_description import ModelDescription
+
+from orchestrator.system import Component
+
+FMI_STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal",
+              5: "fmi2Pending"}
+
+
+class CosimError(RuntimeError):
+    """A failed FMI call or a bad value during a co-simulation, in one line."""
+
+    def __init__(self, component: str, call: str, time: float | None, detail: str) -> None:
+        where = f" at t = {time:.9g} s" if time is not None else ""
+        super().__init__(f"{component}: {call} failed{where}: {detail}")
+        self.component = component
+        self.call = call
+        self.time = time
+
+
+_libc = ctypes.CDLL(None)
+_libc.calloc.restype = ctypes.c_void_p
+_libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+_libc.free.argtypes = [ctypes.c_void_p]
+_libc.free.restype = None
+
+
+class FmuCache:
+    """Model descriptions and extracted folders, shared by all instances of the same FMU."""
+
+    def __init__(self) -> None:
+        self._entries: dict[Path, tuple[ModelDescription, str]] = {}
+        self._tmp_dirs: list[str] = []
+
+    def get(self, fmu: Path) -> tuple[ModelDescription, str]:
+        key = fmu.resolve()
+        if key not in self._entries:
+            if not key.exists():
+                raise FileNotFoundError(f"FMU not found: {fmu}")
+            md = read_model_description(str(key))
+            unzip_dir = tempfile.mkdtemp(prefix=f"flexcosim_{md.modelName}_")
+            self._tmp_dirs.append(unzip_dir)
+            extract(str(key), unzip_dir)
+            self._entries[key] = (md, unzip_dir)
+        return self._entries[key]
+
+    def cleanup(self) -> None:
+        """Remove the extracted folders (the binaries stay mapped; unlinking is safe on POSIX)."""
+        for folder in self._tmp_dirs:
+            shutil.rmtree(folder, ignore_errors=True)
+        self._tmp_dirs.clear()
+        self._entries.clear()
+
+
+class Slave:
+    """One instantiated FMU of a system, addressed by variable names at set-up only."""
+
+    def __init__(self, component: Component, cache: FmuCache, max_log: int = 50) -> None:
+        self.name = component.name
+        self.component = component
+        self.md, self.unzip_dir = cache.get(component.fmu)
+        self.variables = {v.name: v for v in self.md.modelVariables}
+        self.log: list[str] = []
+        self.max_log = max_log
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName=self.name)
+        self._functions = self.fmu._functions
+        self._callbacks = self._make_callbacks()
+        self.time = 0.0
+        self.input_refs = (ctypes.c_uint * 0)()
+        self.input_values = (ctypes.c_double * 0)()
+        self.output_refs = (ctypes.c_uint * 0)()
+        self.output_values = (ctypes.c_double * 0)()
+        self.n_inputs = 0
+        self.n_outputs = 0
+
+    # -- logging ---------------------------------------------------------------------------
+    def _make_callbacks(self) -> fmi2CallbackFunctions:
+        def logger(env: Any, instance: bytes, status: int, category: bytes, message: bytes) -> None:
+            text = message.decode("utf-8", "replace") if message else ""
+            if len(self.log) < self.max_log:
+                self.log.append(text)
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
+        callbacks.stepFinished = fmi2StepFinishedTYPE()
+        callbacks.componentEnvironment = None
+        return callbacks
+
+    def failure(self, call: str, status: int | None, time: float | None) -> CosimError:
+        """The error for a failed call: status and the most telling log message."""
+        messages = [m for m in self.log if m and "Fatal py exception" not in m
+                    and m.strip() != "unknown error"]
+        detail = messages[-1] if messages else "no message from the FMU"
+        if status is not None:
+            detail = f"{FMI_STATUS.get(status, status)}: {detail}"
+        return CosimError(self.name, call, time, detail)
+
+    def _check(self, call: str, status: int, time: float | None = None) -> None:
+        if status > 1:  # fmi2OK and fmi2Warning go on
+            raise self.failure(call, status, time)
+
+    # -- life cycle --------------------------------------------------------------------------
+    def instantiate(self, start_time: float, stop_time: float | None) -> None:
+        self.fmu.callbacks = self._callbacks
+        self.fmu.component = self._functions["fmi2Instantiate"](
+            self.name.encode("utf-8"), 1, self.md.guid.encode("utf-8"),
+            Path(self.unzip_dir, "resources").as_uri().encode("utf-8"),
+            ctypes.byref(self._callbacks), 0, 1)
+        if not self.fmu.component:
+            raise self.failure("fmi2Instantiate", None, None)
+        self.c = self.fmu.component
+        stop_defined = 1 if stop_time is not None else 0
+        self._check("fmi2SetupExperiment", self._functions["fmi2SetupExperiment"](
+            self.c, 0, 0.0, start_time, stop_defined, stop_time or 0.0), start_time)
+        self.time = start_time
+
+    def enter_initialization_mode(self) -> None:
+        self._check("fmi2EnterInitializationMode",
+                    self._functions["fmi2EnterInitializationMode"](self.c), self.time)
+
+    def exit_initialization_mode(self) -> None:
+        self._check("fmi2ExitInitializationMode",
+                    self._functions["fmi2ExitInitializationMode"](self.c), self.time)
+
+    def terminate(self) -> None:
+        """fmi2Terminate and fmi2FreeInstance (the binary stays loaded)."""
+        if getattr(self, "c", None):
+            self._functions["fmi2Terminate"](self.c)
+            self._functions["fmi2FreeInstance"](self.c)
+            self.c = None
+
+    # -- values by name (set-up) -------------------------------------------------------------
+    def variable(self, name: str):
+        if name not in self.variables:
+            raise CosimError(self.name, "variable lookup", None,
+                             f"'{name}' is not a variable of {self.md.modelName}")
+        return self.variables[name]
+
+    def set_start_value(self, name: str, value: Any) -> None:
+        """Set a parameter or start value by name, converted to the variable's type."""
+        var = self.variable(name)
+        vr = (ctypes.c_uint * 1)(var.valueReference)
+        call = f"fmi2Set{var.type} of {name}"
+        if var.type == "Real":
+            status = self._functions["fmi2SetReal"](self.c, vr, 1, (ctypes.c_double * 1)(float(value)))
+        elif var.type in ("Integer", "Enumeration"):
+            if float(value) != int(float(value)):
+                raise CosimError(self.name, call, None, f"{name} = {value} is not an integer")
+            status = self._functions["fmi2SetInteger"](self.c, vr, 1, (ctypes.c_int * 1)(int(float(value))))
+        elif var.type == "Boolean":
+            flag = value if isinstance(value, bool) else str(value).lower() in ("1", "true")
+            status = self._functions["fmi2SetBoolean"](self.c, vr, 1, (ctypes.c_int * 1)(int(flag)))
+        else:
+            status = self._functions["fmi2SetString"](
+                self.c, vr, 1, (ctypes.c_char_p * 1)(str(value).encode("utf-8")))
+        self._check(call, status, self.time)
+
+    # -- the fast path -----------------------------------------------------------------------
+    def prepare(self, inputs: list[str], outputs: list[str]) -> None:
+        """Build the value-reference and value arrays of the per-step calls once."""
+        for name in inputs + outputs:
+            if self.variable(name).type != "Real":
+                raise CosimError(self.name, "connection", None,
+                                 f"'{name}' is {self.variable(name).type}: only Real signals connect")
+        self.input_names = list(inputs)
+        self.output_names = list(outputs)
+        self.n_inputs = len(inputs)
+        self.n_outputs = len(outputs)
+        self.input_refs = (ctypes.c_uint * self.n_inputs)(
+            *[self.variables[n].valueReference for n in inputs])
+        self.input_values = (ctypes.c_double * self.n_inputs)()
+        self.output_refs = (ctypes.c_uint * self.n_outputs)(
+            *[self.variables[n].valueReference for n in outputs])
+        self.output_values = (ctypes.c_double * self.n_outputs)()
+        self._set_real = self._functions["fmi2SetReal"]
+        self._get_real = self._functions["fmi2GetReal"]
+        self._do_step = self._functions["fmi2DoStep"]
+
+    def set_inputs(self) -> None:
+        """fmi2SetReal of every connected input from ``input_values``."""
+        if self.n_inputs:
+            status = self._set_real(self.c, self.input_refs, self.n_inputs, self.input_values)
+            if status:
+                self._check("fmi2SetReal", status, self.time)
+
+    def get_outputs(self) -> None:
+        """fmi2GetReal of every needed output into ``output_values``."""
+        if self.n_outputs:
+            status = self._get_real(self.c, self.output_refs, self.n_outputs, self.output_values)
+            if status:
+                self._check("fmi2GetReal", status, self.time)
+
+    def do_step(self, time: float, step: float) -> None:
+        status = self._do_step(self.c, time, step, 1)
+        if status:
+            self._check("fmi2DoStep", status, time)
+        self.time = time + step
+
+    def get_real(self, names: list[str]) -> list[float]:
+        """Values by name (set-up and diagnostics, not the hot path)."""
+        refs = (ctypes.c_uint * len(names))(*[self.variable(n).valueReference for n in names])
+        values = (ctypes.c_double * len(names))()
+        self._check("fmi2GetReal", self._functions["fmi2GetReal"](self.c, refs, len(names), values),
+                    self.time)
+        return list(values)
