@@ -41,12 +41,14 @@ class FmuSpec:
 
 FMU_SPECS: tuple[FmuSpec, ...] = (
     FmuSpec("FlexibleLinkPlant", "plant", "flexlink_plant_fmu.py", ("flexlink_dynamics.py",)),
+    FmuSpec("NesoAtsmcController", "controller", "neso_atsmc_controller_fmu.py",
+            ("neso_observer.py", "neso_atsmc_laws.py")),
     FmuSpec("ReferenceGenerator", "reference", "reference_generator_fmu.py",
             ("reference_trajectories.py",)),
 )
 
 #: SI unit definitions: name -> exponents of the FMI base units (kg, m, s, A, K, mol, cd, rad).
-UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
+UNIT_DEFINITIONS: dict[str, dict[str, int] | None] = {
     "1": {},
     "s": {"s": 1},
     "m": {"m": 1},
@@ -66,6 +68,15 @@ UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
     "1/(kg.m2)": {"kg": -1, "m": -2},
     "N.m/s": {"kg": 1, "m": 2, "s": -3},
     "N.m.s": {"kg": 1, "m": 2, "s": -1},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
+    "N.m/(rad.s)": {"kg": 1, "m": 2, "s": -3, "rad": -1},
+    "1/s2": {"s": -2},
+    "1/s3": {"s": -3},
+    # Gains of the super-twisting law multiply |s|^(1/2): FMI 2.0 base-unit exponents are
+    # integers, so these units are declared by name only (no BaseUnit).
+    "rad^0.5/s": None,
+    "rad^0.5/s2": None,
+    "rad^0.5/s3": None,
 }
 
 
@@ -109,8 +120,9 @@ def complete_model_description(xml_text: bytes, variables: tuple, spec: FmuSpec)
         if unit not in UNIT_DEFINITIONS:
             raise BuildError(f"{spec.model_name}: unit '{unit}' has no entry in UNIT_DEFINITIONS")
         unit_element = ET.SubElement(unit_definitions, "Unit", name=unit)
-        ET.SubElement(unit_element, "BaseUnit",
-                      {k: str(v) for k, v in UNIT_DEFINITIONS[unit].items()})
+        exponents = UNIT_DEFINITIONS[unit]
+        if exponents is not None:
+            ET.SubElement(unit_element, "BaseUnit", {k: str(v) for k, v in exponents.items()})
     co_simulation = root.find("CoSimulation")
     root.insert(list(root).index(co_simulation) + 1, unit_definitions)
     # DefaultExperiment goes after LogCategories, before ModelVariables.

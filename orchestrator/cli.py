@@ -97,7 +97,8 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("ssp", help=".ssp archive, .ssd file or unpacked SSP folder")
     run.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
     run.add_argument("--step", type=float, help="macro step [s]; default: the OSP annotation")
-    run.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"], default="jacobi")
+    run.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"], default="gauss-seidel",
+                     help="coupling (default gauss-seidel: no delay through the controller feedthrough)")
     run.add_argument("--output", help="CSV file (FMPy format); default: <name>.csv")
     run.add_argument("--output-interval", type=float, help="recording interval [s] (multiple of the step)")
     run.add_argument("--plot", help="PNG file with the main signals")

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from orchestrator.coupling import AlgebraicLoopError, plan_exchange
 from orchestrator.recorder import Recorder
 from orchestrator.slave import CosimError, FmuCache, Slave
 from orchestrator.system import System, SystemDefinitionError
@@ -154,47 +155,6 @@ class Master:
             columns.append((component, variable))
         return columns
 
-    @staticmethod
-    def _depends_on_inputs(slave: Slave, outputs: list[str], inputs: set[str]) -> bool:
-        """Whether any of ``outputs`` depends directly on one of the connected ``inputs``."""
-        if not inputs:
-            return False
-        dependencies = {u.variable.name: u.dependencies for u in slave.md.outputs}
-        for name in outputs:
-            deps = dependencies.get(name)
-            if deps is None:  # not declared: depends on every input (FMI 2.0 default)
-                return True
-            if any(d.name in inputs for d in deps):
-                return True
-        return False
-
-    def _gauss_seidel_order(self, slaves: dict[str, Slave], connected_out: dict[str, list[str]],
-                            connected_in: dict[str, set[str]]) -> tuple[list[str], list[str]]:
-        """(read-first components, feedthrough components in topological order)."""
-        feedthrough = {name for name in slaves
-                       if self._depends_on_inputs(slaves[name], connected_out[name], connected_in[name])}
-        first = [name for name in slaves if name not in feedthrough]
-        incoming = {name: set() for name in feedthrough}
-        for connection in self.system.connections:
-            if connection.end_component in feedthrough and connection.start_component in feedthrough:
-                incoming[connection.end_component].add(connection.start_component)
-        order = []
-        ready = [name for name in slaves if name in feedthrough and not incoming[name]]
-        while ready:
-            name = ready.pop(0)
-            order.append(name)
-            for other in slaves:
-                if other in incoming and name in incoming[other]:
-                    incoming[other].discard(name)
-                    if not incoming[other] and other not in order and other not in ready:
-                        ready.append(other)
-        if len(order) != len(feedthrough):
-            loop = sorted(feedthrough - set(order))
-            raise SystemDefinitionError(
-                f"algebraic loop through direct feedthrough between {', '.join(loop)}: "
-                "Gauss-Seidel needs an order; use jacobi")
-        return first, order
-
     # -- the run -----------------------------------------------------------------------------
     def run(self, stop_time: float | None = None, start_time: float | None = None,
             progress: Callable[[float], None] | None = None) -> RunResult:
@@ -266,18 +226,22 @@ class Master:
             record_plan = [(slaves[comp], slaves[comp].output_names.index(var)) for comp, var in columns]
             multiples = [system.components[n].step_multiple for n in names]
 
-            if self.algorithm == "gauss-seidel":
-                first, ordered = self._gauss_seidel_order(slaves, connected_out, connected_in)
-                exchange = self._gauss_seidel_exchange(
-                    [slaves[n] for n in first], [slaves[n] for n in ordered], transfers, index)
-                late_inputs = {n for n in first if inputs[n]}
-            else:
-                exchange = self._jacobi_exchange(slave_list, transfers)
-                late_inputs = {n for n in names if inputs[n]}
-            # re-read on recorded steps: components whose recorded outputs depend on inputs
-            # set after they were read
-            reread = [slaves[n] for n in names if n in late_inputs and self._depends_on_inputs(
-                slaves[n], [v for c, v in columns if c == n], set(inputs[n]))]
+            # the exchange at a communication point, for each pattern of components at a point
+            # (the patterns repeat with the least common multiple of the step multiples)
+            period = math.lcm(*multiples)
+            patterns = [[k % m == 0 for m in multiples] for k in range(period)]
+            due_all = [True] * len(slave_list)
+            exchanges = {}
+            for pattern in [due_all, *patterns]:
+                key = tuple(pattern)
+                if key in exchanges:
+                    continue
+                if self.algorithm == "gauss-seidel":
+                    exchanges[key] = self._gauss_seidel_exchange(slaves, names, pattern, inputs, columns)
+                else:
+                    exchanges[key] = (self._jacobi_exchange(slave_list, transfers, pattern), [])
+            compiled = [exchanges[tuple(p)] for p in patterns]
+            final_exchange = exchanges[tuple(due_all)]
 
             recorder = Recorder([f"{c}.{v}" for c, v in columns],
                                 n_points // interval_steps + 3, interval_steps)
@@ -293,14 +257,10 @@ class Master:
             for slave in slave_list:
                 slave.exit_initialization_mode()
 
-            due_all = [True] * len(slave_list)
-            exchange(due_all)
-            self._record(recorder, t0, record_plan, reread)
+            final_exchange[0]()
+            self._record(recorder, t0, record_plan, final_exchange[1])
 
-            # the loop: which components are at a communication point repeats with the
-            # least common multiple of the step multiples, so the patterns are built once
-            period = math.lcm(*multiples)
-            patterns = [[k % m == 0 for m in multiples] for k in range(period)]
+            # the loop
             stepping = [(slave, multiples[i]) for i, slave in enumerate(slave_list)]
             progress_every = max(1, n_points // 100)
             for k in range(n_points):
@@ -314,7 +274,8 @@ class Master:
                         slave.do_step(t, slave_end - t)
                 k_next = k + 1
                 end = t_stop if k_next == n_points else t0 + k_next * h
-                exchange(due_all if k_next == n_points else patterns[k_next % period])
+                exchange, reread = final_exchange if k_next == n_points else compiled[k_next % period]
+                exchange()
                 if k_next % interval_steps == 0 or k_next == n_points:
                     self._record(recorder, end, record_plan, reread)
                 if progress is not None and k_next % progress_every == 0:
@@ -355,50 +316,97 @@ class Master:
                          f"connected values did not settle in {self.max_init_iterations} iterations")
 
     @staticmethod
-    def _jacobi_exchange(slaves: list[Slave], transfers):
-        plan = list(zip(slaves, transfers))
+    def _jacobi_exchange(slaves: list[Slave], transfers, due: list[bool]):
+        """Jacobi for one pattern: read every component at a point, pass values, write inputs.
 
-        def exchange(due: list[bool]) -> None:
-            for i, (slave, _) in enumerate(plan):
-                if due[i]:
-                    slave.get_outputs()
-            for i, (slave, targets) in enumerate(plan):
-                if due[i]:
-                    values = slave.output_values
-                    for out_index, target, in_index in targets:
-                        target.input_values[in_index] = values[out_index]
-            for i, (slave, _) in enumerate(plan):
-                if due[i]:
-                    slave.set_inputs()
+        Recorded values are the ones exchanged (read before the new inputs are written), so
+        no component is read twice.
+        """
+        reading = [(slave, targets) for slave, targets, d in zip(slaves, transfers, due) if d]
+        writing = [slave for slave, d in zip(slaves, due) if d and slave.n_inputs]
 
-        return exchange
-
-    @staticmethod
-    def _gauss_seidel_exchange(first: list[Slave], ordered: list[Slave], transfers, index):
-        all_slaves = first + ordered
-        position = {id(s): index[s.name] for s in all_slaves}
-        first_plan = [(position[id(s)], s, transfers[position[id(s)]]) for s in first]
-        ordered_plan = [(position[id(s)], s, transfers[position[id(s)]]) for s in ordered]
-
-        def exchange(due: list[bool]) -> None:
-            for i, slave, targets in first_plan:
-                if due[i]:
-                    slave.get_outputs()
-                    values = slave.output_values
-                    for out_index, target, in_index in targets:
-                        target.input_values[in_index] = values[out_index]
-            for i, slave, targets in ordered_plan:
-                if due[i]:
-                    slave.set_inputs()
-                    slave.get_outputs()
-                    values = slave.output_values
-                    for out_index, target, in_index in targets:
-                        target.input_values[in_index] = values[out_index]
-            for i, slave, _ in first_plan:
-                if due[i]:
-                    slave.set_inputs()
+        def exchange() -> None:
+            for slave, _ in reading:
+                slave.get_outputs()
+            for slave, targets in reading:
+                values = slave.output_values
+                for out_index, target, in_index in targets:
+                    target.input_values[in_index] = values[out_index]
+            for slave in writing:
+                slave.set_inputs()
 
         return exchange
+
+    def _gauss_seidel_exchange(self, slaves: dict[str, Slave], names: list[str], due: list[bool],
+                               inputs: dict[str, list[str]], columns: list[tuple[str, str]]):
+        """The Gauss-Seidel exchange for one pattern of components at a point, compiled.
+
+        Returns (exchange, reread): the exchange function, and the components to read once
+        more at recorded steps because inputs their recorded outputs depend on are written
+        after their last read (orchestrator.coupling plans the order).
+        """
+        active = [n for n, d in zip(names, due) if d]
+        links = [(c.start_component, c.start_variable, c.end_component, c.end_variable)
+                 for c in self.system.connections]
+        dependencies = {}
+        for name in active:
+            md_outputs = {u.variable.name: u.dependencies for u in slaves[name].md.outputs}
+            for variable in slaves[name].output_names:
+                deps = md_outputs.get(variable)
+                dependencies[(name, variable)] = None if deps is None else {d.name for d in deps}
+        try:
+            actions = plan_exchange(active, links, dependencies, inputs)
+        except AlgebraicLoopError as loop:
+            raise SystemDefinitionError(f"{loop}: Gauss-Seidel needs an order; use jacobi") from None
+        recorded = {n: [v for c, v in columns if c == n] for n in names}
+        # which inputs of each component are written after its last read
+        last_get = {}
+        for i, action in enumerate(actions):
+            if action.kind == "get":
+                last_get[action.component] = i
+        late = {n: set() for n in active}
+        for i, action in enumerate(actions):
+            if action.kind == "get":
+                for link in links:
+                    if link[0] == action.component and link[1] in action.outputs \
+                            and link[2] in late and i > last_get.get(link[2], -1):
+                        late[link[2]].add(link[3])
+        reread = []
+        for n in active:
+            deps_of_recorded = set()
+            for variable in recorded[n]:
+                deps = dependencies.get((n, variable), None)
+                deps_of_recorded |= set(inputs[n]) if deps is None else deps
+            if recorded[n] and (n not in last_get or late[n] & deps_of_recorded):
+                reread.append(slaves[n])
+        merged = {n for n in active if n in last_get and slaves[n] not in reread}
+        steps = []
+        for i, action in enumerate(actions):
+            slave = slaves[action.component]
+            if action.kind == "set":
+                steps.append((slave.set_inputs, None, ()))
+                continue
+            full = action.component in merged and i == last_get[action.component]
+            if full:
+                read, values = slave.get_outputs, slave.output_values
+                index_of = slave.output_names.index
+            else:
+                read, values = slave.make_subset_reader(action.outputs)
+                index_of = action.outputs.index
+            transfers = []
+            for link in links:
+                if link[0] == action.component and link[1] in action.outputs:
+                    target = slaves[link[2]]
+                    transfers.append((index_of(link[1]), target, target.input_names.index(link[3])))
+            steps.append((read, values, tuple(transfers)))
+
+        def exchange() -> None:
+            for read, values, transfers in steps:
+                read()
+                for value_index, target, input_index in transfers:
+                    target.input_values[input_index] = values[value_index]
+
+        return exchange, reread
 
     @staticmethod
     def _record(recorder: Recorder, t: float, plan, reread: list[Slave]) -> None:

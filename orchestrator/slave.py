@@ -224,6 +224,20 @@ class Slave:
             if status:
                 self._check("fmi2GetReal", status, self.time)
 
+    def make_subset_reader(self, names: list[str]):
+        """(read, values): a function doing one fmi2GetReal of ``names`` into ``values``."""
+        refs = (ctypes.c_uint * len(names))(*[self.variable(n).valueReference for n in names])
+        values = (ctypes.c_double * len(names))()
+        count = len(names)
+        get_real = self._get_real
+
+        def read() -> None:
+            status = get_real(self.c, refs, count, values)
+            if status:
+                self._check("fmi2GetReal", status, self.time)
+
+        return read, values
+
     def do_step(self, time: float, step: float) -> None:
         status = self._do_step(self.c, time, step, 1)
         if status:

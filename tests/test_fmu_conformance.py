@@ -28,6 +28,16 @@ FMUS = {
         ["tau", "tau_ext"], ["theta", "dtheta", "tip_deflection", "Omega", "energy"],
         [("n_modes", 5, "n_modes in 1..3"), ("EI", -1.0, "EI > 0")],
     ),
+    "NesoAtsmcController": (
+        ["y", "r", "dr", "ddr", "tau_applied"],
+        ["u", "e", "s", "x1_hat", "x2_hat", "Omega_hat", "theta_hat"],
+        [("q", 2, "q and p must be positive odd integers with q < p"),
+         ("p", 4, "q and p must be positive odd integers with q < p"),
+         ("q", 11, "q and p must be positive odd integers with q < p"),
+         ("alpha", 1.5, "alpha must be in (0, 1)"), ("delta", 0.0, "delta must be > 0"),
+         ("law", 6, "law must be an integer in 1..5"), ("K", -1.0, "K must be > 0"),
+         ("g0", float("inf"), "not finite")],
+    ),
     "ReferenceGenerator": (
         [], ["r", "dr", "ddr"],
         [("shape", 9, "allowed 1 (sine)"), ("duration", 0.0, "duration"),

@@ -162,6 +162,8 @@ class FlexcosimSlave(Fmi2Slave):
         )
         self.input_names = tuple(v.name for v in self.VARIABLES if v.causality == "input")
         self.output_values: dict[str, float] = {}
+        # outputs the host has read since the last step, as read (see NesoAtsmcController)
+        self.delivered: dict[str, float] = {}
         self.outputs_stale = True
         self.model_started = False
         self.time = 0.0
@@ -187,7 +189,9 @@ class FlexcosimSlave(Fmi2Slave):
             def getter(name: str = name) -> Any:
                 if self.outputs_stale:
                     self.refresh_outputs()
-                return self.output_values[name]
+                value = self.output_values[name]
+                self.delivered[name] = value
+                return value
 
             setter = None
         cls = Real if var.kind == "Real" else Integer
@@ -275,6 +279,7 @@ class FlexcosimSlave(Fmi2Slave):
             self.fail(f"step from t = {current_time!r} s failed: {error}")
         self.time = current_time + step_size
         self.outputs_stale = True
+        self.delivered.clear()
         return True
 
     def _get_fmu_state(self) -> dict[str, Any]:
@@ -282,6 +287,7 @@ class FlexcosimSlave(Fmi2Slave):
             "variables": {name: self.__dict__[name]
                           for name in self.parameter_names + self.input_names},
             "time": self.time,
+            "delivered": dict(self.delivered),
             "model_started": self.model_started,
             "model": self.model_state() if self.model_started else None,
         }
@@ -290,6 +296,7 @@ class FlexcosimSlave(Fmi2Slave):
         for name, value in state["variables"].items():
             self.__dict__[name] = value
         self.time = state["time"]
+        self.delivered = dict(state.get("delivered", {}))
         self.model_started = False
         if state["model_started"]:
             self.ensure_started()

@@ -10,12 +10,16 @@ Plant model: x1' = x2, x2' = Omega + g0 sat(u) with Omega the lumped disturbance
 state x3 of eq. 9) and g0 = 1/M_r*(0) the nominal input gain. The observer (neso_observer)
 gives x1_hat, x2_hat and Omega_hat = x3_hat. Errors::
 
-    e1 = y - r        the MEASURED hub angle y, not x1_hat: y is the freshest, exact
-                      information at the communication point, whereas x1_hat lags it by
-                      about h/2 + 3 delta (it has only seen y up to the previous point). The
-                      output e = y - r is the same e1. (Law 4, the ADRC baseline, follows Gao's
-                      form and uses x1_hat, as specified.)
+    e1 = y - r        the MEASURED hub angle y, not x1_hat: y is the exact, freshest
+                      information at the communication point, whereas x1_hat is a filtered
+                      estimate (the sampled observer moves it only the fraction
+                      1 - e^(-3h/delta) of the way to y: 0.45 at h = 1 ms, delta = 0.005).
+                      The output e = y - r is the same e1. (Law 4, the ADRC baseline, follows
+                      Gao's form and uses x1_hat, as specified.)
     e2 = x2_hat - dr  the velocity comes from the observer: only y is measured.
+
+x1_hat, x2_hat and Omega_hat at t are the observer's estimates at t, already corrected with
+y(t) for the default sampled observer (see neso_observer).
 
 phi(x) = |x|^(q/p) sgn x is the real odd root the paper writes x^(q/p) (q, p odd); sgn 0 = 0.
 The controller knows neither the saturation bounds nor Omega: the observer is fed the torque
@@ -42,8 +46,20 @@ One (q, p) pair for both exponents (the Tables give one)::
 Then s' = lambda (Omega - Omega_hat) - theta_hat sgn s - K |s|^z sgn s - eta int sgn s dt.
 Table 1 gives ell = 1 but no zeta; the paper ties them (0 < zeta < 1 "therefore ell >= 1"),
 so zeta defaults to 1/ell = 1 (law 1 uses zeta, law 2 uses 1/ell, eq. 31). The law switches
-at every step by (theta_hat + K |s|^z)/(lambda g0), about 10 N m with Table 1's gains: it
-chatters, as the paper's Fig. 5 shows.
+at every step by about 2 (theta_hat + K |s|^z)/(lambda g0): it chatters, as the paper's
+Fig. 5 shows.
+
+Default lambda = 2, not Table 1's 0.1. With q/p = 1/9, phi is almost a sign function, so on
+s = 0 the law demands e2' = -(beta1 phi(e1) + beta2 phi(e2))/lambda, up to (beta1 + beta2)/
+lambda = 300 rad/s2 (still 100 rad/s2 at |e1| = 3e-4 rad), i.e. |u| up to about (beta1 + beta2
++ theta_hat + K)/(lambda g0) = 50 N m, while the actuator gives +10/-10.5 N m (100 rad/s2 at
+g0 = 9.97). The sliding mode is then infeasible, the integrals of s wind up and the loop
+diverges: measured on the double integrator with Example 1's saturation (also from x(0) =
+r(0), also at a 0.1 ms step) and on the flexible plant even without saturation (the ±25 N m
+switching excites the modes). lambda = 2 divides every demand by 20: |u| <= 5.7 N m in
+Example 1, RMS e = 2e-5 rad on the flexible plant. (lambda = 1 still saturates and diverges
+on the flexible plant; 1.5 works, 5e-4 rad.) Table 1's lambda suits a plant with a twenty times
+larger g0 (compare the rig preset of design/plant.md, g0 = 477).
 
 Law 2: chattering-free integral ATSMC, eqs. (27)-(33) (controller.md section 3)
 -------------------------------------------------------------------------------
@@ -88,8 +104,13 @@ the saturation deficit is part of Omega as in eq. 2):
    be continuous but not Lipschitz and a sampled loop limit-cycles around e1 = 0. fal keeps
    |e1|^(q/p) sgn e1 outside |e1| <= cf_eps and is linear (slope cf_eps^(q/p - 1)) inside,
    which bounds the sliding dynamics' local stiffness ki F' / kd. cf_eps is chosen so that
-   the linearised sliding dynamics kd e'' + kp e' + ki cf_eps^(q/p-1) e = 0 stay slower than
-   the observer: see PARAMETER_SPECS.
+   the linearised sliding dynamics kd e'' + kp e' + ki cf_eps^(q/p-1) e = 0 stay well below
+   the observer's 1/delta = 200 rad/s: cf_eps = 0.02 rad gives e'' + 100 e' + 6460 e = 0,
+   poles -50 +- 63j (80 rad/s). Measured on Example 1 (flexible plant, 1 ms): cf_eps = 0.01,
+   0.02, 0.05, 0.1, 0.2 rad give RMS e (5-20 s) = 4.6e-5, 8.7e-5, 2.0e-4, 3.5e-4, 5.1e-4 rad
+   and max |u| = 9.1, 6.1, 3.6, 2.4, 1.5 N m: 0.02 is the smallest that keeps u well inside
+   the +10/-10.5 N m saturation. The loop's fastest pole kp/kd = 100 rad/s (Table 1) limits
+   the communication step: 10 ms still works (RMS e 1.0e-4), 20 ms does not.
 
 Law 3: adaptive super-twisting terminal SMC, a RECONSTRUCTION of ref. [1] (controller.md 4)
 -------------------------------------------------------------------------------------------
@@ -107,10 +128,18 @@ only y is measured). The gain a adapts as in Shtessel, Taleb & Plestan (Automati
 a' = st_omega sgn(|s| - st_mu), i.e. up at rate st_omega while |s| > st_mu and down inside,
 never below st_a_min; a(0) = st_a0. The output theta_hat reports a.
 
+Gains (not in the paper): the smallest RMS e of a sweep on Example 1 (flexible plant, 1 ms
+step) over c in 3..20, a0 in 10..20, st_omega in 20..100, st_mu in 2e-4..1e-2, st_eps in
+0.25..3: c = 5, gamma = 5/3, a0 = 10, a_min = 1, st_omega = 20, st_mu = 2e-4, st_eps = 0.25
+give RMS e = 2.2e-4 rad with |u| <= 1 N m, against 8.7e-5 for law 2: a fair competitor whose
+only handicap is the one of its design, no disturbance estimate.
+
 Law 4: linear ADRC (Gao's bandwidth tuning, beyond the paper)
 -------------------------------------------------------------
 u = (wc^2 (r - x1_hat) + 2 wc (dr - x2_hat) + r'' - Omega_hat) / g0: with a perfect observer
 the error obeys e'' + 2 wc e' + wc^2 e = 0 (double pole at -wc). s and theta_hat report 0.
+Default wc = 20 rad/s, 10 times below the observer: on Example 1's flexible plant wc = 10,
+15, 20 give RMS e = 7.5e-3, 6.7e-3, 4.6e-3 rad and wc >= 25 destabilises the 49.7 rad/s mode.
 
 Law 5: PID (beyond the paper)
 -----------------------------
@@ -119,6 +148,8 @@ observer's velocity is the derivative filter (a model-based, third-order filtere
 of y with bandwidth 1/delta; no extra filter). Anti-windup by conditional integration: the
 integral is frozen while |u| >= pid_u_limit and integrating would increase |u|. s and
 theta_hat report 0. No feedforward of r'' and no Omega_hat: the textbook PID users know.
+Default gains place the rigid closed loop at (s + 10)^3 for g0 = 9.97 (kp = 3 wc^2 / g0,
+ki = wc^3 / g0, kd = 3 wc / g0, wc = 10); faster placements excite the flexible modes.
 """
 
 from __future__ import annotations
@@ -201,7 +232,9 @@ _PQ_RULE = "q and p must be positive odd integers with q < p"
 _ST_PQ_RULE = "st_q and st_p must be positive odd integers with 1 < st_p/st_q < 2"
 
 #: Every parameter of the controller, in the order the FMU declares them. Defaults: Table 1
-#: (Example 1) for the paper's names, and documented choices for the rest.
+#: (Example 1) for the paper's names (except lambda, see the module docstring), documented
+#: choices for the rest. Units of gains that multiply fractional powers |e|^(q/p) are written
+#: as for q/p = 1.
 PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("law", 1, "1",
                   "Control law: 1 = ATSMC eq. 17, 2 = chattering-free integral ATSMC eq. 28, "
@@ -219,9 +252,10 @@ PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     _positive("delta", 0.005, "s",
               "Observer time scale: linear ESO poles at -1/delta (0.005..0.01 for the default "
               "plant; 0.005 places them at 200 rad/s, 4x the 49.7 rad/s flexible mode)"),
-    _positive("obs_k1", 3.0, "1", "Observer gain k1 (k = 3, 3, 1: triple pole at -1/delta)"),
-    _positive("obs_k2", 3.0, "1", "Observer gain k2"),
-    _positive("obs_k3", 1.0, "1", "Observer gain k3 (k1 k2 > k3 for stability)"),
+    ParameterSpec("obs_discretization", 1, "1",
+                  "Observer across a step: 1 = current discrete ESO (poles e^(-h/delta)), "
+                  "2 = continuous ODE integrated with y held", 1, 2, integer=True,
+                  rule="obs_discretization must be 1 or 2"),
     ParameterSpec("fal_a1", 1.0, "1", "fal exponent a1 (observer 2)", 0.0, 1.0, min_open=True,
                   rule="fal_a1 must be in (0, 1]"),
     ParameterSpec("fal_a2", 0.5, "1", "fal exponent a2 (observer 2)", 0.0, 1.0, min_open=True,
@@ -253,7 +287,9 @@ PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("alpha", 0.1, "1", "Law 2 exponent alpha (Table 1)", 0.0, 1.0,
                   min_open=True, max_open=True, rule="alpha must be in (0, 1)"),
     _positive("ell", 1.0, "1", "Law 2 adaptation: theta_hat' = |s'|/ell (Table 1)"),
-    _positive("lambda", 0.1, "s", "Law 1 surface gain lambda (Table 1)"),
+    _positive("lambda", 2.0, "s",
+              "Law 1 surface gain lambda (Table 1: 0.1, infeasible with g0 = 9.97 and the "
+              "+10/-10.5 N m saturation; see the module docstring)"),
     _nonnegative("theta_hat0", 5.0, "1", "Initial adaptive gain theta_hat(0) (Table 1: 5)"),
     ParameterSpec("z", 0.1, "1", "Law 1 reaching exponent z (Table 1)", 0.0, 1.0,
                   min_open=True, rule="z must be in (0, 1]"),
@@ -262,11 +298,13 @@ PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     _nonnegative("b", 0.0, "1/s",
                  "Law 2: extra damping b of s' (s'' + b s' = eq. 33); the paper's b cancels, "
                  "0 gives eq. 33 exactly"),
-    _positive("cf_eps", 0.05, "rad",
+    _positive("cf_eps", 0.02, "rad",
               "Law 2: linear zone of fal(e1, q/p, cf_eps) regularising e1^(q/p)"),
     _any("cf_u0", 0.0, "N.m", "Law 2: initial torque u(0) (u is a state)"),
     # law 3
-    _positive("st_c", 10.0, "1/s", "Law 3: terminal surface s = e1 + |e2|^(p/q) sgn e2 / c"),
+    _positive("st_c", 5.0, "1",
+              "Law 3: terminal surface s = e1 + |e2|^gamma sgn e2 / c (c in rad^(gamma-1)/"
+              "s^gamma, gamma = st_p/st_q)"),
     ParameterSpec("st_p", 5, "1", "Law 3 exponent numerator (gamma = st_p/st_q)", 1, INF,
                   integer=True, odd=True, rule=_ST_PQ_RULE),
     ParameterSpec("st_q", 3, "1", "Law 3 exponent denominator", 1, INF, integer=True,
@@ -274,8 +312,8 @@ PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     _positive("st_a0", 10.0, "rad^0.5/s2", "Law 3: initial super-twisting gain a(0)"),
     _positive("st_a_min", 1.0, "rad^0.5/s2", "Law 3: floor of the adaptive gain a"),
     _nonnegative("st_omega", 20.0, "rad^0.5/s3", "Law 3: adaptation rate of a"),
-    _positive("st_mu", 0.002, "rad", "Law 3: boundary |s| = mu of the gain adaptation"),
-    _positive("st_eps", 1.0, "1/s^0.5", "Law 3: b = 2 eps a (Shtessel et al.)"),
+    _positive("st_mu", 2e-4, "rad", "Law 3: boundary |s| = mu of the gain adaptation"),
+    _positive("st_eps", 0.25, "rad^0.5/s", "Law 3: b = 2 eps a (Shtessel et al.)"),
     # law 4
     _positive("adrc_wc", 20.0, "rad/s", "Law 4: controller bandwidth wc (double pole at -wc)"),
     # law 5
@@ -306,7 +344,7 @@ def validate_parameters(values: dict) -> list[str]:
 
     Missing names take their defaults; unknown names are errors (a misspelt gain would
     otherwise be ignored silently). NaN and infinities are rejected everywhere. Cross rules:
-    q < p (both odd), 1 < st_p/st_q < 2 (both odd), obs_k1 obs_k2 > obs_k3 (Hurwitz).
+    q < p (both odd), 1 < st_p/st_q < 2 (both odd).
     An empty list means valid.
     """
     problems: list[str] = []
@@ -344,13 +382,6 @@ def validate_parameters(values: dict) -> list[str]:
         if not 1.0 < ratio < 2.0:
             problems.append(f"parameter st_p = {_fmt(numbers['st_p'])} is out of range: "
                             f"{_ST_PQ_RULE} (st_q = {_fmt(numbers['st_q'])})")
-    if all(k in numbers for k in ("obs_k1", "obs_k2", "obs_k3")):
-        if numbers["obs_k1"] * numbers["obs_k2"] <= numbers["obs_k3"]:
-            problems.append(
-                f"parameter obs_k3 = {_fmt(numbers['obs_k3'])} is out of range: the observer "
-                f"needs obs_k1 obs_k2 > obs_k3 (obs_k1 = {_fmt(numbers['obs_k1'])}, "
-                f"obs_k2 = {_fmt(numbers['obs_k2'])})"
-            )
     return problems
 
 
@@ -372,10 +403,11 @@ def _spow(x: float, a: float) -> float:
     return 0.0
 
 
-#: Keys of get_state(), in a fixed order.
+#: Keys of get_state(), in a fixed order. For the default sampled observer (x1_hat, x2_hat,
+#: Omega_hat) here are the observer's prediction at the current point, before y corrects it.
 STATE_KEYS: tuple[str, ...] = (
-    "x1_hat", "x2_hat", "Omega_hat", "theta_hat", "int_s", "int_sgn_s", "int_F_e1", "u_s",
-    "u_s_started", "st_w", "st_a", "pid_int",
+    "x1_hat", "x2_hat", "Omega_hat", "obs_h_last", "theta_hat", "int_s", "int_sgn_s",
+    "int_F_e1", "u_s", "u_s_started", "st_w", "st_a", "pid_int",
 )
 
 
@@ -399,8 +431,8 @@ class NesoAtsmcModel:
         self.g0 = p["g0"]
         self.observer = neso_observer.NesoObserver(
             p["g0"], p["delta"], int(p["observer"]),
-            (p["obs_k1"], p["obs_k2"], p["obs_k3"]),
             (p["fal_a1"], p["fal_a2"], p["fal_a3"]), p["fal_eps"], p["gz_amplitude"],
+            int(p["obs_discretization"]),
         )
         self.qp = p["q"] / p["p"]
         # law 1
@@ -435,10 +467,10 @@ class NesoAtsmcModel:
     # -- state -------------------------------------------------------------------------------
     def initialize(self, t0: float, y0: float) -> None:
         """Set the state at t0: x1_hat = y0, x2_hat = x2_hat0, Omega_hat = Omega_hat0,
-        theta_hat = theta_hat0, integrals and w zero, a = st_a0, law 2's u_s pending (it is
-        set at the first step so that u(t0) = cf_u0)."""
+        theta_hat = theta_hat0, integrals and w zero, a = st_a0, law 2's u_s pending (set at
+        the first step so that u(t0) = cf_u0). t0 is not needed: every law is time-invariant."""
         p = self.parameters
-        self.observer.reset(y0, p["x2_hat0"], p["Omega_hat0"])
+        self.observer.reset(y0, p["x2_hat0"], p["Omega_hat0"], 0.0)
         self.theta_hat = p["theta_hat0"]
         self.int_s = 0.0
         self.int_sgn_s = 0.0
@@ -450,10 +482,10 @@ class NesoAtsmcModel:
         self.pid_int = 0.0
 
     def get_state(self) -> dict[str, float]:
-        """The whole internal state as a JSON-serialisable dict of floats."""
+        """The whole internal state as a JSON-serialisable dict of floats (keys STATE_KEYS)."""
         obs = self.observer
         return {
-            "x1_hat": obs.x1, "x2_hat": obs.x2, "Omega_hat": obs.x3,
+            "x1_hat": obs.x1, "x2_hat": obs.x2, "Omega_hat": obs.x3, "obs_h_last": obs.h_last,
             "theta_hat": self.theta_hat, "int_s": self.int_s, "int_sgn_s": self.int_sgn_s,
             "int_F_e1": self.int_F_e1, "u_s": self.u_s, "u_s_started": self.u_s_started,
             "st_w": self.st_w, "st_a": self.st_a, "pid_int": self.pid_int,
@@ -468,7 +500,8 @@ class NesoAtsmcModel:
         bad = [k for k, v in values.items() if not math.isfinite(v)]
         if bad:
             raise ValueError(f"controller state has non-finite {', '.join(bad)}")
-        self.observer.reset(values["x1_hat"], values["x2_hat"], values["Omega_hat"])
+        self.observer.reset(values["x1_hat"], values["x2_hat"], values["Omega_hat"],
+                            values["obs_h_last"])
         self.theta_hat = values["theta_hat"]
         self.int_s = values["int_s"]
         self.int_sgn_s = values["int_sgn_s"]
@@ -485,40 +518,53 @@ class NesoAtsmcModel:
     ) -> tuple[float, float, float, float, float, float, float]:
         """(u, e, s, x1_hat, x2_hat, Omega_hat, theta_hat) at the communication point t.
 
-        A pure function of the inputs and the state (direct feedthrough of y, r, dr, ddr):
-        calling it again gives the same values and changes nothing. tau_measured is used by
-        the observer only (in ``advance``).
+        A pure function of the inputs and the state (direct feedthrough of y, r, dr, ddr; the
+        sampled observer's estimates also depend on y): calling it again gives the same
+        values and changes nothing. tau_measured is used by the observer only (``advance``).
         """
-        u, s, gain = self._compute(y, r, dr, ddr)[:3]
-        obs = self.observer
-        return (u, y - r, s, obs.x1, obs.x2, obs.x3, gain)
+        x1, x2, x3 = self.observer.estimates(y)
+        terms = self._compute(y, r, dr, ddr, x1, x2, x3)
+        return (terms[0], y - r, terms[1], x1, x2, x3, terms[2])
 
     def advance(
         self, t: float, h: float, y: float, r: float, dr: float, ddr: float,
-        tau_measured: float,
+        tau_measured: float, u_delivered: float | None = None,
     ) -> None:
         """Integrate observer, integrals and adaptation across [t, t + h], inputs held.
 
         The torque held across the step is the u that ``output`` gives at t; the observer is
-        fed it (or tau_measured when use_measured_torque = 1).
+        fed it, or tau_measured (taken as the torque applied across the step) when
+        use_measured_torque = 1. ``u_delivered``, when given, is the u the host actually read
+        at this communication point and passed to the plant: under a Jacobi master it was read
+        before the new inputs were set, so it differs from output() at the current inputs,
+        and the observer must be fed the torque the plant really gets (the FMU adapter passes
+        it; see neso_atsmc_controller_fmu).
         """
         if h < 0.0:
             raise ValueError(f"controller step h = {h} must be >= 0")
-        terms = self._compute(y, r, dr, ddr)
+        if h == 0.0:
+            return
+        x1, x2, x3 = self.observer.estimates(y)
+        terms = self._compute(y, r, dr, ddr, x1, x2, x3)
         self._update(h, terms)
-        u_obs = tau_measured if self.use_measured_torque else terms[0]
+        if self.use_measured_torque:
+            u_obs = tau_measured
+        else:
+            u_obs = terms[0] if u_delivered is None else u_delivered
         self.observer.advance(h, y, u_obs)
 
+    # Each _lawN returns (u, s, adaptive gain, ...terms its _advance_lawN needs).
+
     # -- law 1: ATSMC (eq. 17) ----------------------------------------------------------------
-    def _law1(self, y: float, r: float, dr: float, ddr: float) -> tuple:
-        obs = self.observer
+    def _law1(self, y: float, r: float, dr: float, ddr: float,
+              x1: float, x2: float, x3: float) -> tuple:
         e1 = y - r
-        e2 = obs.x2 - dr
+        e2 = x2 - dr
         integrand = self.beta2 * _spow(e2, self.qp) + self.beta1 * _spow(e1, self.qp)
         s = self.lam * e2 + self.int_s
         sg = _sgn(s)
         u = -self.inv_lam_g0 * (
-            self.lam * (obs.x3 - ddr) + integrand + self.theta_hat * sg
+            self.lam * (x3 - ddr) + integrand + self.theta_hat * sg
             + self.K * abs(s) ** self.z * sg + self.eta * self.int_sgn_s
         )
         return u, s, self.theta_hat, integrand, sg
@@ -529,14 +575,14 @@ class NesoAtsmcModel:
         self.int_sgn_s += h * sg
         self.theta_hat += h * self.zeta * abs(s)
 
-    # -- law 2: chattering-free integral ATSMC (eqs. 27-33) ---------------------------------------
-    def _law2(self, y: float, r: float, dr: float, ddr: float) -> tuple:
-        obs = self.observer
+    # -- law 2: chattering-free integral ATSMC (eqs. 27-33) -------------------------------------
+    def _law2(self, y: float, r: float, dr: float, ddr: float,
+              x1: float, x2: float, x3: float) -> tuple:
         e1 = y - r
-        e2 = obs.x2 - dr
+        e2 = x2 - dr
         f1 = neso_observer.fal(e1, self.qp, self.cf_eps)
         s = self.kp * e1 + self.ki * self.int_F_e1 + self.kd * e2
-        u_eq = -(self.kp * e2 + self.ki * f1 + self.kd * (obs.x3 - ddr)) / self.kd_g0
+        u_eq = -(self.kp * e2 + self.ki * f1 + self.kd * (x3 - ddr)) / self.kd_g0
         u_s = self.u_s if self.u_s_started else self.cf_u0 - u_eq
         return u_eq + u_s, s, self.theta_hat, f1, u_s
 
@@ -553,9 +599,10 @@ class NesoAtsmcModel:
         self.u_s_started = 1.0
 
     # -- law 3: adaptive super-twisting NTSM (ref. [1], reconstructed) ---------------------------
-    def _law3(self, y: float, r: float, dr: float, ddr: float) -> tuple:
+    def _law3(self, y: float, r: float, dr: float, ddr: float,
+              x1: float, x2: float, x3: float) -> tuple:
         e1 = y - r
-        e2 = self.observer.x2 - dr
+        e2 = x2 - dr
         gamma = self.st_gamma
         s = e1 + _spow(e2, gamma) / self.st_c
         sg = _sgn(s)
@@ -571,19 +618,20 @@ class NesoAtsmcModel:
         self.st_a = a if a > self.st_a_min else self.st_a_min
 
     # -- law 4: linear ADRC ---------------------------------------------------------------------
-    def _law4(self, y: float, r: float, dr: float, ddr: float) -> tuple:
-        obs = self.observer
+    def _law4(self, y: float, r: float, dr: float, ddr: float,
+              x1: float, x2: float, x3: float) -> tuple:
         wc = self.wc
-        u = (wc * wc * (r - obs.x1) + 2.0 * wc * (dr - obs.x2) + ddr - obs.x3) / self.g0
+        u = (wc * wc * (r - x1) + 2.0 * wc * (dr - x2) + ddr - x3) / self.g0
         return u, 0.0, 0.0
 
     def _advance_law4(self, h: float, terms: tuple) -> None:
         return None
 
     # -- law 5: PID -----------------------------------------------------------------------------
-    def _law5(self, y: float, r: float, dr: float, ddr: float) -> tuple:
+    def _law5(self, y: float, r: float, dr: float, ddr: float,
+              x1: float, x2: float, x3: float) -> tuple:
         e = y - r
-        u = -(self.pid_kp * e + self.pid_ki * self.pid_int + self.pid_kd * (self.observer.x2 - dr))
+        u = -(self.pid_kp * e + self.pid_ki * self.pid_int + self.pid_kd * (x2 - dr))
         return u, 0.0, 0.0, e
 
     def _advance_law5(self, h: float, terms: tuple) -> None:

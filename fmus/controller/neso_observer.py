@@ -20,18 +20,18 @@ error dynamics are psi1' = psi2 - g1(psi1), psi2' = psi3 - g2(psi1), psi3' = del
 g3(psi1): delta is the time scale (the inverse bandwidth) of the observer, and the error
 caused by a bounded Omega' shrinks with delta (Guo & Zhao 2011, the paper's ref. [58]).
 
-The three choices of g_i (parameter ``kind``)
----------------------------------------------
-1. ``LINEAR`` (default): g_i(r) = k_i r. For k = (3, 3, 1) the characteristic polynomial is
-   (s + 1/delta)^3: Gao's linear ESO with all three poles at -1/delta.
+The three choices of g_i (``kind``), all with k = (3, 3, 1)
+-----------------------------------------------------------
+1. ``LINEAR`` (default): g_i(r) = k_i r. The characteristic polynomial is (s + 1/delta)^3:
+   Gao's linear ESO with all three poles at -1/delta (bandwidth parametrisation: delta is the
+   one tuning knob).
 2. ``FAL``: Han's fal, g_i(r) = k_i fal(r, a_i, eps), fal(r, a, eps) = |r|^a sgn r for
    |r| > eps and r / eps^(1 - a) inside. eps is in the scaled error r = e / delta^2, so the
-   default eps = 1 with k = (3, 3, 1) makes the observer identical to the linear one near
-   convergence (|e| < delta^2) and sub-linear (less peaking) for large errors.
+   default eps = 1 makes the observer identical to the linear one near convergence
+   (|e| < delta^2) and sub-linear (less peaking) for large errors.
 3. ``GUO_ZHAO``: g1 = k1 r, g2 = k2 r + phi(r), g3 = k3 r with the bounded odd function
-   phi(r) = A sin r for |r| <= pi/2 and A sgn r beyond (A = ``gz_amplitude``, 0.25 by default),
-   the nonlinear example of Guo & Zhao: the slope of g2 stays in [k2, k2 + A], so the
-   linearisation stays Hurwitz.
+   phi(r) = A sin r for |r| <= pi/2 and A sgn r beyond (A = ``gz_amplitude``, 0.25 by default):
+   the slope of g2 stays in [k2, k2 + A], so the linearisation stays Hurwitz.
 
 Not implemented: the paper's eq. (42) prints "cos 3(.)", "cos 5(.)", "cos 7(.)" as the
 observer functions. cos is even and cos 0 = 1, so at zero estimation error the observer
@@ -39,35 +39,55 @@ would still be driven by constant terms (-delta, -0.2 and 0.4 / delta): the esti
 constant bias and never converge, and an even function cannot give the sign-correcting action
 the error dynamics need. The printed equation is garbled; it is not offered (controller.md).
 
-Integration across a communication step (sampled data, zero-order hold)
+Sampled data: two ways across a communication step (``discretization``)
 -----------------------------------------------------------------------
-The observer is a continuous-time system inside a sampled controller: across [t, t + h] the
-measured y and the torque u_obs are held at their values at t (the zero-order hold of a
-co-simulation master), and the observer ODE is integrated across the step:
+Across [t, t + h] the controller holds the torque; it knows y only at the communication
+points.
 
-- linear g with k = (3, 3, 1) (the default): the exact zero-order-hold solution. With y and u
-  held the ODE is x' = A x + B [y, u] with A = [[-3w, 1, 0], [-3w^2, 0, 1], [-w^3, 0, 0]],
-  w = 1/delta, whose equilibrium is x* = (y, 0, -g0 u). Then x(t + h) = x* + Phi (x(t) - x*),
-  Phi = e^{A h}. A has the triple eigenvalue -w, so N = A + w I is nilpotent (N^3 = 0,
-  Cayley-Hamilton) and Phi = e^{-w h} (I + h N + h^2/2 N^2), written out entry by entry in
-  ``zoh_transition``. This is exact for every h (no substeps, no step-size limit, eigenvalues
-  of Phi all e^{-h/delta} < 1, so unconditionally stable) and costs nine multiply-adds per
-  step; Phi is cached for the last step size used.
-- any other g (fal, Guo-Zhao, or linear with other gains): classical RK4 with equal substeps
-  h_sub <= 2 delta / rho, rho = 2 max(c1, c2^(1/2), (c3/2)^(1/3)) the Fujiwara bound on the
-  roots of the locally linearised scaled error polynomial s^3 + c1 s^2 + c2 s + c3 (c_i =
-  the largest slope of g_i: k_i eps^(a_i - 1) for fal, k2 + A for Guo-Zhao's g2). Every local
-  eigenvalue then satisfies |lambda h_sub| <= 2, inside RK4's stability region (2.78 on the
-  negative real axis). For the default gains rho = 6 and h_sub <= delta / 3: one substep per
-  1 ms at delta = 0.005..0.01, twelve at h = 20 ms and delta = 0.005. RK4's relative error
-  per substep is then about (h_sub / delta)^5 / 120 < 3e-5 of the fast transient.
+``HOLD`` (2): integrate the continuous observer ODE above across the step with y and u_obs
+held (zero-order hold). For the linear g this is done exactly: with y, u held the ODE is
+x' = A x + B [y, u], A = [[-3w, 1, 0], [-3w^2, 0, 1], [-w^3, 0, 0]], w = 1/delta, with the
+equilibrium x* = (y, 0, -g0 u); x(t + h) = x* + Phi (x(t) - x*), Phi = e^{A h}. A has the
+triple eigenvalue -w, so N = A + w I is nilpotent and Phi = e^{-w h} (I + h N + h^2/2 N^2)
+(``zoh_transition``): exact and unconditionally stable for every h. For fal and Guo-Zhao it is
+classical RK4 with equal substeps h_sub <= 2 delta / rho, rho = 2 max(c1, c2^(1/2),
+(c3/2)^(1/3)) the Fujiwara bound on the roots of the locally linearised scaled error
+polynomial s^3 + c1 s^2 + c2 s + c3 (c_i the largest slope of g_i: k_i eps^(a_i - 1) for fal,
+k2 + A for Guo-Zhao's g2), so every local eigenvalue has |lambda h_sub| <= 2, inside RK4's
+stability region (2.78 on the negative real axis); for the default functions h_sub <=
+delta / 3, i.e. RK4's relative error per substep is below (1/3)^5 / 120 = 3e-5.
+Its limit is not the integration but the held y: the observer integrates the error against
+a staircase, so at the communication points the estimates are biased by the staircase's
+ripple. For a ramp y = v t, to leading order in w h: x2_hat - v = -v w^2 h^2 / 4 and
+Omega_hat = -v w^3 h^2 / 12; measured: at h = 1 ms and delta = 0.005 a -1.0 % velocity error
+and -0.66 rad/s2 per rad/s of velocity; at h = 20 ms the velocity estimate is off by -135 %.
+Stable at any h, accurate only for h << delta.
 
-Limits: what is exact is the solution of the observer ODE for the held inputs. The held y is
-a staircase of the true, moving y, so the estimates lag the true state by about h/2 plus the
-observer's own lag 3 delta, and at h comparable with delta the estimates show the staircase's
-ripple; this is a property of sampling, not of the integration, and it is what a step-size
-study measures. The observer remains stable at any h (exact path) or at any h with the
-substep bound (RK4 path).
+``SAMPLED`` (1, the default): the current discrete ESO (Miklosovic, Radke & Gao, "Discrete
+implementation and generalization of the extended state observer", ACC 2006), the sampled-
+data counterpart of the same observer. It is exact for what the controller knows about the
+step: with the torque held and Omega constant across the step, the plant model is
+integrated exactly (prediction), and the measurement at the communication point corrects the
+prediction there::
+
+    predict (advance, across h):   x1- = x1 + h x2 + h^2/2 (x3 + g0 u),  x2- = x2 + h (x3 + g0 u),
+                                   x3- = x3
+    correct (at t, with y(t)):     x_hat = x- + (l1 psi1(e), l2 psi2(e), l3 psi3(e)),  e = y - x1-
+
+with the gains that put the three poles of the error dynamics at beta = e^{-h/delta}, the
+exact image of the continuous triple pole -1/delta under sampling:
+l1 = 1 - beta^3, l2 = 3 (1 - beta)^2 (1 + beta) / (2 h), l3 = (1 - beta)^3 / h^2. For the
+linear observer psi_i(e) = e; for fal and Guo-Zhao psi_i(e) = delta^2 g_i(e / delta^2) / k_i,
+the same shaping of the innovation as in the continuous observer (equal to e near zero error,
+so the linearisation and its poles are those of the linear observer). The gains use the
+length of the step that produced the prediction (zero before the first step, when x1_hat =
+y0 makes the innovation zero anyway). Limits and properties: unbiased at the communication
+points for any ramp or parabola of y (Omega constant), for any h; stable for any h (the poles
+are beta < 1; as h / delta grows they tend to 0 and the observer becomes a deadbeat
+finite-difference estimator of x2 and Omega from the last three samples); as h -> 0 the
+gains tend to h (3/delta, 3/delta^2, 1/delta^3), the continuous linear ESO. The estimates
+at t depend on y(t) (direct feedthrough). The error left is the observer's own lag, about
+3 delta times the rate of Omega, plus the change of Omega within a step.
 """
 
 from __future__ import annotations
@@ -78,8 +98,17 @@ LINEAR = 1
 FAL = 2
 GUO_ZHAO = 3
 
-#: The observer kinds, by the integer of the ``observer`` parameter.
+#: The observer kinds, by the integer of the controller's ``observer`` parameter.
 OBSERVER_KINDS = {LINEAR: "linear", FAL: "fal (Han)", GUO_ZHAO: "Guo-Zhao"}
+
+SAMPLED = 1
+HOLD = 2
+
+#: The ways across a communication step, by the integer of ``obs_discretization``.
+DISCRETIZATIONS = {SAMPLED: "current discrete ESO", HOLD: "continuous ODE, y held"}
+
+#: The linear gains (k1, k2, k3): triple pole at -1/delta.
+GAINS = (3.0, 3.0, 1.0)
 
 _HALF_PI = 0.5 * math.pi
 
@@ -128,36 +157,31 @@ def zoh_transition(omega: float, h: float) -> tuple[float, ...]:
     )
 
 
-class NesoObserver:
-    """The extended state observer for n = 2: state (x1_hat, x2_hat, x3_hat = Omega_hat).
+def sampled_gains(delta: float, h: float) -> tuple[float, float, float]:
+    """(l1, l2, l3) of the current discrete ESO with the triple pole beta = e^{-h/delta}."""
+    if h <= 0.0:
+        return (0.0, 0.0, 0.0)
+    beta = math.exp(-h / delta)
+    one = 1.0 - beta
+    return (1.0 - beta**3, 1.5 * one * one * (1.0 + beta) / h, one**3 / (h * h))
 
-    ``g0``: nominal input gain; ``delta``: observer time scale [s] (poles at -1/delta for the
-    default linear gains); ``kind``: LINEAR, FAL or GUO_ZHAO; ``gains``: (k1, k2, k3);
-    ``fal_exponents``: (a1, a2, a3) and ``fal_eps`` for FAL; ``gz_amplitude``: the bound of
-    phi for GUO_ZHAO.
+
+class NesoObserver:
+    """The extended state observer for n = 2: estimates (x1_hat, x2_hat, x3_hat = Omega_hat).
+
+    ``g0``: nominal input gain; ``delta``: observer time scale [s] (poles at -1/delta);
+    ``kind``: LINEAR, FAL or GUO_ZHAO; ``fal_exponents`` (a1, a2, a3) and ``fal_eps`` for FAL;
+    ``gz_amplitude``: the bound of phi for GUO_ZHAO; ``discretization``: SAMPLED or HOLD.
+
+    State: ``x1, x2, x3`` and ``h_last``. For SAMPLED, (x1, x2, x3) is the prediction at the
+    current communication point and ``estimates(y)`` corrects it with y; for HOLD it is the
+    estimate itself and ``estimates(y)`` ignores y.
     """
 
     __slots__ = (
-        "_cache_h",
-        "_inv_d",
-        "_inv_d2",
-        "_phi",
-        "a1",
-        "a2",
-        "a3",
-        "delta",
-        "eps",
-        "exact",
-        "g0",
-        "gz_amplitude",
-        "k1",
-        "k2",
-        "k3",
-        "kind",
-        "max_substep",
-        "x1",
-        "x2",
-        "x3",
+        "g0", "delta", "kind", "discretization", "a1", "a2", "a3", "eps", "gz_amplitude",
+        "x1", "x2", "x3", "h_last", "exact", "max_substep", "_d2", "_inv_d", "_inv_d2",
+        "_phi_h", "_phi", "_gain_h", "_gains",
     )
 
     def __init__(
@@ -165,90 +189,132 @@ class NesoObserver:
         g0: float,
         delta: float,
         kind: int = LINEAR,
-        gains: tuple[float, float, float] = (3.0, 3.0, 1.0),
         fal_exponents: tuple[float, float, float] = (1.0, 0.5, 0.25),
         fal_eps: float = 1.0,
         gz_amplitude: float = 0.25,
+        discretization: int = SAMPLED,
     ) -> None:
         if kind not in OBSERVER_KINDS:
             raise ValueError(f"observer kind {kind} is not one of {sorted(OBSERVER_KINDS)}")
+        if discretization not in DISCRETIZATIONS:
+            raise ValueError(f"discretization {discretization} is not one of "
+                             f"{sorted(DISCRETIZATIONS)}")
         if not delta > 0.0:
             raise ValueError(f"observer delta = {delta} must be > 0")
         self.g0 = float(g0)
         self.delta = float(delta)
         self.kind = int(kind)
-        self.k1, self.k2, self.k3 = (float(k) for k in gains)
+        self.discretization = int(discretization)
         self.a1, self.a2, self.a3 = (float(a) for a in fal_exponents)
         self.eps = float(fal_eps)
         self.gz_amplitude = float(gz_amplitude)
+        self._d2 = self.delta * self.delta
         self._inv_d = 1.0 / self.delta
         self._inv_d2 = self._inv_d * self._inv_d
-        self.exact = kind == LINEAR and (self.k1, self.k2, self.k3) == (3.0, 3.0, 1.0)
-        # largest local slopes of g1..g3 (scaled), for the RK4 substep bound
-        if kind == FAL:
-            c1 = self.k1 * max(1.0, self.eps ** (self.a1 - 1.0))
-            c2 = self.k2 * max(1.0, self.eps ** (self.a2 - 1.0))
-            c3 = self.k3 * max(1.0, self.eps ** (self.a3 - 1.0))
+        self.exact = kind == LINEAR
+        k1, k2, k3 = GAINS
+        if kind == FAL:   # largest local slopes of g1..g3 in the scaled error
+            c1 = k1 * max(1.0, self.eps ** (self.a1 - 1.0))
+            c2 = k2 * max(1.0, self.eps ** (self.a2 - 1.0))
+            c3 = k3 * max(1.0, self.eps ** (self.a3 - 1.0))
         elif kind == GUO_ZHAO:
-            c1, c2, c3 = self.k1, self.k2 + self.gz_amplitude, self.k3
+            c1, c2, c3 = k1, k2 + self.gz_amplitude, k3
         else:
-            c1, c2, c3 = self.k1, self.k2, self.k3
+            c1, c2, c3 = k1, k2, k3
         rho = 2.0 * max(c1, math.sqrt(c2), (0.5 * c3) ** (1.0 / 3.0))
         self.max_substep = 2.0 * self.delta / rho
-        self.x1 = 0.0
-        self.x2 = 0.0
-        self.x3 = 0.0
-        self._cache_h = -1.0
+        self.x1 = self.x2 = self.x3 = 0.0
+        self.h_last = 0.0
+        self._phi_h = -1.0
         self._phi = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+        self._gain_h = 0.0
+        self._gains = (0.0, 0.0, 0.0)
 
-    def reset(self, x1_hat: float, x2_hat: float, x3_hat: float) -> None:
-        """Set the estimates (x1_hat, x2_hat, Omega_hat)."""
+    def reset(self, x1_hat: float, x2_hat: float, x3_hat: float, h_last: float = 0.0) -> None:
+        """Set the state: (x1_hat, x2_hat, Omega_hat) and the length of the last step."""
         self.x1 = float(x1_hat)
         self.x2 = float(x2_hat)
         self.x3 = float(x3_hat)
+        self.h_last = float(h_last)
 
+    # -- the innovation shaping ---------------------------------------------------------------
     def corrections(self, e: float) -> tuple[float, float, float]:
-        """(delta g1, g2, g3 / delta) at the estimation error e = y - x1_hat."""
+        """Continuous observer: (delta g1, g2, g3 / delta) at the error e = y - x1_hat."""
         r = e * self._inv_d2
         kind = self.kind
         if kind == LINEAR:
-            return (self.delta * self.k1 * r, self.k2 * r, self.k3 * r * self._inv_d)
+            return (3.0 * self.delta * r, 3.0 * r, r * self._inv_d)
         if kind == FAL:
             eps = self.eps
             return (
-                self.delta * self.k1 * fal(r, self.a1, eps),
-                self.k2 * fal(r, self.a2, eps),
-                self.k3 * fal(r, self.a3, eps) * self._inv_d,
+                3.0 * self.delta * fal(r, self.a1, eps),
+                3.0 * fal(r, self.a2, eps),
+                fal(r, self.a3, eps) * self._inv_d,
             )
-        return (
-            self.delta * self.k1 * r,
-            self.k2 * r + guo_zhao_phi(r, self.gz_amplitude),
-            self.k3 * r * self._inv_d,
-        )
+        return (3.0 * self.delta * r, 3.0 * r + guo_zhao_phi(r, self.gz_amplitude),
+                r * self._inv_d)
 
-    def derivatives(
-        self, x1: float, x2: float, x3: float, y: float, u_obs: float
-    ) -> tuple[float, float, float]:
-        """Right-hand side of the observer ODE at estimates (x1, x2, x3) and inputs y, u_obs."""
-        c1, c2, c3 = self.corrections(y - x1)
-        return (x2 + c1, x3 + c2 + self.g0 * u_obs, c3)
+    def shaped_innovation(self, e: float) -> tuple[float, float, float]:
+        """Sampled observer: psi_i(e) = delta^2 g_i(e / delta^2) / k_i (= e when linear)."""
+        kind = self.kind
+        if kind == LINEAR:
+            return (e, e, e)
+        r = e * self._inv_d2
+        d2 = self._d2
+        if kind == FAL:
+            eps = self.eps
+            return (d2 * fal(r, self.a1, eps), d2 * fal(r, self.a2, eps),
+                    d2 * fal(r, self.a3, eps))
+        return (e, e + d2 * guo_zhao_phi(r, self.gz_amplitude) / 3.0, e)
+
+    # -- estimates and steps ------------------------------------------------------------------
+    def estimates(self, y: float) -> tuple[float, float, float]:
+        """(x1_hat, x2_hat, Omega_hat) at the current communication point, y measured there.
+
+        Pure: the state is not changed. SAMPLED corrects the prediction with y; HOLD returns
+        the state.
+        """
+        if self.discretization == HOLD:
+            return (self.x1, self.x2, self.x3)
+        h = self.h_last
+        if h != self._gain_h:
+            self._gains = sampled_gains(self.delta, h)
+            self._gain_h = h
+        l1, l2, l3 = self._gains
+        p1, p2, p3 = self.shaped_innovation(y - self.x1)
+        return (self.x1 + l1 * p1, self.x2 + l2 * p2, self.x3 + l3 * p3)
 
     def advance(self, h: float, y: float, u_obs: float) -> None:
-        """Advance the estimates across a step of length h with y and u_obs held."""
+        """Advance across a communication step of length h; y (at its start) and u_obs held."""
         if h <= 0.0:
             if h == 0.0:
                 return
             raise ValueError(f"observer step h = {h} must be >= 0")
-        if self.exact:
-            self.advance_exact(h, y, u_obs)
+        if self.discretization == HOLD:
+            if self.exact:
+                self.advance_exact(h, y, u_obs)
+            else:
+                self.advance_rk4(h, y, u_obs, self.max_substep)
         else:
-            self.advance_rk4(h, y, u_obs, self.max_substep)
+            x1, x2, x3 = self.estimates(y)
+            acc = x3 + self.g0 * u_obs
+            self.x1 = x1 + h * (x2 + 0.5 * h * acc)
+            self.x2 = x2 + h * acc
+            self.x3 = x3
+        self.h_last = h
+
+    def derivatives(
+        self, x1: float, x2: float, x3: float, y: float, u_obs: float
+    ) -> tuple[float, float, float]:
+        """Right-hand side of the continuous observer ODE at (x1, x2, x3), inputs y, u_obs."""
+        c1, c2, c3 = self.corrections(y - x1)
+        return (x2 + c1, x3 + c2 + self.g0 * u_obs, c3)
 
     def advance_exact(self, h: float, y: float, u_obs: float) -> None:
-        """Exact zero-order-hold step of the linear ESO with k = (3, 3, 1): x* + Phi (x - x*)."""
-        if h != self._cache_h:
+        """HOLD, linear: exact zero-order-hold step x* + Phi (x - x*), x* = (y, 0, -g0 u)."""
+        if h != self._phi_h:
             self._phi = zoh_transition(self._inv_d, h)
-            self._cache_h = h
+            self._phi_h = h
         p = self._phi
         z1 = self.x1 - y
         z2 = self.x2
@@ -258,7 +324,7 @@ class NesoObserver:
         self.x3 = -self.g0 * u_obs + p[6] * z1 + p[7] * z2 + p[8] * z3
 
     def advance_rk4(self, h: float, y: float, u_obs: float, max_substep: float) -> None:
-        """RK4 across h in ceil(h / max_substep) equal substeps, y and u_obs held."""
+        """HOLD: RK4 across h in ceil(h / max_substep) equal substeps, y and u_obs held."""
         n_sub = max(1, math.ceil(h / max_substep - 1e-9))
         hs = h / n_sub
         half = 0.5 * hs

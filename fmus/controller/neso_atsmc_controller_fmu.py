@@ -1,0 +1,93 @@
+"""NesoAtsmcController: the FMI 2.0 co-simulation adapter of the NESO-ATSMC controller.
+
+Thin by design: the variables come from ``neso_atsmc_laws.PARAMETER_SPECS`` (parameters) and
+the table below (inputs, outputs); the equations are ``neso_observer`` and ``neso_atsmc_laws``.
+The shared FMI glue is shipped as ``flexcosim_controller_glue`` (fmus/common/fmu_glue.py).
+
+Sampled-data semantics: at a communication point the outputs are a function of the current
+inputs and the internal state (direct feedthrough of y, r, dr, ddr, declared so in
+ModelStructure); reading them again gives the same values. doStep advances the observer, the
+integrals and the adaptation across the step with the u of the current inputs held.
+
+The observer is fed the torque the plant really receives: the u the host last read at this
+communication point, if it read one, else the u of the current inputs. The two differ under a
+Jacobi master, which reads u before it sets the new inputs y, r, ...: feeding the observer
+the recomputed u would then tell it a torque the plant never got (with a switching law, an
+error of tens of N.m in the observer's model, and Omega_hat errors of ~10 rad/s2).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import neso_atsmc_laws as laws
+from flexcosim_controller_glue import FlexcosimSlave, Variable
+
+_FEEDTHROUGH = ("y", "r", "dr", "ddr")
+
+_OUTPUTS = (
+    ("u", "N.m", "Torque command"),
+    ("e", "rad", "Tracking error y - r"),
+    ("s", "1", "Sliding variable of the active law (0 for laws 4 and 5)"),
+    ("x1_hat", "rad", "Observer estimate of the hub angle"),
+    ("x2_hat", "rad/s", "Observer estimate of the hub velocity"),
+    ("Omega_hat", "rad/s2", "Observer estimate of the lumped disturbance (extended state)"),
+    ("theta_hat", "1", "Adaptive gain of the active law (law 3: super-twisting gain a)"),
+)
+
+
+def _parameter_variable(spec: laws.ParameterSpec) -> Variable:
+    kind = "Integer" if spec.integer else "Real"
+    start = int(spec.default) if spec.integer else float(spec.default)
+    unit = spec.unit if kind == "Real" else "1"
+    return Variable(spec.name, "parameter", unit, spec.description, start, kind=kind)
+
+
+class NesoAtsmcController(FlexcosimSlave):
+    """NESO + adaptive integral terminal sliding mode control (and comparison laws)."""
+
+    author = "flexcosim"
+    description = (
+        "Nonlinear extended state observer with the adaptive integral terminal sliding mode "
+        "laws of the NESO-ATSMC paper (eq. 17 and the chattering-free eq. 28), a reconstruction "
+        "of its ref. [1] (adaptive super-twisting TSMC), linear ADRC and PID"
+    )
+    version = "0.1.0"
+
+    VARIABLES = (
+        Variable("y", "input", "rad", "Measured hub angle"),
+        Variable("r", "input", "rad", "Reference hub angle"),
+        Variable("dr", "input", "rad/s", "First derivative of the reference"),
+        Variable("ddr", "input", "rad/s2", "Second derivative of the reference"),
+        Variable("tau_applied", "input", "N.m",
+                 "Measured applied torque (used by the observer only if use_measured_torque = 1)"),
+        *(Variable(name, "output", unit, text, depends_on=_FEEDTHROUGH)
+          for name, unit, text in _OUTPUTS),
+        *(_parameter_variable(spec) for spec in laws.PARAMETER_SPECS),
+    )
+
+    def setup_experiment(self, start_time: float, stop_time: Any = None, tolerance: Any = None) -> None:
+        self.time = start_time
+
+    def check_parameters(self, values: dict[str, Any]) -> list[str]:
+        return laws.validate_parameters(values)
+
+    def start_model(self, values: dict[str, Any]) -> None:
+        self.model = laws.NesoAtsmcModel(values)
+        self.model.initialize(self.time, self.y)
+
+    def compute_outputs(self, time: float) -> dict[str, float]:
+        u, e, s, x1, x2, omega, theta_hat = self.model.output(
+            time, self.y, self.r, self.dr, self.ddr, self.tau_applied)
+        return {"u": u, "e": e, "s": s, "x1_hat": x1, "x2_hat": x2, "Omega_hat": omega,
+                "theta_hat": theta_hat}
+
+    def advance(self, time: float, step: float) -> None:
+        self.model.advance(time, step, self.y, self.r, self.dr, self.ddr, self.tau_applied,
+                           self.delivered.get("u"))
+
+    def model_state(self) -> dict[str, Any]:
+        return self.model.get_state()
+
+    def restore_model_state(self, state: dict[str, Any]) -> None:
+        self.model.set_state(state)
