@@ -194,6 +194,55 @@ def _rewrite_model_description(fmu_path: Path, variables: tuple, spec: FmuSpec) 
     tmp_path.replace(fmu_path)
 
 
+SSP_SOURCES = REPO_ROOT / "ssp"
+
+#: law number -> archive suffix (interfaces.md: example1-atsmc.ssp, example1-cf-atsmc.ssp, ...)
+LAW_SUFFIXES = {1: "atsmc", 2: "cf-atsmc", 3: "astsmc", 4: "ladrc", 5: "pid"}
+
+#: example -> the parameter sets of ssp/ bound to each component
+EXAMPLE_PARAMETER_SETS = {
+    1: {"plant": "example1-plant.ssv", "controller": "example1-controller.ssv",
+        "reference": "reference-sine.ssv"},
+    2: {"plant": "example2-plant.ssv", "controller": "example2-controller.ssv",
+        "reference": "reference-sine.ssv"},
+}
+
+
+def ssp_name(example: int, law: int) -> str:
+    """The archive name of an example and law, e.g. ``example1-cf-atsmc.ssp``."""
+    return f"example{example}-{LAW_SUFFIXES[law]}.ssp"
+
+
+def build_systems(out: Path, fmu_dir: Path) -> list[Path]:
+    """One .ssp archive per paper example and law, from ssp/closed-loop.ssd and the .ssv sets.
+
+    The template is read with the built FMUs beside it (so that its connectors are checked
+    against the FMUs' interfaces), each scenario's parameter sets are bound to the components
+    and the law is selected; orchestrator.ssp writes the archive (FMUs in resources/, one
+    .ssv per component, every set named "default").
+    """
+    from orchestrator.ssp import read_ssv, read_system, write_ssp
+
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    with tempfile.TemporaryDirectory(prefix="flexcosim_ssp_") as tmp:
+        stage = Path(tmp)
+        (stage / "resources").mkdir()
+        shutil.copy2(SSP_SOURCES / "closed-loop.ssd", stage / "SystemStructure.ssd")
+        for spec in FMU_SPECS:
+            shutil.copy2(fmu_dir / f"{spec.model_name}.fmu", stage / "resources")
+        for example, sets in EXAMPLE_PARAMETER_SETS.items():
+            for law in LAW_SUFFIXES:
+                system = read_system(stage)
+                system.name = f"example{example}-{LAW_SUFFIXES[law]}"
+                for component, ssv in sets.items():
+                    system.components[component].parameters.update(read_ssv(SSP_SOURCES / ssv))
+                system.components["controller"].parameters["law"] = law
+                written.append(write_ssp(system, out / ssp_name(example, law)))
+    return written
+
+
 def build_all(out: Path) -> list[Path]:
-    """Build every FMU into ``out/fmus`` (and, once they exist, the .ssp archives)."""
-    return [build_fmu(spec, out / "fmus") for spec in FMU_SPECS]
+    """Build every FMU into ``out/fmus`` and the paper's .ssp archives into ``out/ssp``."""
+    fmus = [build_fmu(spec, out / "fmus") for spec in FMU_SPECS]
+    return fmus + build_systems(out / "ssp", out / "fmus")
