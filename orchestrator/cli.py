@@ -82,6 +82,22 @@ def _cmd_run(args: argparse.Namespace) -> None:
                        f"{output})")
 
 
+def _cmd_paper(args: argparse.Namespace) -> None:
+    from orchestrator.paper import run_example, write_outputs
+    from orchestrator.progress import ProgressBar
+
+    out = Path(args.out) if args.out else Path("results") / f"example{args.example}"
+    bar = ProgressBar(f"example {args.example}")
+    result = run_example(args.example, Path(args.build), step_size=args.step,
+                         stop_time=args.stop_time, progress=bar)
+    bar.close()
+    for path in write_outputs(result, out):
+        print(path)
+    failed = [run for run in result.runs if run.error]
+    if failed:
+        raise CliError("; ".join(f"law {run.law}: {run.error}" for run in failed))
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     parser = argparse.ArgumentParser(
@@ -107,6 +123,14 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--component-step", action="append", metavar="COMPONENT=N",
                      help="multi-rate: COMPONENT steps every N macro steps (repeatable)")
     run.set_defaults(func=_cmd_run)
+
+    paper = sub.add_parser("paper", help="the paper's figures and a metrics table for one example")
+    paper.add_argument("--example", type=int, required=True, choices=[1, 2])
+    paper.add_argument("--out", help="output folder (default: results/example<N>)")
+    paper.add_argument("--build", default="build", help="where `flexcosim build` wrote (default: build)")
+    paper.add_argument("--step", type=float, help="macro step [s] (default: the archive's, 1 ms)")
+    paper.add_argument("--stop-time", type=float, help="default: the archive's, 20 s")
+    paper.set_defaults(func=_cmd_paper)
     return parser
 
 

@@ -1,8 +1,9 @@
-"""``make demo``: what a new user sees first, run from the freshly built FMUs.
+"""``make demo``: what a new user sees first, run from the freshly built FMUs and archives.
 
-For now the demo runs the plant FMU open loop (the controller, the master algorithm and the
-paper's examples join as they land): a torque pulse on the hub of Example 1's plant, the hub
-angle, the tip deflection and the energy, written as CSV in FMPy's format and as a PNG.
+1. The paper's two examples (``flexcosim paper --example 1`` and ``2``): figures, metrics
+   tables and CSV files under results/example1 and results/example2.
+2. The plant FMU alone, open loop through FMPy's own ``simulate_fmu``: a torque pulse on the
+   hub of Example 1's plant (results/plant-open-loop.csv and .png).
 """
 
 from __future__ import annotations
@@ -55,6 +56,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--build", default="build")
     parser.add_argument("--out", default="results")
     args = parser.parse_args(argv)
+    from orchestrator.cli import main as cli_main
+
+    for example in (1, 2):
+        status = cli_main(["paper", "--example", str(example), "--build", args.build,
+                           "--out", str(Path(args.out) / f"example{example}")])
+        if status:
+            return status
     for path in plant_open_loop(Path(args.build), Path(args.out)):
         print(path)
     return 0

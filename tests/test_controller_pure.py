@@ -75,7 +75,7 @@ TRACKING_BOUNDS = {
     1: (1.9e-5, 1.24e-5),  # ATSMC (lambda = 2), chattering-limited
     2: (1.2e-6, 7.4e-7),   # chattering-free integral ATSMC
     3: (2.0e-4, 1.29e-4),  # adaptive super-twisting TSMC (no disturbance estimate)
-    4: (1.5e-5, 9.96e-6),  # linear ADRC, wc = 20
+    4: (2.0e-4, 1.37e-4),  # linear ADRC, wc = 5 rad/s (below the flexible plant's first mode)
     5: (1.4e-3, 9.03e-4),  # PID, closed-loop poles near (s + 10)^3, no feedforward
 }
 

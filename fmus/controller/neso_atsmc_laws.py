@@ -315,7 +315,10 @@ PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     _positive("st_mu", 2e-4, "rad", "Law 3: boundary |s| = mu of the gain adaptation"),
     _positive("st_eps", 0.25, "rad^0.5/s", "Law 3: b = 2 eps a (Shtessel et al.)"),
     # law 4
-    _positive("adrc_wc", 20.0, "rad/s", "Law 4: controller bandwidth wc (double pole at -wc)"),
+    _positive("adrc_wc", 5.0, "rad/s",
+              "Law 4: controller bandwidth wc (double pole at -wc); 5 rad/s stays below the "
+              "first flexible mode (10 rad/s): at 20 rad/s Example 1 tracks 2x worse and the "
+              "tip swings 6x more, and Example 2's 2 N.m actuator winds up and diverges"),
     # law 5
     _nonnegative("pid_kp", 30.0, "N.m/rad", "Law 5: proportional gain"),
     _nonnegative("pid_ki", 100.0, "N.m/(rad.s)", "Law 5: integral gain"),

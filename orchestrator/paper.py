@@ -1,0 +1,152 @@
+"""The paper's examples (section IV): runs, metrics and figures of ``flexcosim paper``.
+
+``run_example`` runs one example for the laws the paper compares (1 ATSMC, 2 chattering-free
+ATSMC, 3 the adaptive super-twisting TSMC of its ref. [1], reconstructed) plus the linear
+ADRC baseline, from the archives ``flexcosim build`` writes, and returns the recorded data
+and the measures of design/controller.md section 6. ``write_outputs`` renders them: the
+paper's figures (hub angle, tracking error, control signals with the saturation bounds,
+sliding variables, observer error), a tip-deflection figure the paper lacks, metrics.md and
+metrics.csv, and one CSV per law.
+
+The runs use the Gauss-Seidel exchange at a 1 ms step (the exact zero-order-hold sampled-data
+loop: the controller's u at t_k is computed from y(t_k)); see orchestrator.master.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from orchestrator.build import LAW_SUFFIXES, ssp_name
+from orchestrator.master import Master
+from orchestrator.metrics import METRIC_UNITS, ControlMetrics, control_metrics
+from orchestrator.recorder import write_csv
+from orchestrator.ssp import read_system
+
+#: The laws of ``flexcosim paper``: the paper's three and the ADRC baseline.
+PAPER_LAWS = (1, 2, 3, 4)
+
+LAW_NAMES = {
+    1: "ATSMC (eq. 17)",
+    2: "chattering-free ATSMC (eq. 28)",
+    3: "adaptive super-twisting TSMC (ref. [1], reconstructed)",
+    4: "linear ADRC (baseline)",
+    5: "PID (baseline)",
+}
+
+#: The paper's figure numbers for each example.
+FIGURES = {
+    1: {"angle": 3, "error": 4, "control": 5, "sliding": 6, "observer": 7},
+    2: {"angle": 8, "error": 9, "control": 10, "sliding": 12, "observer": 11},
+}
+
+RECORDED = [
+    "reference.r", "plant.theta", "plant.dtheta", "plant.tip_deflection", "plant.tip_angle",
+    "plant.tau_applied", "plant.Omega", "controller.u", "controller.e", "controller.s",
+    "controller.x2_hat", "controller.Omega_hat", "controller.theta_hat",
+]
+
+
+@dataclass
+class LawRun:
+    """One law's run of an example."""
+
+    law: int
+    name: str
+    data: np.ndarray
+    metrics: ControlMetrics
+    error: str | None
+
+
+@dataclass
+class ExampleResult:
+    """Every law's run of one example, with the scenario's saturation bounds."""
+
+    example: int
+    runs: list[LawRun]
+    tau_min: float
+    tau_max: float
+    step_size: float
+    stop_time: float
+
+
+def run_example(example: int, build: Path, laws: tuple[int, ...] = PAPER_LAWS,
+                step_size: float | None = None, stop_time: float | None = None,
+                algorithm: str = "gauss-seidel", transient: float = 5.0,
+                progress=None) -> ExampleResult:
+    """Run example ``example`` (1 or 2) for each law; ``transient``: RMS window start [s]."""
+    if example not in FIGURES:
+        raise ValueError(f"example {example} does not exist: the paper has examples 1 and 2")
+    runs = []
+    tau_min = tau_max = math.nan
+    h = t_stop = math.nan
+    for index, law in enumerate(laws):
+        archive = build / "ssp" / ssp_name(example, law)
+        if not archive.exists():
+            raise FileNotFoundError(f"{archive}: run `flexcosim build` first")
+        system = read_system(archive)
+        plant = system.components["plant"].parameters
+        tau_min, tau_max = float(plant["tau_min"]), float(plant["tau_max"])
+        master = Master(system, step_size=step_size, algorithm=algorithm, record=RECORDED)
+
+        def report(fraction: float, index: int = index) -> None:
+            if progress is not None:
+                progress((index + fraction) / len(laws))
+
+        result = master.run(stop_time=stop_time, progress=report)
+        h, t_stop = result.step_size, result.stop_time
+        metrics = control_metrics(result.data, transient=transient, tau_min=tau_min,
+                                  tau_max=tau_max)
+        runs.append(LawRun(law, LAW_NAMES[law], result.data, metrics,
+                           str(result.error) if result.error else None))
+    return ExampleResult(example, runs, tau_min, tau_max, h, t_stop)
+
+
+def metrics_table(result: ExampleResult) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the metrics table (one row per law)."""
+    fields = list(METRIC_UNITS)
+    header = ["law", "name"] + [f"{f} [{METRIC_UNITS[f]}]" for f in fields]
+    rows = []
+    for run in result.runs:
+        values = run.metrics.as_dict()
+        rows.append([str(run.law), run.name] + [f"{values[f]:.4g}" for f in fields])
+    return header, rows
+
+
+def write_outputs(result: ExampleResult, out: Path) -> list[Path]:
+    """Figures, metrics.md/metrics.csv and per-law CSVs of one example into ``out``."""
+    from orchestrator import plotting
+
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for run in result.runs:
+        written.append(write_csv(run.data, out / f"example{result.example}-"
+                                 f"{LAW_SUFFIXES[run.law]}.csv"))
+    written += plotting.paper_figures(result, out)
+    header, rows = metrics_table(result)
+    csv_path = out / "metrics.csv"
+    with open(csv_path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(header)
+        writer.writerows(rows)
+    written.append(csv_path)
+    md_path = out / "metrics.md"
+    lines = [f"# Example {result.example}: control measures",
+             "",
+             f"Step {result.step_size:g} s (Gauss-Seidel), {result.stop_time:g} s; RMS, max and "
+             f"observer measures over t >= 5 s; saturation [{result.tau_min:g}, "
+             f"{result.tau_max:g}] N.m. Measures: design/controller.md section 6.",
+             "",
+             "| " + " | ".join(header) + " |",
+             "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    failures = [f"- law {run.law}: {run.error}" for run in result.runs if run.error]
+    if failures:
+        lines += ["", "Runs that ended early:"] + failures
+    md_path.write_text("\n".join(lines) + "\n")
+    written.append(md_path)
+    return written
