@@ -146,7 +146,7 @@ def write_outputs(result: ExampleResult, out: Path) -> list[Path]:
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     failures = [f"- law {run.law}: {run.error}" for run in result.runs if run.error]
     if failures:
-        lines += ["", "Runs that ended early:"] + failures
+        lines += ["", "Runs that ended early:", *failures]
     md_path.write_text("\n".join(lines) + "\n")
     written.append(md_path)
     return written
