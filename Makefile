@@ -16,7 +16,18 @@ SOURCES := $(shell find fmus orchestrator ssp -name '*.py' -o -name '*.ssd' -o -
 
 all: build
 
+# ecospy (an SSP tool the tests cross-check against) needs Debian's libtbb12; installed
+# when missing and apt-get is usable (root), skipped otherwise (those tests then skip).
+SYSTEM_DEPS := libtbb12
+
 $(STAMP): pyproject.toml
+	@if command -v dpkg >/dev/null 2>&1 && ! dpkg -s $(SYSTEM_DEPS) >/dev/null 2>&1; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    (apt-get install -y -q $(SYSTEM_DEPS) >/dev/null 2>&1 || \
+	     (apt-get update -q >/dev/null && apt-get install -y -q $(SYSTEM_DEPS) >/dev/null)) \
+	    || echo "warning: could not install $(SYSTEM_DEPS); the ecospy checks will be skipped"; \
+	  else echo "note: $(SYSTEM_DEPS) missing and not root; the ecospy checks will be skipped"; fi; \
+	fi
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e ".[test,tools,dask]"

@@ -14,9 +14,11 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
+import bench_controller  # noqa: E402
+import bench_master  # noqa: E402
 import bench_plant  # noqa: E402
 
-BENCHMARKS = {"plant": bench_plant}
+BENCHMARKS = {"plant": bench_plant, "controller": bench_controller, "master": bench_master}
 
 
 def machine() -> str:

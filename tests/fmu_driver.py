@@ -62,7 +62,7 @@ class DrivenFmu:
         return json.loads(bytes(raw).decode("utf-8"))
 
     def close(self) -> None:
-        """Terminate and free the instance (the binary stays loaded: see fmu_glue.pin_own_binary)."""
+        """Terminate and free the instance (FMPy also unloads the binary)."""
         self.fmu.terminate()
         self.fmu.freeInstance()
 

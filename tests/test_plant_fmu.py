@@ -318,9 +318,10 @@ def test_bad_parameter_fails_initialisation_with_a_clear_message(
 
 
 def test_host_that_unloads_the_binary_exits_cleanly(plant_fmu: Path, tmp_path: Path) -> None:
-    """FMPy's simulate_fmu unloads the FMU's binary after the run; without the binary pinning
-    of fmu_glue this very script (the demo's open-loop run and plot) aborted at exit with
-    'corrupted double-linked list' (exit status 134), measured three times out of three."""
+    """FMPy's simulate_fmu unloads the FMU's binary after the run. With pythonfmu's binary as
+    it ships, this very script (the demo's open-loop run and plot) aborted at exit with
+    'corrupted double-linked list' (exit status 134) three times out of three: the binary
+    released its interpreter state twice (orchestrator.build.patch_pythonfmu_binary)."""
     script = textwrap.dedent(f"""
         import numpy as np
         from fmpy import simulate_fmu

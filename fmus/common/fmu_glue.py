@@ -23,16 +23,14 @@ pythonfmu 0.7.0 turns every Python exception into ``fmi2Fatal`` (its C++ wrapper
 return ``fmi2Error`` from Python), so the failing call returns fmi2Fatal after our fmi2Error log
 message; the host process keeps running and other instances are unaffected. pythonfmu also
 forwards log messages only to hosts that turned logging on, so ``fail`` writes the message to
-standard error as well.
+standard error as well. (pythonfmu's binary has a double release at exit that can abort the
+host; flexcosim build patches it: see orchestrator.build.patch_pythonfmu_binary.)
 """
 
 from __future__ import annotations
 
-import ctypes
 import math
-import os
 import sys
-from pathlib import Path
 from typing import Any
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -87,41 +85,6 @@ class Variable:
         self.depends_on = depends_on
 
 
-_PINNED_LIBRARIES: dict[str, Any] = {}
-
-
-def pin_own_binary(resources: str | None, model_identifier: str) -> None:
-    """Keep this FMU's shared library loaded for the life of the process.
-
-    Measured here: a Python host that unloads a pythonfmu binary after fmi2FreeInstance (FMPy's
-    ``simulate_fmu`` and ``fmpy simulate`` do, by dlclose) corrupts the heap, and the process
-    aborts at exit ("corrupted double-linked list"), because the interpreter outlives code and
-    data of the unloaded library. Taking one more reference to the already loaded library
-    (RTLD_NOLOAD: nothing new is loaded) makes the host's unload a no-op. Best effort: a host
-    that never loaded the binary this way (none known) simply skips it.
-    """
-    if not resources:
-        return
-    root = Path(resources).resolve().parent / "binaries"
-    if sys.platform.startswith("linux"):
-        candidates = [root / "linux64" / f"{model_identifier}.so"]
-        mode = getattr(os, "RTLD_NOLOAD", 0) | getattr(os, "RTLD_NOW", 2)
-    elif sys.platform == "darwin":
-        candidates = [root / "darwin64" / f"{model_identifier}.dylib"]
-        mode = getattr(os, "RTLD_NOLOAD", 0) | getattr(os, "RTLD_NOW", 2)
-    else:
-        candidates = [root / "win64" / f"{model_identifier}.dll"]
-        mode = 0
-    for path in candidates:
-        key = str(path)
-        if key in _PINNED_LIBRARIES or not path.exists():
-            continue
-        try:
-            _PINNED_LIBRARIES[key] = ctypes.CDLL(key, mode=mode)
-        except OSError:
-            pass
-
-
 _CAUSALITY = {
     "parameter": Fmi2Causality.parameter,
     "calculatedParameter": Fmi2Causality.calculatedParameter,
@@ -156,7 +119,6 @@ class FlexcosimSlave(Fmi2Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        pin_own_binary(self.resources, type(self).__name__)
         self.parameter_names = tuple(
             v.name for v in self.VARIABLES if v.causality == "parameter"
         )
@@ -167,6 +129,8 @@ class FlexcosimSlave(Fmi2Slave):
         self.outputs_stale = True
         self.model_started = False
         self.time = 0.0
+        self._real_getters: dict[int, Any] = {}
+        self._real_setters: dict[int, Any] = {}
         for var in self.VARIABLES:
             self.register_declared(var)
 
@@ -204,7 +168,32 @@ class FlexcosimSlave(Fmi2Slave):
         }
         if causality == "calculatedParameter":
             options["initial"] = Fmi2Initial.calculated
-        self.register_variable(cls(name, **options), nested=False)
+        variable = cls(name, **options)
+        self.register_variable(variable, nested=False)
+        if var.kind == "Real":
+            self._real_getters[variable.value_reference] = getter
+            if setter is not None:
+                self._real_setters[variable.value_reference] = setter
+
+    # -- the per-step FMI calls, faster than pythonfmu's generic loops --------------------------
+    def get_real(self, vrs: list[int]) -> list[float]:
+        """fmi2GetReal: one getter call per value reference, looked up in a prepared table."""
+        getters = self._real_getters
+        try:
+            return [getters[vr]() for vr in vrs]
+        except KeyError:
+            bad = next(vr for vr in vrs if vr not in getters)
+            raise TypeError(f"Variable with valueReference={bad} is not of type Real!") from None
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        """fmi2SetReal of Real inputs and parameters (outputs cannot be set)."""
+        setters = self._real_setters
+        try:
+            for vr, value in zip(vrs, values):
+                setters[vr](value)
+        except KeyError:
+            bad = next(vr for vr in vrs if vr not in setters)
+            raise TypeError(f"Variable with valueReference={bad} is not a settable Real") from None
 
     # -- values ----------------------------------------------------------------------------
     def parameter_values(self) -> dict[str, Any]:
@@ -251,9 +240,10 @@ class FlexcosimSlave(Fmi2Slave):
 
     def check_inputs(self, time: float) -> None:
         """Fail with a message naming the variable and the time if an input is not finite."""
+        values = self.__dict__
         for name in self.input_names:
-            value = self.__dict__[name]
-            if not math.isfinite(value):
+            value = values[name]
+            if value - value != 0.0:  # NaN or infinity (and cheaper than math.isfinite)
                 self.fail(f"input {name} = {value} is not finite at t = {time!r} s")
 
     # -- FMI hooks --------------------------------------------------------------------------
@@ -270,7 +260,7 @@ class FlexcosimSlave(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         if not self.model_started:
             self.fail("doStep called before initialisation ended")
-        if not (step_size > 0.0 and math.isfinite(step_size)):
+        if not 0.0 < step_size < math.inf:
             self.fail(f"communication step size {step_size} at t = {current_time!r} s: must be > 0")
         self.check_inputs(current_time)
         try:
