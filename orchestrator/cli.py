@@ -6,6 +6,8 @@ Errors are one line on stderr and a non-zero exit status, never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import sys
 from pathlib import Path
 
@@ -60,14 +62,21 @@ def _cmd_run(args: argparse.Namespace) -> None:
     system = load_system(args.ssp, args.set)
     for text in args.component_step or []:
         name, _, multiple = text.partition("=")
-        if name not in system.components or not multiple.isdigit():
+        if name not in system.components or not multiple.isdigit() or int(multiple) < 1:
             raise CliError(f"--component-step {text}: expected COMPONENT=N with N a positive integer")
         system.components[name].step_multiple = int(multiple)
     master = Master(system, step_size=args.step, algorithm=args.algorithm,
                     output_interval=args.output_interval)
-    bar = ProgressBar(f"{Path(args.ssp).name}")
-    result = master.run(stop_time=args.stop_time, progress=bar)
+    bar = ProgressBar(f"{Path(args.ssp).name}")  # keeps the real standard error
+    # flexcosim's FMUs also print their error messages to the process's standard error, for
+    # hosts that do not log (fmus/common/fmu_glue.py); here the message already reaches the
+    # one-line error below through the FMU's log, so it is held back to keep that one line.
+    fmu_stderr = io.StringIO()
+    with contextlib.redirect_stderr(fmu_stderr):
+        result = master.run(stop_time=args.stop_time, progress=bar)
     bar.close()
+    if result.error is None and fmu_stderr.getvalue():
+        sys.stderr.write(fmu_stderr.getvalue())
     output = Path(args.output) if args.output else Path(Path(args.ssp).stem + ".csv")
     write_csv(result.data, output)
     print(f"{output}: {len(result.data)} rows, {result.n_steps} steps of {result.step_size:g} s "
@@ -98,9 +107,16 @@ def _cmd_paper(args: argparse.Namespace) -> None:
         raise CliError("; ".join(f"law {run.law}: {run.error}" for run in failed))
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with usage errors in one line (the usage stays in --help)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="flexcosim",
         description="Co-simulation of a flexible-link robot with the NESO-ATSMC controller.",
     )

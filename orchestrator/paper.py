@@ -106,6 +106,46 @@ def run_example(example: int, build: Path, laws: tuple[int, ...] = PAPER_LAWS,
     return ExampleResult(example, runs, tau_min, tau_max, h, t_stop)
 
 
+@dataclass
+class Claim:
+    """One of the paper's comparative claims, measured on our plant."""
+
+    claim: str
+    holds: bool
+    evidence: str
+
+
+def check_claims(result: ExampleResult) -> list[Claim]:
+    """The paper's section IV claims, measured: what holds and what does not.
+
+    Faster tracking: the settling time to the 0.02 rad band (and ITAE). Control amplitude:
+    max |u| over the whole run. Chattering: the total variation of u per second. Laws 1, 2 and
+    3 must all be in ``result``.
+    """
+    m = {run.law: run.metrics for run in result.runs}
+    if not {1, 2, 3} <= set(m):
+        raise ValueError("the claims compare laws 1, 2 and 3")
+    claims = [
+        Claim("ATSMC (law 1) tracks faster than the method of ref. [1] (law 3)",
+              m[1].settling_time < m[3].settling_time,
+              f"settling to 0.02 rad: {m[1].settling_time:.3g} s vs {m[3].settling_time:.3g} s; "
+              f"ITAE {m[1].itae:.3g} vs {m[3].itae:.3g} rad.s2"),
+        Claim("the chattering-free law (law 2) has the smallest control amplitude",
+              m[2].max_abs_u < min(m[1].max_abs_u, m[3].max_abs_u),
+              f"max |u|: law 2 {m[2].max_abs_u:.3g}, law 1 {m[1].max_abs_u:.3g}, "
+              f"law 3 {m[3].max_abs_u:.3g} N.m"),
+        Claim("ATSMC (law 1) chatters less than the method of ref. [1] (law 3)",
+              m[1].total_variation_rate < m[3].total_variation_rate,
+              f"total variation of u: {m[1].total_variation_rate:.4g} vs "
+              f"{m[3].total_variation_rate:.4g} N.m/s"),
+        Claim("the chattering-free law (law 2) chatters less than the method of ref. [1] (law 3)",
+              m[2].total_variation_rate < m[3].total_variation_rate,
+              f"total variation of u: {m[2].total_variation_rate:.4g} vs "
+              f"{m[3].total_variation_rate:.4g} N.m/s"),
+    ]
+    return claims
+
+
 def metrics_table(result: ExampleResult) -> tuple[list[str], list[list[str]]]:
     """Header and rows of the metrics table (one row per law)."""
     fields = list(METRIC_UNITS)
@@ -144,6 +184,11 @@ def write_outputs(result: ExampleResult, out: Path) -> list[Path]:
              "| " + " | ".join(header) + " |",
              "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
+    if {1, 2, 3} <= {run.law for run in result.runs}:
+        lines += ["", "## The paper's claims, measured on this plant", "",
+                  "| claim | holds here | evidence |", "|---|---|---|"]
+        lines += [f"| {c.claim} | {'yes' if c.holds else 'no'} | {c.evidence} |"
+                  for c in check_claims(result)]
     failures = [f"- law {run.law}: {run.error}" for run in result.runs if run.error]
     if failures:
         lines += ["", "Runs that ended early:", *failures]
