@@ -31,6 +31,8 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e ".[test,tools,dask]"
+	@# ecospy installs its ecos program without the execute bit
+	-chmod +x $(VENV)/Scripts/ecos $(VENV)/Scripts/proxyfmu 2>/dev/null
 	touch $(STAMP)
 
 env: $(STAMP)

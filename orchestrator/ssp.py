@@ -1046,13 +1046,22 @@ def _serialize(root: etree._Element) -> bytes:
         root, pretty_print=True, encoding="UTF-8", xml_declaration=False)
 
 
+def _publish(temporary: str, path: Path) -> None:
+    """Give a finished temporary file the usual permissions (mkstemp makes it 0600, which
+    hides it from tools running as another user) and move it into place."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(temporary, 0o666 & ~umask)
+    os.replace(temporary, path)
+
+
 def _write_atomically(path: Path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         with os.fdopen(handle, "wb") as stream:
             stream.write(data)
-        os.replace(temporary, path)
+        _publish(temporary, path)
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
@@ -1135,7 +1144,7 @@ def write_ssp(system: System, path: str | os.PathLike[str], *,
                 _zip_entry(zf, relative, _serialize(ssv), compress=True)
             for fmu, entry in fmu_entries.items():
                 _zip_entry(zf, entry, fmu.read_bytes(), compress=False)  # already a zip
-        os.replace(temporary, path)
+        _publish(temporary, path)
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise

@@ -334,25 +334,19 @@ def test_outputs_are_a_function_of_the_inputs_and_the_state(built: Path, law: in
 
 
 @pytest.mark.parametrize("law", [1, 2])
-def test_observer_is_fed_the_u_the_host_last_read(built: Path, law: int) -> None:
-    """The adapter feeds the observer the u the host last read at the point (under Jacobi it
-    was read before the new inputs were set), else the u of the current inputs. From one
-    saved state at t_k, three ways into the same doStep with the same final inputs:
+def test_reading_outputs_never_changes_the_step(built: Path, law: int) -> None:
+    """FMI 2.0: a getReal must not change what doStep computes. From one saved state at t_k,
+    three ways into the same doStep with the same final inputs give bit-identical estimates:
 
-    A. set the inputs, read u (u_A), step;
-    B. set y' = y + 0.01 first, read u (u_B), set y back without reading u again, step;
+    A. set the inputs, read u, step;
+    B. set y' = y + 0.01 first, read u (a different value), set y back, step;
     C. set the inputs, read nothing, step.
 
-    C equals A bit for bit. B differs from A only through the observer's prediction
-    (neso_observer, current discrete ESO): x1- and x2- move by (h^2/2) g0 du and h g0 du
-    with du = u_B - u_A, and the correction at t_k + h with the same y gives
-    d x1_hat = beta^3 (h^2/2) g0 du, d x2_hat = h g0 du - l2 (h^2/2) g0 du,
-    d Omega_hat = -l3 (h^2/2) g0 du, beta = e^(-h/delta), l2 = 1.5 (1 - beta)^2 (1 + beta)/h,
-    l3 = (1 - beta)^3 / h^2: checked to a relative 1e-6 (the differences are ~1e-7 of values
-    ~1, so rounding of the values themselves limits it to ~1e-9)."""
+    (Hosts read differently: ecos reads every output once after the step and again after
+    writing the new inputs; libcosim once; our Gauss-Seidel exchange once, after writing.)"""
     fmu = _controller(built, law)
     vr_in = [fmu.vr[n] for n in CONTROLLER_INPUTS]
-    estimates = [fmu.vr[n] for n in ("x1_hat", "x2_hat", "Omega_hat")]
+    estimates = [fmu.vr[n] for n in ("x1_hat", "x2_hat", "Omega_hat", "u", "s", "theta_hat")]
     k = 500
     _drive(fmu, 0, k)
     inputs = _inputs_at(k)
@@ -374,21 +368,10 @@ def test_observer_is_fed_the_u_the_host_last_read(built: Path, law: int) -> None
     fmu.fmu.setFMUstate(saved)
     fmu.fmu.setReal(vr_in, inputs)
     c = finish()
-    g0, delta = fmu.get("g0"), fmu.get("delta")
     fmu.fmu.freeFMUstate(saved)
     fmu.close()
-
-    assert c == a
-    du = u_b - u_a
-    assert abs(du) > 1e-3
-    h = STEP
-    beta = math.exp(-h / delta)
-    l2 = 1.5 * (1.0 - beta) ** 2 * (1.0 + beta) / h
-    l3 = (1.0 - beta) ** 3 / h**2
-    shift = 0.5 * h * h * g0 * du
-    expected = (beta**3 * shift, h * g0 * du - l2 * shift, -l3 * shift)
-    for got_b, got_a, want in zip(b, a, expected):
-        assert got_b - got_a == pytest.approx(want, rel=1e-6)
+    assert abs(u_b - u_a) > 1e-3  # the intermediate read really saw another u
+    assert a == b == c
 
 
 # -- 4. Law 2's u is continuous, law 1's switches ---------------------------------------------------

@@ -124,8 +124,6 @@ class FlexcosimSlave(Fmi2Slave):
         )
         self.input_names = tuple(v.name for v in self.VARIABLES if v.causality == "input")
         self.output_values: dict[str, float] = {}
-        # outputs the host has read since the last step, as read (see NesoAtsmcController)
-        self.delivered: dict[str, float] = {}
         self.outputs_stale = True
         self.model_started = False
         self.time = 0.0
@@ -153,9 +151,7 @@ class FlexcosimSlave(Fmi2Slave):
             def getter(name: str = name) -> Any:
                 if self.outputs_stale:
                     self.refresh_outputs()
-                value = self.output_values[name]
-                self.delivered[name] = value
-                return value
+                return self.output_values[name]
 
             setter = None
         cls = Real if var.kind == "Real" else Integer
@@ -269,7 +265,6 @@ class FlexcosimSlave(Fmi2Slave):
             self.fail(f"step from t = {current_time!r} s failed: {error}")
         self.time = current_time + step_size
         self.outputs_stale = True
-        self.delivered.clear()
         return True
 
     def _get_fmu_state(self) -> dict[str, Any]:
@@ -277,7 +272,6 @@ class FlexcosimSlave(Fmi2Slave):
             "variables": {name: self.__dict__[name]
                           for name in self.parameter_names + self.input_names},
             "time": self.time,
-            "delivered": dict(self.delivered),
             "model_started": self.model_started,
             "model": self.model_state() if self.model_started else None,
         }
@@ -286,7 +280,6 @@ class FlexcosimSlave(Fmi2Slave):
         for name, value in state["variables"].items():
             self.__dict__[name] = value
         self.time = state["time"]
-        self.delivered = dict(state.get("delivered", {}))
         self.model_started = False
         if state["model_started"]:
             self.ensure_started()

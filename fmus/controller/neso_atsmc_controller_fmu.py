@@ -9,11 +9,14 @@ inputs and the internal state (direct feedthrough of y, r, dr, ddr, declared so 
 ModelStructure); reading them again gives the same values. doStep advances the observer, the
 integrals and the adaptation across the step with the u of the current inputs held.
 
-The observer is fed the torque the plant really receives: the u the host last read at this
-communication point, if it read one, else the u of the current inputs. The two differ under a
-Jacobi master, which reads u before it sets the new inputs y, r, ...: feeding the observer
-the recomputed u would then tell it a torque the plant never got (with a switching law, an
-error of tens of N.m in the observer's model, and Omega_hat errors of ~10 rad/s2).
+Reading an output never changes what doStep computes (FMI 2.0): the torque fed to the
+observer is the u of the inputs set when doStep is called. Under a Gauss-Seidel exchange
+(flexcosim's default) that is exactly the u the plant receives. A Jacobi master (libcosim,
+ecos, ``--algorithm jacobi``) reads u before it writes the new inputs, so the plant gets the
+u of the previous measurement while the observer integrates the u of the new one: the
+coupling error of Jacobi with direct feedthrough, which the step-size studies measure (with a
+switching law it shows as Omega_hat errors of ~10 rad/s2 at 1 ms). Wiring the plant's
+tau_applied and setting use_measured_torque = 1 feeds the observer the measured torque instead.
 """
 
 from __future__ import annotations
@@ -83,8 +86,7 @@ class NesoAtsmcController(FlexcosimSlave):
                 "theta_hat": theta_hat}
 
     def advance(self, time: float, step: float) -> None:
-        self.model.advance(time, step, self.y, self.r, self.dr, self.ddr, self.tau_applied,
-                           self.delivered.get("u"))
+        self.model.advance(time, step, self.y, self.r, self.dr, self.ddr, self.tau_applied)
 
     def model_state(self) -> dict[str, Any]:
         return self.model.get_state()

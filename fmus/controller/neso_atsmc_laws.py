@@ -531,17 +531,13 @@ class NesoAtsmcModel:
 
     def advance(
         self, t: float, h: float, y: float, r: float, dr: float, ddr: float,
-        tau_measured: float, u_delivered: float | None = None,
+        tau_measured: float,
     ) -> None:
         """Integrate observer, integrals and adaptation across [t, t + h], inputs held.
 
         The torque held across the step is the u that ``output`` gives at t; the observer is
         fed it, or tau_measured (taken as the torque applied across the step) when
-        use_measured_torque = 1. ``u_delivered``, when given, is the u the host actually read
-        at this communication point and passed to the plant: under a Jacobi master it was read
-        before the new inputs were set, so it differs from output() at the current inputs,
-        and the observer must be fed the torque the plant really gets (the FMU adapter passes
-        it; see neso_atsmc_controller_fmu).
+        use_measured_torque = 1.
         """
         if h < 0.0:
             raise ValueError(f"controller step h = {h} must be >= 0")
@@ -550,10 +546,7 @@ class NesoAtsmcModel:
         x1, x2, x3 = self.observer.estimates(y)
         terms = self._compute(y, r, dr, ddr, x1, x2, x3)
         self._update(h, terms)
-        if self.use_measured_torque:
-            u_obs = tau_measured
-        else:
-            u_obs = terms[0] if u_delivered is None else u_delivered
+        u_obs = tau_measured if self.use_measured_torque else terms[0]
         self.observer.advance(h, y, u_obs)
 
     # Each _lawN returns (u, s, adaptive gain, ...terms its _advance_lawN needs).
