@@ -20,8 +20,8 @@ def plant_open_loop(build: Path, out: Path) -> list[Path]:
     from fmpy.util import write_csv
 
     fmu = build / "fmus" / "FlexibleLinkPlant.fmu"
-    torque = np.array([(0.0, 1.0), (0.5, 1.0), (0.5, 0.0), (5.0, 0.0)],
-                      dtype=[("time", float), ("tau", float)])
+    torque = np.array([(0.0, 1.0, 0.0), (0.5, 1.0, 0.0), (0.5, 0.0, 0.0), (5.0, 0.0, 0.0)],
+                      dtype=[("time", float), ("tau", float), ("tau_ext", float)])
     result = simulate_fmu(str(fmu), stop_time=5.0, output_interval=1e-3, input=torque,
                           start_values={"theta0": 0.0, "dtheta0": 0.0, "d_cos": 0.0, "d_sin": 0.0})
     out.mkdir(parents=True, exist_ok=True)

@@ -132,7 +132,7 @@ def check_claims(result: ExampleResult) -> list[Claim]:
               f"ITAE {m[1].itae:.3g} vs {m[3].itae:.3g} rad.s2"),
         Claim("the chattering-free law (law 2) has the smallest control amplitude",
               m[2].max_abs_u < min(m[1].max_abs_u, m[3].max_abs_u),
-              f"max |u|: law 2 {m[2].max_abs_u:.3g}, law 1 {m[1].max_abs_u:.3g}, "
+              f"max abs(u): law 2 {m[2].max_abs_u:.3g}, law 1 {m[1].max_abs_u:.3g}, "
               f"law 3 {m[3].max_abs_u:.3g} N.m"),
         Claim("ATSMC (law 1) chatters less than the method of ref. [1] (law 3)",
               m[1].total_variation_rate < m[3].total_variation_rate,
