@@ -17,8 +17,10 @@ sys.path.insert(0, str(HERE))
 import bench_controller  # noqa: E402
 import bench_master  # noqa: E402
 import bench_plant  # noqa: E402
+import bench_study  # noqa: E402
 
-BENCHMARKS = {"plant": bench_plant, "controller": bench_controller, "master": bench_master}
+BENCHMARKS = {"plant": bench_plant, "controller": bench_controller, "master": bench_master,
+              "study": bench_study}
 
 
 def machine() -> str:

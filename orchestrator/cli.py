@@ -107,6 +107,85 @@ def _cmd_paper(args: argparse.Namespace) -> None:
         raise CliError("; ".join(f"law {run.law}: {run.error}" for run in failed))
 
 
+def _overrides(assignments: list[str] | None) -> dict[str, float | int | bool | str]:
+    """``--set component.variable=value`` options as a dict."""
+    pairs = [_parse_assignment(text) for text in assignments or []]
+    return {reference: _parse_value(value) for reference, value in pairs}
+
+
+def _cmd_study(args: argparse.Namespace) -> None:
+    from orchestrator.executor import make_executor
+    from orchestrator.progress import ProgressBar
+    from orchestrator.study import StudyConfig, run_study, summary_lines, write_results
+
+    config = StudyConfig(ssp=Path(args.ssp), steps=args.steps, algorithms=args.algorithms,
+                         controller_steps=args.controller_steps, controller=args.controller,
+                         stop_time=args.stop_time, reference_step=args.reference_step,
+                         transient=args.transient, bound=args.bound, error_grid=args.error_grid,
+                         parameters=_overrides(args.set))
+    out = Path(args.out) if args.out else Path("results") / f"study-{Path(args.ssp).stem}"
+    bar = ProgressBar("study")
+    with make_executor(workers=args.workers, scheduler=args.scheduler) as executor:
+        result = run_study(config, out=out, executor=executor, progress=bar)
+    bar.close()
+    paths = write_results(result, out)
+    if not args.no_plots:
+        from orchestrator.plotting import study_figures
+
+        paths += study_figures(result, out)
+    for path in paths:
+        print(path)
+    for line in summary_lines(result):
+        print(line)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> None:
+    from orchestrator.executor import make_executor
+    from orchestrator.progress import ProgressBar
+    from orchestrator.sweep import SweepConfig, parse_variation, run_sweep, summary_lines, write_results
+
+    config = SweepConfig(ssp=Path(args.ssp), variations=[parse_variation(v) for v in args.vary],
+                         samples=args.samples, seed=args.seed, levels=args.grid,
+                         algorithm=args.algorithm, step=args.step, stop_time=args.stop_time,
+                         controller=args.controller, controller_step=args.controller_step,
+                         transient=args.transient, bound=args.bound,
+                         parameters=_overrides(args.set))
+    out = Path(args.out) if args.out else Path("results") / f"sweep-{Path(args.ssp).stem}"
+    bar = ProgressBar("sweep")
+    with make_executor(workers=args.workers, scheduler=args.scheduler) as executor:
+        result = run_sweep(config, out=out, executor=executor, progress=bar)
+    bar.close()
+    paths = write_results(result, out)
+    if not args.no_plots:
+        from orchestrator.plotting import sweep_figures
+
+        paths += sweep_figures(result, out)
+    for path in paths:
+        print(path)
+    for line in summary_lines(result):
+        print(line)
+
+
+def _add_execution_options(command: argparse.ArgumentParser) -> None:
+    """Options shared by study and sweep: the run's analysis and where it executes."""
+    command.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
+    command.add_argument("--transient", type=float,
+                         help="transient window excluded from RMS/max and boundedness [s] "
+                              "(default: a quarter of the stop time)")
+    command.add_argument("--bound", type=float, default=1.0,
+                         help="a run is bounded if max |theta - r| after the transient stays "
+                              "below this [rad] (default 1)")
+    command.add_argument("--controller", default="controller",
+                         help="the controller component (default: controller)")
+    command.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
+                         help="override a parameter in every run (repeatable)")
+    command.add_argument("--out", help="output folder; runs.jsonl there makes a restart resume")
+    command.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    command.add_argument("--scheduler", metavar="ADDRESS",
+                         help="run on a Dask cluster (tcp://host:8786); the .ssp travels with the work")
+    command.add_argument("--no-plots", action="store_true", help="write results only")
+
+
 class OneLineParser(argparse.ArgumentParser):
     """argparse with usage errors in one line (the usage stays in --help)."""
 
@@ -147,6 +226,41 @@ def make_parser() -> argparse.ArgumentParser:
     paper.add_argument("--step", type=float, help="macro step [s] (default: the archive's, 1 ms)")
     paper.add_argument("--stop-time", type=float, help="default: the archive's, 20 s")
     paper.set_defaults(func=_cmd_paper)
+
+    study = sub.add_parser("study", help="step-size study: accuracy, stability and control "
+                                         "quality against the macro step")
+    study.add_argument("ssp", help=".ssp archive (or .ssd file / unpacked SSP folder)")
+    study.add_argument("--steps", type=float, nargs="+", required=True, metavar="H",
+                       help="macro steps [s]")
+    study.add_argument("--algorithms", nargs="+", choices=["jacobi", "gauss-seidel"],
+                       default=["jacobi", "gauss-seidel"], help="coupling schemes (default: both)")
+    study.add_argument("--controller-steps", type=float, nargs="+", metavar="C",
+                       help="controller sample times [s], each an integer multiple of every H "
+                            "(default: the controller steps with the macro step)")
+    study.add_argument("--reference-step", type=float,
+                       help="step of the Gauss-Seidel reference run (default: smallest H / 10)")
+    study.add_argument("--error-grid", type=float, metavar="DT",
+                       help="common grid of the errors [s], signals interpolated onto it "
+                            "(default: the least common multiple of the runs' sample spacings)")
+    _add_execution_options(study)
+    study.set_defaults(func=_cmd_study)
+
+    sweep = sub.add_parser("sweep", help="Monte Carlo or grid sweep of parameters: robustness")
+    sweep.add_argument("ssp", help=".ssp archive (or .ssd file / unpacked SSP folder)")
+    sweep.add_argument("--vary", action="append", required=True,
+                       metavar="COMPONENT.VARIABLE=LOW:HIGH|V1,V2,...",
+                       help="a varied parameter (repeatable): uniform range or value set")
+    sampling = sweep.add_mutually_exclusive_group(required=True)
+    sampling.add_argument("--samples", type=int, help="Monte Carlo: number of samples")
+    sampling.add_argument("--grid", type=int, metavar="K",
+                          help="full grid: K levels per range (value sets: all values)")
+    sweep.add_argument("--seed", type=int, default=0, help="Monte Carlo seed (default 0)")
+    sweep.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"], default="gauss-seidel")
+    sweep.add_argument("--step", type=float, help="macro step [s]; default: the archive's")
+    sweep.add_argument("--controller-step", type=float,
+                       help="controller sample time [s], an integer multiple of the step")
+    _add_execution_options(sweep)
+    sweep.set_defaults(func=_cmd_sweep)
     return parser
 
 

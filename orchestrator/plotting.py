@@ -163,3 +163,180 @@ def paper_figures(result, out: Path) -> list[Path]:
     axis.grid(alpha=0.3)
     paths.append(_save(fig, out / f"example{n}-tip-deflection.png"))
     return paths
+
+
+# -- step-size studies and parameter sweeps (orchestrator.study, orchestrator.sweep) ------------
+_STUDY_STYLES = {"gauss-seidel": ("tab:blue", "o"), "jacobi": ("tab:red", "s")}
+
+
+def _group_label(algorithm: str, group: float | None) -> str:
+    return algorithm if group is None else f"{algorithm}, C = {group * 1e3:g} ms"
+
+
+def _group_style(result, algorithm: str, group: float | None) -> tuple[str, str, str]:
+    """(color, marker, line style) of one (algorithm, controller step) group."""
+    color, marker = _STUDY_STYLES.get(algorithm, ("tab:gray", "^"))
+    groups = sorted({g for _, g in result.groups() if g is not None})
+    styles = ["-", "--", ":", "-."]
+    line = styles[groups.index(group) % len(styles)] if group is not None else "-"
+    return color, marker, line
+
+
+def _finite(values) -> np.ndarray:
+    return np.array([np.nan if v is None else float(v) for v in values], dtype=float)
+
+
+def study_figures(result, out: str | Path) -> list[Path]:
+    """Figures of a step-size study (an orchestrator.study.StudyResult) into ``out``.
+
+    - study-error-vs-step.png: RMS (filled) and max (open) error against the reference of
+      theta, dtheta and tip deflection against the macro step, log-log, with the fitted
+      slopes (dashed) and failed runs marked with a cross on the axis;
+    - study-control-vs-step.png: control measures against the macro step;
+    - study-wall-vs-error.png: wall time against the RMS theta error (the cost of accuracy).
+    """
+    plt = _pyplot()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    signals = [("theta", "theta [rad]"), ("dtheta", "dtheta [rad/s]"),
+               ("tip_deflection", "tip deflection [m]")]
+
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.4), squeeze=False)
+    for axis, (name, label) in zip(axes[0], signals):
+        for algorithm, group in result.groups():
+            rows = [r for r in result.runs if r["algorithm"] == algorithm and r["group"] == group]
+            color, marker, line = _group_style(result, algorithm, group)
+            good = [r for r in rows if r["status"] == "ok"]
+            h = _finite([r["step"] for r in good])
+            rms = _finite([r[f"error_{name}_rms"] for r in good])
+            peak = _finite([r[f"error_{name}_max"] for r in good])
+            keep = np.isfinite(rms) & (rms > 0)
+            fit = [o for o in result.orders if o["algorithm"] == algorithm
+                   and o["controller_step"] == group and o["signal"] == name
+                   and o["measure"] == "rms"]
+            order = fit[0]["order"] if fit else float("nan")
+            axis.loglog(h[keep], rms[keep], marker=marker, linestyle=line, color=color,
+                        label=f"{_group_label(algorithm, group)} RMS (p = {order:.2f})")
+            axis.loglog(h[keep], peak[keep], marker=marker, linestyle="none", color=color,
+                        markerfacecolor="none", alpha=0.7)
+            if fit and np.isfinite(order) and fit[0]["step_min"] is not None:
+                span = np.array([fit[0]["step_min"], fit[0]["step_max"]])
+                axis.loglog(span, 10 ** (fit[0]["intercept"] + order * np.log10(span)), "--",
+                            color=color, linewidth=0.8)
+            failed = [r["step"] for r in rows if r["status"] != "ok"]
+            if failed:
+                axis.plot(failed, [0.0] * len(failed), "x", color=color, markersize=9,
+                          clip_on=False, transform=axis.get_xaxis_transform())
+        axis.set(xlabel="macro step H [s]", ylabel=f"error of {label}",
+                 title=f"{name}: error against the reference")
+        axis.grid(alpha=0.3, which="both")
+        axis.legend(fontsize=7)
+    fig.suptitle(f"Step-size study: filled RMS, open max, dashed fit, x = failed run "
+                 f"(reference h = {result.config['reference_step']:g} s)")
+    paths.append(_save(fig, out / "study-error-vs-step.png"))
+
+    measures = [("rms_error", "RMS e after transient [rad]"), ("max_error", "max |e| [rad]"),
+                ("max_abs_u", "max |u| [N.m]"), ("control_effort", "int u^2 dt [N2.m2.s]"),
+                ("total_variation_rate", "TV(u) per s [N.m/s]"),
+                ("rms_observer_error", "RMS Omega_hat - Omega [rad/s2]")]
+    fig, axes = plt.subplots(2, 3, figsize=(14, 7), squeeze=False)
+    for axis, (name, label) in zip(axes.flat, measures):
+        spread: list[float] = []
+        for algorithm, group in result.groups():
+            rows = [r for r in result.runs if r["algorithm"] == algorithm and r["group"] == group
+                    and r["status"] == "ok"]
+            color, marker, line = _group_style(result, algorithm, group)
+            values = _finite([r[name] for r in rows])
+            h = _finite([r["step"] for r in rows])
+            keep = np.isfinite(values) & (values > 0)
+            axis.semilogx(h[keep], values[keep], marker=marker, linestyle=line, color=color,
+                          label=_group_label(algorithm, group))
+            spread.extend(values[keep])
+        if spread and max(spread) > 20 * min(spread):
+            axis.set_yscale("log")
+        axis.set(xlabel="macro step H [s]", ylabel=label)
+        axis.grid(alpha=0.3, which="both")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("Control measures (design/controller.md section 6) against the macro step, "
+                 "bounded runs")
+    paths.append(_save(fig, out / "study-control-vs-step.png"))
+
+    fig, axis = plt.subplots(figsize=(7.5, 5))
+    for algorithm, group in result.groups():
+        rows = [r for r in result.runs if r["algorithm"] == algorithm and r["group"] == group
+                and r["status"] == "ok"]
+        color, marker, line = _group_style(result, algorithm, group)
+        error = _finite([r["error_theta_rms"] for r in rows])
+        wall = _finite([r["wall_time"] for r in rows])
+        keep = np.isfinite(error) & (error > 0) & np.isfinite(wall)
+        axis.loglog(error[keep], wall[keep], marker=marker, linestyle=line, color=color,
+                    label=_group_label(algorithm, group))
+        for row, ok in zip(rows, keep):
+            if ok:
+                axis.annotate(f"{row['step'] * 1e3:g} ms", (row["error_theta_rms"], row["wall_time"]),
+                              fontsize=6, xytext=(3, 3), textcoords="offset points")
+    axis.set(xlabel="RMS error of theta against the reference [rad]", ylabel="wall time [s]",
+             title="Cost of accuracy")
+    axis.grid(alpha=0.3, which="both")
+    axis.legend(fontsize=8)
+    paths.append(_save(fig, out / "study-wall-vs-error.png"))
+    return paths
+
+
+def sweep_figures(result, out: str | Path, bins: int = 8) -> list[Path]:
+    """Figures of a parameter sweep (an orchestrator.sweep.SweepResult) into ``out``.
+
+    - sweep-rms-error.png: RMS tracking error against each varied parameter (log y; failed
+      runs as red crosses on the top axis);
+    - sweep-converged-share.png: the share of runs that converged (bounded), in bins of each
+      varied parameter, with the overall share in the title.
+    """
+    plt = _pyplot()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    varied = [name for name in result.varied
+              if all(isinstance(r[name], (int, float)) and not isinstance(r[name], bool)
+                     for r in result.runs)]
+    paths = []
+    if not varied:
+        return paths
+    fig, axes = plt.subplots(1, len(varied), figsize=(5 * len(varied), 4), squeeze=False)
+    for axis, name in zip(axes[0], varied):
+        good = [r for r in result.runs if r["status"] == "ok"]
+        bad = [r for r in result.runs if r["status"] != "ok"]
+        x = _finite([r[name] for r in good])
+        y = _finite([r["rms_error"] for r in good])
+        keep = np.isfinite(y) & (y > 0)
+        axis.semilogy(x[keep], y[keep], "o", color="tab:blue", label="converged")
+        if bad:
+            axis.plot([r[name] for r in bad], [1.0] * len(bad), "x", color="tab:red",
+                      markersize=9, clip_on=False, transform=axis.get_xaxis_transform(),
+                      label="failed")
+        axis.set(xlabel=name, ylabel="RMS tracking error after transient [rad]")
+        axis.grid(alpha=0.3, which="both")
+        axis.legend(fontsize=8)
+    fig.suptitle(f"Sweep: {len(result.runs)} runs")
+    paths.append(_save(fig, out / "sweep-rms-error.png"))
+
+    fig, axes = plt.subplots(1, len(varied), figsize=(5 * len(varied), 3.6), squeeze=False)
+    for axis, name in zip(axes[0], varied):
+        x = _finite([r[name] for r in result.runs])
+        ok = np.array([r["status"] == "ok" for r in result.runs])
+        low, high = np.nanmin(x), np.nanmax(x)
+        edges = np.linspace(low, high, bins + 1) if high > low else np.array([low - 0.5, low + 0.5])
+        index = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
+        counts = np.bincount(index, minlength=len(edges) - 1)
+        good = np.bincount(index, weights=ok.astype(float), minlength=len(edges) - 1)
+        share = np.divide(good, counts, out=np.full(len(counts), np.nan), where=counts > 0)
+        axis.bar(0.5 * (edges[:-1] + edges[1:]), share, width=np.diff(edges) * 0.9,
+                 color="tab:green")
+        for centre, value, count in zip(0.5 * (edges[:-1] + edges[1:]), share, counts):
+            if count:
+                axis.annotate(f"n={count}", (centre, value), fontsize=6, ha="center",
+                              xytext=(0, 2), textcoords="offset points")
+        axis.set(xlabel=name, ylabel="share converged", ylim=(0, 1.1))
+        axis.grid(alpha=0.3)
+    fig.suptitle(f"Share of runs that converged: {100 * result.converged_share:.0f} % overall")
+    paths.append(_save(fig, out / "sweep-converged-share.png"))
+    return paths
