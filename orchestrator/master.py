@@ -91,6 +91,11 @@ class Master:
             raise SystemDefinitionError(f"step size {step} must be a positive number")
         if not system.components:
             raise SystemDefinitionError("the system has no components")
+        for name, component in system.components.items():
+            multiple = component.step_multiple
+            if not isinstance(multiple, int) or isinstance(multiple, bool) or multiple < 1:
+                raise SystemDefinitionError(
+                    f"component '{name}': step_multiple {multiple!r} must be an integer >= 1")
         self.system = system
         self.step_size = float(step)
         self.algorithm = algorithm
@@ -169,8 +174,9 @@ class Master:
         if t_stop is None:
             raise SystemDefinitionError("no stop time: give one or set the DefaultExperiment")
         h = self.step_size
-        if not t_stop > t0:
-            raise SystemDefinitionError(f"stop time {t_stop} must be after the start time {t0}")
+        if not (t_stop > t0 and math.isfinite(t_stop) and math.isfinite(t0)):
+            raise SystemDefinitionError(
+                f"stop time {t_stop} must be a finite time after the start time {t0}")
         if h > t_stop - t0 + 1e-12 * abs(t_stop):
             raise SystemDefinitionError(
                 f"step size {h} is larger than the simulated time {t_stop - t0}")

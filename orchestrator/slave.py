@@ -10,6 +10,12 @@ Any status other than fmi2OK raises ``CosimError`` naming the component, the FMI
 time and the FMU's own log messages (the slave instantiates with logging on and keeps the
 messages it receives). The FMU's binary is never unloaded: a pythonfmu binary unloaded from a
 Python process corrupts the heap (see fmus/common/fmu_glue.py).
+
+After fmi2Fatal no further function of the instance is called, not even fmi2Terminate or
+fmi2FreeInstance (FMI 2.0, section 2.1.3: "It is not possible to call any other function"):
+the instance is leaked. pythonfmu 0.7.0 releases its Python objects when it reports fmi2Fatal
+and releases them again in fmi2FreeInstance; a host that frees the instance then crashes
+later, in the garbage collector (measured: segmentation fault at exit of ``flexcosim run``).
 """
 
 from __future__ import annotations
@@ -104,6 +110,7 @@ class Slave:
         self.output_values = (ctypes.c_double * 0)()
         self.n_inputs = 0
         self.n_outputs = 0
+        self.fatal = False  # the instance returned fmi2Fatal: call nothing on it any more
 
     # -- logging ---------------------------------------------------------------------------
     def _make_callbacks(self) -> fmi2CallbackFunctions:
@@ -131,6 +138,8 @@ class Slave:
 
     def _check(self, call: str, status: int, time: float | None = None) -> None:
         if status > 1:  # fmi2OK and fmi2Warning go on
+            if status == 4:
+                self.fatal = True
             raise self.failure(call, status, time)
 
     # -- life cycle --------------------------------------------------------------------------
@@ -157,7 +166,10 @@ class Slave:
                     self._functions["fmi2ExitInitializationMode"](self.c), self.time)
 
     def terminate(self) -> None:
-        """fmi2Terminate and fmi2FreeInstance (the binary stays loaded)."""
+        """fmi2Terminate and fmi2FreeInstance (the binary stays loaded); nothing after fmi2Fatal."""
+        if self.fatal:
+            self.c = None
+            return
         if getattr(self, "c", None):
             self._functions["fmi2Terminate"](self.c)
             self._functions["fmi2FreeInstance"](self.c)

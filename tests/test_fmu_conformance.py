@@ -151,7 +151,7 @@ def test_shipped_binary_has_the_double_release_patched(built: Path, name: str) -
     """The Linux binary inside each FMU returns at once from finalizePythonInterpreter (see
     orchestrator.build.patch_pythonfmu_binary), while pythonfmu's own copy still has the code
     that releases the interpreter state a second time."""
-    import pythonfmu
+    from importlib.metadata import distribution
 
     from orchestrator.build import elf_symbol_offset
 
@@ -159,8 +159,10 @@ def test_shipped_binary_has_the_double_release_patched(built: Path, name: str) -
         shipped = archive.read(f"binaries/linux64/{name}.so")
     offset = elf_symbol_offset(shipped, b"finalizePythonInterpreter")
     assert shipped[offset:offset + 5] == bytes.fromhex("f30f1efac3")
-    original = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64"
-                / "libpythonfmu-export.so").read_bytes()
+    # the installed distribution's binary (``import pythonfmu`` may find the copy an FMU
+    # loaded earlier in this process put on sys.path, which has no binaries)
+    original = Path(distribution("pythonfmu").locate_file(
+        "pythonfmu/resources/binaries/linux64/libpythonfmu-export.so")).read_bytes()
     assert original[offset:offset + 5] != shipped[offset:offset + 5]
     assert len(original) == len(shipped)
     differing = sum(a != b for a, b in zip(original, shipped))
