@@ -137,14 +137,14 @@ def _pure():
             u = controller.output(t, x[0], r, dr, ddr, 0.0)[0]
             tau_applied = plant.saturate(u)
             plant.outputs(t, x, u, 0.0)
-            controller.advance(t, STEP, x[0], r, dr, ddr, tau_applied, u)
+            controller.advance(t, STEP, x[0], r, dr, ddr, tau_applied)
             x = dyn.rk4_advance(plant, t, x, STEP, u, 0.0, 2e-3)
         return x[0]
 
     return run
 
 
-def run(build: Path, rounds: int = 3) -> dict:
+def run(build: Path, rounds: int = 5) -> dict:
     """Median wall time per macro step [us] of each variant, and ratios to our master."""
     archive = build / "ssp" / ARCHIVE
     variants = {

@@ -229,7 +229,8 @@ class Master:
                 transfers[index[c.start_component]].append(
                     (source.output_names.index(c.start_variable), target,
                      target.input_names.index(c.end_variable)))
-            record_plan = [(slaves[comp], slaves[comp].output_names.index(var)) for comp, var in columns]
+            record_plan = [(slaves[comp].output_values, slaves[comp].output_names.index(var),
+                            slaves[comp]) for comp, var in columns]
             multiples = [system.components[n].step_multiple for n in names]
 
             # the exchange at a communication point, for each pattern of components at a point
@@ -266,23 +267,41 @@ class Master:
             final_exchange[0]()
             self._record(recorder, t0, record_plan, final_exchange[1])
 
-            # the loop
-            stepping = [(slave, multiples[i]) for i, slave in enumerate(slave_list)]
+            # the loop: the FMI calls are the slaves' pre-bound ctypes calls (orchestrator.slave)
+            stepping = [(slave._step_call, slave._step_time, slave._step_size, multiples[i], slave)
+                        for i, slave in enumerate(slave_list)]
             progress_every = max(1, n_points // 100)
+            single_rate = period == 1
+            exchange, reread = compiled[0]
             for k in range(n_points):
                 t = t0 + k * h
-                due = patterns[k % period]
-                for i, (slave, m) in enumerate(stepping):
-                    if due[i]:
-                        slave_end = t0 + (k + m) * h
-                        if k + m >= n_points:
-                            slave_end = t_stop
-                        slave.do_step(t, slave_end - t)
                 k_next = k + 1
-                end = t_stop if k_next == n_points else t0 + k_next * h
-                exchange, reread = final_exchange if k_next == n_points else compiled[k_next % period]
+                last = k_next == n_points
+                end = t_stop if last else t0 + k_next * h
+                if single_rate:
+                    for call, step_time, step_size, _, slave in stepping:
+                        step_time.value = t
+                        step_size.value = end - t
+                        status = call()
+                        if status:
+                            slave._check("fmi2DoStep", status, t)
+                        slave.time = end
+                else:
+                    due = patterns[k % period]
+                    for i, (call, step_time, step_size, m, slave) in enumerate(stepping):
+                        if due[i]:
+                            slave_end = t_stop if k + m >= n_points else t0 + (k + m) * h
+                            step_time.value = t
+                            step_size.value = slave_end - t
+                            status = call()
+                            if status:
+                                slave._check("fmi2DoStep", status, t)
+                            slave.time = slave_end
+                    exchange, reread = compiled[k_next % period]
+                if last:
+                    exchange, reread = final_exchange
                 exchange()
-                if k_next % interval_steps == 0 or k_next == n_points:
+                if k_next % interval_steps == 0 or last:
                     self._record(recorder, end, record_plan, reread)
                 if progress is not None and k_next % progress_every == 0:
                     progress(k_next / n_points)
@@ -328,18 +347,24 @@ class Master:
         Recorded values are the ones exchanged (read before the new inputs are written), so
         no component is read twice.
         """
-        reading = [(slave, targets) for slave, targets, d in zip(slaves, transfers, due) if d]
-        writing = [slave for slave, d in zip(slaves, due) if d and slave.n_inputs]
+        reading = [(slave._get_call, slave) for slave, d in zip(slaves, due)
+                   if d and slave.n_outputs]
+        moves = [(slave.output_values, out_index, target.input_values, in_index)
+                 for slave, targets, d in zip(slaves, transfers, due) if d
+                 for out_index, target, in_index in targets]
+        writing = [(slave._set_call, slave) for slave, d in zip(slaves, due) if d and slave.n_inputs]
 
         def exchange() -> None:
-            for slave, _ in reading:
-                slave.get_outputs()
-            for slave, targets in reading:
-                values = slave.output_values
-                for out_index, target, in_index in targets:
-                    target.input_values[in_index] = values[out_index]
-            for slave in writing:
-                slave.set_inputs()
+            for call, slave in reading:
+                status = call()
+                if status:
+                    slave._check("fmi2GetReal", status, slave.time)
+            for values, out_index, target_values, in_index in moves:
+                target_values[in_index] = values[out_index]
+            for call, slave in writing:
+                status = call()
+                if status:
+                    slave._check("fmi2SetReal", status, slave.time)
 
         return exchange
 
@@ -403,14 +428,15 @@ class Master:
             for link in links:
                 if link[0] == action.component and link[1] in action.outputs:
                     target = slaves[link[2]]
-                    transfers.append((index_of(link[1]), target, target.input_names.index(link[3])))
+                    transfers.append((index_of(link[1]), target.input_values,
+                                      target.input_names.index(link[3])))
             steps.append((read, values, tuple(transfers)))
 
         def exchange() -> None:
             for read, values, transfers in steps:
                 read()
-                for value_index, target, input_index in transfers:
-                    target.input_values[input_index] = values[value_index]
+                for value_index, target_values, input_index in transfers:
+                    target_values[input_index] = values[value_index]
 
         return exchange, reread
 
@@ -418,9 +444,11 @@ class Master:
     def _record(recorder: Recorder, t: float, plan, reread: list[Slave]) -> None:
         for slave in reread:
             slave.get_outputs()
-        values = [slave.output_values[i] for slave, i in plan]
-        for (slave, i), value in zip(plan, values):
-            if value - value != 0.0:  # NaN or infinity
-                raise CosimError(slave.name, "output check", t,
-                                 f"{slave.output_names[i]} = {value} is not finite")
+        values = [array[i] for array, i, _ in plan]
+        total = sum(values)
+        if total - total != 0.0:  # a NaN or an infinity among them (or an overflowing sum)
+            for (_, i, slave), value in zip(plan, values):
+                if value - value != 0.0:
+                    raise CosimError(slave.name, "output check", t,
+                                     f"{slave.output_names[i]} = {value} is not finite")
         recorder.record(t, values)

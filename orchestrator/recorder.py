@@ -1,13 +1,15 @@
 """Sample chosen variables of a running system into a structured numpy array.
 
 Columns are ``time`` then one per recorded variable named ``component.variable`` (the CSV
-format of interfaces.md, which is FMPy's: a quoted header, ``time`` first). The array is
-allocated once for the whole run; ``record`` writes one row in place. If a run fails, the rows
+format of interfaces.md, which is FMPy's: a quoted header, ``time`` first). Rows are
+appended to one growing buffer of C doubles (``array('d')``: amortised O(1), no Python
+object per value); ``result()`` turns it into the structured array. If a run fails, the rows
 recorded so far are what ``result()`` returns, so they can still be written.
 """
 
 from __future__ import annotations
 
+from array import array
 from pathlib import Path
 
 import numpy as np
@@ -16,27 +18,26 @@ import numpy as np
 class Recorder:
     """Rows of (time, values...) at every ``interval_steps``-th base step."""
 
-    def __init__(self, columns: list[str], n_rows: int, interval_steps: int = 1) -> None:
+    def __init__(self, columns: list[str], n_rows: int = 0, interval_steps: int = 1) -> None:
         if interval_steps < 1:
             raise ValueError("the output interval must be a positive multiple of the step")
         self.columns = list(columns)
         self.interval_steps = interval_steps
-        self.data = np.zeros((max(n_rows, 1), len(columns) + 1))
+        self.buffer = array("d")  # rows back to back, as C doubles: appending is cheap
         self.n_rows = 0
 
     def record(self, time: float, values: list[float]) -> None:
         """Append one row (the caller decides when: every interval, and at the stop time)."""
-        if self.n_rows == self.data.shape[0]:
-            self.data = np.concatenate([self.data, np.zeros_like(self.data)])
-        row = self.data[self.n_rows]
-        row[0] = time
-        row[1:] = values
+        buffer = self.buffer
+        buffer.append(time)
+        buffer.extend(values)
         self.n_rows += 1
 
     def result(self) -> np.ndarray:
         """The recorded rows as a structured array with fields time, component.variable..."""
         dtype = np.dtype([("time", np.float64)] + [(name, np.float64) for name in self.columns])
-        rows = self.data[:self.n_rows]
+        rows = np.frombuffer(self.buffer, dtype=np.float64).reshape(self.n_rows,
+                                                                     len(self.columns) + 1)
         out = np.empty(self.n_rows, dtype=dtype)
         for index, name in enumerate(dtype.names):
             out[name] = rows[:, index]

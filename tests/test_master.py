@@ -450,10 +450,10 @@ EXPLODING_REFERENCE = {"shape": 2, "t_start": 1.0, "amplitude": 1e308}
 
 
 @pytest.mark.parametrize("algorithm, component, call, variable", [
-    # Gauss-Seidel passes u to the plant at once; the plant's input check fails the read of
-    # its tau_applied (fmi2Fatal from pythonfmu)
-    ("gauss-seidel", "plant", "fmi2GetReal", "input tau = nan"),
-    # Jacobi reads u before the plant uses it; the master's check of recorded values stops
+    # both: the master's check of the recorded values stops at the controller's u, where the
+    # NaN appears (the FMUs check their inputs when they step, and the plant would fail the
+    # next doStep: the run ends before)
+    ("gauss-seidel", "controller", "output check", "u = nan"),
     ("jacobi", "controller", "output check", "u = nan"),
 ])
 def test_failure_mid_way_names_component_call_and_time(fmus: dict[str, Path], algorithm: str,
@@ -496,7 +496,7 @@ def test_failure_mid_way_through_the_cli_keeps_the_csv(cli_inputs: dict[str, Pat
     match = re.fullmatch(r"flexcosim run: error: (\w+): (.+) failed at t = ([0-9.]+) s: .*"
                          r"\(the (\d+) rows recorded up to then are in (.+)\)", lines[0])
     assert match, lines[0]
-    assert match.group(1) == ("plant" if algorithm == "gauss-seidel" else "controller")
+    assert match.group(1) == "controller"
     assert Path(match.group(5)) == output
     rows = read_csv(output)
     assert len(rows) == int(match.group(4)) > 1000
@@ -516,7 +516,9 @@ for start, end in CONNECTIONS:
     system.connect(start, end)
 for _ in range(3):
     result = Master(system, 1e-3, "gauss-seidel", record=["plant.theta"]).run(1.1)
-    assert result.error is not None and result.error.call == "fmi2GetReal", result.error
+    # only theta is recorded, so the NaN torque reaches the plant and the controller (through
+    # tau_applied), whose doStep input checks fail: fmi2Fatal from pythonfmu
+    assert result.error is not None and result.error.call == "fmi2DoStep", result.error
     del result
     gc.collect()
 print("clean")

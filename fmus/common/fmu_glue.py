@@ -107,12 +107,13 @@ class FlexcosimSlave(Fmi2Slave):
 
     - ``check_parameters(values) -> list[str]``: problems with the parameter values;
     - ``start_model(values)``: build the model and its initial state from valid parameters;
-    - ``compute_outputs(time) -> dict``: every output for the current state and inputs;
+    - ``compute_outputs(time) -> sequence``: every output (and calculated parameter) for the
+      current state and inputs, in the order they are declared in ``VARIABLES``;
     - ``advance(time, step)``: advance the internal state from time to time + step;
     - ``model_state() -> dict`` and ``restore_model_state(dict)``: the internal state.
 
     Inputs and parameters are plain attributes named like the variables (set by the FMI
-    setters); outputs are stored in ``self.output_values``.
+    setters); outputs are stored in ``self.output_values`` (a tuple in ``output_order``).
     """
 
     VARIABLES: tuple[Variable, ...] = ()
@@ -123,14 +124,16 @@ class FlexcosimSlave(Fmi2Slave):
             v.name for v in self.VARIABLES if v.causality == "parameter"
         )
         self.input_names = tuple(v.name for v in self.VARIABLES if v.causality == "input")
-        self.output_values: dict[str, float] = {}
+        self.output_values: tuple = ()
+        self.output_order: list[str] = []  # outputs and calculated parameters, declared order
         self.outputs_stale = True
         self.model_started = False
         self.time = 0.0
-        self._real_getters: dict[int, Any] = {}
-        self._real_setters: dict[int, Any] = {}
+        self.output_names_declared = frozenset(
+            v.name for v in self.VARIABLES if v.causality in ("output", "calculatedParameter"))
         for var in self.VARIABLES:
             self.register_declared(var)
+        self._index_real_variables()
 
     # -- registration ----------------------------------------------------------------------
     def register_declared(self, var: Variable) -> None:
@@ -148,10 +151,13 @@ class FlexcosimSlave(Fmi2Slave):
                 self.outputs_stale = True
 
         else:
-            def getter(name: str = name) -> Any:
+            position = len(self.output_order)
+            self.output_order.append(name)
+
+            def getter(position: int = position) -> Any:
                 if self.outputs_stale:
                     self.refresh_outputs()
-                return self.output_values[name]
+                return self.output_values[position]
 
             setter = None
         cls = Real if var.kind == "Real" else Integer
@@ -164,32 +170,50 @@ class FlexcosimSlave(Fmi2Slave):
         }
         if causality == "calculatedParameter":
             options["initial"] = Fmi2Initial.calculated
-        variable = cls(name, **options)
-        self.register_variable(variable, nested=False)
-        if var.kind == "Real":
-            self._real_getters[variable.value_reference] = getter
-            if setter is not None:
-                self._real_setters[variable.value_reference] = setter
+        self.register_variable(cls(name, **options), nested=False)
 
     # -- the per-step FMI calls, faster than pythonfmu's generic loops --------------------------
+    def _index_real_variables(self) -> None:
+        """Tables of the fast get/set path: value reference -> Real value, output names."""
+        self._real_values: dict[int, float] = {}
+        self._settable_reals: dict[int, str] = {}
+        self._output_references: list[int] = []  # value references in output_order
+        for variable in self.vars.values():
+            if not isinstance(variable, Real):
+                continue
+            vr = variable.value_reference
+            if variable.name in self.output_names_declared:
+                self._output_references.append(vr)
+                self._real_values[vr] = 0.0
+            else:
+                self._settable_reals[vr] = variable.name
+                self._real_values[vr] = self.__dict__[variable.name]
+        self._output_vr_set = frozenset(self._output_references)
+
     def get_real(self, vrs: list[int]) -> list[float]:
-        """fmi2GetReal: one getter call per value reference, looked up in a prepared table."""
-        getters = self._real_getters
+        """fmi2GetReal: refresh the outputs once if needed, then one dict lookup per value."""
+        if self.outputs_stale and not self._output_vr_set.isdisjoint(vrs):
+            self.refresh_outputs()
+        values = self._real_values
         try:
-            return [getters[vr]() for vr in vrs]
+            return [values[vr] for vr in vrs]
         except KeyError:
-            bad = next(vr for vr in vrs if vr not in getters)
+            bad = next(vr for vr in vrs if vr not in values)
             raise TypeError(f"Variable with valueReference={bad} is not of type Real!") from None
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
         """fmi2SetReal of Real inputs and parameters (outputs cannot be set)."""
-        setters = self._real_setters
+        names = self._settable_reals
+        table = self._real_values
+        attributes = self.__dict__
         try:
             for vr, value in zip(vrs, values):
-                setters[vr](value)
+                attributes[names[vr]] = value
+                table[vr] = value
         except KeyError:
-            bad = next(vr for vr in vrs if vr not in setters)
+            bad = next(vr for vr in vrs if vr not in names)
             raise TypeError(f"Variable with valueReference={bad} is not a settable Real") from None
+        self.outputs_stale = True
 
     # -- values ----------------------------------------------------------------------------
     def parameter_values(self) -> dict[str, Any]:
@@ -230,8 +254,8 @@ class FlexcosimSlave(Fmi2Slave):
             # Initialisation mode: outputs follow the parameters set so far.
             self.ensure_started()
             self.model_started = False
-        self.check_inputs(self.time)
-        self.output_values = self.compute_outputs(self.time)
+        values = self.output_values = tuple(self.compute_outputs(self.time))
+        self._real_values.update(zip(self._output_references, values))
         self.outputs_stale = False
 
     def check_inputs(self, time: float) -> None:
@@ -279,6 +303,8 @@ class FlexcosimSlave(Fmi2Slave):
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
         for name, value in state["variables"].items():
             self.__dict__[name] = value
+        for vr, name in self._settable_reals.items():
+            self._real_values[vr] = self.__dict__[name]
         self.time = state["time"]
         self.model_started = False
         if state["model_started"]:
@@ -294,7 +320,7 @@ class FlexcosimSlave(Fmi2Slave):
     def start_model(self, values: dict[str, Any]) -> None:
         raise NotImplementedError
 
-    def compute_outputs(self, time: float) -> dict[str, float]:
+    def compute_outputs(self, time: float) -> tuple:
         raise NotImplementedError
 
     def advance(self, time: float, step: float) -> None:

@@ -79,11 +79,9 @@ class NesoAtsmcController(FlexcosimSlave):
         self.model = laws.NesoAtsmcModel(values)
         self.model.initialize(self.time, self.y)
 
-    def compute_outputs(self, time: float) -> dict[str, float]:
-        u, e, s, x1, x2, omega, theta_hat = self.model.output(
-            time, self.y, self.r, self.dr, self.ddr, self.tau_applied)
-        return {"u": u, "e": e, "s": s, "x1_hat": x1, "x2_hat": x2, "Omega_hat": omega,
-                "theta_hat": theta_hat}
+    def compute_outputs(self, time: float) -> tuple:
+        # (u, e, s, x1_hat, x2_hat, Omega_hat, theta_hat): the order of _OUTPUTS
+        return self.model.output(time, self.y, self.r, self.dr, self.ddr, self.tau_applied)
 
     def advance(self, time: float, step: float) -> None:
         self.model.advance(time, step, self.y, self.r, self.dr, self.ddr, self.tau_applied)

@@ -54,6 +54,10 @@ DEFAULT_PARAMETERS: dict[str, float] = {
     "dtheta0": 1.0,
 }
 
+#: The plant's outputs, in the order of output_values() and of the FMU's declaration.
+OUTPUT_NAMES = ("theta", "dtheta", "ddtheta", "tip_deflection", "tip_angle", "tau_applied",
+                "tau_total", "Omega", "energy", "power_dissipated")
+
 #: Allowed range of each parameter, as (predicate, text). The text is what an error says.
 PARAMETER_RANGES: dict[str, tuple] = {
     "J_hub": (lambda v: v > 0.0, "J_hub > 0"),
@@ -304,7 +308,11 @@ class FlexibleLinkModel:
         )
 
     def outputs(self, t: float, x: list[float], tau: float, tau_ext: float) -> dict[str, float]:
-        """Every output of the FMU at (t, x) with the current inputs (plant.md, interfaces.md).
+        """Every output of the FMU at (t, x) with the current inputs, by name (OUTPUT_NAMES)."""
+        return dict(zip(OUTPUT_NAMES, self.output_values(t, x, tau, tau_ext)))
+
+    def output_values(self, t: float, x: list[float], tau: float, tau_ext: float) -> tuple:
+        """The outputs of ``OUTPUT_NAMES`` at (t, x) with the current inputs, in that order.
 
         ``Omega = theta'' - g0 sat(tau)``: the lumped disturbance the observer estimates.
         Energy, dissipation, tip deflection and M_r* come from one pass over the modes (this
@@ -332,18 +340,18 @@ class FlexibleLinkModel:
         dmd = a * d_dot_d + m * ud * ud
         vmv = a * v_dot_v + m * uv * uv
         tau_total = tau_applied + tau_ext + (self.mr0 + dmd) * self.disturbance(t, x[0])
-        return {
-            "theta": x[0],
-            "dtheta": w,
-            "ddtheta": ddtheta,
-            "tip_deflection": tip,
-            "tip_angle": x[0] + tip / self.length,
-            "tau_applied": tau_applied,
-            "tau_total": tau_total,
-            "Omega": ddtheta - self.g0 * tau_applied,
-            "energy": 0.5 * (self.J_t + dmd) * w * w + w * hv + 0.5 * vmv + 0.5 * elastic,
-            "power_dissipated": self.b_hub * w * w + dissipated,
-        }
+        return (
+            x[0],                                       # theta
+            w,                                          # dtheta
+            ddtheta,                                    # ddtheta
+            tip,                                        # tip_deflection
+            x[0] + tip / self.length,                   # tip_angle
+            tau_applied,                                # tau_applied
+            tau_total,                                  # tau_total
+            ddtheta - self.g0 * tau_applied,            # Omega
+            0.5 * (self.J_t + dmd) * w * w + w * hv + 0.5 * vmv + 0.5 * elastic,  # energy
+            self.b_hub * w * w + dissipated,            # power_dissipated
+        )
 
 
 # -- integration across one communication step ------------------------------------------------

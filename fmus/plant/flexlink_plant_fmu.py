@@ -112,10 +112,9 @@ class FlexibleLinkPlant(FlexcosimSlave):
         self.rtol, self.atol = values["rtol"], values["atol"]
         self.h_adaptive = 0.0  # adaptive integrator's proposed step (0: not yet chosen)
 
-    def compute_outputs(self, time: float) -> dict[str, float]:
-        values = self.model.outputs(time, self.state, self.tau, self.tau_ext)
-        values["g0"] = self.model.g0
-        return values
+    def compute_outputs(self, time: float) -> tuple:
+        # dyn.OUTPUT_NAMES is the order of the outputs declared above; g0 comes last
+        return (*self.model.output_values(time, self.state, self.tau, self.tau_ext), self.model.g0)
 
     def advance(self, time: float, step: float) -> None:
         if self.integrator == 1:
@@ -137,3 +136,8 @@ class FlexibleLinkPlant(FlexcosimSlave):
     def restore_model_state(self, state: dict[str, Any]) -> None:
         self.state = list(state["x"])
         self.h_adaptive = state["h_adaptive"]
+
+
+if tuple(v.name for v in FlexibleLinkPlant.VARIABLES if v.causality == "output") != dyn.OUTPUT_NAMES:
+    raise RuntimeError("FlexibleLinkPlant.VARIABLES must declare the outputs in the order of "
+                       "flexlink_dynamics.OUTPUT_NAMES (compute_outputs returns them so)")

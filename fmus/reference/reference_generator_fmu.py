@@ -45,9 +45,8 @@ class ReferenceGenerator(FlexcosimSlave):
     def start_model(self, values: dict[str, Any]) -> None:
         self.trajectory_parameters = dict(values)
 
-    def compute_outputs(self, time: float) -> dict[str, float]:
-        r, dr, ddr = traj.reference(time, self.trajectory_parameters)
-        return {"r": r, "dr": dr, "ddr": ddr}
+    def compute_outputs(self, time: float) -> tuple:
+        return traj.reference(time, self.trajectory_parameters)  # (r, dr, ddr)
 
     def advance(self, time: float, step: float) -> None:
         """Nothing to integrate: the outputs are functions of the time the glue keeps."""
