@@ -11,6 +11,8 @@ import io
 import sys
 from pathlib import Path
 
+from orchestrator.system import parse_value
+
 
 class CliError(Exception):
     """An error to report to the user in one line."""
@@ -30,17 +32,6 @@ def _parse_assignment(text: str) -> tuple[str, str]:
     return reference.strip(), value.strip()
 
 
-def _parse_value(value: str) -> float | int | bool | str:
-    for convert in (int, float):
-        try:
-            return convert(value)
-        except ValueError:
-            pass
-    if value.lower() in ("true", "false"):
-        return value.lower() == "true"
-    return value
-
-
 def load_system(path: str, assignments: list[str] | None = None):
     """Read an .ssp/.ssd (or unpacked folder) and apply ``component.variable=value`` overrides."""
     from orchestrator.ssp import read_system
@@ -50,7 +41,7 @@ def load_system(path: str, assignments: list[str] | None = None):
     system = read_system(path)
     for text in assignments or []:
         reference, value = _parse_assignment(text)
-        system.set_parameter(reference, _parse_value(value))
+        system.set_parameter(reference, parse_value(value))
     return system
 
 
@@ -110,12 +101,11 @@ def _cmd_paper(args: argparse.Namespace) -> None:
 def _overrides(assignments: list[str] | None) -> dict[str, float | int | bool | str]:
     """``--set component.variable=value`` options as a dict."""
     pairs = [_parse_assignment(text) for text in assignments or []]
-    return {reference: _parse_value(value) for reference, value in pairs}
+    return {reference: parse_value(value) for reference, value in pairs}
 
 
 def _cmd_study(args: argparse.Namespace) -> None:
-    from orchestrator.executor import make_executor
-    from orchestrator.progress import ProgressBar
+    from orchestrator.plotting import study_figures
     from orchestrator.study import StudyConfig, run_study, summary_lines, write_results
 
     config = StudyConfig(ssp=Path(args.ssp), steps=args.steps, algorithms=args.algorithms,
@@ -123,25 +113,32 @@ def _cmd_study(args: argparse.Namespace) -> None:
                          stop_time=args.stop_time, reference_step=args.reference_step,
                          transient=args.transient, bound=args.bound, error_grid=args.error_grid,
                          parameters=_overrides(args.set))
-    out = Path(args.out) if args.out else Path("results") / f"study-{Path(args.ssp).stem}"
-    bar = ProgressBar("study")
-    with make_executor(workers=args.workers, scheduler=args.scheduler) as executor:
-        result = run_study(config, out=out, executor=executor, progress=bar)
-    bar.close()
-    paths = write_results(result, out)
-    if not args.no_plots:
-        from orchestrator.plotting import study_figures
+    _execute_and_report(args, "study", run_study, config, write_results, study_figures,
+                        summary_lines)
 
-        paths += study_figures(result, out)
+
+def _execute_and_report(args: argparse.Namespace, kind: str, run, config, write, figures,
+                        summary) -> None:
+    """The common tail of study and sweep: execute with a progress bar, write, plot, report."""
+    from orchestrator.executor import make_executor
+    from orchestrator.progress import ProgressBar
+
+    out = Path(args.out) if args.out else Path("results") / f"{kind}-{Path(args.ssp).stem}"
+    bar = ProgressBar(kind)
+    with make_executor(workers=args.workers, scheduler=args.scheduler) as executor:
+        result = run(config, out=out, executor=executor, progress=bar)
+    bar.close()
+    paths = write(result, out)
+    if not args.no_plots:
+        paths += figures(result, out)
     for path in paths:
         print(path)
-    for line in summary_lines(result):
+    for line in summary(result):
         print(line)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> None:
-    from orchestrator.executor import make_executor
-    from orchestrator.progress import ProgressBar
+    from orchestrator.plotting import sweep_figures
     from orchestrator.sweep import SweepConfig, parse_variation, run_sweep, summary_lines, write_results
 
     config = SweepConfig(ssp=Path(args.ssp), variations=[parse_variation(v) for v in args.vary],
@@ -150,20 +147,8 @@ def _cmd_sweep(args: argparse.Namespace) -> None:
                          controller=args.controller, controller_step=args.controller_step,
                          transient=args.transient, bound=args.bound,
                          parameters=_overrides(args.set))
-    out = Path(args.out) if args.out else Path("results") / f"sweep-{Path(args.ssp).stem}"
-    bar = ProgressBar("sweep")
-    with make_executor(workers=args.workers, scheduler=args.scheduler) as executor:
-        result = run_sweep(config, out=out, executor=executor, progress=bar)
-    bar.close()
-    paths = write_results(result, out)
-    if not args.no_plots:
-        from orchestrator.plotting import sweep_figures
-
-        paths += sweep_figures(result, out)
-    for path in paths:
-        print(path)
-    for line in summary_lines(result):
-        print(line)
+    _execute_and_report(args, "sweep", run_sweep, config, write_results, sweep_figures,
+                        summary_lines)
 
 
 def _add_execution_options(command: argparse.ArgumentParser) -> None:

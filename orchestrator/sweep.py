@@ -47,7 +47,7 @@ from orchestrator.study import (
     step_multiple_of,
     write_table,
 )
-from orchestrator.system import ParameterValue
+from orchestrator.system import ParameterValue, parse_value
 
 
 @dataclass(frozen=True)
@@ -80,17 +80,6 @@ class Variation:
         return [float(p) for p in points]
 
 
-def _number(text: str) -> ParameterValue:
-    for convert in (int, float):
-        try:
-            return convert(text)
-        except ValueError:
-            pass
-    if text.lower() in ("true", "false"):
-        return text.lower() == "true"
-    return text
-
-
 def parse_variation(text: str) -> Variation:
     """``component.variable=LOW:HIGH`` or ``component.variable=V1,V2,...``."""
     reference, sep, spec = text.partition("=")
@@ -108,7 +97,7 @@ def parse_variation(text: str) -> Variation:
             raise StudyError(f"--vary {text}: need finite LOW <= HIGH")
         integer = all(part.strip().lstrip("+-").isdigit() for part in (low_text, high_text))
         return Variation(reference, low, high, None, integer)
-    values = tuple(_number(v.strip()) for v in spec.split(",") if v.strip())
+    values = tuple(parse_value(v.strip()) for v in spec.split(",") if v.strip())
     if not values:
         raise StudyError(f"--vary {text}: no values")
     return Variation(reference, values=values)

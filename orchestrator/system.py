@@ -56,6 +56,18 @@ class Connection:
                 f"{self.end_component}.{self.end_variable}")
 
 
+def parse_value(text: str) -> ParameterValue:
+    """A parameter value written on a command line: int, float, true/false, or the string."""
+    for convert in (int, float):
+        try:
+            return convert(text)
+        except ValueError:
+            pass
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    return text
+
+
 def split_reference(reference: str) -> tuple[str, str]:
     """'plant.theta' -> ('plant', 'theta'); the variable part may itself contain dots."""
     component, sep, variable = reference.partition(".")
