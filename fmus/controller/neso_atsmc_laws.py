@@ -473,6 +473,7 @@ class NesoAtsmcModel:
         theta_hat = theta_hat0, integrals and w zero, a = st_a0, law 2's u_s pending (set at
         the first step so that u(t0) = cf_u0). t0 is not needed: every law is time-invariant."""
         p = self.parameters
+        self._last_terms = None
         self.observer.reset(y0, p["x2_hat0"], p["Omega_hat0"], 0.0)
         self.theta_hat = p["theta_hat0"]
         self.int_s = 0.0
@@ -503,6 +504,7 @@ class NesoAtsmcModel:
         bad = [k for k, v in values.items() if not math.isfinite(v)]
         if bad:
             raise ValueError(f"controller state has non-finite {', '.join(bad)}")
+        self._last_terms = None
         self.observer.reset(values["x1_hat"], values["x2_hat"], values["Omega_hat"],
                             values["obs_h_last"])
         self.theta_hat = values["theta_hat"]
@@ -527,6 +529,8 @@ class NesoAtsmcModel:
         """
         x1, x2, x3 = self.observer.estimates(y)
         terms = self._compute(y, r, dr, ddr, x1, x2, x3)
+        # advance() at the same inputs (a Gauss-Seidel master reads u, then steps) reuses these
+        self._last_terms = (y, r, dr, ddr, terms)
         return (terms[0], y - r, terms[1], x1, x2, x3, terms[2])
 
     def advance(
@@ -543,8 +547,13 @@ class NesoAtsmcModel:
             raise ValueError(f"controller step h = {h} must be >= 0")
         if h == 0.0:
             return
-        x1, x2, x3 = self.observer.estimates(y)
-        terms = self._compute(y, r, dr, ddr, x1, x2, x3)
+        last = self._last_terms
+        if last is not None and last[0] == y and last[1] == r and last[2] == dr and last[3] == ddr:
+            terms = last[4]
+        else:
+            x1, x2, x3 = self.observer.estimates(y)
+            terms = self._compute(y, r, dr, ddr, x1, x2, x3)
+        self._last_terms = None  # the state changes below
         self._update(h, terms)
         u_obs = tau_measured if self.use_measured_torque else terms[0]
         self.observer.advance(h, y, u_obs)

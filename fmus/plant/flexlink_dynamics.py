@@ -312,14 +312,22 @@ class FlexibleLinkModel:
         return dict(zip(OUTPUT_NAMES, self.output_values(t, x, tau, tau_ext)))
 
     def output_values(self, t: float, x: list[float], tau: float, tau_ext: float) -> tuple:
-        """The outputs of ``OUTPUT_NAMES`` at (t, x) with the current inputs, in that order.
+        """The outputs of ``OUTPUT_NAMES`` at (t, x) with the current inputs, in that order."""
+        return self.outputs_and_derivatives(t, x, tau, tau_ext)[0]
+
+    def outputs_and_derivatives(self, t: float, x: list[float], tau: float,
+                                tau_ext: float) -> tuple[tuple, list[float]]:
+        """(output_values(...), derivatives(...)) at (t, x): the derivative is computed for
+        ddtheta anyway, and it is RK4's first stage if the step starts from here with the same
+        inputs (rk4_advance's ``k1``), which is how a Gauss-Seidel master proceeds.
 
         ``Omega = theta'' - g0 sat(tau)``: the lumped disturbance the observer estimates.
         Energy, dissipation, tip deflection and M_r* come from one pass over the modes (this
         runs once per communication step, so it is written out like the derivatives).
         """
         tau_applied = self.saturate(tau)
-        ddtheta = self.derivatives_applied(t, x, tau_applied, tau_ext)[1]
+        derivative = self.derivatives_applied(t, x, tau_applied, tau_ext)
+        ddtheta = derivative[1]
         n = self.n
         w = x[1]
         a = self.a
@@ -351,7 +359,7 @@ class FlexibleLinkModel:
             ddtheta - self.g0 * tau_applied,            # Omega
             0.5 * (self.J_t + dmd) * w * w + w * hv + 0.5 * vmv + 0.5 * elastic,  # energy
             self.b_hub * w * w + dissipated,            # power_dissipated
-        )
+        ), derivative
 
 
 # -- integration across one communication step ------------------------------------------------
@@ -364,12 +372,14 @@ def rk4_advance(
     tau: float,
     tau_ext: float,
     max_internal_step: float,
+    k1: list[float] | None = None,
 ) -> list[float]:
     """Advance x from t to t + step with classical RK4, inputs held (zero-order hold).
 
     The step is split into ``ceil(step / max_internal_step)`` equal substeps, so any
     communication step works and the last substep ends exactly at t + step. The substep time
-    is computed as ``t + k * hs`` (never accumulated), so no drift builds up.
+    is computed as ``t + k * hs`` (never accumulated), so no drift builds up. ``k1``, if
+    given, is the derivative at (t, x) with these inputs, already computed by the caller.
     """
     tau_applied = model.saturate(tau)
     n_sub = max(1, math.ceil(step / max_internal_step - 1e-12))
@@ -379,7 +389,8 @@ def rk4_advance(
     f = model.derivatives_applied
     for k in range(n_sub):
         tk = t + k * hs
-        k1 = f(tk, x, tau_applied, tau_ext)
+        if k1 is None or k:
+            k1 = f(tk, x, tau_applied, tau_ext)
         k2 = f(tk + half, [xi + half * ki for xi, ki in zip(x, k1)], tau_applied, tau_ext)
         k3 = f(tk + half, [xi + half * ki for xi, ki in zip(x, k2)], tau_applied, tau_ext)
         k4 = f(tk + hs, [xi + hs * ki for xi, ki in zip(x, k3)], tau_applied, tau_ext)

@@ -111,16 +111,27 @@ class FlexibleLinkPlant(FlexcosimSlave):
         self.max_internal_step = values["max_internal_step"]
         self.rtol, self.atol = values["rtol"], values["atol"]
         self.h_adaptive = 0.0  # adaptive integrator's proposed step (0: not yet chosen)
+        self.first_stage = None  # (time, tau, tau_ext, state, derivative) of the last outputs
 
     def compute_outputs(self, time: float) -> tuple:
         # dyn.OUTPUT_NAMES is the order of the outputs declared above; g0 comes last
-        return (*self.model.output_values(time, self.state, self.tau, self.tau_ext), self.model.g0)
+        values, derivative = self.model.outputs_and_derivatives(time, self.state, self.tau,
+                                                                self.tau_ext)
+        # RK4's first stage if the next step starts here with these inputs
+        self.first_stage = (time, self.tau, self.tau_ext, self.state, derivative)
+        return (*values, self.model.g0)
 
     def advance(self, time: float, step: float) -> None:
         if self.integrator == 1:
+            stage = self.first_stage
+            k1 = None
+            if (stage is not None and stage[3] is self.state and stage[0] == time
+                    and stage[1] == self.tau and stage[2] == self.tau_ext):
+                k1 = stage[4]
+            self.first_stage = None
             self.state = dyn.rk4_advance(
-                self.model, time, self.state, step, self.tau, self.tau_ext, self.max_internal_step
-            )
+                self.model, time, self.state, step, self.tau, self.tau_ext, self.max_internal_step,
+                k1)
         else:
             self.state, self.h_adaptive = dyn.dopri5_advance(
                 self.model, time, self.state, step, self.tau, self.tau_ext,
@@ -134,6 +145,7 @@ class FlexibleLinkPlant(FlexcosimSlave):
         return {"x": list(self.state), "h_adaptive": self.h_adaptive}
 
     def restore_model_state(self, state: dict[str, Any]) -> None:
+        self.first_stage = None
         self.state = list(state["x"])
         self.h_adaptive = state["h_adaptive"]
 
