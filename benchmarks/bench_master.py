@@ -144,7 +144,7 @@ def _pure():
     return run
 
 
-def run(build: Path, rounds: int = 5) -> dict:
+def run(build: Path, rounds: int = 7) -> dict:
     """Median wall time per macro step [us] of each variant, and ratios to our master."""
     archive = build / "ssp" / ARCHIVE
     variants = {

@@ -122,6 +122,11 @@ class FlexibleLinkPlant(FlexcosimSlave):
         return (*values, self.model.g0)
 
     def advance(self, time: float, step: float) -> None:
+        if abs(time - self.time) <= 1e-9 * step:
+            # The same communication point: the host's t_k and our t_(k-1) + h differ by
+            # rounding only. Start from our own time, whether or not outputs were read, so
+            # that the first RK4 stage of the outputs just computed can be reused exactly.
+            time = self.time
         if self.integrator == 1:
             stage = self.first_stage
             k1 = None
