@@ -20,13 +20,14 @@ errors and its branches are those of a real run.
 
 from __future__ import annotations
 
-import ctypes
 import math
 import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from bench_plant import build_null_fmu, fmu_loop
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
@@ -51,33 +52,6 @@ def _input_sequence() -> list[tuple[float, float, float, float, float]]:
     return rows
 
 
-def _fmu_loop(fmu_path: Path, inputs: tuple[str, ...], outputs: tuple[str, ...],
-              sequence: list, start_values: dict | None = None):
-    from fmu_driver import DrivenFmu
-
-    driven = DrivenFmu(fmu_path, start_values=start_values)
-    fmu = driven.fmu
-    in_vr = (ctypes.c_uint * len(inputs))(*[driven.vr[n] for n in inputs])
-    out_vr = (ctypes.c_uint * len(outputs))(*[driven.vr[n] for n in outputs])
-    in_val = (ctypes.c_double * len(inputs))()
-    out_val = (ctypes.c_double * len(outputs))()
-    n_in, n_out = len(inputs), len(outputs)
-    set_real, get_real, do_step = fmu.fmi2SetReal, fmu.fmi2GetReal, fmu.fmi2DoStep
-    component = fmu.component
-    state = {"k": 0}
-
-    def run(n: int) -> None:
-        k = state["k"]
-        for i in range(k, k + n):
-            in_val[:] = sequence[i % PERIOD][:n_in]
-            set_real(component, in_vr, n_in, in_val)
-            do_step(component, i * STEP, STEP, 1)
-            get_real(component, out_vr, n_out, out_val)
-        state["k"] = k + n
-
-    return run, driven
-
-
 def _pure_loop(law: int, sequence: list):
     import neso_atsmc_laws as laws
 
@@ -98,12 +72,6 @@ def _pure_loop(law: int, sequence: list):
     return run
 
 
-def build_null_fmu(out_dir: Path) -> Path:
-    from pythonfmu.builder import FmuBuilder
-
-    return Path(FmuBuilder.build_FMU(HERE / "null_slave_fmu.py", dest=out_dir))
-
-
 def run(build: Path, rounds: int = 7, steps_per_round: int = 2000) -> dict:
     """Median microseconds per step of each variant and law, and the FMU / pure ratios."""
     sequence = _input_sequence()
@@ -114,12 +82,12 @@ def run(build: Path, rounds: int = 7, steps_per_round: int = 2000) -> dict:
         instances = []
         for law in LAWS:
             first = dict(zip(INPUTS, sequence[0]))
-            fmu_run, driven = _fmu_loop(controller_fmu, INPUTS, OUTPUTS, sequence,
+            fmu_run, driven = fmu_loop(controller_fmu, INPUTS, OUTPUTS, sequence,
                                         {"law": law, **first})
             instances.append(driven)
             variants[f"fmu{law}"] = fmu_run
             variants[f"pure{law}"] = _pure_loop(law, sequence)
-        null_run, null = _fmu_loop(null_fmu, ("u",) * len(INPUTS), ("y",) * len(OUTPUTS), sequence)
+        null_run, null = fmu_loop(null_fmu, ("u",) * len(INPUTS), ("y",) * len(OUTPUTS), sequence)
         instances.append(null)
         variants["overhead"] = null_run
         samples: dict[str, list[float]] = {name: [] for name in variants}

@@ -26,28 +26,37 @@ sys.path.insert(0, str(REPO / "tests"))
 STEP = 1e-3
 
 
-def _fmu_loop(fmu_path: Path, inputs: list[str], outputs: list[str]):
-    from fmu_driver import DrivenFmu
+def fmu_loop(fmu_path: Path, inputs, outputs, sequence: list | None = None,
+             start_values: dict | None = None):
+    """(run(n), driven): n steps of setReal(inputs), doStep, getReal(outputs) at 1 ms.
 
-    driven = DrivenFmu(fmu_path)
-    fmu = driven.fmu
+    The inputs are ``sequence[i % len(sequence)]`` at step i (by default 0.1 for every input).
+    FMPy's ctypes functions are called with arrays built once: what a lean master does.
+    """
     import ctypes
 
-    in_vr = (ctypes.c_uint * len(inputs))(*[driven.vr[n] for n in inputs])
-    out_vr = (ctypes.c_uint * len(outputs))(*[driven.vr[n] for n in outputs])
-    in_val = (ctypes.c_double * len(inputs))()
-    out_val = (ctypes.c_double * len(outputs))()
+    from fmu_driver import DrivenFmu
+
+    driven = DrivenFmu(fmu_path, start_values=start_values)
+    fmu = driven.fmu
+    n_in, n_out = len(inputs), len(outputs)
+    in_vr = (ctypes.c_uint * n_in)(*[driven.vr[n] for n in inputs])
+    out_vr = (ctypes.c_uint * n_out)(*[driven.vr[n] for n in outputs])
+    in_val = (ctypes.c_double * n_in)()
+    out_val = (ctypes.c_double * n_out)()
     set_real, get_real, do_step = fmu.fmi2SetReal, fmu.fmi2GetReal, fmu.fmi2DoStep
     component = fmu.component
+    sequence = sequence or [(0.1,) * n_in]
+    period = len(sequence)
     state = {"k": 0}
 
     def run(n: int) -> None:
         k = state["k"]
         for i in range(k, k + n):
-            in_val[0] = 0.1
-            set_real(component, in_vr, len(inputs), in_val)
+            in_val[:] = sequence[i % period][:n_in]
+            set_real(component, in_vr, n_in, in_val)
             do_step(component, i * STEP, STEP, 1)
-            get_real(component, out_vr, len(outputs), out_val)
+            get_real(component, out_vr, n_out, out_val)
         state["k"] = k + n
 
     return run, driven
@@ -79,9 +88,9 @@ def run(build: Path, rounds: int = 7, steps_per_round: int = 2000) -> dict:
     """Median microseconds per step of each variant, and their ratios."""
     with tempfile.TemporaryDirectory() as tmp:
         null_fmu = build_null_fmu(Path(tmp))
-        fmu_run, plant = _fmu_loop(build / "fmus" / "FlexibleLinkPlant.fmu", ["tau"],
+        fmu_run, plant = fmu_loop(build / "fmus" / "FlexibleLinkPlant.fmu", ["tau"],
                                    ["theta", "dtheta", "tau_applied", "Omega"])
-        null_run, null = _fmu_loop(null_fmu, ["u"], ["y", "y", "y", "y"])
+        null_run, null = fmu_loop(null_fmu, ["u"], ["y", "y", "y", "y"])
         pure_run = _pure_loop()
         variants = {"fmu": fmu_run, "pure": pure_run, "overhead": null_run}
         samples = {name: [] for name in variants}
