@@ -184,11 +184,6 @@ class ParameterSpec:
     rule: str = ""
 
     @property
-    def causality_kind(self) -> str:
-        """FMI type of the variable: "Integer" or "Real"."""
-        return "Integer" if self.integer else "Real"
-
-    @property
     def range_text(self) -> str:
         """The allowed range as interval text, e.g. "(0, inf)" or "1..5"."""
         if self.integer and math.isfinite(self.minimum) and math.isfinite(self.maximum):
