@@ -140,7 +140,7 @@ class Slave:
         return CosimError(self.name, call, time, detail)
 
     def _check(self, call: str, status: int, time: float | None = None) -> None:
-        if status > 1:  # fmi2OK and fmi2Warning go on
+        if status != 0:  # any status other than fmi2OK ends the run, fmi2Warning included
             if status == 4:
                 self.fatal = True
             raise self.failure(call, status, time)
