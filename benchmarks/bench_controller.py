@@ -20,14 +20,14 @@ errors and its branches are those of a real run.
 
 from __future__ import annotations
 
+import functools
 import math
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 from bench_plant import build_null_fmu, fmu_loop
+from timing import interleaved
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
@@ -90,17 +90,12 @@ def run(build: Path, rounds: int = 7, steps_per_round: int = 2000) -> dict:
         null_run, null = fmu_loop(null_fmu, ("u",) * len(INPUTS), ("y",) * len(OUTPUTS), sequence)
         instances.append(null)
         variants["overhead"] = null_run
-        samples: dict[str, list[float]] = {name: [] for name in variants}
         for loop in variants.values():
             loop(200)  # warm-up
-        for _ in range(rounds):
-            for name, loop in variants.items():
-                t0 = time.perf_counter()
-                loop(steps_per_round)
-                samples[name].append((time.perf_counter() - t0) / steps_per_round * 1e6)
+        median, _ = interleaved({name: functools.partial(loop, steps_per_round)
+                                 for name, loop in variants.items()}, rounds, steps_per_round)
         for driven in instances:
             driven.close()
-    median = {name: statistics.median(values) for name, values in samples.items()}
     per_law = {
         str(law): {
             "fmu": median[f"fmu{law}"],

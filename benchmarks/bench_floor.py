@@ -13,16 +13,15 @@ in one process, interleaved, medians, 10000 steps of 1 ms:
 
 from __future__ import annotations
 
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 from bench_plant import build_null_fmu  # noqa: E402
+from timing import interleaved  # noqa: E402
 
 STEPS = 10_000
 STEP = 1e-3
@@ -100,13 +99,7 @@ def run(build: Path, rounds: int = 5) -> dict:
                 raise RuntimeError("libcosim failed")
 
         variants = {"master": master, "floor": floor, "libcosim": libcosim}
-        samples = {name: [] for name in variants}
-        for _ in range(rounds):
-            for name, variant in variants.items():
-                t0 = time.perf_counter()
-                variant()
-                samples[name].append((time.perf_counter() - t0) / STEPS * 1e6)
-    median = {name: statistics.median(values) for name, values in samples.items()}
+        median, samples = interleaved(variants, rounds, STEPS)
     return {"us_per_step": median, "samples": samples,
             "floor_over_libcosim": median["floor"] / median["libcosim"]}
 

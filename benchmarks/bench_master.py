@@ -16,9 +16,7 @@ round by round, medians:
 
 from __future__ import annotations
 
-import statistics
 import sys
-import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -26,6 +24,9 @@ REPO = HERE.parent
 for folder in ("plant", "controller", "reference"):
     sys.path.insert(0, str(REPO / "fmus" / folder))
 sys.path.insert(0, str(REPO / "tests"))
+sys.path.insert(0, str(HERE))
+
+from timing import interleaved  # noqa: E402
 
 STOP = 20.0
 STEP = 1e-3
@@ -155,13 +156,7 @@ def run(build: Path, rounds: int = 7) -> dict:
         "pure": _pure(),
     }
     n_steps = round(STOP / STEP)
-    samples: dict[str, list[float]] = {name: [] for name in variants}
-    for _ in range(rounds):
-        for name, variant in variants.items():
-            t0 = time.perf_counter()
-            variant()
-            samples[name].append((time.perf_counter() - t0) / n_steps * 1e6)
-    median = {name: statistics.median(values) for name, values in samples.items()}
+    median, samples = interleaved(variants, rounds, n_steps)
     return {
         "system": ARCHIVE,
         "stop_time": STOP,

@@ -12,10 +12,9 @@ ratios from one run, not seconds across runs):
 
 from __future__ import annotations
 
-import statistics
+import functools
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -24,6 +23,8 @@ sys.path.insert(0, str(REPO / "fmus" / "plant"))
 sys.path.insert(0, str(REPO / "tests"))
 
 STEP = 1e-3
+
+from timing import interleaved  # noqa: E402
 
 
 def fmu_loop(fmu_path: Path, inputs, outputs, sequence: list | None = None,
@@ -93,17 +94,12 @@ def run(build: Path, rounds: int = 7, steps_per_round: int = 2000) -> dict:
         null_run, null = fmu_loop(null_fmu, ["u"], ["y", "y", "y", "y"])
         pure_run = _pure_loop()
         variants = {"fmu": fmu_run, "pure": pure_run, "overhead": null_run}
-        samples = {name: [] for name in variants}
         for loop in variants.values():
             loop(200)  # warm-up
-        for _ in range(rounds):
-            for name, loop in variants.items():
-                t0 = time.perf_counter()
-                loop(steps_per_round)
-                samples[name].append((time.perf_counter() - t0) / steps_per_round * 1e6)
+        median, _ = interleaved({name: functools.partial(loop, steps_per_round)
+                                 for name, loop in variants.items()}, rounds, steps_per_round)
         plant.close()
         null.close()
-    median = {name: statistics.median(values) for name, values in samples.items()}
     return {
         "us_per_step": median,
         "ratio_fmu_over_pure": median["fmu"] / median["pure"],

@@ -278,7 +278,7 @@ class Master:
                 k_next = k + 1
                 last = k_next == n_points
                 end = t_stop if last else t0 + k_next * h
-                if single_rate:
+                if single_rate:  # the common case, without the multi-rate bookkeeping
                     for call, step_time, step_size, _, slave in stepping:
                         step_time.value = t
                         step_size.value = end - t
