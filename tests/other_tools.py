@@ -54,7 +54,7 @@ def n_steps(stop_time: float, step: float = STEP) -> int:
 
 
 def libpython() -> str:
-    """The libpython to LD_PRELOAD into a non-Python host (design/toolchain.md)."""
+    """The libpython to LD_PRELOAD into a non-Python host (docs/hosting.md#what-a-host-must-do)."""
     return os.path.join(sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("LDLIBRARY"))
 
 

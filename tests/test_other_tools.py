@@ -1,6 +1,6 @@
 """The built .ssp archives in other FMI tools: libcosim, ecos (ecospy) and the ecos program.
 
-Three checks (issue 5, "Systems"):
+Three checks:
 
 1. every archive of ``flexcosim build`` is valid SSP 1.0 (FMPy's schemas) and carries the OSP
    step annotation libcosim reads, with one parameter-set name, "default";
@@ -235,8 +235,8 @@ def test_ecospy_applies_the_parameter_set_and_shows_the_scenario(built: Path, na
 
 
 def test_ecospy_ignores_a_parameter_set_it_is_not_told_about(built: Path) -> None:
-    """design/toolchain.md: without the set's name (or with another one) init() applies the
-    FMU defaults, silently. This is what the checks above would catch."""
+    """Without the set's name (or with another one) init() applies the FMU defaults, silently
+    (docs/hosting.md#ecos-ecospy-and-the-ecos-program). This is what the checks above would catch."""
     _import_ecospy()
     from ecospy import EcosSimulation
 
