@@ -1,9 +1,9 @@
 """Run an .ssp archive in our master, in libcosim, in ecospy and with the ecos command line.
 
-Helpers of tests/test_other_tools.py. Every runner returns the trajectories of the requested
-variables (``component.variable``) on the communication grid t_k = k h as a ``Trajectories``:
-``time`` (k h, computed from the step counter, not the tool's clock) and one numpy array per
-variable, row k = the value the tool reports at t_k.
+Helpers of tests/test_other_tools.py and tests/test_hosts.py. Every runner returns the
+trajectories of the requested variables (``component.variable``) on the communication grid
+t_k = k h as a ``Trajectories``: ``time`` (k h, computed from the step counter, not the tool's
+clock) and one numpy array per variable, row k = the value the tool reports at t_k.
 
 Where each tool samples (measured, see test_other_tools.py):
 
@@ -63,12 +63,13 @@ def libpython() -> str:
 # --------------------------------------------------------------------------------------------
 
 def run_ours(archive: Path, stop_time: float, variables: list[str],
-             cache_dir: Path | None = None) -> Trajectories:
+             cache_dir: Path | None = None, algorithm: str = "jacobi") -> Trajectories:
+    """Our master on the archive's parameters and base step; Jacobi unless told otherwise."""
     from orchestrator.master import Master
     from orchestrator.ssp import read_system
 
     system = read_system(archive, cache_dir=cache_dir)
-    result = Master(system, algorithm="jacobi", record=variables).run(stop_time=stop_time)
+    result = Master(system, algorithm=algorithm, record=variables).run(stop_time=stop_time)
     assert result.ok, result.error
     data = result.data
     n = n_steps(stop_time)

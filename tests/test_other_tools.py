@@ -215,6 +215,36 @@ def test_libcosim_agrees_with_our_master(built: Path, ours, name: str) -> None:
     assert _max_abs(theirs["plant.tau_applied"], mine["plant.tau_applied"]) <= U_TOL
 
 
+#: Law 1 (ATSMC) where the scheme allows it (Jacobi at 1 ms: docs/hosting.md#step-size-limits).
+#: It switches by about 2 (theta_hat + K) / (lambda g0) N.m at every sign change of s, which
+#: amplifies the hosts' ~1e-15 s differences in t_k: measured u 5.6e-9 (libcosim) and 1.2e-9
+#: N.m (ecospy), theta 2.5e-12 and 7.2e-13 rad. LAW1_U_TOL keeps a factor 18 over that and
+#: stays far below one switching step, so a single differing sign of s would fail it.
+LAW1_ARCHIVE = "example1-atsmc.ssp"
+LAW1_STOP_TIME = 5.0
+LAW1_U_TOL = 1e-7  # N.m
+
+
+def test_libcosim_agrees_with_our_master_on_law_1(built: Path, ours) -> None:
+    pytest.importorskip("libcosimpy")
+    theirs = tools.run_libcosim(built / "ssp" / LAW1_ARCHIVE, LAW1_STOP_TIME, RECORDED,
+                                ["controller.law"])
+    assert theirs.info["parameters"]["controller.law"] == 1
+    mine = ours(LAW1_ARCHIVE, LAW1_STOP_TIME)
+    assert _max_abs(theirs["plant.theta"], mine["plant.theta"]) <= THETA_TOL
+    assert _max_abs(theirs["controller.u"], mine["controller.u"]) <= LAW1_U_TOL
+
+
+def test_ecospy_agrees_with_our_master_on_law_1(built: Path, ours) -> None:
+    _import_ecospy()
+    theirs = tools.run_ecospy(built / "ssp" / LAW1_ARCHIVE, LAW1_STOP_TIME, ECOS_RECORDED,
+                              integers=["controller.law"])
+    assert theirs.info["parameters"]["controller.law"] == 1
+    mine = ours(LAW1_ARCHIVE, LAW1_STOP_TIME)
+    assert _max_abs(theirs["plant.theta"], mine["plant.theta"]) <= THETA_TOL
+    assert _max_abs(theirs["plant.tau"], mine["controller.u"]) <= LAW1_U_TOL
+
+
 def _compare_ecos(theirs: tools.Trajectories, mine: tools.Trajectories) -> None:
     assert _max_abs(theirs["plant.theta"], mine["plant.theta"]) <= THETA_TOL
     # the exchanged u is the plant's input; ecos's own controller.u is re-read after the
