@@ -43,18 +43,18 @@ def _chain(tmp: Path):
 
 
 def _floor(system):
-    from orchestrator.slave import FmuCache, Slave
+    from orchestrator.slave import FmuCache, FmuInstance
 
     cache = FmuCache()
-    slaves = [Slave(component, cache) for component in system.components.values()]
+    slaves = [FmuInstance(component, cache) for component in system.components.values()]
     for slave in slaves:
         slave.prepare(["u"], ["y"])
         slave.instantiate(0.0, STEPS * STEP)
         slave.enter_initialization_mode()
         slave.exit_initialization_mode()
-    steps = [(s._step_call, s._step_time, s._step_size) for s in slaves]
-    gets = [s._get_call for s in slaves]
-    sets = [slaves[1]._set_call, slaves[2]._set_call]
+    steps = [(s.do_step_call, s.step_start, s.step_length) for s in slaves]
+    gets = [s.get_outputs_call for s in slaves]
+    sets = [slaves[1].set_inputs_call, slaves[2].set_inputs_call]
     a_out, b_out = slaves[0].output_values, slaves[1].output_values
     b_in, c_in = slaves[1].input_values, slaves[2].input_values
 

@@ -10,13 +10,17 @@ depend on its torque input while its ``tau_applied`` does, so a loop plant -> co
 plant through ``theta -> y``, ``u -> tau`` and ``tau_applied -> controller.tau_applied`` is not
 an algebraic loop (the controller's outputs do not depend on its ``tau_applied`` input) and
 the plan reads the plant twice: ``theta`` first, ``tau_applied`` after the new torque is set.
-A true cycle of direct dependencies is an algebraic loop and is refused.
+A true cycle of direct dependencies is an algebraic loop and is refused. The registry of the
+coupling schemes (``ALGORITHMS``) is here too; docs/cosimulation.md describes them.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+
+#: the coupling schemes of the master, the one registry (docs/cosimulation.md)
+ALGORITHMS = ("jacobi", "gauss-seidel")
 
 Port = tuple[str, str]  # (component, variable)
 

@@ -8,6 +8,7 @@ sampled-data loop, and its total variation must not depend on the recording inte
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -42,10 +43,15 @@ METRIC_UNITS = {
 }
 
 
+def time_grid(t0: float, t_end: float, dt: float) -> np.ndarray:
+    """The grid t0 + k dt up to t_end (inclusive within rounding): the one grid builder."""
+    n = math.floor((t_end - t0) / dt * (1.0 + 1e-12) + 1e-9) + 1
+    return t0 + dt * np.arange(max(n, 0))
+
+
 def _grid(data: np.ndarray, dt: float) -> np.ndarray:
     t = data["time"]
-    n = int(np.floor((t[-1] - t[0]) / dt * (1 + 1e-12))) + 1
-    return t[0] + dt * np.arange(n)
+    return time_grid(float(t[0]), float(t[-1]), dt)
 
 
 def _linear(data: np.ndarray, name: str, grid: np.ndarray) -> np.ndarray:

@@ -1,7 +1,7 @@
 """Sample chosen variables of a running system into a structured numpy array.
 
-Columns are ``time`` then one per recorded variable named ``component.variable`` (the CSV
-format of interfaces.md, which is FMPy's: a quoted header, ``time`` first). Rows are
+Columns are ``time`` then one per recorded variable named ``component.variable`` (FMPy's CSV
+format: a quoted header, ``time`` first; docs/cosimulation.md). Rows are
 appended to one growing buffer of C doubles (``array('d')``: amortised O(1), no Python
 object per value); ``result()`` turns it into the structured array. If a run fails, the rows
 recorded so far are what ``result()`` returns, so they can still be written.
@@ -16,13 +16,10 @@ import numpy as np
 
 
 class Recorder:
-    """Rows of (time, values...) at every ``interval_steps``-th base step."""
+    """Rows of (time, values...), appended by ``record`` (a row observer of the master)."""
 
-    def __init__(self, columns: list[str], n_rows: int = 0, interval_steps: int = 1) -> None:
-        if interval_steps < 1:
-            raise ValueError("the output interval must be a positive multiple of the step")
+    def __init__(self, columns: list[str]) -> None:
         self.columns = list(columns)
-        self.interval_steps = interval_steps
         self.buffer = array("d")  # rows back to back, as C doubles: appending is cheap
         self.n_rows = 0
 

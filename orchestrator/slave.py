@@ -1,21 +1,17 @@
 """One FMU instance behind a small, fast interface built on FMPy's low-level functions.
 
-The master calls a ``Slave`` a few times per macro step: ``set_inputs`` (one fmi2SetReal for
-all connected inputs), ``do_step`` and ``get_outputs`` (one fmi2GetReal for all needed
-outputs). Value references and ctypes arrays are prepared once; the calls go straight to the
-ctypes functions FMPy loaded (``FMU2Slave._functions``), skipping its per-call Python wrapper,
-and the status is checked here.
+``FmuInstance`` is the master's view of one component: set-up by variable name
+(``set_start_value``, ``prepare``), then a hot-path interface of pre-bound ctypes calls and
+value arrays that the stepping loop uses without any lookup (``do_step_call`` with the
+``step_start``/``step_length`` cells, ``get_outputs_call`` into ``output_values``,
+``set_inputs_call`` from ``input_values``, ``check`` on a non-zero status). The calls go
+straight to the ctypes functions FMPy loaded, skipping its per-call Python wrapper.
 
 Any status other than fmi2OK raises ``CosimError`` naming the component, the FMI call, the
-time and the FMU's own log messages (the slave instantiates with logging on and keeps the
-messages it receives). The FMU's binary is never unloaded: a pythonfmu binary unloaded from a
-Python process corrupts the heap (see fmus/common/fmu_glue.py).
-
-After fmi2Fatal no further function of the instance is called, not even fmi2Terminate or
-fmi2FreeInstance (FMI 2.0, section 2.1.3: "It is not possible to call any other function"):
-the instance is leaked. pythonfmu 0.7.0 releases its Python objects when it reports fmi2Fatal
-and releases them again in fmi2FreeInstance; a host that frees the instance then crashes
-later, in the garbage collector (measured: segmentation fault at exit of ``flexcosim run``).
+time and the FMU's own log messages (the instance logs and keeps the messages it receives).
+The FMU's binary is never unloaded (a pythonfmu binary unloaded from a Python process corrupts
+the heap), and after fmi2Fatal no further function of the instance is called, not even
+fmi2FreeInstance (FMI 2.0, section 2.1.3); see docs/cosimulation.md.
 """
 
 from __future__ import annotations
@@ -89,8 +85,14 @@ class FmuCache:
         self._entries.clear()
 
 
-class Slave:
-    """One instantiated FMU of a system, addressed by variable names at set-up only."""
+class FmuInstance:
+    """One instantiated FMU of a system, addressed by variable names at set-up only.
+
+    The hot-path interface (built by ``prepare``): ``input_values``/``output_values`` (ctypes
+    double arrays in the order of ``input_names``/``output_names``), ``set_inputs_call``,
+    ``get_outputs_call`` and ``do_step_call`` (no arguments, return the FMI status; the step
+    call reads ``step_start`` and ``step_length``), ``check(call, status, time)`` and ``time``.
+    """
 
     def __init__(self, component: Component, cache: FmuCache, max_log: int = 50) -> None:
         self.name = component.name
@@ -139,7 +141,8 @@ class Slave:
             detail = f"{FMI_STATUS.get(status, status)}: {detail}"
         return CosimError(self.name, call, time, detail)
 
-    def _check(self, call: str, status: int, time: float | None = None) -> None:
+    def check(self, call: str, status: int, time: float | None = None) -> None:
+        """Raise the CosimError of ``call`` unless ``status`` is fmi2OK (0)."""
         if status != 0:  # any status other than fmi2OK ends the run, fmi2Warning included
             if status == 4:
                 self.fatal = True
@@ -157,16 +160,16 @@ class Slave:
         self.c = self.fmu.component
         self._instance.value = self.c
         stop_defined = 1 if stop_time is not None else 0
-        self._check("fmi2SetupExperiment", self._functions["fmi2SetupExperiment"](
+        self.check("fmi2SetupExperiment", self._functions["fmi2SetupExperiment"](
             self.c, 0, 0.0, start_time, stop_defined, stop_time or 0.0), start_time)
         self.time = start_time
 
     def enter_initialization_mode(self) -> None:
-        self._check("fmi2EnterInitializationMode",
+        self.check("fmi2EnterInitializationMode",
                     self._functions["fmi2EnterInitializationMode"](self.c), self.time)
 
     def exit_initialization_mode(self) -> None:
-        self._check("fmi2ExitInitializationMode",
+        self.check("fmi2ExitInitializationMode",
                     self._functions["fmi2ExitInitializationMode"](self.c), self.time)
 
     def terminate(self) -> None:
@@ -205,7 +208,7 @@ class Slave:
         else:
             status = self._functions["fmi2SetString"](
                 self.c, vr, 1, (ctypes.c_char_p * 1)(str(value).encode("utf-8")))
-        self._check(call, status, self.time)
+        self.check(call, status, self.time)
 
     # -- the fast path -----------------------------------------------------------------------
     def prepare(self, inputs: list[str], outputs: list[str]) -> None:
@@ -225,16 +228,16 @@ class Slave:
             *[self.variables[n].valueReference for n in outputs])
         self.output_values = (ctypes.c_double * self.n_outputs)()
         self._get_real = self._raw("fmi2GetReal")
-        self._set_call = functools.partial(
+        self.set_inputs_call = functools.partial(
             self._raw("fmi2SetReal"), self._instance, self.input_refs,
             ctypes.c_size_t(self.n_inputs), self.input_values)
-        self._get_call = functools.partial(
+        self.get_outputs_call = functools.partial(
             self._get_real, self._instance, self.output_refs, ctypes.c_size_t(self.n_outputs),
             self.output_values)
-        self._step_time = ctypes.c_double()
-        self._step_size = ctypes.c_double()
-        self._step_call = functools.partial(
-            self._raw("fmi2DoStep"), self._instance, self._step_time, self._step_size,
+        self.step_start = ctypes.c_double()
+        self.step_length = ctypes.c_double()
+        self.do_step_call = functools.partial(
+            self._raw("fmi2DoStep"), self._instance, self.step_start, self.step_length,
             ctypes.c_int(1))
 
     def _raw(self, name: str):
@@ -247,16 +250,16 @@ class Slave:
     def set_inputs(self) -> None:
         """fmi2SetReal of every connected input from ``input_values``."""
         if self.n_inputs:
-            status = self._set_call()
+            status = self.set_inputs_call()
             if status:
-                self._check("fmi2SetReal", status, self.time)
+                self.check("fmi2SetReal", status, self.time)
 
     def get_outputs(self) -> None:
         """fmi2GetReal of every needed output into ``output_values``."""
         if self.n_outputs:
-            status = self._get_call()
+            status = self.get_outputs_call()
             if status:
-                self._check("fmi2GetReal", status, self.time)
+                self.check("fmi2GetReal", status, self.time)
 
     def make_subset_reader(self, names: list[str]):
         """(read, values): a function doing one fmi2GetReal of ``names`` into ``values``."""
@@ -268,22 +271,22 @@ class Slave:
         def read() -> None:
             status = call()
             if status:
-                self._check("fmi2GetReal", status, self.time)
+                self.check("fmi2GetReal", status, self.time)
 
         return read, values
 
     def do_step(self, time: float, step: float) -> None:
-        self._step_time.value = time
-        self._step_size.value = step
-        status = self._step_call()
+        self.step_start.value = time
+        self.step_length.value = step
+        status = self.do_step_call()
         if status:
-            self._check("fmi2DoStep", status, time)
+            self.check("fmi2DoStep", status, time)
         self.time = time + step
 
     def get_real(self, names: list[str]) -> list[float]:
         """Values by name (set-up and diagnostics, not the hot path)."""
         refs = (ctypes.c_uint * len(names))(*[self.variable(n).valueReference for n in names])
         values = (ctypes.c_double * len(names))()
-        self._check("fmi2GetReal", self._functions["fmi2GetReal"](self.c, refs, len(names), values),
+        self.check("fmi2GetReal", self._functions["fmi2GetReal"](self.c, refs, len(names), values),
                     self.time)
         return list(values)

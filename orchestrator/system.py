@@ -2,7 +2,9 @@
 
 One in-memory description of a co-simulation system, whatever it came from: an SSP 1.0 file
 (orchestrator.ssp reads and writes it) or Python code (this module's ``System`` API, for users
-who do not write XML). The master algorithms take a ``System`` and nothing else.
+who do not write XML). The master algorithms take a ``System`` and nothing else. The check of
+a system against its FMUs (``check_system``) is here too, shared by the SSP reader and the
+master (docs/cosimulation.md).
 
 Example::
 
@@ -18,8 +20,11 @@ Example::
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 ParameterValue = float | int | bool | str
 
@@ -117,3 +122,133 @@ class System:
         if component not in self.components:
             raise SystemDefinitionError(f"parameter {reference}: unknown component '{component}'")
         self.components[component].parameters[variable] = value
+
+
+def integer_multiple(value: float, base: float, what: str) -> int:
+    """``value / base`` as an integer >= 1 if it is one within 1e-9 (relative), else an error.
+
+    ``what`` names the quantity in the one-line message, e.g. "--output-interval 0.0015".
+    """
+    ratio = value / base
+    multiple = round(ratio) if math.isfinite(ratio) else 0
+    if multiple < 1 or abs(ratio - multiple) > 1e-9 * max(1.0, ratio):
+        raise SystemDefinitionError(f"{what} is not an integer multiple (>= 1) of {base:g} s")
+    return multiple
+
+
+class Variable(Protocol):
+    """What the system check needs of an FMU variable (FMPy's ScalarVariable has it)."""
+
+    name: str
+    type: str          # Real, Integer, Enumeration, Boolean, String
+    causality: str
+    variability: str
+
+
+#: the causalities a parameter value may be set on
+SETTABLE_CAUSALITIES = ("parameter", "input")
+
+#: where a problem is: ("connection", index in system.connections) or ("parameter", component,
+#: variable); a caller that knows file and line turns it into its own error
+ProblemKey = tuple[str, int] | tuple[str, str, str]
+
+
+def _default_error(key: ProblemKey, message: str) -> Exception:
+    return SystemDefinitionError(message)
+
+
+def coerce_value(value: ParameterValue, variable: Variable) -> ParameterValue:
+    """``value`` converted to the FMU variable's type, or ValueError if it does not fit.
+
+    An int is accepted for a Real (it is exact); a float for an Integer only when integral.
+    bool is kept apart from numbers: True for a Real is almost surely a mistake.
+    """
+    kind = "Integer" if variable.type == "Enumeration" else variable.type
+    if kind == "Real" and isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if kind == "Integer" and not isinstance(value, bool):
+        if isinstance(value, int):
+            return value
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
+    if kind == "Boolean" and isinstance(value, bool):
+        return value
+    if kind == "String" and isinstance(value, str):
+        return value
+    raise ValueError(f"is {variable.type} in the FMU, but the value {value!r} is "
+                     f"{_value_type_name(value)}")
+
+
+def _value_type_name(value: object) -> str:
+    for kind, name in ((bool, "Boolean"), (int, "Integer"), (float, "Real"), (str, "String")):
+        if isinstance(value, kind):
+            return name
+    return type(value).__name__
+
+
+def check_connections(system: System, variables: Mapping[str, Mapping[str, Variable]],
+                      error: Callable[[ProblemKey, str], Exception] = _default_error) -> None:
+    """Every connection joins an existing output to an existing input of the same type, and
+    no input is driven twice. ``variables[component][name]``: the FMU's variables."""
+    driven: dict[tuple[str, str], Connection] = {}
+    for index, connection in enumerate(system.connections):
+        key: ProblemKey = ("connection", index)
+        ends = (("start", "output", connection.start_component, connection.start_variable),
+                ("end", "input", connection.end_component, connection.end_variable))
+        found = []
+        for side, wanted, component, name in ends:
+            variable = variables[component].get(name)
+            if variable is None:
+                raise error(key, f"connection {connection}: {system.components[component].fmu.name} "
+                                 f"('{component}') has no variable '{name}'")
+            if variable.causality != wanted:
+                raise error(key, f"connection {connection}: '{component}.{name}' has causality "
+                                 f"'{variable.causality}', a connection {side} must be an {wanted}")
+            found.append(variable)
+        if found[0].type != found[1].type:
+            raise error(key, f"connection {connection}: connects a {found[0].type} to a {found[1].type}")
+        target = (connection.end_component, connection.end_variable)
+        if target in driven:
+            raise error(key, f"connection {connection}: input '{target[0]}.{target[1]}' is already "
+                             f"driven by {driven[target]}")
+        driven[target] = connection
+
+
+def checked_parameters(system: System, variables: Mapping[str, Mapping[str, Variable]],
+                       error: Callable[[ProblemKey, str], Exception] = _default_error
+                       ) -> dict[str, dict[str, ParameterValue]]:
+    """Every parameter value names a settable variable (causality parameter or input, not
+    constant; initial="exact" alone does not make a variable settable) and fits its type.
+
+    Returns the values converted to the variables' types, per component; ``system`` is not
+    changed.
+    """
+    converted: dict[str, dict[str, ParameterValue]] = {}
+    for name, component in system.components.items():
+        converted[name] = {}
+        for variable_name, value in component.parameters.items():
+            key: ProblemKey = ("parameter", name, variable_name)
+            what = f"parameter '{name}.{variable_name}'"
+            variable = variables[name].get(variable_name)
+            if variable is None:
+                raise error(key, f"{what}: {component.fmu.name} has no variable '{variable_name}'")
+            if variable.causality not in SETTABLE_CAUSALITIES or variable.variability == "constant":
+                raise error(key, f"{what}: the FMU variable has causality '{variable.causality}' "
+                                 f"and variability '{variable.variability}', it cannot be set "
+                                 "(parameters and inputs can)")
+            try:
+                converted[name][variable_name] = coerce_value(value, variable)
+            except ValueError as mismatch:
+                raise error(key, f"{what} {mismatch}") from None
+    return converted
+
+
+def check_system(system: System, variables: Mapping[str, Mapping[str, Variable]],
+                 error: Callable[[ProblemKey, str], Exception] = _default_error
+                 ) -> dict[str, dict[str, ParameterValue]]:
+    """The check of a system against its FMUs shared by the SSP reader and the master:
+    connections (``check_connections``) then parameters (``checked_parameters``, whose
+    converted values it returns). ``error(key, message)`` makes the exception to raise
+    (default: SystemDefinitionError(message)); the reader uses it to add file and line."""
+    check_connections(system, variables, error)
+    return checked_parameters(system, variables, error)

@@ -427,12 +427,12 @@ def test_bad_connection_and_parameter_through_the_system_api(fmus: dict[str, Pat
     """What the SSP reader catches for files, the master catches for systems built in code."""
     system = example1(fmus)
     system.connect("plant.theta", "reference.nope")
-    with pytest.raises(SystemDefinitionError, match=r"reference \(ReferenceGenerator\) has no "
-                                                    r"variable 'nope'"):
+    with pytest.raises(SystemDefinitionError, match=r"ReferenceGenerator.fmu \('reference'\) has "
+                                                    r"no variable 'nope'"):
         Master(system).run()
     system = example1(fmus)
     system.set_parameter("plant.nope", 1.0)
-    with pytest.raises(SystemDefinitionError, match=r"parameter plant\.nope: FlexibleLinkPlant"):
+    with pytest.raises(SystemDefinitionError, match=r"parameter 'plant\.nope': FlexibleLinkPlant"):
         Master(system).run()
     system = example1(fmus)
     system.components["controller"].step_multiple = 0

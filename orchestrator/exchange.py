@@ -1,0 +1,179 @@
+"""The coupling algorithms as compiled exchanges: what the master does at a communication
+point, for Jacobi and Gauss-Seidel, and the initialisation of connected values.
+
+An exchange is a function without arguments that reads outputs, moves values and writes
+inputs through the instances' hot-path interface (orchestrator.slave); it is built once per
+pattern of components at a point (multi-rate) from the wiring, with the Gauss-Seidel order
+planned by orchestrator.coupling. The semantics are in docs/cosimulation.md.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from orchestrator.coupling import AlgebraicLoopError, plan_exchange
+from orchestrator.slave import CosimError, FmuInstance
+from orchestrator.system import Connection, SystemDefinitionError
+from orchestrator.wiring import Transfer, Wiring
+
+Exchange = Callable[[], None]
+
+
+def initialise(instances: list[FmuInstance], transfers: list[list[Transfer]], tolerance: float,
+               max_iterations: int) -> None:
+    """Propagate connected outputs to inputs in initialisation mode until they settle."""
+    previous = None
+    for _ in range(max_iterations):
+        for instance in instances:
+            instance.get_outputs()
+        for instance, targets in zip(instances, transfers):
+            for out_index, target, in_index in targets:
+                target.input_values[in_index] = instance.output_values[out_index]
+        for instance in instances:
+            instance.set_inputs()
+        current = [v for instance in instances for v in instance.input_values]
+        if previous is not None and all(abs(a - b) <= tolerance * max(1.0, abs(a))
+                                        for a, b in zip(current, previous)):
+            return
+        previous = current
+    raise CosimError("system", "initialisation", None,
+                     f"connected values did not settle in {max_iterations} iterations")
+
+
+def jacobi_exchange(wiring: Wiring, due: list[bool]) -> tuple[Exchange, list[FmuInstance]]:
+    """Jacobi for one pattern: read every component at a point, pass values, write inputs.
+
+    Recorded values are the ones exchanged (read before the new inputs are written), so no
+    component is read again for recording: the second item (to re-read) is empty.
+    """
+    instances = wiring.instances
+    reading = [i for i, d in zip(instances, due) if d and i.n_outputs]
+    reading = [(i.get_outputs_call, i) for i in reading]
+    moves = [(source.output_values, out_index, target.input_values, in_index)
+             for source, targets, d in zip(instances, wiring.transfers, due) if d
+             for out_index, target, in_index in targets]
+    writing = [(i.set_inputs_call, i) for i, d in zip(instances, due) if d and i.n_inputs]
+
+    def exchange() -> None:
+        for call, instance in reading:
+            status = call()
+            if status:
+                instance.check("fmi2GetReal", status, instance.time)
+        for values, out_index, target_values, in_index in moves:
+            target_values[in_index] = values[out_index]
+        for call, instance in writing:
+            status = call()
+            if status:
+                instance.check("fmi2SetReal", status, instance.time)
+
+    return exchange, []
+
+
+def _dependencies(wiring: Wiring, active: list[str]) -> dict[tuple[str, str], set[str] | None]:
+    """Per read output of the active components: the inputs it depends on (None: all)."""
+    dependencies: dict[tuple[str, str], set[str] | None] = {}
+    for name in active:
+        instance = wiring.by_name[name]
+        declared = {u.variable.name: u.dependencies for u in instance.md.outputs}
+        for variable in instance.output_names:
+            deps = declared.get(variable)
+            dependencies[(name, variable)] = None if deps is None else {d.name for d in deps}
+    return dependencies
+
+
+def _rereads(wiring: Wiring, active: list[str], actions, links, dependencies) -> list[FmuInstance]:
+    """The components whose recorded outputs depend on inputs written after their last read
+    (or that are never read in the exchange): read once more at recorded steps."""
+    last_get = {a.component: i for i, a in enumerate(actions) if a.kind == "get"}
+    late: dict[str, set[str]] = {n: set() for n in active}
+    for i, action in enumerate(actions):
+        if action.kind == "get":
+            for link in links:
+                if link[0] == action.component and link[1] in action.outputs \
+                        and link[2] in late and i > last_get.get(link[2], -1):
+                    late[link[2]].add(link[3])
+    reread = []
+    for n in active:
+        recorded = [v for c, v in wiring.columns if c == n]
+        deps_of_recorded: set[str] = set()
+        for variable in recorded:
+            deps = dependencies.get((n, variable), None)
+            deps_of_recorded |= set(wiring.inputs[n]) if deps is None else deps
+        if recorded and (n not in last_get or late[n] & deps_of_recorded):
+            reread.append(wiring.by_name[n])
+    return reread
+
+
+def gauss_seidel_exchange(wiring: Wiring, connections: list[Connection],
+                          due: list[bool]) -> tuple[Exchange, list[FmuInstance]]:
+    """The Gauss-Seidel exchange for one pattern of components at a point, compiled.
+
+    Returns (exchange, reread): the exchange function, and the instances to read once more
+    at recorded steps (``_rereads``); orchestrator.coupling plans the order.
+    """
+    active = [n for n, d in zip(wiring.names, due) if d]
+    links = [(c.start_component, c.start_variable, c.end_component, c.end_variable)
+             for c in connections]
+    dependencies = _dependencies(wiring, active)
+    try:
+        actions = plan_exchange(active, links, dependencies, wiring.inputs)
+    except AlgebraicLoopError as loop:
+        raise SystemDefinitionError(f"{loop}: Gauss-Seidel needs an order; use jacobi") from None
+    reread = _rereads(wiring, active, actions, links, dependencies)
+    last_get = {a.component: i for i, a in enumerate(actions) if a.kind == "get"}
+    merged = {n for n in active if n in last_get and wiring.by_name[n] not in reread}
+    steps = []
+    for i, action in enumerate(actions):
+        instance = wiring.by_name[action.component]
+        if action.kind == "set":
+            steps.append((instance.set_inputs, None, ()))
+            continue
+        if action.component in merged and i == last_get[action.component]:
+            read, values = instance.get_outputs, instance.output_values
+            index_of = instance.output_names.index
+        else:
+            read, values = instance.make_subset_reader(action.outputs)
+            index_of = action.outputs.index
+        transfers = []
+        for link in links:
+            if link[0] == action.component and link[1] in action.outputs:
+                target = wiring.by_name[link[2]]
+                transfers.append((index_of(link[1]), target.input_values,
+                                  target.input_names.index(link[3])))
+        steps.append((read, values, tuple(transfers)))
+
+    def exchange() -> None:
+        for read, values, transfers in steps:
+            read()
+            for value_index, target_values, input_index in transfers:
+                target_values[input_index] = values[value_index]
+
+    return exchange, reread
+
+
+@dataclass
+class Schedule:
+    """The exchange after each base step: ``after[k % period]`` after step k-1 ends at a
+    point k (multi-rate patterns repeat with the least common multiple of the multiples),
+    ``final`` at the stop time and at the start (every component at a point)."""
+
+    period: int
+    due: list[list[bool]]                                  # per k % period: at a point?
+    after: list[tuple[Exchange, list[FmuInstance]]]        # per k % period
+    final: tuple[Exchange, list[FmuInstance]]
+
+
+def schedule(wiring: Wiring, connections: list[Connection], algorithm: str) -> Schedule:
+    """Compile the exchange of every pattern of components at a point, once."""
+    period = math.lcm(*wiring.multiples)
+    patterns = [[k % m == 0 for m in wiring.multiples] for k in range(period)]
+    due_all = [True] * len(wiring.instances)
+    compiled: dict[tuple[bool, ...], tuple[Exchange, list[FmuInstance]]] = {}
+    for pattern in [due_all, *patterns]:
+        key = tuple(pattern)
+        if key not in compiled:
+            compiled[key] = (gauss_seidel_exchange(wiring, connections, pattern)
+                             if algorithm == "gauss-seidel" else jacobi_exchange(wiring, pattern))
+    return Schedule(period, patterns, [compiled[tuple(p)] for p in patterns], compiled[tuple(due_all)])
