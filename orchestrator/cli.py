@@ -6,11 +6,10 @@ Errors are one line on stderr and a non-zero exit status, never a traceback.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import sys
 from pathlib import Path
 
+from orchestrator.coupling import ALGORITHMS
 from orchestrator.system import parse_value
 
 
@@ -33,53 +32,24 @@ def _parse_assignment(text: str) -> tuple[str, str]:
 
 
 def load_system(path: str, assignments: list[str] | None = None):
-    """Read an .ssp/.ssd (or unpacked folder) and apply ``component.variable=value`` overrides."""
+    """Read an .ssp/.ssd (or unpacked folder) and apply ``component.variable=value`` overrides,
+    each checked against the FMU (orchestrator.run_command.apply_settings)."""
+    from orchestrator.run_command import apply_settings
     from orchestrator.ssp import read_system
 
     if not Path(path).exists():
         raise CliError(f"{path}: no such file or folder")
     system = read_system(path)
-    for text in assignments or []:
-        reference, value = _parse_assignment(text)
-        system.set_parameter(reference, parse_value(value))
+    apply_settings(system, assignments or [])
     return system
 
 
 def _cmd_run(args: argparse.Namespace) -> None:
-    from orchestrator.master import Master
-    from orchestrator.progress import ProgressBar
-    from orchestrator.recorder import write_csv
+    from orchestrator.run_command import check_output, run_command
 
-    system = load_system(args.ssp, args.set)
-    for text in args.component_step or []:
-        name, _, multiple = text.partition("=")
-        if name not in system.components or not multiple.isdigit() or int(multiple) < 1:
-            raise CliError(f"--component-step {text}: expected COMPONENT=N with N a positive integer")
-        system.components[name].step_multiple = int(multiple)
-    master = Master(system, step_size=args.step, algorithm=args.algorithm,
-                    output_interval=args.output_interval)
-    bar = ProgressBar(f"{Path(args.ssp).name}")  # keeps the real standard error
-    # flexcosim's FMUs also print their error messages to the process's standard error, for
-    # hosts that do not log (fmus/common/fmu_glue.py); here the message already reaches the
-    # one-line error below through the FMU's log, so it is held back to keep that one line.
-    fmu_stderr = io.StringIO()
-    with contextlib.redirect_stderr(fmu_stderr):
-        result = master.run(stop_time=args.stop_time, progress=bar)
-    bar.close()
-    if result.error is None and fmu_stderr.getvalue():
-        sys.stderr.write(fmu_stderr.getvalue())
     output = Path(args.output) if args.output else Path(Path(args.ssp).stem + ".csv")
-    write_csv(result.data, output)
-    print(f"{output}: {len(result.data)} rows, {result.n_steps} steps of {result.step_size:g} s "
-          f"({result.algorithm}) in {result.wall_time:.2f} s")
-    if args.plot:
-        from orchestrator.plotting import plot_run
-
-        print(plot_run(result.data, args.plot, title=f"{Path(args.ssp).name} ({result.algorithm}, "
-                                                      f"h = {result.step_size:g} s)"))
-    if result.error is not None:
-        raise CliError(f"{result.error} (the {len(result.data)} rows recorded up to then are in "
-                       f"{output})")
+    check_output(output)
+    run_command(args, load_system(args.ssp, args.set), output)
 
 
 def _cmd_paper(args: argparse.Namespace) -> None:
@@ -193,7 +163,7 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("ssp", help=".ssp archive, .ssd file or unpacked SSP folder")
     run.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
     run.add_argument("--step", type=float, help="macro step [s]; default: the OSP annotation")
-    run.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"], default="gauss-seidel",
+    run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel",
                      help="coupling (default gauss-seidel: no delay through the controller feedthrough)")
     run.add_argument("--output", help="CSV file (FMPy format); default: <name>.csv")
     run.add_argument("--output-interval", type=float, help="recording interval [s] (multiple of the step)")
@@ -202,6 +172,11 @@ def make_parser() -> argparse.ArgumentParser:
                      help="override a parameter (repeatable)")
     run.add_argument("--component-step", action="append", metavar="COMPONENT=N",
                      help="multi-rate: COMPONENT steps every N macro steps (repeatable)")
+    run.add_argument("--max-steps", type=float, default=1e8,
+                     help="refuse runs of more base steps than this (default 1e8)")
+    run.add_argument("--log", metavar="FILE", help="write the FMUs' log messages to FILE")
+    run.add_argument("-v", "--verbose", action="store_true",
+                     help="show the FMUs' log messages on the terminal")
     run.set_defaults(func=_cmd_run)
 
     paper = sub.add_parser("paper", help="the paper's figures and a metrics table for one example")

@@ -1,0 +1,227 @@
+"""The ``flexcosim run`` subcommand: one co-simulation of an SSP system into a CSV file.
+
+Everything is checked before anything runs: the output path, every ``--set`` (component,
+variable, value, not a connected input), the times, the number of steps (refused above
+``--max-steps``) and the output interval; each refusal is one line naming the option, the
+value and what is allowed. SIGINT and SIGTERM end the run at the next step (never inside an
+FMI call): the rows recorded so far are written, and the exit status is 130 or 143. The
+FMUs' messages go to ``--log FILE`` (or the terminal with ``--verbose``), not the terminal.
+See docs/cosimulation.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import math
+import os
+import signal
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+from orchestrator.master import Master, RunResult
+from orchestrator.stepping import StopRequest, TimeGrid
+from orchestrator.system import (
+    SETTABLE_CAUSALITIES,
+    ParameterValue,
+    System,
+    SystemDefinitionError,
+    integer_multiple,
+    split_reference,
+)
+
+DEFAULT_MAX_STEPS = 100_000_000
+
+
+class RunOptionError(ValueError):
+    """A ``flexcosim run`` option that cannot be honoured, in one line naming it."""
+
+
+class RunFailedError(RuntimeError):
+    """The run ended early on an FMU error or a non-finite value (its rows are written)."""
+
+
+def check_output(path: Path) -> None:
+    """``--output``: a file that can be created or overwritten (nothing is created here)."""
+    if path.is_dir():
+        raise RunOptionError(f"--output {path}: is a folder, give a file name")
+    if path.exists():
+        if not os.access(path, os.W_OK):
+            raise RunOptionError(f"--output {path}: the file exists and is not writable")
+        return
+    folder = path.parent
+    while not folder.exists():
+        folder = folder.parent
+    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        raise RunOptionError(f"--output {path}: cannot create a file in {folder} (not a writable "
+                             "folder)")
+
+
+def _parse_text(text: str, variable, option: str) -> ParameterValue:
+    """A --set value written on the command line, read as the variable's type."""
+    kind = "Integer" if variable.type == "Enumeration" else variable.type
+    if kind == "String":
+        return text
+    if kind == "Boolean":
+        if text.lower() in ("true", "1", "false", "0"):
+            return text.lower() in ("true", "1")
+        raise RunOptionError(f"{option}: {variable.name} is Boolean, give true or false")
+    try:
+        number = float(text)
+    except ValueError:
+        raise RunOptionError(f"{option}: '{text}' is not a number ({variable.name} is "
+                             f"{variable.type})") from None
+    if not math.isfinite(number):
+        raise RunOptionError(f"{option}: {variable.name} must be a finite number")
+    if kind == "Integer":
+        if not number.is_integer():
+            raise RunOptionError(f"{option}: {variable.name} is Integer, '{text}' is not an integer")
+        return int(number)
+    return number
+
+
+def apply_settings(system: System, assignments: list[str]) -> None:
+    """Apply ``--set component.variable=value`` options, each checked against the FMU.
+
+    A connected input is refused: its value would be overwritten by the connection at
+    initialisation and at every step, so the option would silently do nothing.
+    """
+    from fmpy import read_model_description
+
+    descriptions: dict[Path, dict] = {}
+    driven = {(c.end_component, c.end_variable): c for c in system.connections}
+    for text in assignments:
+        option = f"--set {text}"
+        reference, sep, value_text = text.partition("=")
+        reference, value_text = reference.strip(), value_text.strip()
+        try:
+            component_name, variable_name = split_reference(reference)
+        except SystemDefinitionError:
+            component_name = variable_name = ""
+        if not sep or not variable_name:
+            raise RunOptionError(f"{option}: expected component.variable=value")
+        component = system.components.get(component_name)
+        if component is None:
+            raise RunOptionError(f"{option}: unknown component '{component_name}' (the system has "
+                                 f"{', '.join(system.components)})")
+        if component.fmu not in descriptions:
+            md = read_model_description(str(component.fmu), validate=False)
+            descriptions[component.fmu] = {v.name: v for v in md.modelVariables}
+        variable = descriptions[component.fmu].get(variable_name)
+        if variable is None:
+            raise RunOptionError(f"{option}: {component.fmu.name} has no variable '{variable_name}'")
+        if variable.causality not in SETTABLE_CAUSALITIES or variable.variability == "constant":
+            raise RunOptionError(f"{option}: {reference} has causality '{variable.causality}', "
+                                 "only parameters and inputs can be set")
+        if (component_name, variable_name) in driven:
+            raise RunOptionError(f"{option}: {reference} is driven by the connection "
+                                 f"{driven[(component_name, variable_name)]}, which overwrites the "
+                                 "value at every step; only unconnected inputs and parameters can be set")
+        system.set_parameter(reference, _parse_text(value_text, variable, option))
+
+
+def apply_component_steps(system: System, assignments: list[str]) -> None:
+    """``--component-step COMPONENT=N``: multi-rate step multiples."""
+    for text in assignments:
+        name, _, multiple = text.partition("=")
+        if name not in system.components or not multiple.isdigit() or int(multiple) < 1:
+            raise RunOptionError(f"--component-step {text}: expected COMPONENT=N with N a positive "
+                                 "integer")
+        system.components[name].step_multiple = int(multiple)
+
+
+def _time_options(args: argparse.Namespace) -> str:
+    given = [f"--{name.replace('_', '-')} {getattr(args, name)!r}" for name in ("step", "stop_time")
+             if getattr(args, name) is not None]
+    return " ".join(given) or "the archive's DefaultExperiment"
+
+
+def check_times(master: Master, args: argparse.Namespace) -> TimeGrid:
+    """The time grid of the run, checked: times in range, the step count under the limit,
+    the output interval a multiple of the step."""
+    try:
+        grid = master.time_grid(stop_time=args.stop_time)
+    except SystemDefinitionError as error:
+        raise RunOptionError(f"{_time_options(args)}: {error}") from None
+    limit = args.max_steps
+    if grid.n_steps > limit:
+        raise RunOptionError(
+            f"{_time_options(args)}: {float(grid.n_steps):.3g} steps of {grid.step:g} s to "
+            f"{grid.stop:g} s, more than the limit of {limit:.3g} (--max-steps raises it)")
+    if args.output_interval is not None:
+        try:
+            integer_multiple(args.output_interval, grid.step, f"--output-interval {args.output_interval!r}")
+        except SystemDefinitionError as error:
+            raise RunOptionError(f"{error}: give a positive multiple of the step") from None
+    return grid
+
+
+@contextlib.contextmanager
+def stop_on_signals() -> Iterator[StopRequest]:
+    """SIGINT and SIGTERM set a stop request instead of raising inside an FMI call."""
+    request = StopRequest()
+    previous = {number: signal.signal(number, request) for number in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield request
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
+def summary(result: RunResult, output: Path) -> str:
+    """What really happened: rows, steps done (of those planned), the shortened last step."""
+    steps = (f"{result.steps_done} steps" if result.ok
+             else f"{result.steps_done} of {result.n_steps} steps")
+    shortened = ""
+    if result.last_step and result.steps_done == result.n_steps:
+        shortened = f", the last shortened to {result.last_step:.6g} s"
+    return (f"{output}: {len(result.data)} rows, {steps} of {result.step_size:g} s{shortened} "
+            f"({result.algorithm}) in {result.wall_time:.2f} s")
+
+
+def _write_fmu_messages(result: RunResult, captured: str, args: argparse.Namespace) -> None:
+    """The FMUs' log messages and their own error prints: to --log FILE, or the terminal
+    with --verbose; otherwise kept out of the terminal (the error line carries the gist)."""
+    lines = [f"{name}: {message}" for name, messages in result.log.items() for message in messages]
+    text = "".join(line + "\n" for line in lines) + captured
+    if args.log:
+        Path(args.log).write_text(text)
+    if args.verbose and text:
+        sys.stderr.write(text)
+
+
+def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
+    """Run ``system`` with the options of ``flexcosim run``; raise on refusal or failure,
+    exit with 130/143 on SIGINT/SIGTERM after writing the rows recorded so far."""
+    from orchestrator.progress import ProgressBar
+    from orchestrator.recorder import write_csv
+
+    apply_component_steps(system, args.component_step or [])
+    try:
+        master = Master(system, step_size=args.step, algorithm=args.algorithm,
+                        output_interval=args.output_interval)
+    except SystemDefinitionError as error:
+        raise RunOptionError(f"{_time_options(args)}: {error}") from None
+    check_times(master, args)
+    bar = ProgressBar(f"{Path(args.ssp).name}")  # keeps the real standard error
+    fmu_stderr = io.StringIO()  # the FMUs print their errors to stderr too, for hosts without a log
+    with stop_on_signals() as stop:
+        with contextlib.redirect_stderr(fmu_stderr):
+            result = master.run(stop_time=args.stop_time, progress=bar, stop=stop)
+        bar.close()
+        _write_fmu_messages(result, fmu_stderr.getvalue(), args)
+        write_csv(result.data, output)
+    print(summary(result, output))
+    if args.plot:
+        from orchestrator.plotting import plot_run
+
+        print(plot_run(result.data, args.plot, title=f"{Path(args.ssp).name} ({result.algorithm}, "
+                                                      f"h = {result.step_size:g} s)"))
+    recorded = f"the {len(result.data)} rows recorded up to then are in {output}"
+    if result.interrupted is not None:
+        print(f"flexcosim run: {result.interrupted} ({recorded})", file=sys.stderr)
+        raise SystemExit(128 + result.interrupted.signal)
+    if result.error is not None:
+        raise RunFailedError(f"{result.error} ({recorded})")
