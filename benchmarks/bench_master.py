@@ -6,7 +6,9 @@ orchestrator/master.py), 1 ms over 20 s, measured side by side in one process, i
 round by round, medians:
 
 - ``master_jacobi`` / ``master_gs``: orchestrator.master.Master on the .ssp (recording every
-  step, all outputs), Jacobi and Gauss-Seidel;
+  step, all outputs), Jacobi and Gauss-Seidel, with the Python stepping loop;
+- ``core_jacobi`` / ``core_gs``: the same with the compiled stepping core (orchestrator.core),
+  when a C compiler is present;
 - ``fmpy_loop``: a bare FMPy loop doing the Jacobi calls through FMU2Slave's Python methods
   (setReal/getReal/doStep by value-reference lists), what a user would write by hand;
 - ``libcosim``: libcosim's fixed-step algorithm on the same .ssp (numWorkerThreads="0" from the
@@ -33,14 +35,14 @@ STEP = 1e-3
 ARCHIVE = "example1-cf-atsmc.ssp"
 
 
-def _master(archive: Path, algorithm: str):
+def _master(archive: Path, algorithm: str, core: str = "python"):
     from orchestrator.master import Master
     from orchestrator.ssp import read_system
 
     system = read_system(archive)
 
     def run() -> float:
-        result = Master(system, algorithm=algorithm).run(stop_time=STOP)
+        result = Master(system, algorithm=algorithm, core=core).run(stop_time=STOP)
         if result.error:
             raise RuntimeError(str(result.error))
         return float(result.data["plant.theta"][-1])
@@ -148,6 +150,8 @@ def _pure():
 def run(build: Path, rounds: int = 7) -> dict:
     """Median wall time per macro step [us] of each variant, and ratios to our master."""
     archive = build / "ssp" / ARCHIVE
+    from orchestrator import core
+
     variants = {
         "master_jacobi": _master(archive, "jacobi"),
         "master_gs": _master(archive, "gauss-seidel"),
@@ -155,6 +159,9 @@ def run(build: Path, rounds: int = 7) -> dict:
         "libcosim": _libcosim(archive),
         "pure": _pure(),
     }
+    if core.available():
+        variants["core_jacobi"] = _master(archive, "jacobi", "compiled")
+        variants["core_gs"] = _master(archive, "gauss-seidel", "compiled")
     n_steps = round(STOP / STEP)
     median, samples = interleaved(variants, rounds, n_steps)
     return {
@@ -176,6 +183,8 @@ def report(result: dict) -> str:
     rows = [
         ("our master, Jacobi (records all outputs every step)", "master_jacobi"),
         ("our master, Gauss-Seidel (records all outputs every step)", "master_gs"),
+        ("our master, Jacobi, compiled stepping core", "core_jacobi"),
+        ("our master, Gauss-Seidel, compiled stepping core", "core_gs"),
         ("bare FMPy loop (FMU2Slave methods, no recording)", "fmpy_loop"),
         ("libcosim fixed-step, numWorkerThreads=0 (time series of all outputs)", "libcosim"),
         ("pure modules in a plain Python loop (no FMI)", "pure"),
@@ -183,6 +192,8 @@ def report(result: dict) -> str:
     lines = [f"| {result['system']}, 1 ms, {result['stop_time']:g} s | us per macro step | "
              "relative to our Jacobi |", "|---|---|---|"]
     for label, key in rows:
+        if key not in us:
+            continue
         lines.append(f"| {label} | {us[key]:.1f} | {us[key] / base:.2f} |")
     lines.append("")
     lines.append(f"libcosim / our master (Jacobi) = {result['libcosim_over_master_jacobi']:.2f}; "

@@ -172,6 +172,9 @@ def make_parser() -> argparse.ArgumentParser:
                      help="override a parameter (repeatable)")
     run.add_argument("--component-step", action="append", metavar="COMPONENT=N",
                      help="multi-rate: COMPONENT steps every N macro steps (repeatable)")
+    run.add_argument("--core", choices=("auto", "python", "compiled"), default="auto",
+                     help="stepping loop: compiled C (built with cc on first use), the Python "
+                          "loop, or auto (compiled when a C compiler is there; the default)")
     run.add_argument("--max-steps", type=float, default=1e8,
                      help="refuse runs of more base steps than this (default 1e8)")
     run.add_argument("--log", metavar="FILE", help="write the FMUs' log messages to FILE")

@@ -21,6 +21,35 @@ from orchestrator.wiring import Transfer, Wiring
 Exchange = Callable[[], None]
 
 
+@dataclass(frozen=True)
+class Op:
+    """One action of an exchange as data, for the compiled stepping core: "get" (one
+    fmi2GetReal of ``refs`` into ``values``), "set" (the instance's connected inputs) or
+    "move" (``values[index]`` into ``target[target_index]``)."""
+
+    kind: str
+    instance: FmuInstance | None = None
+    refs: object = None
+    values: object = None
+    index: int = 0
+    target: object = None
+    target_index: int = 0
+
+
+@dataclass
+class CompiledExchange:
+    """An exchange: the Python function, the instances to re-read on recorded steps, and
+    the same actions as data (``ops``)."""
+
+    run: Exchange
+    reread: list[FmuInstance]
+    ops: list[Op]
+
+
+def _get(instance: FmuInstance) -> Op:
+    return Op("get", instance, instance.output_refs, instance.output_values)
+
+
 def initialise(instances: list[FmuInstance], transfers: list[list[Transfer]], tolerance: float,
                max_iterations: int) -> None:
     """Propagate connected outputs to inputs in initialisation mode until they settle."""
@@ -42,19 +71,22 @@ def initialise(instances: list[FmuInstance], transfers: list[list[Transfer]], to
                      f"connected values did not settle in {max_iterations} iterations")
 
 
-def jacobi_exchange(wiring: Wiring, due: list[bool]) -> tuple[Exchange, list[FmuInstance]]:
+def jacobi_exchange(wiring: Wiring, due: list[bool]) -> CompiledExchange:
     """Jacobi for one pattern: read every component at a point, pass values, write inputs.
 
     Recorded values are the ones exchanged (read before the new inputs are written), so no
     component is read again for recording: the second item (to re-read) is empty.
     """
     instances = wiring.instances
-    reading = [i for i, d in zip(instances, due) if d and i.n_outputs]
-    reading = [(i.get_outputs_call, i) for i in reading]
+    read = [i for i, d in zip(instances, due) if d and i.n_outputs]
+    written = [i for i, d in zip(instances, due) if d and i.n_inputs]
+    reading = [(i.get_outputs_call, i) for i in read]
     moves = [(source.output_values, out_index, target.input_values, in_index)
              for source, targets, d in zip(instances, wiring.transfers, due) if d
              for out_index, target, in_index in targets]
-    writing = [(i.set_inputs_call, i) for i, d in zip(instances, due) if d and i.n_inputs]
+    writing = [(i.set_inputs_call, i) for i in written]
+    ops = ([_get(i) for i in read] + [Op("move", None, None, *move) for move in moves]
+           + [Op("set", i) for i in written])
 
     def exchange() -> None:
         for call, instance in reading:
@@ -68,7 +100,7 @@ def jacobi_exchange(wiring: Wiring, due: list[bool]) -> tuple[Exchange, list[Fmu
             if status:
                 instance.check("fmi2SetReal", status, instance.time)
 
-    return exchange, []
+    return CompiledExchange(exchange, [], ops)
 
 
 def _dependencies(wiring: Wiring, active: list[str]) -> dict[tuple[str, str], set[str] | None]:
@@ -107,7 +139,7 @@ def _rereads(wiring: Wiring, active: list[str], actions, links, dependencies) ->
 
 
 def gauss_seidel_exchange(wiring: Wiring, connections: list[Connection],
-                          due: list[bool]) -> tuple[Exchange, list[FmuInstance]]:
+                          due: list[bool]) -> CompiledExchange:
     """The Gauss-Seidel exchange for one pattern of components at a point, compiled.
 
     Returns (exchange, reread): the exchange function, and the instances to read once more
@@ -125,23 +157,27 @@ def gauss_seidel_exchange(wiring: Wiring, connections: list[Connection],
     last_get = {a.component: i for i, a in enumerate(actions) if a.kind == "get"}
     merged = {n for n in active if n in last_get and wiring.by_name[n] not in reread}
     steps = []
+    ops = []
     for i, action in enumerate(actions):
         instance = wiring.by_name[action.component]
         if action.kind == "set":
             steps.append((instance.set_inputs, None, ()))
+            ops.append(Op("set", instance))
             continue
         if action.component in merged and i == last_get[action.component]:
-            read, values = instance.get_outputs, instance.output_values
+            read, values, refs = instance.get_outputs, instance.output_values, instance.output_refs
             index_of = instance.output_names.index
         else:
-            read, values = instance.make_subset_reader(action.outputs)
+            read, values, refs = instance.make_subset_reader(action.outputs)
             index_of = action.outputs.index
+        ops.append(Op("get", instance, refs, values))
         transfers = []
         for link in links:
             if link[0] == action.component and link[1] in action.outputs:
                 target = wiring.by_name[link[2]]
                 transfers.append((index_of(link[1]), target.input_values,
                                   target.input_names.index(link[3])))
+        ops += [Op("move", None, None, values, *transfer) for transfer in transfers]
         steps.append((read, values, tuple(transfers)))
 
     def exchange() -> None:
@@ -150,7 +186,7 @@ def gauss_seidel_exchange(wiring: Wiring, connections: list[Connection],
             for value_index, target_values, input_index in transfers:
                 target_values[input_index] = values[value_index]
 
-    return exchange, reread
+    return CompiledExchange(exchange, reread, ops)
 
 
 @dataclass
@@ -160,9 +196,9 @@ class Schedule:
     ``final`` at the stop time and at the start (every component at a point)."""
 
     period: int
-    due: list[list[bool]]                                  # per k % period: at a point?
-    after: list[tuple[Exchange, list[FmuInstance]]]        # per k % period
-    final: tuple[Exchange, list[FmuInstance]]
+    due: list[list[bool]]              # per k % period: is each instance at a point?
+    after: list[CompiledExchange]      # per k % period
+    final: CompiledExchange
 
 
 def schedule(wiring: Wiring, connections: list[Connection], algorithm: str) -> Schedule:
@@ -170,7 +206,7 @@ def schedule(wiring: Wiring, connections: list[Connection], algorithm: str) -> S
     period = math.lcm(*wiring.multiples)
     patterns = [[k % m == 0 for m in wiring.multiples] for k in range(period)]
     due_all = [True] * len(wiring.instances)
-    compiled: dict[tuple[bool, ...], tuple[Exchange, list[FmuInstance]]] = {}
+    compiled: dict[tuple[bool, ...], CompiledExchange] = {}
     for pattern in [due_all, *patterns]:
         key = tuple(pattern)
         if key not in compiled:

@@ -32,7 +32,7 @@ from orchestrator.stepping import (
 from orchestrator.system import System, SystemDefinitionError, integer_multiple
 from orchestrator.wiring import Wiring, wire
 
-__all__ = ["ALGORITHMS", "Master", "RunResult"]
+__all__ = ["ALGORITHMS", "CORES", "Master", "RunResult"]
 
 
 @dataclass
@@ -61,7 +61,8 @@ class Master:
 
     def __init__(self, system: System, step_size: float | None = None, algorithm: str = "jacobi",
                  record: list[str] | None = None, output_interval: float | None = None,
-                 init_tolerance: float = 1e-12, max_init_iterations: int = 50) -> None:
+                 init_tolerance: float = 1e-12, max_init_iterations: int = 50,
+                 core: str = "auto") -> None:
         if algorithm not in ALGORITHMS:
             raise SystemDefinitionError(
                 f"unknown algorithm '{algorithm}': choose {' or '.join(ALGORITHMS)}")
@@ -78,6 +79,7 @@ class Master:
             if not isinstance(multiple, int) or isinstance(multiple, bool) or multiple < 1:
                 raise SystemDefinitionError(
                     f"component '{name}': step_multiple {multiple!r} must be an integer >= 1")
+        self.compiled = _compiled_core(core)
         self.system = system
         self.step_size = float(step)
         self.algorithm = algorithm
@@ -133,12 +135,17 @@ class Master:
             loop = SteppingLoop(wiring.instances, wiring.multiples, exchanges, plan, sample_every)
             observers = [finite_check(plan), recorder.record]
             self._initialise(wiring, grid)
-            exchange, reread = exchanges.final
-            exchange()
-            row = loop.sample(reread)
+            exchanges.final.run()
+            row = loop.sample(exchanges.final.reread)
             for observe in observers:
                 observe(grid.start, row)
-            loop.run(grid, observers, done, progress, stop)
+            if self.compiled:
+                from orchestrator.core import CompiledLoop
+
+                CompiledLoop(wiring.instances, wiring.multiples, exchanges, plan,
+                             sample_every).run(grid, recorder, done, progress, stop)
+            else:
+                loop.run(grid, observers, done, progress, stop)
         except CosimError as failure:
             error = failure
         except RunInterruptedError as request:
@@ -164,6 +171,24 @@ class Master:
         initialise(wiring.instances, wiring.transfers, self.init_tolerance, self.max_init_iterations)
         for instance in wiring.instances:
             instance.exit_initialization_mode()
+
+
+CORES = ("auto", "python", "compiled")
+
+
+def _compiled_core(core: str) -> bool:
+    """Whether to step with the compiled core: "compiled" (an error without a C compiler),
+    "python", or "auto" (compiled when a C compiler is there)."""
+    if core not in CORES:
+        raise SystemDefinitionError(f"unknown stepping core '{core}': choose {', '.join(CORES)}")
+    if core == "python":
+        return False
+    from orchestrator import core as compiled
+
+    if core == "compiled" and not compiled.available():
+        raise SystemDefinitionError(f"the compiled stepping core is not available: "
+                                    f"{compiled.unavailable_reason()} (core='python' runs the Python loop)")
+    return compiled.available()
 
 
 def _release(instances, cache: FmuCache) -> None:

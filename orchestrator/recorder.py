@@ -30,6 +30,12 @@ class Recorder:
         buffer.extend(values)
         self.n_rows += 1
 
+    def append_rows(self, raw: memoryview, n_rows: int) -> None:
+        """Append ``n_rows`` rows given as raw C doubles, time then values, row after row
+        (what the compiled stepping core writes)."""
+        self.buffer.frombytes(raw)
+        self.n_rows += n_rows
+
     def result(self) -> np.ndarray:
         """The recorded rows as a structured array with fields time, component.variable..."""
         dtype = np.dtype([("time", np.float64)] + [(name, np.float64) for name in self.columns])

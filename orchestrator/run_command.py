@@ -6,6 +6,7 @@ variable, value, not a connected input), the times, the number of steps (refused
 value and what is allowed. SIGINT and SIGTERM end the run at the next step (never inside an
 FMI call): the rows recorded so far are written, and the exit status is 130 or 143. The
 FMUs' messages go to ``--log FILE`` (or the terminal with ``--verbose``), not the terminal.
+``--core`` picks the stepping loop (orchestrator.core: compiled C where a compiler is there).
 See docs/cosimulation.md.
 """
 
@@ -199,9 +200,15 @@ def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
     from orchestrator.recorder import write_csv
 
     apply_component_steps(system, args.component_step or [])
+    if args.core == "compiled":
+        from orchestrator import core
+
+        if not core.available():
+            raise RunOptionError(f"--core compiled: the compiled stepping core is not available: "
+                                 f"{core.unavailable_reason()} (use --core python)")
     try:
         master = Master(system, step_size=args.step, algorithm=args.algorithm,
-                        output_interval=args.output_interval)
+                        output_interval=args.output_interval, core=args.core)
     except SystemDefinitionError as error:
         raise RunOptionError(f"{_time_options(args)}: {error}") from None
     check_times(master, args)

@@ -244,8 +244,7 @@ class FmuInstance:
         """The FMI function ``name`` as a bare ctypes prototype: the per-step calls pass
         ctypes objects built once (no argument conversion) and keep the GIL (PYFUNCTYPE), which
         pythonfmu's binary takes anyway; about 0.6 us less per call than FMPy's function."""
-        address = ctypes.cast(self._functions[name], ctypes.c_void_p).value
-        return ctypes.PYFUNCTYPE(ctypes.c_int)(address)
+        return ctypes.PYFUNCTYPE(ctypes.c_int)(self.function_address(name))
 
     def set_inputs(self) -> None:
         """fmi2SetReal of every connected input from ``input_values``."""
@@ -262,7 +261,8 @@ class FmuInstance:
                 self.check("fmi2GetReal", status, self.time)
 
     def make_subset_reader(self, names: list[str]):
-        """(read, values): a function doing one fmi2GetReal of ``names`` into ``values``."""
+        """(read, values, refs): a function doing one fmi2GetReal of ``names`` into
+        ``values``, and the value references it reads."""
         refs = (ctypes.c_uint * len(names))(*[self.variable(n).valueReference for n in names])
         values = (ctypes.c_double * len(names))()
         call = functools.partial(self._get_real, self._instance, refs, ctypes.c_size_t(len(names)),
@@ -273,7 +273,16 @@ class FmuInstance:
             if status:
                 self.check("fmi2GetReal", status, self.time)
 
-        return read, values
+        return read, values, refs
+
+    def function_address(self, name: str) -> int:
+        """The address of the FMU's FMI function ``name`` (for the compiled stepping core)."""
+        return ctypes.cast(self._functions[name], ctypes.c_void_p).value
+
+    @property
+    def component_address(self) -> int | None:
+        """The fmi2Component of the instance (None before instantiation)."""
+        return self._instance.value
 
     def do_step(self, time: float, step: float) -> None:
         self.step_start.value = time

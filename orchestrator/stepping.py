@@ -112,7 +112,8 @@ class SteppingLoop:
         their exchange and sample), also when an error or a stop request ends the run."""
         t0, h, t_stop, n_points = grid.start, grid.step, grid.stop, grid.n_steps
         stepping, period, sample_every, plan = self.stepping, self.period, self.sample_every, self.plan
-        after, final = self.schedule.after, self.schedule.final
+        after = [(e.run, e.reread) for e in self.schedule.after]
+        final = (self.schedule.final.run, self.schedule.final.reread)
         progress_every = max(1, n_points // 100) if progress is not None else n_points + 1
         stop = stop or StopRequest()
         k = 0
@@ -140,7 +141,7 @@ class SteppingLoop:
                         observe(end, row)
                 if k_next % progress_every == 0:
                     progress(k_next / n_points)
-                if stop.signal is not None:
+                if stop.signal is not None and not last:
                     k = k_next
                     raise RunInterruptedError(end, stop.signal)
             k = n_points

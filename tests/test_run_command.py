@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from orchestrator.core import available, unavailable_reason
 from orchestrator.recorder import read_csv
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -46,12 +47,17 @@ def one_line_error(completed: subprocess.CompletedProcess) -> str:
 
 # -- interruption ----------------------------------------------------------------------------
 
+@pytest.mark.parametrize("core", ["python", "compiled"])
 @pytest.mark.parametrize("signal_number, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_signal_ends_the_run_with_its_rows_written(archive: Path, tmp_path: Path,
-                                                   signal_number: int, status: int) -> None:
-    """A 1000 s run, signalled after 6 s (loading takes about 2): never an FMU failure."""
+                                                   signal_number: int, status: int, core: str) -> None:
+    """A 1000 s run, signalled after 6 s (loading takes about 2): never an FMU failure. The
+    compiled core honours the signal between chunks of steps."""
+    if core == "compiled" and not available():
+        pytest.skip(unavailable_reason())
     output = tmp_path / "interrupted.csv"
-    process = subprocess.Popen(command(archive, "--stop-time", "1000", "--output", str(output)),
+    process = subprocess.Popen(command(archive, "--stop-time", "1000", "--output", str(output),
+                                       "--core", core),
                                cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True)
     time.sleep(6.0)

@@ -1,0 +1,225 @@
+"""The compiled stepping core: orchestrator/core.c, built with the system C compiler into a
+cache folder on first use and called through ctypes once per chunk of steps.
+
+``CompiledLoop`` runs the same loop as ``orchestrator.stepping.SteppingLoop`` (same
+operations in the same order, so bit-identical results) on the FMUs' own fmi2 functions,
+taken from the instances FMPy loaded, instantiated and initialised. Between chunks it
+appends the recorded rows to the recorder, reports progress and honours a stop request;
+a failure in C comes back as the call, the instance and the time, and is raised as the
+Python loop raises it. Without a C compiler, ``available()`` is False and the master keeps
+the Python loop (docs/cosimulation.md).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Callable, Sequence
+from functools import lru_cache
+from pathlib import Path
+
+from orchestrator.exchange import CompiledExchange, Schedule
+from orchestrator.recorder import Recorder
+from orchestrator.slave import CosimError, FmuInstance
+from orchestrator.stepping import Progress, RunInterruptedError, StopRequest, TimeGrid
+
+SOURCE = Path(__file__).with_name("core.c")
+FLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math")
+CALLS = {1: "fmi2DoStep", 2: "fmi2GetReal", 3: "fmi2SetReal"}
+OUTPUT_CHECK = 4
+KIND = {"get": 0, "set": 1, "move": 2}
+
+
+class CoreUnavailableError(RuntimeError):
+    """No C compiler, or the core did not compile: the Python loop is the fallback."""
+
+
+class _Instance(ctypes.Structure):
+    _fields_ = [("component", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
+                ("get_real", ctypes.c_void_p), ("set_real", ctypes.c_void_p),
+                ("input_refs", ctypes.c_void_p), ("n_inputs", ctypes.c_size_t),
+                ("input_values", ctypes.c_void_p), ("output_refs", ctypes.c_void_p),
+                ("n_outputs", ctypes.c_size_t), ("output_values", ctypes.c_void_p),
+                ("multiple", ctypes.c_longlong), ("time", ctypes.c_double)]
+
+
+class _Op(ctypes.Structure):
+    _fields_ = [("kind", ctypes.c_int), ("instance", ctypes.c_int), ("refs", ctypes.c_void_p),
+                ("n", ctypes.c_size_t), ("values", ctypes.c_void_p), ("index", ctypes.c_size_t),
+                ("target", ctypes.c_void_p), ("target_index", ctypes.c_size_t)]
+
+
+class _Exchange(ctypes.Structure):
+    _fields_ = [("ops", ctypes.POINTER(_Op)), ("n_ops", ctypes.c_size_t),
+                ("reread", ctypes.POINTER(ctypes.c_int)), ("n_reread", ctypes.c_size_t)]
+
+
+class _Plan(ctypes.Structure):
+    _fields_ = [("instances", ctypes.POINTER(_Instance)), ("period", ctypes.c_longlong),
+                ("stepping", ctypes.POINTER(ctypes.c_int)),
+                ("stepping_start", ctypes.POINTER(ctypes.c_size_t)),
+                ("after", ctypes.POINTER(_Exchange)), ("final", ctypes.POINTER(_Exchange)),
+                ("columns", ctypes.POINTER(ctypes.c_void_p)), ("n_columns", ctypes.c_size_t),
+                ("t0", ctypes.c_double), ("h", ctypes.c_double), ("t_stop", ctypes.c_double),
+                ("n_points", ctypes.c_longlong), ("sample_every", ctypes.c_longlong)]
+
+
+class _Outcome(ctypes.Structure):
+    _fields_ = [("call", ctypes.c_int), ("instance", ctypes.c_int), ("status", ctypes.c_int),
+                ("time", ctypes.c_double), ("steps_done", ctypes.c_longlong),
+                ("rows", ctypes.c_longlong)]
+
+
+def _headers() -> Path:
+    import fmpy
+
+    return Path(fmpy.__file__).parent / "c-code"
+
+
+def cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "flexcosim" / "core"
+
+
+@lru_cache(maxsize=1)
+def _library() -> ctypes.PyDLL:
+    """The compiled core, built once per source version and compiler into the cache."""
+    name = os.environ.get("CC", "cc")
+    compiler = shutil.which(name)
+    if compiler is None:
+        raise CoreUnavailableError(f"no C compiler ('{name}' not found)")
+    source = SOURCE.read_bytes()
+    digest = hashlib.sha256(source + " ".join((compiler, *FLAGS)).encode()).hexdigest()[:16]
+    target = cache_dir() / f"flexcosim_core_{digest}.so"
+    if not target.exists():
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
+            built = Path(tmp) / target.name
+            done = subprocess.run([compiler, *FLAGS, f"-I{_headers()}", str(SOURCE), "-o", str(built)],
+                                  capture_output=True, text=True)
+            if done.returncode != 0:
+                first = (done.stderr.strip().splitlines() or ["no message"])[0]
+                raise CoreUnavailableError(f"the compiled core did not build: {first}")
+            os.replace(built, target)
+    library = ctypes.PyDLL(str(target))  # keeps the GIL: pythonfmu FMUs run Python inside
+    library.fc_run.argtypes = [ctypes.POINTER(_Plan), ctypes.c_longlong, ctypes.c_longlong,
+                               ctypes.c_void_p, ctypes.POINTER(_Outcome)]
+    library.fc_run.restype = ctypes.c_int
+    return library
+
+
+def available() -> bool:
+    """Whether the compiled core can be used here (it is built on the first call)."""
+    try:
+        _library()
+    except CoreUnavailableError:
+        return False
+    return True
+
+
+def unavailable_reason() -> str:
+    try:
+        _library()
+    except CoreUnavailableError as why:
+        return str(why)
+    return ""
+
+
+def _address(array: object, index: int = 0) -> int:
+    return ctypes.addressof(array) + index * ctypes.sizeof(ctypes.c_double)
+
+
+class CompiledLoop:
+    """The stepping loop in C for one wiring and schedule (instances already initialised)."""
+
+    def __init__(self, instances: list[FmuInstance], multiples: list[int], schedule: Schedule,
+                 plan: Sequence[tuple[object, int, FmuInstance]], sample_every: int) -> None:
+        self.library = _library()
+        self.instances = instances
+        self.record_plan = plan
+        position = {id(instance): i for i, instance in enumerate(instances)}
+        self._instances = (_Instance * len(instances))(*[
+            _Instance(i.component_address, i.function_address("fmi2DoStep"),
+                      i.function_address("fmi2GetReal"), i.function_address("fmi2SetReal"),
+                      ctypes.addressof(i.input_refs), i.n_inputs, ctypes.addressof(i.input_values),
+                      ctypes.addressof(i.output_refs), i.n_outputs,
+                      ctypes.addressof(i.output_values), m, i.time)
+            for i, m in zip(instances, multiples)])
+        stepping, starts = [], [0]
+        for pattern in schedule.due:
+            stepping += [i for i, due in enumerate(pattern) if due]
+            starts.append(len(stepping))
+        self._stepping = (ctypes.c_int * max(1, len(stepping)))(*stepping)
+        self._starts = (ctypes.c_size_t * len(starts))(*starts)
+        self._keep: list[object] = []
+        self._after = (_Exchange * len(schedule.after))(
+            *[self._exchange(x, position) for x in schedule.after])
+        self._final = self._exchange(schedule.final, position)
+        self._columns = (ctypes.c_void_p * max(1, len(plan)))(
+            *[_address(array, index) for array, index, _ in plan])
+        self.width = len(plan) + 1
+        self.sample_every = sample_every
+        self._plan = _Plan(self._instances, schedule.period, self._stepping, self._starts,
+                           self._after, ctypes.pointer(self._final), self._columns, len(plan),
+                           0.0, 0.0, 0.0, 0, sample_every)
+
+    def _exchange(self, exchange: CompiledExchange, position: dict[int, int]) -> _Exchange:
+        ops = (_Op * max(1, len(exchange.ops)))()
+        for slot, op in zip(ops, exchange.ops):
+            slot.kind = KIND[op.kind]
+            if op.instance is not None:
+                slot.instance = position[id(op.instance)]
+            if op.kind == "get":
+                slot.refs, slot.n = ctypes.addressof(op.refs), len(op.refs)
+                slot.values = ctypes.addressof(op.values)
+            elif op.kind == "move":
+                slot.values, slot.index = ctypes.addressof(op.values), op.index
+                slot.target, slot.target_index = ctypes.addressof(op.target), op.target_index
+        reread = (ctypes.c_int * max(1, len(exchange.reread)))(
+            *[position[id(i)] for i in exchange.reread])
+        self._keep += [ops, reread]
+        return _Exchange(ops, len(exchange.ops), reread, len(exchange.reread))
+
+    def run(self, grid: TimeGrid, recorder: Recorder, done: Progress,
+            progress: Callable[[float], None] | None = None, stop: StopRequest | None = None,
+            chunk: int | None = None) -> None:
+        """Step over the grid in chunks (default: 1 % of the run, at most 1000 steps)."""
+        plan = self._plan
+        plan.t0, plan.h, plan.t_stop, plan.n_points = grid.start, grid.step, grid.stop, grid.n_steps
+        n = grid.n_steps
+        chunk = chunk or max(1, min(1000, n // 100))
+        rows = (ctypes.c_double * (chunk * self.width))()
+        raw = memoryview(rows).cast("B")
+        outcome = _Outcome()
+        stop = stop or StopRequest()
+        k = 0
+        try:
+            while k < n:
+                k_end = min(n, k + chunk)
+                failed = self.library.fc_run(ctypes.byref(plan), k, k_end, ctypes.addressof(rows),
+                                             ctypes.byref(outcome))
+                recorder.append_rows(raw[:outcome.rows * self.width * 8], outcome.rows)
+                k = outcome.steps_done
+                if failed:
+                    self._raise(outcome)
+                if progress is not None:
+                    progress(k / n)
+                if stop.signal is not None and k < n:
+                    raise RunInterruptedError(grid.stop if k == n else grid.start + k * grid.step,
+                                              stop.signal)
+        finally:
+            for instance, state in zip(self.instances, self._instances):
+                instance.time = state.time
+            done.steps_done, done.time = k, (grid.stop if k == n else grid.start + k * grid.step)
+
+    def _raise(self, outcome: _Outcome) -> None:
+        if outcome.call == OUTPUT_CHECK:
+            array, index, instance = self.record_plan[outcome.instance]
+            raise CosimError(instance.name, "output check", outcome.time,
+                             f"{instance.output_names[index]} = {array[index]} is not finite")
+        instance = self.instances[outcome.instance]
+        instance.check(CALLS[outcome.call], outcome.status, outcome.time)
