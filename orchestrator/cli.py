@@ -11,6 +11,8 @@ import io
 import sys
 from pathlib import Path
 
+from orchestrator.master import ALGORITHMS
+from orchestrator.runs import MAX_RUNS, MAX_STEPS
 from orchestrator.system import parse_value
 
 
@@ -109,12 +111,20 @@ def _cmd_study(args: argparse.Namespace) -> None:
     from orchestrator.study import StudyConfig, run_study, summary_lines, write_results
 
     config = StudyConfig(ssp=Path(args.ssp), steps=args.steps, algorithms=args.algorithms,
-                         controller_steps=args.controller_steps, controller=args.controller,
-                         stop_time=args.stop_time, reference_step=args.reference_step,
-                         transient=args.transient, bound=args.bound, error_grid=args.error_grid,
-                         parameters=_overrides(args.set))
+                         controller_steps=args.controller_steps, stop_time=args.stop_time,
+                         reference_step=args.reference_step, transient=args.transient,
+                         bound=args.bound, error_grid=args.error_grid,
+                         parameters=_overrides(args.set), **_roles_and_limits(args))
     _execute_and_report(args, "study", run_study, config, write_results, study_figures,
                         summary_lines)
+
+
+def _roles_and_limits(args: argparse.Namespace) -> dict:
+    """The role and limit options shared by study and sweep, as config fields."""
+    from orchestrator.runs import Limits
+
+    return {"plant": args.plant, "controller": args.controller, "reference": args.reference,
+            "limits": Limits(runs=args.max_runs, steps=args.max_steps)}
 
 
 def _execute_and_report(args: argparse.Namespace, kind: str, run, config, write, figures,
@@ -144,9 +154,9 @@ def _cmd_sweep(args: argparse.Namespace) -> None:
     config = SweepConfig(ssp=Path(args.ssp), variations=[parse_variation(v) for v in args.vary],
                          samples=args.samples, seed=args.seed, levels=args.grid,
                          algorithm=args.algorithm, step=args.step, stop_time=args.stop_time,
-                         controller=args.controller, controller_step=args.controller_step,
-                         transient=args.transient, bound=args.bound,
-                         parameters=_overrides(args.set))
+                         controller_step=args.controller_step, transient=args.transient,
+                         bound=args.bound, parameters=_overrides(args.set),
+                         **_roles_and_limits(args))
     _execute_and_report(args, "sweep", run_sweep, config, write_results, sweep_figures,
                         summary_lines)
 
@@ -160,8 +170,14 @@ def _add_execution_options(command: argparse.ArgumentParser) -> None:
     command.add_argument("--bound", type=float, default=1.0,
                          help="a run is bounded if max |theta - r| after the transient stays "
                               "below this [rad] (default 1)")
-    command.add_argument("--controller", default="controller",
-                         help="the controller component (default: controller)")
+    for role in ("plant", "controller", "reference"):
+        command.add_argument(f"--{role}", metavar="COMPONENT",
+                             help=f"the {role} component (default: the one named {role}, else the "
+                                  f"one whose FMU has the {role}'s signals)")
+    command.add_argument("--max-runs", type=int, default=MAX_RUNS,
+                         help=f"refuse more runs than this (default {MAX_RUNS})")
+    command.add_argument("--max-steps", type=float, default=MAX_STEPS,
+                         help=f"refuse more macro steps over all runs (default {MAX_STEPS:g})")
     command.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
                          help="override a parameter in every run (repeatable)")
     command.add_argument("--out", help="output folder; runs.jsonl there makes a restart resume")
@@ -217,8 +233,8 @@ def make_parser() -> argparse.ArgumentParser:
     study.add_argument("ssp", help=".ssp archive (or .ssd file / unpacked SSP folder)")
     study.add_argument("--steps", type=float, nargs="+", required=True, metavar="H",
                        help="macro steps [s]")
-    study.add_argument("--algorithms", nargs="+", choices=["jacobi", "gauss-seidel"],
-                       default=["jacobi", "gauss-seidel"], help="coupling schemes (default: both)")
+    study.add_argument("--algorithms", nargs="+", choices=ALGORITHMS,
+                       default=list(ALGORITHMS), help="coupling schemes (default: all)")
     study.add_argument("--controller-steps", type=float, nargs="+", metavar="C",
                        help="controller sample times [s], each an integer multiple of every H "
                             "(default: the controller steps with the macro step)")
@@ -234,13 +250,14 @@ def make_parser() -> argparse.ArgumentParser:
     sweep.add_argument("ssp", help=".ssp archive (or .ssd file / unpacked SSP folder)")
     sweep.add_argument("--vary", action="append", required=True,
                        metavar="COMPONENT.VARIABLE=LOW:HIGH|V1,V2,...",
-                       help="a varied parameter (repeatable): uniform range or value set")
+                       help="a varied parameter (repeatable): range (typed after the FMU variable) "
+                            "or value set; 'step=...' varies the macro step")
     sampling = sweep.add_mutually_exclusive_group(required=True)
     sampling.add_argument("--samples", type=int, help="Monte Carlo: number of samples")
     sampling.add_argument("--grid", type=int, metavar="K",
                           help="full grid: K levels per range (value sets: all values)")
     sweep.add_argument("--seed", type=int, default=0, help="Monte Carlo seed (default 0)")
-    sweep.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"], default="gauss-seidel")
+    sweep.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     sweep.add_argument("--step", type=float, help="macro step [s]; default: the archive's")
     sweep.add_argument("--controller-step", type=float,
                        help="controller sample time [s], an integer multiple of the step")

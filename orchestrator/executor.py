@@ -38,6 +38,8 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any
 
+from orchestrator.messages import one_line
+
 TaskFunction = Callable[[Any, Any], Any]
 
 
@@ -46,11 +48,6 @@ class TaskFailure:
     """A task that did not return: it raised in the worker, or its worker died."""
 
     message: str
-
-
-def _describe(error: BaseException) -> str:
-    text = " ".join(str(error).split())
-    return f"{type(error).__name__}: {text}" if text else type(error).__name__
 
 
 _BROKEN = object()  # marks a future whose worker process died
@@ -155,7 +152,7 @@ class LocalExecutor(Executor):
         except BrokenProcessPool:
             return _BROKEN
         except BaseException as error:  # the task raised in the worker
-            return TaskFailure(_describe(error))
+            return TaskFailure(one_line(error, with_type=True))
 
     def close(self) -> None:
         if self._pool is not None:
@@ -183,7 +180,7 @@ class DaskExecutor(Executor):
             self.client = Client(address, timeout=timeout)
         except OSError as error:
             raise RuntimeError(f"cannot reach the Dask scheduler at {address}: "
-                               f"{_describe(error)}") from error
+                               f"{one_line(error, with_type=True)}") from error
         self.ships_shared = ship_shared
         self.address = address
         threads = self.client.nthreads()
@@ -206,7 +203,7 @@ class DaskExecutor(Executor):
             try:
                 outcome = future.result()
             except BaseException as error:  # raised in the worker, or the worker was lost
-                outcome = TaskFailure(_describe(error))
+                outcome = TaskFailure(one_line(error, with_type=True))
             future.release()
             yield index, outcome
 

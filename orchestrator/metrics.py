@@ -1,4 +1,4 @@
-"""Measures of control quality from recorded runs (design/controller.md section 6).
+"""Measures of control quality from recorded runs (defined in docs/controller.md).
 
 Every measure is computed on a fixed analysis grid (default 1 ms), whatever the macro step
 of the run, so that runs with different step sizes compare: tracking signals are linearly
@@ -65,8 +65,8 @@ def control_metrics(data: np.ndarray, transient: float = 5.0, band: float = 0.02
                         "plant", "controller", "reference")) -> ControlMetrics:
     """All measures of one run recorded with the column names of our systems.
 
-    ``transient``: the window excluded from RMS/max measures [s] (issue 5 uses the last 15 of
-    20 s). ``band``: settling band on |e| [rad]. The saturation bounds default to the extreme
+    ``transient``: the window excluded from RMS/max measures [s] (the paper's comparisons use
+    the last 15 of 20 s). ``band``: settling band on |e| [rad]. The saturation bounds default to the extreme
     values of ``plant.tau_applied`` only if given; otherwise ``saturated_time`` counts samples
     where the applied torque differs from the command (the bound was hit).
     """

@@ -3,7 +3,7 @@
 ``run_example`` runs one example for the laws the paper compares (1 ATSMC, 2 chattering-free
 ATSMC, 3 the adaptive super-twisting TSMC of its ref. [1], reconstructed) plus the linear
 ADRC baseline, from the archives ``flexcosim build`` writes, and returns the recorded data
-and the measures of design/controller.md section 6. ``write_outputs`` renders them: the
+and the measures of docs/controller.md. ``write_outputs`` renders them: the
 paper's figures (hub angle, tracking error, control signals with the saturation bounds,
 sliding variables, observer error), a tip-deflection figure the paper lacks, metrics.md and
 metrics.csv, and one CSV per law.
@@ -179,7 +179,7 @@ def write_outputs(result: ExampleResult, out: Path) -> list[Path]:
              "",
              f"Step {result.step_size:g} s (Gauss-Seidel), {result.stop_time:g} s; RMS, max and "
              f"observer measures over t >= 5 s; saturation [{result.tau_min:g}, "
-             f"{result.tau_max:g}] N.m. Measures: design/controller.md section 6.",
+             f"{result.tau_max:g}] N.m. Measures: docs/controller.md.",
              "",
              "| " + " | ".join(header) + " |",
              "|" + "---|" * len(header)]

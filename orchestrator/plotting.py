@@ -79,10 +79,11 @@ def paper_figures(result, out: Path) -> list[Path]:
     ``result`` is an orchestrator.paper.ExampleResult. One file per figure, named
     ``example<N>-fig<K>-<what>.png`` after the paper's numbering.
     """
+    from orchestrator.paper import FIGURES
+
     plt = _pyplot()
     n = result.example
-    numbers = {1: {"angle": 3, "error": 4, "control": 5, "sliding": 6, "observer": 7},
-               2: {"angle": 8, "error": 9, "control": 10, "sliding": 12, "observer": 11}}[n]
+    numbers = FIGURES[n]
     out = Path(out)
     paths = []
     runs = result.runs
@@ -258,7 +259,7 @@ def study_figures(result, out: str | Path) -> list[Path]:
         axis.set(xlabel="macro step H [s]", ylabel=label)
         axis.grid(alpha=0.3, which="both")
     axes[0, 0].legend(fontsize=7)
-    fig.suptitle("Control measures (design/controller.md section 6) against the macro step, "
+    fig.suptitle("Control measures (docs/controller.md) against the macro step, "
                  "bounded runs")
     paths.append(_save(fig, out / "study-control-vs-step.png"))
 

@@ -1,91 +1,73 @@
 """Step-size studies: accuracy, stability and control quality against the macro step.
 
 A study runs a grid of co-simulations of one SSP system, (coupling algorithm) x (macro step H)
-x (controller step C, optional), plus one fine-step reference per controller step, each run in
-a worker process (orchestrator.executor), and returns for every run:
+x (controller step C, optional), plus one fine-step reference per controller step (Gauss-Seidel
+at ``reference_step``, by default the smallest H / 10), on the run machinery of
+orchestrator.runs (stored, resumable, in worker processes). For every run it reports:
 
-- the error against the reference of the plant's ``theta``, ``dtheta`` and ``tip_deflection``:
-  max and RMS of the difference over the whole run on a time grid common to every run of the
-  study. The reference runs Gauss-Seidel (no coupling delay) at ``reference_step``, by default
-  the smallest macro step / 10, with the same controller step when one is set. Each run keeps
-  its signals at its own communication points, thinned to about one per ``STORE_DT`` (1 ms)
-  when its step is shorter; the common grid is by default the least common multiple of those
-  sample spacings (e.g. 10 ms for steps 0.1, 0.2, 0.5, 1, 2, 5, 10 ms), where every run has an
-  exact sample, so no interpolation error enters the measured order. When the least common
-  multiple leaves fewer than ``MIN_GRID_POINTS`` points in the run (steps like 3 ms and 7 ms),
-  or when ``error_grid`` is given, the grid is t0 + k error_grid (default 1 ms) and the signals
-  are linearly interpolated onto it (results.json says which grid was used);
-- the control measures of design/controller.md section 6 (orchestrator.metrics, on their
-  fixed ``analysis_dt`` grid, 1 ms), with the transient window ``transient`` (default a quarter
-  of the stop time: 5 s of the paper's 20 s);
-- the wall time of the run, and whether the loop stayed bounded (below).
+- the error against the reference of the plant's ``theta``, ``dtheta`` and ``tip_deflection``
+  (max and RMS) on a time grid common to every run: the least common multiple of the runs'
+  sample spacings where that leaves at least ``MIN_GRID_POINTS`` points (exact samples, no
+  interpolation error in the measured order), else ``error_grid`` with linear interpolation;
+- the control measures of orchestrator.metrics after the transient window (default a quarter
+  of the stop time), the wall time, and whether the run stayed bounded (orchestrator.runs:
+  every FMU call returned fmi2OK, every value finite, and max |theta - r| after the transient
+  below ``bound``).
 
-From the grid it derives, per (algorithm, controller step):
-
-- the **observed order of convergence**: the least-squares slope of log10(error) against
-  log10(H) over the bounded runs (runs with zero error, i.e. the reference itself, left out);
-- the **stability boundary**: the largest step H_s such that every run with H <= H_s is
-  bounded, and the smallest step H_u that is not (the boundary lies in (H_s, H_u]). A run is
-  **bounded** when (1) it reaches the stop time with every FMU call returning fmi2OK (or
-  fmi2Warning) and every recorded value finite, and (2) after the transient window the tracking
-  error stays below ``bound``: max |plant.theta - reference.r| over t >= transient <= bound
-  (default 1 rad, the initial offset of the paper's Example 1). A run that is not bounded is
-  recorded as failed, with its message; the study goes on.
-
-Runs are stored as they finish (:class:`RunStore`): one JSON line per run in ``runs.jsonl``
-of the output folder, keyed by a hash of the run's configuration (archive content hash,
-algorithm, step, controller step, stop time, parameters, analysis settings), and the run's
-sampled signals in ``runs/<key>.npz``. A restarted study reads the store and runs
-only the runs it lacks; a run appears once even when two roles share it (a reference equal to
-a grid run). Runs that failed because their worker died are run again on restart; runs that
-failed deterministically (unbounded, FMU error) are not.
-
-Studies return data (:class:`StudyResult`); :func:`write_results` writes results.csv and
-results.json; orchestrator.plotting.study_figures draws the figures; the CLI is a thin layer.
+Per (algorithm, controller step) it derives the **observed order of convergence** (least-squares
+slope of log10(error) against log10(H) over the bounded runs) and the **stability boundary**
+(the largest H with every smaller step bounded, and the smallest H that is not). The
+definitions and their reasons are in docs/cosimulation.md. Studies return data
+(:class:`StudyResult`); :func:`write_results` writes results.csv and results.json;
+orchestrator.plotting.study_figures draws the figures; the CLI is a thin layer.
 """
 
 from __future__ import annotations
 
-import csv
-import hashlib
-import json
 import math
-import os
-import tempfile
-import threading
 import time as wallclock
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from orchestrator.metrics import METRIC_UNITS, control_metrics
+from orchestrator.master import ALGORITHMS
+from orchestrator.metrics import METRIC_UNITS
+from orchestrator.runs import (
+    STORE_DT,
+    STORED_PLANT_SIGNALS,
+    Limits,
+    Roles,
+    RunSpec,
+    RunStore,
+    SetupError,
+    analysis_grid,
+    check_output_folder,
+    check_overrides,
+    check_positive,
+    content_digest,
+    execute,
+    jsonable,
+    load_system,
+    nan_if_none,
+    run_window,
+    step_multiple,
+    write_json,
+    write_table,
+)
 from orchestrator.system import ParameterValue
 
-#: Columns every run records (the names of the flexcosim systems, design/interfaces.md).
-RECORDED = [
-    "reference.r", "plant.theta", "plant.dtheta", "plant.tip_deflection", "plant.tau_applied",
-    "plant.Omega", "controller.u", "controller.e", "controller.Omega_hat",
-]
-
-#: The plant signals compared with the reference: column -> short name used in results.
-ERROR_SIGNALS = {"plant.theta": "theta", "plant.dtheta": "dtheta",
-                 "plant.tip_deflection": "tip_deflection"}
+#: The plant signals compared with the reference: short name used in results.
+ERROR_SIGNALS = STORED_PLANT_SIGNALS
 
 ERROR_UNITS = {"theta": "rad", "dtheta": "rad/s", "tip_deflection": "m"}
-
-ALGORITHMS = ("jacobi", "gauss-seidel")
-
-#: Stored signals keep about one sample per STORE_DT (runs with longer steps keep every point).
-STORE_DT = 1e-3
 
 #: The least-common-multiple grid is used only if it leaves at least this many points.
 MIN_GRID_POINTS = 50
 
-#: Bump when the meaning of a stored run changes, so that old runs.jsonl lines are not reused.
-STORE_VERSION = 1
+StudyError = SetupError
 
 DEFINITIONS = {
     "bounded": "the run reaches the stop time with no FMU error and finite values, and "
@@ -101,381 +83,20 @@ DEFINITIONS = {
 }
 
 
-class StudyError(ValueError):
-    """A study that cannot be set up: the message is one line for the command line."""
-
-
-# -- one run ---------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class RunSpec:
-    """Everything that defines one run; its :attr:`key` identifies it in the store.
-
-    ``ssp`` is where the archive is read (not part of the key: ``ssp_digest``, the hash of its
-    content, is). ``controller_multiple``: the controller component's step multiple (its
-    sample time is ``controller_multiple * step``); None keeps the system's own.
-    """
-
-    ssp: str
-    ssp_digest: str
-    algorithm: str
-    step: float
-    stop_time: float
-    transient: float
-    bound: float
-    analysis_dt: float = 1e-3
-    controller: str = "controller"
-    controller_multiple: int | None = None
-    parameters: tuple[tuple[str, ParameterValue], ...] = ()
-
-    def identity(self) -> dict[str, Any]:
-        """The fields that make a run what it is (the key is their hash)."""
-        fields = asdict(self)
-        del fields["ssp"]
-        fields["parameters"] = [list(p) for p in self.parameters]
-        fields["version"] = STORE_VERSION
-        return fields
-
-    @property
-    def key(self) -> str:
-        text = json.dumps(self.identity(), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(text.encode("utf-8")).hexdigest()[:20]
-
-    @property
-    def sample_stride(self) -> int:
-        """Every how many communication points the stored signals keep one."""
-        return max(1, math.floor(STORE_DT / self.step * (1.0 + 1e-9)))
-
-    @property
-    def sample_spacing(self) -> float:
-        """Time between two stored samples [s]."""
-        return self.sample_stride * self.step
-
-    @property
-    def cost(self) -> float:
-        """Estimated cost in macro steps (plus set-up), to order and weigh the runs."""
-        return self.stop_time / self.step + 2000.0
-
-
-_RUN_LOCK = threading.Lock()  # one run at a time per process (Dask workers with threads)
-
-
-def _one_line(error: BaseException) -> str:
-    text = " ".join(str(error).split())
-    return text if text else type(error).__name__
-
-
-def _materialize(spec: RunSpec, archive: bytes | None) -> str:
-    """The path to read the system from: the shipped archive's bytes, written once per
-    worker machine (content-addressed), or the spec's own path."""
-    if archive is None:
-        return spec.ssp
-    folder = Path(tempfile.gettempdir()) / "flexcosim-shipped"
-    target = folder / f"{spec.ssp_digest}{Path(spec.ssp).suffix or '.ssp'}"
-    if not target.is_file():
-        folder.mkdir(parents=True, exist_ok=True)
-        handle, staging = tempfile.mkstemp(dir=folder, prefix=".ship-")
-        with os.fdopen(handle, "wb") as stream:
-            stream.write(archive)
-        os.replace(staging, target)
-    return str(target)
-
-
-def analysis_grid(t0: float, t_end: float, dt: float) -> np.ndarray:
-    """The common grid t0 + k dt up to t_end (inclusive within rounding)."""
-    n = math.floor((t_end - t0) / dt * (1.0 + 1e-12) + 1e-9) + 1
-    return t0 + dt * np.arange(max(n, 0))
-
-
-def boundedness(data: np.ndarray, transient: float, bound: float) -> tuple[bool, float]:
-    """(bounded, max |theta - r| after the transient) of recorded rows (see the module doc)."""
-    if len(data) == 0:
-        return False, math.nan
-    t = data["time"]
-    error = np.abs(data["plant.theta"] - data["reference.r"])
-    after = t >= t[0] + transient - 1e-12
-    if not after.any():
-        after = np.ones_like(t, dtype=bool)
-    worst = float(np.max(error[after]))
-    return bool(math.isfinite(worst) and worst <= bound), worst
-
-
-def execute_run(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:
-    """Run one co-simulation (in a worker process) and measure it.
-
-    Returns ``{"record": dict, "signals": {name: array}}``: the record is JSON-serialisable
-    (status "ok" or "failed", failure kind, one-line message, boundedness, metrics, wall
-    time); the signals are the error signals and time on the analysis grid, up to where the
-    run got. Never raises for a failing run: the failure is in the record.
-    """
-    from orchestrator.master import Master
-    from orchestrator.ssp import read_system
-
-    record: dict[str, Any] = {
-        "key": spec.key, "status": "failed", "failure": None, "message": "",
-        "completed": False, "t_end": math.nan, "bounded": False,
-        "max_tracking_error": math.nan, "wall_time": math.nan, "n_steps": 0,
-        "controller_step": None, "metrics": {},
-    }
-    signals: dict[str, np.ndarray] = {}
-    with _RUN_LOCK:
-        try:
-            system = read_system(_materialize(spec, archive))
-            for reference, value in spec.parameters:
-                system.set_parameter(reference, value)
-            controller = system.components.get(spec.controller)
-            if spec.controller_multiple is not None:
-                if controller is None:
-                    raise StudyError(f"the system has no component '{spec.controller}' to set "
-                                     "the controller step of")
-                controller.step_multiple = spec.controller_multiple
-            if controller is not None:
-                record["controller_step"] = controller.step_multiple * spec.step
-            master = Master(system, step_size=spec.step, algorithm=spec.algorithm,
-                            record=RECORDED)
-            result = master.run(stop_time=spec.stop_time)
-        except Exception as error:  # set-up errors: bad parameter, missing FMU, ...
-            record["failure"] = "setup"
-            record["message"] = _one_line(error)
-            return {"record": record, "signals": signals}
-    data = result.data
-    record["wall_time"] = result.wall_time
-    record["n_steps"] = result.n_steps
-    if len(data):
-        record["t_end"] = float(data["time"][-1])
-        rows = np.arange(0, len(data), spec.sample_stride)
-        if rows[-1] != len(data) - 1:
-            rows = np.append(rows, len(data) - 1)
-        signals["time"] = np.array(data["time"][rows])
-        for column in ERROR_SIGNALS:
-            signals[column] = np.array(data[column][rows])
-    bounded, worst = boundedness(data, spec.transient, spec.bound)
-    record["max_tracking_error"] = worst
-    record["completed"] = result.error is None
-    if len(data) > 1:
-        plant = system.components.get("plant")
-        bounds = plant.parameters if plant is not None else {}
-        try:
-            tau_min, tau_max = float(bounds["tau_min"]), float(bounds["tau_max"])
-        except (KeyError, TypeError, ValueError):
-            tau_min = tau_max = None
-        with np.errstate(all="ignore"):
-            record["metrics"] = control_metrics(data, transient=spec.transient,
-                                                dt=spec.analysis_dt, tau_min=tau_min,
-                                                tau_max=tau_max).as_dict()
-    if result.error is not None:
-        record["failure"] = "fmu"
-        record["message"] = _one_line(result.error)
-    elif not bounded:
-        record["failure"] = "unbounded"
-        record["message"] = (f"unbounded: max |theta - r| = {worst:.4g} rad after "
-                             f"t = {spec.transient:g} s exceeds the bound {spec.bound:g} rad")
-    else:
-        record["status"] = "ok"
-        record["bounded"] = True
-    return {"record": record, "signals": signals}
-
-
-# -- the store of finished runs ---------------------------------------------------------------
-def jsonable(value: Any) -> Any:
-    """NaN and infinities as None (strict JSON), numpy scalars as Python numbers."""
-    if isinstance(value, dict):
-        return {k: jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def nan_if_none(value: Any) -> Any:
-    return math.nan if value is None else value
-
-
-class RunStore:
-    """Finished runs: ``runs.jsonl`` (one JSON line per run) and ``runs/<key>.npz`` (signals).
-
-    A line is appended (and flushed to disk) only after the run's signals are in place, so a
-    line always means a complete run; a line cut short by a kill is ignored on loading.
-    With ``folder=None`` the store lives in memory only (nothing is resumable).
-    """
-
-    def __init__(self, folder: Path | None) -> None:
-        self.folder = Path(folder) if folder is not None else None
-        self._records: dict[str, dict[str, Any]] = {}
-        self._signals: dict[str, dict[str, np.ndarray]] = {}
-        self._open_line = False  # the journal ends in a line cut short: start a new one
-        if self.folder is not None:
-            self.folder.mkdir(parents=True, exist_ok=True)
-            self._load()
-
-    @property
-    def journal(self) -> Path | None:
-        return self.folder / "runs.jsonl" if self.folder is not None else None
-
-    def _signal_path(self, key: str) -> Path:
-        assert self.folder is not None
-        return self.folder / "runs" / f"{key}.npz"
-
-    def _load(self) -> None:
-        if self.journal is None or not self.journal.is_file():
-            return
-        text = self.journal.read_text(encoding="utf-8", errors="replace")
-        self._open_line = bool(text) and not text.endswith("\n")
-        for line in text.splitlines():
-            try:
-                record = json.loads(line)
-            except json.JSONDecodeError:
-                continue  # a line cut short by a kill
-            if not isinstance(record, dict) or "key" not in record:
-                continue
-            if record.get("has_signals") and not self._signal_path(record["key"]).is_file():
-                continue
-            self._records[record["key"]] = record
-
-    def get(self, key: str) -> dict[str, Any] | None:
-        """The stored record of a run, if it need not run again."""
-        record = self._records.get(key)
-        if record is None or record.get("failure") == "worker":
-            return None
-        return record
-
-    def save(self, record: dict[str, Any], signals: dict[str, np.ndarray] | None) -> None:
-        """Store a finished run: signals first, then its journal line."""
-        record = dict(record)
-        record["has_signals"] = bool(signals)
-        key = record["key"]
-        if self.folder is None:
-            self._records[key] = record
-            if signals:
-                self._signals[key] = signals
-            return
-        if signals:
-            path = self._signal_path(key)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            staging = path.with_name(f".{key}.tmp.npz")
-            with open(staging, "wb") as stream:
-                np.savez(stream, **{name.replace(".", "__"): v for name, v in signals.items()})
-            os.replace(staging, path)
-        line = json.dumps(jsonable(record), sort_keys=True) + "\n"
-        if self._open_line:
-            line = "\n" + line
-            self._open_line = False
-        with open(self.journal, "a", encoding="utf-8") as stream:
-            stream.write(line)
-            stream.flush()
-            os.fsync(stream.fileno())
-        self._records[key] = record
-
-    def signals(self, key: str) -> dict[str, np.ndarray] | None:
-        """The stored signals of a run (None if it has none)."""
-        if key in self._signals:
-            return self._signals[key]
-        if self.folder is None:
-            return None
-        path = self._signal_path(key)
-        if not path.is_file():
-            return None
-        with np.load(path) as archive:
-            return {name.replace("__", "."): archive[name] for name in archive.files}
-
-
-def content_digest(path: Path) -> str:
-    """Content hash of an archive, or of every file of an unpacked SSP folder."""
-    digest = hashlib.sha256()
-    if path.is_file() and path.suffix.lower() != ".ssd":
-        files = [path]
-        base = path.parent
-    else:
-        base = path if path.is_dir() else path.parent
-        files = sorted(p for p in base.rglob("*") if p.is_file())
-    for file in files:
-        digest.update(str(file.relative_to(base)).encode("utf-8"))
-        with open(file, "rb") as stream:
-            for chunk in iter(lambda s=stream: s.read(1 << 20), b""):
-                digest.update(chunk)
-    return digest.hexdigest()
-
-
-@dataclass
-class Batch:
-    """What :func:`execute` did: records by key, and how many ran now or came from the store."""
-
-    records: dict[str, dict[str, Any]]
-    executed: int
-    reused: int
-
-
-def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: int | None = None,
-            progress: Callable[[float], None] | None = None, keep_signals: bool = True) -> Batch:
-    """Run the specs the store lacks (longest first), storing each as it ends.
-
-    ``executor``: an orchestrator.executor.Executor; by default a local pool of ``workers``
-    processes is started for the missing runs and closed afterwards.
-    """
-    from orchestrator.executor import LocalExecutor, TaskFailure
-
-    unique: dict[str, RunSpec] = {}
-    for spec in specs:
-        unique.setdefault(spec.key, spec)
-    records = {}
-    missing = []
-    for key, spec in unique.items():
-        stored = store.get(key)
-        if stored is not None:
-            records[key] = stored
-        else:
-            missing.append(spec)
-    reused = len(records)
-    missing.sort(key=lambda s: -s.cost)
-    total = sum(s.cost for s in unique.values()) or 1.0
-    done = sum(unique[k].cost for k in records)
-    if progress is not None:
-        progress(done / total)
-    if missing:
-        own = executor is None
-        if own:
-            executor = LocalExecutor(min(workers or os.cpu_count() or 1, len(missing)))
-        try:
-            shared = None
-            if executor.ships_shared:
-                archives = {s.ssp for s in missing}
-                if len(archives) != 1 or Path(next(iter(archives))).is_dir() \
-                        or Path(next(iter(archives))).suffix.lower() == ".ssd":
-                    raise StudyError("a Dask study ships the system to the workers: give one "
-                                     ".ssp archive")
-                shared = Path(next(iter(archives))).read_bytes()
-            for index, outcome in executor.map(execute_run, missing, shared):
-                spec = missing[index]
-                if isinstance(outcome, TaskFailure):
-                    outcome = {"record": {"key": spec.key, "status": "failed",
-                                          "failure": "worker", "message": outcome.message,
-                                          "completed": False, "bounded": False,
-                                          "metrics": {}}, "signals": {}}
-                record = outcome["record"]
-                record["spec"] = spec.identity()
-                store.save(record, outcome["signals"] if keep_signals else None)
-                records[spec.key] = record
-                done += spec.cost
-                if progress is not None:
-                    progress(done / total)
-        finally:
-            if own:
-                executor.close()
-    return Batch(records, executed=len(missing), reused=reused)
-
-
 # -- the study -------------------------------------------------------------------------------
 @dataclass
 class StudyConfig:
-    """A step-size study: the grid and the analysis settings (see the module doc)."""
+    """A step-size study: the grid and the analysis settings (see the module doc).
+
+    ``plant``, ``controller``, ``reference``: the components playing these roles (default:
+    runs.Roles.for_system). ``limits``: the most runs and macro steps the study may have.
+    """
 
     ssp: Path
     steps: list[float]
     algorithms: list[str] = field(default_factory=lambda: list(ALGORITHMS))
     controller_steps: list[float] | None = None
-    controller: str = "controller"
+    controller: str | None = None
     stop_time: float | None = None
     reference_step: float | None = None
     reference_algorithm: str = "gauss-seidel"
@@ -484,15 +105,10 @@ class StudyConfig:
     error_grid: float | None = None
     analysis_dt: float = 1e-3
     parameters: dict[str, ParameterValue] = field(default_factory=dict)
-
-
-def step_multiple_of(controller_step: float, step: float, what: str) -> int:
-    ratio = controller_step / step
-    multiple = round(ratio)
-    if multiple < 1 or abs(ratio - multiple) > 1e-9 * max(1.0, ratio):
-        raise StudyError(f"controller step {controller_step:g} s is not an integer multiple of "
-                         f"the {what} {step:g} s")
-    return multiple
+    plant: str | None = None
+    reference: str | None = None
+    limits: Limits = field(default_factory=Limits)
+    out: Path | None = None
 
 
 @dataclass
@@ -510,69 +126,71 @@ class StudyPlan:
     references: dict[float | None, RunSpec]
 
 
-def plan_study(config: StudyConfig) -> StudyPlan:
-    """Check the configuration and lay out every run; raises StudyError (one line)."""
-    from orchestrator.ssp import read_system
-
-    path = Path(config.ssp)
-    if not path.exists():
-        raise StudyError(f"{path}: no such file or folder")
+def _checked_steps(config: StudyConfig) -> list[float]:
     if not config.steps:
         raise StudyError("no steps: give --steps H1 H2 ...")
-    steps = sorted({float(h) for h in config.steps})
-    if any(not (h > 0 and math.isfinite(h)) for h in steps):
-        raise StudyError("steps must be positive numbers")
+    for h in config.steps:
+        check_positive(h, "--steps")
+    for h in config.controller_steps or []:
+        check_positive(h, "--controller-steps")
+    check_positive(config.reference_step, "--reference-step")
+    check_positive(config.error_grid, "--error-grid")
+    check_positive(config.analysis_dt, "the analysis grid step")
     for algorithm in [*config.algorithms, config.reference_algorithm]:
         if algorithm not in ALGORITHMS:
-            raise StudyError(f"unknown algorithm '{algorithm}': choose {' or '.join(ALGORITHMS)}")
-    system = read_system(path)
-    stop_time = config.stop_time if config.stop_time is not None else system.stop_time
-    if stop_time is None or not stop_time > system.start_time:
-        raise StudyError("no stop time: give --stop-time or set the DefaultExperiment")
-    if steps[-1] > stop_time - system.start_time:
-        raise StudyError(f"step {steps[-1]:g} s is longer than the run ({stop_time:g} s)")
-    for reference in config.parameters:
-        component = reference.partition(".")[0]
-        if component not in system.components:
-            raise StudyError(f"--set {reference}: the system has no component '{component}'")
-    transient = config.transient if config.transient is not None else 0.25 * (
-        stop_time - system.start_time)
+            raise StudyError(f"--algorithms {algorithm}: unknown, choose {' or '.join(ALGORITHMS)}")
+    config.limits.check_runs(len(config.algorithms) * len(config.steps)
+                             * len(config.controller_steps or [None]), "the study")
+    return sorted({float(h) for h in config.steps})
+
+
+def _checked_reference_step(config: StudyConfig, steps: list[float]) -> float:
     reference_step = config.reference_step if config.reference_step is not None \
         else steps[0] / 10.0
-    if not reference_step > 0:
-        raise StudyError(f"reference step {reference_step:g} must be positive")
-    if config.error_grid is not None and not config.error_grid > 0:
-        raise StudyError("the error grid step must be positive")
-    if not config.analysis_dt > 0:
-        raise StudyError("the analysis grid step must be positive")
+    if reference_step > steps[0] * (1 + 1e-12):
+        raise StudyError(f"--reference-step {reference_step:g}: must not be coarser than the "
+                         f"smallest studied step {steps[0]:g} s")
+    return float(reference_step)
+
+
+def plan_study(config: StudyConfig) -> StudyPlan:
+    """Check the configuration and lay out every run; raises StudyError (one line)."""
+    steps = _checked_steps(config)
+    check_output_folder(config.out)
+    system = load_system(config.ssp)
+    check_overrides(system, config.parameters, "--set")
+    roles = Roles.for_system(system, plant=config.plant, controller=config.controller,
+                             reference=config.reference)
+    stop_time, transient = run_window(system, config.stop_time, config.transient, config.bound)
+    if steps[-1] > stop_time - system.start_time:
+        raise StudyError(f"--steps {steps[-1]:g}: longer than the run ({stop_time:g} s)")
+    reference_step = _checked_reference_step(config, steps)
     controller_steps = None
     if config.controller_steps is not None:
-        if config.controller not in system.components:
-            raise StudyError(f"--controller-steps: the system has no component "
-                             f"'{config.controller}'")
         controller_steps = sorted({float(c) for c in config.controller_steps})
-    digest = content_digest(path)
-    base = RunSpec(ssp=str(path.resolve()), ssp_digest=digest, algorithm="gauss-seidel",
-                   step=steps[0], stop_time=float(stop_time), transient=float(transient),
-                   bound=float(config.bound), analysis_dt=float(config.analysis_dt),
-                   controller=config.controller,
+    path = Path(config.ssp)
+    base = RunSpec(ssp=str(path.resolve()), ssp_digest=content_digest(path, exclude=config.out),
+                   algorithm="gauss-seidel", step=steps[0], stop_time=stop_time,
+                   transient=transient, bound=float(config.bound),
+                   analysis_dt=float(config.analysis_dt), roles=roles,
                    parameters=tuple(sorted(config.parameters.items())))
     grid: list[tuple[float | None, RunSpec]] = []
     references: dict[float | None, RunSpec] = {}
     groups: list[float | None] = controller_steps if controller_steps is not None else [None]
     for group in groups:
-        ref_multiple = None if group is None else step_multiple_of(group, reference_step,
-                                                            "reference step")
+        what = f"--controller-steps {group:g}" if group is not None else ""
+        ref_multiple = None if group is None else step_multiple(group, reference_step,
+                                                                f"{what} (reference step)")
         references[group] = replace(base, algorithm=config.reference_algorithm,
-                                    step=float(reference_step),
-                                    controller_multiple=ref_multiple)
+                                    step=reference_step, controller_multiple=ref_multiple)
         for algorithm in config.algorithms:
             for h in steps:
-                multiple = None if group is None else step_multiple_of(group, h, "macro step")
+                multiple = None if group is None else step_multiple(group, h, f"{what} (macro step)")
                 grid.append((group, replace(base, algorithm=algorithm, step=h,
                                             controller_multiple=multiple)))
-    return StudyPlan(config, float(system.start_time), float(stop_time), float(transient),
-                     float(reference_step), grid, references)
+    config.limits.check_steps([*references.values(), *(spec for _, spec in grid)])
+    return StudyPlan(config, float(system.start_time), stop_time, transient, reference_step,
+                     grid, references)
 
 
 def common_multiple(spacings: Iterable[float]) -> float:
@@ -605,12 +223,12 @@ def error_grid(plan: StudyPlan) -> tuple[float, bool]:
 
 
 def compare(signals: dict[str, np.ndarray] | None, reference: dict[str, np.ndarray] | None,
-            grid_step: float, t0: float = 0.0) -> dict[str, float]:
+            grid_step: float, t0: float = 0.0, plant: str = "plant") -> dict[str, float]:
     """Max and RMS of (signal - reference) for each error signal, on t0 + k grid_step up to
     where both signals reach (values at the grid times by linear interpolation, which returns
     the samples themselves where the grid meets them)."""
     out = {}
-    for name in ERROR_SIGNALS.values():
+    for name in ERROR_SIGNALS:
         out[f"error_{name}_max"] = math.nan
         out[f"error_{name}_rms"] = math.nan
     if not signals or not reference or "time" not in signals or "time" not in reference:
@@ -619,7 +237,8 @@ def compare(signals: dict[str, np.ndarray] | None, reference: dict[str, np.ndarr
         return out
     t_end = min(float(signals["time"][-1]), float(reference["time"][-1]))
     grid = analysis_grid(t0, t_end, grid_step)
-    for column, name in ERROR_SIGNALS.items():
+    for name in ERROR_SIGNALS:
+        column = f"{plant}.{name}"
         difference = (np.interp(grid, signals["time"], signals[column])
                       - np.interp(grid, reference["time"], reference[column]))
         with np.errstate(all="ignore"):
@@ -660,7 +279,7 @@ def stability_boundary(steps: list[float], bounded: list[bool]) -> dict[str, Any
 
 #: Columns of results.csv, in order (metrics follow the error columns).
 RUN_COLUMNS = ["algorithm", "step", "controller_step", "status", "failure", "bounded",
-               "max_tracking_error"] + [f"error_{n}_{m}" for n in ERROR_SIGNALS.values()
+               "max_tracking_error"] + [f"error_{n}_{m}" for n in ERROR_SIGNALS
                                          for m in ("max", "rms")]
 
 
@@ -741,6 +360,8 @@ def run_study(config: StudyConfig, out: Path | None = None, executor=None,
               progress: Callable[[float], None] | None = None) -> StudyResult:
     """Run (or resume, from ``out``/runs.jsonl) a step-size study and analyse it."""
     start = wallclock.perf_counter()
+    if out is not None and config.out is None:
+        config = replace(config, out=Path(out))
     plan = plan_study(config)
     store = RunStore(out)
     specs = list(plan.references.values()) + [spec for _, spec in plan.grid]
@@ -758,7 +379,7 @@ def run_study(config: StudyConfig, out: Path | None = None, executor=None,
         record = batch.records[spec.key]
         row = _row(spec, record, group)
         signals = store.signals(spec.key) if record.get("completed") else None
-        row.update(compare(signals, ref_signals[group], grid_step, t0))
+        row.update(compare(signals, ref_signals[group], grid_step, t0, spec.roles.plant))
         rows.append(row)
     for row in rows:  # column order: RUN_COLUMNS, metrics, the rest
         ordered = {c: row[c] for c in RUN_COLUMNS}
@@ -775,7 +396,7 @@ def run_study(config: StudyConfig, out: Path | None = None, executor=None,
     for algorithm, group in pairs:
         members = [r for r in rows if r["algorithm"] == algorithm and _same(r["group"], group)]
         good = [r for r in members if r["status"] == "ok"]
-        for name in ERROR_SIGNALS.values():
+        for name in ERROR_SIGNALS:
             for measure in ("rms", "max"):
                 slope, intercept, n = fit_order([r["step"] for r in good],
                                                 [r[f"error_{name}_{measure}"] for r in good])
@@ -794,7 +415,8 @@ def run_study(config: StudyConfig, out: Path | None = None, executor=None,
                "algorithms": list(config.algorithms),
                "controller_steps": (sorted({float(c) for c in config.controller_steps})
                                     if config.controller_steps is not None else None),
-               "controller": config.controller, "stop_time": plan.stop_time,
+               "controller": plan.references[next(iter(plan.references))].roles.controller,
+               "stop_time": plan.stop_time,
                "reference_step": plan.reference_step,
                "reference_algorithm": config.reference_algorithm,
                "transient": plan.transient, "bound": config.bound,
@@ -805,38 +427,12 @@ def run_study(config: StudyConfig, out: Path | None = None, executor=None,
                        batch.reused, wallclock.perf_counter() - start)
 
 
-def _csv_value(value: Any) -> Any:
-    if value is None:
-        return ""
-    if isinstance(value, float):
-        return repr(value)
-    return value
-
-
-def write_table(rows: list[dict[str, Any]], path: Path) -> Path:
-    """Rows of dicts as a CSV file (union of the keys, first row's order first)."""
-    columns: list[str] = []
-    for row in rows:
-        for column in row:
-            if column not in columns:
-                columns.append(column)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="", encoding="utf-8") as stream:
-        writer = csv.writer(stream)
-        writer.writerow(columns)
-        for row in rows:
-            writer.writerow([_csv_value(row.get(c)) for c in columns])
-    return path
-
-
 def write_results(result: StudyResult, out: Path) -> list[Path]:
     """results.csv (one row per grid run) and results.json (everything) into ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = [write_table(result.runs, out / "results.csv")]
-    json_path = out / "results.json"
-    json_path.write_text(json.dumps(result.to_json(), indent=1) + "\n", encoding="utf-8")
-    paths.append(json_path)
+    paths.append(write_json(result.to_json(), out / "results.json"))
     return paths
 
 

@@ -2,57 +2,73 @@
 
 ``flexcosim sweep SSP --vary plant.m_tip=0:0.1 --vary plant.EI=1.5:2.5 --samples 50 --seed 1``
 runs the system once per sample of the varied parameters (what the controller does not know:
-payload mass, stiffness, disturbance amplitude, saturation bounds) and measures every run as a
-study does (orchestrator.study.execute_run): the control measures of design/controller.md
-section 6, boundedness (a run converges when it is bounded in the study's sense: no FMU error,
-finite values, and max |theta - r| after the transient window below ``bound``) and wall time.
+payload mass, stiffness, disturbance amplitude, saturation bounds) and measures every run as
+a study does (orchestrator.runs): the control measures, boundedness, the largest adaptive gain
+and applied torque, and the wall time.
 
-Variations (``--vary component.variable=SPEC``):
+Variations (``--vary NAME=SPEC``, NAME a ``component.variable`` or ``step``, the macro step):
 
-- ``LOW:HIGH``: a range. Monte Carlo draws uniformly in [LOW, HIGH]; if both ends are written
-  as integers (``plant.n_modes=1:3``) it draws integers in [LOW, HIGH] inclusive. A grid takes
-  ``levels`` evenly spaced values (integers: the distinct rounded ones).
+- ``LOW:HIGH``: a range. A Real variable (the type is read from the FMU) draws uniformly in
+  [LOW, HIGH]; an Integer or Enumeration one draws integers in [LOW, HIGH] inclusive. A grid
+  takes ``levels`` evenly spaced values (integers: the distinct rounded ones).
 - ``V1,V2,...``: a discrete set. Monte Carlo draws one of them with equal probability; a grid
   takes them all.
 
 Samples are drawn with ``numpy.random.default_rng(seed)``, one variation after the other for
-each sample, so the same seed gives the same samples (and the same run keys, so a sweep is
-resumable from its runs.jsonl exactly as a study is). Failed runs are recorded with their
-message; the summary statistics are over the runs that converged.
+each sample, so the same seed gives the same samples and the same run keys: a sweep resumes
+from its runs.jsonl as a study does. Failed runs are recorded with their message; the summary
+statistics are over every run, with the counts of bounded and diverged runs.
 """
 
 from __future__ import annotations
 
 import itertools
-import json
 import math
 import time as wallclock
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from orchestrator.master import ALGORITHMS
 from orchestrator.metrics import METRIC_UNITS
-from orchestrator.study import (
-    ALGORITHMS,
+from orchestrator.runs import (
+    Limits,
+    Roles,
     RunSpec,
     RunStore,
-    StudyError,
+    SetupError,
+    check_output_folder,
+    check_overrides,
+    check_positive,
     content_digest,
     execute,
     jsonable,
+    load_system,
     nan_if_none,
-    step_multiple_of,
+    run_window,
+    step_multiple,
+    write_json,
     write_table,
 )
-from orchestrator.system import ParameterValue, parse_value
+from orchestrator.system import ParameterValue, System, parse_value
+
+#: The name of the macro step as a sweep axis (``--vary step=1e-3,2e-3``).
+STEP_AXIS = "step"
+
+#: Measures of every run besides the control metrics (orchestrator.runs.run_measures).
+EXTRA_MEASURES = ("max_theta_hat", "max_abs_tau_applied")
 
 
 @dataclass(frozen=True)
 class Variation:
-    """One varied parameter: a range [low, high] or a set of values."""
+    """One varied parameter: a range [low, high] or a set of values.
+
+    ``integer``: the range draws integers (the variable is an Integer or an Enumeration in
+    its FMU; :func:`typed_variation` sets it from the archive).
+    """
 
     reference: str
     low: float | None = None
@@ -66,8 +82,17 @@ class Variation:
             return self.values[int(rng.integers(len(self.values)))]
         assert self.low is not None and self.high is not None
         if self.integer:
-            return int(rng.integers(int(self.low), int(self.high) + 1))
+            return int(rng.integers(math.ceil(self.low), math.floor(self.high) + 1))
         return float(rng.uniform(self.low, self.high))
+
+    def count(self, levels: int) -> int:
+        """How many grid values :meth:`levels` gives, without computing them."""
+        if self.values is not None:
+            return len(self.values)
+        assert self.low is not None and self.high is not None
+        if self.integer:
+            return min(levels, math.floor(self.high) - math.ceil(self.low) + 1)
+        return levels
 
     def levels(self, count: int) -> list[ParameterValue]:
         """The grid values: all of a set, or ``count`` evenly spaced over a range."""
@@ -81,26 +106,50 @@ class Variation:
 
 
 def parse_variation(text: str) -> Variation:
-    """``component.variable=LOW:HIGH`` or ``component.variable=V1,V2,...``."""
+    """``NAME=LOW:HIGH`` or ``NAME=V1,V2,...`` (NAME: ``component.variable`` or ``step``)."""
     reference, sep, spec = text.partition("=")
     reference, spec = reference.strip(), spec.strip()
-    if not sep or "." not in reference or not spec:
-        raise StudyError(f"--vary {text}: expected component.variable=LOW:HIGH or "
-                         "component.variable=V1,V2,...")
+    if not sep or ("." not in reference and reference != STEP_AXIS) or not spec:
+        raise SetupError(f"--vary {text}: expected component.variable=LOW:HIGH, "
+                         "component.variable=V1,V2,... or step=...")
     if ":" in spec:
         low_text, _, high_text = spec.partition(":")
         try:
             low, high = float(low_text), float(high_text)
         except ValueError:
-            raise StudyError(f"--vary {text}: LOW and HIGH must be numbers") from None
+            raise SetupError(f"--vary {text}: LOW and HIGH must be numbers") from None
         if not (math.isfinite(low) and math.isfinite(high)) or high < low:
-            raise StudyError(f"--vary {text}: need finite LOW <= HIGH")
-        integer = all(part.strip().lstrip("+-").isdigit() for part in (low_text, high_text))
-        return Variation(reference, low, high, None, integer)
+            raise SetupError(f"--vary {text}: need finite LOW <= HIGH")
+        return Variation(reference, low, high)
     values = tuple(parse_value(v.strip()) for v in spec.split(",") if v.strip())
     if not values:
-        raise StudyError(f"--vary {text}: no values")
+        raise SetupError(f"--vary {text}: no values")
     return Variation(reference, values=values)
+
+
+def typed_variation(variation: Variation, system: System) -> Variation:
+    """The variation with its range typed after the FMU variable: Real ranges stay real,
+    Integer and Enumeration ranges draw integers; Boolean and String take value sets only."""
+    if variation.values is not None or variation.reference == STEP_AXIS:
+        return variation
+    from orchestrator.ssp import fmu_variables
+
+    component, _, name = variation.reference.partition(".")
+    if component not in system.components:
+        raise SetupError(f"--vary {variation.reference}: the system has no component "
+                         f"'{component}' (components: {', '.join(system.components)})")
+    declared = fmu_variables(system.components[component].fmu).get(name)
+    if declared is None:
+        raise SetupError(f"--vary {variation.reference}: {system.components[component].fmu.name} "
+                         f"has no variable '{name}'")
+    if declared.type in ("Boolean", "String"):
+        raise SetupError(f"--vary {variation.reference}={variation.low:g}:{variation.high:g}: "
+                         f"the variable is {declared.type}, give a set of values V1,V2,...")
+    integer = declared.type in ("Integer", "Enumeration")
+    if integer and math.floor(variation.high) < math.ceil(variation.low):
+        raise SetupError(f"--vary {variation.reference}={variation.low:g}:{variation.high:g}: "
+                         f"the variable is {declared.type} and the range holds no integer")
+    return replace(variation, integer=integer)
 
 
 @dataclass
@@ -115,31 +164,41 @@ class SweepConfig:
     algorithm: str = "gauss-seidel"
     step: float | None = None
     stop_time: float | None = None
-    controller: str = "controller"
+    controller: str | None = None
     controller_step: float | None = None
     transient: float | None = None
     bound: float = 1.0
     analysis_dt: float = 1e-3
     parameters: dict[str, ParameterValue] = field(default_factory=dict)
+    plant: str | None = None
+    reference: str | None = None
+    limits: Limits = field(default_factory=Limits)
+    out: Path | None = None
 
 
 def sample_points(config: SweepConfig) -> list[dict[str, ParameterValue]]:
-    """The parameter values of every run, in run order (reproducible from the seed)."""
+    """The parameter values of every run, in run order (reproducible from the seed).
+
+    The number of runs is checked against ``config.limits`` before any point is made."""
     if not config.variations:
-        raise StudyError("nothing to vary: give --vary component.variable=LOW:HIGH")
+        raise SetupError("nothing to vary: give --vary component.variable=LOW:HIGH")
     names = [v.reference for v in config.variations]
     if len(set(names)) != len(names):
-        raise StudyError("a parameter is varied twice")
+        repeated = next(n for n in names if names.count(n) > 1)
+        raise SetupError(f"--vary {repeated}: varied twice")
     if (config.samples is None) == (config.levels is None):
-        raise StudyError("give either --samples N (Monte Carlo) or --grid K (levels per range)")
+        raise SetupError("give either --samples N (Monte Carlo) or --grid K (levels per range)")
     if config.samples is not None:
         if config.samples < 1:
-            raise StudyError("--samples must be at least 1")
+            raise SetupError(f"--samples {config.samples}: must be at least 1")
+        config.limits.check_runs(config.samples, f"--samples {config.samples}")
         rng = np.random.default_rng(config.seed)
         return [{v.reference: v.draw(rng) for v in config.variations}
                 for _ in range(config.samples)]
     if config.levels < 1:
-        raise StudyError("--grid must be at least 1")
+        raise SetupError(f"--grid {config.levels}: must be at least 1")
+    config.limits.check_runs(math.prod(v.count(config.levels) for v in config.variations),
+                             f"--grid {config.levels} over {len(names)} varied parameters")
     axes = [v.levels(config.levels) for v in config.variations]
     return [dict(zip(names, combination)) for combination in itertools.product(*axes)]
 
@@ -158,7 +217,7 @@ def _statistics(values: list[float]) -> dict[str, float]:
 
 @dataclass
 class SweepResult:
-    """Per-run rows, summary statistics over the converged runs, and the shares."""
+    """Per-run rows, summary statistics over every run, the shares and the counts."""
 
     config: dict[str, Any]
     runs: list[dict[str, Any]]
@@ -168,6 +227,7 @@ class SweepResult:
     executed: int = 0
     reused: int = 0
     wall_time: float = 0.0
+    counts: dict[str, int] = field(default_factory=dict)
 
     @property
     def varied(self) -> list[str]:
@@ -176,112 +236,162 @@ class SweepResult:
     def to_json(self) -> dict[str, Any]:
         return jsonable({"config": self.config, "runs": self.runs, "summary": self.summary,
                           "converged_share": self.converged_share,
-                          "settled_share": self.settled_share, "executed": self.executed,
-                          "reused": self.reused, "wall_time": self.wall_time})
+                          "settled_share": self.settled_share, "counts": self.counts,
+                          "executed": self.executed, "reused": self.reused,
+                          "wall_time": self.wall_time})
+
+
+@dataclass
+class SweepPlan:
+    """The sweep's points and their run specs, in run order, and the common settings."""
+
+    points: list[dict[str, ParameterValue]]
+    specs: list[RunSpec]
+    described: dict[str, Any]
+
+
+def plan_sweep(config: SweepConfig) -> SweepPlan:
+    """Check everything (options, archive, sizes) and lay out every run; SetupError (one line)."""
+    if config.algorithm not in ALGORITHMS:
+        raise SetupError(f"--algorithm {config.algorithm}: unknown, choose "
+                         f"{' or '.join(ALGORITHMS)}")
+    check_positive(config.step, "--step")
+    check_positive(config.controller_step, "--controller-step")
+    check_positive(config.analysis_dt, "the analysis grid step")
+    check_output_folder(config.out)
+    system = load_system(config.ssp)
+    check_overrides(system, config.parameters, "--set")
+    variations = [typed_variation(v, system) for v in config.variations]
+    config = replace(config, variations=variations)
+    points = sample_points(config)
+    check_overrides(system, {v.reference: (v.values[0] if v.values is not None else
+                                           (math.ceil(v.low) if v.integer else v.low))
+                             for v in variations if v.reference != STEP_AXIS}, "--vary")
+    roles = Roles.for_system(system, plant=config.plant, controller=config.controller,
+                             reference=config.reference)
+    stop_time, transient = run_window(system, config.stop_time, config.transient, config.bound)
+    step = config.step if config.step is not None else system.step_size
+    if step is None:
+        raise SetupError("no step: give --step (the archive has no base step)")
+    path = Path(config.ssp)
+    base = RunSpec(ssp=str(path.resolve()), ssp_digest=content_digest(path, exclude=config.out),
+                   algorithm=config.algorithm, step=float(step), stop_time=stop_time,
+                   transient=transient, bound=float(config.bound),
+                   analysis_dt=float(config.analysis_dt), roles=roles)
+    specs = [_point_spec(base, config, point, stop_time - system.start_time) for point in points]
+    config.limits.check_steps(specs)
+    described = {
+        "ssp": str(config.ssp), "variations": [
+            {"reference": v.reference, "low": v.low, "high": v.high,
+             "values": list(v.values) if v.values is not None else None, "integer": v.integer}
+            for v in variations],
+        "samples": config.samples, "seed": config.seed, "levels": config.levels,
+        "algorithm": config.algorithm, "step": float(step), "stop_time": stop_time,
+        "controller_step": config.controller_step, "transient": transient,
+        "bound": config.bound, "analysis_dt": config.analysis_dt,
+        "parameters": dict(config.parameters), "roles": vars(roles)}
+    return SweepPlan(points, specs, described)
+
+
+def _point_spec(base: RunSpec, config: SweepConfig, point: dict[str, ParameterValue],
+                span: float) -> RunSpec:
+    """The spec of one sample: its parameters, and its step when the step is an axis."""
+    step = float(point.get(STEP_AXIS, base.step))
+    check_positive(step, f"--vary {STEP_AXIS}")
+    if step > span:
+        raise SetupError(f"step {step:g} s: longer than the run ({span:g} s)")
+    multiple = None
+    if config.controller_step is not None:
+        multiple = step_multiple(config.controller_step, step,
+                                 f"--controller-step {config.controller_step:g}")
+    parameters = dict(config.parameters)
+    parameters.update({k: v for k, v in point.items() if k != STEP_AXIS})
+    return replace(base, step=step, controller_multiple=multiple,
+                   parameters=tuple(sorted(parameters.items())))
+
+
+def diverged(record: dict[str, Any]) -> bool:
+    """A run that left the bound or blew up while running (not one refused at set-up)."""
+    if record.get("failure") == "unbounded":
+        return True
+    t_end = record.get("t_end")
+    return record.get("failure") == "fmu" and t_end is not None and math.isfinite(t_end) \
+        and t_end > 0.0
+
+
+def _row(index: int, point: dict[str, ParameterValue], spec: RunSpec,
+         record: dict[str, Any]) -> dict[str, Any]:
+    row: dict[str, Any] = {"sample": index, **point,
+                           "status": record.get("status"), "failure": record.get("failure"),
+                           "bounded": bool(record.get("bounded")), "diverged": diverged(record),
+                           "max_tracking_error": nan_if_none(record.get("max_tracking_error"))}
+    for name in METRIC_UNITS:
+        row[name] = nan_if_none((record.get("metrics") or {}).get(name))
+    for name in EXTRA_MEASURES:
+        row[name] = nan_if_none((record.get("measures") or {}).get(name))
+    row["wall_time"] = nan_if_none(record.get("wall_time"))
+    row["message"] = record.get("message", "")
+    row["key"] = spec.key
+    return row
 
 
 def run_sweep(config: SweepConfig, out: Path | None = None, executor=None,
               workers: int | None = None,
               progress: Callable[[float], None] | None = None) -> SweepResult:
     """Run (or resume, from ``out``/runs.jsonl) a sweep and summarise it."""
-    from orchestrator.ssp import read_system
-
     start = wallclock.perf_counter()
-    path = Path(config.ssp)
-    if not path.exists():
-        raise StudyError(f"{path}: no such file or folder")
-    if config.algorithm not in ALGORITHMS:
-        raise StudyError(f"unknown algorithm '{config.algorithm}'")
-    points = sample_points(config)
-    system = read_system(path)
-    for reference in [*config.parameters, *(v.reference for v in config.variations)]:
-        component = reference.partition(".")[0]
-        if component not in system.components:
-            raise StudyError(f"{reference}: the system has no component '{component}'")
-    step = config.step if config.step is not None else system.step_size
-    stop_time = config.stop_time if config.stop_time is not None else system.stop_time
-    if step is None or not step > 0:
-        raise StudyError("no step: give --step or set it in the system")
-    if stop_time is None or not stop_time > system.start_time:
-        raise StudyError("no stop time: give --stop-time or set the DefaultExperiment")
-    transient = config.transient if config.transient is not None else 0.25 * (
-        stop_time - system.start_time)
-    multiple = None
-    if config.controller_step is not None:
-        if config.controller not in system.components:
-            raise StudyError(f"--controller-step: no component '{config.controller}'")
-        multiple = step_multiple_of(config.controller_step, step, "macro step")
-    digest = content_digest(path)
-    specs = []
-    for point in points:
-        parameters = dict(config.parameters)
-        parameters.update(point)
-        specs.append(RunSpec(ssp=str(path.resolve()), ssp_digest=digest,
-                             algorithm=config.algorithm, step=float(step),
-                             stop_time=float(stop_time), transient=float(transient),
-                             bound=float(config.bound), analysis_dt=float(config.analysis_dt),
-                             controller=config.controller, controller_multiple=multiple,
-                             parameters=tuple(sorted(parameters.items()))))
+    if out is not None and config.out is None:
+        config = replace(config, out=Path(out))
+    plan = plan_sweep(config)
     store = RunStore(out)
-    batch = execute(specs, store, executor=executor, workers=workers, progress=progress,
+    batch = execute(plan.specs, store, executor=executor, workers=workers, progress=progress,
                     keep_signals=False)
-    rows = []
-    for index, (point, spec) in enumerate(zip(points, specs)):
-        record = batch.records[spec.key]
-        row: dict[str, Any] = {"sample": index, **point,
-                               "status": record.get("status"), "failure": record.get("failure"),
-                               "bounded": bool(record.get("bounded")),
-                               "max_tracking_error": nan_if_none(record.get("max_tracking_error"))}
-        for name in METRIC_UNITS:
-            row[name] = nan_if_none((record.get("metrics") or {}).get(name))
-        row["wall_time"] = nan_if_none(record.get("wall_time"))
-        row["message"] = record.get("message", "")
-        row["key"] = spec.key
-        rows.append(row)
+    rows = [_row(index, point, spec, batch.records[spec.key])
+            for index, (point, spec) in enumerate(zip(plan.points, plan.specs))]
+    summary = {name: _statistics([r[name] for r in rows])
+               for name in ["max_tracking_error", *METRIC_UNITS, *EXTRA_MEASURES, "wall_time"]}
     good = [r for r in rows if r["status"] == "ok"]
-    summary = {name: _statistics([r[name] for r in good])
-               for name in ["max_tracking_error", *METRIC_UNITS, "wall_time"]}
     settled = [r for r in good if math.isfinite(r["settling_time"])]
-    described = {
-        "ssp": str(config.ssp), "variations": [
-            {"reference": v.reference, "low": v.low, "high": v.high,
-             "values": list(v.values) if v.values is not None else None, "integer": v.integer}
-            for v in config.variations],
-        "samples": config.samples, "seed": config.seed, "levels": config.levels,
-        "algorithm": config.algorithm, "step": float(step), "stop_time": float(stop_time),
-        "controller_step": config.controller_step, "transient": float(transient),
-        "bound": config.bound, "analysis_dt": config.analysis_dt, "parameters": dict(config.parameters)}
-    return SweepResult(described, rows, summary,
+    counts = {"runs": len(rows), "bounded": len(good),
+              "diverged": sum(r["diverged"] for r in rows),
+              "failed": sum(r["status"] != "ok" and not r["diverged"] for r in rows)}
+    return SweepResult(plan.described, rows, summary,
                        converged_share=len(good) / len(rows) if rows else math.nan,
                        settled_share=len(settled) / len(rows) if rows else math.nan,
                        executed=batch.executed, reused=batch.reused,
-                       wall_time=wallclock.perf_counter() - start)
+                       wall_time=wallclock.perf_counter() - start, counts=counts)
 
 
 def write_results(result: SweepResult, out: Path) -> list[Path]:
     """results.csv (one row per run), summary.csv (statistics) and results.json."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     paths = [write_table(result.runs, out / "results.csv")]
     paths.append(write_table([{"measure": name, **stats} for name, stats in
                               result.summary.items()], out / "summary.csv"))
-    json_path = out / "results.json"
-    json_path.write_text(json.dumps(result.to_json(), indent=1) + "\n", encoding="utf-8")
-    paths.append(json_path)
+    paths.append(write_json(result.to_json(), out / "results.json"))
     return paths
 
 
-def summary_lines(result: SweepResult) -> list[str]:
-    """A few lines for the terminal."""
+def _values(row: dict[str, Any], varied: list[str]) -> str:
+    return ", ".join(f"{name} = {row[name]:.6g}" if isinstance(row[name], float)
+                     else f"{name} = {row[name]}" for name in varied)
+
+
+def summary_lines(result: SweepResult, failures_shown: int = 5) -> list[str]:
+    """A few lines for the terminal: counts, the RMS error over all runs, the failures."""
     rms = result.summary["rms_error"]
-    lines = [f"{len(result.runs)} runs: {100 * result.converged_share:.0f} % converged "
-             f"(bounded), {100 * result.settled_share:.0f} % settled into the band",
-             f"RMS tracking error over the converged runs: mean {rms['mean']:.4g} rad, "
-             f"median {rms['median']:.4g}, p95 {rms['p95']:.4g}, max {rms['max']:.4g}"]
-    for row in result.runs:
-        if row["status"] != "ok":
-            values = ", ".join(f"{name} = {row[name]:.6g}" if isinstance(row[name], float)
-                               else f"{name} = {row[name]}" for name in result.varied)
-            lines.append(f"sample {row['sample']} ({values}) failed: {row['message']}")
+    counts = result.counts
+    lines = [f"{counts['runs']} runs: {counts['bounded']} bounded, {counts['diverged']} diverged, "
+             f"{counts['failed']} failed otherwise; "
+             f"{100 * result.settled_share:.0f} % settled into the band",
+             f"RMS tracking error over all {rms['n']} runs that have one: mean {rms['mean']:.4g} "
+             f"rad, median {rms['median']:.4g}, p95 {rms['p95']:.4g}, max {rms['max']:.4g}"]
+    failed = [row for row in result.runs if row["status"] != "ok"]
+    for row in failed[:failures_shown]:
+        lines.append(f"sample {row['sample']} ({_values(row, result.varied)}) failed: "
+                     f"{row['message']}")
+    if len(failed) > failures_shown:
+        lines.append(f"... and {len(failed) - failures_shown} more failures (results.csv has "
+                     "every message)")
     lines.append(f"{result.executed} runs executed, {result.reused} reused from runs.jsonl")
     return lines

@@ -1,7 +1,7 @@
-"""The paper's examples from the built archives: the issue's claims, checked at a 1 ms step.
+"""The paper's examples from the built archives: its claims, checked at a 1 ms step.
 
 Both examples run for laws 1-4 once per test session (``flexcosim paper`` does the same).
-Bounds: the issue's 5e-3 rad on the RMS tracking error over the last 15 s; what we measure
+Bounds: 5e-3 rad on the RMS tracking error over the last 15 s; what we measure
 is printed in the README (about 2e-5 for law 1 and 9e-5 for law 2).
 """
 
@@ -30,7 +30,7 @@ def test_laws_1_and_2_track_within_the_saturation(examples: dict, example: int, 
     run = next(r for r in result.runs if r.law == law)
     assert run.error is None
     data = run.data
-    assert run.metrics.rms_error < 5e-3                      # the issue's bound
+    assert run.metrics.rms_error < 5e-3                      # the stated bound
     assert run.metrics.rms_error < 2e-4                      # measured: 2.0e-5 .. 8.7e-5
     applied = data["plant.tau_applied"]
     assert applied.min() >= result.tau_min and applied.max() <= result.tau_max

@@ -238,7 +238,7 @@ def test_archive_is_extracted_once_and_written_reproducibly(tmp_path: Path, plan
 def test_written_files_are_valid_ssp_and_fmpy_reads_them(tmp_path: Path, plant_fmu: Path) -> None:
     from fmpy.ssp.ssd import read_ssd
 
-    schema_dir = ssp._schema_dir()
+    schema_dir = ssp.xmltools._schema_dir()
     ssd_schema = etree.XMLSchema(etree.parse(str(schema_dir / "SystemStructureDescription.xsd")))
     ssv_schema = etree.XMLSchema(etree.parse(str(schema_dir / "SystemStructureParameterValues.xsd")))
     for parameter_sets in ("ssv", "inline"):
@@ -492,3 +492,26 @@ def test_writer_refuses_what_the_fmu_does_not_have(tmp_path: Path, plant_fmu: Pa
     with pytest.raises(ssp.SspError, match=r"component 'plant_b': FMU '.*missing\.fmu' not found"):
         ssp.write_ssp(system, tmp_path / "x.ssp")
     assert not (tmp_path / "x.ssp").exists()
+
+
+def test_enumeration_values_are_read_as_their_integer(tmp_path: Path, plant_fmu: Path) -> None:
+    """ssv:Enumeration holds an item name (SSP 1.0); FMI 2.0 sets an enumeration through
+    fmi2SetInteger, so the reader maps the name to the item's value from the FMU's declared
+    type. The plant FMU has no enumeration: the mapping is checked on a declared variable."""
+    text = HANDMADE_SSD.replace(
+        '<ssv:Parameter name="n_modes"><ssv:Integer value="3"/></ssv:Parameter>',
+        '<ssv:Parameter name="law"><ssv:Enumeration value="cf_atsmc"/></ssv:Parameter>'
+        '<ssv:Parameter name="flag"><ssv:Boolean value="true"/></ssv:Parameter>')
+    system = ssp.read_system(unpacked(tmp_path / "enum", plant_fmu, text), check_fmus=False)
+    assert system.components["plant_a"].parameters["law"] == "cf_atsmc"
+    assert system.components["plant_a"].parameters["flag"] is True
+    from orchestrator.ssp.validation import _coerce
+
+    law = ssp.FmuVariable("law", "Enumeration", "parameter", "fixed",
+                          (("atsmc", 1), ("cf_atsmc", 2), ("astsmc", 3)))
+    assert _coerce("cf_atsmc", law) == 2
+    assert _coerce("3", law) == 3 and _coerce(1, law) == 1
+    with pytest.raises(ValueError, match=r"'sat' is not one of its items: atsmc \(1\)"):
+        _coerce("sat", law)
+    with pytest.raises(ssp.SspError, match="has no variable 'law'"):  # the real check still runs
+        ssp.validate_ssp(tmp_path / "enum")

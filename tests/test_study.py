@@ -22,8 +22,9 @@ import pytest
 
 from orchestrator.executor import LocalExecutor, TaskFailure
 from orchestrator.master import Master
+from orchestrator.runs import boundedness
 from orchestrator.ssp import read_system
-from orchestrator.study import StudyConfig, StudyError, boundedness, plan_study, run_study
+from orchestrator.study import StudyConfig, StudyError, plan_study, run_study
 from orchestrator.sweep import SweepConfig, parse_variation, run_sweep, sample_points
 
 REPO_ROOT = Path(__file__).resolve().parents[1]

@@ -1,0 +1,665 @@
+"""Run machinery shared by step-size studies, sweeps and robustness maps.
+
+A *run* is one co-simulation of an SSP system, fully described by a :class:`RunSpec` (archive
+content hash, coupling algorithm, step, stop time, overridden parameters, analysis settings,
+and which components play the plant, controller and reference :class:`Roles`). The public API:
+
+- :class:`Roles`, :meth:`Roles.for_system`: the components' roles, by default the components
+  named plant/controller/reference, else the one whose FMU declares the role's signals;
+- :class:`RunSpec`: what a run is; its :attr:`RunSpec.key` (a hash of its identity) names it;
+- :func:`execute_run`: run one spec in this process and measure it (never raises for a run
+  that fails: the failure is in the record);
+- :class:`RunStore`: finished runs on disk, resumable: ``runs.jsonl`` plus ``runs/<key>.npz``;
+- :func:`execute`: run the specs a store lacks on an orchestrator.executor.Executor,
+  storing each as it ends, and return a :class:`Batch` of records by key;
+- :func:`content_digest`, :func:`write_table`, :func:`write_json`, :func:`jsonable`: the
+  identity of an archive and the writing of result tables.
+
+A run is **bounded** when it reaches the stop time with every FMU call returning fmi2OK and
+every recorded value finite, and max |theta - r| after the transient window stays below the
+bound (docs/cosimulation.md).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import math
+import os
+import tempfile
+import threading
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from orchestrator.files import atomic_file, write_atomically
+from orchestrator.messages import one_line
+from orchestrator.metrics import control_metrics
+from orchestrator.system import ParameterValue, System, SystemDefinitionError
+
+#: Stored signals keep about one sample per STORE_DT (runs with longer steps keep every point).
+STORE_DT = 1e-3
+
+#: Bump when the meaning of a stored run changes, so that old runs.jsonl lines are not reused.
+STORE_VERSION = 1
+
+#: The plant signals every run stores (the step-size study compares them with its reference).
+STORED_PLANT_SIGNALS = ("theta", "dtheta", "tip_deflection")
+
+
+class SetupError(ValueError):
+    """A study, sweep or map that cannot be set up: the message is one line for the command line."""
+
+
+def integer_multiple(value: float, base: float, what: str) -> int:
+    """``value / base`` as an integer >= 1 if it is one within 1e-9 (relative), else an error.
+
+    The same name and signature as orchestrator.system.integer_multiple, which replaces this
+    local copy once it is there.
+    """
+    ratio = value / base
+    multiple = round(ratio) if math.isfinite(ratio) else 0
+    if multiple < 1 or abs(ratio - multiple) > 1e-9 * max(1.0, ratio):
+        raise SystemDefinitionError(f"{what} is not an integer multiple (>= 1) of {base:g} s")
+    return multiple
+
+
+def step_multiple(value: float, base: float, what: str) -> int:
+    """:func:`integer_multiple` with the error as a :class:`SetupError`."""
+    try:
+        return integer_multiple(value, base, what)
+    except SystemDefinitionError as error:
+        raise SetupError(str(error)) from None
+
+
+# -- roles -------------------------------------------------------------------------------------
+#: The variables that identify each role's FMU when no component has the role's name.
+ROLE_SIGNATURES = {"plant": ("theta", "tau_applied"), "controller": ("u", "e"),
+                   "reference": ("r",)}
+
+
+@dataclass(frozen=True)
+class Roles:
+    """Which component is the plant, the controller and the reference of a system."""
+
+    plant: str = "plant"
+    controller: str = "controller"
+    reference: str = "reference"
+
+    @classmethod
+    def for_system(cls, system: System, **given: str | None) -> Roles:
+        """The roles in ``system``: each given name (which must exist), else the component of
+        the role's name, else the one component whose FMU declares the role's signals."""
+        from orchestrator.ssp import fmu_variables
+
+        names = {}
+        for role, signature in ROLE_SIGNATURES.items():
+            name = given.get(role)
+            if name is not None:
+                if name not in system.components:
+                    raise SetupError(f"--{role} {name}: the system has no component '{name}' "
+                                     f"(components: {', '.join(system.components)})")
+            elif role in system.components:
+                name = role
+            else:
+                found = [n for n, c in system.components.items()
+                         if set(signature) <= set(fmu_variables(c.fmu))]
+                if len(found) != 1:
+                    raise SetupError(f"no component plays the {role}: name it with --{role} "
+                                     f"(components: {', '.join(system.components)})")
+                name = found[0]
+            names[role] = name
+        return cls(**names)
+
+    def recorded(self) -> list[str]:
+        """The columns every run records, in this system's component names."""
+        p, c, r = self.plant, self.controller, self.reference
+        return [f"{r}.r", f"{p}.theta", f"{p}.dtheta", f"{p}.tip_deflection",
+                f"{p}.tau_applied", f"{p}.Omega", f"{c}.u", f"{c}.e", f"{c}.Omega_hat",
+                f"{c}.theta_hat"]
+
+    def stored(self) -> list[str]:
+        """The columns stored in runs/<key>.npz (with ``time``)."""
+        return [f"{self.plant}.{name}" for name in STORED_PLANT_SIGNALS]
+
+
+# -- one run -----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything that defines one run; its :attr:`key` identifies it in the store.
+
+    ``ssp`` is where the archive is read (not part of the key: ``ssp_digest``, the hash of its
+    content, is). ``controller_multiple``: the controller component's step multiple (its
+    sample time is ``controller_multiple * step``); None keeps the system's own.
+    ``parameters``: ``(component.variable, value)`` overrides, sorted.
+    """
+
+    ssp: str
+    ssp_digest: str
+    algorithm: str
+    step: float
+    stop_time: float
+    transient: float
+    bound: float
+    analysis_dt: float = 1e-3
+    roles: Roles = Roles()
+    controller_multiple: int | None = None
+    parameters: tuple[tuple[str, ParameterValue], ...] = ()
+
+    def identity(self) -> dict[str, Any]:
+        """The fields that make a run what it is (the key is their hash). Default roles keep
+        the identity of runs stored before roles existed (only the controller was named)."""
+        identity = {f.name: getattr(self, f.name) for f in fields(self)
+                    if f.name not in ("ssp", "roles")}
+        identity["controller"] = self.roles.controller
+        if (self.roles.plant, self.roles.reference) != (Roles.plant, Roles.reference):
+            identity["roles"] = asdict(self.roles)
+        identity["parameters"] = [list(p) for p in self.parameters]
+        identity["version"] = STORE_VERSION
+        return identity
+
+    @property
+    def key(self) -> str:
+        text = json.dumps(self.identity(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()[:20]
+
+    @property
+    def sample_stride(self) -> int:
+        """Every how many communication points the stored signals keep one."""
+        return max(1, math.floor(STORE_DT / self.step * (1.0 + 1e-9)))
+
+    @property
+    def sample_spacing(self) -> float:
+        """Time between two stored samples [s]."""
+        return self.sample_stride * self.step
+
+    @property
+    def n_steps(self) -> float:
+        """Macro steps of the run (a float: it may be absurdly large before it is checked)."""
+        return self.stop_time / self.step
+
+    @property
+    def cost(self) -> float:
+        """Estimated cost in macro steps (plus set-up), to order and weigh the runs."""
+        return self.n_steps + 2000.0
+
+
+_RUN_LOCK = threading.Lock()  # one run at a time per process (Dask workers with threads)
+
+
+def _materialize(spec: RunSpec, archive: bytes | None) -> str:
+    """The path to read the system from: the shipped archive's bytes, written once per
+    worker machine (content-addressed), or the spec's own path."""
+    if archive is None:
+        return spec.ssp
+    target = (Path(tempfile.gettempdir()) / "flexcosim-shipped"
+              / f"{spec.ssp_digest}{Path(spec.ssp).suffix or '.ssp'}")
+    if not target.is_file():
+        write_atomically(target, archive)
+    return str(target)
+
+
+def analysis_grid(t0: float, t_end: float, dt: float) -> np.ndarray:
+    """The common grid t0 + k dt up to t_end (inclusive within rounding)."""
+    n = math.floor((t_end - t0) / dt * (1.0 + 1e-12) + 1e-9) + 1
+    return t0 + dt * np.arange(max(n, 0))
+
+
+def boundedness(data: np.ndarray, transient: float, bound: float,
+                roles: Roles = Roles()) -> tuple[bool, float]:
+    """(bounded, max |theta - r| after the transient) of recorded rows (see the module doc)."""
+    if len(data) == 0:
+        return False, math.nan
+    t = data["time"]
+    error = np.abs(data[f"{roles.plant}.theta"] - data[f"{roles.reference}.r"])
+    after = t >= t[0] + transient - 1e-12
+    if not after.any():
+        after = np.ones_like(t, dtype=bool)
+    worst = float(np.max(error[after]))
+    return bool(math.isfinite(worst) and worst <= bound), worst
+
+
+def run_measures(data: np.ndarray, roles: Roles) -> dict[str, float]:
+    """Measures beside the control metrics: the largest adaptive gain ``theta_hat`` and the
+    largest |applied torque| (nan where the run does not record them)."""
+    names = set(data.dtype.names or ())
+    out = {"max_theta_hat": math.nan, "max_abs_tau_applied": math.nan}
+    with np.errstate(all="ignore"):
+        if f"{roles.controller}.theta_hat" in names and len(data):
+            out["max_theta_hat"] = float(np.max(data[f"{roles.controller}.theta_hat"]))
+        if f"{roles.plant}.tau_applied" in names and len(data):
+            out["max_abs_tau_applied"] = float(np.max(np.abs(data[f"{roles.plant}.tau_applied"])))
+    return out
+
+
+def _recordable(system: System, columns: list[str]) -> list[str]:
+    """The columns whose component exists and whose FMU has a Real variable of that name."""
+    from orchestrator.ssp import fmu_variables
+
+    kept = []
+    for column in columns:
+        component, _, variable = column.partition(".")
+        if component in system.components:
+            declared = fmu_variables(system.components[component].fmu).get(variable)
+            if declared is not None and declared.type == "Real":
+                kept.append(column)
+    return kept
+
+
+def _new_record(spec: RunSpec) -> dict[str, Any]:
+    return {"key": spec.key, "status": "failed", "failure": None, "message": "",
+            "completed": False, "t_end": math.nan, "bounded": False,
+            "max_tracking_error": math.nan, "wall_time": math.nan, "n_steps": 0,
+            "controller_step": None, "metrics": {}}
+
+
+def execute_run(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:
+    """Run one co-simulation (in a worker process) and measure it.
+
+    Returns ``{"record": dict, "signals": {name: array}}``: the record is JSON-serialisable
+    (status "ok" or "failed", failure kind, one-line message, boundedness, metrics, wall
+    time); the signals are ``time`` and :meth:`Roles.stored`, thinned to about one sample per
+    STORE_DT, up to where the run got. Never raises for a failing run: the failure is in the
+    record. ``archive``: the .ssp's bytes when the spec's path is not valid here (Dask).
+    """
+    from orchestrator.master import Master
+    from orchestrator.ssp import read_system
+
+    roles = spec.roles
+    record = _new_record(spec)
+    signals: dict[str, np.ndarray] = {}
+    with _RUN_LOCK:
+        try:
+            system = read_system(_materialize(spec, archive))
+            for reference, value in spec.parameters:
+                system.set_parameter(reference, value)
+            controller = system.components.get(roles.controller)
+            if spec.controller_multiple is not None:
+                if controller is None:
+                    raise SetupError(f"the system has no component '{roles.controller}' to set "
+                                     "the controller step of")
+                controller.step_multiple = spec.controller_multiple
+            if controller is not None:
+                record["controller_step"] = controller.step_multiple * spec.step
+            master = Master(system, step_size=spec.step, algorithm=spec.algorithm,
+                            record=_recordable(system, roles.recorded()))
+            result = master.run(stop_time=spec.stop_time)
+        except Exception as error:  # set-up errors: bad parameter, missing FMU, ...
+            record["failure"] = "setup"
+            record["message"] = one_line(error)
+            return {"record": record, "signals": signals}
+    _measure(spec, system, result, record, signals)
+    return {"record": record, "signals": signals}
+
+
+def _measure(spec: RunSpec, system: System, result: Any, record: dict[str, Any],
+             signals: dict[str, np.ndarray]) -> None:
+    """Fill ``record`` and ``signals`` from a finished (or failed) Master run."""
+    roles = spec.roles
+    data = result.data
+    record["wall_time"] = result.wall_time
+    record["n_steps"] = result.n_steps
+    if len(data):
+        record["t_end"] = float(data["time"][-1])
+        rows = np.arange(0, len(data), spec.sample_stride)
+        if rows[-1] != len(data) - 1:
+            rows = np.append(rows, len(data) - 1)
+        signals["time"] = np.array(data["time"][rows])
+        for column in roles.stored():
+            signals[column] = np.array(data[column][rows])
+    bounded, worst = boundedness(data, spec.transient, spec.bound, roles)
+    record["max_tracking_error"] = worst
+    record["completed"] = result.error is None
+    if len(data) > 1:
+        plant = system.components.get(roles.plant)
+        bounds = plant.parameters if plant is not None else {}
+        try:
+            tau_min, tau_max = float(bounds["tau_min"]), float(bounds["tau_max"])
+        except (KeyError, TypeError, ValueError):
+            tau_min = tau_max = None
+        with np.errstate(all="ignore"):
+            metrics = control_metrics(data, transient=spec.transient, dt=spec.analysis_dt,
+                                      tau_min=tau_min, tau_max=tau_max,
+                                      prefix=(roles.plant, roles.controller, roles.reference))
+        record["metrics"] = metrics.as_dict()
+    record["measures"] = run_measures(data, roles)
+    if result.error is not None:
+        record["failure"] = "fmu"
+        record["message"] = one_line(result.error)
+    elif not bounded:
+        record["failure"] = "unbounded"
+        record["message"] = (f"unbounded: max |theta - r| = {worst:.4g} rad after "
+                             f"t = {spec.transient:g} s exceeds the bound {spec.bound:g} rad")
+    else:
+        record["status"] = "ok"
+        record["bounded"] = True
+
+
+# -- the store of finished runs -----------------------------------------------------------------
+def jsonable(value: Any) -> Any:
+    """NaN and infinities as None (strict JSON), numpy scalars as Python numbers."""
+    if isinstance(value, dict):
+        return {k: jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def nan_if_none(value: Any) -> Any:
+    return math.nan if value is None else value
+
+
+class RunStore:
+    """Finished runs: ``runs.jsonl`` (one JSON line per run) and ``runs/<key>.npz`` (signals).
+
+    A run's signals are written atomically and fsynced before its journal line is appended
+    (and fsynced), so a line always means a complete run; a line cut short by a kill is
+    ignored on loading. With ``folder=None`` the store lives in memory only.
+    """
+
+    def __init__(self, folder: Path | None) -> None:
+        self.folder = Path(folder) if folder is not None else None
+        self._records: dict[str, dict[str, Any]] = {}
+        self._signals: dict[str, dict[str, np.ndarray]] = {}
+        self._open_line = False  # the journal ends in a line cut short: start a new one
+        if self.folder is not None:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            self._load()
+
+    @property
+    def journal(self) -> Path | None:
+        return self.folder / "runs.jsonl" if self.folder is not None else None
+
+    def _signal_path(self, key: str) -> Path:
+        assert self.folder is not None
+        return self.folder / "runs" / f"{key}.npz"
+
+    def _load(self) -> None:
+        if self.journal is None or not self.journal.is_file():
+            return
+        text = self.journal.read_text(encoding="utf-8", errors="replace")
+        self._open_line = bool(text) and not text.endswith("\n")
+        for line in text.splitlines():
+            try:
+                record = json.loads(line)
+            except json.JSONDecodeError:
+                continue  # a line cut short by a kill
+            if not isinstance(record, dict) or "key" not in record:
+                continue
+            if record.get("has_signals") and not self._signal_path(record["key"]).is_file():
+                continue
+            self._records[record["key"]] = record
+
+    def get(self, key: str) -> dict[str, Any] | None:
+        """The stored record of a run, if it need not run again."""
+        record = self._records.get(key)
+        if record is None or record.get("failure") == "worker":
+            return None
+        return record
+
+    def save(self, record: dict[str, Any], signals: dict[str, np.ndarray] | None) -> None:
+        """Store a finished run: signals first (atomically, on disk), then its journal line."""
+        record = dict(record)
+        record["has_signals"] = bool(signals)
+        key = record["key"]
+        if self.folder is None:
+            self._records[key] = record
+            if signals:
+                self._signals[key] = signals
+            return
+        if signals:
+            with atomic_file(self._signal_path(key)) as stream:
+                np.savez(stream, **{name.replace(".", "__"): v for name, v in signals.items()})
+        line = json.dumps(jsonable(record), sort_keys=True) + "\n"
+        if self._open_line:
+            line = "\n" + line
+            self._open_line = False
+        with open(self.journal, "a", encoding="utf-8") as stream:
+            stream.write(line)
+            stream.flush()
+            os.fsync(stream.fileno())
+        self._records[key] = record
+
+    def signals(self, key: str) -> dict[str, np.ndarray] | None:
+        """The stored signals of a run (None if it has none)."""
+        if key in self._signals:
+            return self._signals[key]
+        if self.folder is None:
+            return None
+        path = self._signal_path(key)
+        if not path.is_file():
+            return None
+        with np.load(path) as archive:
+            return {name.replace("__", "."): archive[name] for name in archive.files}
+
+
+def content_digest(path: Path, exclude: Path | None = None) -> str:
+    """Content hash of an archive, or of every file of an unpacked SSP folder (an .ssd: of its
+    folder). Files under ``exclude`` (the output folder of the study itself, when it lies
+    inside the SSP folder) and hidden files are left out, so that what a study writes never
+    changes its identity."""
+    digest = hashlib.sha256()
+    path = Path(path)
+    if path.is_file() and path.suffix.lower() != ".ssd":
+        files = [path]
+        base = path.parent
+    else:
+        base = path if path.is_dir() else path.parent
+        skip = Path(exclude).resolve() if exclude is not None else None
+        files = sorted(p for p in base.rglob("*") if p.is_file()
+                       and not any(part.startswith(".") for part in p.relative_to(base).parts)
+                       and not (skip is not None and p.resolve().is_relative_to(skip)))
+    for file in files:
+        digest.update(str(file.relative_to(base)).encode("utf-8"))
+        with open(file, "rb") as stream:
+            for chunk in iter(lambda s=stream: s.read(1 << 20), b""):
+                digest.update(chunk)
+    return digest.hexdigest()
+
+
+@dataclass
+class Batch:
+    """What :func:`execute` did: records by key, and how many ran now or came from the store."""
+
+    records: dict[str, dict[str, Any]]
+    executed: int
+    reused: int
+
+
+def _worker_failure(spec: RunSpec, message: str) -> dict[str, Any]:
+    record = _new_record(spec)
+    record.update(failure="worker", message=message)
+    return {"record": record, "signals": {}}
+
+
+def _shared_archive(specs: list[RunSpec]) -> bytes:
+    """The bytes of the one .ssp archive a remote executor ships to its workers."""
+    archives = {s.ssp for s in specs}
+    path = Path(next(iter(archives)))
+    if len(archives) != 1 or path.is_dir() or path.suffix.lower() == ".ssd":
+        raise SetupError("a Dask study ships the system to the workers: give one .ssp archive")
+    return path.read_bytes()
+
+
+def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: int | None = None,
+            progress: Callable[[float], None] | None = None, keep_signals: bool = True) -> Batch:
+    """Run the specs the store lacks (longest first), storing each as it ends.
+
+    ``executor``: an orchestrator.executor.Executor; by default a local pool of ``workers``
+    processes is started for the missing runs and closed afterwards. ``progress`` is called
+    with the done fraction of the estimated cost. ``keep_signals=False`` stores records only.
+    """
+    from orchestrator.executor import LocalExecutor, TaskFailure
+
+    unique: dict[str, RunSpec] = {}
+    for spec in specs:
+        unique.setdefault(spec.key, spec)
+    records = {}
+    missing = []
+    for key, spec in unique.items():
+        stored = store.get(key)
+        if stored is not None:
+            records[key] = stored
+        else:
+            missing.append(spec)
+    reused = len(records)
+    missing.sort(key=lambda s: -s.cost)
+    total = sum(s.cost for s in unique.values()) or 1.0
+    done = sum(unique[k].cost for k in records)
+    if progress is not None:
+        progress(done / total)
+    if missing:
+        own = executor is None
+        if own:
+            executor = LocalExecutor(min(workers or os.cpu_count() or 1, len(missing)))
+        try:
+            shared = _shared_archive(missing) if executor.ships_shared else None
+            for index, outcome in executor.map(execute_run, missing, shared):
+                spec = missing[index]
+                if isinstance(outcome, TaskFailure):
+                    outcome = _worker_failure(spec, outcome.message)
+                record = outcome["record"]
+                record["spec"] = spec.identity()
+                store.save(record, outcome["signals"] if keep_signals else None)
+                records[spec.key] = record
+                done += spec.cost
+                if progress is not None:
+                    progress(done / total)
+        finally:
+            if own:
+                executor.close()
+    return Batch(records, executed=len(missing), reused=reused)
+
+
+# -- tables ------------------------------------------------------------------------------------
+def _csv_value(value: Any) -> Any:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return value
+
+
+def write_table(rows: list[dict[str, Any]], path: Path) -> Path:
+    """Rows of dicts as a CSV file (union of the keys, first row's order first), atomically."""
+    columns: list[str] = []
+    for row in rows:
+        for column in row:
+            if column not in columns:
+                columns.append(column)
+    text = io.StringIO(newline="")
+    writer = csv.writer(text)
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([_csv_value(row.get(c)) for c in columns])
+    return write_atomically(path, text.getvalue().encode("utf-8"))
+
+
+def write_json(data: Any, path: Path) -> Path:
+    """``data`` (made strict JSON by :func:`jsonable`) as an indented JSON file, atomically."""
+    return write_atomically(path, (json.dumps(jsonable(data), indent=1) + "\n").encode("utf-8"))
+
+
+# -- checks before anything runs -----------------------------------------------------------------
+#: Default limits of one study, sweep or map; the options --max-runs and --max-steps raise them.
+MAX_RUNS = 10_000
+MAX_STEPS = 1e9  # macro steps over all runs (about a day of pythonfmu FMUs on one core)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """How many runs, and macro steps over all runs, a batch may have before it is refused."""
+
+    runs: int = MAX_RUNS
+    steps: float = MAX_STEPS
+
+    def check_runs(self, count: float, what: str) -> None:
+        """Refuse ``count`` runs above the limit (before anything is laid out or allocated)."""
+        if count > self.runs:
+            raise SetupError(f"{what} makes {count:.4g} runs, more than the limit {self.runs}: "
+                             f"lower it or raise the limit with --max-runs")
+
+    def check_steps(self, specs: Iterable[RunSpec]) -> None:
+        total = sum(spec.n_steps for spec in specs)
+        if total > self.steps:
+            raise SetupError(f"the runs make {total:.4g} macro steps in all, more than the limit "
+                             f"{self.steps:.4g}: use longer steps, a shorter --stop-time or fewer "
+                             f"runs, or raise the limit with --max-steps")
+
+
+def check_output_folder(out: Path | None, option: str = "--out") -> None:
+    """Create ``out`` and prove it is writable now, not after hours of runs."""
+    if out is None:
+        return
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-"):
+            pass
+    except OSError as error:
+        raise SetupError(f"{option} {out}: cannot write there ({error.strerror or one_line(error)})"
+                         ) from None
+
+
+def check_positive(value: float | None, option: str, allow_zero: bool = False) -> None:
+    """A finite number > 0 (>= 0 with ``allow_zero``), or a SetupError naming the option."""
+    if value is None:
+        return
+    ok = math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
+    if not ok:
+        wanted = "a finite number >= 0" if allow_zero else "a finite number > 0"
+        raise SetupError(f"{option} {value:g}: must be {wanted}")
+
+
+def load_system(ssp: Path) -> System:
+    """Read the archive for planning (one line if it does not exist or is invalid)."""
+    from orchestrator.ssp import read_system
+
+    path = Path(ssp)
+    if not path.exists():
+        raise SetupError(f"{path}: no such file or folder")
+    return read_system(path)
+
+
+def check_overrides(system: System, values: dict[str, ParameterValue], option: str) -> None:
+    """Apply ``values`` to ``system`` and check them against the FMUs as ``run`` does (an
+    unknown component or variable, a wrong type: one line naming the option and the value)."""
+    from orchestrator.ssp import check_system
+
+    for reference, value in values.items():
+        component, _, variable = reference.partition(".")
+        if component not in system.components or not variable:
+            raise SetupError(f"{option} {reference}={value}: the system has no component "
+                             f"'{component}' (components: {', '.join(system.components)})")
+        system.set_parameter(reference, value)
+        try:
+            check_system(system)
+        except SystemDefinitionError as error:
+            text = str(error).split(": ", 1)[-1]
+            raise SetupError(f"{option} {reference}={value}: {text}") from None
+
+
+def run_window(system: System, stop_time: float | None, transient: float | None,
+               bound: float) -> tuple[float, float]:
+    """(stop time, transient) of the runs, checked: the transient lies inside the run."""
+    check_positive(stop_time, "--stop-time")
+    check_positive(bound, "--bound", allow_zero=True)
+    check_positive(transient, "--transient", allow_zero=True)
+    stop = stop_time if stop_time is not None else system.stop_time
+    if stop is None or not stop > system.start_time:
+        raise SetupError("no stop time: give --stop-time or set the DefaultExperiment")
+    span = stop - system.start_time
+    window = transient if transient is not None else 0.25 * span
+    if window >= span:
+        raise SetupError(f"--transient {window:g}: must be shorter than the run "
+                         f"({span:g} s from {system.start_time:g} s to {stop:g} s)")
+    return float(stop), float(window)
