@@ -129,14 +129,36 @@ def _roles_and_limits(args: argparse.Namespace) -> dict:
 
 def _execute_and_report(args: argparse.Namespace, kind: str, run, config, write, figures,
                         summary) -> None:
-    """The common tail of study and sweep: execute with a progress bar, write, plot, report."""
+    """The common tail of study and sweep: execute with a progress bar, write, plot, report.
+
+    SIGINT and SIGTERM stop the workers and exit with 130 or 143; the finished runs stay in
+    OUT/runs.jsonl and the same command resumes. The FMUs' messages of each run are in its
+    record (runs.jsonl), and on the terminal with --verbose.
+    """
     from orchestrator.executor import make_executor
     from orchestrator.progress import ProgressBar
+    from orchestrator.runs import Interrupted, interruptible
 
     out = Path(args.out) if args.out else Path("results") / f"{kind}-{Path(args.ssp).stem}"
     bar = ProgressBar(kind)
-    with make_executor(workers=args.workers, scheduler=args.scheduler) as executor:
-        result = run(config, out=out, executor=executor, progress=bar)
+
+    def show_log(spec, record: dict) -> None:
+        if args.verbose and record.get("log"):
+            bar.close()
+            lines = "".join(f"  {line}\n" for line in record["log"])
+            sys.stderr.write(f"run {record['key']} ({spec.algorithm}, h = {spec.step:g} s):\n{lines}")
+
+    try:
+        with interruptible(), make_executor(workers=args.workers,
+                                            scheduler=args.scheduler) as executor:
+            result = run(config, out=out, executor=executor, progress=bar, on_record=show_log)
+    except Interrupted as interruption:
+        bar.close()
+        journal = out / "runs.jsonl"
+        finished = journal.read_text(errors="replace").count("\n") if journal.is_file() else 0
+        print(f"flexcosim {kind}: interrupted by {interruption}: {finished} finished runs are kept "
+              f"in {journal}; the same command resumes", file=sys.stderr)
+        raise SystemExit(interruption.exit_status) from None
     bar.close()
     paths = write(result, out)
     if not args.no_plots:
@@ -185,6 +207,9 @@ def _add_execution_options(command: argparse.ArgumentParser) -> None:
     command.add_argument("--scheduler", metavar="ADDRESS",
                          help="run on a Dask cluster (tcp://host:8786); the .ssp travels with the work")
     command.add_argument("--no-plots", action="store_true", help="write results only")
+    command.add_argument("-v", "--verbose", action="store_true",
+                         help="show the FMUs' messages of each run on the terminal (they are always "
+                              "in the run's record in runs.jsonl)")
 
 
 class OneLineParser(argparse.ArgumentParser):

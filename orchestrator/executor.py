@@ -30,8 +30,13 @@ task at a time; the parent process only submits, collects and stores.
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing
 import os
+import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -51,6 +56,33 @@ class TaskFailure:
 
 
 _BROKEN = object()  # marks a future whose worker process died
+
+#: How often a worker checks that its parent is still alive [s].
+PARENT_POLL = 0.5
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _worker_started(parent: int) -> None:
+    """Set up a local worker process: it never outlives ``parent``, however the parent dies
+    (the kernel's parent-death signal where there is one, and a thread that polls the parent
+    pid), and leaves SIGINT to the parent, which stops the workers itself."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="flexcosim-parent-watch", daemon=True).start()
 
 
 class Executor:
@@ -72,6 +104,10 @@ class Executor:
 
     def close(self) -> None:
         """Release the workers (or the connection to the cluster)."""
+
+    def abort(self) -> None:
+        """Stop at once (an interruption): drop unfinished tasks; :meth:`close` follows."""
+        self.close()
 
     def __enter__(self) -> Executor:
         return self
@@ -97,6 +133,7 @@ class LocalExecutor(Executor):
         self.start_method = start_method
         self.max_tasks_per_worker = max_tasks_per_worker
         self._pool: ProcessPoolExecutor | None = None
+        self._isolated: ProcessPoolExecutor | None = None
 
     def _new_pool(self, workers: int, isolated: bool = False) -> ProcessPoolExecutor:
         context = multiprocessing.get_context(self.start_method)
@@ -104,7 +141,8 @@ class LocalExecutor(Executor):
         per_worker = 1 if isolated else self.max_tasks_per_worker
         if per_worker is not None:
             kwargs["max_tasks_per_child"] = per_worker
-        return ProcessPoolExecutor(max_workers=workers, mp_context=context, **kwargs)
+        return ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                                   initializer=_worker_started, initargs=(os.getpid(),), **kwargs)
 
     def map(self, function: TaskFunction, tasks: Sequence[Any],
             shared: Any = None) -> Iterator[tuple[int, Any]]:
@@ -114,10 +152,11 @@ class LocalExecutor(Executor):
         # After a crash the unfinished tasks run one by one, each in a fresh process, so that
         # the task that kills its worker is known and the others still run.
         for index in pending:
-            pool = self._new_pool(workers=1, isolated=True)
+            pool = self._isolated = self._new_pool(workers=1, isolated=True)
             try:
                 outcome = self._outcome(pool.submit(function, tasks[index], shared))
             finally:
+                self._isolated = None
                 pool.shutdown(wait=True, cancel_futures=True)
             if outcome is _BROKEN:
                 outcome = TaskFailure("the worker process died while running this task "
@@ -159,6 +198,16 @@ class LocalExecutor(Executor):
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
+    def abort(self) -> None:
+        """Kill the workers now (an interruption): their unfinished tasks are dropped."""
+        for pool in (self._pool, self._isolated):
+            if pool is None:
+                continue
+            for process in list((getattr(pool, "_processes", None) or {}).values()):
+                process.kill()
+            pool.shutdown(wait=False, cancel_futures=True)
+        self._pool = self._isolated = None
+
 
 class DaskExecutor(Executor):
     """The same work on a dask.distributed cluster: ``Client(address)``.
@@ -193,7 +242,7 @@ class DaskExecutor(Executor):
         shared_ref = None
         if shared is not None and self.ships_shared:
             shared_ref = self.client.scatter(shared, broadcast=True, hash=True)
-        futures = {}
+        futures = self._futures = {}
         for index, task in enumerate(tasks):
             future = self.client.submit(function, task, shared_ref, pure=False,
                                         key=f"flexcosim-run-{index}-{os.urandom(4).hex()}")
@@ -206,6 +255,13 @@ class DaskExecutor(Executor):
                 outcome = TaskFailure(one_line(error, with_type=True))
             future.release()
             yield index, outcome
+
+    def abort(self) -> None:
+        """Cancel the tasks not finished yet, then close the connection."""
+        pending = list(getattr(self, "_futures", {}))
+        if pending:
+            self.client.cancel(pending)
+        self.close()
 
     def close(self) -> None:
         self.client.close()

@@ -22,15 +22,18 @@ bound (docs/cosimulation.md).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
 import json
 import math
 import os
+import signal
+import sys
 import tempfile
 import threading
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -54,6 +57,43 @@ STORED_PLANT_SIGNALS = ("theta", "dtheta", "tip_deflection")
 
 class SetupError(ValueError):
     """A study, sweep or map that cannot be set up: the message is one line for the command line."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived: finished runs are stored, the rest is dropped."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+    @property
+    def exit_status(self) -> int:
+        """128 + the signal number: 130 for SIGINT, 143 for SIGTERM."""
+        return 128 + self.signum
+
+
+@contextlib.contextmanager
+def interruptible() -> Iterator[None]:
+    """Turn SIGINT and SIGTERM into :class:`Interrupted` inside the block (main thread only);
+    further signals are ignored while the interruption is handled (workers are stopped)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = (signal.SIGINT, signal.SIGTERM)
+    previous = {signum: signal.getsignal(signum) for signum in caught}
+
+    def handler(signum: int, frame: object) -> None:
+        for other in caught:
+            signal.signal(other, signal.SIG_IGN)
+        raise Interrupted(signum)
+
+    for signum in caught:
+        signal.signal(signum, handler)
+    try:
+        yield
+    finally:
+        for signum, action in previous.items():
+            signal.signal(signum, action)
 
 
 def integer_multiple(value: float, base: float, what: str) -> int:
@@ -191,6 +231,29 @@ class RunSpec:
 
 _RUN_LOCK = threading.Lock()  # one run at a time per process (Dask workers with threads)
 
+#: The last lines of what the FMUs printed on standard error that a run record keeps.
+LOG_LINES = 40
+
+
+@contextlib.contextmanager
+def captured_stderr() -> Iterator[list[str]]:
+    """Hold what is written to this process's standard error (file descriptor 2: FMU code in
+    Python or C alike) and give it as lines when the block ends: in a study or sweep, FMU
+    messages belong in the run's record, not on the terminal between progress updates."""
+    lines: list[str] = []
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            lines.extend(sink.read().decode("utf-8", errors="replace").splitlines())
+
 
 def _materialize(spec: RunSpec, archive: bytes | None) -> str:
     """The path to read the system from: the shipped archive's bytes, written once per
@@ -273,7 +336,8 @@ def execute_run(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:
     roles = spec.roles
     record = _new_record(spec)
     signals: dict[str, np.ndarray] = {}
-    with _RUN_LOCK:
+    result = None
+    with _RUN_LOCK, captured_stderr() as log:
         try:
             system = read_system(_materialize(spec, archive))
             for reference, value in spec.parameters:
@@ -292,8 +356,9 @@ def execute_run(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:
         except Exception as error:  # set-up errors: bad parameter, missing FMU, ...
             record["failure"] = "setup"
             record["message"] = one_line(error)
-            return {"record": record, "signals": signals}
-    _measure(spec, system, result, record, signals)
+    record["log"] = log[-LOG_LINES:]
+    if result is not None:
+        _measure(spec, system, result, record, signals)
     return {"record": record, "signals": signals}
 
 
@@ -366,8 +431,10 @@ class RunStore:
     ignored on loading. With ``folder=None`` the store lives in memory only.
     """
 
-    def __init__(self, folder: Path | None) -> None:
+    def __init__(self, folder: Path | None,
+                 notice: Callable[[str], None] | None = None) -> None:
         self.folder = Path(folder) if folder is not None else None
+        self.notice = notice or _print_notice
         self._records: dict[str, dict[str, Any]] = {}
         self._signals: dict[str, dict[str, np.ndarray]] = {}
         self._open_line = False  # the journal ends in a line cut short: start a new one
@@ -395,16 +462,35 @@ class RunStore:
                 continue  # a line cut short by a kill
             if not isinstance(record, dict) or "key" not in record:
                 continue
-            if record.get("has_signals") and not self._signal_path(record["key"]).is_file():
-                continue
             self._records[record["key"]] = record
 
     def get(self, key: str) -> dict[str, Any] | None:
-        """The stored record of a run, if it need not run again."""
+        """The stored record of a run, if it need not run again: not a worker's death, and its
+        signals readable (a damaged or missing file is reported in one line, and the run is
+        redone)."""
         record = self._records.get(key)
         if record is None or record.get("failure") == "worker":
             return None
+        if record.get("has_signals") and self.folder is not None:
+            problem = self._signal_problem(key)
+            if problem is not None:
+                self.notice(f"{self._signal_path(key)}: {problem}; its run is done again")
+                del self._records[key]
+                return None
         return record
+
+    def _signal_problem(self, key: str) -> str | None:
+        """Why the stored signals of ``key`` cannot be used, or None."""
+        path = self._signal_path(key)
+        if not path.is_file():
+            return "missing"
+        try:
+            with np.load(path) as archive:
+                for name in archive.files:
+                    archive[name]
+        except Exception as error:  # BadZipFile, EOFError, ValueError, OSError, ...
+            return f"damaged ({one_line(error, with_type=True)})"
+        return None
 
     def save(self, record: dict[str, Any], signals: dict[str, np.ndarray] | None) -> None:
         """Store a finished run: signals first (atomically, on disk), then its journal line."""
@@ -440,6 +526,10 @@ class RunStore:
             return None
         with np.load(path) as archive:
             return {name.replace("__", "."): archive[name] for name in archive.files}
+
+
+def _print_notice(line: str) -> None:
+    print(line, file=sys.stderr)
 
 
 def content_digest(path: Path, exclude: Path | None = None) -> str:
@@ -491,12 +581,16 @@ def _shared_archive(specs: list[RunSpec]) -> bytes:
 
 
 def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: int | None = None,
-            progress: Callable[[float], None] | None = None, keep_signals: bool = True) -> Batch:
+            progress: Callable[[float], None] | None = None, keep_signals: bool = True,
+            on_record: Callable[[RunSpec, dict[str, Any]], None] | None = None) -> Batch:
     """Run the specs the store lacks (longest first), storing each as it ends.
 
     ``executor``: an orchestrator.executor.Executor; by default a local pool of ``workers``
     processes is started for the missing runs and closed afterwards. ``progress`` is called
-    with the done fraction of the estimated cost. ``keep_signals=False`` stores records only.
+    with the done fraction of the estimated cost; ``on_record`` with each new run's spec and
+    record. ``keep_signals=False`` stores records only. On an interruption (any exception,
+    :class:`Interrupted` included) the executor's workers are stopped at once; every run
+    stored so far stays, and the next call with the same store runs only the rest.
     """
     from orchestrator.executor import LocalExecutor, TaskFailure
 
@@ -532,8 +626,13 @@ def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: i
                 store.save(record, outcome["signals"] if keep_signals else None)
                 records[spec.key] = record
                 done += spec.cost
+                if on_record is not None:
+                    on_record(spec, record)
                 if progress is not None:
                     progress(done / total)
+        except BaseException:
+            executor.abort()
+            raise
         finally:
             if own:
                 executor.close()

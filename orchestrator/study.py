@@ -357,7 +357,8 @@ def _row(spec: RunSpec, record: dict[str, Any], group: float | None) -> dict[str
 
 def run_study(config: StudyConfig, out: Path | None = None, executor=None,
               workers: int | None = None,
-              progress: Callable[[float], None] | None = None) -> StudyResult:
+              progress: Callable[[float], None] | None = None,
+              on_record: Callable[[RunSpec, dict[str, Any]], None] | None = None) -> StudyResult:
     """Run (or resume, from ``out``/runs.jsonl) a step-size study and analyse it."""
     start = wallclock.perf_counter()
     if out is not None and config.out is None:
@@ -365,7 +366,8 @@ def run_study(config: StudyConfig, out: Path | None = None, executor=None,
     plan = plan_study(config)
     store = RunStore(out)
     specs = list(plan.references.values()) + [spec for _, spec in plan.grid]
-    batch = execute(specs, store, executor=executor, workers=workers, progress=progress)
+    batch = execute(specs, store, executor=executor, workers=workers, progress=progress,
+                    on_record=on_record)
     references = []
     ref_signals = {}
     for group, spec in plan.references.items():

@@ -337,7 +337,8 @@ def _row(index: int, point: dict[str, ParameterValue], spec: RunSpec,
 
 def run_sweep(config: SweepConfig, out: Path | None = None, executor=None,
               workers: int | None = None,
-              progress: Callable[[float], None] | None = None) -> SweepResult:
+              progress: Callable[[float], None] | None = None,
+              on_record: Callable[[RunSpec, dict[str, Any]], None] | None = None) -> SweepResult:
     """Run (or resume, from ``out``/runs.jsonl) a sweep and summarise it."""
     start = wallclock.perf_counter()
     if out is not None and config.out is None:
@@ -345,7 +346,7 @@ def run_sweep(config: SweepConfig, out: Path | None = None, executor=None,
     plan = plan_sweep(config)
     store = RunStore(out)
     batch = execute(plan.specs, store, executor=executor, workers=workers, progress=progress,
-                    keep_signals=False)
+                    keep_signals=False, on_record=on_record)
     rows = [_row(index, point, spec, batch.records[spec.key])
             for index, (point, spec) in enumerate(zip(plan.points, plan.specs))]
     summary = {name: _statistics([r[name] for r in rows])
