@@ -681,6 +681,12 @@ class Limits:
     runs: int = MAX_RUNS
     steps: float = MAX_STEPS
 
+    def __post_init__(self) -> None:
+        if not self.runs >= 1:
+            raise SetupError(f"--max-runs {self.runs}: must be at least 1")
+        if not (self.steps >= 1 and math.isfinite(self.steps)):
+            raise SetupError(f"--max-steps {self.steps:g}: must be a finite number >= 1")
+
     def check_runs(self, count: float, what: str) -> None:
         """Refuse ``count`` runs above the limit (before anything is laid out or allocated)."""
         if count > self.runs:

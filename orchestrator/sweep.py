@@ -191,6 +191,8 @@ def sample_points(config: SweepConfig) -> list[dict[str, ParameterValue]]:
     if config.samples is not None:
         if config.samples < 1:
             raise SetupError(f"--samples {config.samples}: must be at least 1")
+        if config.seed < 0:
+            raise SetupError(f"--seed {config.seed}: must be an integer >= 0")
         config.limits.check_runs(config.samples, f"--samples {config.samples}")
         rng = np.random.default_rng(config.seed)
         return [{v.reference: v.draw(rng) for v in config.variations}

@@ -1,0 +1,273 @@
+"""Studies and sweeps under interruption, absurd options and damaged files (orchestrator.runs).
+
+Real signals on real ``flexcosim`` subprocesses with real worker processes; real FMUs. Each
+finding is one test: an interrupted study keeps its finished runs and resumes, workers never
+outlive their parent, options are refused before anything runs, damaged result files are
+redone, a study inside its own input resumes, FMU messages stay off the terminal.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator.cli import main
+from orchestrator.files import atomic_file
+from orchestrator.runs import Limits, RunSpec, SetupError
+from orchestrator.sweep import SweepConfig, parse_variation, plan_sweep
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+#: A small study: 2 x 2 grid runs and one reference, about a second each.
+SMALL_STUDY = ["--steps", "1e-3", "2e-3", "--stop-time", "2", "--reference-step", "5e-4",
+               "--no-plots"]
+SMALL_TOTAL = 5
+
+
+def _archive(built: Path) -> Path:
+    return built / "ssp" / "example1-cf-atsmc.ssp"
+
+
+def _cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *args], cwd=REPO_ROOT,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def _counts(stdout: str) -> tuple[int, int]:
+    executed, reused = re.search(r"(\d+) runs executed, (\d+) reused", stdout).groups()
+    return int(executed), int(reused)
+
+
+def _journal_keys(out: Path) -> set[str]:
+    journal = out / "runs.jsonl"
+    if not journal.is_file():
+        return set()
+    return {json.loads(line)["key"] for line in journal.read_text().splitlines() if line.strip()}
+
+
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (from /proc)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                found.append(int(entry.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _start_study(built: Path, out: Path, workers: int) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "orchestrator.cli", "study", str(_archive(built)), *SMALL_STUDY,
+         "--workers", str(workers), "--out", str(out)],
+        cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True)
+
+
+def _wait_for(condition, process: subprocess.Popen, seconds: float = 90) -> None:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and process.poll() is None:
+        if condition():
+            return
+        time.sleep(0.02)
+    assert process.poll() is None, "the study ended before it could be interrupted"
+    raise AssertionError("the study did not reach the point of interruption")
+
+
+@pytest.mark.parametrize(("signum", "status"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_interrupted_study_keeps_finished_runs_and_resumes(built: Path, tmp_path: Path,
+                                                           signum: int, status: int) -> None:
+    out = tmp_path / "study"
+    process = _start_study(built, out, workers=2)
+    try:
+        _wait_for(lambda: len(_journal_keys(out)) >= 1, process)
+        if signum == signal.SIGINT:
+            os.killpg(process.pid, signum)  # Ctrl-C: the whole foreground group
+        else:
+            os.kill(process.pid, signum)
+        _, stderr = process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    assert process.returncode == status
+    assert stderr.count("\n") == 1 and "interrupted by" in stderr and "resumes" in stderr
+    assert "Traceback" not in stderr
+    kept = _journal_keys(out)
+    assert 1 <= len(kept) < SMALL_TOTAL
+    done = _cli("study", str(_archive(built)), *SMALL_STUDY, "--workers", "2", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert _counts(done.stdout) == (SMALL_TOTAL - len(kept), len(kept))
+
+
+def test_workers_and_resource_tracker_die_with_a_killed_parent(built: Path, tmp_path: Path) -> None:
+    process = _start_study(built, tmp_path / "study", workers=2)
+    try:
+        _wait_for(lambda: len(_children(process.pid)) >= 3, process)  # 2 workers + the tracker
+        children = _children(process.pid)
+        time.sleep(0.5)  # the workers are set up and running
+        process.kill()  # SIGKILL of the parent alone: no chance to clean up
+        process.wait()
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and any(_alive(pid) for pid in children):
+            time.sleep(0.05)
+        assert not [pid for pid in children if _alive(pid)]
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+
+
+def test_damaged_or_missing_result_files_are_reported_and_redone(built: Path,
+                                                                 tmp_path: Path) -> None:
+    out = tmp_path / "study"
+    args = ["study", str(_archive(built)), *SMALL_STUDY, "--workers", "2", "--out", str(out)]
+    assert _cli(*args).returncode == 0
+    damaged, missing = sorted((out / "runs").glob("*.npz"))[:2]
+    damaged.write_bytes(damaged.read_bytes()[:100])  # truncated, as a full disk would leave it
+    missing.unlink()
+    again = _cli(*args)
+    assert again.returncode == 0, again.stderr
+    lines = again.stderr.splitlines()
+    assert len(lines) == 2 and "Traceback" not in again.stderr
+    assert any(str(damaged) in line and "damaged" in line for line in lines)
+    assert any(str(missing) in line and "missing" in line for line in lines)
+    assert _counts(again.stdout) == (2, SMALL_TOTAL - 2)
+    with np.load(damaged) as archive:  # rewritten whole
+        assert len(archive["time"]) > 100
+
+
+def test_study_with_its_output_inside_the_unpacked_archive_resumes(built: Path,
+                                                                   tmp_path: Path) -> None:
+    folder = tmp_path / "unpacked"
+    with zipfile.ZipFile(_archive(built)) as zf:
+        zf.extractall(folder)
+    args = ["study", str(folder), "--steps", "2e-3", "--algorithms", "gauss-seidel",
+            "--stop-time", "1", "--no-plots", "--workers", "1", "--out", str(folder / "study")]
+    assert _counts(_cli(*args).stdout) == (2, 0)
+    assert _counts(_cli(*args).stdout) == (0, 2)
+
+
+def test_fmu_messages_go_to_the_run_record_not_the_terminal(built: Path, tmp_path: Path) -> None:
+    args = ["sweep", str(_archive(built)), "--vary", "plant.max_internal_step=-1,0.002",
+            "--grid", "1", "--stop-time", "0.5", "--workers", "1", "--no-plots"]
+    quiet = _cli(*args, "--out", str(tmp_path / "quiet"))
+    assert quiet.returncode == 0 and quiet.stderr == ""
+    records = [json.loads(line) for line in (tmp_path / "quiet" / "runs.jsonl").read_text()
+               .splitlines()]
+    logs = {r["spec"]["parameters"][0][1]: r["log"] for r in records}
+    assert any("max_internal_step" in line for line in logs[-1]) and logs[0.002] == []
+    verbose = _cli(*args, "--out", str(tmp_path / "verbose"), "--verbose")
+    assert "max_internal_step = -1" in verbose.stderr
+
+
+@pytest.mark.parametrize(("args", "expected"), [
+    (["study", "--steps", "1e-3", "--transient", "30", "--stop-time", "20"], "--transient 30"),
+    (["study", "--steps", "1e-3", "--transient", "-1"], "--transient -1"),
+    (["study", "--steps", "1e-3", "--bound", "-0.5"], "--bound -0.5"),
+    (["study", "--steps", "1e-3", "--controller", "nosuch"], "--controller nosuch"),
+    (["study", "--steps", "1e-3", "--reference-step", "2e-3"], "--reference-step 0.002"),
+    (["study", "--steps", "1e-3", "--controller-steps", "0"], "--controller-steps 0"),
+    (["study", "--steps", "1e-300"], "--max-steps"),
+    (["study", "--steps", "1e-3", "--set", "plant.nosuch=1"], "--set plant.nosuch=1"),
+    (["study", "--steps", "1e-3", "--set", "plant.m_tip=abc"], "--set plant.m_tip=abc"),
+    (["sweep", "--vary", "plant.m_tip=0:1", "--samples", "2", "--step", "0"], "--step 0"),
+    (["sweep", "--vary", "plant.nosuch=0:1", "--samples", "2"], "--vary plant.nosuch"),
+    (["sweep", "--vary", "plant.m_tip=0:1", "--samples", "2", "--seed", "-1"], "--seed -1"),
+    (["sweep", "--vary", "plant.m_tip=0:1", "--vary", "plant.EI=1:2", "--vary",
+      "plant.d_cos=0:1", "--grid", "1000"], "--max-runs"),
+    (["sweep", "--vary", "plant.m_tip=0:1", "--samples", "20001"], "--max-runs"),
+])
+def test_nonsense_options_are_refused_before_anything_runs(built: Path, tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture,
+                                                           args: list[str], expected: str) -> None:
+    command, *options = args
+    out = tmp_path / "out"
+    start = time.perf_counter()
+    status = main([command, str(_archive(built)), *options, "--out", str(out), "--no-plots"])
+    elapsed = time.perf_counter() - start
+    stderr = capsys.readouterr().err
+    assert status == 1 and stderr.count("\n") == 1 and expected in stderr, stderr
+    assert elapsed < 10 and not (out / "runs.jsonl").exists()
+
+
+def test_unwritable_output_folder_is_refused_first(built: Path, tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    status = main(["study", str(_archive(built)), "--steps", "1e-3", "--out", str(blocker / "x")])
+    assert status == 1 and f"--out {blocker / 'x'}: cannot write there" in capsys.readouterr().err
+
+
+def test_real_ranges_stay_real_and_integer_ranges_draw_integers(built: Path) -> None:
+    """The type of a varied parameter comes from the FMU's modelDescription: plant.m_tip is
+    Real, plant.n_modes Integer; the macro step is an axis of its own."""
+    config = SweepConfig(_archive(built), [parse_variation("plant.m_tip=0:1"),
+                                           parse_variation("plant.n_modes=1:3"),
+                                           parse_variation("step=1e-3,2e-3")],
+                         samples=40, seed=3, stop_time=1.0)
+    plan = plan_sweep(config)
+    masses = {p["plant.m_tip"] for p in plan.points}
+    assert all(isinstance(m, float) and 0 <= m <= 1 for m in masses) and len(masses) == 40
+    assert {p["plant.n_modes"] for p in plan.points} == {1, 2, 3}
+    assert {spec.step for spec in plan.specs} == {1e-3, 2e-3}
+    grid = plan_sweep(SweepConfig(_archive(built), [parse_variation("plant.m_tip=0:1")],
+                                  levels=5, stop_time=1.0))
+    assert [p["plant.m_tip"] for p in grid.points] == [0.0, 0.25, 0.5, 0.75, 1.0]
+
+
+def test_sweep_tables_have_the_chosen_measures_and_count_diverged_runs(built: Path,
+                                                                       tmp_path: Path) -> None:
+    """Example 1 with law 2 at 20 ms is bounded, at 25 ms unbounded over 5 s (the step-size
+    study's boundary, tests/test_study.py): one diverged run, counted and summarised."""
+    done = _cli("sweep", str(_archive(built)), "--vary", "step=0.02,0.025", "--grid", "1",
+                "--stop-time", "5", "--workers", "2", "--no-plots", "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    result = json.loads((tmp_path / "results.json").read_text())
+    assert result["counts"] == {"runs": 2, "bounded": 1, "diverged": 1, "failed": 0}
+    header = (tmp_path / "results.csv").read_text().splitlines()[0].split(",")
+    assert {"max_theta_hat", "max_abs_tau_applied", "diverged", "step"} <= set(header)
+    rows = result["runs"]
+    assert rows[0]["max_abs_tau_applied"] > 0 and rows[0]["max_theta_hat"] > 0
+    assert result["summary"]["rms_error"]["n"] == 2  # over every run, not the bounded only
+    assert "1 bounded, 1 diverged" in done.stdout
+
+
+def test_limits_refuse_before_allocating() -> None:
+    with pytest.raises(SetupError, match="--max-runs"):
+        Limits(runs=10).check_runs(1e9, "the sweep")
+    spec = RunSpec("x.ssp", "d", "jacobi", step=1e-160, stop_time=20.0, transient=5.0, bound=1.0)
+    with pytest.raises(SetupError, match="--max-steps"):
+        Limits().check_steps([spec])
+
+
+def test_atomic_file_keeps_the_old_content_on_failure(tmp_path: Path) -> None:
+    target = tmp_path / "result.npz"
+    target.write_bytes(b"old")
+    with pytest.raises(RuntimeError), atomic_file(target) as stream:
+        stream.write(b"half of the new")
+        raise RuntimeError("killed mid-write")
+    assert target.read_bytes() == b"old" and [p.name for p in tmp_path.iterdir()] == ["result.npz"]
+    with atomic_file(target) as stream:
+        stream.write(b"new")
+    assert target.read_bytes() == b"new" and oct(target.stat().st_mode & 0o777) != "0o600"
