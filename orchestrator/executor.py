@@ -14,7 +14,10 @@ task at a time; the parent process only submits, collects and stores.
   interpreter state). Workers are reused across tasks unless ``max_tasks_per_worker`` says
   otherwise (1: a fresh process for every task). If a worker dies (a crash inside an FMU's
   binary), the unfinished tasks are run again one by one, each in a fresh process, so that
-  the task that crashes is reported as failed and the others complete.
+  the task that crashes is reported as failed and the others complete. A worker never
+  outlives the process that started it, however that process dies (SIGKILL included): it
+  asks the kernel for a parent-death signal and polls its parent's pid. Workers ignore
+  SIGINT; the parent stops them (:meth:`Executor.abort`) when it is interrupted.
 - :class:`DaskExecutor`: the same work on a dask.distributed cluster, through
   ``dask.distributed.Client(address)``. The ``shared`` object given to :meth:`Executor.map`
   (for studies: the bytes of the .ssp archive, FMUs included) is scattered to every worker

@@ -118,7 +118,7 @@ def step_multiple(value: float, base: float, what: str) -> int:
 
 
 # -- roles -------------------------------------------------------------------------------------
-#: The variables that identify each role's FMU when no component has the role's name.
+#: The outputs that identify each role's FMU when no component has the role's name.
 ROLE_SIGNATURES = {"plant": ("theta", "tau_applied"), "controller": ("u", "e"),
                    "reference": ("r",)}
 
@@ -134,7 +134,7 @@ class Roles:
     @classmethod
     def for_system(cls, system: System, **given: str | None) -> Roles:
         """The roles in ``system``: each given name (which must exist), else the component of
-        the role's name, else the one component whose FMU declares the role's signals."""
+        the role's name, else the one component whose FMU has the role's outputs."""
         from orchestrator.ssp import fmu_variables
 
         names = {}
@@ -148,7 +148,8 @@ class Roles:
                 name = role
             else:
                 found = [n for n, c in system.components.items()
-                         if set(signature) <= set(fmu_variables(c.fmu))]
+                         if set(signature) <= {v.name for v in fmu_variables(c.fmu).values()
+                                               if v.causality == "output"}]
                 if len(found) != 1:
                     raise SetupError(f"no component plays the {role}: name it with --{role} "
                                      f"(components: {', '.join(system.components)})")

@@ -271,3 +271,58 @@ def test_atomic_file_keeps_the_old_content_on_failure(tmp_path: Path) -> None:
     with atomic_file(target) as stream:
         stream.write(b"new")
     assert target.read_bytes() == b"new" and oct(target.stat().st_mode & 0o777) != "0o600"
+
+
+def _renamed(built: Path, folder: Path) -> Path:
+    """Example 1 (law 2) with its components named robot, ctrl and ref: an .ssp archive."""
+    from orchestrator.ssp import read_system, write_ssp
+    from orchestrator.system import System
+
+    source = read_system(_archive(built))
+    names = {"plant": "robot", "controller": "ctrl", "reference": "ref"}
+    system = System("renamed")
+    for name, component in source.components.items():
+        system.add_component(names[name], component.fmu, component.parameters,
+                             component.step_multiple)
+    for c in source.connections:
+        system.connect(f"{names[c.start_component]}.{c.start_variable}",
+                       f"{names[c.end_component]}.{c.end_variable}")
+    system.start_time, system.stop_time, system.step_size = (source.start_time, source.stop_time,
+                                                             source.step_size)
+    return write_ssp(system, folder / "renamed.ssp")
+
+
+def test_roles_are_found_in_the_archive_and_the_runs_use_them(built: Path, tmp_path: Path) -> None:
+    """Renamed components: the roles come from the FMUs' signals, and a sweep measures the
+    same run as on the original names (the same RMS error to the last digit)."""
+    from orchestrator.runs import Roles
+    from orchestrator.ssp import read_system
+    from orchestrator.sweep import run_sweep
+
+    archive = _renamed(built, tmp_path)
+    assert Roles.for_system(read_system(archive)) == Roles("robot", "ctrl", "ref")
+    with pytest.raises(SetupError, match="--plant nosuch: the system has no component"):
+        Roles.for_system(read_system(archive), plant="nosuch")
+
+    def rms(path: Path, variable: str) -> float:
+        config = SweepConfig(path, [parse_variation(f"{variable}=0.02,0.05")], levels=1,
+                             stop_time=0.5)
+        result = run_sweep(config, workers=2)
+        assert [r["status"] for r in result.runs] == ["ok", "ok"]
+        return [r["rms_error"] for r in result.runs]
+
+    assert rms(archive, "robot.m_tip") == rms(_archive(built), "plant.m_tip")
+
+
+def test_default_roles_keep_the_keys_of_stores_written_before_roles() -> None:
+    """A run's key with the default roles is the hash of the identity the store used when only
+    the controller was named: existing runs.jsonl files still resume."""
+    import hashlib
+
+    spec = RunSpec("a.ssp", "abc", "jacobi", 1e-3, 2.0, 0.5, 1.0, controller_multiple=4,
+                   parameters=(("plant.m_tip", 0.05),))
+    before = {"ssp_digest": "abc", "algorithm": "jacobi", "step": 1e-3, "stop_time": 2.0,
+              "transient": 0.5, "bound": 1.0, "analysis_dt": 1e-3, "controller": "controller",
+              "controller_multiple": 4, "parameters": [["plant.m_tip", 0.05]], "version": 1}
+    text = json.dumps(before, sort_keys=True, separators=(",", ":"))
+    assert spec.key == hashlib.sha256(text.encode("utf-8")).hexdigest()[:20]
