@@ -11,8 +11,8 @@ import io
 import sys
 from pathlib import Path
 
+from orchestrator.checks import MAX_RUNS, MAX_STEPS
 from orchestrator.master import ALGORITHMS
-from orchestrator.runs import MAX_RUNS, MAX_STEPS
 from orchestrator.system import parse_value
 
 
@@ -121,7 +121,7 @@ def _cmd_study(args: argparse.Namespace) -> None:
 
 def _roles_and_limits(args: argparse.Namespace) -> dict:
     """The role and limit options shared by study and sweep, as config fields."""
-    from orchestrator.runs import Limits
+    from orchestrator.checks import Limits
 
     return {"plant": args.plant, "controller": args.controller, "reference": args.reference,
             "limits": Limits(runs=args.max_runs, steps=args.max_steps)}

@@ -12,8 +12,12 @@ and which components play the plant, controller and reference :class:`Roles`). T
 - :class:`RunStore`: finished runs on disk, resumable: ``runs.jsonl`` plus ``runs/<key>.npz``;
 - :func:`execute`: run the specs a store lacks on an orchestrator.executor.Executor,
   storing each as it ends, and return a :class:`Batch` of records by key;
+- :func:`interruptible`, :class:`Interrupted`: SIGINT/SIGTERM as an exception that
+  :func:`execute` answers by stopping the workers (finished runs stay stored);
 - :func:`content_digest`, :func:`write_table`, :func:`write_json`, :func:`jsonable`: the
   identity of an archive and the writing of result tables.
+
+The checks before anything runs (options, output folder, limits) are in orchestrator.checks.
 
 A run is **bounded** when it reaches the stop time with every FMU call returning fmi2OK and
 every recorded value finite, and max |theta - r| after the transient window stays below the
@@ -43,7 +47,7 @@ import numpy as np
 from orchestrator.files import atomic_file, write_atomically
 from orchestrator.messages import one_line
 from orchestrator.metrics import control_metrics
-from orchestrator.system import ParameterValue, System, SystemDefinitionError
+from orchestrator.system import ParameterValue, System
 
 #: Stored signals keep about one sample per STORE_DT (runs with longer steps keep every point).
 STORE_DT = 1e-3
@@ -94,27 +98,6 @@ def interruptible() -> Iterator[None]:
     finally:
         for signum, action in previous.items():
             signal.signal(signum, action)
-
-
-def integer_multiple(value: float, base: float, what: str) -> int:
-    """``value / base`` as an integer >= 1 if it is one within 1e-9 (relative), else an error.
-
-    The same name and signature as orchestrator.system.integer_multiple, which replaces this
-    local copy once it is there.
-    """
-    ratio = value / base
-    multiple = round(ratio) if math.isfinite(ratio) else 0
-    if multiple < 1 or abs(ratio - multiple) > 1e-9 * max(1.0, ratio):
-        raise SystemDefinitionError(f"{what} is not an integer multiple (>= 1) of {base:g} s")
-    return multiple
-
-
-def step_multiple(value: float, base: float, what: str) -> int:
-    """:func:`integer_multiple` with the error as a :class:`SetupError`."""
-    try:
-        return integer_multiple(value, base, what)
-    except SystemDefinitionError as error:
-        raise SetupError(str(error)) from None
 
 
 # -- roles -------------------------------------------------------------------------------------
@@ -667,105 +650,3 @@ def write_table(rows: list[dict[str, Any]], path: Path) -> Path:
 def write_json(data: Any, path: Path) -> Path:
     """``data`` (made strict JSON by :func:`jsonable`) as an indented JSON file, atomically."""
     return write_atomically(path, (json.dumps(jsonable(data), indent=1) + "\n").encode("utf-8"))
-
-
-# -- checks before anything runs -----------------------------------------------------------------
-#: Default limits of one study, sweep or map; the options --max-runs and --max-steps raise them.
-MAX_RUNS = 10_000
-MAX_STEPS = 1e9  # macro steps over all runs (about a day of pythonfmu FMUs on one core)
-
-
-@dataclass(frozen=True)
-class Limits:
-    """How many runs, and macro steps over all runs, a batch may have before it is refused."""
-
-    runs: int = MAX_RUNS
-    steps: float = MAX_STEPS
-
-    def __post_init__(self) -> None:
-        if not self.runs >= 1:
-            raise SetupError(f"--max-runs {self.runs}: must be at least 1")
-        if not (self.steps >= 1 and math.isfinite(self.steps)):
-            raise SetupError(f"--max-steps {self.steps:g}: must be a finite number >= 1")
-
-    def check_runs(self, count: float, what: str) -> None:
-        """Refuse ``count`` runs above the limit (before anything is laid out or allocated)."""
-        if count > self.runs:
-            raise SetupError(f"{what} makes {count:.4g} runs, more than the limit {self.runs}: "
-                             f"lower it or raise the limit with --max-runs")
-
-    def check_steps(self, specs: Iterable[RunSpec]) -> None:
-        total = sum(spec.n_steps for spec in specs)
-        if total > self.steps:
-            raise SetupError(f"the runs make {total:.4g} macro steps in all, more than the limit "
-                             f"{self.steps:.4g}: use longer steps, a shorter --stop-time or fewer "
-                             f"runs, or raise the limit with --max-steps")
-
-
-def check_output_folder(out: Path | None, option: str = "--out") -> None:
-    """Create ``out`` and prove it is writable now, not after hours of runs."""
-    if out is None:
-        return
-    out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-"):
-            pass
-    except OSError as error:
-        raise SetupError(f"{option} {out}: cannot write there ({error.strerror or one_line(error)})"
-                         ) from None
-
-
-def check_positive(value: float | None, option: str, allow_zero: bool = False) -> None:
-    """A finite number > 0 (>= 0 with ``allow_zero``), or a SetupError naming the option."""
-    if value is None:
-        return
-    ok = math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
-    if not ok:
-        wanted = "a finite number >= 0" if allow_zero else "a finite number > 0"
-        raise SetupError(f"{option} {value:g}: must be {wanted}")
-
-
-def load_system(ssp: Path) -> System:
-    """Read the archive for planning (one line if it does not exist or is invalid)."""
-    from orchestrator.ssp import read_system
-
-    path = Path(ssp)
-    if not path.exists():
-        raise SetupError(f"{path}: no such file or folder")
-    return read_system(path)
-
-
-def check_overrides(system: System, values: dict[str, ParameterValue], option: str) -> None:
-    """Apply ``values`` to ``system`` and check them against the FMUs as ``run`` does (an
-    unknown component or variable, a wrong type: one line naming the option and the value)."""
-    from orchestrator.ssp import check_system
-
-    for reference, value in values.items():
-        component, _, variable = reference.partition(".")
-        if component not in system.components or not variable:
-            raise SetupError(f"{option} {reference}={value}: the system has no component "
-                             f"'{component}' (components: {', '.join(system.components)})")
-        system.set_parameter(reference, value)
-        try:
-            check_system(system)
-        except SystemDefinitionError as error:
-            text = str(error).split(": ", 1)[-1]
-            raise SetupError(f"{option} {reference}={value}: {text}") from None
-
-
-def run_window(system: System, stop_time: float | None, transient: float | None,
-               bound: float) -> tuple[float, float]:
-    """(stop time, transient) of the runs, checked: the transient lies inside the run."""
-    check_positive(stop_time, "--stop-time")
-    check_positive(bound, "--bound", allow_zero=True)
-    check_positive(transient, "--transient", allow_zero=True)
-    stop = stop_time if stop_time is not None else system.stop_time
-    if stop is None or not stop > system.start_time:
-        raise SetupError("no stop time: give --stop-time or set the DefaultExperiment")
-    span = stop - system.start_time
-    window = transient if transient is not None else 0.25 * span
-    if window >= span:
-        raise SetupError(f"--transient {window:g}: must be shorter than the run "
-                         f"({span:g} s from {system.start_time:g} s to {stop:g} s)")
-    return float(stop), float(window)

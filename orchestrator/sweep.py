@@ -32,24 +32,26 @@ from typing import Any
 
 import numpy as np
 
+from orchestrator.checks import (
+    Limits,
+    check_output_folder,
+    check_overrides,
+    check_positive,
+    load_system,
+    run_window,
+    step_multiple,
+)
 from orchestrator.master import ALGORITHMS
 from orchestrator.metrics import METRIC_UNITS
 from orchestrator.runs import (
-    Limits,
     Roles,
     RunSpec,
     RunStore,
     SetupError,
-    check_output_folder,
-    check_overrides,
-    check_positive,
     content_digest,
     execute,
     jsonable,
-    load_system,
     nan_if_none,
-    run_window,
-    step_multiple,
     write_json,
     write_table,
 )

@@ -21,9 +21,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from orchestrator.checks import Limits
 from orchestrator.cli import main
 from orchestrator.files import atomic_file
-from orchestrator.runs import Limits, RunSpec, SetupError
+from orchestrator.runs import RunSpec, SetupError
 from orchestrator.sweep import SweepConfig, parse_variation, plan_sweep
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
