@@ -14,20 +14,7 @@ from pathlib import Path
 
 from orchestrator.messages import one_line
 from orchestrator.runs import RunSpec, SetupError
-from orchestrator.system import ParameterValue, System, SystemDefinitionError
-
-
-def integer_multiple(value: float, base: float, what: str) -> int:
-    """``value / base`` as an integer >= 1 if it is one within 1e-9 (relative), else an error.
-
-    The same name and signature as orchestrator.system.integer_multiple, which replaces this
-    local copy once it is there.
-    """
-    ratio = value / base
-    multiple = round(ratio) if math.isfinite(ratio) else 0
-    if multiple < 1 or abs(ratio - multiple) > 1e-9 * max(1.0, ratio):
-        raise SystemDefinitionError(f"{what} is not an integer multiple (>= 1) of {base:g} s")
-    return multiple
+from orchestrator.system import ParameterValue, System, SystemDefinitionError, integer_multiple
 
 
 def step_multiple(value: float, base: float, what: str) -> int:
@@ -41,6 +28,8 @@ def step_multiple(value: float, base: float, what: str) -> int:
 #: Default limits of one study, sweep or map; the options --max-runs and --max-steps raise them.
 MAX_RUNS = 10_000
 MAX_STEPS = 1e9  # macro steps over all runs (about a day of pythonfmu FMUs on one core)
+#: Default limit of base steps of one `flexcosim run` (its --max-steps raises it).
+MAX_RUN_STEPS = 1e8
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from orchestrator.checks import MAX_RUNS, MAX_STEPS
+from orchestrator.checks import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS
 from orchestrator.coupling import ALGORITHMS
 from orchestrator.system import parse_value
 
@@ -215,8 +215,8 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--core", choices=("auto", "python", "compiled"), default="auto",
                      help="stepping loop: compiled C (built with cc on first use), the Python "
                           "loop, or auto (compiled when a C compiler is there; the default)")
-    run.add_argument("--max-steps", type=float, default=1e8,
-                     help="refuse runs of more base steps than this (default 1e8)")
+    run.add_argument("--max-steps", type=float, default=MAX_RUN_STEPS,
+                     help=f"refuse runs of more base steps than this (default {MAX_RUN_STEPS:g})")
     run.add_argument("--log", metavar="FILE", help="write the FMUs' log messages to FILE")
     run.add_argument("-v", "--verbose", action="store_true",
                      help="show the FMUs' log messages on the terminal")

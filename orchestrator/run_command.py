@@ -33,8 +33,6 @@ from orchestrator.system import (
     split_reference,
 )
 
-DEFAULT_MAX_STEPS = 100_000_000
-
 
 class RunOptionError(ValueError):
     """A ``flexcosim run`` option that cannot be honoured, in one line naming it."""
