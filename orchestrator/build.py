@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import importlib.util
 import shutil
-import struct
 import sys
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree as ET
+
+from orchestrator.pythonfmu_patch import patch_fmu_entries
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 FMU_SOURCES = REPO_ROOT / "fmus"
@@ -183,63 +184,16 @@ def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
     return Path(fmu_path)
 
 
-def elf_symbol_offset(image: bytes, name: bytes) -> int:
-    """File offset of the code of symbol ``name`` in a 64-bit little-endian ELF image."""
-    if image[:4] != b"\x7fELF" or image[4] != 2 or image[5] != 1:
-        raise BuildError("not a 64-bit little-endian ELF file")
-    (section_table,) = struct.unpack_from("<Q", image, 0x28)
-    entry_size, count, _ = struct.unpack_from("<HHH", image, 0x3A)
-    sections = [struct.unpack_from("<IIQQQQIIQQ", image, section_table + i * entry_size)
-                for i in range(count)]
-    for _, kind, _, _, offset, size, link, _, _, sym_size in sections:
-        if kind not in (2, 11):  # SHT_SYMTAB, SHT_DYNSYM
-            continue
-        strings = sections[link][4]
-        for j in range(size // sym_size):
-            st_name, _, _, st_shndx, st_value, _ = struct.unpack_from(
-                "<IBBHQQ", image, offset + j * sym_size)
-            start = strings + st_name
-            if image[start:image.index(b"\0", start)] == name and st_value and st_shndx:
-                home = sections[st_shndx]
-                return st_value - home[3] + home[4]
-    raise BuildError(f"symbol {name.decode()} not found")
-
-
-#: endbr64 (kept: _dl_fini calls the function indirectly) followed by ret.
-_RETURN_AT_ONCE = bytes.fromhex("f30f1efac3")
-
-
-def patch_pythonfmu_binary(image: bytes) -> bytes:
-    """Disable pythonfmu 0.7.0's ``finalizePythonInterpreter`` in its Linux binary.
-
-    Measured with valgrind on this project's FMUs: at process exit (or at dlclose) the
-    binary's static destructor releases the shared_ptr holding its interpreter state, then
-    its ELF fini function ``finalizePythonInterpreter`` releases the same shared_ptr again,
-    reading and decrementing a freed control block ("Invalid read of size 4 ... 8 bytes
-    inside a block of size 128 free'd"). Depending on what reused that memory, the host then
-    aborts at exit ("corrupted double-linked list"). The function only resets that
-    shared_ptr, which the static destructor does anyway, so making it return at once leaves
-    a single, correct release. The patch keeps the function's endbr64 landing pad.
-    """
-    offset = elf_symbol_offset(image, b"finalizePythonInterpreter")
-    if image[offset:offset + 4] != _RETURN_AT_ONCE[:4]:
-        raise BuildError("unexpected code at finalizePythonInterpreter: pythonfmu changed?")
-    if image[offset:offset + 5] == _RETURN_AT_ONCE:
-        return image
-    return image[:offset] + _RETURN_AT_ONCE + image[offset + 5:]
-
-
 def _rewrite_model_description(fmu_path: Path, variables: tuple, spec: FmuSpec) -> None:
-    """Complete modelDescription.xml and patch the Linux binary inside a built FMU."""
+    """Complete modelDescription.xml and apply orchestrator.pythonfmu_patch to a built FMU."""
     with zipfile.ZipFile(fmu_path) as archive:
         entries = [(info, archive.read(info.filename)) for info in archive.infolist()]
+    entries = patch_fmu_entries(entries, spec.model_name)
     tmp_path = fmu_path.with_suffix(".fmu.tmp")
     with zipfile.ZipFile(tmp_path, "w", zipfile.ZIP_DEFLATED) as archive:
         for info, payload in entries:
             if info.filename == "modelDescription.xml":
                 payload = complete_model_description(payload, variables, spec)
-            elif info.filename == f"binaries/linux64/{spec.model_name}.so":
-                payload = patch_pythonfmu_binary(payload)
             archive.writestr(info.filename, payload)
     tmp_path.replace(fmu_path)
 

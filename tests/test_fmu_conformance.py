@@ -144,26 +144,3 @@ def test_bad_parameter_fails_initialisation(built: Path, name: str, parameter: s
     assert "FMI ERROR" in result.stdout and "fmi2ExitInitializationMode" in result.stdout
     expected = f"{name} 'instance': parameter {parameter} = "
     assert f"[ERROR] {expected}" in result.stdout and words in result.stderr, result.stderr
-
-
-@pytest.mark.parametrize("name", sorted(FMUS))
-def test_shipped_binary_has_the_double_release_patched(built: Path, name: str) -> None:
-    """The Linux binary inside each FMU returns at once from finalizePythonInterpreter (see
-    orchestrator.build.patch_pythonfmu_binary), while pythonfmu's own copy still has the code
-    that releases the interpreter state a second time."""
-    from importlib.metadata import distribution
-
-    from orchestrator.build import elf_symbol_offset
-
-    with zipfile.ZipFile(fmu_path(built, name)) as archive:
-        shipped = archive.read(f"binaries/linux64/{name}.so")
-    offset = elf_symbol_offset(shipped, b"finalizePythonInterpreter")
-    assert shipped[offset:offset + 5] == bytes.fromhex("f30f1efac3")
-    # the installed distribution's binary (``import pythonfmu`` may find the copy an FMU
-    # loaded earlier in this process put on sys.path, which has no binaries)
-    original = Path(distribution("pythonfmu").locate_file(
-        "pythonfmu/resources/binaries/linux64/libpythonfmu-export.so")).read_bytes()
-    assert original[offset:offset + 5] != shipped[offset:offset + 5]
-    assert len(original) == len(shipped)
-    differing = sum(a != b for a, b in zip(original, shipped))
-    assert differing == 1, "only the first byte after endbr64 changes"

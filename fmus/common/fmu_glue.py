@@ -19,17 +19,18 @@ What the glue does for an adapter that declares ``VARIABLES`` and implements fou
   refreshes them once, so direct-feedthrough outputs always reflect the current inputs;
 - saves and restores the whole internal state (fmi2GetFMUstate/SetFMUstate, serialisable).
 
-pythonfmu 0.7.0 turns every Python exception into ``fmi2Fatal`` (its C++ wrapper has no way to
-return ``fmi2Error`` from Python), so the failing call returns fmi2Fatal after our fmi2Error log
-message; the host process keeps running and other instances are unaffected. pythonfmu also
-forwards log messages only to hosts that turned logging on, so ``fail`` writes the message to
-standard error as well. (pythonfmu's binary has a double release at exit that can abort the
-host; flexcosim build patches it: see orchestrator.build.patch_pythonfmu_binary.)
+A failing call raises an exception; the binary as flexcosim build patches it (see
+orchestrator.pythonfmu_patch and docs/robustness.md) returns it to the host as fmi2Error and
+keeps the instance intact. ``fail`` says whether the instance stays usable: after a
+non-recoverable failure (a step that stopped half-way) doStep is refused until the host
+restores a state (fmi2SetFMUstate) or resets the instance. pythonfmu forwards log messages only
+to hosts that turned logging on, so ``fail`` writes the message to standard error as well.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import sys
 from typing import Any
 
@@ -120,6 +121,8 @@ class FlexcosimSlave(Fmi2Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
+        self._leave_sys_path()
+        self.failure: str | None = None  # the message of a non-recoverable failure
         self.parameter_names = tuple(
             v.name for v in self.VARIABLES if v.causality == "parameter"
         )
@@ -220,15 +223,29 @@ class FlexcosimSlave(Fmi2Slave):
         """The current parameter values by name."""
         return {name: self.__dict__[name] for name in self.parameter_names}
 
-    def fail(self, message: str) -> None:
-        """Log ``message`` at fmi2Error and abort the current FMI call.
+    def _leave_sys_path(self) -> None:
+        """Remove the resources folder pythonfmu put on sys.path for this instance.
 
-        pythonfmu forwards log messages to the host only when the host turned logging on
-        (fmi2Instantiate's loggingOn or fmi2SetDebugLogging). So that the reason reaches the
-        user of a host that did not (``fmpy simulate`` without --debug-logging, say), the same
-        single line also goes to the process's standard error.
+        pythonfmu's binary inserts it before importing the FMU's modules, once per instance,
+        and never removes it; the modules are imported by now and import nothing later. (At
+        build time pythonfmu's builder instantiates the class from a folder it removes itself,
+        one without slavemodule.txt.)
+        """
+        if self.resources in sys.path and os.path.isfile(os.path.join(self.resources, "slavemodule.txt")):
+            sys.path.remove(self.resources)
+
+    def fail(self, message: str, recoverable: bool = True) -> None:
+        """Log ``message`` at fmi2Error and make the current FMI call return fmi2Error.
+
+        ``recoverable``: the instance is unchanged and the host may go on (a bad argument);
+        otherwise (the state may be half-updated) doStep is refused until fmi2SetFMUstate or
+        fmi2Reset. pythonfmu forwards log messages to the host only when the host turned
+        logging on (fmi2Instantiate's loggingOn or fmi2SetDebugLogging); so that the reason
+        reaches the user of a host that did not, the line also goes to standard error.
         """
         text = f"{self.modelName} '{self.instance_name}': {message}"
+        if not recoverable:
+            self.failure = text
         self.log(text, Fmi2Status.error)
         print(text, file=sys.stderr, flush=True)
         raise RuntimeError(text)
@@ -278,6 +295,8 @@ class FlexcosimSlave(Fmi2Slave):
         self.outputs_stale = True
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        if self.failure is not None:
+            self.fail(f"doStep refused until fmi2SetFMUstate or fmi2Reset, after: {self.failure}")
         if not self.model_started:
             self.fail("doStep called before initialisation ended")
         if not 0.0 < step_size < math.inf:
@@ -286,7 +305,7 @@ class FlexcosimSlave(Fmi2Slave):
         try:
             self.advance(current_time, step_size)
         except (ArithmeticError, ValueError) as error:
-            self.fail(f"step from t = {current_time!r} s failed: {error}")
+            self.fail(f"step from t = {current_time!r} s failed: {error}", recoverable=False)
         self.time = current_time + step_size
         self.outputs_stale = True
         return True
@@ -306,6 +325,7 @@ class FlexcosimSlave(Fmi2Slave):
         for vr, name in self._settable_reals.items():
             self._real_values[vr] = self.__dict__[name]
         self.time = state["time"]
+        self.failure = None
         self.model_started = False
         if state["model_started"]:
             self.ensure_started()

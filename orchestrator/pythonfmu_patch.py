@@ -1,0 +1,235 @@
+"""What the build changes in the FMUs pythonfmu 0.7.0 writes, so that they hold in any host.
+
+pythonfmu's C++ wrapper (its ``pythonfmu-export`` library, shipped as each FMU's binary) has
+faults a host cannot work around; docs/hosting.md lists them with their measurements. The
+build fixes them in the built archive:
+
+- three byte patches of the Linux binary, applied only to the exact binary they were verified
+  on (its SHA-256): one release of the interpreter at exit instead of two, no release of the
+  instance's Python objects when a call fails, and fmi2Error instead of fmi2Fatal for a Python
+  exception (``LINUX64_PATCHES``);
+- the win64 binary, which cannot be run and checked here, is left out;
+- the Python modules shipped in ``resources/`` get a suffix derived from their contents, so
+  that two different builds of one FMU loaded in one process each run their own code
+  (pythonfmu imports them into the host's single interpreter by name).
+"""
+
+from __future__ import annotations
+
+import ast
+import hashlib
+import re
+import struct
+import zipfile
+from dataclasses import dataclass
+
+
+class PatchError(RuntimeError):
+    """The binary or the sources are not what the patches were verified on."""
+
+
+@dataclass(frozen=True)
+class CodePatch:
+    """Bytes replaced at ``offset`` bytes into the code of ELF symbol ``symbol``."""
+
+    symbol: bytes
+    offset: int
+    original: bytes
+    replacement: bytes
+
+
+#: SHA-256 of libpythonfmu-export.so in the pythonfmu 0.7.0 wheel (linux64).
+LINUX64_SHA256 = "4be156a552c16f30eb4395805c59855d8d4086056d0f165442565f6c5fbac0c9"
+
+_HANDLE_PY_EXCEPTION = (b"_ZNK15PySlaveInstance19handle_py_exceptionERKNSt7__cxx1112basic_string"
+                        b"IcSt11char_traitsIcESaIcEEE16PyGILState_STATE")
+
+_PY_SLAVE_INSTANCE_CONSTRUCTOR = (b"_ZZN15PySlaveInstanceC4EN9pythonfmu8fmu_dataEENKUl16PyGILState_STATE"
+                                  b"E_clES2_")
+
+LINUX64_PATCHES: tuple[CodePatch, ...] = (
+    # At exit (or dlclose) the static destructor releases the shared_ptr holding the
+    # interpreter state, then the ELF fini function finalizePythonInterpreter releases it
+    # again: valgrind shows "Invalid read of size 4 ... inside a block of size 128 free'd",
+    # and hosts aborted at exit ("corrupted double-linked list"). endbr64; ret leaves the one
+    # correct release (the endbr64 landing pad stays: _dl_fini calls it indirectly).
+    CodePatch(b"finalizePythonInterpreter", 0, bytes.fromhex("f30f1efa55"),
+              bytes.fromhex("f30f1efac3")),
+    # handle_py_exception, on every Python exception, inlines cleanPyObject(): Py_XDECREF of
+    # the instance's class, instance and log queue, without clearing the pointers. The
+    # instance then runs on released objects and the third failing call crashed the host
+    # (gdb: PyObject_GetAttr on the freed log queue in clearLogBuffer). mov 0x68(%r13),%rdi
+    # at +0x9c, the first of the three releases, becomes jmp +0xea (past the third) and a
+    # 2-byte nop; the log messages are still flushed and the buffers of strings still freed
+    # first. The objects are released once, by the destructor at fmi2FreeInstance.
+    CodePatch(_HANDLE_PY_EXCEPTION, 0x9C, bytes.fromhex("498b7d68"), bytes.fromhex("eb4c6690")),
+    # The exception it throws, a pythonfmu::fatal_error, is caught by every fmi2 function as
+    # fmi2Fatal ("irreparably corrupted for all instances"). With the instance intact it is
+    # an fmi2Error of this instance: __cxa_throw's type argument (mov GOT(typeinfo for
+    # fatal_error),%rsi at +0x370, next instruction at vaddr 0x34397) now loads the
+    # relocated base-class pointer of that typeinfo (vaddr 0x443d8, R_X86_64_64 against
+    # typeinfo for std::runtime_error), so the functions' catch (std::exception&) clause
+    # logs the message at fmi2Error and returns fmi2Error. The thrown object is unchanged.
+    CodePatch(_HANDLE_PY_EXCEPTION, 0x370, bytes.fromhex("488b35b9070100"),
+              bytes.fromhex("488b35") + struct.pack("<i", 0x443D8 - 0x34397)),
+    # The constructor (findClass, inlined) ends with Py_DECREF of the module's dictionary,
+    # a borrowed reference (PyModule_GetDict): every fmi2Instantiate takes one reference the
+    # module never gave, and once the entry module defines nothing (see entry_module) the
+    # dictionary is freed after a few instances and the host crashes. mov -0x758(%rbp),%rcx at
+    # +0x1153, the start of that Py_DECREF, becomes jmp +0x116b (past it) and a 5-byte nop.
+    CodePatch(_PY_SLAVE_INSTANCE_CONSTRUCTOR, 0x1153, bytes.fromhex("488b8da8f8ffff"),
+              bytes.fromhex("eb160f1f440000")),
+)
+
+
+def elf_symbol_offset(image: bytes, name: bytes) -> int:
+    """File offset of the code of symbol ``name`` in a 64-bit little-endian ELF image."""
+    if image[:4] != b"\x7fELF" or image[4] != 2 or image[5] != 1:
+        raise PatchError("not a 64-bit little-endian ELF file")
+    (section_table,) = struct.unpack_from("<Q", image, 0x28)
+    entry_size, count, _ = struct.unpack_from("<HHH", image, 0x3A)
+    sections = [struct.unpack_from("<IIQQQQIIQQ", image, section_table + i * entry_size)
+                for i in range(count)]
+    for _, kind, _, _, offset, size, link, _, _, sym_size in sections:
+        if kind not in (2, 11):  # SHT_SYMTAB, SHT_DYNSYM
+            continue
+        strings = sections[link][4]
+        for j in range(size // sym_size):
+            st_name, _, _, st_shndx, st_value, _ = struct.unpack_from(
+                "<IBBHQQ", image, offset + j * sym_size)
+            start = strings + st_name
+            if image[start:image.index(b"\0", start)] == name and st_value and st_shndx:
+                home = sections[st_shndx]
+                return st_value - home[3] + home[4]
+    raise PatchError(f"symbol {name.decode()} not found")
+
+
+def patch_pythonfmu_binary(image: bytes) -> bytes:
+    """pythonfmu 0.7.0's Linux binary with ``LINUX64_PATCHES`` applied (see their comments).
+
+    Refuses any other binary: the patches are byte-exact and were verified, with objdump and
+    by running the FMUs, on this one only.
+    """
+    digest = hashlib.sha256(image).hexdigest()
+    if digest != LINUX64_SHA256:
+        raise PatchError(f"pythonfmu's linux64 binary has SHA-256 {digest}, the patches were "
+                         f"verified on {LINUX64_SHA256} (pythonfmu 0.7.0): pythonfmu changed?")
+    patched = bytearray(image)
+    for patch in LINUX64_PATCHES:
+        at = elf_symbol_offset(image, patch.symbol) + patch.offset
+        if image[at:at + len(patch.original)] != patch.original:
+            raise PatchError(f"unexpected code at {patch.symbol.decode()}+{patch.offset:#x}")
+        patched[at:at + len(patch.replacement)] = patch.replacement
+    return bytes(patched)
+
+
+# -- per-build module names ----------------------------------------------------------------
+def _shipped_modules(names: list[str]) -> list[str]:
+    """The top-level modules the build put in resources/ (pythonfmu's own package excluded)."""
+    return sorted(name[len("resources/"):-len(".py")] for name in names
+                  if re.fullmatch(r"resources/[A-Za-z_]\w*\.py", name))
+
+
+def build_suffix(sources: dict[str, bytes]) -> str:
+    """``_b`` and 10 hex digits of the SHA-256 of the shipped modules (names and contents)."""
+    digest = hashlib.sha256()
+    for module in sorted(sources):
+        digest.update(module.encode() + b"\0" + sources[module] + b"\0")
+    return "_b" + digest.hexdigest()[:10]
+
+
+def rename_imports(source: str, renamed: dict[str, str]) -> str:
+    """``source`` with every absolute import of a module in ``renamed`` using its new name.
+
+    ``import a`` becomes ``import a_b123 as a`` and ``import a as x`` ``import a_b123 as x``,
+    so the code that uses the module is unchanged; ``from a import x`` becomes
+    ``from a_b123 import x``. Only one-line imports of one module are rewritten; any other
+    import of a renamed module is refused.
+    """
+    lines = source.splitlines(keepends=True)
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module in renamed:
+            target = [node.module]
+        elif isinstance(node, ast.Import) and any(a.name in renamed for a in node.names):
+            target = [a.name for a in node.names]
+        else:
+            continue
+        if len(target) != 1 or node.end_lineno != node.lineno:
+            raise PatchError(f"line {node.lineno}: import of {', '.join(target)}: write one module "
+                             "per import statement, on one line")
+        line = lines[node.lineno - 1]
+        old, new = target[0], renamed[target[0]]
+        if isinstance(node, ast.ImportFrom):
+            line = re.sub(rf"\bfrom\s+{old}\b", f"from {new}", line, count=1)
+        else:
+            local = node.names[0].asname or old
+            line = re.sub(rf"\bimport\s+{old}(\s+as\s+\w+)?", f"import {new} as {local}", line, count=1)
+        lines[node.lineno - 1] = line
+    return "".join(lines)
+
+
+_ENTRY_MODULE = '''"""pythonfmu's entry module for this FMU, executed again at every fmi2Instantiate.
+
+It only imports the adapter class, so that the re-execution defines no new class (see
+orchestrator/pythonfmu_patch.py, entry_module).
+"""
+
+from {adapter} import {model_name}  # noqa: F401
+'''
+
+
+def entry_module(adapter: str, model_name: str) -> str:
+    """The source of the module resources/slavemodule.txt names: it imports ``model_name``.
+
+    At every fmi2Instantiate pythonfmu's binary executes that module's source again, in the
+    module's namespace, and keeps a reference to every class it defines there (it never
+    releases the lists it builds of their base classes): with the adapter itself as entry,
+    every instantiate/free cycle retained a new copy of the adapter class, its functions and
+    its variable table (14-24 KB measured). Importing the class from the cached adapter module
+    defines no class; only the small lists and strings the binary leaks remain.
+    """
+    return _ENTRY_MODULE.format(adapter=adapter, model_name=model_name)
+
+
+def version_module_names(entries: dict[str, bytes], model_name: str
+                         ) -> tuple[dict[str, bytes], dict[str, str]]:
+    """Rename the shipped modules with ``build_suffix``, rewrite their imports of each other,
+    and make resources/slavemodule.txt (the module pythonfmu's binary imports at instantiate)
+    name a new ``entry_module`` that imports the adapter class.
+
+    Returns the new entries and the entry names added or renamed (old -> new).
+    """
+    modules = _shipped_modules(list(entries))
+    suffix = build_suffix({m: entries[f"resources/{m}.py"] for m in modules})
+    renamed = {m: m + suffix for m in modules}
+    entry = f"flexcosim_entry_{model_name}{suffix}"
+    result, moved = {}, {}
+    for name, payload in entries.items():
+        module = name[len("resources/"):-len(".py")]
+        if name.startswith("resources/") and module in renamed:
+            moved[name] = f"resources/{renamed[module]}.py"
+            result[moved[name]] = rename_imports(payload.decode("utf-8"), renamed).encode("utf-8")
+        elif name == "resources/slavemodule.txt":
+            moved[name] = f"resources/{entry}.py"
+            adapter = renamed[payload.decode("utf-8").strip()]
+            result[moved[name]] = entry_module(adapter, model_name).encode("utf-8")
+            result[name] = entry.encode("utf-8")
+        else:
+            result[name] = payload
+    return result, moved
+
+
+def patch_fmu_entries(entries: list[tuple[zipfile.ZipInfo, bytes]], model_name: str
+                      ) -> list[tuple[zipfile.ZipInfo, bytes]]:
+    """The entries of a pythonfmu-built FMU as the build ships them (see the module's doc)."""
+    kept = {info.filename: payload for info, payload in entries
+            if not info.filename.startswith("binaries/win64/")}
+    linux = f"binaries/linux64/{model_name}.so"
+    kept[linux] = patch_pythonfmu_binary(kept[linux])
+    versioned, moved = version_module_names(kept, model_name)
+    result = []
+    for info, _ in entries:
+        for name in (moved.get(info.filename), info.filename):
+            if name in versioned:
+                result.append((zipfile.ZipInfo(name, info.date_time), versioned.pop(name)))
+    return result

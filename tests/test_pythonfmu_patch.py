@@ -1,0 +1,273 @@
+"""What the build changes in pythonfmu's FMUs (orchestrator.pythonfmu_patch), checked on the
+built FMUs: the shipped binary is pythonfmu's with exactly the verified patches, which
+disassemble as intended; failing calls return fmi2Error, never crash the host and leave the
+instance usable; two builds of one FMU in one process each run their own code; sys.path is
+clean after the instances are freed; instantiate/free cycles retain little memory.
+
+Every host here is a separate Python process driving the FMUs through FMPy, so that a crash
+shows as its exit status.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import textwrap
+import zipfile
+from importlib.metadata import distribution
+from pathlib import Path
+
+import pytest
+
+from orchestrator.pythonfmu_patch import (
+    LINUX64_PATCHES,
+    PatchError,
+    elf_symbol_offset,
+    patch_pythonfmu_binary,
+    rename_imports,
+)
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+TESTS = Path(__file__).resolve().parent
+FMU_NAMES = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator")
+
+
+def fmu_path(built: Path, name: str) -> Path:
+    return built / "fmus" / f"{name}.fmu"
+
+
+def pythonfmu_binary() -> bytes:
+    """The binary of the installed pythonfmu distribution (``import pythonfmu`` may find the
+    copy an FMU loaded earlier in this process put on sys.path, which has no binaries)."""
+    return Path(distribution("pythonfmu").locate_file(
+        "pythonfmu/resources/binaries/linux64/libpythonfmu-export.so")).read_bytes()
+
+
+def run_host(script: str, *args: str) -> subprocess.CompletedProcess:
+    """Run ``script`` (tests/ importable) in a fresh Python process: a crash is its exit code."""
+    prelude = f"import sys\nsys.path.insert(0, {str(TESTS)!r})\n"
+    return subprocess.run([sys.executable, "-c", prelude + textwrap.dedent(script), *args],
+                          capture_output=True, text=True, timeout=300, cwd=REPO_ROOT)
+
+
+# -- the binary -------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_shipped_binary_is_pythonfmus_with_the_patches_only(built: Path, name: str) -> None:
+    with zipfile.ZipFile(fmu_path(built, name)) as archive:
+        shipped = archive.read(f"binaries/linux64/{name}.so")
+        assert not [n for n in archive.namelist() if n.startswith("binaries/win64/")]
+    original = pythonfmu_binary()
+    assert shipped == patch_pythonfmu_binary(original)
+    changed = {i for i, (a, b) in enumerate(zip(original, shipped, strict=True)) if a != b}
+    patched = set()
+    for patch in LINUX64_PATCHES:
+        at = elf_symbol_offset(original, patch.symbol) + patch.offset
+        assert original[at:at + len(patch.original)] == patch.original
+        patched |= set(range(at, at + len(patch.replacement)))
+    assert changed <= patched and len(changed) >= len(LINUX64_PATCHES)
+
+
+def _disassemble(image_path: Path, symbol: bytes, start: int, length: int) -> str:
+    offset = elf_symbol_offset(image_path.read_bytes(), symbol)  # == vaddr in .text here
+    result = subprocess.run(["objdump", "-d", "--no-show-raw-insn", f"--start-address={offset + start}",
+                             f"--stop-address={offset + start + length}", str(image_path)],
+                            capture_output=True, text=True, check=True)
+    return result.stdout
+
+
+def test_patched_code_disassembles_as_intended(built: Path, tmp_path: Path) -> None:
+    """objdump (binutils) reads the patched instructions independently of the patch table."""
+    if shutil.which("objdump") is None or shutil.which("readelf") is None:
+        pytest.skip("binutils (objdump, readelf) not installed")
+    with zipfile.ZipFile(fmu_path(built, "FlexibleLinkPlant")) as archive:
+        shipped = tmp_path / "shipped.so"
+        shipped.write_bytes(archive.read("binaries/linux64/FlexibleLinkPlant.so"))
+    finalize, handle, constructor = (LINUX64_PATCHES[0].symbol, LINUX64_PATCHES[1].symbol,
+                                     LINUX64_PATCHES[3].symbol)
+    lines = _disassemble(shipped, finalize, 0, 5).splitlines()
+    assert "endbr64" in lines[-2] and lines[-1].split()[-1] == "ret"
+    assert f"jmp    {elf_symbol_offset(shipped.read_bytes(), handle) + 0xea:x} <" \
+        in _disassemble(shipped, handle, 0x9C, 2)
+    throw_type = _disassemble(shipped, handle, 0x370, 7)
+    assert "mov    0x10041(%rip),%rsi" in throw_type and "# 443d8" in throw_type
+    relocations = subprocess.run(["readelf", "-rW", str(shipped)], capture_output=True, text=True,
+                                 check=True).stdout
+    assert any("R_X86_64_64" in line and "_ZTISt13runtime_error" in line
+               for line in relocations.splitlines() if line.startswith("00000000000443d8 "))
+    assert f"jmp    {elf_symbol_offset(shipped.read_bytes(), constructor) + 0x116b:x} <" \
+        in _disassemble(shipped, constructor, 0x1153, 2)
+
+
+def test_another_binary_is_refused() -> None:
+    image = bytearray(pythonfmu_binary())
+    image[-1] ^= 0xFF
+    with pytest.raises(PatchError, match="SHA-256"):
+        patch_pythonfmu_binary(bytes(image))
+
+
+# -- failing calls ----------------------------------------------------------------------------
+_FAILING_STEPS = """
+    import json
+    from fmu_driver import DrivenFmu
+    from fmpy.fmi1 import FMICallException
+    fmu = sys.argv[1]
+    failing, clean = DrivenFmu(fmu, instance_name="failing"), DrivenFmu(fmu, instance_name="clean")
+    outputs = [v.name for v in failing.md.modelVariables if v.causality == "output"]
+    statuses, traces = [], {"failing": [], "clean": []}
+    for k in range(3):
+        for bad in (-1.0, 0.0, float("nan")):
+            try:
+                failing.step(k * 1e-3, bad)
+                statuses.append("OK")
+            except FMICallException as error:
+                statuses.append(error.status)
+        for name, driven in (("failing", failing), ("clean", clean)):
+            driven.step(k * 1e-3, 1e-3)
+            traces[name].append(driven.get_many(outputs))
+    failing.close()
+    clean.close()
+    print(json.dumps({"statuses": statuses, "traces": traces}))
+"""
+
+
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_failing_calls_return_error_and_the_instance_keeps_working(built: Path, name: str) -> None:
+    """Nine rejected steps (size -1, 0, NaN) interleaved with three good ones: each returns
+    fmi2Error (3), the good steps give bit for bit the outputs of an instance that never
+    failed, and the host exits normally. With pythonfmu's binary as it ships every failure
+    was fmi2Fatal and the third one crashed the host (segmentation fault)."""
+    result = run_host(_FAILING_STEPS, str(fmu_path(built, name)))
+    assert result.returncode == 0, result.stderr[-2000:]
+    report = json.loads(result.stdout.splitlines()[-1])
+    assert report["statuses"] == [3] * 9
+    assert report["traces"]["failing"] == report["traces"]["clean"]
+    assert result.stderr.count(f"{name} 'failing': communication step size") == 9
+
+
+# -- several builds in one process ------------------------------------------------------------
+_TWO_BUILDS = """
+    import json
+    from fmu_driver import DrivenFmu
+    first, second = sys.argv[1], sys.argv[2]
+    values = []
+    for fmu in (first, second, first):
+        driven = DrivenFmu(fmu)
+        driven.step(0.0, 0.25)
+        values.append(driven.get("r"))
+        driven.close()
+    modules = sorted(m for m in sys.modules if m.startswith("reference_trajectories"))
+    resources = [p for p in sys.path if p.endswith("resources")]
+    print(json.dumps({"r": values, "modules": modules, "resources_on_sys_path": resources}))
+"""
+
+_SHIFTED_REFERENCE = """
+
+_unshifted_reference = reference
+
+
+def reference(t, p):
+    r, dr, ddr = _unshifted_reference(t, p)
+    return r + 1.0, dr, ddr
+"""
+
+
+def test_two_builds_in_one_process_each_run_their_own_code(built: Path, tmp_path: Path) -> None:
+    """A second build of the reference generator whose pure module shifts r by 1: loaded in
+    the same process after the first build, it runs its own module (r + 1), and the first
+    build, instantiated again, still its own. Without per-build module names the second build
+    ran the first build's module (r unchanged). No resources folder is left on sys.path."""
+    sources = tmp_path / "fmus"
+    shutil.copytree(REPO_ROOT / "fmus", sources)
+    with (sources / "reference" / "reference_trajectories.py").open("a") as module:
+        module.write(_SHIFTED_REFERENCE)
+    build = subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(f"""
+            from pathlib import Path
+            import orchestrator.build as build
+            build.FMU_SOURCES = Path({str(sources)!r})
+            spec = next(s for s in build.FMU_SPECS if s.model_name == "ReferenceGenerator")
+            build.build_fmu(spec, Path({str(tmp_path / 'shifted')!r}))
+        """)], capture_output=True, text=True, cwd=REPO_ROOT, timeout=300)
+    assert build.returncode == 0, build.stderr
+    result = run_host(_TWO_BUILDS, str(fmu_path(built, "ReferenceGenerator")),
+                      str(tmp_path / "shifted" / "ReferenceGenerator.fmu"))
+    assert result.returncode == 0, result.stderr[-2000:]
+    report = json.loads(result.stdout.splitlines()[-1])
+    first, second, first_again = report["r"]
+    assert second == first + 1.0 and first_again == first
+    assert len(report["modules"]) == 2
+    assert report["resources_on_sys_path"] == []
+
+
+def test_rename_imports() -> None:
+    source = textwrap.dedent("""
+        import a
+        import a as x
+        from a import f, g
+        import math
+        from b.c import d
+        def f():
+            import a
+    """)
+    assert rename_imports(source, {"a": "a_b1"}) == textwrap.dedent("""
+        import a_b1 as a
+        import a_b1 as x
+        from a_b1 import f, g
+        import math
+        from b.c import d
+        def f():
+            import a_b1 as a
+    """)
+    for refused in ("import a, math\n", "from a import (f,\n    g)\n"):
+        with pytest.raises(PatchError, match="one module per import statement, on one line"):
+            rename_imports(refused, {"a": "a_b1"})
+
+
+# -- memory -----------------------------------------------------------------------------------
+_CYCLES = """
+    import gc
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    def rss_bytes():
+        with open("/proc/self/status") as status:
+            return next(int(l.split()[1]) * 1024 for l in status if l.startswith("VmRSS"))
+
+    md = read_model_description(sys.argv[1])
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1]),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="cycled")
+
+    def cycle():
+        slave.instantiate()
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        slave.doStep(0.0, 1e-3)
+        slave.terminate()
+        slave.freeInstance()
+
+    for _ in range(100):  # warm-up: caches, the allocator's arenas
+        cycle()
+    gc.collect()
+    before = rss_bytes()
+    for _ in range(1000):
+        cycle()
+    gc.collect()
+    print(rss_bytes() - before)
+"""
+
+#: Measured (RSS growth over 1,000 cycles after 100 warm-up cycles): 1.4-2.2 MB with the
+#: build's entry module and patched binary, 14-24 MB before (pythonfmu kept a new copy of the
+#: adapter class at every instantiate). What remains is what pythonfmu's binary leaks itself
+#: (docs/hosting.md): a list and two strings per base class of the adapter per instantiate.
+RSS_GROWTH_BOUND = 5 * 2**20
+
+
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_instantiate_free_cycles_retain_little_memory(built: Path, name: str) -> None:
+    result = run_host(_CYCLES, str(fmu_path(built, name)))
+    assert result.returncode == 0, result.stderr[-2000:]
+    growth = int(result.stdout.split()[-1])
+    assert growth < RSS_GROWTH_BOUND, f"{name}: RSS grew by {growth} bytes over 1,000 cycles"
