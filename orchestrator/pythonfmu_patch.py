@@ -8,7 +8,8 @@ build fixes them in the built archive:
   on (its SHA-256): one release of the interpreter at exit instead of two, no release of the
   instance's Python objects when a call fails, and fmi2Error instead of fmi2Fatal for a Python
   exception (``LINUX64_PATCHES``);
-- the win64 binary, which cannot be run and checked here, is left out;
+- the win64 binary, which cannot be run and checked here, is left out, and so are pythonfmu's
+  build tools (its builder needs Python 3.10; without it the FMUs run on Python 3.7 and later);
 - the Python modules shipped in ``resources/`` get a suffix derived from their contents, so
   that two different builds of one FMU loaded in one process each run their own code
   (pythonfmu imports them into the host's single interpreter by name).
@@ -219,6 +220,24 @@ def version_module_names(entries: dict[str, bytes], model_name: str
     return result, moved
 
 
+#: pythonfmu's build tools, shipped in resources/pythonfmu/ but never used inside an FMU; the
+#: builder needs Python 3.10 (typing.Literal, ``X | Y`` annotations) and pythonfmu's
+#: ``__init__`` imports it, so that no host older than 3.10 could instantiate the FMUs.
+_BUILD_TOOLS = ("builder.py", "csvbuilder.py", "deploy.py", "__main__.py")
+_IMPORT_OF_BUILDER = b"from .builder import FmuBuilder\n"
+
+
+def without_build_tools(entries: dict[str, bytes]) -> dict[str, bytes]:
+    """``entries`` without pythonfmu's build tools and without their import in its __init__."""
+    init = "resources/pythonfmu/__init__.py"
+    if entries[init].count(_IMPORT_OF_BUILDER) != 1:
+        raise PatchError(f"{init} does not import the builder as pythonfmu 0.7.0 does")
+    kept = {name: payload for name, payload in entries.items()
+            if name not in {f"resources/pythonfmu/{tool}" for tool in _BUILD_TOOLS}}
+    kept[init] = entries[init].replace(_IMPORT_OF_BUILDER, b"")
+    return kept
+
+
 def patch_fmu_entries(entries: list[tuple[zipfile.ZipInfo, bytes]], model_name: str
                       ) -> list[tuple[zipfile.ZipInfo, bytes]]:
     """The entries of a pythonfmu-built FMU as the build ships them (see the module's doc)."""
@@ -226,7 +245,7 @@ def patch_fmu_entries(entries: list[tuple[zipfile.ZipInfo, bytes]], model_name: 
             if not info.filename.startswith("binaries/win64/")}
     linux = f"binaries/linux64/{model_name}.so"
     kept[linux] = patch_pythonfmu_binary(kept[linux])
-    versioned, moved = version_module_names(kept, model_name)
+    versioned, moved = version_module_names(without_build_tools(kept), model_name)
     result = []
     for info, _ in entries:
         for name in (moved.get(info.filename), info.filename):

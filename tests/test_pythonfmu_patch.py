@@ -57,7 +57,9 @@ def run_host(script: str, *args: str) -> subprocess.CompletedProcess:
 def test_shipped_binary_is_pythonfmus_with_the_patches_only(built: Path, name: str) -> None:
     with zipfile.ZipFile(fmu_path(built, name)) as archive:
         shipped = archive.read(f"binaries/linux64/{name}.so")
-        assert not [n for n in archive.namelist() if n.startswith("binaries/win64/")]
+        names = archive.namelist()
+    assert not [n for n in names if n.startswith("binaries/win64/")]
+    assert "resources/pythonfmu/builder.py" not in names and "resources/pythonfmu/fmi2slave.py" in names
     original = pythonfmu_binary()
     assert shipped == patch_pythonfmu_binary(original)
     changed = {i for i, (a, b) in enumerate(zip(original, shipped, strict=True)) if a != b}
@@ -271,3 +273,83 @@ def test_instantiate_free_cycles_retain_little_memory(built: Path, name: str) ->
     assert result.returncode == 0, result.stderr[-2000:]
     growth = int(result.stdout.split()[-1])
     assert growth < RSS_GROWTH_BOUND, f"{name}: RSS grew by {growth} bytes over 1,000 cycles"
+
+
+# -- Python versions --------------------------------------------------------------------------
+#: A host on the standard library alone (ctypes), so that it runs in any Python 3: unpacks the
+#: FMU, steps it 100 times, has one step refused, steps once more and prints the outputs.
+STDLIB_HOST = r'''
+import ctypes, pathlib, sys, tempfile, zipfile
+import xml.etree.ElementTree as ET
+from ctypes import CFUNCTYPE, POINTER, byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
+
+unzipped = pathlib.Path(tempfile.mkdtemp())
+zipfile.ZipFile(sys.argv[1]).extractall(unzipped)
+md = ET.parse(unzipped / "modelDescription.xml").getroot()
+identifier = md.find("CoSimulation").get("modelIdentifier")
+variables = list(md.find("ModelVariables"))
+outputs = [v for v in variables if v.get("causality") == "output" and v.find("Real") is not None]
+fmu = ctypes.CDLL(str(unzipped / "binaries" / "linux64" / (identifier + ".so")))
+LOGGER = CFUNCTYPE(None, c_void_p, c_char_p, c_int, c_char_p, c_char_p)
+ALLOCATE, FREE = CFUNCTYPE(c_void_p, c_size_t, c_size_t), CFUNCTYPE(None, c_void_p)
+
+
+class Callbacks(ctypes.Structure):
+    _fields_ = [("logger", LOGGER), ("allocateMemory", ALLOCATE), ("freeMemory", FREE),
+                ("stepFinished", c_void_p), ("componentEnvironment", c_void_p)]
+
+
+libc = ctypes.CDLL(None)
+libc.calloc.restype, libc.calloc.argtypes = c_void_p, [c_size_t, c_size_t]
+libc.free.argtypes = [c_void_p]
+callbacks = Callbacks(LOGGER(lambda *message: None), ALLOCATE(libc.calloc), FREE(libc.free), None, None)
+fmu.fmi2Instantiate.restype = c_void_p
+fmu.fmi2Instantiate.argtypes = [c_char_p, c_int, c_char_p, c_char_p, POINTER(Callbacks), c_int, c_int]
+fmu.fmi2SetupExperiment.argtypes = [c_void_p, c_int, c_double, c_double, c_int, c_double]
+fmu.fmi2DoStep.argtypes = [c_void_p, c_double, c_double, c_int]
+fmu.fmi2GetReal.argtypes = [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_double)]
+for name in ("EnterInitializationMode", "ExitInitializationMode", "Terminate", "FreeInstance"):
+    getattr(fmu, "fmi2" + name).argtypes = [c_void_p]
+c = fmu.fmi2Instantiate(b"host", 1, md.get("guid").encode(), (unzipped / "resources").as_uri().encode(),
+                        byref(callbacks), 0, 0)
+assert c, "fmi2Instantiate failed"
+statuses = [fmu.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), fmu.fmi2EnterInitializationMode(c),
+            fmu.fmi2ExitInitializationMode(c)]
+statuses += [fmu.fmi2DoStep(c, k * 1e-3, 1e-3, 1) for k in range(100)]
+assert statuses == [0] * 103, statuses
+statuses = [fmu.fmi2DoStep(c, 0.1, -1.0, 1), fmu.fmi2DoStep(c, 0.1, 1e-3, 1)]
+references = (c_uint * len(outputs))(*[int(v.get("valueReference")) for v in outputs])
+values = (c_double * len(outputs))()
+statuses.append(fmu.fmi2GetReal(c, references, len(outputs), values))
+statuses.append(fmu.fmi2Terminate(c))
+fmu.fmi2FreeInstance(c)
+print(sys.version.split()[0], statuses, {v.get("name"): x for v, x in zip(outputs, values)})
+'''
+
+
+def interpreter(minor: int) -> str | None:
+    """A working ``python3.<minor>`` on PATH or in pyenv's folder, if this machine has one."""
+    candidates = [shutil.which(f"python3.{minor}")]
+    candidates += sorted(str(p) for p in Path.home().glob(f".pyenv/versions/3.{minor}.*/bin/python3.{minor}"))
+    for candidate in filter(None, candidates):
+        if subprocess.run([candidate, "-c", "import ctypes"], capture_output=True).returncode == 0:
+            return candidate
+    return None
+
+
+@pytest.mark.parametrize("minor", range(7, 14))
+def test_fmus_run_in_every_python_from_3_7(built: Path, minor: int) -> None:
+    """The FMUs run inside the host's interpreter: in each Python 3.7-3.13 found on this
+    machine, the same outputs as in the test's own Python, to the bit, and the refused step
+    returns fmi2Error. (Before the build left pythonfmu's builder out, Python 3.7 failed at
+    fmi2Instantiate: ``from typing import Literal``.)"""
+    python = interpreter(minor)
+    if python is None:
+        pytest.skip(f"no Python 3.{minor} on this machine")
+    for name in FMU_NAMES:
+        runs = [subprocess.run([exe, "-c", STDLIB_HOST, str(fmu_path(built, name))], capture_output=True,
+                               text=True, timeout=120) for exe in (python, sys.executable)]
+        for run in runs:
+            assert run.returncode == 0, (name, run.stdout, run.stderr[-2000:])
+        there, here = (run.stdout.split(" ", 1)[1] for run in runs)
+        assert there == here and there.startswith("[3, 0, 0, 0] {"), (name, there, here)
