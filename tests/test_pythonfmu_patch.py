@@ -148,6 +148,53 @@ def test_failing_calls_return_error_and_the_instance_keeps_working(built: Path, 
     assert result.stderr.count(f"{name} 'failing': communication step size") == 9
 
 
+_HALF_DONE_STEP = """
+    import json
+    from fmu_driver import DrivenFmu
+    from fmpy.fmi1 import FMICallException
+
+    def step(driven, t):
+        try:
+            driven.step(t, 1e-3)
+            return driven.get("theta")
+        except FMICallException as error:
+            return error.status
+
+    failing, clean = DrivenFmu(sys.argv[1], instance_name="failing"), DrivenFmu(sys.argv[1])
+    saved = failing.fmu.getFMUstate()
+    failing.set("tau_ext", 1e308)  # finite, but the state overflows within the step
+    report = {"failed": step(failing, 0.0)}
+    failing.set("tau_ext", 0.0)
+    report["refused"] = step(failing, 0.0)
+    failing.fmu.setFMUstate(saved)
+    report["restored"] = [step(failing, k * 1e-3) for k in range(3)]
+    report["clean"] = [step(clean, k * 1e-3) for k in range(3)]
+    failing.fmu.reset()
+    failing.fmu.setupExperiment(startTime=0.0)
+    failing.fmu.enterInitializationMode()
+    failing.fmu.exitInitializationMode()
+    report["reset"] = [step(failing, k * 1e-3) for k in range(3)]
+    failing.close()
+    clean.close()
+    print(json.dumps(report))
+"""
+
+
+def test_a_step_that_fails_half_way_is_refused_until_a_state_is_restored(built: Path) -> None:
+    """A plant step whose state overflows (tau_ext = 1e308, added after the saturation) fails
+    with fmi2Error; the state may be half-updated, so the next doStep is refused (fmi2Error,
+    saying why) until fmi2SetFMUstate or fmi2Reset, after which the instance steps exactly as
+    one that never failed."""
+    result = run_host(_HALF_DONE_STEP, str(fmu_path(built, "FlexibleLinkPlant")))
+    assert result.returncode == 0, result.stderr[-2000:]
+    report = json.loads(result.stdout.splitlines()[-1])
+    assert report["failed"] == 3 and report["refused"] == 3
+    assert report["restored"] == report["clean"] == report["reset"]
+    assert all(isinstance(theta, float) for theta in report["clean"])
+    assert ("FlexibleLinkPlant 'failing': doStep refused until fmi2SetFMUstate or fmi2Reset, "
+            "after: step from t = 0.0 s failed") in result.stderr
+
+
 # -- several builds in one process ------------------------------------------------------------
 _TWO_BUILDS = """
     import json

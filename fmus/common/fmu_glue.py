@@ -245,7 +245,7 @@ class FlexcosimSlave(Fmi2Slave):
         """
         text = f"{self.modelName} '{self.instance_name}': {message}"
         if not recoverable:
-            self.failure = text
+            self.failure = message
         self.log(text, Fmi2Status.error)
         print(text, file=sys.stderr, flush=True)
         raise RuntimeError(text)
