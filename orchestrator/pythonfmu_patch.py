@@ -10,9 +10,10 @@ build fixes them in the built archive:
   exception (``LINUX64_PATCHES``);
 - the win64 binary, which cannot be run and checked here, is left out, and so are pythonfmu's
   build tools (its builder needs Python 3.10; without it the FMUs run on Python 3.7 and later);
-- the Python modules shipped in ``resources/`` get a suffix derived from their contents, so
-  that two different builds of one FMU loaded in one process each run their own code
-  (pythonfmu imports them into the host's single interpreter by name).
+- the Python modules and packages shipped in ``resources/`` (pythonfmu's own included) get a
+  suffix derived from their contents, so that two different builds of one FMU loaded in one
+  process each run their own code (pythonfmu imports them into the host's single interpreter
+  by name), and the module pythonfmu executes at every instantiate only imports the adapter.
 """
 
 from __future__ import annotations
@@ -125,41 +126,61 @@ def patch_pythonfmu_binary(image: bytes) -> bytes:
 
 
 # -- per-build module names ----------------------------------------------------------------
-def _shipped_modules(names: list[str]) -> list[str]:
-    """The top-level modules the build put in resources/ (pythonfmu's own package excluded)."""
-    return sorted(name[len("resources/"):-len(".py")] for name in names
-                  if re.fullmatch(r"resources/[A-Za-z_]\w*\.py", name))
+def _top_level_names(entries: list[str]) -> list[str]:
+    """The modules (resources/X.py) and packages (resources/X/__init__.py) shipped in resources/."""
+    found = re.findall(r"^resources/([A-Za-z_]\w*)(?:\.py|/__init__\.py)$", "\n".join(entries), re.M)
+    return sorted(found)
+
+
+def _top_level_of(name: str) -> str | None:
+    """The top-level module or package entry ``name`` belongs to, if it is Python in resources/."""
+    match = re.fullmatch(r"resources/([A-Za-z_]\w*)(\.py|/.*)", name)
+    return match.group(1) if match else None
+
+
+def _renamed_entry(name: str, renamed: dict[str, str]) -> str:
+    """Entry ``name`` with its top-level module or package renamed (other entries unchanged)."""
+    top = _top_level_of(name)
+    if top not in renamed:
+        return name
+    return f"resources/{renamed[top]}{name[len('resources/') + len(top):]}"
 
 
 def build_suffix(sources: dict[str, bytes]) -> str:
-    """``_b`` and 10 hex digits of the SHA-256 of the shipped modules (names and contents)."""
+    """``_b`` and 10 hex digits of the SHA-256 of the shipped sources (names and contents)."""
     digest = hashlib.sha256()
-    for module in sorted(sources):
-        digest.update(module.encode() + b"\0" + sources[module] + b"\0")
+    for name in sorted(sources):
+        digest.update(name.encode() + b"\0" + sources[name] + b"\0")
     return "_b" + digest.hexdigest()[:10]
 
 
 def rename_imports(source: str, renamed: dict[str, str]) -> str:
-    """``source`` with every absolute import of a module in ``renamed`` using its new name.
+    """``source`` with every absolute import of a module or package in ``renamed`` (top-level
+    names) using its new name.
 
     ``import a`` becomes ``import a_b123 as a`` and ``import a as x`` ``import a_b123 as x``,
     so the code that uses the module is unchanged; ``from a import x`` becomes
-    ``from a_b123 import x``. Only one-line imports of one module are rewritten; any other
-    import of a renamed module is refused.
+    ``from a_b123 import x`` and ``from a.b import x`` ``from a_b123.b import x``. Only
+    one-line imports of one module are rewritten; any other import of a renamed one is refused.
     """
     lines = source.splitlines(keepends=True)
     for node in ast.walk(ast.parse(source)):
-        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module in renamed:
-            target = [node.module]
-        elif isinstance(node, ast.Import) and any(a.name in renamed for a in node.names):
-            target = [a.name for a in node.names]
+        if isinstance(node, ast.ImportFrom) and node.level == 0:
+            target = [node.module] if node.module.split(".")[0] in renamed else []
+        elif isinstance(node, ast.Import):
+            target = [a.name for a in node.names] if any(
+                a.name.split(".")[0] in renamed for a in node.names) else []
         else:
             continue
-        if len(target) != 1 or node.end_lineno != node.lineno:
+        if not target:
+            continue
+        if len(target) != 1 or node.end_lineno != node.lineno or (
+                isinstance(node, ast.Import) and "." in target[0]):
             raise PatchError(f"line {node.lineno}: import of {', '.join(target)}: write one module "
-                             "per import statement, on one line")
+                             "per import statement, on one line, with 'from' for a submodule")
         line = lines[node.lineno - 1]
-        old, new = target[0], renamed[target[0]]
+        old = target[0].split(".")[0]
+        new = renamed[old]
         if isinstance(node, ast.ImportFrom):
             line = re.sub(rf"\bfrom\s+{old}\b", f"from {new}", line, count=1)
         else:
@@ -194,22 +215,26 @@ def entry_module(adapter: str, model_name: str) -> str:
 
 def version_module_names(entries: dict[str, bytes], model_name: str
                          ) -> tuple[dict[str, bytes], dict[str, str]]:
-    """Rename the shipped modules with ``build_suffix``, rewrite their imports of each other,
-    and make resources/slavemodule.txt (the module pythonfmu's binary imports at instantiate)
-    name a new ``entry_module`` that imports the adapter class.
+    """Rename the shipped modules and packages (pythonfmu's included) with ``build_suffix``,
+    rewrite their imports of each other, and make resources/slavemodule.txt (the module
+    pythonfmu's binary imports at instantiate) name a new ``entry_module`` that imports the
+    adapter class. pythonfmu's binary calls the slave's methods by name only, so the FMU runs
+    its own copy of pythonfmu's Python part, whatever pythonfmu the host has imported.
 
     Returns the new entries and the entry names added or renamed (old -> new).
     """
-    modules = _shipped_modules(list(entries))
-    suffix = build_suffix({m: entries[f"resources/{m}.py"] for m in modules})
-    renamed = {m: m + suffix for m in modules}
+    names = _top_level_names(list(entries))
+    suffix = build_suffix({n: p for n, p in entries.items() if _top_level_of(n) in names})
+    renamed = {m: m + suffix for m in names}
     entry = f"flexcosim_entry_{model_name}{suffix}"
     result, moved = {}, {}
     for name, payload in entries.items():
-        module = name[len("resources/"):-len(".py")]
-        if name.startswith("resources/") and module in renamed:
-            moved[name] = f"resources/{renamed[module]}.py"
-            result[moved[name]] = rename_imports(payload.decode("utf-8"), renamed).encode("utf-8")
+        new_name = _renamed_entry(name, renamed)
+        if new_name != name:
+            moved[name] = new_name
+            if new_name.endswith(".py"):
+                payload = rename_imports(payload.decode("utf-8"), renamed).encode("utf-8")
+            result[new_name] = payload
         elif name == "resources/slavemodule.txt":
             moved[name] = f"resources/{entry}.py"
             adapter = renamed[payload.decode("utf-8").strip()]

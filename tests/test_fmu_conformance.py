@@ -73,17 +73,16 @@ def test_validate_units_and_descriptions(built: Path, name: str) -> None:
 
 
 def test_module_names_are_unique_across_fmus(built: Path) -> None:
-    """pythonfmu FMUs share one interpreter: a module name shipped twice would collide
-    (design/toolchain.md). pythonfmu's own package is the one shared exception."""
+    """pythonfmu FMUs share one interpreter: a module or package name shipped twice would
+    collide (docs/hosting.md). Each FMU ships its own, suffixed copy of pythonfmu's package."""
     owners: dict[str, str] = {}
     for name in FMUS:
         with zipfile.ZipFile(fmu_path(built, name)) as archive:
-            for entry in archive.namelist():
-                if entry.startswith("resources/") and entry.endswith(".py") \
-                        and not entry.startswith("resources/pythonfmu/"):
-                    module = Path(entry).stem
-                    assert module not in owners, f"{module} in {owners.get(module)} and {name}"
-                    owners[module] = name
+            tops = {entry.split("/")[1].removesuffix(".py") for entry in archive.namelist()
+                    if entry.startswith("resources/") and entry.endswith(".py")}
+        for module in tops:
+            assert module not in owners, f"{module} in {owners.get(module)} and {name}"
+            owners[module] = name
 
 
 def _drive(fmu: DrivenFmu, inputs: list[str], outputs: list[str], k_from: int, k_to: int) -> list:

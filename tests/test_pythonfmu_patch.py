@@ -11,6 +11,7 @@ shows as its exit status.
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -59,7 +60,8 @@ def test_shipped_binary_is_pythonfmus_with_the_patches_only(built: Path, name: s
         shipped = archive.read(f"binaries/linux64/{name}.so")
         names = archive.namelist()
     assert not [n for n in names if n.startswith("binaries/win64/")]
-    assert "resources/pythonfmu/builder.py" not in names and "resources/pythonfmu/fmi2slave.py" in names
+    assert not [n for n in names if n.endswith("/builder.py")]
+    assert [n for n in names if re.fullmatch(r"resources/pythonfmu_b[0-9a-f]{10}/fmi2slave\.py", n)]
     original = pythonfmu_binary()
     assert shipped == patch_pythonfmu_binary(original)
     changed = {i for i, (a, b) in enumerate(zip(original, shipped, strict=True)) if a != b}
@@ -206,7 +208,8 @@ _TWO_BUILDS = """
         driven.step(0.0, 0.25)
         values.append(driven.get("r"))
         driven.close()
-    modules = sorted(m for m in sys.modules if m.startswith("reference_trajectories"))
+    modules = sorted(m for m in sys.modules
+                     if m.startswith(("reference_trajectories", "pythonfmu_b")) and "." not in m)
     resources = [p for p in sys.path if p.endswith("resources")]
     print(json.dumps({"r": values, "modules": modules, "resources_on_sys_path": resources}))
 """
@@ -226,7 +229,8 @@ def test_two_builds_in_one_process_each_run_their_own_code(built: Path, tmp_path
     """A second build of the reference generator whose pure module shifts r by 1: loaded in
     the same process after the first build, it runs its own module (r + 1), and the first
     build, instantiated again, still its own. Without per-build module names the second build
-    ran the first build's module (r unchanged). No resources folder is left on sys.path."""
+    ran the first build's module (r unchanged). Each build also has its own copy of pythonfmu's
+    Python package. No resources folder is left on sys.path."""
     sources = tmp_path / "fmus"
     shutil.copytree(REPO_ROOT / "fmus", sources)
     with (sources / "reference" / "reference_trajectories.py").open("a") as module:
@@ -246,7 +250,7 @@ def test_two_builds_in_one_process_each_run_their_own_code(built: Path, tmp_path
     report = json.loads(result.stdout.splitlines()[-1])
     first, second, first_again = report["r"]
     assert second == first + 1.0 and first_again == first
-    assert len(report["modules"]) == 2
+    assert [m.split("_b")[0] for m in report["modules"]] == ["pythonfmu"] * 2 + ["reference_trajectories"] * 2
     assert report["resources_on_sys_path"] == []
 
 
@@ -255,6 +259,7 @@ def test_rename_imports() -> None:
         import a
         import a as x
         from a import f, g
+        from a.sub import h
         import math
         from b.c import d
         def f():
@@ -264,12 +269,13 @@ def test_rename_imports() -> None:
         import a_b1 as a
         import a_b1 as x
         from a_b1 import f, g
+        from a_b1.sub import h
         import math
         from b.c import d
         def f():
             import a_b1 as a
     """)
-    for refused in ("import a, math\n", "from a import (f,\n    g)\n"):
+    for refused in ("import a, math\n", "from a import (f,\n    g)\n", "import a.sub\n"):
         with pytest.raises(PatchError, match="one module per import statement, on one line"):
             rename_imports(refused, {"a": "a_b1"})
 
