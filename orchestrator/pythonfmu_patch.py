@@ -4,12 +4,13 @@ pythonfmu's C++ wrapper (its ``pythonfmu-export`` library, shipped as each FMU's
 faults a host cannot work around; docs/hosting.md lists them with their measurements. The
 build fixes them in the built archive:
 
-- three byte patches of the Linux binary, applied only to the exact binary they were verified
-  on (its SHA-256): one release of the interpreter at exit instead of two, no release of the
-  instance's Python objects when a call fails, and fmi2Error instead of fmi2Fatal for a Python
-  exception (``LINUX64_PATCHES``);
-- the win64 binary, which cannot be run and checked here, is left out, and so are pythonfmu's
-  build tools (its builder needs Python 3.10; without it the FMUs run on Python 3.7 and later);
+- byte patches of the Linux binary, applied only to the exact binary they were verified on
+  (its SHA-256): one release of the interpreter at exit instead of two, no release of the
+  instance's Python objects when a call fails, fmi2Error instead of fmi2Fatal for a Python
+  exception, and no release of a borrowed reference at instantiate (``LINUX64_PATCHES``);
+- the same fixes in the win64 binary (``WIN64_PATCHES``), checked by disassembly only;
+- pythonfmu's build tools are left out (its builder needs Python 3.10; without it the FMUs
+  run on Python 3.7 and later);
 - the Python modules and packages shipped in ``resources/`` (pythonfmu's own included) get a
   suffix derived from their contents, so that two different builds of one FMU loaded in one
   process each run their own code (pythonfmu imports them into the host's single interpreter
@@ -106,23 +107,89 @@ def elf_symbol_offset(image: bytes, name: bytes) -> int:
     raise PatchError(f"symbol {name.decode()} not found")
 
 
+def _patched(image: bytes, platform: str, verified_digest: str,
+             places: list[tuple[int, bytes, bytes, str]]) -> bytes:
+    """``image`` with each (file offset, original, replacement, name) of ``places`` replaced,
+    if it is the binary they were made for (its SHA-256) and each place holds the original."""
+    digest = hashlib.sha256(image).hexdigest()
+    if digest != verified_digest:
+        raise PatchError(f"pythonfmu's {platform} binary has SHA-256 {digest}, the patches were "
+                         f"made for {verified_digest} (pythonfmu 0.7.0): pythonfmu changed?")
+    patched = bytearray(image)
+    for at, original, replacement, name in places:
+        if image[at:at + len(original)] != original:
+            raise PatchError(f"unexpected bytes at {name} of the {platform} binary")
+        patched[at:at + len(replacement)] = replacement
+    return bytes(patched)
+
+
 def patch_pythonfmu_binary(image: bytes) -> bytes:
     """pythonfmu 0.7.0's Linux binary with ``LINUX64_PATCHES`` applied (see their comments).
 
     Refuses any other binary: the patches are byte-exact and were verified, with objdump and
     by running the FMUs, on this one only.
     """
-    digest = hashlib.sha256(image).hexdigest()
-    if digest != LINUX64_SHA256:
-        raise PatchError(f"pythonfmu's linux64 binary has SHA-256 {digest}, the patches were "
-                         f"verified on {LINUX64_SHA256} (pythonfmu 0.7.0): pythonfmu changed?")
-    patched = bytearray(image)
-    for patch in LINUX64_PATCHES:
-        at = elf_symbol_offset(image, patch.symbol) + patch.offset
-        if image[at:at + len(patch.original)] != patch.original:
-            raise PatchError(f"unexpected code at {patch.symbol.decode()}+{patch.offset:#x}")
-        patched[at:at + len(patch.replacement)] = patch.replacement
-    return bytes(patched)
+    return _patched(image, "linux64", LINUX64_SHA256, [
+        (elf_symbol_offset(image, p.symbol) + p.offset, p.original, p.replacement,
+         f"{p.symbol.decode()}+{p.offset:#x}") for p in LINUX64_PATCHES])
+
+
+# -- win64 ---------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ImagePatch:
+    """Bytes replaced at relative virtual address ``rva`` of a PE image."""
+
+    rva: int
+    original: bytes
+    replacement: bytes
+
+
+#: SHA-256 of pythonfmu-export.dll in the pythonfmu 0.7.0 wheel (win64, built with MSVC).
+WIN64_SHA256 = "24de3fd7a3a18eae5e9106f42924a146eeed7ae7234a6d34f6f5fdae62e65a6e"
+
+#: The same faults fixed the same way, found without symbols (the DLL has none) from the
+#: references to the message string, the imports and the RTTI, and checked with objdump
+#: (tests/test_pythonfmu_patch.py); there is no Windows here, so they were never executed.
+#: The double release at exit has no counterpart: DllMain's finalizePythonInterpreter runs
+#: before the C runtime's static destructors, which then find the pointer already null.
+WIN64_PATCHES: tuple[ImagePatch, ...] = (
+    # handle_py_exception (the function referencing "Fatal py exception encountered: ")
+    # calls cleanPyObject (0x16a30: clearLogBuffer, clearLogStrBuffer, clearStrBuffer, then
+    # Py_DECREF of the class, instance and log queue at this+0x68/0x70/0x78); the call now goes
+    # to clearLogBuffer itself (0x16ab0, which clears the log strings first).
+    ImagePatch(0x1852F, bytes.fromhex("e8fce4ffff"), bytes.fromhex("e87ce5ffff")),
+    # The catchable-type array of the ThrowInfo thrown there (0x26c40, the only user of the
+    # array): fatal_error, runtime_error, exception becomes runtime_error, exception, so that
+    # catch (const fatal_error&) no longer matches and catch (const std::exception&) returns
+    # fmi2Error, as the Linux binary's patch does.
+    ImagePatch(0x26C60, bytes.fromhex("03000000806c0200806b0200686a0200"),
+               bytes.fromhex("02000000806b0200686a0200686a0200")),
+    # The constructor's Py_DECREF of the borrowed module dictionary (r12, PyModule_GetDict's
+    # result, released after pCode, pLocals and pyModule): mov (%r12),%eax becomes jmp past it.
+    ImagePatch(0x18095, bytes.fromhex("418b0424"), bytes.fromhex("eb186690")),
+)
+
+
+def pe_rva_offset(image: bytes, rva: int) -> int:
+    """File offset of relative virtual address ``rva`` in a PE image."""
+    if image[:2] != b"MZ":
+        raise PatchError("not a PE file")
+    (header,) = struct.unpack_from("<I", image, 0x3C)
+    count, = struct.unpack_from("<H", image, header + 6)
+    optional_size, = struct.unpack_from("<H", image, header + 20)
+    for i in range(count):
+        at = header + 24 + optional_size + 40 * i
+        virtual_size, address, raw_size, raw_offset = struct.unpack_from("<IIII", image, at + 8)
+        if address <= rva < address + max(virtual_size, raw_size):
+            return raw_offset + rva - address
+    raise PatchError(f"RVA {rva:#x} is in no section")
+
+
+def patch_pythonfmu_win64_binary(image: bytes) -> bytes:
+    """pythonfmu 0.7.0's win64 binary with ``WIN64_PATCHES`` applied; any other is refused."""
+    return _patched(image, "win64", WIN64_SHA256, [
+        (pe_rva_offset(image, p.rva), p.original, p.replacement, f"RVA {p.rva:#x}")
+        for p in WIN64_PATCHES])
 
 
 # -- per-build module names ----------------------------------------------------------------
@@ -266,10 +333,10 @@ def without_build_tools(entries: dict[str, bytes]) -> dict[str, bytes]:
 def patch_fmu_entries(entries: list[tuple[zipfile.ZipInfo, bytes]], model_name: str
                       ) -> list[tuple[zipfile.ZipInfo, bytes]]:
     """The entries of a pythonfmu-built FMU as the build ships them (see the module's doc)."""
-    kept = {info.filename: payload for info, payload in entries
-            if not info.filename.startswith("binaries/win64/")}
-    linux = f"binaries/linux64/{model_name}.so"
+    kept = {info.filename: payload for info, payload in entries}
+    linux, windows = f"binaries/linux64/{model_name}.so", f"binaries/win64/{model_name}.dll"
     kept[linux] = patch_pythonfmu_binary(kept[linux])
+    kept[windows] = patch_pythonfmu_win64_binary(kept[windows])
     versioned, moved = version_module_names(without_build_tools(kept), model_name)
     result = []
     for info, _ in entries:

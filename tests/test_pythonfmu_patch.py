@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import re
 import shutil
+import struct
 import subprocess
 import sys
 import textwrap
@@ -24,9 +25,12 @@ import pytest
 
 from orchestrator.pythonfmu_patch import (
     LINUX64_PATCHES,
+    WIN64_PATCHES,
     PatchError,
     elf_symbol_offset,
     patch_pythonfmu_binary,
+    patch_pythonfmu_win64_binary,
+    pe_rva_offset,
     rename_imports,
 )
 
@@ -39,11 +43,12 @@ def fmu_path(built: Path, name: str) -> Path:
     return built / "fmus" / f"{name}.fmu"
 
 
-def pythonfmu_binary() -> bytes:
-    """The binary of the installed pythonfmu distribution (``import pythonfmu`` may find the
-    copy an FMU loaded earlier in this process put on sys.path, which has no binaries)."""
+def pythonfmu_binary(platform: str = "linux64") -> bytes:
+    """A binary of the installed pythonfmu distribution (``import pythonfmu`` may find a copy
+    an FMU loaded earlier in this process put on sys.path, which has no binaries)."""
+    name = "libpythonfmu-export.so" if platform == "linux64" else "pythonfmu-export.dll"
     return Path(distribution("pythonfmu").locate_file(
-        "pythonfmu/resources/binaries/linux64/libpythonfmu-export.so")).read_bytes()
+        f"pythonfmu/resources/binaries/{platform}/{name}")).read_bytes()
 
 
 def run_host(script: str, *args: str) -> subprocess.CompletedProcess:
@@ -59,7 +64,6 @@ def test_shipped_binary_is_pythonfmus_with_the_patches_only(built: Path, name: s
     with zipfile.ZipFile(fmu_path(built, name)) as archive:
         shipped = archive.read(f"binaries/linux64/{name}.so")
         names = archive.namelist()
-    assert not [n for n in names if n.startswith("binaries/win64/")]
     assert not [n for n in names if n.endswith("/builder.py")]
     assert [n for n in names if re.fullmatch(r"resources/pythonfmu_b[0-9a-f]{10}/fmi2slave\.py", n)]
     original = pythonfmu_binary()
@@ -105,10 +109,102 @@ def test_patched_code_disassembles_as_intended(built: Path, tmp_path: Path) -> N
 
 
 def test_another_binary_is_refused() -> None:
-    image = bytearray(pythonfmu_binary())
-    image[-1] ^= 0xFF
-    with pytest.raises(PatchError, match="SHA-256"):
-        patch_pythonfmu_binary(bytes(image))
+    for platform, patch in (("linux64", patch_pythonfmu_binary), ("win64", patch_pythonfmu_win64_binary)):
+        image = bytearray(pythonfmu_binary(platform))
+        image[-1] ^= 0xFF
+        with pytest.raises(PatchError, match="SHA-256"):
+            patch(bytes(image))
+
+
+_IMAGE_BASE = 0x180000000  # of pythonfmu's DLL
+
+
+def _pe_imports(image: bytes) -> dict[int, str]:
+    """Virtual address of each import slot of a PE32+ image -> the imported name."""
+    (header,) = struct.unpack_from("<I", image, 0x3C)
+    (directory,) = struct.unpack_from("<I", image, header + 24 + 112 + 8)  # data directory 1
+    slots, at = {}, pe_rva_offset(image, directory)
+    while struct.unpack_from("<I", image, at + 16)[0]:
+        names, _, _, _, first = struct.unpack_from("<IIIII", image, at)
+        for i in range(10_000):
+            (entry,) = struct.unpack_from("<Q", image, pe_rva_offset(image, names) + 8 * i)
+            if not entry:
+                break
+            start = pe_rva_offset(image, entry & 0x7FFFFFFF) + 2
+            slots[_IMAGE_BASE + first + 8 * i] = image[start:image.index(b"\0", start)].decode()
+        at += 20
+    return slots
+
+
+def _pe_code(path: Path, start: int, stop: int) -> list[str]:
+    """objdump's instructions (mnemonic and operands) at virtual addresses [start, stop)."""
+    listing = subprocess.run(["objdump", "-d", "--no-show-raw-insn", f"--start-address={start}",
+                              f"--stop-address={stop}", str(path)],
+                             capture_output=True, text=True, check=True).stdout
+    return [line.split("\t", 1)[1].strip() for line in listing.splitlines()
+            if re.match(r"\s+[0-9a-f]+:\t", line)]
+
+
+def _type_names(image: bytes, array_rva: int) -> list[str]:
+    """The type names in an MSVC CatchableTypeArray (count, then RVAs of CatchableTypes)."""
+    at = pe_rva_offset(image, array_rva)
+    (count,) = struct.unpack_from("<I", image, at)
+    names = []
+    for i in range(count):
+        (catchable,) = struct.unpack_from("<I", image, at + 4 + 4 * i)
+        (descriptor,) = struct.unpack_from("<I", image, pe_rva_offset(image, catchable) + 4)
+        start = pe_rva_offset(image, descriptor) + 16  # after the vftable and spare pointers
+        names.append(image[start:image.index(b"\0", start)].decode())
+    return names
+
+
+def test_win64_patches_read_as_intended(built: Path, tmp_path: Path) -> None:
+    """The DLL has no symbols and there is no Windows here: what each patched place is and
+    does is read back with objdump (PE support of binutils) and from the image's own tables."""
+    if shutil.which("objdump") is None:
+        pytest.skip("binutils (objdump) not installed")
+    original = pythonfmu_binary("win64")
+    with zipfile.ZipFile(fmu_path(built, "FlexibleLinkPlant")) as archive:
+        shipped = archive.read("binaries/win64/FlexibleLinkPlant.dll")
+    assert shipped == patch_pythonfmu_win64_binary(original)
+    changed = {i for i, (a, b) in enumerate(zip(original, shipped, strict=True)) if a != b}
+    assert changed <= {i for p in WIN64_PATCHES
+                       for i in range(pe_rva_offset(original, p.rva), pe_rva_offset(original, p.rva) + 16)}
+    before, after = tmp_path / "original.dll", tmp_path / "shipped.dll"
+    before.write_bytes(original)
+    after.write_bytes(shipped)
+    imports = _pe_imports(original)
+    va = _IMAGE_BASE
+
+    def called(instruction: str) -> str:
+        return imports[int(instruction.rsplit("# ", 1)[1], 16)]
+
+    # handle_py_exception: PyErr_Occurred, then the call patched, then the message
+    code = _pe_code(before, va + 0x18506, va + 0x18560)
+    assert called(code[0]) == "PyErr_Occurred" and code[-1].endswith("# 0x18001e9f8")
+    message = pe_rva_offset(original, 0x1E9F8)
+    assert original[message:message + 32] == b"Fatal py exception encountered: "
+    assert _pe_code(before, va + 0x1852F, va + 0x18534) == ["call   0x180016a30"]
+    assert _pe_code(after, va + 0x1852F, va + 0x18534) == ["call   0x180016ab0"]
+    clean = _pe_code(before, va + 0x16A30, va + 0x16A8E)
+    assert clean[3] == "call   0x180016ab0"  # cleanPyObject calls clearLogBuffer first
+    assert [i for i in clean if i.startswith("mov    0x") and i.endswith("(%rbx),%rcx")] == [
+        "mov    0x68(%rbx),%rcx", "mov    0x70(%rbx),%rcx", "mov    0x78(%rbx),%rcx"]
+    assert sum(called(i) == "_Py_Dealloc" for i in clean if "# 0x" in i) == 2  # + 1 tail jump
+    # the exception thrown there: its ThrowInfo and catchable types
+    assert _pe_code(before, va + 0x18650, va + 0x18657)[0].endswith("# 0x180026c40")
+    throw_info = pe_rva_offset(original, 0x26C40)
+    assert struct.unpack_from("<I", original, throw_info + 12)[0] == 0x26C60
+    assert _type_names(original, 0x26C60) == [".?AVfatal_error@pythonfmu@@", ".?AVruntime_error@std@@",
+                                              ".?AVexception@std@@"]
+    assert _type_names(shipped, 0x26C60) == [".?AVruntime_error@std@@", ".?AVexception@std@@"]
+    # the constructor: r12 holds PyModule_GetDict's result, its Py_DECREF is jumped over
+    get_dict = _pe_code(before, va + 0x17902, va + 0x1790B)
+    assert called(get_dict[0]) == "PyModule_GetDict" and get_dict[1] == "mov    %rax,%r12"
+    assert _pe_code(before, va + 0x1800F, va + 0x18014) == ["mov    0x68(%rsp),%r12"]
+    decref = _pe_code(before, va + 0x18095, va + 0x180AF)
+    assert decref[0] == "mov    (%r12),%eax" and called(decref[-1]) == "_Py_Dealloc"
+    assert _pe_code(after, va + 0x18095, va + 0x18097) == ["jmp    0x1800180af"]
 
 
 # -- failing calls ----------------------------------------------------------------------------
