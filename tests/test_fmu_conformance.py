@@ -73,17 +73,16 @@ def test_validate_units_and_descriptions(built: Path, name: str) -> None:
 
 
 def test_module_names_are_unique_across_fmus(built: Path) -> None:
-    """pythonfmu FMUs share one interpreter: a module name shipped twice would collide
-    (design/toolchain.md). pythonfmu's own package is the one shared exception."""
+    """pythonfmu FMUs share one interpreter: a module or package name shipped twice would
+    collide (docs/hosting.md). Each FMU ships its own, suffixed copy of pythonfmu's package."""
     owners: dict[str, str] = {}
     for name in FMUS:
         with zipfile.ZipFile(fmu_path(built, name)) as archive:
-            for entry in archive.namelist():
-                if entry.startswith("resources/") and entry.endswith(".py") \
-                        and not entry.startswith("resources/pythonfmu/"):
-                    module = Path(entry).stem
-                    assert module not in owners, f"{module} in {owners.get(module)} and {name}"
-                    owners[module] = name
+            tops = {entry.split("/")[1].removesuffix(".py") for entry in archive.namelist()
+                    if entry.startswith("resources/") and entry.endswith(".py")}
+        for module in tops:
+            assert module not in owners, f"{module} in {owners.get(module)} and {name}"
+            owners[module] = name
 
 
 def _drive(fmu: DrivenFmu, inputs: list[str], outputs: list[str], k_from: int, k_to: int) -> list:
@@ -144,26 +143,3 @@ def test_bad_parameter_fails_initialisation(built: Path, name: str, parameter: s
     assert "FMI ERROR" in result.stdout and "fmi2ExitInitializationMode" in result.stdout
     expected = f"{name} 'instance': parameter {parameter} = "
     assert f"[ERROR] {expected}" in result.stdout and words in result.stderr, result.stderr
-
-
-@pytest.mark.parametrize("name", sorted(FMUS))
-def test_shipped_binary_has_the_double_release_patched(built: Path, name: str) -> None:
-    """The Linux binary inside each FMU returns at once from finalizePythonInterpreter (see
-    orchestrator.build.patch_pythonfmu_binary), while pythonfmu's own copy still has the code
-    that releases the interpreter state a second time."""
-    from importlib.metadata import distribution
-
-    from orchestrator.build import elf_symbol_offset
-
-    with zipfile.ZipFile(fmu_path(built, name)) as archive:
-        shipped = archive.read(f"binaries/linux64/{name}.so")
-    offset = elf_symbol_offset(shipped, b"finalizePythonInterpreter")
-    assert shipped[offset:offset + 5] == bytes.fromhex("f30f1efac3")
-    # the installed distribution's binary (``import pythonfmu`` may find the copy an FMU
-    # loaded earlier in this process put on sys.path, which has no binaries)
-    original = Path(distribution("pythonfmu").locate_file(
-        "pythonfmu/resources/binaries/linux64/libpythonfmu-export.so")).read_bytes()
-    assert original[offset:offset + 5] != shipped[offset:offset + 5]
-    assert len(original) == len(shipped)
-    differing = sum(a != b for a, b in zip(original, shipped))
-    assert differing == 1, "only the first byte after endbr64 changes"
