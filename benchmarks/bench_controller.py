@@ -32,6 +32,7 @@ from timing import interleaved
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path.insert(0, str(REPO / "fmus" / "controller"))
+sys.path.insert(0, str(REPO / "fmus" / "common"))
 sys.path.insert(0, str(REPO / "tests"))
 
 STEP = 1e-3

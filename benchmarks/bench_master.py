@@ -21,7 +21,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
-for folder in ("plant", "controller", "reference"):
+for folder in ("common", "plant", "controller", "reference"):
     sys.path.insert(0, str(REPO / "fmus" / folder))
 sys.path.insert(0, str(REPO / "tests"))
 sys.path.insert(0, str(HERE))

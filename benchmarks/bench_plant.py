@@ -20,6 +20,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path.insert(0, str(REPO / "fmus" / "plant"))
+sys.path.insert(0, str(REPO / "fmus" / "common"))
 sys.path.insert(0, str(REPO / "tests"))
 
 STEP = 1e-3

@@ -1,15 +1,18 @@
 """Build the FMUs with pythonfmu and complete their modelDescription.xml.
 
 pythonfmu 0.7.0 writes no units, no UnitDefinitions, no output dependencies, no
-InitialUnknowns and no DefaultExperiment; ``fmpy validate`` then fails (design/toolchain.md).
-This module stages each FMU's sources (adapter, pure modules, and the shared glue under an
-FMU-specific name), lets pythonfmu build the archive, and rewrites modelDescription.xml from
-the adapter's own ``VARIABLES`` table, so that names, units and descriptions are declared once.
+InitialUnknowns and no DefaultExperiment; ``fmpy validate`` then fails (docs/hosting.md).
+This module stages each FMU's sources (adapter, pure modules, and the shared modules of
+fmus/common under FMU-specific names), lets pythonfmu build the archive, and rewrites
+modelDescription.xml from the adapter's own ``VARIABLES`` table, so that names, units and
+descriptions are declared once.
 """
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
+import re
 import shutil
 import struct
 import sys
@@ -39,11 +42,16 @@ class FmuSpec:
         """The name the shared glue gets inside this FMU."""
         return f"flexcosim_{self.folder}_glue"
 
+    @property
+    def parameters_module(self) -> str:
+        """The name the shared parameter declarations get inside this FMU."""
+        return f"flexcosim_{self.folder}_parameters"
+
 
 FMU_SPECS: tuple[FmuSpec, ...] = (
     FmuSpec("FlexibleLinkPlant", "plant", "flexlink_plant_fmu.py", ("flexlink_dynamics.py",)),
     FmuSpec("NesoAtsmcController", "controller", "neso_atsmc_controller_fmu.py",
-            ("neso_observer.py", "neso_atsmc_laws.py")),
+            ("neso_observer.py", "neso_control_laws.py", "neso_atsmc_laws.py")),
     FmuSpec("ReferenceGenerator", "reference", "reference_generator_fmu.py",
             ("reference_trajectories.py",)),
 )
@@ -154,22 +162,32 @@ def complete_model_description(xml_text: bytes, variables: tuple, spec: FmuSpec)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 
 
+_SHARED_PARAMETERS_IMPORT = re.compile(r"^(\s*(?:import|from)\s+)flexcosim_parameters\b", re.M)
+
+
+def _stage_module(source: Path, target: Path, spec: FmuSpec) -> Path:
+    """Copy one module into the stage, importing the shared parameters under this FMU's name."""
+    text = _SHARED_PARAMETERS_IMPORT.sub(rf"\g<1>{spec.parameters_module}", source.read_text())
+    target.write_text(text)
+    return target
+
+
 def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
     """Build one FMU into ``out_dir`` and return its path."""
     from pythonfmu.builder import FmuBuilder
 
     source = FMU_SOURCES / spec.folder
+    common = FMU_SOURCES / "common"
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"flexcosim_{spec.folder}_") as tmp:
         stage = Path(tmp)
-        shutil.copy2(source / spec.adapter, stage / spec.adapter)
-        project_files = []
-        for module in spec.pure_modules:
-            shutil.copy2(source / module, stage / module)
-            project_files.append(stage / module)
-        glue = stage / f"{spec.glue_module}.py"
-        shutil.copy2(FMU_SOURCES / "common" / "fmu_glue.py", glue)
-        project_files.append(glue)
+        _stage_module(source / spec.adapter, stage / spec.adapter, spec)
+        project_files = [_stage_module(source / module, stage / module, spec)
+                         for module in spec.pure_modules]
+        project_files.append(_stage_module(common / "fmu_glue.py",
+                                           stage / f"{spec.glue_module}.py", spec))
+        project_files.append(_stage_module(common / "flexcosim_parameters.py",
+                                           stage / f"{spec.parameters_module}.py", spec))
         adapter_class = _load_adapter_class(stage, spec)
         fmu_path = FmuBuilder.build_FMU(
             stage / spec.adapter,
@@ -178,7 +196,9 @@ def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
             canGetAndSetFMUstate=True,
             canSerializeFMUstate=True,
         )
-        sys.modules.pop(Path(spec.adapter).stem, None)
+        for module in (Path(spec.adapter).stem, *(Path(m).stem for m in spec.pure_modules),
+                       spec.glue_module, spec.parameters_module):
+            sys.modules.pop(module, None)
     _rewrite_model_description(Path(fmu_path), adapter_class.VARIABLES, spec)
     return Path(fmu_path)
 
@@ -246,8 +266,27 @@ def _rewrite_model_description(fmu_path: Path, variables: tuple, spec: FmuSpec) 
 
 SSP_SOURCES = REPO_ROOT / "ssp"
 
-#: law number -> archive suffix (interfaces.md: example1-atsmc.ssp, example1-cf-atsmc.ssp, ...)
-LAW_SUFFIXES = {1: "atsmc", 2: "cf-atsmc", 3: "astsmc", 4: "ladrc", 5: "pid"}
+
+def source_module(folder: str, name: str) -> object:
+    """Import a pure module of fmus/<folder> without leaving it (or its imports) in sys.modules.
+
+    The FMUs loaded later in this process import their own copies of these modules.
+    """
+    before = set(sys.modules)
+    paths = [str(FMU_SOURCES / folder), str(FMU_SOURCES / "common")]
+    sys.path[:0] = paths
+    try:
+        return importlib.import_module(name)
+    finally:
+        del sys.path[:len(paths)]
+        for added in set(sys.modules) - before:
+            del sys.modules[added]
+
+
+#: law number -> archive suffix (example1-atsmc.ssp, example1-cf-atsmc.ssp, ...), from the
+#: controller's law registry.
+LAW_SUFFIXES: dict[int, str] = {law.number: law.suffix
+                                for law in source_module("controller", "neso_control_laws").LAWS}
 
 #: example -> the parameter sets of ssp/ bound to each component
 EXAMPLE_PARAMETER_SETS = {

@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-for folder in ("plant", "controller", "reference"):
+for folder in ("common", "plant", "controller", "reference"):
     path = str(REPO_ROOT / "fmus" / folder)
     if path not in sys.path:
         sys.path.insert(0, path)

@@ -16,9 +16,9 @@ leaves y at its start value 0 while theta(0) = 1: measured, law 1 then commands 
 
 Where the numbers come from: "measured" values are those of these very loops with the
 current defaults at the time of writing; they agree with the pure-model runs of the same
-loop quoted in the neso_atsmc_laws docstring (law 1 RMS e = 2.0e-5, law 2 8.7e-5 rad). The
+loop quoted in docs/controller.md (law 1 RMS e = 2.0e-5, law 2 8.7e-5 rad). The
 bounds are the measured value times about 1.5 (as in test_controller_pure), so that a
-regression shows at once, and never above what the issue asks (RMS e < 5e-3 rad).
+regression shows at once, and never above the project's tracking goal (RMS e < 5e-3 rad).
 """
 
 from __future__ import annotations
@@ -110,7 +110,7 @@ def test_paper_laws_track_example1_with_the_plant_fmu(built: Path, law: int) -> 
     """Laws 1 (ATSMC, eq. 17) and 2 (chattering-free integral ATSMC, eq. 28) on Example 1,
     20 s at 1 ms, zero-delay loop through FMI.
 
-    - RMS e over 5-20 s below the issue's 5e-3 rad and below the bound of PAPER_LAW_BOUNDS
+    - RMS e over 5-20 s below the goal of 5e-3 rad and below the bound of PAPER_LAW_BOUNDS
       (measured 2.02e-5 and 8.70e-5 rad, equal to the pure-model loop's 2.0e-5 and 8.7e-5).
     - tau_applied within the saturation [-10.5, 10] N m at every point (it is the plant's
       output after saturation; measured -5.6..5.0 N m for law 1, -1.2..6.1 for law 2: neither
@@ -151,7 +151,7 @@ def test_comparison_laws_stay_bounded_and_track(built: Path, law: int) -> None:
     """Laws 3 (adaptive super-twisting TSMC, reconstructed), 4 (linear ADRC) and 5 (PID),
     the same loop, once each: every value finite, tau_applied within the saturation, |u| and
     the tracking error after 5 s bounded (OTHER_LAW_BOUNDS: measured values x 1.5). The
-    measured RMS e agree with the neso_atsmc_laws docstring (law 3: 2.2e-4, law 4: 4.6e-3 rad);
+    measured RMS e agree with docs/controller.md (law 3: 2.2e-4, law 4: 4.6e-3 rad);
     the PID, without feedforward or disturbance estimate, tracks within 0.06 rad."""
     run = _example1(str(built), law)
     bounds = OTHER_LAW_BOUNDS[law]

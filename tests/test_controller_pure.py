@@ -136,7 +136,7 @@ def test_observer_is_stable_and_accurate_at_20_ms(delta: float, kind: int) -> No
     # Sampled observer at h = 20 ms: the poles are e^(-h/delta) = 0.14 and 0.02, close to a
     # deadbeat estimator from three samples; measured x3 error 2.2e-2 (delta = 0.01) and
     # 1.6e-2 (0.005), 2.5e-2 and 1.8e-2 for Guo-Zhao. The held-y observer stays bounded too,
-    # but its error is the staircase bias of neso_observer's docstring: 3.4 to 49 rad/s2.
+    # but its error is the staircase bias of docs/controller.md, "Observer": 3.4 to 49 rad/s2.
     assert _observer_x3_error(delta, 0.02, kind) < 0.035
     assert _observer_x3_error(delta, 0.02, kind, nobs.HOLD) < 100.0
 
@@ -237,7 +237,7 @@ def test_state_round_trip_is_bit_exact(law: int, observer: int, discretization: 
     _drive(b, 0, 17)                      # some other history, then restore
     b.set_state(saved)
     assert _drive(b, 300, 600) == expected
-    assert set(saved) == set(laws.STATE_KEYS)
+    assert set(saved) == set(laws.OBSERVER_STATE_KEYS) | set(laws.LAWS[law - 1].law_class.STATE_KEYS)
 
 
 def test_output_is_pure() -> None:
@@ -268,9 +268,18 @@ def test_defaults_are_valid_and_follow_table_1() -> None:
     for name, value in table1.items():
         assert d[name] == value, name
     assert d["g0"] == 9.970 and d["Omega_hat0"] == 1.0
-    assert len({spec.name for spec in laws.PARAMETER_SPECS}) == len(laws.PARAMETER_SPECS)
-    for spec in laws.PARAMETER_SPECS:
-        assert spec.unit and spec.description and spec.allowed()
+    assert len({p.name for p in laws.PARAMETERS}) == len(laws.PARAMETERS)
+    for parameter in laws.PARAMETERS:
+        assert parameter.unit and parameter.description and parameter.allowed()
+
+
+def test_law_registry_numbers_the_law_parameter() -> None:
+    assert [law.number for law in laws.LAWS] == [1, 2, 3, 4, 5]
+    law = laws.PARAMETERS_BY_NAME["law"]
+    assert [name for name, _ in law.items] == ["atsmc", "cf-atsmc", "astsmc", "ladrc", "pid"]
+    for entry in laws.LAWS:
+        model = laws.NesoAtsmcModel({"law": entry.number})
+        assert isinstance(model.law, entry.law_class)
 
 
 @pytest.mark.parametrize(

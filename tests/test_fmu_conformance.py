@@ -26,7 +26,7 @@ STEP = 1e-3
 FMUS = {
     "FlexibleLinkPlant": (
         ["tau", "tau_ext"], ["theta", "dtheta", "tip_deflection", "Omega", "energy"],
-        [("n_modes", 5, "n_modes in 1..3"), ("EI", -1.0, "EI > 0")],
+        [("n_modes", 5, "n_modes must be an integer in 1..3"), ("EI", -1.0, "EI must be > 0")],
     ),
     "NesoAtsmcController": (
         ["y", "r", "dr", "ddr", "tau_applied"],
@@ -35,12 +35,13 @@ FMUS = {
          ("p", 4, "q and p must be positive odd integers with q < p"),
          ("q", 11, "q and p must be positive odd integers with q < p"),
          ("alpha", 1.5, "alpha must be in (0, 1)"), ("delta", 0.0, "delta must be > 0"),
-         ("law", 6, "law must be an integer in 1..5"), ("K", -1.0, "K must be > 0"),
+         ("law", 6, "law must be one of 1 (atsmc), 2 (cf-atsmc), 3 (astsmc), 4 (ladrc), 5 (pid)"),
+         ("K", -1.0, "K must be > 0"),
          ("g0", float("inf"), "not finite")],
     ),
     "ReferenceGenerator": (
         [], ["r", "dr", "ddr"],
-        [("shape", 9, "allowed 1 (sine)"), ("duration", 0.0, "duration"),
+        [("shape", 9, "shape must be one of 1 (sine), 2 (move), 3 (constant)"), ("duration", 0.0, "duration"),
          ("omega", float("nan"), "not finite")],
     ),
 }
@@ -74,7 +75,7 @@ def test_validate_units_and_descriptions(built: Path, name: str) -> None:
 
 def test_module_names_are_unique_across_fmus(built: Path) -> None:
     """pythonfmu FMUs share one interpreter: a module name shipped twice would collide
-    (design/toolchain.md). pythonfmu's own package is the one shared exception."""
+    (docs/hosting.md). pythonfmu's own package is the one shared exception."""
     owners: dict[str, str] = {}
     for name in FMUS:
         with zipfile.ZipFile(fmu_path(built, name)) as archive:

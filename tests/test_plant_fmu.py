@@ -57,8 +57,8 @@ def chirp_reference() -> np.ndarray:
 
 
 def test_fmu_matches_solve_ivp_under_a_chirp(plant_fmu: Path, chirp_reference: np.ndarray) -> None:
-    """FMPy steps the FMU (default settings) at 1 ms for 10 s: max |theta error| < 1e-6 rad
-    (issue 2). Measured: 1.8e-9 rad, so the default internal step leaves a wide margin."""
+    """FMPy steps the FMU (default settings) at 1 ms for 10 s: max |theta error| < 1e-6 rad.
+    Measured: 1.8e-9 rad, so the default internal step leaves a wide margin."""
     plant = DrivenFmu(plant_fmu)
     theta = np.empty(10_001)
     tip = np.empty(10_001)
@@ -77,7 +77,7 @@ def test_fmu_matches_solve_ivp_under_a_chirp(plant_fmu: Path, chirp_reference: n
 
 def test_energy_conserved_through_the_fmu_with_the_adaptive_integrator(plant_fmu: Path) -> None:
     """Undamped, no torque, no disturbance, 10 s at 1 ms: relative energy drift < 1e-9 with the
-    Dormand-Prince integrator at rtol 1e-12 (issue 2). The modes are excited by the initial
+    Dormand-Prince integrator at rtol 1e-12. The modes are excited by the initial
     hub velocity's interaction with the link (theta'(0) = 1 rad/s)."""
     plant = DrivenFmu(plant_fmu, start_values={
         "zeta": 0.0, "b_hub": 0.0, "d_cos": 0.0, "d_sin": 0.0, "integrator": 2,
@@ -288,13 +288,13 @@ def test_time_does_not_drift_over_a_million_steps(plant_fmu: Path) -> None:
 
 
 BAD_PARAMETERS = [
-    ("n_modes", 0, "n_modes in 1..3"),
-    ("n_modes", 4, "n_modes in 1..3"),
-    ("L", 0.0, "L > 0"),
-    ("rho", -1.0, "rho > 0"),
-    ("EI", 0.0, "EI > 0"),
-    ("J_hub", -0.1, "J_hub > 0"),
-    ("zeta", -0.01, "zeta >= 0"),
+    ("n_modes", 0, "n_modes must be an integer in 1..3"),
+    ("n_modes", 4, "n_modes must be an integer in 1..3"),
+    ("L", 0.0, "L must be > 0"),
+    ("rho", -1.0, "rho must be > 0"),
+    ("EI", 0.0, "EI must be > 0"),
+    ("J_hub", -0.1, "J_hub must be > 0"),
+    ("zeta", -0.01, "zeta must be >= 0"),
     ("tau_min", 20.0, "tau_min < tau_max"),
     ("d_cos", float("nan"), "not finite"),
     ("theta0", float("inf"), "not finite"),

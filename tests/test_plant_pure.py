@@ -96,7 +96,7 @@ def test_energy_rate_is_the_power_balance() -> None:
 
 def test_energy_conserved_by_adaptive_integrator() -> None:
     """Undamped, frictionless, no torque, no disturbance: E is conserved (plant.md). With
-    rtol = 1e-12 Dormand-Prince keeps its relative drift over 10 s below 1e-9 (issue 2)."""
+    rtol = 1e-12 Dormand-Prince keeps its relative drift over 10 s below 1e-9."""
     model = dyn.FlexibleLinkModel({"zeta": 0.0, "b_hub": 0.0, "d_cos": 0.0, "d_sin": 0.0,
                                    "m_tip": 0.02, "n_modes": 3})
     x = model.initial_state()
@@ -159,7 +159,7 @@ def test_validate_parameters_names_each_bad_parameter() -> None:
         for value in values:
             problems = dyn.validate_parameters({**good, name: value})
             assert len(problems) == 1 and f"parameter {name} = " in problems[0], problems
-            assert "allowed" in problems[0]
+            assert f"{name} must be" in problems[0]
     problems = dyn.validate_parameters({**good, "tau_min": 10.0, "tau_max": 10.0})
     assert len(problems) == 1 and "tau_min < tau_max" in problems[0]
     with pytest.raises(ValueError, match="parameter L"):

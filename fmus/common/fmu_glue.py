@@ -1,30 +1,12 @@
 """FMI glue shared by every flexcosim FMU: variables from one table, checks, state, errors.
 
-The equations live in each FMU's pure modules; this module is the thin layer between them and
-pythonfmu's ``Fmi2Slave``, written once. ``flexcosim build`` ships it inside each FMU under a
-name of that FMU's own (``flexcosim_<folder>_glue.py``, e.g. ``flexcosim_plant_glue``): all
-pythonfmu FMUs in one process share one interpreter, so two FMUs carrying a module of the same
-name would collide (design/toolchain.md). The adapters import it under that name.
-
-What the glue does for an adapter that declares ``VARIABLES`` and implements four hooks:
-
-- registers every variable (value references follow the table's order) with getters and
-  setters; the build reads the same table for units, descriptions and ModelStructure, so each
-  fact is declared once;
-- validates every parameter when initialisation ends; a bad one is logged at fmi2Error,
-  naming the parameter and its allowed range, and the call fails;
-- rejects a NaN or infinite input at a step with a message naming the FMU, the instance, the
-  variable and the time;
-- computes outputs lazily: a setter of an input marks them stale, a getter of an output
-  refreshes them once, so direct-feedthrough outputs always reflect the current inputs;
-- saves and restores the whole internal state (fmi2GetFMUstate/SetFMUstate, serialisable).
-
-pythonfmu 0.7.0 turns every Python exception into ``fmi2Fatal`` (its C++ wrapper has no way to
-return ``fmi2Error`` from Python), so the failing call returns fmi2Fatal after our fmi2Error log
-message; the host process keeps running and other instances are unaffected. pythonfmu also
-forwards log messages only to hosts that turned logging on, so ``fail`` writes the message to
-standard error as well. (pythonfmu's binary has a double release at exit that can abort the
-host; flexcosim build patches it: see orchestrator.build.patch_pythonfmu_binary.)
+The thin layer between an FMU's pure modules and pythonfmu's ``Fmi2Slave``, written once. It
+registers the adapter's variables and its declared parameters (flexcosim_parameters), checks
+the parameters when initialisation ends, rejects non-finite inputs, computes outputs lazily
+(an input setter marks them stale, an output getter refreshes them once), saves and restores
+the whole state, and reports every error through ``fail`` (docs/hosting.md). ``flexcosim
+build`` ships it inside each FMU as ``flexcosim_<folder>_glue``: all pythonfmu FMUs in one
+process share one interpreter, so the name is FMU-specific.
 """
 
 from __future__ import annotations
@@ -33,16 +15,18 @@ import math
 import sys
 from typing import Any
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+import flexcosim_parameters as declared
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 
 class Variable:
     """One FMI variable of a flexcosim FMU: the single declaration of its name and meaning.
 
-    ``kind``: "Real" or "Integer". ``causality``: parameter, calculatedParameter, input, output
-    or local. ``depends_on`` (outputs only): the names of the inputs the output depends on
-    directly (direct feedthrough); an empty tuple means it depends on the state only.
+    ``kind``: "Real", "Integer" or "Boolean" (the pythonfmu type). ``causality``: parameter,
+    calculatedParameter, input, output or local. ``depends_on`` (outputs only): the inputs the
+    output depends on directly (direct feedthrough). ``parameter``: the declaration of a
+    parameter (type, range, enumeration items), which the build writes to modelDescription.xml.
     """
 
     __slots__ = (
@@ -51,6 +35,7 @@ class Variable:
         "description",
         "kind",
         "name",
+        "parameter",
         "start",
         "unit",
         "variability",
@@ -66,8 +51,10 @@ class Variable:
         kind: str = "Real",
         variability: str | None = None,
         depends_on: tuple[str, ...] = (),
+        parameter: declared.Parameter | None = None,
     ) -> None:
         self.name = name
+        self.parameter = parameter
         self.kind = kind
         self.causality = causality
         if variability is None:
@@ -84,6 +71,21 @@ class Variable:
         self.start = start
         self.depends_on = depends_on
 
+
+def parameter_variables(parameters: tuple[declared.Parameter, ...]) -> tuple[Variable, ...]:
+    """The FMI variables of declared parameters (an Enumeration is set as an Integer)."""
+    kinds = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
+    variables = []
+    for p in parameters:
+        kind = kinds[p.type]
+        start = float(p.default) if kind == "Real" else bool(p.default) if kind == "Boolean" \
+            else int(p.default)
+        variables.append(Variable(p.name, "parameter", p.unit if kind == "Real" else "1",
+                                  p.description, start, kind=kind, parameter=p))
+    return tuple(variables)
+
+
+_VARIABLE_CLASSES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 
 _CAUSALITY = {
     "parameter": Fmi2Causality.parameter,
@@ -103,9 +105,10 @@ _VARIABILITY = {
 class FlexcosimSlave(Fmi2Slave):
     """Base of the flexcosim FMU adapters.
 
-    Subclasses set ``VARIABLES`` (a tuple of ``Variable``) and implement:
+    Subclasses set ``VARIABLES`` (a tuple of ``Variable``, the parameters' from
+    ``parameter_variables``), ``PARAMETERS`` and ``PARAMETER_RULES`` (the declarations the
+    parameter values are checked against when initialisation ends) and implement:
 
-    - ``check_parameters(values) -> list[str]``: problems with the parameter values;
     - ``start_model(values)``: build the model and its initial state from valid parameters;
     - ``compute_outputs(time) -> sequence``: every output (and calculated parameter) for the
       current state and inputs, in the order they are declared in ``VARIABLES``;
@@ -117,6 +120,8 @@ class FlexcosimSlave(Fmi2Slave):
     """
 
     VARIABLES: tuple[Variable, ...] = ()
+    PARAMETERS: tuple[declared.Parameter, ...] = ()
+    PARAMETER_RULES: tuple[declared.CrossRule, ...] = ()
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -160,7 +165,7 @@ class FlexcosimSlave(Fmi2Slave):
                 return self.output_values[position]
 
             setter = None
-        cls = Real if var.kind == "Real" else Integer
+        cls = _VARIABLE_CLASSES[var.kind]
         options: dict[str, Any] = {
             "causality": _CAUSALITY[causality],
             "variability": _VARIABILITY[var.variability],
@@ -238,12 +243,7 @@ class FlexcosimSlave(Fmi2Slave):
         if self.model_started:
             return
         values = self.parameter_values()
-        problems = []
-        for name, value in values.items():
-            if isinstance(value, float) and not math.isfinite(value):
-                problems.append(f"parameter {name} = {value} is not finite")
-        if not problems:
-            problems = self.check_parameters(values)
+        problems = declared.validate(self.PARAMETERS, values, self.PARAMETER_RULES, self.modelName)
         if problems:
             self.fail("; ".join(problems))
         self.start_model(values)
@@ -253,7 +253,6 @@ class FlexcosimSlave(Fmi2Slave):
         if not self.model_started:
             # Initialisation mode: outputs follow the parameters set so far.
             self.ensure_started()
-            self.model_started = False
         values = self.output_values = tuple(self.compute_outputs(self.time))
         self._real_values.update(zip(self._output_references, values))
         self.outputs_stale = False
@@ -267,6 +266,9 @@ class FlexcosimSlave(Fmi2Slave):
                 self.fail(f"input {name} = {value} is not finite at t = {time!r} s")
 
     # -- FMI hooks --------------------------------------------------------------------------
+    def setup_experiment(self, start_time: float, stop_time: Any = None, tolerance: Any = None) -> None:
+        self.time = start_time
+
     def enter_initialization_mode(self) -> None:
         self.model_started = False
         self.outputs_stale = True
@@ -314,9 +316,6 @@ class FlexcosimSlave(Fmi2Slave):
         self.outputs_stale = True
 
     # -- to be implemented by the adapter ---------------------------------------------------
-    def check_parameters(self, values: dict[str, Any]) -> list[str]:
-        raise NotImplementedError
-
     def start_model(self, values: dict[str, Any]) -> None:
         raise NotImplementedError
 

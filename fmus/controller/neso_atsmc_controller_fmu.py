@@ -1,22 +1,9 @@
 """NesoAtsmcController: the FMI 2.0 co-simulation adapter of the NESO-ATSMC controller.
 
-Thin by design: the variables come from ``neso_atsmc_laws.PARAMETER_SPECS`` (parameters) and
-the table below (inputs, outputs); the equations are ``neso_observer`` and ``neso_atsmc_laws``.
-The shared FMI glue is shipped as ``flexcosim_controller_glue`` (fmus/common/fmu_glue.py).
-
-Sampled-data semantics: at a communication point the outputs are a function of the current
-inputs and the internal state (direct feedthrough of y, r, dr, ddr, declared so in
-ModelStructure); reading them again gives the same values. doStep advances the observer, the
-integrals and the adaptation across the step with the u of the current inputs held.
-
-Reading an output never changes what doStep computes (FMI 2.0): the torque fed to the
-observer is the u of the inputs set when doStep is called. Under a Gauss-Seidel exchange
-(flexcosim's default) that is exactly the u the plant receives. A Jacobi master (libcosim,
-ecos, ``--algorithm jacobi``) reads u before it writes the new inputs, so the plant gets the
-u of the previous measurement while the observer integrates the u of the new one: the
-coupling error of Jacobi with direct feedthrough, which the step-size studies measure (with a
-switching law it shows as Omega_hat errors of ~10 rad/s2 at 1 ms). Wiring the plant's
-tau_applied and setting use_measured_torque = 1 feeds the observer the measured torque instead.
+Thin by design: the parameters are ``neso_atsmc_laws.PARAMETERS``, the inputs and outputs the
+table below; the equations are ``neso_atsmc_laws`` (observer + law). Outputs depend directly on
+y, r, dr, ddr; doStep advances observer and law with the u of the current inputs held. What
+this means under Gauss-Seidel and Jacobi masters: docs/cosimulation.md.
 """
 
 from __future__ import annotations
@@ -24,7 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 import neso_atsmc_laws as laws
-from flexcosim_controller_glue import FlexcosimSlave, Variable
+from flexcosim_controller_glue import FlexcosimSlave, Variable, parameter_variables
 
 _FEEDTHROUGH = ("y", "r", "dr", "ddr")
 
@@ -37,13 +24,6 @@ _OUTPUTS = (
     ("Omega_hat", "rad/s2", "Observer estimate of the lumped disturbance (extended state)"),
     ("theta_hat", "1", "Adaptive gain of the active law (law 3: super-twisting gain a)"),
 )
-
-
-def _parameter_variable(spec: laws.ParameterSpec) -> Variable:
-    kind = "Integer" if spec.integer else "Real"
-    start = int(spec.default) if spec.integer else float(spec.default)
-    unit = spec.unit if kind == "Real" else "1"
-    return Variable(spec.name, "parameter", unit, spec.description, start, kind=kind)
 
 
 class NesoAtsmcController(FlexcosimSlave):
@@ -66,14 +46,10 @@ class NesoAtsmcController(FlexcosimSlave):
                  "Measured applied torque (used by the observer only if use_measured_torque = 1)"),
         *(Variable(name, "output", unit, text, depends_on=_FEEDTHROUGH)
           for name, unit, text in _OUTPUTS),
-        *(_parameter_variable(spec) for spec in laws.PARAMETER_SPECS),
+        *parameter_variables(laws.PARAMETERS),
     )
-
-    def setup_experiment(self, start_time: float, stop_time: Any = None, tolerance: Any = None) -> None:
-        self.time = start_time
-
-    def check_parameters(self, values: dict[str, Any]) -> list[str]:
-        return laws.validate_parameters(values)
+    PARAMETERS = laws.PARAMETERS
+    PARAMETER_RULES = laws.RULES
 
     def start_model(self, values: dict[str, Any]) -> None:
         self.model = laws.NesoAtsmcModel(values)

@@ -1,93 +1,12 @@
 """Nonlinear extended state observer (NESO) of the NESO-ATSMC controller (pure Python).
 
-What it estimates
------------------
-The plant is of order n = 2 with the extended state of the paper's eq. (9)/(40)::
-
-    x1' = x2,   x2' = x3 + g0 u,   x3' = Omega'       (x3 = Omega, the lumped disturbance)
-
-Only y = x1 (the hub angle) is measured. With the estimation error e = y - x1_hat (the sign
-of design/controller.md section 1: the paper's eq. (10) mixes two conventions and, as
-printed, is unstable for a positive omega_3) the observer is the Guo-Zhao scaled form of the
-paper's eq. (10) for n = 2::
-
-    x1_hat' = x2_hat + delta * g1(e / delta^2)
-    x2_hat' = x3_hat +         g2(e / delta^2) + g0 u_obs
-    x3_hat' =     delta^-1 *   g3(e / delta^2)
-
-In the scaled time tau = t / delta and scaled errors psi = (e / delta^2, e2 / delta, e3) the
-error dynamics are psi1' = psi2 - g1(psi1), psi2' = psi3 - g2(psi1), psi3' = delta Omega' -
-g3(psi1): delta is the time scale (the inverse bandwidth) of the observer, and the error
-caused by a bounded Omega' shrinks with delta (Guo & Zhao 2011, the paper's ref. [58]).
-
-The three choices of g_i (``kind``), all with k = (3, 3, 1)
------------------------------------------------------------
-1. ``LINEAR`` (default): g_i(r) = k_i r. The characteristic polynomial is (s + 1/delta)^3:
-   Gao's linear ESO with all three poles at -1/delta (bandwidth parametrisation: delta is the
-   one tuning knob).
-2. ``FAL``: Han's fal, g_i(r) = k_i fal(r, a_i, eps), fal(r, a, eps) = |r|^a sgn r for
-   |r| > eps and r / eps^(1 - a) inside. eps is in the scaled error r = e / delta^2, so the
-   default eps = 1 makes the observer identical to the linear one near convergence
-   (|e| < delta^2) and sub-linear (less peaking) for large errors.
-3. ``GUO_ZHAO``: g1 = k1 r, g2 = k2 r + phi(r), g3 = k3 r with the bounded odd function
-   phi(r) = A sin r for |r| <= pi/2 and A sgn r beyond (A = ``gz_amplitude``, 0.25 by default):
-   the slope of g2 stays in [k2, k2 + A], so the linearisation stays Hurwitz.
-
-Not implemented: the paper's eq. (42) prints "cos 3(.)", "cos 5(.)", "cos 7(.)" as the
-observer functions. cos is even and cos 0 = 1, so at zero estimation error the observer
-would still be driven by constant terms (-delta, -0.2 and 0.4 / delta): the estimates carry a
-constant bias and never converge, and an even function cannot give the sign-correcting action
-the error dynamics need. The printed equation is garbled; it is not offered (controller.md).
-
-Sampled data: two ways across a communication step (``discretization``)
------------------------------------------------------------------------
-Across [t, t + h] the controller holds the torque; it knows y only at the communication
-points.
-
-``HOLD`` (2): integrate the continuous observer ODE above across the step with y and u_obs
-held (zero-order hold). For the linear g this is done exactly: with y, u held the ODE is
-x' = A x + B [y, u], A = [[-3w, 1, 0], [-3w^2, 0, 1], [-w^3, 0, 0]], w = 1/delta, with the
-equilibrium x* = (y, 0, -g0 u); x(t + h) = x* + Phi (x(t) - x*), Phi = e^{A h}. A has the
-triple eigenvalue -w, so N = A + w I is nilpotent and Phi = e^{-w h} (I + h N + h^2/2 N^2)
-(``zoh_transition``): exact and unconditionally stable for every h. For fal and Guo-Zhao it is
-classical RK4 with equal substeps h_sub <= 2 delta / rho, rho = 2 max(c1, c2^(1/2),
-(c3/2)^(1/3)) the Fujiwara bound on the roots of the locally linearised scaled error
-polynomial s^3 + c1 s^2 + c2 s + c3 (c_i the largest slope of g_i: k_i eps^(a_i - 1) for fal,
-k2 + A for Guo-Zhao's g2), so every local eigenvalue has |lambda h_sub| <= 2, inside RK4's
-stability region (2.78 on the negative real axis); for the default functions h_sub <=
-delta / 3, i.e. RK4's relative error per substep is below (1/3)^5 / 120 = 3e-5.
-Its limit is not the integration but the held y: the observer integrates the error against
-a staircase, so at the communication points the estimates are biased by the staircase's
-ripple. For a ramp y = v t, to leading order in w h: x2_hat - v = -v w^2 h^2 / 4 and
-Omega_hat = -v w^3 h^2 / 12; measured: at h = 1 ms and delta = 0.005 a -1.0 % velocity error
-and -0.66 rad/s2 per rad/s of velocity; at h = 20 ms the velocity estimate is off by -135 %.
-Stable at any h, accurate only for h << delta.
-
-``SAMPLED`` (1, the default): the current discrete ESO (Miklosovic, Radke & Gao, "Discrete
-implementation and generalization of the extended state observer", ACC 2006), the sampled-
-data counterpart of the same observer. It is exact for what the controller knows about the
-step: with the torque held and Omega constant across the step, the plant model is
-integrated exactly (prediction), and the measurement at the communication point corrects the
-prediction there::
-
-    predict (advance, across h):   x1- = x1 + h x2 + h^2/2 (x3 + g0 u),  x2- = x2 + h (x3 + g0 u),
-                                   x3- = x3
-    correct (at t, with y(t)):     x_hat = x- + (l1 psi1(e), l2 psi2(e), l3 psi3(e)),  e = y - x1-
-
-with the gains that put the three poles of the error dynamics at beta = e^{-h/delta}, the
-exact image of the continuous triple pole -1/delta under sampling:
-l1 = 1 - beta^3, l2 = 3 (1 - beta)^2 (1 + beta) / (2 h), l3 = (1 - beta)^3 / h^2. For the
-linear observer psi_i(e) = e; for fal and Guo-Zhao psi_i(e) = delta^2 g_i(e / delta^2) / k_i,
-the same shaping of the innovation as in the continuous observer (equal to e near zero error,
-so the linearisation and its poles are those of the linear observer). The gains use the
-length of the step that produced the prediction (zero before the first step, when x1_hat =
-y0 makes the innovation zero anyway). Limits and properties: unbiased at the communication
-points for any ramp or parabola of y (Omega constant), for any h; stable for any h (the poles
-are beta < 1; as h / delta grows they tend to 0 and the observer becomes a deadbeat
-finite-difference estimator of x2 and Omega from the last three samples); as h -> 0 the
-gains tend to h (3/delta, 3/delta^2, 1/delta^3), the continuous linear ESO. The estimates
-at t depend on y(t) (direct feedthrough). The error left is the observer's own lag, about
-3 delta times the rate of Omega, plus the change of Omega within a step.
+Estimates (x1_hat, x2_hat, Omega_hat) of the n = 2 plant extended with the lumped disturbance
+(the paper's eqs. 9-10, Guo-Zhao scaled form with time scale delta) from the measured hub
+angle y and the torque u_obs. Three observer functions (linear, Han's fal, Guo-Zhao) and two
+ways across a communication step: the current discrete ESO (sampled, default: predict across
+the step, correct with y at the point) or the continuous ODE integrated with y held (exact for
+the linear observer, RK4 otherwise). Equations, gains and accuracy: docs/controller.md,
+section "Observer".
 """
 
 from __future__ import annotations
@@ -98,14 +17,23 @@ LINEAR = 1
 FAL = 2
 GUO_ZHAO = 3
 
-#: The observer kinds, by the integer of the controller's ``observer`` parameter.
-OBSERVER_KINDS = {LINEAR: "linear", FAL: "fal (Han)", GUO_ZHAO: "Guo-Zhao"}
+#: The observer kinds, by the integer of the controller's ``observer`` parameter: (name,
+#: description), the items of that parameter's enumeration.
+OBSERVER_KINDS = {
+    LINEAR: ("linear", "Gao's linear ESO, poles at -1/delta"),
+    FAL: ("fal", "Han's fal functions"),
+    GUO_ZHAO: ("guo-zhao", "Guo-Zhao's bounded sine correction"),
+}
 
 SAMPLED = 1
 HOLD = 2
 
-#: The ways across a communication step, by the integer of ``obs_discretization``.
-DISCRETIZATIONS = {SAMPLED: "current discrete ESO", HOLD: "continuous ODE, y held"}
+#: The ways across a communication step, by the integer of ``obs_discretization``: (name,
+#: description), the items of that parameter's enumeration.
+DISCRETIZATIONS = {
+    SAMPLED: ("sampled", "current discrete ESO, poles e^(-h/delta)"),
+    HOLD: ("hold", "continuous ODE integrated with y held"),
+}
 
 #: The linear gains (k1, k2, k3): triple pole at -1/delta.
 GAINS = (3.0, 3.0, 1.0)
@@ -163,6 +91,8 @@ def sampled_gains(delta: float, h: float) -> tuple[float, float, float]:
         return (0.0, 0.0, 0.0)
     beta = math.exp(-h / delta)
     one = 1.0 - beta
+    if one == 0.0:  # h so small that beta rounds to 1: the gains' limit, h (3/delta, ...) ~ 0
+        return (0.0, 0.0, 0.0)
     return (1.0 - beta**3, 1.5 * one * one * (1.0 + beta) / h, one**3 / (h * h))
 
 

@@ -1,107 +1,79 @@
 """Equations of the single flexible-link manipulator (pure Python, standard library only).
 
-This module is the plant of ``design/plant.md``: an assumed-modes Euler-Bernoulli link,
-clamped at a rigid hub, moving in a horizontal plane, with 1 to 3 clamped-free modes, a tip
-mass, modal damping, hub friction, a non-symmetric input saturation the controller does not
-know, the paper's disturbance applied through ``M_r*`` and an extra torque input.
+An assumed-modes Euler-Bernoulli link clamped at a rigid hub, in a horizontal plane, with 1 to
+3 clamped-free modes, a tip mass, modal damping, hub friction, a non-symmetric input
+saturation the controller does not know, the paper's disturbance applied through M_r* and an
+extra torque input; integrated across a communication step by RK4 or Dormand-Prince 5(4).
+``PARAMETERS`` declares the model's parameters once, ``INTEGRATOR_PARAMETERS`` those of the
+integration. Shipped inside FlexibleLinkPlant.fmu; the adapter and the tests call it directly.
+Equations of motion, the closed-form mass matrix inverse and validity: docs/model.md.
 
-It knows nothing of FMI: the FMU adapter (``flexlink_plant_fmu.py``) and the tests call it
-directly. It is shipped inside ``FlexibleLinkPlant.fmu`` as a top-level module, hence the
-project-unique name.
-
-State vector (a flat ``list`` of floats, length ``2 + 2 N``)::
-
-    x = [theta, dtheta, delta_1 .. delta_N, ddelta_1 .. ddelta_N]
-
-Equations of motion (Lagrange, plant.md)::
-
-    (J_t + d'M d) theta'' + h'd'' + 2 theta' d'M d' + b_hub theta' = tau_total
-    h theta'' + M d'' - theta'^2 M d + D d' + K d = 0
-
-``M = rho L I + m_tip u u'`` (``u_i = phi_i(L)``) is a diagonal plus a rank-one matrix, so
-``M^-1`` is applied in closed form (Sherman-Morrison) and the Schur complement gives the
-paper's eq. (39): ``theta'' = (tau_total - C_r* - K_f* d) / M_r*(d)``. No general linear
-algebra library is needed, which keeps every evaluation a few dozen float operations.
-
-Why a class: the constant matrices (``h``, ``M^-1 h``, ``K``, ``D``) are computed once from the
-parameters; every method is then a function of (time, state, input) only.
+State vector (a flat list, length 2 + 2 N): [theta, dtheta, delta_1..delta_N, ddelta_1..ddelta_N].
 """
 
 from __future__ import annotations
 
 import math
 
-# Roots of 1 + cos(b) cosh(b) = 0 (clamped-free beam), plant.md.
+import flexcosim_parameters as declared
+from flexcosim_parameters import CrossRule, Parameter, enumeration, nonnegative, positive
+
+# Roots of 1 + cos(b) cosh(b) = 0 (clamped-free beam) (docs/model.md).
 MODE_ROOTS = (1.8751040687, 4.6940911330, 7.8547574382)
 
-#: Default parameters: plant.md's "paper scale" plant with Example 1's scenario, so that the
-#: FMU used as it is is the plant of the paper's Example 1.
-DEFAULT_PARAMETERS: dict[str, float] = {
-    "J_hub": 0.1,
-    "L": 1.0,
-    "rho": 0.2,
-    "EI": 1.0,
-    "m_tip": 0.0,
-    "n_modes": 2,
-    "zeta": 0.01,
-    "b_hub": 0.0,
-    "tau_min": -10.5,
-    "tau_max": 10.0,
-    "d_cos": 0.1,
-    "d_sin": 0.3,
-    "d_omega": 1.0,
-    "theta0": 1.0,
-    "dtheta0": 1.0,
-}
+#: The model's parameters. Defaults: the "paper scale" plant of docs/model.md with Example 1's
+#: scenario, so that the FMU used as it is is the plant of the paper's Example 1.
+PARAMETERS: tuple[Parameter, ...] = (
+    positive("J_hub", 0.1, "kg.m2", "Hub inertia"),
+    positive("L", 1.0, "m", "Link length"),
+    positive("rho", 0.2, "kg/m", "Link mass per unit length"),
+    positive("EI", 1.0, "N.m2", "Link flexural rigidity"),
+    nonnegative("m_tip", 0.0, "kg", "Point mass (payload) at the tip"),
+    Parameter("n_modes", 2, "1", "Number of assumed modes (1..3)", type="Integer", minimum=1,
+              maximum=3),
+    nonnegative("zeta", 0.01, "1", "Modal damping ratio"),
+    nonnegative("b_hub", 0.0, "N.m.s/rad", "Viscous hub friction"),
+    Parameter("tau_min", -10.5, "N.m", "Lower saturation bound of the actuator"),
+    Parameter("tau_max", 10.0, "N.m", "Upper saturation bound of the actuator"),
+    Parameter("d_cos", 0.1, "rad/s2", "Amplitude of d_cos cos(d_omega t)"),
+    Parameter("d_sin", 0.3, "rad/s2", "Amplitude of d_sin sin(theta)"),
+    Parameter("d_omega", 1.0, "rad/s", "Disturbance frequency"),
+    Parameter("theta0", 1.0, "rad", "Initial hub angle"),
+    Parameter("dtheta0", 1.0, "rad/s", "Initial hub angular velocity"),
+)
+
+#: Conditions on several parameters.
+RULES: tuple[CrossRule, ...] = (
+    CrossRule(("tau_min", "tau_max"), lambda lo, hi: lo < hi, "tau_min < tau_max"),
+)
+
+#: Default internal step of the RK4 integrator [s]; its accuracy: docs/model.md, "Integration".
+DEFAULT_MAX_INTERNAL_STEP = 2e-3
+
+#: The parameters of the integration across a communication step.
+INTEGRATOR_PARAMETERS: tuple[Parameter, ...] = (
+    enumeration("integrator", 1, "Integration method across a communication step",
+                (("rk4", "RK4"), ("dopri5", "Dormand-Prince 5(4)"))),
+    positive("max_internal_step", DEFAULT_MAX_INTERNAL_STEP, "s",
+             "Largest internal integration step (RK4 substep; cap of the adaptive step)"),
+    positive("rtol", 1e-8, "1", "Relative tolerance of the adaptive integrator"),
+    positive("atol", 1e-10, "1", "Absolute tolerance of the adaptive integrator"),
+)
+
+DEFAULT_PARAMETERS: dict[str, float] = declared.defaults(PARAMETERS)
 
 #: The plant's outputs, in the order of output_values() and of the FMU's declaration.
 OUTPUT_NAMES = ("theta", "dtheta", "ddtheta", "tip_deflection", "tip_angle", "tau_applied",
                 "tau_total", "Omega", "energy", "power_dissipated")
 
-#: Allowed range of each parameter, as (predicate, text). The text is what an error says.
-PARAMETER_RANGES: dict[str, tuple] = {
-    "J_hub": (lambda v: v > 0.0, "J_hub > 0"),
-    "L": (lambda v: v > 0.0, "L > 0"),
-    "rho": (lambda v: v > 0.0, "rho > 0"),
-    "EI": (lambda v: v > 0.0, "EI > 0"),
-    "m_tip": (lambda v: v >= 0.0, "m_tip >= 0"),
-    "n_modes": (lambda v: v in (1, 2, 3), "n_modes in 1..3"),
-    "zeta": (lambda v: v >= 0.0, "zeta >= 0"),
-    "b_hub": (lambda v: v >= 0.0, "b_hub >= 0"),
-    "tau_min": (lambda v: True, "tau_min < tau_max"),
-    "tau_max": (lambda v: True, "tau_max > tau_min"),
-    "d_cos": (lambda v: True, "any finite value"),
-    "d_sin": (lambda v: True, "any finite value"),
-    "d_omega": (lambda v: True, "any finite value"),
-    "theta0": (lambda v: True, "any finite value"),
-    "dtheta0": (lambda v: True, "any finite value"),
-}
-
 
 def validate_parameters(values: dict[str, float]) -> list[str]:
-    """Return one message per invalid parameter, naming it, its value and its allowed range.
-
-    An empty list means the parameters describe a valid plant. NaN and infinity are rejected
-    for every parameter; ``tau_min >= tau_max`` is reported on ``tau_min``.
-    """
-    problems = []
-    for name, (predicate, allowed) in PARAMETER_RANGES.items():
-        value = values[name]
-        if not math.isfinite(value):
-            problems.append(f"parameter {name} = {value} is not finite: allowed {allowed}")
-        elif not predicate(value):
-            problems.append(f"parameter {name} = {value} is out of range: allowed {allowed}")
-    tau_min, tau_max = values["tau_min"], values["tau_max"]
-    if math.isfinite(tau_min) and math.isfinite(tau_max) and tau_min >= tau_max:
-        problems.append(
-            f"parameter tau_min = {tau_min} is out of range: allowed tau_min < tau_max "
-            f"(tau_max = {tau_max})"
-        )
-    return problems
+    """One message per bad model parameter, naming it, its value and what is allowed."""
+    return declared.validate(PARAMETERS, values, RULES, "FlexibleLinkPlant model")
 
 
 def mode_shape_at_tip(i: int) -> float:
-    """phi_i(L) for the clamped-free mode i (0-based): 2 (-1)^i, closed form of plant.md."""
+    """phi_i(L) for the clamped-free mode i (0-based): 2 (-1)^i, closed form (docs/model.md)."""
     return 2.0 if i % 2 == 0 else -2.0
 
 
@@ -133,20 +105,15 @@ class FlexibleLinkModel:
         "mr0",
         "n",
         "omega_clamped",
+        "phi_tip",
         "sm_den",
         "tau_max",
         "tau_min",
         "theta0",
-        "u",
     )
 
     def __init__(self, values: dict[str, float] | None = None) -> None:
-        p = dict(DEFAULT_PARAMETERS)
-        if values:
-            p.update(values)
-        problems = validate_parameters(p)
-        if problems:
-            raise ValueError("; ".join(problems))
+        p = declared.checked_values(PARAMETERS, values or {}, RULES, "FlexibleLinkPlant model")
         n = int(p["n_modes"])
         length, rho, ei = p["L"], p["rho"], p["EI"]
         m_tip, zeta = p["m_tip"], p["zeta"]
@@ -158,18 +125,18 @@ class FlexibleLinkModel:
         self.theta0, self.dtheta0 = p["theta0"], p["dtheta0"]
         self.J_t = p["J_hub"] + rho * length**3 / 3.0 + m_tip * length**2
         self.a = rho * length                      # diagonal part of M
-        self.m_tip = m_tip                         # rank-one part of M: m_tip u u'
-        self.u = [mode_shape_at_tip(i) for i in range(n)]
+        self.m_tip = m_tip                         # rank-one part of M: m_tip phi_tip phi_tip'
+        self.phi_tip = [mode_shape_at_tip(i) for i in range(n)]
         self.omega_clamped = [
             (MODE_ROOTS[i] / length) ** 2 * math.sqrt(ei / rho) for i in range(n)
         ]
         self.h = [
-            rho * 2.0 * length**2 / MODE_ROOTS[i] ** 2 + m_tip * length * self.u[i]
+            rho * 2.0 * length**2 / MODE_ROOTS[i] ** 2 + m_tip * length * self.phi_tip[i]
             for i in range(n)
         ]
         self.k = [w * w * self.a for w in self.omega_clamped]
         self.dmp = [2.0 * zeta * w * self.a for w in self.omega_clamped]
-        self.sm_den = self.a + m_tip * sum(ui * ui for ui in self.u)
+        self.sm_den = self.a + m_tip * sum(ui * ui for ui in self.phi_tip)
         self.c = self.solve_mass(self.h)           # M^-1 h, constant
         self.hMh = sum(hi * ci for hi, ci in zip(self.h, self.c))
         self.mr0 = self.J_t - self.hMh             # M_r*(0)
@@ -179,15 +146,15 @@ class FlexibleLinkModel:
 
     # -- linear algebra in closed form ------------------------------------------------------
     def solve_mass(self, v: list[float]) -> list[float]:
-        """M^-1 v for M = a I + m_tip u u' (Sherman-Morrison)."""
+        """M^-1 v for M = a I + m_tip phi_tip phi_tip' (Sherman-Morrison)."""
         m = self.m_tip
         if m == 0.0:
             inv_a = 1.0 / self.a
             return [vi * inv_a for vi in v]
-        uv = sum(ui * vi for ui, vi in zip(self.u, v))
+        uv = sum(ui * vi for ui, vi in zip(self.phi_tip, v))
         corr = m * uv / self.sm_den
         inv_a = 1.0 / self.a
-        return [(vi - corr * ui) * inv_a for vi, ui in zip(v, self.u)]
+        return [(vi - corr * ui) * inv_a for vi, ui in zip(v, self.phi_tip)]
 
     def mass_times(self, v: list[float]) -> list[float]:
         """M v."""
@@ -195,12 +162,12 @@ class FlexibleLinkModel:
         a = self.a
         if m == 0.0:
             return [a * vi for vi in v]
-        uv = m * sum(ui * vi for ui, vi in zip(self.u, v))
-        return [a * vi + uv * ui for vi, ui in zip(v, self.u)]
+        uv = m * sum(ui * vi for ui, vi in zip(self.phi_tip, v))
+        return [a * vi + uv * ui for vi, ui in zip(v, self.phi_tip)]
 
     # -- the model ---------------------------------------------------------------------------
     def initial_state(self) -> list[float]:
-        """x(0): theta0, dtheta0, undeflected and at rest (plant.md's example scenarios)."""
+        """x(0): theta0, dtheta0, undeflected and at rest (the example scenarios)."""
         return [self.theta0, self.dtheta0] + [0.0] * (2 * self.n)
 
     def saturate(self, tau: float) -> float:
@@ -248,7 +215,7 @@ class FlexibleLinkModel:
             hd += hi * di
             elastic += cki * di + cdi * vi
         if m != 0.0:
-            u = self.u
+            u = self.phi_tip
             ud = sum(ui * di for ui, di in zip(u, delta))
             uv = sum(ui * vi for ui, vi in zip(u, ddelta))
             dmd = a * d_dot_d + m * ud * ud
@@ -266,8 +233,8 @@ class FlexibleLinkModel:
         w2 = w * w
         inv_a = 1.0 / a
         if m != 0.0:
-            corr = m * sum(ui * ri for ui, ri in zip(self.u, rhs)) / self.sm_den
-            rhs = [ri - corr * ui for ri, ui in zip(rhs, self.u)]
+            corr = m * sum(ui * ri for ui, ri in zip(self.phi_tip, rhs)) / self.sm_den
+            rhs = [ri - corr * ui for ri, ui in zip(rhs, self.phi_tip)]
         out = [w, ddtheta]
         out.extend(ddelta)
         out.extend([w2 * di - ci * ddtheta - ri * inv_a
@@ -277,10 +244,10 @@ class FlexibleLinkModel:
     def tip_deflection(self, x: list[float]) -> float:
         """w(L, t) = sum phi_i(L) delta_i [m]."""
         n = self.n
-        return sum(self.u[i] * x[2 + i] for i in range(n))
+        return sum(self.phi_tip[i] * x[2 + i] for i in range(n))
 
     def energy(self, x: list[float]) -> float:
-        """E = 1/2 (J_t + d'Md) w^2 + w h'd' + 1/2 d''M d' + 1/2 d'K d [J] (plant.md)."""
+        """E = 1/2 (J_t + d'Md) w^2 + w h'd' + 1/2 d''M d' + 1/2 d'K d [J] (docs/model.md)."""
         n = self.n
         w = x[1]
         delta = x[2:2 + n]
@@ -289,8 +256,8 @@ class FlexibleLinkModel:
         dmd = a * sum(di * di for di in delta)
         vmv = a * sum(vi * vi for vi in ddelta)
         if self.m_tip != 0.0:
-            ud = sum(ui * di for ui, di in zip(self.u, delta))
-            uv = sum(ui * vi for ui, vi in zip(self.u, ddelta))
+            ud = sum(ui * di for ui, di in zip(self.phi_tip, delta))
+            uv = sum(ui * vi for ui, vi in zip(self.phi_tip, ddelta))
             dmd += self.m_tip * ud * ud
             vmv += self.m_tip * uv * uv
         return (
@@ -335,7 +302,7 @@ class FlexibleLinkModel:
         for i in range(n):
             di = x[2 + i]
             vi = x[2 + n + i]
-            ui = self.u[i]
+            ui = self.phi_tip[i]
             d_dot_d += di * di
             v_dot_v += vi * vi
             hv += self.h[i] * vi
@@ -526,13 +493,13 @@ def linearised_frequencies(model: FlexibleLinkModel) -> list[float]:
 
     With theta free, the hub row gives theta'' = -h'd''/J_t, so the modes obey
     (M - h h'/J_t) d'' + K d = 0. The symmetric form K^-1/2 (M - h h'/J_t) K^-1/2 has
-    eigenvalues 1/w^2. For the default plant this gives 10.05 and 49.68 rad/s (plant.md).
+    eigenvalues 1/w^2. For the default plant this gives 10.05 and 49.68 rad/s (docs/model.md).
     """
     n = model.n
     mass = [[0.0] * n for _ in range(n)]
     for i in range(n):
         for j in range(n):
-            m_ij = (model.a if i == j else 0.0) + model.m_tip * model.u[i] * model.u[j]
+            m_ij = (model.a if i == j else 0.0) + model.m_tip * model.phi_tip[i] * model.phi_tip[j]
             mass[i][j] = m_ij - model.h[i] * model.h[j] / model.J_t
     scale = [1.0 / math.sqrt(k) for k in model.k]
     sym = [[scale[i] * mass[i][j] * scale[j] for j in range(n)] for i in range(n)]

@@ -1,8 +1,8 @@
 """ReferenceGenerator: the FMI 2.0 co-simulation adapter of the reference trajectories.
 
 Outputs depend on time only: at each communication point they are r(t), r'(t), r''(t) of
-``reference_trajectories``; doStep just moves the time. The shared FMI glue is shipped as
-``flexcosim_reference_glue`` (see fmus/common/fmu_glue.py).
+``reference_trajectories`` (parameters: ``reference_trajectories.PARAMETERS``); doStep just
+moves the time.
 """
 
 from __future__ import annotations
@@ -10,9 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 import reference_trajectories as traj
-from flexcosim_reference_glue import FlexcosimSlave, Variable
-
-_P = traj.DEFAULT_PARAMETERS
+from flexcosim_reference_glue import FlexcosimSlave, Variable, parameter_variables
 
 
 class ReferenceGenerator(FlexcosimSlave):
@@ -26,21 +24,9 @@ class ReferenceGenerator(FlexcosimSlave):
         Variable("r", "output", "rad", "Reference hub angle"),
         Variable("dr", "output", "rad/s", "First derivative of the reference"),
         Variable("ddr", "output", "rad/s2", "Second derivative of the reference"),
-        Variable("shape", "parameter", "1",
-                 "1 = sine, 2 = rest-to-rest quintic move, 3 = constant", _P["shape"], kind="Integer"),
-        Variable("amplitude", "parameter", "rad", "Sine amplitude, or size of the move", _P["amplitude"]),
-        Variable("omega", "parameter", "rad/s", "Sine angular frequency", _P["omega"]),
-        Variable("phase", "parameter", "rad", "Sine phase", _P["phase"]),
-        Variable("offset", "parameter", "rad", "Constant offset (start of the move)", _P["offset"]),
-        Variable("t_start", "parameter", "s", "Start time of the move (shape 2)", _P["t_start"]),
-        Variable("duration", "parameter", "s", "Duration of the move (shape 2)", _P["duration"]),
+        *parameter_variables(traj.PARAMETERS),
     )
-
-    def setup_experiment(self, start_time: float, stop_time: Any = None, tolerance: Any = None) -> None:
-        self.time = start_time
-
-    def check_parameters(self, values: dict[str, Any]) -> list[str]:
-        return traj.validate_parameters(values)
+    PARAMETERS = traj.PARAMETERS
 
     def start_model(self, values: dict[str, Any]) -> None:
         self.trajectory_parameters = dict(values)

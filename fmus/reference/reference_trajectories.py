@@ -1,46 +1,37 @@
 """Reference trajectories r(t), r'(t), r''(t) for the controller (pure, standard library only).
 
-Shipped inside ReferenceGenerator.fmu as a top-level module (hence the project-unique name).
-
-Shapes (parameter ``shape``):
-
-1. sine: ``r = offset + amplitude sin(omega t + phase)``, the paper's ``r = sin t`` by default;
-2. rest-to-rest move: a quintic polynomial from ``offset`` to ``offset + amplitude``, starting
-   at ``t_start`` and lasting ``duration``; position, velocity and acceleration are continuous
-   (zero velocity and acceleration at both ends), the usual point-to-point motion for a
-   flexible arm, which a step would excite violently;
-3. constant: ``r = offset`` (regulation).
+Shipped inside ReferenceGenerator.fmu. Shapes (parameter ``shape``): a sine (the paper's
+r = sin t by default), a rest-to-rest quintic move (continuous position, velocity and
+acceleration, the usual point-to-point motion for a flexible arm), a constant. ``PARAMETERS``
+declares the parameters once. Formulas: docs/model.md, "Reference".
 """
 
 from __future__ import annotations
 
 import math
 
-SHAPES = {1: "sine", 2: "rest-to-rest quintic move", 3: "constant"}
+import flexcosim_parameters as declared
+from flexcosim_parameters import Parameter, enumeration, positive
 
-DEFAULT_PARAMETERS: dict[str, float] = {
-    "shape": 1,
-    "amplitude": 1.0,
-    "omega": 1.0,
-    "phase": 0.0,
-    "offset": 0.0,
-    "t_start": 0.0,
-    "duration": 2.0,
-}
+#: The shapes: (name, description), the items of the ``shape`` enumeration (1, 2, 3).
+SHAPES = (("sine", "sine"), ("move", "rest-to-rest quintic move"), ("constant", "constant"))
+
+PARAMETERS: tuple[Parameter, ...] = (
+    enumeration("shape", 1, "Reference shape", SHAPES),
+    Parameter("amplitude", 1.0, "rad", "Sine amplitude, or size of the move"),
+    Parameter("omega", 1.0, "rad/s", "Sine angular frequency"),
+    Parameter("phase", 0.0, "rad", "Sine phase"),
+    Parameter("offset", 0.0, "rad", "Constant offset (start of the move)"),
+    Parameter("t_start", 0.0, "s", "Start time of the move (shape 2)"),
+    positive("duration", 2.0, "s", "Duration of the move (shape 2)"),
+)
+
+DEFAULT_PARAMETERS: dict[str, float] = declared.defaults(PARAMETERS)
 
 
 def validate_parameters(values: dict[str, float]) -> list[str]:
-    """One message per invalid parameter, naming it, its value and the allowed range."""
-    problems = []
-    for name, value in values.items():
-        if isinstance(value, float) and not math.isfinite(value):
-            problems.append(f"parameter {name} = {value} is not finite")
-    if values["shape"] not in SHAPES:
-        problems.append(f"parameter shape = {values['shape']} is out of range: allowed 1 (sine), "
-                        "2 (rest-to-rest move) or 3 (constant)")
-    if not values["duration"] > 0.0:
-        problems.append(f"parameter duration = {values['duration']} is out of range: allowed > 0")
-    return problems
+    """One message per invalid parameter, naming it, its value and what is allowed."""
+    return declared.validate(PARAMETERS, values, (), "ReferenceGenerator")
 
 
 def reference(t: float, p: dict[str, float]) -> tuple[float, float, float]:
