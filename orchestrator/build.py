@@ -10,8 +10,10 @@ descriptions are declared once.
 
 from __future__ import annotations
 
+import ast
 import importlib
 import importlib.util
+import math
 import re
 import shutil
 import struct
@@ -81,6 +83,7 @@ UNIT_DEFINITIONS: dict[str, dict[str, int] | None] = {
     "N.m/(rad.s)": {"kg": 1, "m": 2, "s": -3, "rad": -1},
     "1/s2": {"s": -2},
     "1/s3": {"s": -3},
+    "s2": {"s": 2},
     # Gains of the super-twisting law multiply |s|^(1/2): FMI 2.0 base-unit exponents are
     # integers, so these units are declared by name only (no BaseUnit).
     "rad^0.5/s": None,
@@ -91,6 +94,27 @@ UNIT_DEFINITIONS: dict[str, dict[str, int] | None] = {
 
 class BuildError(RuntimeError):
     """A build step failed; the message says which FMU and why."""
+
+
+def source_module(folder: str, name: str) -> object:
+    """Import a pure module of fmus/<folder> without leaving it (or its imports) in sys.modules.
+
+    The FMUs loaded later in this process import their own copies of these modules.
+    """
+    before = set(sys.modules)
+    paths = [str(FMU_SOURCES / folder), str(FMU_SOURCES / "common")]
+    sys.path[:0] = paths
+    try:
+        return importlib.import_module(name)
+    finally:
+        del sys.path[:len(paths)]
+        for added in set(sys.modules) - before:
+            del sys.modules[added]
+
+
+def _start_text(value: object, fmi_type: str) -> str:
+    """A start attribute that the FMU reads back as exactly ``value`` (fmus/common)."""
+    return source_module("common", "flexcosim_parameters").start_text(value, fmi_type)
 
 
 def _load_adapter_class(stage: Path, spec: FmuSpec) -> type:
@@ -106,6 +130,41 @@ def _load_adapter_class(stage: Path, spec: FmuSpec) -> type:
     return getattr(module, spec.model_name)
 
 
+#: Write the selectors (law, observer, integrator, shape, ...) as FMI Enumerations with their
+#: items. Off: libcosim and ecos ignore Enumeration variables ("FMI 2.0 Enumeration variable
+#: type not supported, variable ... will be ignored"), so these hosts could no longer select
+#: a law; the selectors are Integers with min/max and the items in their description.
+SELECTORS_AS_ENUMERATIONS = False
+
+
+def _bound(value: float, open_end: bool, inward: float, integral: bool) -> str:
+    """An FMI min/max attribute (closed): an open end is the nearest value inside."""
+    if integral:
+        return str(int(value))
+    return repr(math.nextafter(float(value), inward) if open_end else float(value))
+
+
+def _declare_range(type_element: ET.Element, parameter: object, spec: FmuSpec,
+                   type_definitions: ET.Element) -> None:
+    """min/max of a declared parameter; an Enumeration gets its items as a SimpleType."""
+    if parameter.type == "Boolean":
+        return
+    if parameter.type == "Enumeration" and SELECTORS_AS_ENUMERATIONS:
+        type_name = f"{spec.model_name}.{parameter.name}"
+        simple = ET.SubElement(type_definitions, "SimpleType", name=type_name)
+        enumeration = ET.SubElement(simple, "Enumeration")
+        for value, (item, text) in enumerate(parameter.items, start=1):
+            ET.SubElement(enumeration, "Item", name=item, value=str(value), description=text)
+        type_element.tag = "Enumeration"
+        type_element.set("declaredType", type_name)
+        return
+    integral = parameter.type in ("Integer", "Enumeration")
+    if math.isfinite(parameter.minimum):
+        type_element.set("min", _bound(parameter.minimum, parameter.min_open, math.inf, integral))
+    if math.isfinite(parameter.maximum):
+        type_element.set("max", _bound(parameter.maximum, parameter.max_open, -math.inf, integral))
+
+
 def complete_model_description(xml_text: bytes, variables: tuple, spec: FmuSpec) -> bytes:
     """Add units, descriptions, ModelStructure and DefaultExperiment to pythonfmu's XML."""
     root = ET.fromstring(xml_text)
@@ -114,15 +173,19 @@ def complete_model_description(xml_text: bytes, variables: tuple, spec: FmuSpec)
     scalar_variables = list(model_variables)
     index_of = {}
     used_units = set()
+    type_definitions = ET.Element("TypeDefinitions")
     for index, element in enumerate(scalar_variables, start=1):
         name = element.get("name")
         declared = by_name[name]
         index_of[name] = index
         element.set("description", declared.description)
         type_element = element[0]
-        if type_element.tag == "Real":
+        if type_element.tag == "Real" and declared.unit:
             type_element.set("unit", declared.unit)
             used_units.add(declared.unit)
+        if declared.parameter is not None:
+            _declare_range(type_element, declared.parameter, spec, type_definitions)
+            type_element.set("start", _start_text(declared.start, type_element.tag))
     # UnitDefinitions come first among the children of fmiModelDescription (FMI 2.0 schema).
     unit_definitions = ET.Element("UnitDefinitions")
     for unit in sorted(used_units):
@@ -134,6 +197,8 @@ def complete_model_description(xml_text: bytes, variables: tuple, spec: FmuSpec)
             ET.SubElement(unit_element, "BaseUnit", {k: str(v) for k, v in exponents.items()})
     co_simulation = root.find("CoSimulation")
     root.insert(list(root).index(co_simulation) + 1, unit_definitions)
+    if len(type_definitions):  # TypeDefinitions follow UnitDefinitions
+        root.insert(list(root).index(unit_definitions) + 1, type_definitions)
     # DefaultExperiment goes after LogCategories, before ModelVariables.
     old = root.find("DefaultExperiment")
     if old is not None:
@@ -189,6 +254,7 @@ def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
         project_files.append(_stage_module(common / "flexcosim_parameters.py",
                                            stage / f"{spec.parameters_module}.py", spec))
         adapter_class = _load_adapter_class(stage, spec)
+        documentation = _documentation(adapter_class, spec)
         fmu_path = FmuBuilder.build_FMU(
             stage / spec.adapter,
             dest=out_dir / f"{spec.model_name}.fmu",
@@ -200,7 +266,26 @@ def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
                        spec.glue_module, spec.parameters_module):
             sys.modules.pop(module, None)
     _rewrite_model_description(Path(fmu_path), adapter_class.VARIABLES, spec)
+    _add_entries(Path(fmu_path), documentation)
     return Path(fmu_path)
+
+
+def _documentation(adapter_class: type, spec: FmuSpec) -> dict[str, bytes]:
+    """documentation/index.html and model.png of an FMU, from its adapter's tables."""
+    from orchestrator.fmu_documentation import index_html, model_png
+
+    source = (FMU_SOURCES / spec.folder / spec.adapter).read_text()
+    summary = ast.get_docstring(ast.parse(source)) or ""
+    page = index_html(spec.model_name, adapter_class.description, summary, adapter_class.VARIABLES)
+    return {"documentation/index.html": page.encode("utf-8"),
+            "model.png": model_png(spec.model_name, adapter_class.VARIABLES)}
+
+
+def _add_entries(fmu_path: Path, entries: dict[str, bytes]) -> None:
+    """Append files to a built FMU (a zip archive)."""
+    with zipfile.ZipFile(fmu_path, "a", zipfile.ZIP_DEFLATED) as archive:
+        for name, payload in entries.items():
+            archive.writestr(name, payload)
 
 
 def elf_symbol_offset(image: bytes, name: bytes) -> int:
@@ -267,22 +352,6 @@ def _rewrite_model_description(fmu_path: Path, variables: tuple, spec: FmuSpec) 
 SSP_SOURCES = REPO_ROOT / "ssp"
 
 
-def source_module(folder: str, name: str) -> object:
-    """Import a pure module of fmus/<folder> without leaving it (or its imports) in sys.modules.
-
-    The FMUs loaded later in this process import their own copies of these modules.
-    """
-    before = set(sys.modules)
-    paths = [str(FMU_SOURCES / folder), str(FMU_SOURCES / "common")]
-    sys.path[:0] = paths
-    try:
-        return importlib.import_module(name)
-    finally:
-        del sys.path[:len(paths)]
-        for added in set(sys.modules) - before:
-            del sys.modules[added]
-
-
 #: law number -> archive suffix (example1-atsmc.ssp, example1-cf-atsmc.ssp, ...), from the
 #: controller's law registry.
 LAW_SUFFIXES: dict[int, str] = {law.number: law.suffix
@@ -302,13 +371,44 @@ def ssp_name(example: int, law: int) -> str:
     return f"example{example}-{LAW_SUFFIXES[law]}.ssp"
 
 
+def with_start_values(fmu: Path, target: Path, values: dict) -> Path:
+    """A copy of ``fmu`` at ``target`` whose parameters start from ``values``.
+
+    Only the start attributes of modelDescription.xml change: the FMU's glue takes its
+    parameters' values from there, so a host that applies no parameter bindings (FMPy's
+    simulate_ssp, say) runs with ``values`` too.
+    """
+    with zipfile.ZipFile(fmu) as archive:
+        entries = [(info, archive.read(info.filename)) for info in archive.infolist()]
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as archive:
+        for info, payload in entries:
+            if info.filename == "modelDescription.xml":
+                payload = _replace_starts(payload, values, fmu.name)
+            archive.writestr(info, payload)
+    return target
+
+
+def _replace_starts(xml_text: bytes, values: dict, fmu_name: str) -> bytes:
+    root = ET.fromstring(xml_text)
+    elements = {element.get("name"): element for element in root.iter("ScalarVariable")}
+    for name, value in values.items():
+        element = elements.get(name)
+        if element is None or element.get("causality") != "parameter":
+            raise BuildError(f"{fmu_name}: no parameter '{name}' to start from {value!r}")
+        element[0].set("start", _start_text(value, element[0].tag))
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
+
+
 def build_systems(out: Path, fmu_dir: Path) -> list[Path]:
     """One .ssp archive per paper example and law, from ssp/closed-loop.ssd and the .ssv sets.
 
     The template is read with the built FMUs beside it (so that its connectors are checked
     against the FMUs' interfaces), each scenario's parameter sets are bound to the components
     and the law is selected; orchestrator.ssp writes the archive (FMUs in resources/, one
-    .ssv per component, every set named "default").
+    .ssv per component, every set named "default"). Each archive's FMUs are copies that start
+    from the archive's parameter values (``with_start_values``), for the hosts that ignore
+    the bindings.
     """
     from orchestrator.ssp import read_ssv, read_system, write_ssp
 
@@ -327,6 +427,10 @@ def build_systems(out: Path, fmu_dir: Path) -> list[Path]:
                 for component, ssv in sets.items():
                     system.components[component].parameters.update(read_ssv(SSP_SOURCES / ssv))
                 system.components["controller"].parameters["law"] = law
+                copies = stage / system.name
+                for component in system.components.values():
+                    component.fmu = with_start_values(component.fmu, copies / component.fmu.name,
+                                                      component.parameters)
                 written.append(write_ssp(system, out / ssp_name(example, law)))
     return written
 

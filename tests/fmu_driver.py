@@ -38,14 +38,18 @@ class DrivenFmu:
         self.time = start_time
 
     def set(self, name: str, value) -> None:
-        if self.types[name] == "Integer":
+        if self.types[name] in ("Integer", "Enumeration"):
             self.fmu.setInteger([self.vr[name]], [int(value)])
+        elif self.types[name] == "Boolean":
+            self.fmu.setBoolean([self.vr[name]], [bool(value)])
         else:
             self.fmu.setReal([self.vr[name]], [float(value)])
 
     def get(self, name: str) -> float:
-        if self.types[name] == "Integer":
+        if self.types[name] in ("Integer", "Enumeration"):
             return self.fmu.getInteger([self.vr[name]])[0]
+        if self.types[name] == "Boolean":
+            return self.fmu.getBoolean([self.vr[name]])[0]
         return self.fmu.getReal([self.vr[name]])[0]
 
     def get_many(self, names) -> list[float]:
@@ -85,6 +89,33 @@ _FAILING_RUN = textwrap.dedent("""
     except FMICallException as error:
         print("FMI ERROR", error)
 """)
+
+
+_MISUSE_RUN = textwrap.dedent("""
+    import sys
+    sys.path.insert(0, {tests!r})
+    from fmu_driver import DrivenFmu
+    from fmpy.fmi1 import FMICallException
+    driven = DrivenFmu({fmu!r}, start_time={start_time!r}, logging_on=True)
+    driven.step(driven.time, 0.001)
+    try:
+        {misuse}
+        print("NO ERROR")
+    except FMICallException as error:
+        print("FMI ERROR", error)
+    {after}
+""")
+
+
+def run_misuse_in_subprocess(fmu_path: Path, misuse: str, after: str = "pass",
+                             start_time: float = 0.0) -> subprocess.CompletedProcess:
+    """In a fresh Python process: initialise the FMU at ``start_time``, take one 1 ms step,
+    then run the one-line ``misuse`` on ``driven`` (a DrivenFmu) and print "FMI ERROR
+    <exception>" or "NO ERROR"; ``after`` runs next (one line, e.g. a read-back printed)."""
+    script = _MISUSE_RUN.format(tests=str(Path(__file__).parent), fmu=str(fmu_path),
+                                misuse=misuse, after=after, start_time=start_time)
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120)
 
 
 def run_failing_in_subprocess(fmu_path: Path, name: str, value: float, mode: str,

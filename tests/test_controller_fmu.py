@@ -24,6 +24,8 @@ regression shows at once, and never above the project's tracking goal (RMS e < 5
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from functools import cache
 from pathlib import Path
 
@@ -43,24 +45,27 @@ def reference(t: float) -> tuple[float, float, float]:
 
 
 def open_loop(built: Path, law: int, plant_start: dict | None = None,
-              controller_start: dict | None = None) -> tuple[DrivenFmu, DrivenFmu]:
+              controller_start: dict | None = None,
+              inputs_in_initialisation: bool = True) -> tuple[DrivenFmu, DrivenFmu]:
     """Plant and controller instances, the controller's inputs set in initialisation mode
-    from the plant's outputs at t = 0 and r(0) (see the module docstring)."""
+    from the plant's outputs at t = 0 and r(0) (see the module docstring), or not at all."""
     plant = DrivenFmu(built / "fmus" / "FlexibleLinkPlant.fmu", "plant", plant_start)
     theta, tau_applied = plant.get_many(["theta", "tau_applied"])
     r, dr, ddr = reference(0.0)
-    start = {"law": law, **(controller_start or {}),
-             "y": theta, "r": r, "dr": dr, "ddr": ddr, "tau_applied": tau_applied}
+    start = {"law": law, **(controller_start or {})}
+    if inputs_in_initialisation:
+        start.update(y=theta, r=r, dr=dr, ddr=ddr, tau_applied=tau_applied)
     controller = DrivenFmu(built / "fmus" / "NesoAtsmcController.fmu", "controller", start)
     return plant, controller
 
 
-def gauss_seidel_loop(built: Path, law: int, stop: float = 20.0, h: float = STEP) -> dict:
+def gauss_seidel_loop(built: Path, law: int, stop: float = 20.0, h: float = STEP,
+                      inputs_in_initialisation: bool = True) -> dict:
     """The controller in the loop, zero delay: at each point t_k read plant theta and
     tau_applied, set the controller's y, r, dr, ddr, tau_applied, read u (direct
     feedthrough), set the plant's tau = u, read the plant's Omega and tau_applied for the
     record, then step both across [t_k, t_k + h]. Returns the series at the points t_k."""
-    plant, controller = open_loop(built, law)
+    plant, controller = open_loop(built, law, inputs_in_initialisation=inputs_in_initialisation)
     c_in = [controller.vr[n] for n in CONTROLLER_INPUTS]
     c_out = [controller.vr[n] for n in ("u", "e", "Omega_hat")]
     p_feedback = [plant.vr[n] for n in ("theta", "tau_applied")]
@@ -81,6 +86,36 @@ def gauss_seidel_loop(built: Path, law: int, stop: float = 20.0, h: float = STEP
     controller.close()
     plant.close()
     return dict(zip(("t", "e", "u", "Omega_hat", "Omega", "tau_applied"), rows.T))
+
+
+def jacobi_loop(built: Path, law: int, stop: float, h: float = STEP,
+                inputs_in_initialisation: bool = True) -> dict:
+    """The loop as a Jacobi host runs it: at each t_k read every output (u from the inputs
+    of t_(k-1)), then set every input, then step both. Without inputs in initialisation
+    mode the host sets the controller's inputs once after exitInitializationMode, before it
+    reads anything. Returns the series at the points t_k."""
+    plant, controller = open_loop(built, law, inputs_in_initialisation=inputs_in_initialisation)
+    c_in = [controller.vr[n] for n in CONTROLLER_INPUTS]
+    c_out = [controller.vr[n] for n in ("u", "e", "x1_hat")]
+    p_out = [plant.vr[n] for n in ("theta", "tau_applied")]
+    p_tau = [plant.vr["tau"]]
+    if not inputs_in_initialisation:
+        theta, tau_applied = plant.fmu.getReal(p_out)
+        controller.fmu.setReal(c_in, [theta, *reference(0.0), tau_applied])
+    n = round(stop / h)
+    rows = np.empty((n, 5))
+    for k in range(n):
+        t = k * h
+        theta, tau_applied = plant.fmu.getReal(p_out)
+        u, e, x1_hat = controller.fmu.getReal(c_out)
+        controller.fmu.setReal(c_in, [theta, *reference(t), tau_applied])
+        plant.fmu.setReal(p_tau, [u])
+        rows[k] = (t, e, u, x1_hat, theta)
+        controller.step(t, h)
+        plant.step(t, h)
+    controller.close()
+    plant.close()
+    return dict(zip(("t", "e", "u", "x1_hat", "theta"), rows.T))
 
 
 @cache
@@ -398,3 +433,97 @@ def test_law2_u_is_continuous_and_law1_u_switches(built: Path) -> None:
     assert law2[0] < 1.0 and law2[1] / law2[0] < 0.35, law2
     lower = 2.0 * 5.0 / (2.0 * 9.970)
     assert min(law1) > lower and law1[1] / law1[0] > 0.7, law1
+
+
+# -- the start does not depend on the host ---------------------------------------------------
+
+@pytest.mark.parametrize("law", [1, 2])
+@pytest.mark.parametrize("loop", [gauss_seidel_loop, jacobi_loop])
+def test_start_does_not_depend_on_when_the_host_sets_the_inputs(built: Path, loop, law: int) -> None:
+    """Example 1 for 2 s through FMPy's low-level API: the controller's inputs set in
+    initialisation mode, or only after exitInitializationMode and before the first doStep,
+    give bit-identical runs (the observer and the law start from the inputs at the first
+    doStep). Starting from the inputs at exitInitializationMode instead, the second order
+    would start x1_hat from y = 0 while the hub is at 1 rad."""
+    in_initialisation = loop(built, law, stop=2.0, inputs_in_initialisation=True)
+    after = loop(built, law, stop=2.0, inputs_in_initialisation=False)
+    for name, values in in_initialisation.items():
+        assert np.array_equal(values, after[name]), name
+
+
+# -- archives in a host that ignores parameter bindings: FMPy's simulate_ssp -----------------
+
+def _simulate_ssp_and_ours(archive: Path, tmp_path: Path, stop: float = 5.0) -> tuple:
+    """simulate_ssp's run and our master's Jacobi run of ``archive`` at 1 ms. simulate_ssp
+    stamps row t with the values after the step from t: its row k is compared with our k + 1."""
+    from fmpy.ssp.simulation import simulate_ssp
+
+    theirs = simulate_ssp(str(archive), stop_time=stop, step_size=STEP)
+    csv_path = tmp_path / f"{archive.stem}.csv"
+    subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(archive), "--stop-time",
+                    str(stop), "--step", str(STEP), "--algorithm", "jacobi", "--output",
+                    str(csv_path)], check=True, capture_output=True, cwd=Path(__file__).parents[1])
+    ours = np.genfromtxt(csv_path, delimiter=",", names=True, deletechars="")
+    n = len(theirs)
+    return theirs, ours[1:n + 1]
+
+
+def _zero_start_variant(built: Path, name: str, tmp_path: Path) -> Path:
+    """The archive with the plant at rest at 0 and the observer's initial estimates 0: the
+    zeros simulate_ssp feeds every input at its first step are then the true values."""
+    from orchestrator.build import with_start_values
+    from orchestrator.ssp import read_system, write_ssp
+
+    system = read_system(built / "ssp" / name)
+    system.components["plant"].parameters.update(theta0=0.0, dtheta0=0.0)
+    system.components["controller"].parameters.update(x2_hat0=0.0, Omega_hat0=0.0)
+    for component in system.components.values():
+        component.fmu = with_start_values(component.fmu, tmp_path / "copies" / name / component.fmu.name,
+                                          component.parameters)
+    return write_ssp(system, tmp_path / name)
+
+
+def test_simulate_ssp_runs_the_archive_law_and_gains(built: Path, tmp_path: Path) -> None:
+    """simulate_ssp applies no parameter binding; the archive's FMU copies start from the
+    archive's values, so it runs law 2 with Example 1's gains: after 1 s its hub angle agrees
+    with our master's Jacobi run within 2e-4 rad (measured 6.6e-5), while the law-1 archive
+    stays 1e-3 rad or more away from that run. Example 1 is started at rest at 0 here:
+    simulate_ssp feeds 0 to every input at its first step, so on the shipped archives (hub at
+    1 rad) the controller starts from y = 0, and law 2 then winds up and diverges."""
+    law2, ours = _simulate_ssp_and_ours(_zero_start_variant(built, "example1-cf-atsmc.ssp",
+                                                            tmp_path), tmp_path)
+    law1, _ = _simulate_ssp_and_ours(_zero_start_variant(built, "example1-atsmc.ssp", tmp_path),
+                                     tmp_path)
+    after = law2["time"] >= 1.0
+    assert np.max(np.abs(law2["plant.theta"] - ours["plant.theta"])[after]) <= 2e-4
+    assert np.max(np.abs(law1["plant.theta"] - ours["plant.theta"])[after]) >= 1e-3
+
+
+def test_simulate_ssp_runs_the_shipped_law_1_archive(built: Path, tmp_path: Path) -> None:
+    """example1-atsmc.ssp as shipped: after 3 s simulate_ssp's hub angle is within 2e-2 rad of
+    our Jacobi run (measured 8.9e-3: law 1 chatters under Jacobi, and simulate_ssp's first
+    step feeds y = 0 while the hub is at 1 rad)."""
+    theirs, ours = _simulate_ssp_and_ours(built / "ssp" / "example1-atsmc.ssp", tmp_path)
+    after = theirs["time"] >= 3.0
+    assert np.max(np.abs(theirs["plant.theta"] - ours["plant.theta"])[after]) <= 2e-2
+
+
+def test_archive_fmu_copies_start_from_the_archive_values(built: Path, tmp_path: Path) -> None:
+    """In every archive, each FMU copy's modelDescription.xml declares the archive's bound
+    values as start values (read back exactly as the glue reads them)."""
+    from fmpy import read_model_description
+
+    from orchestrator.ssp import read_system
+
+    for archive in sorted((built / "ssp").glob("*.ssp")):
+        system = read_system(archive)
+        for component in system.components.values():
+            variables = {v.name: v for v in read_model_description(str(component.fmu)).modelVariables}
+            for name, value in component.parameters.items():
+                start = variables[name].start
+                if variables[name].type == "Real":
+                    assert float(start) == value, (archive.name, name)
+                elif variables[name].type == "Boolean":
+                    assert (start == "true") == value, (archive.name, name)
+                else:
+                    assert int(start) == value, (archive.name, name)

@@ -270,7 +270,8 @@ def test_defaults_are_valid_and_follow_table_1() -> None:
     assert d["g0"] == 9.970 and d["Omega_hat0"] == 1.0
     assert len({p.name for p in laws.PARAMETERS}) == len(laws.PARAMETERS)
     for parameter in laws.PARAMETERS:
-        assert parameter.unit and parameter.description and parameter.allowed()
+        assert parameter.description and parameter.allowed()
+        assert parameter.unit or parameter.type != "Real" or "[unit: " in parameter.description
 
 
 def test_law_registry_numbers_the_law_parameter() -> None:

@@ -17,16 +17,25 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
-from fmu_driver import DrivenFmu, run_failing_in_subprocess
+from fmu_driver import DrivenFmu, run_failing_in_subprocess, run_misuse_in_subprocess
 
 STEP = 1e-3
 
 #: FMU -> (inputs driven by test signals, outputs to compare, bad parameter cases
 #: (name, value, words the message must contain)).
+#: FMU -> (a Real parameter, its default; an Integer or Enumeration parameter, its default).
+FIXED_PARAMETERS = {
+    "FlexibleLinkPlant": (("L", 1.0), ("n_modes", 2)),
+    "NesoAtsmcController": (("kp", 15.0), ("law", 1)),
+    "ReferenceGenerator": (("omega", 1.0), ("shape", 1)),
+}
+
 FMUS = {
     "FlexibleLinkPlant": (
         ["tau", "tau_ext"], ["theta", "dtheta", "tip_deflection", "Omega", "energy"],
-        [("n_modes", 5, "n_modes must be an integer in 1..3"), ("EI", -1.0, "EI must be > 0")],
+        [("n_modes", 5, "n_modes must be an integer in 1..3"), ("EI", -1.0, "EI must be > 0"),
+         ("zeta", 1e6, "zeta must be in [0, 1]"),  # theta ~ 1e31 after two steps otherwise
+         ("max_internal_step", 0.1, "RK4 (integrator 1) needs max_internal_step")],
     ),
     "NesoAtsmcController": (
         ["y", "r", "dr", "ddr", "tau_applied"],
@@ -34,7 +43,7 @@ FMUS = {
         [("q", 2, "q and p must be positive odd integers with q < p"),
          ("p", 4, "q and p must be positive odd integers with q < p"),
          ("q", 11, "q and p must be positive odd integers with q < p"),
-         ("alpha", 1.5, "alpha must be in (0, 1)"), ("delta", 0.0, "delta must be > 0"),
+         ("alpha", 1.5, "alpha must be in (0, 1)"), ("delta", 0.0, "delta must be in [1e-05, 1000]"),
          ("law", 6, "law must be one of 1 (atsmc), 2 (cf-atsmc), 3 (astsmc), 4 (ladrc), 5 (pid)"),
          ("K", -1.0, "K must be > 0"),
          ("g0", float("inf"), "not finite")],
@@ -42,7 +51,8 @@ FMUS = {
     "ReferenceGenerator": (
         [], ["r", "dr", "ddr"],
         [("shape", 9, "shape must be one of 1 (sine), 2 (move), 3 (constant)"), ("duration", 0.0, "duration"),
-         ("omega", float("nan"), "not finite")],
+         ("omega", float("nan"), "not finite"),
+         ("omega", 1e300, "omega must be in [-1000, 1000]")],  # ddr = inf otherwise
     ),
 }
 
@@ -67,10 +77,43 @@ def test_validate_units_and_descriptions(built: Path, name: str) -> None:
     units = {u.name for u in md.unitDefinitions}
     for variable in md.modelVariables:
         assert variable.description, variable.name
-        if variable.type == "Real":
-            assert variable.unit in units, variable.name
+        if variable.type == "Real":  # a unit FMI can express, or the unit in the description
+            assert variable.unit in units or "[unit: " in variable.description, variable.name
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
     assert md.defaultExperiment is not None and md.defaultExperiment.stopTime == "20.0"
+
+
+def test_model_description_declares_ranges_types_and_license(built: Path) -> None:
+    """min/max from the parameter declarations (an open end is the nearest double inside),
+    selectors as Integers with their range, flags as Booleans, license and copyright."""
+    for name in FMUS:
+        md = read_model_description(str(fmu_path(built, name)))
+        assert md.license == "MIT" and "flexcosim" in md.copyright
+    controller = {v.name: v for v in read_model_description(
+        str(fmu_path(built, "NesoAtsmcController"))).modelVariables}
+    assert controller["use_measured_torque"].type == "Boolean"
+    assert (controller["law"].type, controller["law"].min, controller["law"].max) == ("Integer", "1", "5")
+    assert "5 = PID" in controller["law"].description
+    assert 0.0 < float(controller["alpha"].min) < 1e-300
+    assert float(controller["alpha"].max) == math.nextafter(1.0, 0.0)
+    assert (controller["delta"].min, controller["delta"].max) == ("1e-05", "1000.0")
+    assert controller["kp"].max is None
+    plant = {v.name: v for v in read_model_description(
+        str(fmu_path(built, "FlexibleLinkPlant"))).modelVariables}
+    assert (plant["zeta"].min, plant["zeta"].max) == ("0.0", "1.0")
+    assert (plant["n_modes"].min, plant["n_modes"].max) == ("1", "3")
+
+
+@pytest.mark.parametrize("name", sorted(FMUS))
+def test_fmu_carries_its_documentation_and_icon(built: Path, name: str) -> None:
+    """documentation/index.html lists every variable with its range; model.png is a PNG."""
+    with zipfile.ZipFile(fmu_path(built, name)) as archive:
+        page = archive.read("documentation/index.html").decode("utf-8")
+        icon = archive.read("model.png")
+    assert icon.startswith(b"\x89PNG")
+    for variable in read_model_description(str(fmu_path(built, name))).modelVariables:
+        assert f"<td>{variable.name}</td>" in page, variable.name
+    assert "How to host it" in page and "must be" in page
 
 
 def test_module_names_are_unique_across_fmus(built: Path) -> None:
@@ -168,3 +211,55 @@ def test_shipped_binary_has_the_double_release_patched(built: Path, name: str) -
     assert len(original) == len(shipped)
     differing = sum(a != b for a, b in zip(original, shipped))
     assert differing == 1, "only the first byte after endbr64 changes"
+
+
+# -- misuse: an FMI error with a message, the instance's values unchanged -----------------------
+
+def _assert_refused(result: subprocess.CompletedProcess, call: str, words: str) -> None:
+    assert result.returncode == 0, result.stderr
+    assert "FMI ERROR" in result.stdout and call in result.stdout, result.stdout
+    assert "[ERROR]" in result.stdout and words in result.stderr, result.stderr
+
+
+FIXED_CASES = [(name, parameter, default) for name, pairs in sorted(FIXED_PARAMETERS.items())
+               for parameter, default in pairs]
+
+
+@pytest.mark.parametrize(("name", "parameter", "default"), FIXED_CASES)
+def test_fixed_parameter_set_after_initialisation_is_refused(built: Path, name: str,
+                                                             parameter: str, default: float) -> None:
+    result = run_misuse_in_subprocess(fmu_path(built, name), f"driven.set({parameter!r}, 3)",
+                                      f"print('VALUE', driven.get({parameter!r}))")
+    call = "fmi2SetReal" if isinstance(default, float) else "fmi2SetInteger"
+    _assert_refused(result, call, f"parameter {parameter} is fixed")
+    assert f"VALUE {default}" in result.stdout, result.stdout
+
+
+#: doStep calls at a communication point other than the FMU's time (1 ms after one step).
+WRONG_POINTS = {"jump forward": "driven.step(0.5, 0.001)", "step back": "driven.step(0.0, 0.001)",
+                "NaN": "driven.step(float('nan'), 0.001)"}
+
+
+@pytest.mark.parametrize("name", sorted(FMUS))
+@pytest.mark.parametrize("case", sorted(WRONG_POINTS))
+def test_step_at_another_communication_point_is_refused(built: Path, name: str, case: str) -> None:
+    result = run_misuse_in_subprocess(fmu_path(built, name), WRONG_POINTS[case])
+    _assert_refused(result, "fmi2DoStep", "the communication point must be the FMU's current time")
+
+
+@pytest.mark.parametrize("name", sorted(FMUS))
+def test_step_too_small_to_advance_time_is_refused(built: Path, name: str) -> None:
+    """At t = 1e6 s a step of 1e-12 s leaves t + h == t (the spacing of doubles is 1.2e-10)."""
+    result = run_misuse_in_subprocess(fmu_path(built, name), "driven.step(1e6 + 0.001, 1e-12)",
+                                      start_time=1e6)
+    _assert_refused(result, "fmi2DoStep", "is too small to advance the time")
+
+
+def test_controller_takes_a_tiny_step_that_advances_time(built: Path) -> None:
+    """At t = 0 a step of 1e-170 s advances time: it is taken, and the outputs stay finite
+    (the sampled observer's gains tend to 0 with h). (At t = 1 ms it would be refused.)"""
+    controller = DrivenFmu(fmu_path(built, "NesoAtsmcController"))
+    controller.step(0.0, 1e-170)
+    controller.step(1e-170, 1e-3)
+    assert all(math.isfinite(v) for v in controller.get_many(["u", "x2_hat", "Omega_hat"]))
+    controller.close()

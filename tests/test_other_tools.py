@@ -121,7 +121,7 @@ def measured_torque_archives(built: Path, cache_dir: Path,
     archives = {}
     for name in ARCHIVES:
         system = read_system(built / "ssp" / name, cache_dir=cache_dir)
-        system.components["controller"].parameters["use_measured_torque"] = 1
+        system.components["controller"].parameters["use_measured_torque"] = True
         archives[name] = write_ssp(system, folder / name)
     return archives
 
@@ -234,9 +234,10 @@ def test_ecospy_applies_the_parameter_set_and_shows_the_scenario(built: Path, na
     assert theirs.info["final_time"] == pytest.approx(stop_time, abs=1e-12)
 
 
-def test_ecospy_ignores_a_parameter_set_it_is_not_told_about(built: Path) -> None:
-    """design/toolchain.md: without the set's name (or with another one) init() applies the
-    FMU defaults, silently. This is what the checks above would catch."""
+def test_ecospy_without_the_parameter_set_runs_the_archive_values(built: Path) -> None:
+    """Without the set's name (or with another one) ecos's init() applies no binding; the
+    archive's FMU copies start from the archive's values, so it still runs the archive's
+    system (Example 2's plant and law 2 here, not the FMU defaults)."""
     _import_ecospy()
     from ecospy import EcosSimulation
 
@@ -245,9 +246,10 @@ def test_ecospy_ignores_a_parameter_set_it_is_not_told_about(built: Path) -> Non
                                     step_size=tools.STEP)
         try:
             assert simulation.init(parameter_set=parameter_set)  # no error either way
-            assert simulation.get_real("plant::theta0") == FMU_DEFAULTS["plant.theta0"]
-            assert simulation.get_real("plant::tau_min") == FMU_DEFAULTS["plant.tau_min"]
-            assert simulation.get_integer("controller::law") == FMU_DEFAULTS["controller.law"]
+            assert simulation.get_real("plant::theta0") == EXAMPLE2_PLANT["plant.theta0"]
+            assert simulation.get_real("plant::tau_min") == EXAMPLE2_PLANT["plant.tau_min"]
+            assert simulation.get_integer("controller::law") == 2
+            assert FMU_DEFAULTS["controller.law"] != 2
             simulation.terminate()
         finally:
             simulation.free()

@@ -294,7 +294,7 @@ BAD_PARAMETERS = [
     ("rho", -1.0, "rho must be > 0"),
     ("EI", 0.0, "EI must be > 0"),
     ("J_hub", -0.1, "J_hub must be > 0"),
-    ("zeta", -0.01, "zeta must be >= 0"),
+    ("zeta", -0.01, "zeta must be in [0, 1]"),
     ("tau_min", 20.0, "tau_min < tau_max"),
     ("d_cos", float("nan"), "not finite"),
     ("theta0", float("inf"), "not finite"),

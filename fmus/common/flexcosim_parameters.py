@@ -193,3 +193,21 @@ def checked_values(parameters: tuple[Parameter, ...], values: Mapping[str, Any],
     if problems:
         raise ValueError("; ".join(problems))
     return {**defaults(parameters), **values}
+
+
+def parse_start(text: str, fmi_type: str) -> Any:
+    """A start attribute of modelDescription.xml as the value of a variable of ``fmi_type``."""
+    if fmi_type == "Real":
+        return float(text)
+    if fmi_type == "Boolean":
+        return text in ("true", "1")
+    return int(text)
+
+
+def start_text(value: Any, fmi_type: str) -> str:
+    """The start attribute that ``parse_start`` reads back as exactly ``value``."""
+    if fmi_type == "Real":
+        return repr(float(value))
+    if fmi_type == "Boolean":
+        return "true" if value else "false"
+    return str(int(value))

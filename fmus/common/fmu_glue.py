@@ -12,8 +12,10 @@ process share one interpreter, so the name is FMU-specific.
 from __future__ import annotations
 
 import math
+import os
 import sys
 from typing import Any
+from xml.etree import ElementTree
 
 import flexcosim_parameters as declared
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -80,10 +82,14 @@ def parameter_variables(parameters: tuple[declared.Parameter, ...]) -> tuple[Var
         kind = kinds[p.type]
         start = float(p.default) if kind == "Real" else bool(p.default) if kind == "Boolean" \
             else int(p.default)
-        variables.append(Variable(p.name, "parameter", p.unit if kind == "Real" else "1",
+        variables.append(Variable(p.name, "parameter", p.unit if kind == "Real" else "",
                                   p.description, start, kind=kind, parameter=p))
     return tuple(variables)
 
+
+#: A doStep must start at the FMU's time within this fraction of max(|t|, h) (rounding of the
+#: host's time arithmetic).
+COMMUNICATION_POINT_TOLERANCE = 1e-9
 
 _VARIABLE_CLASSES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 
@@ -119,6 +125,11 @@ class FlexcosimSlave(Fmi2Slave):
     setters); outputs are stored in ``self.output_values`` (a tuple in ``output_order``).
     """
 
+    author = "flexcosim"
+    license = "MIT"
+    copyright = "Copyright (c) 2026 the flexcosim authors"
+    version = "0.1.0"
+
     VARIABLES: tuple[Variable, ...] = ()
     PARAMETERS: tuple[declared.Parameter, ...] = ()
     PARAMETER_RULES: tuple[declared.CrossRule, ...] = ()
@@ -138,6 +149,7 @@ class FlexcosimSlave(Fmi2Slave):
             v.name for v in self.VARIABLES if v.causality in ("output", "calculatedParameter"))
         for var in self.VARIABLES:
             self.register_declared(var)
+        self.apply_declared_starts()
         self._index_real_variables()
 
     # -- registration ----------------------------------------------------------------------
@@ -151,7 +163,9 @@ class FlexcosimSlave(Fmi2Slave):
             def getter(name: str = name) -> Any:
                 return self.__dict__[name]
 
-            def setter(value: Any, name: str = name) -> None:
+            def setter(value: Any, name: str = name, fixed: bool = causality == "parameter") -> None:
+                if fixed and self.model_started:
+                    self.refuse_fixed_parameter(name)
                 self.__dict__[name] = value
                 self.outputs_stale = True
 
@@ -177,11 +191,35 @@ class FlexcosimSlave(Fmi2Slave):
             options["initial"] = Fmi2Initial.calculated
         self.register_variable(cls(name, **options), nested=False)
 
+    def apply_declared_starts(self) -> None:
+        """Parameters start from the start attributes of this FMU's own modelDescription.xml.
+
+        An archive's copy of the FMU declares the archive's values there (flexcosim build), so
+        a host that applies no parameter bindings runs the archive's system, and the values the
+        FMU uses when nobody sets them are always the ones it declares.
+        """
+        if not self.resources:
+            return
+        path = os.path.join(os.path.dirname(os.path.abspath(self.resources)), "modelDescription.xml")
+        if not os.path.isfile(path):
+            return
+        kinds = {v.name: v.kind for v in self.VARIABLES if v.causality == "parameter"}
+        for element in ElementTree.parse(path).getroot().iter("ScalarVariable"):
+            name = element.get("name")
+            start = element[0].get("start") if name in kinds and len(element) else None
+            if start is not None:
+                self.__dict__[name] = declared.parse_start(start, kinds[name])
+
     # -- the per-step FMI calls, faster than pythonfmu's generic loops --------------------------
     def _index_real_variables(self) -> None:
-        """Tables of the fast get/set path: value reference -> Real value, output names."""
+        """Tables of the fast get/set path: value reference -> Real value, output names.
+
+        ``_settable_reals`` is the table of the current mode: inputs and parameters until
+        initialisation ends, the inputs only after (fixed parameters are refused then).
+        """
         self._real_values: dict[int, float] = {}
-        self._settable_reals: dict[int, str] = {}
+        self._real_inputs_and_parameters: dict[int, str] = {}
+        self._real_inputs: dict[int, str] = {}
         self._output_references: list[int] = []  # value references in output_order
         for variable in self.vars.values():
             if not isinstance(variable, Real):
@@ -191,9 +229,22 @@ class FlexcosimSlave(Fmi2Slave):
                 self._output_references.append(vr)
                 self._real_values[vr] = 0.0
             else:
-                self._settable_reals[vr] = variable.name
+                self._real_inputs_and_parameters[vr] = variable.name
+                if variable.name in self.input_names:
+                    self._real_inputs[vr] = variable.name
                 self._real_values[vr] = self.__dict__[variable.name]
+        self._settable_reals = self._real_inputs_and_parameters
         self._output_vr_set = frozenset(self._output_references)
+
+    def set_started(self, started: bool) -> None:
+        """Enter (True) or leave (False) the stepping mode, where fixed parameters are refused."""
+        self.model_started = started
+        self._settable_reals = self._real_inputs if started else self._real_inputs_and_parameters
+
+    def refuse_fixed_parameter(self, name: str) -> None:
+        """Fail a set of a fixed parameter after initialisation, its value unchanged."""
+        self.fail(f"parameter {name} is fixed: it can be set only before initialisation ends "
+                  f"(value {self.__dict__[name]!r} kept)")
 
     def get_real(self, vrs: list[int]) -> list[float]:
         """fmi2GetReal: refresh the outputs once if needed, then one dict lookup per value."""
@@ -217,6 +268,8 @@ class FlexcosimSlave(Fmi2Slave):
                 table[vr] = value
         except KeyError:
             bad = next(vr for vr in vrs if vr not in names)
+            if bad in self._real_inputs_and_parameters:
+                self.refuse_fixed_parameter(self._real_inputs_and_parameters[bad])
             raise TypeError(f"Variable with valueReference={bad} is not a settable Real") from None
         self.outputs_stale = True
 
@@ -253,7 +306,10 @@ class FlexcosimSlave(Fmi2Slave):
         if not self.model_started:
             # Initialisation mode: outputs follow the parameters set so far.
             self.ensure_started()
-        values = self.output_values = tuple(self.compute_outputs(self.time))
+        try:
+            values = self.output_values = tuple(self.compute_outputs(self.time))
+        except (ArithmeticError, ValueError) as error:
+            self.fail(f"outputs at t = {self.time!r} s failed: {error}")
         self._real_values.update(zip(self._output_references, values))
         self.outputs_stale = False
 
@@ -270,20 +326,31 @@ class FlexcosimSlave(Fmi2Slave):
         self.time = start_time
 
     def enter_initialization_mode(self) -> None:
-        self.model_started = False
+        self.set_started(False)
         self.outputs_stale = True
 
     def exit_initialization_mode(self) -> None:
-        self.model_started = False
+        self.set_started(False)
         self.ensure_started()
-        self.model_started = True
+        self.set_started(True)
         self.outputs_stale = True
 
-    def do_step(self, current_time: float, step_size: float) -> bool:
+    def check_step(self, current_time: float, step_size: float) -> None:
+        """Fail unless the step starts at this FMU's time (up to rounding) and advances it."""
         if not self.model_started:
             self.fail("doStep called before initialisation ended")
         if not 0.0 < step_size < math.inf:
             self.fail(f"communication step size {step_size} at t = {current_time!r} s: must be > 0")
+        if not abs(current_time - self.time) <= COMMUNICATION_POINT_TOLERANCE * max(
+                abs(self.time), step_size):
+            self.fail(f"doStep at t = {current_time!r} s: the communication point must be the "
+                      f"FMU's current time t = {self.time!r} s")
+        if current_time + step_size == current_time:
+            self.fail(f"communication step size {step_size} at t = {current_time!r} s is too "
+                      "small to advance the time")
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        self.check_step(current_time, step_size)
         self.check_inputs(current_time)
         try:
             self.advance(current_time, step_size)
@@ -305,14 +372,14 @@ class FlexcosimSlave(Fmi2Slave):
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
         for name, value in state["variables"].items():
             self.__dict__[name] = value
-        for vr, name in self._settable_reals.items():
+        for vr, name in self._real_inputs_and_parameters.items():
             self._real_values[vr] = self.__dict__[name]
         self.time = state["time"]
-        self.model_started = False
+        self.set_started(False)
         if state["model_started"]:
             self.ensure_started()
             self.restore_model_state(state["model"])
-            self.model_started = True
+            self.set_started(True)
         self.outputs_stale = True
 
     # -- to be implemented by the adapter ---------------------------------------------------

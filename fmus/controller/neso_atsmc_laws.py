@@ -36,18 +36,21 @@ _LAW_ITEMS = tuple((law.suffix, f"{law.name}, {law.description}") for law in LAW
 _PQ_RULE = "q and p must be positive odd integers with q < p"
 _ST_PQ_RULE = "st_q and st_p must be positive odd integers with 1 < st_p/st_q < 2"
 
-#: Every parameter of the controller, in the order the FMU declares them. Units of gains that
-#: multiply fractional powers |e|^(q/p) are written as for q/p = 1.
+#: Every parameter of the controller, in the order the FMU declares them. A gain whose unit
+#: depends on a parameter (it multiplies a fractional power |e|^(q/p)) or on the law has no
+#: FMI unit; its description gives the unit.
 PARAMETERS: tuple[Parameter, ...] = (
     enumeration("law", 1, "Control law", _LAW_ITEMS),
     enumeration("observer", 1, "Observer functions", _items(neso_observer.OBSERVER_KINDS)),
-    Parameter("use_measured_torque", 0, "1",
-              "1: the observer uses the measured applied torque tau_applied; 0: the commanded u",
-              type="Integer", minimum=0, maximum=1, rule="use_measured_torque must be 0 or 1"),
-    positive("g0", 9.970, "1/(kg.m2)", "Nominal input gain 1/M_r*(0) (9.970 for the default plant)"),
-    positive("delta", 0.005, "s",
-             "Observer time scale: linear ESO poles at -1/delta (0.005..0.01 for the default "
-             "plant; 0.005 places them at 200 rad/s, 4x the 49.7 rad/s flexible mode)"),
+    Parameter("use_measured_torque", False, "",
+              "true: the observer uses the measured applied torque tau_applied; false: the "
+              "commanded u", type="Boolean", rule="use_measured_torque must be 0 or 1 (false or true)"),
+    Parameter("g0", 9.970, "1/(kg.m2)", "Nominal input gain 1/M_r*(0) (9.970 for the default plant)",
+              minimum=1e-6, maximum=1e6),
+    Parameter("delta", 0.005, "s",
+              "Observer time scale: linear ESO poles at -1/delta (0.005..0.01 for the default "
+              "plant; 0.005 places them at 200 rad/s, 4x the 49.7 rad/s flexible mode)",
+              minimum=1e-5, maximum=1e3),
     enumeration("obs_discretization", 1, "Observer across a step",
                 _items(neso_observer.DISCRETIZATIONS)),
     Parameter("fal_a1", 1.0, "1", "fal exponent a1 (observer 2)", minimum=0.0, maximum=1.0,
@@ -56,33 +59,36 @@ PARAMETERS: tuple[Parameter, ...] = (
               min_open=True),
     Parameter("fal_a3", 0.25, "1", "fal exponent a3 (observer 2)", minimum=0.0, maximum=1.0,
               min_open=True),
-    positive("fal_eps", 1.0, "1", "fal linear zone in the scaled error (y - x1_hat)/delta^2 (observer 2)"),
+    positive("fal_eps", 1.0, "rad/s2",
+             "fal linear zone in the scaled error (y - x1_hat)/delta^2 (observer 2)"),
     nonnegative("gz_amplitude", 0.25, "1",
                 "Bound A of Guo-Zhao's phi(r) = A sin r, |r| <= pi/2 (observer 3)"),
     _finite("x2_hat0", 1.0, "rad/s", "Initial velocity estimate (Example 1: theta'(0) = 1)"),
     _finite("Omega_hat0", 1.0, "rad/s2", "Initial disturbance estimate (Example 1: x3(0) = 1)"),
     # Table 1, Example 1
     positive("kp", 15.0, "1", "Law 2 surface gain kp (Table 1)"),
-    positive("ki", 30.0, "1/s", "Law 2 surface gain ki (Table 1)"),
+    positive("ki", 30.0, "", "Law 2 surface gain ki (Table 1) [unit: rad^(1-q/p)/s]"),
     positive("kd", 0.15, "s", "Law 2 surface gain kd (Table 1)"),
     _odd_integer("p", 9, "Exponent denominator: q/p (Table 1)", _PQ_RULE),
     _odd_integer("q", 1, "Exponent numerator: q/p (Table 1)", _PQ_RULE),
-    positive("beta1", 25.0, "1/s", "Law 1 gain beta1 (Table 1)"),
-    positive("beta2", 5.0, "1", "Law 1 gain beta2 (Table 1)"),
-    positive("K", 15.0, "1", "Law 1 reaching gain K (Table 1)"),
-    positive("eta", 4.0, "1/s", "Law 1 integral switching gain eta (Table 1)"),
+    positive("beta1", 25.0, "", "Law 1 gain beta1 (Table 1) [unit: rad^(1-q/p)/s]"),
+    positive("beta2", 5.0, "", "Law 1 gain beta2 (Table 1) [unit: rad^(1-q/p) s^(q/p-1)]"),
+    positive("K", 15.0, "", "Law 1 reaching gain K (Table 1) [unit: rad^(1-z)/s]"),
+    positive("eta", 4.0, "rad/s2", "Law 1 integral switching gain eta (Table 1)"),
     positive("m1", 4.0, "1/s", "Law 2 gain m1 (Table 1)"),
-    positive("m2", 0.8, "1", "Law 2 gain m2 (Table 1)"),
+    positive("m2", 0.8, "", "Law 2 gain m2 (Table 1) [unit: (rad/s)^(1-alpha)/s]"),
     Parameter("alpha", 0.1, "1", "Law 2 exponent alpha (Table 1)", minimum=0.0, maximum=1.0,
               min_open=True, max_open=True),
-    positive("ell", 1.0, "1", "Law 2 adaptation: theta_hat' = |s'|/ell (Table 1)"),
+    positive("ell", 1.0, "s2", "Law 2 adaptation: theta_hat' = |s'|/ell (Table 1)"),
     positive("lambda", 2.0, "s",
              "Law 1 surface gain lambda (Table 1: 0.1, infeasible with g0 = 9.97 and the "
              "+10/-10.5 N m saturation; docs/controller.md)"),
-    nonnegative("theta_hat0", 5.0, "1", "Initial adaptive gain theta_hat(0) (Table 1: 5)"),
+    nonnegative("theta_hat0", 5.0, "",
+                "Initial adaptive gain theta_hat(0) (Table 1: 5) [unit: rad/s for law 1, rad/s2 for "
+                "law 2]"),
     Parameter("z", 0.1, "1", "Law 1 reaching exponent z (Table 1)", minimum=0.0, maximum=1.0,
               min_open=True),
-    positive("zeta", 1.0, "1", "Law 1 adaptation: theta_hat' = zeta |s| (default 1/ell)"),
+    positive("zeta", 1.0, "1/s2", "Law 1 adaptation: theta_hat' = zeta |s| (default 1/ell)"),
     # law 2 additions
     nonnegative("b", 0.0, "1/s",
                 "Law 2: extra damping b of s' (s'' + b s' = eq. 33); the paper's b cancels, "
@@ -90,9 +96,9 @@ PARAMETERS: tuple[Parameter, ...] = (
     positive("cf_eps", 0.02, "rad", "Law 2: linear zone of fal(e1, q/p, cf_eps) regularising e1^(q/p)"),
     _finite("cf_u0", 0.0, "N.m", "Law 2: initial torque u(0) (u is a state)"),
     # law 3
-    positive("st_c", 5.0, "1",
-             "Law 3: terminal surface s = e1 + |e2|^gamma sgn e2 / c (c in rad^(gamma-1)/"
-             "s^gamma, gamma = st_p/st_q)"),
+    positive("st_c", 5.0, "",
+             "Law 3: terminal surface s = e1 + |e2|^gamma sgn e2 / c, gamma = st_p/st_q "
+             "[unit: rad^(gamma-1)/s^gamma]"),
     _odd_integer("st_p", 5, "Law 3 exponent numerator (gamma = st_p/st_q)", _ST_PQ_RULE),
     _odd_integer("st_q", 3, "Law 3 exponent denominator", _ST_PQ_RULE),
     positive("st_a0", 10.0, "rad^0.5/s2", "Law 3: initial super-twisting gain a(0)"),

@@ -252,8 +252,8 @@ LAWS: tuple[LawEntry, ...] = (
     LawEntry(3, "ASTSMC", "astsmc",
              "adaptive super-twisting terminal SMC (ref. [1] of the paper, reconstructed)",
              SuperTwistingTsmc),
-    LawEntry(4, "LADRC", "ladrc", "linear ADRC", LinearAdrc),
-    LawEntry(5, "PID", "pid", "PID", Pid),
+    LawEntry(4, "LADRC", "ladrc", "linear active disturbance rejection control", LinearAdrc),
+    LawEntry(5, "PID", "pid", "proportional-integral-derivative control with anti-windup", Pid),
 )
 
 LAWS_BY_NUMBER: dict[int, LawEntry] = {entry.number: entry for entry in LAWS}

@@ -21,6 +21,11 @@ from flexcosim_parameters import CrossRule, Parameter, enumeration, nonnegative,
 # Roots of 1 + cos(b) cosh(b) = 0 (clamped-free beam) (docs/model.md).
 MODE_ROOTS = (1.8751040687, 4.6940911330, 7.8547574382)
 
+def _bounded(name: str, default: float, unit: str, description: str, bound: float) -> Parameter:
+    """A Real parameter in [-bound, bound]: beyond, the first step is not finite (docs/model.md)."""
+    return Parameter(name, default, unit, description, minimum=-bound, maximum=bound)
+
+
 #: The model's parameters. Defaults: the "paper scale" plant of docs/model.md with Example 1's
 #: scenario, so that the FMU used as it is is the plant of the paper's Example 1.
 PARAMETERS: tuple[Parameter, ...] = (
@@ -31,15 +36,16 @@ PARAMETERS: tuple[Parameter, ...] = (
     nonnegative("m_tip", 0.0, "kg", "Point mass (payload) at the tip"),
     Parameter("n_modes", 2, "1", "Number of assumed modes (1..3)", type="Integer", minimum=1,
               maximum=3),
-    nonnegative("zeta", 0.01, "1", "Modal damping ratio"),
+    Parameter("zeta", 0.01, "1", "Modal damping ratio (structural damping: 0..1)", minimum=0.0,
+              maximum=1.0),
     nonnegative("b_hub", 0.0, "N.m.s/rad", "Viscous hub friction"),
-    Parameter("tau_min", -10.5, "N.m", "Lower saturation bound of the actuator"),
-    Parameter("tau_max", 10.0, "N.m", "Upper saturation bound of the actuator"),
-    Parameter("d_cos", 0.1, "rad/s2", "Amplitude of d_cos cos(d_omega t)"),
-    Parameter("d_sin", 0.3, "rad/s2", "Amplitude of d_sin sin(theta)"),
-    Parameter("d_omega", 1.0, "rad/s", "Disturbance frequency"),
-    Parameter("theta0", 1.0, "rad", "Initial hub angle"),
-    Parameter("dtheta0", 1.0, "rad/s", "Initial hub angular velocity"),
+    _bounded("tau_min", -10.5, "N.m", "Lower saturation bound of the actuator", 1e6),
+    _bounded("tau_max", 10.0, "N.m", "Upper saturation bound of the actuator", 1e6),
+    _bounded("d_cos", 0.1, "rad/s2", "Amplitude of d_cos cos(d_omega t)", 1e3),
+    _bounded("d_sin", 0.3, "rad/s2", "Amplitude of d_sin sin(theta)", 1e3),
+    _bounded("d_omega", 1.0, "rad/s", "Disturbance frequency", 1e3),
+    _bounded("theta0", 1.0, "rad", "Initial hub angle", 1e3),
+    _bounded("dtheta0", 1.0, "rad/s", "Initial hub angular velocity", 1e3),
 )
 
 #: Conditions on several parameters.
@@ -58,6 +64,28 @@ INTEGRATOR_PARAMETERS: tuple[Parameter, ...] = (
              "Largest internal integration step (RK4 substep; cap of the adaptive step)"),
     positive("rtol", 1e-8, "1", "Relative tolerance of the adaptive integrator"),
     positive("atol", 1e-10, "1", "Absolute tolerance of the adaptive integrator"),
+)
+
+#: RK4's largest stable |lambda h| on the negative real axis is 2.78; the fastest rate is
+#: bounded from above by the clamped mode's frequency (the hub coupling raises it by < 1 %)
+#: and by b_hub / J_hub, hence a margin.
+RK4_STABILITY_LIMIT = 2.0
+
+
+def fastest_rate(ei: float, rho: float, length: float, n_modes: float, b_hub: float,
+                 j_hub: float) -> float:
+    """An upper bound [1/s] of the plant's fastest eigenvalue at rest (zeta <= 1)."""
+    mode = (MODE_ROOTS[int(n_modes) - 1] / length) ** 2 * math.sqrt(ei / rho)
+    return max(mode, b_hub / j_hub)
+
+
+#: Conditions between the integration and the model.
+INTEGRATOR_RULES: tuple[CrossRule, ...] = (
+    CrossRule(("max_internal_step", "integrator", "EI", "rho", "L", "n_modes", "b_hub", "J_hub"),
+              lambda h, method, *plant: method != 1
+              or h * fastest_rate(*plant) <= RK4_STABILITY_LIMIT,
+              f"RK4 (integrator 1) needs max_internal_step * (the plant's fastest rate: mode "
+              f"frequency or b_hub / J_hub) <= {RK4_STABILITY_LIMIT}"),
 )
 
 DEFAULT_PARAMETERS: dict[str, float] = declared.defaults(PARAMETERS)

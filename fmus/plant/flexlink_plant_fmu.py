@@ -19,12 +19,10 @@ _FEEDTHROUGH = ("tau", "tau_ext")
 class FlexibleLinkPlant(FlexcosimSlave):
     """Single flexible-link manipulator with non-symmetric actuator saturation (docs/model.md)."""
 
-    author = "flexcosim"
     description = (
         "Flexible-link manipulator (assumed modes, 1-3 clamped-free modes, tip mass) with "
         "non-symmetric input saturation and the disturbance of Example 1 of the NESO-ATSMC paper"
     )
-    version = "0.1.0"
 
     VARIABLES = (
         # inputs
@@ -53,7 +51,7 @@ class FlexibleLinkPlant(FlexcosimSlave):
                  "Nominal input gain 1 / M_r*(0), the value the controller should use"),
     )
     PARAMETERS = dyn.PARAMETERS + dyn.INTEGRATOR_PARAMETERS
-    PARAMETER_RULES = dyn.RULES
+    PARAMETER_RULES = dyn.RULES + dyn.INTEGRATOR_RULES
 
     def start_model(self, values: dict[str, Any]) -> None:
         self.model = dyn.FlexibleLinkModel({k: values[k] for k in dyn.DEFAULT_PARAMETERS})

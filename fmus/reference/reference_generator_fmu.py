@@ -16,9 +16,7 @@ from flexcosim_reference_glue import FlexcosimSlave, Variable, parameter_variabl
 class ReferenceGenerator(FlexcosimSlave):
     """Reference r, r', r'' for the controller: sine (default r = sin t), smooth move, constant."""
 
-    author = "flexcosim"
     description = "Reference trajectory r(t) with its first two derivatives (default: r = sin t)"
-    version = "0.1.0"
 
     VARIABLES = (
         Variable("r", "output", "rad", "Reference hub angle"),

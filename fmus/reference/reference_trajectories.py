@@ -11,19 +11,26 @@ from __future__ import annotations
 import math
 
 import flexcosim_parameters as declared
-from flexcosim_parameters import Parameter, enumeration, positive
+from flexcosim_parameters import Parameter, enumeration
 
 #: The shapes: (name, description), the items of the ``shape`` enumeration (1, 2, 3).
 SHAPES = (("sine", "sine"), ("move", "rest-to-rest quintic move"), ("constant", "constant"))
 
+
+def _bounded(name: str, default: float, unit: str, description: str, low: float,
+             high: float) -> Parameter:
+    """A Real parameter in [low, high]: beyond, r'' can overflow (docs/model.md, "Reference")."""
+    return Parameter(name, default, unit, description, minimum=low, maximum=high)
+
+
 PARAMETERS: tuple[Parameter, ...] = (
     enumeration("shape", 1, "Reference shape", SHAPES),
-    Parameter("amplitude", 1.0, "rad", "Sine amplitude, or size of the move"),
-    Parameter("omega", 1.0, "rad/s", "Sine angular frequency"),
+    _bounded("amplitude", 1.0, "rad", "Sine amplitude, or size of the move", -1e3, 1e3),
+    _bounded("omega", 1.0, "rad/s", "Sine angular frequency", -1e3, 1e3),
     Parameter("phase", 0.0, "rad", "Sine phase"),
-    Parameter("offset", 0.0, "rad", "Constant offset (start of the move)"),
+    _bounded("offset", 0.0, "rad", "Constant offset (start of the move)", -1e3, 1e3),
     Parameter("t_start", 0.0, "s", "Start time of the move (shape 2)"),
-    positive("duration", 2.0, "s", "Duration of the move (shape 2)"),
+    _bounded("duration", 2.0, "s", "Duration of the move (shape 2)", 1e-3, 1e6),
 )
 
 DEFAULT_PARAMETERS: dict[str, float] = declared.defaults(PARAMETERS)
