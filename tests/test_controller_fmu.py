@@ -459,13 +459,18 @@ def _simulate_ssp_and_ours(archive: Path, tmp_path: Path, stop: float = 5.0) -> 
     from fmpy.ssp.simulation import simulate_ssp
 
     theirs = simulate_ssp(str(archive), stop_time=stop, step_size=STEP)
-    csv_path = tmp_path / f"{archive.stem}.csv"
+    ours = _ours_jacobi(archive, tmp_path, stop)
+    n = len(theirs)
+    return theirs, ours[1:n + 1]
+
+
+def _ours_jacobi(archive: Path, tmp_path: Path, stop: float) -> np.ndarray:
+    """Our master's Jacobi run of ``archive`` at 1 ms (``flexcosim run``), rows t_k = k h."""
+    csv_path = tmp_path / f"{archive.stem}-ours.csv"
     subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(archive), "--stop-time",
                     str(stop), "--step", str(STEP), "--algorithm", "jacobi", "--output",
                     str(csv_path)], check=True, capture_output=True, cwd=Path(__file__).parents[1])
-    ours = np.genfromtxt(csv_path, delimiter=",", names=True, deletechars="")
-    n = len(theirs)
-    return theirs, ours[1:n + 1]
+    return np.genfromtxt(csv_path, delimiter=",", names=True, deletechars="")
 
 
 def _zero_start_variant(built: Path, name: str, tmp_path: Path) -> Path:
@@ -527,3 +532,28 @@ def test_archive_fmu_copies_start_from_the_archive_values(built: Path, tmp_path:
                     assert (start == "true") == value, (archive.name, name)
                 else:
                     assert int(start) == value, (archive.name, name)
+
+
+def test_fmucontainer_of_an_archive_runs_the_archive_system(built: Path, tmp_path: Path) -> None:
+    """The FMU Manipulation Toolbox's fmucontainer ignores the archive's parameter sets; its
+    container of example1-cf-atsmc.ssp, run 5 s in FMPy (in its own process), reproduces our
+    master's Jacobi run of the archive: max |theta difference| <= 1e-12 rad (measured 3e-15),
+    since the archive's FMU copies start from the archive's values (law 2, Example 1)."""
+    import shutil
+
+    fmucontainer = shutil.which("fmucontainer") or str(Path(sys.executable).parent / "fmucontainer")
+    if not Path(fmucontainer).exists():
+        pytest.skip("fmu-manipulation-toolbox is not installed")
+    name = "example1-cf-atsmc.ssp"
+    shutil.copy2(built / "ssp" / name, tmp_path / name)
+    subprocess.run([fmucontainer, "-container", f"{name}:{STEP}", "-fmu-directory", str(tmp_path)],
+                   check=True, capture_output=True, timeout=300)
+    script = ("import numpy as np, sys; from fmpy import simulate_fmu; "
+              "r = simulate_fmu(sys.argv[1], stop_time=5.0, output_interval=0.001); "
+              "np.save(sys.argv[2], r['flexiblelinkplant.theta'])")
+    subprocess.run([sys.executable, "-c", script, str(tmp_path / "example1-cf-atsmc.fmu"),
+                    str(tmp_path / "theta.npy")], check=True, capture_output=True, timeout=300)
+    theirs = np.load(tmp_path / "theta.npy")
+    ours = _ours_jacobi(built / "ssp" / name, tmp_path, 5.0)["plant.theta"]
+    assert len(theirs) == len(ours)
+    assert np.max(np.abs(theirs - ours)) <= 1e-12

@@ -1,10 +1,12 @@
 """FMI glue shared by every flexcosim FMU: variables from one table, checks, state, errors.
 
 The thin layer between an FMU's pure modules and pythonfmu's ``Fmi2Slave``, written once. It
-registers the adapter's variables and its declared parameters (flexcosim_parameters), checks
-the parameters when initialisation ends, rejects non-finite inputs, computes outputs lazily
-(an input setter marks them stale, an output getter refreshes them once), saves and restores
-the whole state, and reports every error through ``fail`` (docs/hosting.md). ``flexcosim
+registers the adapter's variables and its declared parameters (flexcosim_parameters), takes
+the parameters' start values from the FMU's own modelDescription.xml, checks the parameters
+when initialisation ends, refuses misuse (a fixed parameter set afterwards, a doStep at
+another time or too small to advance it, non-finite inputs), computes outputs lazily (an
+input setter marks them stale, an output getter refreshes them once), saves and restores the
+whole state, and reports every error through ``fail`` (docs/hosting.md). ``flexcosim
 build`` ships it inside each FMU as ``flexcosim_<folder>_glue``: all pythonfmu FMUs in one
 process share one interpreter, so the name is FMU-specific.
 """
@@ -335,8 +337,8 @@ class FlexcosimSlave(Fmi2Slave):
         self.set_started(True)
         self.outputs_stale = True
 
-    def check_step(self, current_time: float, step_size: float) -> None:
-        """Fail unless the step starts at this FMU's time (up to rounding) and advances it."""
+    def refuse_step(self, current_time: float, step_size: float) -> None:
+        """Fail with the reason a doStep cannot be taken (``do_step`` found one)."""
         if not self.model_started:
             self.fail("doStep called before initialisation ended")
         if not 0.0 < step_size < math.inf:
@@ -350,7 +352,13 @@ class FlexcosimSlave(Fmi2Slave):
                       "small to advance the time")
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        self.check_step(current_time, step_size)
+        # One test on the hot path: started, 0 < h < inf, at the FMU's time, advancing it.
+        time = self.time
+        if not (self.model_started and 0.0 < step_size < math.inf
+                and abs(current_time - time) <= COMMUNICATION_POINT_TOLERANCE * (
+                    step_size if step_size > abs(time) else abs(time))
+                and current_time + step_size != current_time):
+            self.refuse_step(current_time, step_size)
         self.check_inputs(current_time)
         try:
             self.advance(current_time, step_size)
