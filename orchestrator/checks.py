@@ -114,6 +114,13 @@ def check_overrides(system: System, values: dict[str, ParameterValue], option: s
         if component not in system.components or not variable:
             raise SetupError(f"{option} {reference}={value}: the system has no component "
                              f"'{component}' (components: {', '.join(system.components)})")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise SetupError(f"{option} {reference}={value}: must be a finite number")
+        driving = next((c for c in system.connections
+                        if (c.end_component, c.end_variable) == (component, variable)), None)
+        if driving is not None:
+            raise SetupError(f"{option} {reference}={value}: the input is driven by the connection "
+                             f"{driving}, which overwrites the value at every step")
         system.set_parameter(reference, value)
         try:
             check_system(system)

@@ -71,6 +71,10 @@ _KIND_OF_CAUSALITY = {"input": "input", "output": "output", "parameter": "parame
                       "calculatedParameter": "calculatedParameter"}
 
 
+#: The range of an fmi2Integer (a C int).
+FMI_INTEGER_MIN, FMI_INTEGER_MAX = -(2 ** 31), 2 ** 31 - 1
+
+
 def _coerce(value: ParameterValue, variable: FmuVariable) -> ParameterValue:
     """``value`` converted to the FMU variable's type, or ValueError if it does not fit.
 
@@ -81,12 +85,17 @@ def _coerce(value: ParameterValue, variable: FmuVariable) -> ParameterValue:
         return _enumeration_value(value, variable)
     kind = "Integer" if variable.type == "Enumeration" else variable.type
     if kind == "Real" and isinstance(value, int | float) and not isinstance(value, bool):
+        if isinstance(value, int) and abs(value) > 2.0 ** 1023:
+            raise ValueError(f"is Real in the FMU, and {value} is beyond a double")
         return float(value)
     if kind == "Integer" and not isinstance(value, bool):
-        if isinstance(value, int):
-            return value
         if isinstance(value, float) and value.is_integer():
-            return int(value)
+            value = int(value)
+        if isinstance(value, int):
+            if not FMI_INTEGER_MIN <= value <= FMI_INTEGER_MAX:
+                raise ValueError(f"is {variable.type} in the FMU, and {value:.6g} does not fit an "
+                                 f"fmi2Integer ({FMI_INTEGER_MIN} to {FMI_INTEGER_MAX})")
+            return value
     if kind == "Boolean" and isinstance(value, bool):
         return value
     if kind == "String" and isinstance(value, str):
