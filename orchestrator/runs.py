@@ -271,16 +271,27 @@ def boundedness(data: np.ndarray, transient: float, bound: float,
     return bool(math.isfinite(worst) and worst <= bound), worst
 
 
+#: The final share of a run over which the drift of the adaptive gain is measured.
+TREND_WINDOW = 0.25
+
+
 def run_measures(data: np.ndarray, roles: Roles) -> dict[str, float]:
-    """Measures beside the control metrics: the largest adaptive gain ``theta_hat`` and the
-    largest |applied torque| (nan where the run does not record them)."""
+    """Measures beside the control metrics (nan where the run does not record the signal):
+    the largest adaptive gain ``theta_hat``, its drift (least-squares slope over the final
+    TREND_WINDOW of the run [1/s]), and the largest |applied torque|."""
     names = set(data.dtype.names or ())
-    out = {"max_theta_hat": math.nan, "max_abs_tau_applied": math.nan}
+    out = {"max_theta_hat": math.nan, "theta_hat_trend": math.nan,
+           "max_abs_tau_applied": math.nan}
+    gain, torque = f"{roles.controller}.theta_hat", f"{roles.plant}.tau_applied"
     with np.errstate(all="ignore"):
-        if f"{roles.controller}.theta_hat" in names and len(data):
-            out["max_theta_hat"] = float(np.max(data[f"{roles.controller}.theta_hat"]))
-        if f"{roles.plant}.tau_applied" in names and len(data):
-            out["max_abs_tau_applied"] = float(np.max(np.abs(data[f"{roles.plant}.tau_applied"])))
+        if gain in names and len(data):
+            out["max_theta_hat"] = float(np.max(data[gain]))
+            t = data["time"]
+            last = t >= t[-1] - TREND_WINDOW * (t[-1] - t[0])
+            if np.count_nonzero(last) >= 2 and np.all(np.isfinite(data[gain][last])):
+                out["theta_hat_trend"] = float(np.polyfit(t[last], data[gain][last], 1)[0])
+        if torque in names and len(data):
+            out["max_abs_tau_applied"] = float(np.max(np.abs(data[torque])))
     return out
 
 

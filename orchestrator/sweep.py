@@ -61,7 +61,7 @@ from orchestrator.system import ParameterValue, System, parse_value
 STEP_AXIS = "step"
 
 #: Measures of every run besides the control metrics (orchestrator.runs.run_measures).
-EXTRA_MEASURES = ("max_theta_hat", "max_abs_tau_applied")
+EXTRA_MEASURES = ("max_theta_hat", "theta_hat_trend", "max_abs_tau_applied")
 
 
 @dataclass(frozen=True)

@@ -251,7 +251,8 @@ def test_sweep_tables_have_the_chosen_measures_and_count_diverged_runs(built: Pa
     result = json.loads((tmp_path / "results.json").read_text())
     assert result["counts"] == {"runs": 2, "bounded": 1, "diverged": 1, "failed": 0}
     header = (tmp_path / "results.csv").read_text().splitlines()[0].split(",")
-    assert {"max_theta_hat", "max_abs_tau_applied", "diverged", "step"} <= set(header)
+    assert {"max_theta_hat", "theta_hat_trend", "max_abs_tau_applied", "diverged",
+            "step"} <= set(header)
     rows = result["runs"]
     assert rows[0]["max_abs_tau_applied"] > 0 and rows[0]["max_theta_hat"] > 0
     assert result["summary"]["rms_error"]["n"] == 2  # over every run, not the bounded only
@@ -331,3 +332,21 @@ def test_default_roles_keep_the_keys_of_stores_written_before_roles() -> None:
               "controller_multiple": 4, "parameters": [["plant.m_tip", 0.05]], "version": 1}
     text = json.dumps(before, sort_keys=True, separators=(",", ":"))
     assert spec.key == hashlib.sha256(text.encode("utf-8")).hexdigest()[:20]
+
+
+def test_run_measures_of_a_known_signal() -> None:
+    """theta_hat = 5 + 0.01 t + a transient that dies out: drift 0.01 1/s over the final
+    quarter (the least-squares slope of a line is the line's slope), max 5.2; |tau| max 3."""
+    from orchestrator.runs import Roles, run_measures
+
+    t = np.linspace(0.0, 20.0, 2001)
+    data = np.zeros(len(t), dtype=[("time", float), ("controller.theta_hat", float),
+                                   ("plant.tau_applied", float)])
+    data["time"] = t
+    data["controller.theta_hat"] = 5 + 0.01 * t + np.where(t < 5, 0.1 * np.sin(t), 0.0)
+    data["plant.tau_applied"] = np.where(t < 1, -3.0, 1.0)
+    measures = run_measures(data, Roles())
+    assert measures["theta_hat_trend"] == pytest.approx(0.01, rel=1e-9)
+    assert measures["max_theta_hat"] == pytest.approx(5.2)
+    assert measures["max_abs_tau_applied"] == 3.0
+    assert np.isnan(run_measures(data[["time"]], Roles())["max_theta_hat"])
