@@ -1,6 +1,7 @@
 # flexcosim: every target creates what it needs on a fresh machine.
 #   make demo   environment + FMUs + .ssp archives, then the paper's examples (plots, CSV)
 #   make test   environment + FMUs, then the whole test suite
+#   make test-properties  the property-based tests, long profile
 #   make bench  benchmarks (see benchmarks/README.md)
 #   make lint   ruff
 
@@ -12,7 +13,7 @@ BUILD ?= build
 OUT ?= results
 SOURCES := $(shell find fmus orchestrator ssp -name '*.py' -o -name '*.ssd' -o -name '*.ssv' 2>/dev/null)
 
-.PHONY: all env build demo test bench lint clean
+.PHONY: all env build demo test test-properties bench lint clean
 
 all: build
 
@@ -48,6 +49,10 @@ demo: build
 
 test: build
 	FLEXCOSIM_BUILD_DIR= $(PY) -m pytest -q -ra
+
+# The property-based tests with many more examples than the suite's bounded profile.
+test-properties: build
+	FLEXCOSIM_BUILD_DIR= FLEXCOSIM_PROPERTY_EXAMPLES=200 $(PY) -m pytest -q tests/test_properties.py
 
 bench: build
 	$(PY) benchmarks/run_benchmarks.py --build $(BUILD)
