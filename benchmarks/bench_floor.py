@@ -5,7 +5,8 @@ that returns at once), what is left of a co-simulation step is the master: the 8
 of a Jacobi step (3 doStep, 3 getReal, 2 setReal) and the value copies. Measured side by side
 in one process, interleaved, medians, 10000 steps of 1 ms:
 
-- ``master``: orchestrator.master.Master, Jacobi, recording one output;
+- ``master``: orchestrator.master.Master, Jacobi, recording one output, Python loop;
+- ``compiled``: the same with the compiled stepping core (orchestrator.core);
 - ``floor``: a bare loop doing only those 8 calls through the slaves' pre-bound ctypes
   functions and the 2 copies: the least any Python master on FMPy can spend;
 - ``libcosim``: libcosim on the same system as an .ssp (set-up included).
@@ -83,6 +84,7 @@ def run(build: Path, rounds: int = 5) -> dict:
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
+    from orchestrator import core
     from orchestrator.master import Master
 
     log_output_level(CosimLogLevel.WARNING)
@@ -91,7 +93,10 @@ def run(build: Path, rounds: int = 5) -> dict:
         floor = _floor(system)
 
         def master() -> None:
-            Master(system, algorithm="jacobi", record=["a.y"]).run()
+            Master(system, algorithm="jacobi", record=["a.y"], core="python").run()
+
+        def compiled() -> None:
+            Master(system, algorithm="jacobi", record=["a.y"], core="compiled").run()
 
         def libcosim() -> None:
             execution = CosimExecution.from_ssp_file(str(archive))
@@ -99,6 +104,8 @@ def run(build: Path, rounds: int = 5) -> dict:
                 raise RuntimeError("libcosim failed")
 
         variants = {"master": master, "floor": floor, "libcosim": libcosim}
+        if core.available():
+            variants["compiled"] = compiled
         median, samples = interleaved(variants, rounds, STEPS)
     return {"us_per_step": median, "samples": samples,
             "floor_over_libcosim": median["floor"] / median["libcosim"]}
@@ -109,7 +116,8 @@ def report(result: dict) -> str:
     return "\n".join([
         "| three no-op FMUs in a chain, Jacobi, 1 ms | us per macro step |",
         "|---|---|",
-        f"| our master (recording one output) | {us['master']:.1f} |",
+        f"| our master, Python loop (recording one output) | {us['master']:.1f} |",
+        *([f"| our master, compiled stepping core | {us['compiled']:.1f} |"] if "compiled" in us else []),
         f"| floor: only the 8 FMI calls and 2 copies, pre-bound ctypes | {us['floor']:.1f} |",
         f"| libcosim on the same .ssp (set-up included) | {us['libcosim']:.1f} |",
         "",

@@ -25,7 +25,7 @@ from pathlib import Path
 from orchestrator.exchange import CompiledExchange, Schedule
 from orchestrator.recorder import Recorder
 from orchestrator.slave import CosimError, FmuInstance
-from orchestrator.stepping import Progress, RunInterruptedError, StopRequest, TimeGrid
+from orchestrator.stepping import LoopState, RunInterruptedError, StopRequest, TimeGrid
 
 SOURCE = Path(__file__).with_name("core.c")
 FLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math")
@@ -184,7 +184,7 @@ class CompiledLoop:
         self._keep += [ops, reread]
         return _Exchange(ops, len(exchange.ops), reread, len(exchange.reread))
 
-    def run(self, grid: TimeGrid, recorder: Recorder, done: Progress,
+    def run(self, grid: TimeGrid, recorder: Recorder, done: LoopState,
             progress: Callable[[float], None] | None = None, stop: StopRequest | None = None,
             chunk: int | None = None) -> None:
         """Step over the grid in chunks (default: 1 % of the run, at most 1000 steps)."""

@@ -10,8 +10,9 @@ depend on its torque input while its ``tau_applied`` does, so a loop plant -> co
 plant through ``theta -> y``, ``u -> tau`` and ``tau_applied -> controller.tau_applied`` is not
 an algebraic loop (the controller's outputs do not depend on its ``tau_applied`` input) and
 the plan reads the plant twice: ``theta`` first, ``tau_applied`` after the new torque is set.
-A true cycle of direct dependencies is an algebraic loop and is refused. The registry of the
-coupling schemes (``ALGORITHMS``) is here too; docs/cosimulation.md describes them.
+A true cycle of direct dependencies is an algebraic loop and is refused. The registries of the
+coupling schemes (``ALGORITHMS``) and stepping loops (``CORES``) are here too;
+docs/cosimulation.md describes them.
 """
 
 from __future__ import annotations
@@ -21,6 +22,9 @@ from dataclasses import dataclass, field
 
 #: the coupling schemes of the master, the one registry (docs/cosimulation.md)
 ALGORITHMS = ("jacobi", "gauss-seidel")
+#: the master's stepping loops: "auto" (compiled where a C compiler is), the Python loop
+#: (orchestrator.stepping), the compiled core (orchestrator.core)
+CORES = ("auto", "python", "compiled")
 
 Port = tuple[str, str]  # (component, variable)
 

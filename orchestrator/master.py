@@ -17,12 +17,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from orchestrator.coupling import ALGORITHMS
+from orchestrator.coupling import ALGORITHMS, CORES
 from orchestrator.exchange import initialise, schedule
 from orchestrator.recorder import Recorder
 from orchestrator.slave import CosimError, FmuCache, FmuInstance
 from orchestrator.stepping import (
-    Progress,
+    LoopState,
     RunInterruptedError,
     SteppingLoop,
     StopRequest,
@@ -57,7 +57,12 @@ class RunResult:
 
 
 class Master:
-    """Runs a ``System`` with a fixed base step and a coupling algorithm."""
+    """Runs a ``System`` with a fixed base step and a coupling algorithm.
+
+    ``record``: the recorded 'component.variable' columns (default: every Real output);
+    ``output_interval``: seconds between recorded rows, a multiple of the step; ``core``:
+    the stepping loop, one of ``CORES`` (the compiled one gives bit-identical results).
+    """
 
     def __init__(self, system: System, step_size: float | None = None, algorithm: str = "jacobi",
                  record: list[str] | None = None, output_interval: float | None = None,
@@ -124,7 +129,7 @@ class Master:
         cache = FmuCache()
         instances: dict[str, FmuInstance] = {}
         recorder: Recorder | None = None
-        done = Progress(0, grid.start)
+        done = LoopState(0, grid.start)
         error = interrupted = None
         wall_start = wallclock.perf_counter()
         try:
@@ -171,9 +176,6 @@ class Master:
         initialise(wiring.instances, wiring.transfers, self.init_tolerance, self.max_init_iterations)
         for instance in wiring.instances:
             instance.exit_initialization_mode()
-
-
-CORES = ("auto", "python", "compiled")
 
 
 def _compiled_core(core: str) -> bool:

@@ -77,7 +77,7 @@ def finite_check(plan: Sequence[tuple[object, int, FmuInstance]]) -> RowObserver
 
 
 @dataclass
-class Progress:
+class LoopState:
     """What the loop has done: steps completed and the time reached (for summaries)."""
 
     steps_done: int = 0
@@ -105,7 +105,7 @@ class SteppingLoop:
             instance.get_outputs()
         return [array[i] for array, i in self.plan]
 
-    def run(self, grid: TimeGrid, row_observers: list[RowObserver], done: Progress,
+    def run(self, grid: TimeGrid, row_observers: list[RowObserver], done: LoopState,
             progress: Callable[[float], None] | None = None,
             stop: StopRequest | None = None) -> None:
         """Step from the grid's start to its stop; ``done`` gets the steps completed (with
