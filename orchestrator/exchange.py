@@ -4,7 +4,8 @@ point, for Jacobi and Gauss-Seidel, and the initialisation of connected values.
 An exchange is a function without arguments that reads outputs, moves values and writes
 inputs through the instances' hot-path interface (orchestrator.slave); it is built once per
 pattern of components at a point (multi-rate) from the wiring, with the Gauss-Seidel order
-planned by orchestrator.coupling. The semantics are in docs/cosimulation.md.
+planned by orchestrator.coupling; the same actions are kept as data (``Op``) for the
+compiled stepping core (orchestrator.core). The semantics are in docs/cosimulation.md.
 """
 
 from __future__ import annotations
@@ -75,7 +76,7 @@ def jacobi_exchange(wiring: Wiring, due: list[bool]) -> CompiledExchange:
     """Jacobi for one pattern: read every component at a point, pass values, write inputs.
 
     Recorded values are the ones exchanged (read before the new inputs are written), so no
-    component is read again for recording: the second item (to re-read) is empty.
+    component is read again for recording: ``reread`` is empty.
     """
     instances = wiring.instances
     read = [i for i, d in zip(instances, due) if d and i.n_outputs]

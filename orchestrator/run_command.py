@@ -147,6 +147,8 @@ def check_times(master: Master, args: argparse.Namespace) -> TimeGrid:
     except SystemDefinitionError as error:
         raise RunOptionError(f"{_time_options(args)}: {error}") from None
     limit = args.max_steps
+    if not limit >= 1:  # NaN included
+        raise RunOptionError(f"--max-steps {limit!r}: must be a number of steps >= 1")
     if grid.n_steps > limit:
         raise RunOptionError(
             f"{_time_options(args)}: {float(grid.n_steps):.3g} steps of {grid.step:g} s to "

@@ -101,6 +101,7 @@ def test_a_bad_set_is_reported_as_the_bad_set(archive: Path, tmp_path: Path) -> 
     (["--step", "1e-160"], ["--step 1e-160", "2e+161 steps", "--max-steps"]),
     (["--step", "1e-4", "--stop-time", "0.5", "--max-steps", "1000"],
      ["5e+03 steps of 0.0001 s to 0.5 s, more than the limit of 1e+03"]),
+    (["--max-steps", "nan"], ["--max-steps nan: must be a number of steps >= 1"]),
     (["--step", "-1"], ["--step -1.0", "step size -1.0 must be a positive number"]),
     (["--stop-time", "nan"], ["--stop-time nan", "must be a finite time after the start time"]),
     (["--output-interval", "0"], ["--output-interval 0.0 is not an integer multiple (>= 1) of "
