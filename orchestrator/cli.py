@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from orchestrator.coupling import ALGORITHMS, CORES
+from orchestrator.coupling import ALGORITHMS
 from orchestrator.system import parse_value
 
 
@@ -172,7 +172,7 @@ def make_parser() -> argparse.ArgumentParser:
                      help="override a parameter (repeatable)")
     run.add_argument("--component-step", action="append", metavar="COMPONENT=N",
                      help="multi-rate: COMPONENT steps every N macro steps (repeatable)")
-    run.add_argument("--core", choices=CORES, default="auto",
+    run.add_argument("--core", choices=("auto", "python", "compiled"), default="auto",
                      help="stepping loop: compiled C (built with cc on first use), the Python "
                           "loop, or auto (compiled when a C compiler is there; the default)")
     run.add_argument("--max-steps", type=float, default=1e8,

@@ -29,6 +29,7 @@ from orchestrator.system import (
     ParameterValue,
     System,
     SystemDefinitionError,
+    coerce_value,
     integer_multiple,
     split_reference,
 )
@@ -65,6 +66,11 @@ def _parse_text(text: str, variable, option: str) -> ParameterValue:
     kind = "Integer" if variable.type == "Enumeration" else variable.type
     if kind == "String":
         return text
+    if variable.type == "Enumeration" and not text.strip().lstrip("+-").isdigit():
+        try:
+            return coerce_value(text, variable)
+        except ValueError as error:
+            raise RunOptionError(f"{option}: {variable.name} {error}") from None
     if kind == "Boolean":
         if text.lower() in ("true", "1", "false", "0"):
             return text.lower() in ("true", "1")

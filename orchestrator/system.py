@@ -161,8 +161,11 @@ def coerce_value(value: ParameterValue, variable: Variable) -> ParameterValue:
     """``value`` converted to the FMU variable's type, or ValueError if it does not fit.
 
     An int is accepted for a Real (it is exact); a float for an Integer only when integral.
-    bool is kept apart from numbers: True for a Real is almost surely a mistake.
+    bool is kept apart from numbers: True for a Real is almost surely a mistake. An
+    Enumeration takes its integer or an item name (set through fmi2SetInteger, FMI 2.0).
     """
+    if variable.type == "Enumeration" and isinstance(value, str):
+        return _enumeration_value(value, variable)
     kind = "Integer" if variable.type == "Enumeration" else variable.type
     if kind == "Real" and isinstance(value, int | float) and not isinstance(value, bool):
         return float(value)
@@ -177,6 +180,28 @@ def coerce_value(value: ParameterValue, variable: Variable) -> ParameterValue:
         return value
     raise ValueError(f"is {variable.type} in the FMU, but the value {value!r} is "
                      f"{_value_type_name(value)}")
+
+
+def enumeration_items(variable: object) -> tuple[tuple[str, int], ...]:
+    """(name, value) of an Enumeration's items: ``variable.items`` if it has them, else from
+    FMPy's ``declaredType``; empty for other types."""
+    items = getattr(variable, "items", None)
+    if items is not None:
+        return tuple(items)
+    declared = getattr(variable, "declaredType", None)
+    return tuple((item.name, int(item.value)) for item in getattr(declared, "items", None) or ())
+
+
+def _enumeration_value(text: str, variable: Variable) -> int:
+    """An enumeration item given by name (or by its integer value written as text)."""
+    items = dict(enumeration_items(variable))
+    if text.strip() in items:
+        return items[text.strip()]
+    if text.strip().lstrip("+-").isdigit():
+        return int(text)
+    allowed = ", ".join(f"{name} ({value})" for name, value in items.items()) or "none declared"
+    raise ValueError(f"is an Enumeration in the FMU, and {text!r} is not one of its items: "
+                     f"{allowed}")
 
 
 def _value_type_name(value: object) -> str:

@@ -100,6 +100,22 @@ def test_initial_exact_does_not_make_a_variable_settable(built: Path, variables)
         system, with_local)
 
 
+def test_enumeration_by_item_name(built: Path, variables) -> None:
+    """FMPy's own ScalarVariable and SimpleType, as read_model_description builds them."""
+    from fmpy.model_description import Item, SimpleType
+
+    mode = ScalarVariable("mode", valueReference=998, causality="parameter", variability="fixed")
+    mode.type = "Enumeration"
+    mode.declaredType = SimpleType("Mode", type="Enumeration")
+    mode.declaredType.items = [Item("rk4", value="1"), Item("dopri5", value="2")]
+    extended = dict(variables, plant={**variables["plant"], "mode": mode})
+    system = loop(built)
+    system.set_parameter("plant.mode", "dopri5")
+    assert check_system(system, extended)["plant"] == {"mode": 2}
+    system.set_parameter("plant.mode", "euler")
+    assert "'euler' is not one of its items: rk4 (1), dopri5 (2)" in message(system, extended)
+
+
 def test_errors_can_be_located_by_the_caller(built: Path, variables) -> None:
     """The reader passes ``error`` to name the file and line of the offending element."""
     system = loop(built)
