@@ -77,6 +77,14 @@ def plan_exchange(components: Sequence[str],
     predecessors = {node: {sources_of[(node[0], i)] for i in inputs_needed(node)
                            if (node[0], i) in sources_of and sources_of[(node[0], i)] in nodes}
                     for node in nodes}
+    order = _read_order(nodes, predecessors, position)
+    return _actions(order, active, feeds, inputs_needed, inputs)
+
+
+def _read_order(nodes: list[Port], predecessors: dict[Port, set[Port]],
+                position: dict[str, int]) -> list[Port]:
+    """The outputs in an order where each comes after the outputs it depends on, keeping
+    reads of one component together and otherwise the component order."""
     remaining = {node: set(preds) for node, preds in predecessors.items()}
     order: list[Port] = []
     while remaining:
@@ -92,7 +100,13 @@ def plan_exchange(components: Sequence[str],
         del remaining[chosen]
         for preds in remaining.values():
             preds.discard(chosen)
+    return order
 
+
+def _actions(order: list[Port], active: list[str], feeds: dict[Port, list[Port]],
+             inputs_needed, inputs: Mapping[str, Sequence[str]]) -> list[Action]:
+    """Reads in ``order``, each preceded by a write of its component's inputs when a value
+    it depends on changed since; then the writes still due."""
     actions: list[Action] = []
     dirty: dict[str, set[str]] = {name: set() for name in active}
     for node in order:
