@@ -29,6 +29,7 @@ from orchestrator.system import (
     ParameterValue,
     System,
     SystemDefinitionError,
+    coerce_value,
     integer_multiple,
     split_reference,
 )
@@ -63,6 +64,11 @@ def _parse_text(text: str, variable, option: str) -> ParameterValue:
     kind = "Integer" if variable.type == "Enumeration" else variable.type
     if kind == "String":
         return text
+    if variable.type == "Enumeration" and not text.strip().lstrip("+-").isdigit():
+        try:
+            return coerce_value(text, variable)
+        except ValueError as error:
+            raise RunOptionError(f"{option}: {variable.name} {error}") from None
     if kind == "Boolean":
         if text.lower() in ("true", "1", "false", "0"):
             return text.lower() in ("true", "1")
@@ -145,6 +151,8 @@ def check_times(master: Master, args: argparse.Namespace) -> TimeGrid:
     except SystemDefinitionError as error:
         raise RunOptionError(f"{_time_options(args)}: {error}") from None
     limit = args.max_steps
+    if not limit >= 1:  # NaN included
+        raise RunOptionError(f"--max-steps {limit!r}: must be a number of steps >= 1")
     if grid.n_steps > limit:
         raise RunOptionError(
             f"{_time_options(args)}: {float(grid.n_steps):.3g} steps of {grid.step:g} s to "
