@@ -27,13 +27,11 @@ master on the host's own coupling scheme. Tolerances:
   our own max tracking error there (at least 1e-3 rad: 7.0e-3 for law 1, 1e-3 for law 2 under
   Jacobi), and the chattering index of u (total variation per second) within a factor 2 of
   ours: 1e3 N.m/s for law 1 against 3 N.m/s for law 2, so it tells the laws apart where theta
-  cannot. Measured now: law 2's archive runs law 1 in both hosts (chattering 45 and 47 times
-  ours); law 1's archive (whose parameters are the FMUs' defaults) is 4.0e-3 (simulate_ssp)
-  and 6.7e-3 rad (container) off ours within the 7.0e-3 rad band, chattering 1.17 and 1.23
-  times ours.
+  cannot. The archives' FMU copies start from the archive's parameter values, so both hosts
+  run the archive's law although they ignore the SSP parameter bindings.
 
-Tests marked xfail(strict=True) describe what the FMUs must do for hosts that do the least
-FMI 2.0 asks; the reason names the change they wait for.
+The one strict xfail is a property of the host, not of the FMUs: simulate_ssp feeds the
+controller y = 0 at its first step, a start the paper's law 2 does not recover from.
 """
 
 from __future__ import annotations
@@ -66,17 +64,14 @@ CHATTERING_FACTOR = 2.0
 RECORDED = ["plant.theta", "plant.tip_deflection", "controller.u", "controller.e",
             "controller.theta_hat", "reference.r", "reference.dr", "reference.ddr"]
 
-WAITS_FOR_ARCHIVE_PARAMETERS = (
-    "waits for the archives' FMU copies to start from the archive's parameter values "
-    "(the host ignores SSP parameter bindings and runs the FMUs' defaults)")
-WAITS_FOR_HOST_INDEPENDENT_START = (
-    "waits for a controller start that does not depend on the host setting its inputs in "
-    "initialisation mode (the observer starts from y = 0, 1 rad off)")
-WAITS_FOR_BOTH = f"{WAITS_FOR_ARCHIVE_PARAMETERS}; {WAITS_FOR_HOST_INDEPENDENT_START}"
-#: Hosts that ignore SSP bindings: law 1's archive passes only because its parameters are the
-#: FMUs' defaults (Example 1, law 1) and law 1 recovers from the observer's bad start by 4 s.
-LAWS_WITH_ARCHIVE_PARAMETERS_LOST = [
-    1, pytest.param(2, marks=pytest.mark.xfail(strict=True, reason=WAITS_FOR_BOTH))]
+#: FMPy's simulate_ssp sets every connector to 0 for the first step: the controller is then
+#: really given y = 0 (not "no input"), 1 rad from the plant's theta0, and the paper's law 2
+#: winds its internal torque state up against the actuator from that start (docs/hosting.md#fmpy).
+ZERO_FIRST_STEP = (
+    "simulate_ssp feeds y = 0 at the first step (1 rad off); the paper's law 2 does not recover "
+    "from that start (no anti-windup in the published law)")
+LAWS_UNDER_SIMULATE_SSP = [
+    1, pytest.param(2, marks=pytest.mark.xfail(strict=True, reason=ZERO_FIRST_STEP))]
 
 
 def _max_abs(a: np.ndarray, b: np.ndarray) -> float:
@@ -207,7 +202,7 @@ def test_fmpy_simulate_fmu_runs_the_reference_as_our_master(built: Path, ours) -
 # FMPy's simulate_ssp on a shipped archive (a fixed-step Jacobi loop)
 # --------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("law", LAWS_WITH_ARCHIVE_PARAMETERS_LOST)
+@pytest.mark.parametrize("law", LAWS_UNDER_SIMULATE_SSP)
 def test_fmpy_simulate_ssp_runs_the_archive_system(built: Path, ours, law: int) -> None:
     """simulate_ssp ignores the archive's parameter bindings and starts with every connector
     at 0 (inputs set only after initialisation); its row t holds the values after the step
@@ -303,7 +298,7 @@ def test_fmucontainer_builds_a_container_that_fmpy_runs(containers) -> None:
     assert np.all(np.isfinite(result["nesoatsmccontroller.u"]))
 
 
-@pytest.mark.parametrize("law", LAWS_WITH_ARCHIVE_PARAMETERS_LOST)
+@pytest.mark.parametrize("law", LAWS)
 def test_fmucontainer_of_an_archive_runs_its_system(containers, ours, law: int) -> None:
     result = _simulate_fmu(containers(law), None, ["flexiblelinkplant.theta",
                                                    "referencegenerator.r", "nesoatsmccontroller.u"])
@@ -422,7 +417,6 @@ def test_c_host_runs_the_fmus_in_other_python_runtimes(c_host: Path, unzipped: d
 # A host that sets inputs only after fmi2ExitInitializationMode (allowed by FMI 2.0)
 # --------------------------------------------------------------------------------------------
 
-@pytest.mark.xfail(strict=True, reason=WAITS_FOR_HOST_INDEPENDENT_START)
 @pytest.mark.parametrize("law", LAWS)
 def test_host_setting_inputs_after_initialisation_equals_our_master(
         c_host: Path, unzipped: dict, ours, law: int) -> None:
