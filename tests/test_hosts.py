@@ -388,7 +388,7 @@ def test_c_host_needs_libpython_preloaded(c_host: Path, unzipped: dict) -> None:
 
 def _libpythons() -> dict[str, str]:
     """Shared libpythons of the runtimes found next to ours (pyenv-style) and the system's,
-    by version, 3.8 and later (3.7 and older fail at fmi2Instantiate)."""
+    by version (the FMUs run in Python 3.7 and later: docs/hosting.md)."""
     root = Path(sysconfig.get_config_var("LIBDIR")).parents[1]
     candidates = [*root.glob("*/lib/libpython3.*.so"),
                   *Path("/usr/lib").glob("*-linux-gnu/libpython3.*.so.1.0"),
