@@ -294,5 +294,7 @@ def build_systems(out: Path, fmu_dir: Path) -> list[Path]:
 
 def build_all(out: Path) -> list[Path]:
     """Build every FMU into ``out/fmus`` and the paper's .ssp archives into ``out/ssp``."""
+    from orchestrator.native_build import build_native
+
     fmus = [build_fmu(spec, out / "fmus") for spec in FMU_SPECS]
-    return fmus + build_systems(out / "ssp", out / "fmus")
+    return fmus + build_systems(out / "ssp", out / "fmus") + build_native(out)

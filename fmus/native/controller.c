@@ -1,0 +1,507 @@
+/* NesoAtsmcController: the NESO observer and the five laws, the operations of
+   fmus/controller/neso_observer.py and neso_atsmc_laws.py in the same order, so that results
+   are bit-identical (docs/controller.md). One function pair per law: law_N computes the
+   output terms at a communication point, advance_law_N integrates its states across a step.
+   The parameter rules (ranges, integer and odd flags, the sentences of the error messages)
+   are generated into model_config.h from the Python model's declarations. */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "model.h"
+
+#define PI 3.141592653589793
+#define HALF_PI (0.5 * PI)
+
+enum { LINEAR = 1, FAL = 2, GUO_ZHAO = 3 };
+enum { SAMPLED = 1, HOLD = 2 };
+
+typedef struct {
+    double g0, delta, a1, a2, a3, eps, gz_amplitude;
+    int kind, discretization, exact;
+    double x1, x2, x3, h_last, max_substep, d2, inv_d, inv_d2;
+    double phi_h, phi[9], gain_h, gains[3];
+} Observer;
+
+/* (u, s, adaptive gain, then what the law's advance needs) */
+typedef struct {
+    double u, s, gain, term1, term2;
+} Terms;
+
+typedef struct {
+    int law, use_measured_torque;
+    double g0, qp, lam, inv_lam_g0, beta1, beta2, K, z, eta, zeta;
+    double kp, ki, kd, kd_g0, m1, m2, alpha, inv_ell, b, cf_eps, cf_u0;
+    double st_c, st_gamma, st_a_min, st_omega, st_mu, st_eps, st_a0;
+    double wc, pid_kp, pid_ki, pid_kd, pid_u_limit, x2_hat0, Omega_hat0, theta_hat0;
+    Observer observer;
+    double theta_hat, int_s, int_sgn_s, int_F_e1, u_s, u_s_started, st_w, st_a, pid_int;
+    int last_valid;
+    double last_y, last_r, last_dr, last_ddr;
+    Terms last_terms;
+} Controller;
+
+const size_t MODEL_STATE_SIZE = sizeof(Controller);
+
+static double py_max(double a, double b) { return b > a ? b : a; }
+
+static double sgn(double x) { return x > 0.0 ? 1.0 : x < 0.0 ? -1.0 : 0.0; }
+
+/* |x|^a sgn x */
+static double spow(double x, double a) {
+    if (x > 0.0)
+        return pow(x, a);
+    if (x < 0.0)
+        return -pow(-x, a);
+    return 0.0;
+}
+
+/* ---- parameters ---- */
+
+typedef struct {
+    int vr, integer_variable;
+    double minimum, maximum;
+    int min_open, max_open, integer, odd;
+    const char *allowed;
+} ParameterRule;
+
+static const ParameterRule RULES[] = {PARAMETER_RULES};
+#define N_RULES ((int)(sizeof RULES / sizeof RULES[0]))
+
+/* A number as the Python model writes it: 2 for 2.0, else repr. */
+static const char *number_text(double x, char *buffer) {
+    if (isfinite(x) && x == floor(x) && fabs(x) < 1e15) {
+        snprintf(buffer, 32, "%.0f", x);
+        return buffer;
+    }
+    return python_repr(x, buffer);
+}
+
+static double parameter(const Values *v, const ParameterRule *rule) {
+    return rule->integer_variable ? (double)v->integer[rule->vr] : v->real[rule->vr];
+}
+
+static const ParameterRule *rule_of(int vr) {
+    for (int i = 0; i < N_RULES; i++)
+        if (RULES[i].vr == vr)
+            return &RULES[i];
+    return NULL;
+}
+
+static int rule_broken(const ParameterRule *rule, double x) {
+    int bad = x < rule->minimum || x > rule->maximum;
+    bad = bad || (rule->min_open && x == rule->minimum) || (rule->max_open && x == rule->maximum);
+    bad = bad || (rule->integer && x != floor(x));
+    return bad || (rule->odd && x == floor(x) && fmod(x, 2.0) == 0.0);
+}
+
+void model_check_parameters(const Values *v, Message *problems) {
+    char a[32], b[32];
+    int valid[N_VARIABLES] = {0};
+    for (int i = 0; i < N_RULES; i++) {
+        double x = parameter(v, &RULES[i]);
+        if (rule_broken(&RULES[i], x))
+            message_problem(problems, "parameter %s = %s is out of range: %s",
+                            VARIABLE_NAMES[RULES[i].vr], number_text(x, a), RULES[i].allowed);
+        else
+            valid[RULES[i].vr] = 1;
+    }
+    const ParameterRule *p = rule_of(VR_p), *q = rule_of(VR_q);
+    if (valid[VR_p] && valid[VR_q] && parameter(v, q) >= parameter(v, p))
+        message_problem(problems, "parameter q = %s is out of range: %s (p = %s)",
+                        number_text(parameter(v, q), a), q->allowed, number_text(parameter(v, p), b));
+    const ParameterRule *st_p = rule_of(VR_st_p), *st_q = rule_of(VR_st_q);
+    if (valid[VR_st_p] && valid[VR_st_q]) {
+        double ratio = parameter(v, st_p) / parameter(v, st_q);
+        if (!(1.0 < ratio && ratio < 2.0))
+            message_problem(problems, "parameter st_p = %s is out of range: %s (st_q = %s)",
+                            number_text(parameter(v, st_p), a), st_p->allowed,
+                            number_text(parameter(v, st_q), b));
+    }
+}
+
+/* ---- the observer (neso_observer.NesoObserver) ---- */
+
+static double fal(double r, double a, double eps) {
+    if (r > eps)
+        return pow(r, a);
+    if (r < -eps)
+        return -pow(-r, a);
+    return r * pow(eps, a - 1.0);
+}
+
+static double guo_zhao_phi(double r, double amplitude) {
+    if (r > HALF_PI)
+        return amplitude;
+    if (r < -HALF_PI)
+        return -amplitude;
+    return amplitude * sin(r);
+}
+
+static void observer_init(Observer *o, const Values *v) {
+    const double *p = v->real;
+    memset(o, 0, sizeof *o);
+    o->g0 = p[VR_g0];
+    o->delta = p[VR_delta];
+    o->kind = v->integer[VR_observer];
+    o->discretization = v->integer[VR_obs_discretization];
+    o->a1 = p[VR_fal_a1];
+    o->a2 = p[VR_fal_a2];
+    o->a3 = p[VR_fal_a3];
+    o->eps = p[VR_fal_eps];
+    o->gz_amplitude = p[VR_gz_amplitude];
+    o->d2 = o->delta * o->delta;
+    o->inv_d = 1.0 / o->delta;
+    o->inv_d2 = o->inv_d * o->inv_d;
+    o->exact = o->kind == LINEAR;
+    double c1 = 3.0, c2 = 3.0, c3 = 1.0;
+    if (o->kind == FAL) {
+        c1 = 3.0 * py_max(1.0, pow(o->eps, o->a1 - 1.0));
+        c2 = 3.0 * py_max(1.0, pow(o->eps, o->a2 - 1.0));
+        c3 = 1.0 * py_max(1.0, pow(o->eps, o->a3 - 1.0));
+    } else if (o->kind == GUO_ZHAO) {
+        c2 = 3.0 + o->gz_amplitude;
+    }
+    double rho = 2.0 * py_max(py_max(c1, sqrt(c2)), pow(0.5 * c3, 1.0 / 3.0));
+    o->max_substep = 2.0 * o->delta / rho;
+    o->phi_h = -1.0;
+    o->phi[0] = o->phi[4] = o->phi[8] = 1.0;
+}
+
+static void sampled_gains(double delta, double h, double gains[3]) {
+    if (h <= 0.0) {
+        gains[0] = gains[1] = gains[2] = 0.0;
+        return;
+    }
+    double beta = exp(-h / delta);
+    double one = 1.0 - beta;
+    gains[0] = 1.0 - pow(beta, 3.0);
+    gains[1] = 1.5 * one * one * (1.0 + beta) / h;
+    gains[2] = pow(one, 3.0) / (h * h);
+}
+
+/* Sampled observer: psi_i(e) = delta^2 g_i(e / delta^2) / k_i (= e when linear). */
+static void shaped_innovation(const Observer *o, double e, double psi[3]) {
+    psi[0] = psi[1] = psi[2] = e;
+    if (o->kind == LINEAR)
+        return;
+    double r = e * o->inv_d2, d2 = o->d2;
+    if (o->kind == FAL) {
+        psi[0] = d2 * fal(r, o->a1, o->eps);
+        psi[1] = d2 * fal(r, o->a2, o->eps);
+        psi[2] = d2 * fal(r, o->a3, o->eps);
+    } else {
+        psi[1] = e + d2 * guo_zhao_phi(r, o->gz_amplitude) / 3.0;
+    }
+}
+
+/* Continuous observer: (delta g1, g2, g3 / delta) at the error e = y - x1_hat. */
+static void corrections(const Observer *o, double e, double c[3]) {
+    double r = e * o->inv_d2;
+    if (o->kind == LINEAR) {
+        c[0] = 3.0 * o->delta * r;
+        c[1] = 3.0 * r;
+        c[2] = r * o->inv_d;
+    } else if (o->kind == FAL) {
+        c[0] = 3.0 * o->delta * fal(r, o->a1, o->eps);
+        c[1] = 3.0 * fal(r, o->a2, o->eps);
+        c[2] = fal(r, o->a3, o->eps) * o->inv_d;
+    } else {
+        c[0] = 3.0 * o->delta * r;
+        c[1] = 3.0 * r + guo_zhao_phi(r, o->gz_amplitude);
+        c[2] = r * o->inv_d;
+    }
+}
+
+/* (x1_hat, x2_hat, Omega_hat) at the current communication point, y measured there. */
+static void estimates(Observer *o, double y, double x[3]) {
+    if (o->discretization == HOLD) {
+        x[0] = o->x1;
+        x[1] = o->x2;
+        x[2] = o->x3;
+        return;
+    }
+    double h = o->h_last, psi[3];
+    if (h != o->gain_h) {
+        sampled_gains(o->delta, h, o->gains);
+        o->gain_h = h;
+    }
+    shaped_innovation(o, y - o->x1, psi);
+    x[0] = o->x1 + o->gains[0] * psi[0];
+    x[1] = o->x2 + o->gains[1] * psi[1];
+    x[2] = o->x3 + o->gains[2] * psi[2];
+}
+
+static void zoh_transition(double omega, double h, double phi[9]) {
+    double a = omega * h, ex = exp(-a), a2 = a * a;
+    phi[0] = ex * (1.0 - 2.0 * a + 0.5 * a2);
+    phi[1] = ex * h * (1.0 - 0.5 * a);
+    phi[2] = ex * 0.5 * h * h;
+    phi[3] = ex * omega * (a2 - 3.0 * a);
+    phi[4] = ex * (1.0 + a - a2);
+    phi[5] = ex * h * (1.0 + a);
+    phi[6] = ex * omega * omega * (0.5 * a2 - a);
+    phi[7] = -ex * omega * 0.5 * a2;
+    phi[8] = ex * (1.0 + a + 0.5 * a2);
+}
+
+static void advance_exact(Observer *o, double h, double y, double u_obs) {
+    if (h != o->phi_h) {
+        zoh_transition(o->inv_d, h, o->phi);
+        o->phi_h = h;
+    }
+    const double *p = o->phi;
+    double z1 = o->x1 - y, z2 = o->x2, z3 = o->x3 + o->g0 * u_obs;
+    o->x1 = y + p[0] * z1 + p[1] * z2 + p[2] * z3;
+    o->x2 = p[3] * z1 + p[4] * z2 + p[5] * z3;
+    o->x3 = -o->g0 * u_obs + p[6] * z1 + p[7] * z2 + p[8] * z3;
+}
+
+static void observer_derivatives(const Observer *o, double x1, double x2, double x3, double y,
+                                 double u_obs, double d[3]) {
+    double c[3];
+    corrections(o, y - x1, c);
+    d[0] = x2 + c[0];
+    d[1] = x3 + c[1] + o->g0 * u_obs;
+    d[2] = c[2];
+}
+
+static void advance_rk4(Observer *o, double h, double y, double u_obs, double max_substep) {
+    double quotient = ceil(h / max_substep - 1e-9);
+    long n_sub = quotient < 1.0 ? 1 : (long)quotient;
+    double hs = h / (double)n_sub, half = 0.5 * hs, sixth = hs / 6.0;
+    double x1 = o->x1, x2 = o->x2, x3 = o->x3, a[3], b[3], c[3], d[3];
+    for (long k = 0; k < n_sub; k++) {
+        observer_derivatives(o, x1, x2, x3, y, u_obs, a);
+        observer_derivatives(o, x1 + half * a[0], x2 + half * a[1], x3 + half * a[2], y, u_obs, b);
+        observer_derivatives(o, x1 + half * b[0], x2 + half * b[1], x3 + half * b[2], y, u_obs, c);
+        observer_derivatives(o, x1 + hs * c[0], x2 + hs * c[1], x3 + hs * c[2], y, u_obs, d);
+        x1 += sixth * (a[0] + 2.0 * (b[0] + c[0]) + d[0]);
+        x2 += sixth * (a[1] + 2.0 * (b[1] + c[1]) + d[1]);
+        x3 += sixth * (a[2] + 2.0 * (b[2] + c[2]) + d[2]);
+    }
+    o->x1 = x1;
+    o->x2 = x2;
+    o->x3 = x3;
+}
+
+/* Across a communication step of length h > 0; y (at its start) and u_obs held. */
+static void observer_advance(Observer *o, double h, double y, double u_obs) {
+    if (o->discretization == HOLD) {
+        if (o->exact)
+            advance_exact(o, h, y, u_obs);
+        else
+            advance_rk4(o, h, y, u_obs, o->max_substep);
+    } else {
+        double x[3];
+        estimates(o, y, x);
+        double acc = x[2] + o->g0 * u_obs;
+        o->x1 = x[0] + h * (x[1] + 0.5 * h * acc);
+        o->x2 = x[1] + h * acc;
+        o->x3 = x[2];
+    }
+    o->h_last = h;
+}
+
+/* ---- law 1: ATSMC (eq. 17) ---- */
+
+static Terms law1(const Controller *m, double y, double r, double dr, double ddr, const double *x) {
+    double e1 = y - r, e2 = x[1] - dr;
+    double integrand = m->beta2 * spow(e2, m->qp) + m->beta1 * spow(e1, m->qp);
+    double s = m->lam * e2 + m->int_s;
+    double sg = sgn(s);
+    double u = -m->inv_lam_g0 * (m->lam * (x[2] - ddr) + integrand + m->theta_hat * sg
+                                 + m->K * pow(fabs(s), m->z) * sg + m->eta * m->int_sgn_s);
+    return (Terms){u, s, m->theta_hat, integrand, sg};
+}
+
+static void advance_law1(Controller *m, double h, const Terms *t) {
+    m->int_s += h * t->term1;
+    m->int_sgn_s += h * t->term2;
+    m->theta_hat += h * m->zeta * fabs(t->s);
+}
+
+/* ---- law 2: chattering-free integral ATSMC (eqs. 27-33) ---- */
+
+static Terms law2(const Controller *m, double y, double r, double dr, double ddr, const double *x) {
+    double e1 = y - r, e2 = x[1] - dr;
+    double f1 = fal(e1, m->qp, m->cf_eps);
+    double s = m->kp * e1 + m->ki * m->int_F_e1 + m->kd * e2;
+    double u_eq = -(m->kp * e2 + m->ki * f1 + m->kd * (x[2] - ddr)) / m->kd_g0;
+    double u_s = m->u_s_started != 0.0 ? m->u_s : m->cf_u0 - u_eq;
+    return (Terms){u_eq + u_s, s, m->theta_hat, f1, u_s};
+}
+
+static void advance_law2(Controller *m, double h, const Terms *t) {
+    double u_s = t->term2;
+    double sdot = m->kd_g0 * u_s;
+    m->int_F_e1 += h * t->term1;
+    if (u_s != 0.0) {
+        double push = (m->theta_hat + m->m2 * pow(fabs(sdot), m->alpha)) / m->kd_g0;
+        double next = (u_s - h * push * sgn(u_s)) / (1.0 + h * (m->b + m->m1));
+        u_s = next * u_s <= 0.0 ? 0.0 : next;
+    }
+    m->theta_hat += h * fabs(sdot) * m->inv_ell;
+    m->u_s = u_s;
+    m->u_s_started = 1.0;
+}
+
+/* ---- law 3: adaptive super-twisting NTSM (reconstructed) ---- */
+
+static Terms law3(const Controller *m, double y, double r, double dr, double ddr, const double *x) {
+    double e1 = y - r, e2 = x[1] - dr, gamma = m->st_gamma;
+    double s = e1 + spow(e2, gamma) / m->st_c;
+    double sg = sgn(s), a = m->st_a;
+    double v = -a * sqrt(fabs(s)) * sg + m->st_w;
+    double u = (ddr - (m->st_c / gamma) * spow(e2, 2.0 - gamma) + v) / m->g0;
+    return (Terms){u, s, a, sg, 0.0};
+}
+
+static void advance_law3(Controller *m, double h, const Terms *t) {
+    double a = t->gain, sg = t->term1;
+    m->st_w -= h * m->st_eps * a * sg;
+    a += h * m->st_omega * sgn(fabs(t->s) - m->st_mu);
+    m->st_a = a > m->st_a_min ? a : m->st_a_min;
+}
+
+/* ---- law 4: linear ADRC ---- */
+
+static Terms law4(const Controller *m, double y, double r, double dr, double ddr, const double *x) {
+    (void)y;
+    double wc = m->wc;
+    double u = (wc * wc * (r - x[0]) + 2.0 * wc * (dr - x[1]) + ddr - x[2]) / m->g0;
+    return (Terms){u, 0.0, 0.0, 0.0, 0.0};
+}
+
+static void advance_law4(Controller *m, double h, const Terms *t) {
+    (void)m;
+    (void)h;
+    (void)t;
+}
+
+/* ---- law 5: PID ---- */
+
+static Terms law5(const Controller *m, double y, double r, double dr, double ddr, const double *x) {
+    (void)ddr;
+    double e = y - r;
+    double u = -(m->pid_kp * e + m->pid_ki * m->pid_int + m->pid_kd * (x[1] - dr));
+    return (Terms){u, 0.0, 0.0, e, 0.0};
+}
+
+static void advance_law5(Controller *m, double h, const Terms *t) {
+    double u = t->u, e = t->term1;
+    if (fabs(u) >= m->pid_u_limit && e * u < 0.0)
+        return; /* integrating would wind up further */
+    m->pid_int += h * e;
+}
+
+typedef Terms (*LawTerms)(const Controller *, double, double, double, double, const double *);
+typedef void (*LawAdvance)(Controller *, double, const Terms *);
+
+static const LawTerms LAW_TERMS[5] = {law1, law2, law3, law4, law5};
+static const LawAdvance LAW_ADVANCE[5] = {advance_law1, advance_law2, advance_law3, advance_law4,
+                                          advance_law5};
+
+/* ---- the model (neso_atsmc_laws.NesoAtsmcModel) ---- */
+
+static void initialize(Controller *m, double y0) {
+    Observer *o = &m->observer;
+    m->last_valid = 0;
+    o->x1 = y0;
+    o->x2 = m->x2_hat0;
+    o->x3 = m->Omega_hat0;
+    o->h_last = 0.0;
+    m->theta_hat = m->theta_hat0;
+    m->int_s = m->int_sgn_s = m->int_F_e1 = m->u_s = m->u_s_started = m->st_w = 0.0;
+    m->st_a = m->st_a0;
+    m->pid_int = 0.0;
+}
+
+void model_start(const Values *v, void *state) {
+    Controller *m = state;
+    const double *p = v->real;
+    memset(m, 0, sizeof *m);
+    m->law = v->integer[VR_law];
+    m->use_measured_torque = v->integer[VR_use_measured_torque] == 1;
+    m->g0 = p[VR_g0];
+    observer_init(&m->observer, v);
+    m->qp = (double)v->integer[VR_q] / (double)v->integer[VR_p];
+    m->lam = p[VR_lambda];
+    m->inv_lam_g0 = 1.0 / (p[VR_lambda] * p[VR_g0]);
+    m->beta1 = p[VR_beta1];
+    m->beta2 = p[VR_beta2];
+    m->K = p[VR_K];
+    m->z = p[VR_z];
+    m->eta = p[VR_eta];
+    m->zeta = p[VR_zeta];
+    m->kp = p[VR_kp];
+    m->ki = p[VR_ki];
+    m->kd = p[VR_kd];
+    m->kd_g0 = p[VR_kd] * p[VR_g0];
+    m->m1 = p[VR_m1];
+    m->m2 = p[VR_m2];
+    m->alpha = p[VR_alpha];
+    m->inv_ell = 1.0 / p[VR_ell];
+    m->b = p[VR_b];
+    m->cf_eps = p[VR_cf_eps];
+    m->cf_u0 = p[VR_cf_u0];
+    m->st_c = p[VR_st_c];
+    m->st_gamma = (double)v->integer[VR_st_p] / (double)v->integer[VR_st_q];
+    m->st_a_min = p[VR_st_a_min];
+    m->st_omega = p[VR_st_omega];
+    m->st_mu = p[VR_st_mu];
+    m->st_eps = p[VR_st_eps];
+    m->st_a0 = p[VR_st_a0];
+    m->wc = p[VR_adrc_wc];
+    m->pid_kp = p[VR_pid_kp];
+    m->pid_ki = p[VR_pid_ki];
+    m->pid_kd = p[VR_pid_kd];
+    m->pid_u_limit = p[VR_pid_u_limit];
+    m->x2_hat0 = p[VR_x2_hat0];
+    m->Omega_hat0 = p[VR_Omega_hat0];
+    m->theta_hat0 = p[VR_theta_hat0];
+    initialize(m, v->real[VR_y]);
+}
+
+void model_compute_outputs(Values *v, void *state) {
+    Controller *m = state;
+    double *io = v->real, x[3];
+    double y = io[VR_y], r = io[VR_r], dr = io[VR_dr], ddr = io[VR_ddr];
+    estimates(&m->observer, y, x);
+    Terms t = LAW_TERMS[m->law - 1](m, y, r, dr, ddr, x);
+    m->last_valid = 1;
+    m->last_y = y;
+    m->last_r = r;
+    m->last_dr = dr;
+    m->last_ddr = ddr;
+    m->last_terms = t;
+    io[VR_u] = t.u;
+    io[VR_e] = y - r;
+    io[VR_s] = t.s;
+    io[VR_x1_hat] = x[0];
+    io[VR_x2_hat] = x[1];
+    io[VR_Omega_hat] = x[2];
+    io[VR_theta_hat] = t.gain;
+}
+
+int model_advance(const Values *v, void *state, double time, double step, Message *error) {
+    (void)time;
+    (void)error;
+    Controller *m = state;
+    const double *io = v->real;
+    double y = io[VR_y], r = io[VR_r], dr = io[VR_dr], ddr = io[VR_ddr], x[3];
+    Terms t;
+    if (m->last_valid && m->last_y == y && m->last_r == r && m->last_dr == dr && m->last_ddr == ddr) {
+        t = m->last_terms;
+    } else {
+        estimates(&m->observer, y, x);
+        t = LAW_TERMS[m->law - 1](m, y, r, dr, ddr, x);
+    }
+    m->last_valid = 0; /* the state changes below */
+    LAW_ADVANCE[m->law - 1](m, step, &t);
+    double u_obs = m->use_measured_torque ? io[VR_tau_applied] : t.u;
+    observer_advance(&m->observer, step, y, u_obs);
+    return 0;
+}
+
+void model_state_restored(void *state) { ((Controller *)state)->last_valid = 0; }

@@ -1,0 +1,616 @@
+/* FMI 2.0 co-simulation glue shared by the compiled flexcosim FMUs, written once.
+
+   The same semantics as the pythonfmu FMUs' glue (fmus/common/fmu_glue.py, docs/hosting.md):
+   - variables in arrays indexed by value reference, start values from the generated table;
+   - parameters validated when initialisation ends (non-finite first, then the model's own
+     rules); a bad one is logged at fmi2Error in one line naming the FMU, the instance, the
+     parameter, its value and what is allowed, and the call returns fmi2Error;
+   - a NaN or infinite input is refused at doStep, naming the variable and the time;
+   - outputs are computed lazily: setting a variable marks them stale, reading an output
+     refreshes them once;
+   - the whole state (variables, time, model state) is saved, restored and serialised.
+   Messages go to the host's logger and to standard error, as the pythonfmu FMUs do. */
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "model.h"
+
+enum { TYPE_REAL, TYPE_INTEGER, TYPE_BOOLEAN, TYPE_ENUMERATION };
+enum { CAUSALITY_PARAMETER, CAUSALITY_CALCULATED_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT,
+       CAUSALITY_LOCAL };
+enum { VARIABILITY_CONSTANT, VARIABILITY_FIXED, VARIABILITY_TUNABLE, VARIABILITY_DISCRETE,
+       VARIABILITY_CONTINUOUS };
+
+typedef struct {
+    const char *name;
+    int type;
+    int causality;
+    int variability;
+    double start; /* Real start, or the Integer/Boolean/Enumeration start as a double */
+} VariableInfo;
+
+static const VariableInfo VARIABLES[N_VARIABLES] = {MODEL_VARIABLE_TABLE};
+
+typedef enum { PHASE_INSTANTIATED, PHASE_INITIALIZATION, PHASE_STEP, PHASE_TERMINATED } Phase;
+
+/* The part of an instance that an FMU state holds (followed by the model's state). */
+typedef struct {
+    Values values;
+    int model_started;
+    int outputs_stale;
+} Saved;
+
+typedef struct {
+    fmi2CallbackLogger logger;
+    fmi2ComponentEnvironment environment;
+    char name[256];
+    int logging_on;
+    Phase phase;
+    Saved saved;
+    void *model;
+} Instance;
+
+#define SERIAL_MAGIC 0x464c4358u /* "FLCX" */
+
+typedef struct {
+    uint32_t magic;
+    uint32_t model_state_size;
+    char guid[64];
+} SerialHeader;
+
+/* ---- messages ---------------------------------------------------------------------------- */
+
+void message_append(Message *m, const char *format, ...) {
+    va_list args;
+    size_t room = sizeof m->text - m->length;
+    va_start(args, format);
+    int written = vsnprintf(m->text + m->length, room, format, args);
+    va_end(args);
+    if (written > 0)
+        m->length += (size_t)written < room ? (size_t)written : room - 1;
+}
+
+void message_problem(Message *m, const char *format, ...) {
+    va_list args;
+    if (m->length)
+        message_append(m, "; ");
+    size_t room = sizeof m->text - m->length;
+    va_start(args, format);
+    int written = vsnprintf(m->text + m->length, room, format, args);
+    va_end(args);
+    if (written > 0)
+        m->length += (size_t)written < room ? (size_t)written : room - 1;
+}
+
+/* Python's repr(float): the shortest digits that read back to x, exponent form below 1e-4
+   and from 1e16 on, ".0" after an integral value. */
+const char *python_repr(double x, char *buffer) {
+    char text[40], digits[24];
+    int precision, exponent, n = 0;
+    if (isnan(x))
+        return strcpy(buffer, "nan");
+    if (isinf(x))
+        return strcpy(buffer, x > 0 ? "inf" : "-inf");
+    if (x == 0.0)
+        return strcpy(buffer, signbit(x) ? "-0.0" : "0.0");
+    for (precision = 1; precision < 17; precision++) {
+        snprintf(text, sizeof text, "%.*e", precision - 1, x);
+        if (strtod(text, NULL) == x)
+            break;
+    }
+    snprintf(text, sizeof text, "%.*e", precision - 1, x);
+    const char *p = text + (text[0] == '-');
+    for (; *p != 'e'; p++)
+        if (*p != '.')
+            digits[n++] = *p;
+    while (n > 1 && digits[n - 1] == '0')
+        n--;
+    digits[n] = '\0';
+    exponent = atoi(p + 1);
+    char *out = buffer;
+    if (x < 0)
+        *out++ = '-';
+    if (exponent < -4 || exponent >= 16) {
+        *out++ = digits[0];
+        if (n > 1) {
+            *out++ = '.';
+            memcpy(out, digits + 1, (size_t)n - 1);
+            out += n - 1;
+        }
+        sprintf(out, "e%c%02d", exponent < 0 ? '-' : '+', abs(exponent));
+    } else if (exponent < 0) {
+        out += sprintf(out, "0.");
+        for (int i = -1; i > exponent; i--)
+            *out++ = '0';
+        strcpy(out, digits);
+    } else if (exponent + 1 >= n) {
+        memcpy(out, digits, (size_t)n);
+        out += n;
+        for (int i = n; i <= exponent; i++)
+            *out++ = '0';
+        strcpy(out, ".0");
+    } else {
+        memcpy(out, digits, (size_t)exponent + 1);
+        out += exponent + 1;
+        *out++ = '.';
+        strcpy(out, digits + exponent + 1);
+    }
+    return buffer;
+}
+
+static fmi2Status fail(Instance *inst, const char *text) {
+    char line[4400];
+    snprintf(line, sizeof line, "%s '%s': %s", MODEL_IDENTIFIER_STRING, inst->name, text);
+    if (inst->logger)
+        inst->logger(inst->environment, inst->name, fmi2Error, "logStatusError", "%s", line);
+    fprintf(stderr, "%s\n", line);
+    fflush(stderr);
+    return fmi2Error;
+}
+
+static fmi2Status failf(Instance *inst, const char *format, ...) {
+    Message m = {{0}, 0};
+    va_list args;
+    va_start(args, format);
+    vsnprintf(m.text, sizeof m.text, format, args);
+    va_end(args);
+    return fail(inst, m.text);
+}
+
+/* ---- the model's life cycle ------------------------------------------------------------- */
+
+static void set_start_values(Instance *inst) {
+    Values *v = &inst->saved.values;
+    memset(v, 0, sizeof *v);
+    for (int vr = 0; vr < N_VARIABLES; vr++) {
+        if (VARIABLES[vr].type == TYPE_REAL)
+            v->real[vr] = VARIABLES[vr].start;
+        else
+            v->integer[vr] = (int)VARIABLES[vr].start;
+    }
+    inst->saved.model_started = 0;
+    inst->saved.outputs_stale = 1;
+}
+
+/* Validate the parameters and build the model, unless it is built already. */
+static fmi2Status ensure_started(Instance *inst) {
+    Message problems = {{0}, 0};
+    char value[32];
+    if (inst->saved.model_started)
+        return fmi2OK;
+    for (int vr = 0; vr < N_VARIABLES; vr++) {
+        double x = inst->saved.values.real[vr];
+        if (VARIABLES[vr].causality == CAUSALITY_PARAMETER && VARIABLES[vr].type == TYPE_REAL
+            && !isfinite(x))
+            message_problem(&problems, "parameter %s = %s is not finite", VARIABLES[vr].name,
+                            python_repr(x, value));
+    }
+    if (!problems.length)
+        model_check_parameters(&inst->saved.values, &problems);
+    if (problems.length)
+        return fail(inst, problems.text);
+    model_start(&inst->saved.values, inst->model);
+    return fmi2OK;
+}
+
+static fmi2Status refresh_outputs(Instance *inst) {
+    if (!inst->saved.model_started) { /* initialisation: outputs follow the parameters so far */
+        fmi2Status status = ensure_started(inst);
+        if (status != fmi2OK)
+            return status;
+    }
+    model_compute_outputs(&inst->saved.values, inst->model);
+    inst->saved.outputs_stale = 0;
+    return fmi2OK;
+}
+
+static int is_output(int vr) {
+    int causality = VARIABLES[vr].causality;
+    return causality == CAUSALITY_OUTPUT || causality == CAUSALITY_CALCULATED_PARAMETER;
+}
+
+/* ---- FMI functions: instance ------------------------------------------------------------- */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn) {
+    (void)fmuResourceLocation;
+    (void)visible;
+    const char *name = instanceName ? instanceName : "";
+    fmi2CallbackLogger logger = functions ? functions->logger : NULL;
+    void *environment = functions ? functions->componentEnvironment : NULL;
+    const char *problem = NULL;
+    if (fmuType != fmi2CoSimulation)
+        problem = "fmi2Instantiate: only co-simulation is supported";
+    else if (fmuGUID && strcmp(fmuGUID, MODEL_GUID) != 0)
+        problem = "fmi2Instantiate: the GUID does not match this FMU's modelDescription.xml";
+    if (problem) {
+        if (logger)
+            logger(environment, name, fmi2Error, "logStatusError", "%s '%s': %s",
+                   MODEL_IDENTIFIER_STRING, name, problem);
+        fprintf(stderr, "%s '%s': %s\n", MODEL_IDENTIFIER_STRING, name, problem);
+        return NULL;
+    }
+    Instance *inst = calloc(1, sizeof *inst);
+    if (!inst)
+        return NULL;
+    inst->model = calloc(1, MODEL_STATE_SIZE ? MODEL_STATE_SIZE : 1);
+    if (!inst->model) {
+        free(inst);
+        return NULL;
+    }
+    inst->logger = logger;
+    inst->environment = environment;
+    snprintf(inst->name, sizeof inst->name, "%s", name);
+    inst->logging_on = loggingOn;
+    inst->phase = PHASE_INSTANTIATED;
+    set_start_values(inst);
+    return inst;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    Instance *inst = c;
+    if (!inst)
+        return;
+    free(inst->model);
+    free(inst);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    (void)nCategories;
+    (void)categories;
+    ((Instance *)c)->logging_on = loggingOn;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined,
+                               fmi2Real stopTime) {
+    (void)toleranceDefined;
+    (void)tolerance;
+    (void)stopTimeDefined;
+    (void)stopTime;
+    Instance *inst = c;
+    if (inst->phase != PHASE_INSTANTIATED)
+        return fail(inst, "fmi2SetupExperiment called after initialisation started");
+    inst->saved.values.time = startTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    Instance *inst = c;
+    if (inst->phase != PHASE_INSTANTIATED)
+        return fail(inst, "fmi2EnterInitializationMode called twice or after initialisation");
+    inst->phase = PHASE_INITIALIZATION;
+    inst->saved.model_started = 0;
+    inst->saved.outputs_stale = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    Instance *inst = c;
+    if (inst->phase != PHASE_INITIALIZATION)
+        return fail(inst, "fmi2ExitInitializationMode called outside initialisation mode");
+    inst->saved.model_started = 0;
+    fmi2Status status = ensure_started(inst);
+    if (status != fmi2OK)
+        return status;
+    inst->saved.model_started = 1;
+    inst->saved.outputs_stale = 1;
+    inst->phase = PHASE_STEP;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    ((Instance *)c)->phase = PHASE_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    Instance *inst = c;
+    inst->phase = PHASE_INSTANTIATED;
+    set_start_values(inst);
+    memset(inst->model, 0, MODEL_STATE_SIZE);
+    return fmi2OK;
+}
+
+/* ---- FMI functions: getting and setting values ------------------------------------------ */
+
+static fmi2Status check_reference(Instance *inst, fmi2ValueReference vr, int real) {
+    if (vr < N_VARIABLES && ((VARIABLES[vr].type == TYPE_REAL) == real))
+        return fmi2OK;
+    return failf(inst, "Variable with valueReference=%u is not of type %s!", (unsigned)vr,
+                 real ? "Real" : "Integer");
+}
+
+static fmi2Status refresh_if_needed(Instance *inst, const fmi2ValueReference vr[], size_t nvr) {
+    if (!inst->saved.outputs_stale)
+        return fmi2OK;
+    for (size_t i = 0; i < nvr; i++)
+        if (vr[i] < N_VARIABLES && is_output((int)vr[i]))
+            return refresh_outputs(inst);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+    Instance *inst = c;
+    fmi2Status status = refresh_if_needed(inst, vr, nvr);
+    for (size_t i = 0; i < nvr && status == fmi2OK; i++) {
+        status = check_reference(inst, vr[i], 1);
+        if (status == fmi2OK)
+            value[i] = inst->saved.values.real[vr[i]];
+    }
+    return status;
+}
+
+static fmi2Status get_integers(Instance *inst, const fmi2ValueReference vr[], size_t nvr,
+                               int value[]) {
+    for (size_t i = 0; i < nvr; i++) {
+        fmi2Status status = check_reference(inst, vr[i], 0);
+        if (status != fmi2OK)
+            return status;
+        value[i] = inst->saved.values.integer[vr[i]];
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[]) {
+    return get_integers(c, vr, nvr, value);
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[]) {
+    return get_integers(c, vr, nvr, value);
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[]) {
+    (void)value;
+    return nvr ? failf(c, "Variable with valueReference=%u is not of type String!",
+                       (unsigned)vr[0]) : fmi2OK;
+}
+
+/* A variable the host may set now: an input at any time, a parameter before the steps. */
+static fmi2Status check_settable(Instance *inst, fmi2ValueReference vr, int real) {
+    fmi2Status status = check_reference(inst, vr, real);
+    if (status != fmi2OK)
+        return status;
+    int causality = VARIABLES[vr].causality;
+    if (causality == CAUSALITY_INPUT)
+        return fmi2OK;
+    if (causality == CAUSALITY_PARAMETER) {
+        if (inst->phase == PHASE_INSTANTIATED || inst->phase == PHASE_INITIALIZATION
+            || VARIABLES[vr].variability == VARIABILITY_TUNABLE)
+            return fmi2OK;
+        return failf(inst, "parameter %s is fixed: it can be set only before initialisation ends",
+                     VARIABLES[vr].name);
+    }
+    return failf(inst, "Variable with valueReference=%u is not a settable %s", (unsigned)vr,
+                 real ? "Real" : "Integer");
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    Instance *inst = c;
+    for (size_t i = 0; i < nvr; i++) {
+        fmi2Status status = check_settable(inst, vr[i], 1);
+        if (status != fmi2OK)
+            return status;
+        inst->saved.values.real[vr[i]] = value[i];
+    }
+    inst->saved.outputs_stale = 1;
+    return fmi2OK;
+}
+
+static fmi2Status set_integers(Instance *inst, const fmi2ValueReference vr[], size_t nvr,
+                               const int value[], int boolean) {
+    for (size_t i = 0; i < nvr; i++) {
+        fmi2Status status = check_settable(inst, vr[i], 0);
+        if (status != fmi2OK)
+            return status;
+        inst->saved.values.integer[vr[i]] = boolean ? value[i] != 0 : value[i];
+    }
+    inst->saved.outputs_stale = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[]) {
+    return set_integers(c, vr, nvr, value, 0);
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[]) {
+    return set_integers(c, vr, nvr, value, 1);
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[]) {
+    (void)value;
+    return nvr ? failf(c, "Variable with valueReference=%u is not of type String!",
+                       (unsigned)vr[0]) : fmi2OK;
+}
+
+/* ---- FMI functions: the step ------------------------------------------------------------ */
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    Instance *inst = c;
+    Values *v = &inst->saved.values;
+    char a[32], b[32];
+    double t = currentCommunicationPoint, h = communicationStepSize;
+    if (inst->phase != PHASE_STEP || !inst->saved.model_started)
+        return fail(inst, inst->phase == PHASE_TERMINATED ? "doStep called after fmi2Terminate"
+                                                          : "doStep called before initialisation ended");
+    if (!(0.0 < h && h < INFINITY))
+        return failf(inst, "communication step size %s at t = %s s: must be > 0",
+                     python_repr(h, a), python_repr(t, b));
+    for (int vr = 0; vr < N_VARIABLES; vr++) {
+        double x = v->real[vr];
+        if (VARIABLES[vr].causality == CAUSALITY_INPUT && x - x != 0.0)
+            return failf(inst, "input %s = %s is not finite at t = %s s", VARIABLES[vr].name,
+                         python_repr(x, a), python_repr(t, b));
+    }
+    Message error = {{0}, 0};
+    if (model_advance(v, inst->model, t, h, &error) != 0)
+        return failf(inst, "step from t = %s s failed: %s", python_repr(t, a), error.text);
+    v->time = t + h;
+    inst->saved.outputs_stale = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    return fail(c, "fmi2CancelStep: doStep never returns fmi2Pending");
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
+    return fail(c, "fmi2SetRealInputDerivatives: canInterpolateInputs is false");
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
+    return fail(c, "fmi2GetRealOutputDerivatives: maxOutputDerivativeOrder is 0");
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[],
+                                        size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    (void)vUnknown_ref;
+    (void)nUnknown;
+    (void)vKnown_ref;
+    (void)nKnown;
+    (void)dvKnown;
+    (void)dvUnknown;
+    return fail(c, "fmi2GetDirectionalDerivative: providesDirectionalDerivative is false");
+}
+
+static fmi2Status no_status(fmi2Component c, const char *what) {
+    return failf(c, "%s: doStep is synchronous, there is no asynchronous status", what);
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    (void)s;
+    (void)value;
+    return no_status(c, "fmi2GetStatus");
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    if (s == fmi2LastSuccessfulTime) {
+        *value = ((Instance *)c)->saved.values.time;
+        return fmi2OK;
+    }
+    return no_status(c, "fmi2GetRealStatus");
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    (void)s;
+    (void)value;
+    return no_status(c, "fmi2GetIntegerStatus");
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    if (s == fmi2Terminated) {
+        *value = fmi2False;
+        return fmi2OK;
+    }
+    return no_status(c, "fmi2GetBooleanStatus");
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    (void)s;
+    (void)value;
+    return no_status(c, "fmi2GetStringStatus");
+}
+
+/* ---- FMI functions: FMU state ----------------------------------------------------------- */
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    Instance *inst = c;
+    unsigned char *copy = *FMUstate ? *FMUstate : malloc(sizeof(Saved) + MODEL_STATE_SIZE);
+    if (!copy)
+        return fail(inst, "fmi2GetFMUstate: out of memory");
+    memcpy(copy, &inst->saved, sizeof(Saved));
+    memcpy(copy + sizeof(Saved), inst->model, MODEL_STATE_SIZE);
+    *FMUstate = copy;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    Instance *inst = c;
+    const unsigned char *copy = FMUstate;
+    if (!copy)
+        return fail(inst, "fmi2SetFMUstate: no state given");
+    memcpy(&inst->saved, copy, sizeof(Saved));
+    memcpy(inst->model, copy + sizeof(Saved), MODEL_STATE_SIZE);
+    inst->saved.outputs_stale = 1;
+    if (inst->saved.model_started)
+        model_state_restored(inst->model);
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    (void)c;
+    if (FMUstate) {
+        free(*FMUstate);
+        *FMUstate = NULL;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    (void)c;
+    (void)FMUstate;
+    *size = sizeof(SerialHeader) + sizeof(Saved) + MODEL_STATE_SIZE;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
+                                 size_t size) {
+    SerialHeader header = {SERIAL_MAGIC, (uint32_t)MODEL_STATE_SIZE, {0}};
+    if (size < sizeof header + sizeof(Saved) + MODEL_STATE_SIZE)
+        return fail(c, "fmi2SerializeFMUstate: the buffer is smaller than fmi2SerializedFMUstateSize");
+    snprintf(header.guid, sizeof header.guid, "%s", MODEL_GUID);
+    memcpy(serializedState, &header, sizeof header);
+    memcpy(serializedState + sizeof header, FMUstate, sizeof(Saved) + MODEL_STATE_SIZE);
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate) {
+    SerialHeader header;
+    if (size != sizeof header + sizeof(Saved) + MODEL_STATE_SIZE)
+        return fail(c, "fmi2DeSerializeFMUstate: the data is not a state of this FMU (wrong size)");
+    memcpy(&header, serializedState, sizeof header);
+    if (header.magic != SERIAL_MAGIC || header.model_state_size != MODEL_STATE_SIZE
+        || strncmp(header.guid, MODEL_GUID, sizeof header.guid) != 0)
+        return fail(c, "fmi2DeSerializeFMUstate: the data is not a state of this FMU");
+    unsigned char *copy = *FMUstate ? *FMUstate : malloc(sizeof(Saved) + MODEL_STATE_SIZE);
+    if (!copy)
+        return fail(c, "fmi2DeSerializeFMUstate: out of memory");
+    memcpy(copy, serializedState + sizeof header, sizeof(Saved) + MODEL_STATE_SIZE);
+    *FMUstate = copy;
+    return fmi2OK;
+}

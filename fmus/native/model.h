@@ -1,0 +1,57 @@
+/* What a model file gives the shared FMI glue, and what the glue gives the model files.
+
+   Each compiled flexcosim FMU is one model file (plant.c, controller.c, reference.c) plus the
+   glue written once (fmi2_glue.c), in the style of the Reference-FMUs. model_config.h is
+   generated at build time from the pythonfmu FMU's modelDescription.xml: the value references
+   (VR_<name>), the number of variables and the model identifier, so that no variable is
+   declared twice. Variables live in two arrays indexed by value reference: real[] for Real,
+   integer[] for Integer, Enumeration and Boolean. The model's own state is a plain struct of
+   MODEL_STATE_SIZE bytes without pointers: the glue copies it for fmi2GetFMUstate and
+   serialises it as bytes. The semantics mirror fmus/common/fmu_glue.py (docs/hosting.md). */
+#ifndef FLEXCOSIM_MODEL_H
+#define FLEXCOSIM_MODEL_H
+
+#include <stddef.h>
+
+#include "model_config.h"
+
+typedef struct {
+    double real[N_VARIABLES];
+    int integer[N_VARIABLES];
+    double time; /* the instance's time: setupExperiment's start, then t + h after each step */
+} Values;
+
+/* A "; "-joined line of problems, or the message of a failed step. */
+typedef struct {
+    char text[4096];
+    size_t length;
+} Message;
+
+/* ---- provided by each model file ---- */
+extern const size_t MODEL_STATE_SIZE;
+
+/* Problems of the (finite) parameter values, in the order the Python model reports them. */
+void model_check_parameters(const Values *v, Message *problems);
+
+/* Build the model and its initial state from valid parameters (and the current inputs). */
+void model_start(const Values *v, void *state);
+
+/* Every output and calculated parameter for the current state and inputs, into v->real. */
+void model_compute_outputs(Values *v, void *state);
+
+/* Advance the state from time to time + step; 0 on success, else the reason in *error. */
+int model_advance(const Values *v, void *state, double time, double step, Message *error);
+
+/* Called after the glue restored a saved state (drops what depends on object identity). */
+void model_state_restored(void *state);
+
+/* ---- provided by the glue ---- */
+
+/* Append printf-formatted text; message_problem() first adds "; " if text is not empty. */
+void message_append(Message *m, const char *format, ...);
+void message_problem(Message *m, const char *format, ...);
+
+/* Python's repr() of a float ("1.0", "1e-05", "nan", "-inf"), into buffer (>= 32 chars). */
+const char *python_repr(double x, char *buffer);
+
+#endif
