@@ -1,0 +1,352 @@
+"""The native (C) FMUs: equal to the pythonfmu FMUs, FMI-conformant, loadable without Python.
+
+The reference is the pythonfmu build of the same models: every archive of ``ssp/native`` must
+give our master the CSV of the pythonfmu archive byte for byte (bit-identical doubles, over
+20 s, both coupling schemes). The native binaries must hold no Python symbol and run in hosts
+that have no Python at all: a C host compiled here and the ecos program without LD_PRELOAD.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import other_tools as tools
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.validation import validate_fmu
+from fmu_driver import DrivenFmu, run_failing_in_subprocess
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+MODELS = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator")
+ARCHIVES = tuple(f"example{n}-{law}.ssp" for n in (1, 2)
+                 for law in ("atsmc", "cf-atsmc", "astsmc", "ladrc", "pid"))
+
+
+@pytest.fixture(scope="module")
+def native(built: Path) -> Path:
+    """The native build folder, or a skip if this machine has no C compiler."""
+    folder = built / "fmus" / "native"
+    if not folder.is_dir():
+        pytest.skip("no native FMUs: the build found no C compiler")
+    return folder
+
+
+def _run_master(archive: Path, csv: Path, *options: str) -> bytes:
+    subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(archive), "--output",
+                    str(csv), *options], check=True, capture_output=True, text=True, cwd=REPO_ROOT)
+    return csv.read_bytes()
+
+
+# -- equal results ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ARCHIVES)
+def test_native_archive_gives_the_pythonfmu_results_bit_for_bit(built: Path, native: Path,
+                                                                tmp_path: Path, name: str) -> None:
+    """20 s of each archive, Gauss-Seidel and Jacobi: the two CSVs are byte-identical."""
+    for algorithm in ("gauss-seidel", "jacobi"):
+        options = ("--algorithm", algorithm, "--stop-time", "20")
+        python = _run_master(built / "ssp" / name, tmp_path / f"python-{algorithm}.csv", *options)
+        compiled = _run_master(built / "ssp" / "native" / name, tmp_path / f"native-{algorithm}.csv",
+                               *options)
+        assert python.count(b"\n") == 20002
+        assert compiled == python, f"{name} ({algorithm}): the native results differ"
+
+
+def test_native_multirate_run_is_bit_identical(built: Path, native: Path, tmp_path: Path) -> None:
+    options = ("--algorithm", "jacobi", "--step", "0.0005", "--component-step", "controller=2",
+               "--output-interval", "0.001", "--stop-time", "10")
+    name = "example1-cf-atsmc.ssp"
+    python = _run_master(built / "ssp" / name, tmp_path / "python.csv", *options)
+    assert _run_master(built / "ssp" / "native" / name, tmp_path / "native.csv", *options) == python
+
+
+def test_native_archives_differ_from_the_pythonfmu_ones_only_in_the_fmus(built: Path,
+                                                                        native: Path) -> None:
+    for name in ARCHIVES:
+        with zipfile.ZipFile(built / "ssp" / name) as python, \
+                zipfile.ZipFile(built / "ssp" / "native" / name) as compiled:
+            assert python.namelist() == compiled.namelist()
+            for member in python.namelist():
+                same = python.read(member) == compiled.read(member)
+                assert same != member.endswith(".fmu"), f"{name}!/{member}"
+
+
+# -- the model description -------------------------------------------------------------------
+
+@pytest.mark.parametrize("model", MODELS)
+def test_model_description_is_the_pythonfmu_one_with_its_own_guid(built: Path, native: Path,
+                                                                  model: str) -> None:
+    python = read_model_description(str(built / "fmus" / f"{model}.fmu"))
+    compiled = read_model_description(str(native / f"{model}.fmu"))
+    assert compiled.guid != python.guid
+    assert compiled.modelName == python.modelName == model
+    assert compiled.description == python.description
+    fields = ("name", "valueReference", "causality", "variability", "type", "unit", "start",
+              "description", "min", "max", "initial")
+    for ours, theirs in zip(compiled.modelVariables, python.modelVariables, strict=True):
+        for field in fields:
+            assert getattr(ours, field) == getattr(theirs, field), f"{model}.{ours.name}.{field}"
+    assert [u.name for u in compiled.unitDefinitions] == [u.name for u in python.unitDefinitions]
+    cs = compiled.coSimulation
+    assert not cs.needsExecutionTool
+    assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
+    assert cs.canHandleVariableCommunicationStepSize
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmpy_validate_is_clean(native: Path, model: str) -> None:
+    assert validate_fmu(str(native / f"{model}.fmu")) == []
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmutool_check_is_clean(native: Path, model: str) -> None:
+    fmutool = shutil.which("fmutool") or str(Path(sys.executable).parent / "fmutool")
+    if not Path(fmutool).exists():
+        pytest.skip("fmutool (fmu-manipulation-toolbox) is not installed")
+    done = subprocess.run([fmutool, "-input", str(native / f"{model}.fmu"), "-check"],
+                          capture_output=True, text=True, timeout=120)
+    report = done.stdout + done.stderr
+    assert done.returncode == 0, report
+    assert "This FMU seems to be compliant with FMI-2.0." in report
+    assert "No semantic error against the FMI-2 standard." in report
+
+
+# -- no Python inside ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("model", MODELS)
+def test_binary_holds_no_python_symbol(native: Path, tmp_path: Path, model: str) -> None:
+    with zipfile.ZipFile(native / f"{model}.fmu") as archive:
+        names = archive.namelist()
+        binary = tmp_path / f"{model}.so"
+        binary.write_bytes(archive.read(f"binaries/linux64/{model}.so"))
+    assert not [n for n in names if n.endswith(".py")]
+    symbols = subprocess.run(["nm", "-D", str(binary)], check=True, capture_output=True,
+                             text=True).stdout
+    assert "fmi2DoStep" in symbols
+    assert [line for line in symbols.splitlines() if "Py" in line or "python" in line.lower()] == []
+    needed = subprocess.run(["ldd", str(binary)], check=True, capture_output=True, text=True).stdout
+    assert "python" not in needed.lower()
+
+
+# -- state, reset, errors --------------------------------------------------------------------
+
+PLANT_OUTPUTS = ["theta", "dtheta", "ddtheta", "tip_deflection", "energy"]
+
+
+def _plant_run(driven: DrivenFmu, start: float, steps: int) -> list[list[float]]:
+    rows = []
+    for k in range(steps):
+        t = start + k * 1e-3
+        driven.set("tau", 2.0 * np.sin(7.0 * t))
+        rows.append(driven.get_many(PLANT_OUTPUTS))
+        driven.step(t, 1e-3)
+    return rows
+
+
+@pytest.mark.parametrize("integrator", [1, 2])
+def test_plant_state_restores_and_deserialises_bit_for_bit(native: Path, integrator: int) -> None:
+    driven = DrivenFmu(native / "FlexibleLinkPlant.fmu", start_values={"integrator": integrator})
+    _plant_run(driven, 0.0, 100)
+    state = driven.fmu.getFMUstate()
+    serialised = driven.fmu.serializeFMUstate(state)
+    first = _plant_run(driven, 0.1, 200)
+    driven.fmu.setFMUstate(state)
+    assert _plant_run(driven, 0.1, 200) == first
+    restored = driven.fmu.deSerializeFMUstate(serialised)
+    driven.fmu.setFMUstate(restored)
+    assert _plant_run(driven, 0.1, 200) == first
+    driven.fmu.freeFMUstate(state)
+    driven.fmu.freeFMUstate(restored)
+    driven.close()
+
+
+def test_plant_equals_the_pythonfmu_plant_with_both_integrators(built: Path, native: Path) -> None:
+    for integrator in (1, 2):
+        values = {"integrator": integrator, "m_tip": 0.1, "n_modes": 3, "b_hub": 0.01}
+        compiled = DrivenFmu(native / "FlexibleLinkPlant.fmu", start_values=values)
+        python = DrivenFmu(built / "fmus" / "FlexibleLinkPlant.fmu", start_values=values)
+        assert _plant_run(compiled, 0.0, 300) == _plant_run(python, 0.0, 300)
+        compiled.close()
+
+
+def test_reset_starts_again_from_the_start_values(native: Path) -> None:
+    driven = DrivenFmu(native / "FlexibleLinkPlant.fmu")
+    first = _plant_run(driven, 0.0, 50)
+    driven.fmu.reset()
+    driven.fmu.setupExperiment(startTime=0.0)
+    driven.fmu.enterInitializationMode()
+    driven.fmu.exitInitializationMode()
+    assert _plant_run(driven, 0.0, 50) == first
+    driven.close()
+
+
+def _error_line(done: subprocess.CompletedProcess) -> str:
+    lines = [line for line in done.stderr.splitlines() if "'instance': " in line]
+    assert lines, done.stdout + done.stderr
+    return lines[0]
+
+
+BAD_VALUES = [
+    ("FlexibleLinkPlant", "J_hub", -1.0, "parameter"),
+    ("FlexibleLinkPlant", "tau_min", 20.0, "parameter"),
+    ("FlexibleLinkPlant", "n_modes", 4, "parameter"),
+    ("FlexibleLinkPlant", "rtol", float("nan"), "parameter"),
+    ("FlexibleLinkPlant", "max_internal_step", 0.0, "parameter"),
+    ("FlexibleLinkPlant", "tau", float("inf"), "input"),
+    ("NesoAtsmcController", "g0", -2.5e-7, "parameter"),
+    ("NesoAtsmcController", "q", 11, "parameter"),
+    ("NesoAtsmcController", "st_q", 1, "parameter"),
+    ("NesoAtsmcController", "alpha", 1.0, "parameter"),
+    ("NesoAtsmcController", "law", 6, "parameter"),
+    ("NesoAtsmcController", "y", float("nan"), "input"),
+    ("ReferenceGenerator", "duration", 0.0, "parameter"),
+    ("ReferenceGenerator", "shape", 7, "parameter"),
+]
+
+
+@pytest.mark.parametrize(("model", "name", "value", "mode"), BAD_VALUES)
+def test_bad_input_gives_the_pythonfmu_message(built: Path, native: Path, model: str, name: str,
+                                               value: float, mode: str) -> None:
+    python = run_failing_in_subprocess(built / "fmus" / f"{model}.fmu", name, value, mode, True)
+    compiled = run_failing_in_subprocess(native / f"{model}.fmu", name, value, mode, True)
+    assert compiled.returncode == 0, compiled.stderr
+    assert "FMI ERROR" in compiled.stdout and "status 3 (error)" in compiled.stdout
+    assert _error_line(compiled) == _error_line(python)
+
+
+def test_do_step_misuse_is_refused_with_an_error(native: Path) -> None:
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(native / "ReferenceGenerator.fmu"))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(native / "ReferenceGenerator.fmu")),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="instance")
+    fmu.instantiate()
+    with pytest.raises(FMICallException):
+        fmu.doStep(0.0, 1e-3)  # before initialisation
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    for step in (0.0, -1e-3, float("nan")):
+        with pytest.raises(FMICallException):
+            fmu.doStep(0.0, step)
+    fmu.doStep(0.0, 1e-3)
+    fmu.terminate()
+    fmu.freeInstance()
+
+
+# -- hosts without Python --------------------------------------------------------------------
+
+C_HOST = r"""
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include "fmi2Functions.h"
+
+static void logger(fmi2ComponentEnvironment e, fmi2String name, fmi2Status s, fmi2String c,
+                   fmi2String message, ...) {
+    va_list args;
+    va_start(args, message);
+    vfprintf(stderr, message, args);
+    va_end(args);
+    fputc('\n', stderr);
+}
+
+#define LOAD(f) f##TYPE *f = (f##TYPE *)dlsym(library, #f); if (!f) return 2;
+
+int main(int argc, char **argv) {
+    void *library = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    if (!library) { fprintf(stderr, "%s\n", dlerror()); return 1; }
+    LOAD(fmi2Instantiate) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode)
+    LOAD(fmi2ExitInitializationMode) LOAD(fmi2SetReal) LOAD(fmi2GetReal) LOAD(fmi2DoStep)
+    LOAD(fmi2Terminate) LOAD(fmi2FreeInstance)
+    fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+    fmi2Component c = fmi2Instantiate("instance", fmi2CoSimulation, argv[2], argv[3], &callbacks,
+                                      fmi2False, fmi2False);
+    if (!c) return 3;
+    fmi2ValueReference tau = atoi(argv[4]), theta = atoi(argv[5]);
+    if (fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) != fmi2OK) return 4;
+    if (fmi2EnterInitializationMode(c) != fmi2OK || fmi2ExitInitializationMode(c) != fmi2OK) return 5;
+    for (int k = 0; k < 1000; k++) {
+        fmi2Real t = k * 1e-3, u = 0.5, y;
+        if (fmi2SetReal(c, &tau, 1, &u) != fmi2OK || fmi2GetReal(c, &theta, 1, &y) != fmi2OK) return 6;
+        printf("%.17g\n", y);
+        if (fmi2DoStep(c, t, 1e-3, fmi2True) != fmi2OK) return 7;
+    }
+    fmi2Terminate(c);
+    fmi2FreeInstance(c);
+    return 0;
+}
+"""
+
+
+def test_a_c_host_runs_the_native_plant_like_fmpy_runs_the_pythonfmu_one(
+        built: Path, native: Path, tmp_path: Path) -> None:
+    from orchestrator.native_build import c_compiler, fmi_headers
+
+    source = tmp_path / "host.c"
+    source.write_text(C_HOST)
+    host = tmp_path / "host"
+    subprocess.run([c_compiler(), "-std=c99", "-D_POSIX_C_SOURCE=200809L", f"-I{fmi_headers()}",
+                    str(source), "-o", str(host), "-ldl"], check=True, capture_output=True)
+    fmu = native / "FlexibleLinkPlant.fmu"
+    md = read_model_description(str(fmu))
+    folder = Path(extract(str(fmu)))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    done = subprocess.run([str(host), str(folder / "binaries/linux64/FlexibleLinkPlant.so"), md.guid,
+                           (folder / "resources").as_uri(), str(vr["tau"]), str(vr["theta"])],
+                          capture_output=True, text=True, timeout=60, env={"PATH": "/usr/bin:/bin"})
+    assert done.returncode == 0, done.stderr
+    theta = [float(line) for line in done.stdout.split()]
+    python = DrivenFmu(built / "fmus" / "FlexibleLinkPlant.fmu")
+    expected = []
+    for k in range(1000):
+        python.set("tau", 0.5)
+        expected.append(python.get("theta"))
+        python.step(k * 1e-3, 1e-3)
+    assert theta == expected
+
+
+def test_libcosim_gives_the_same_results_with_native_and_pythonfmu_fmus(built: Path,
+                                                                        native: Path) -> None:
+    variables = ["plant.theta", "controller.u", "controller.Omega_hat"]
+    name = "example1-atsmc.ssp"
+    python = tools.run_libcosim(built / "ssp" / name, 2.0, variables)
+    compiled = tools.run_libcosim(built / "ssp" / "native" / name, 2.0, variables)
+    for variable in variables:
+        assert np.array_equal(compiled[variable][1:], python[variable][1:]), variable
+
+
+def _ecos_csv(archive: Path, folder: Path, preload: bool) -> str:
+    import os
+
+    program = tools.ecos_program()
+    if program is None:
+        pytest.skip("the ecos program (ecospy's Scripts/ecos) is not installed")
+    folder.mkdir(parents=True, exist_ok=True)
+    executable = tools.executable_copy(program, folder / "bin")
+    config = tools.write_ecos_csv_config(folder / "csv-config.xml", ["plant.theta", "plant.tau"])
+    env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
+    if preload:
+        env["LD_PRELOAD"] = tools.libpython()
+    done = subprocess.run([str(executable), "simulate", "--path", str(archive), "--stopTime",
+                           repr(1.0 + tools.STEP / 2), "--stepSize", repr(tools.STEP),
+                           "--parameterSet", tools.PARAMETER_SET, "--csvConfig", str(config),
+                           "-l", "warn"], cwd=folder, env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, f"ecos exit status {done.returncode}: {done.stderr[-2000:]}"
+    return (folder / f"{archive.stem}.csv").read_text()
+
+
+def test_ecos_runs_the_native_archive_without_ld_preload(built: Path, native: Path,
+                                                         tmp_path: Path) -> None:
+    name = "example1-cf-atsmc.ssp"
+    compiled = _ecos_csv(built / "ssp" / "native" / name, tmp_path / "native", preload=False)
+    python = _ecos_csv(built / "ssp" / name, tmp_path / "python", preload=True)
+    assert compiled.count("\n") >= 1001
+    assert compiled == python
