@@ -96,6 +96,11 @@ def native_model_description(xml_text: bytes, model_file: str) -> tuple[bytes, s
         raise BuildError(f"{root.get('modelName')}: modelDescription.xml has no CoSimulation")
     for name, value in CAPABILITIES.items():
         co_simulation.set(name, value)
+    for old in co_simulation.findall("SourceFiles"):
+        co_simulation.remove(old)
+    source_files = ET.SubElement(co_simulation, "SourceFiles")  # shipped in sources/
+    for name in ("fmi2_glue.c", model_file):
+        ET.SubElement(source_files, "File", name=name)
     ET.indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8"), guid
 

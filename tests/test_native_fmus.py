@@ -350,3 +350,14 @@ def test_ecos_runs_the_native_archive_without_ld_preload(built: Path, native: Pa
     python = _ecos_csv(built / "ssp" / name, tmp_path / "python", preload=True)
     assert compiled.count("\n") >= 1001
     assert compiled == python
+
+
+def test_without_a_c_compiler_the_build_says_so_in_one_line(tmp_path: Path, capsys,
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    from orchestrator.native_build import build_native
+
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    assert build_native(tmp_path) == []
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and "no C compiler" in lines[0] and "no-such-cc" in lines[0]
+    assert not (tmp_path / "fmus" / "native").exists()
