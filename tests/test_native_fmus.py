@@ -174,6 +174,52 @@ def test_plant_equals_the_pythonfmu_plant_with_both_integrators(built: Path, nat
         compiled.close()
 
 
+CONTROLLER_INPUTS = ["y", "r", "dr", "ddr", "tau_applied"]
+CONTROLLER_OUTPUTS = ["u", "e", "s", "x1_hat", "x2_hat", "Omega_hat", "theta_hat"]
+
+
+def _controller_run(driven: DrivenFmu, steps: int, h: float) -> list[list[float]]:
+    rows = []
+    vr_in = [driven.vr[n] for n in CONTROLLER_INPUTS]
+    for k in range(steps):
+        t = k * h
+        r = np.sin(t)
+        y = 1.0 - t + 0.9 * r + 1e-3 * np.sin(40.0 * t)
+        driven.fmu.setReal(vr_in, [y, r, np.cos(t), -r, 2.0 * np.cos(5.0 * t)])
+        rows.append(driven.get_many(CONTROLLER_OUTPUTS))
+        driven.step(t, h)
+    return rows
+
+
+@pytest.mark.parametrize("law", [1, 2, 3, 4, 5])
+def test_controller_equals_the_pythonfmu_controller_for_every_observer(built: Path, native: Path,
+                                                                       law: int) -> None:
+    """Every observer kind and discretisation, commanded and measured torque: bit for bit."""
+    for observer in (1, 2, 3):
+        for discretization in (1, 2):
+            values = {"law": law, "observer": observer, "obs_discretization": discretization,
+                      "use_measured_torque": observer == 2}
+            runs = [_controller_run(DrivenFmu(folder / "NesoAtsmcController.fmu",
+                                              start_values=values), 200, 2e-3)
+                    for folder in (native, built / "fmus")]
+            assert runs[0] == runs[1], values
+
+
+@pytest.mark.parametrize("shape", [1, 2, 3])
+def test_reference_equals_the_pythonfmu_reference(built: Path, native: Path, shape: int) -> None:
+    values = {"shape": shape, "amplitude": 0.7, "omega": 2.0, "phase": 0.3, "offset": 0.1,
+              "t_start": 0.5, "duration": 1.5}
+    runs = []
+    for folder in (native, built / "fmus"):
+        driven = DrivenFmu(folder / "ReferenceGenerator.fmu", start_values=values)
+        rows = []
+        for k in range(2500):
+            rows.append(driven.get_many(["r", "dr", "ddr"]))
+            driven.step(k * 1e-3, 1e-3)
+        runs.append(rows)
+    assert runs[0] == runs[1]
+
+
 def test_reset_starts_again_from_the_start_values(native: Path) -> None:
     driven = DrivenFmu(native / "FlexibleLinkPlant.fmu")
     first = _plant_run(driven, 0.0, 50)

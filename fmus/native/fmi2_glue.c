@@ -65,26 +65,27 @@ typedef struct {
 
 /* ---- messages ---------------------------------------------------------------------------- */
 
-void message_append(Message *m, const char *format, ...) {
-    va_list args;
+static void message_vappend(Message *m, const char *format, va_list args) {
     size_t room = sizeof m->text - m->length;
-    va_start(args, format);
     int written = vsnprintf(m->text + m->length, room, format, args);
-    va_end(args);
     if (written > 0)
         m->length += (size_t)written < room ? (size_t)written : room - 1;
+}
+
+void message_append(Message *m, const char *format, ...) {
+    va_list args;
+    va_start(args, format);
+    message_vappend(m, format, args);
+    va_end(args);
 }
 
 void message_problem(Message *m, const char *format, ...) {
     va_list args;
     if (m->length)
         message_append(m, "; ");
-    size_t room = sizeof m->text - m->length;
     va_start(args, format);
-    int written = vsnprintf(m->text + m->length, room, format, args);
+    message_vappend(m, format, args);
     va_end(args);
-    if (written > 0)
-        m->length += (size_t)written < room ? (size_t)written : room - 1;
 }
 
 /* Python's repr(float): the shortest digits that read back to x, exponent form below 1e-4
@@ -157,7 +158,7 @@ static fmi2Status failf(Instance *inst, const char *format, ...) {
     Message m = {{0}, 0};
     va_list args;
     va_start(args, format);
-    vsnprintf(m.text, sizeof m.text, format, args);
+    message_vappend(&m, format, args);
     va_end(args);
     return fail(inst, m.text);
 }
