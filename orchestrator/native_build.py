@@ -29,7 +29,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from orchestrator.build import FMU_SPECS, BuildError
+from orchestrator.build import FMU_SOURCES, FMU_SPECS, BuildError
 
 NATIVE_SOURCES = Path(__file__).resolve().parents[1] / "fmus" / "native"
 
@@ -129,13 +129,8 @@ def config_header(xml_text: bytes, guid: str) -> str:
              f'#define MODEL_IDENTIFIER_STRING "{model}"', f'#define MODEL_GUID "{guid}"',
              f"#define N_VARIABLES {len(variables)}", "", "enum {"]
     lines += [f"    VR_{v.get('name')} = {v.get('valueReference')}," for v in variables]
-    lines += ["};", "", "static const char *const VARIABLE_NAMES[N_VARIABLES] = {"]
-    lines += [f'    "{v.get("name")}",' for v in variables]
-    lines += ["};", ""]
-    rules = parameter_rules(root)
-    if rules:
-        lines += ["#define PARAMETER_RULES \\", ", \\\n".join(rules), ""]
-    lines += ["#define MODEL_VARIABLE_TABLE \\"]
+    lines += ["};", "", *parameter_rules(model), *_glue_checks_finiteness_first(),
+              "#define MODEL_VARIABLE_TABLE \\"]
     entries = []
     for variable in variables:
         type_element = variable[0]
@@ -161,51 +156,80 @@ def _c_double(value: float) -> str:
     return float(value).hex()
 
 
-def _python_parameter_specs(model: str) -> dict:
-    """The Python model's parameter declarations by name (the controller's ParameterSpec)."""
-    if model != "NesoAtsmcController":
-        return {}
-    folder = Path(__file__).resolve().parents[1] / "fmus" / "controller"
-    sys.path.insert(0, str(folder))
+def _c_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+#: model -> (folder of fmus/, pure module, its tuples of parameter declarations in the FMU's
+#: order, its tuple of cross-parameter rules or None)
+DECLARATIONS = {
+    "FlexibleLinkPlant": ("plant", "flexlink_dynamics", ("PARAMETERS", "INTEGRATOR_PARAMETERS"),
+                          "RULES"),
+    "NesoAtsmcController": ("controller", "neso_atsmc_laws", ("PARAMETERS",), "RULES"),
+    "ReferenceGenerator": ("reference", "reference_trajectories", ("PARAMETERS",), None),
+}
+
+
+def pure_module(folder: str, name: str) -> object:
+    """Import a pure module of fmus/<folder>, leaving nothing of it in sys.modules."""
+    before = set(sys.modules)
+    paths = [str(FMU_SOURCES / folder), str(FMU_SOURCES / "common")]
+    sys.path[:0] = paths
     try:
-        module_spec = importlib.util.spec_from_file_location("flexcosim_native_laws",
-                                                             folder / "neso_atsmc_laws.py")
-        module = importlib.util.module_from_spec(module_spec)
-        sys.modules[module_spec.name] = module  # dataclasses look their module up there
-        module_spec.loader.exec_module(module)
+        return importlib.import_module(name)
     finally:
-        sys.path.remove(str(folder))
-        sys.modules.pop("flexcosim_native_laws", None)
-    return {spec.name: spec for spec in getattr(module, "PARAMETER_SPECS", ())}
+        del sys.path[:len(paths)]
+        for added in set(sys.modules) - before:
+            del sys.modules[added]
 
 
-def parameter_rules(root: ET.Element) -> list[str]:
-    """C initialisers of the parameter rules: the Python model's declared ranges, flags and
-    sentences where it has them, else the min/max of modelDescription.xml."""
-    specs = _python_parameter_specs(root.get("modelName"))
-    rules = []
-    for variable in root.find("ModelVariables"):
-        if variable.get("causality") != "parameter":
-            continue
-        name, type_element = variable.get("name"), variable[0]
-        is_integer = int(type_element.tag != "Real")
-        spec = specs.get(name)
-        if spec is not None:
-            fields = (spec.minimum, spec.maximum, spec.min_open, spec.max_open, spec.integer,
-                      spec.odd, spec.allowed())
-        elif type_element.get("min") is not None or type_element.get("max") is not None:
-            low = float(type_element.get("min", "-inf"))
-            high = float(type_element.get("max", "inf"))
-            fields = (low, high, False, False, bool(is_integer), False,
-                      f"{name} must be in [{type_element.get('min', '-inf')}, "
-                      f"{type_element.get('max', 'inf')}]")
-        else:
-            continue
-        low, high, min_open, max_open, integer, odd, allowed = fields
-        text = allowed.replace("\\", "\\\\").replace('"', '\\"')
-        rules.append(f"    {{VR_{name}, {is_integer}, {_c_double(low)}, {_c_double(high)}, "
-                     f"{int(min_open)}, {int(max_open)}, {int(integer)}, {int(odd)}, \"{text}\"}}")
-    return rules
+def _legacy_declarations(module: object) -> tuple[list, list]:
+    """Pure modules from before the shared Parameter declarations: the controller's
+    PARAMETER_SPECS and its two cross rules; the plant and reference check in C."""
+    specs = getattr(module, "PARAMETER_SPECS", None)
+    if specs is None:
+        return [], []
+    crosses = [(("q", "p"), module._PQ_RULE), (("st_p", "st_q"), module._ST_PQ_RULE)]
+    return list(specs), crosses
+
+
+def parameter_declarations(model: str) -> tuple[list, list]:
+    """(parameter declarations, [(names, text)] of the cross rules) of the Python model."""
+    folder, name, parameter_tuples, rules = DECLARATIONS[model]
+    module = pure_module(folder, name)
+    if not all(isinstance(getattr(module, t, None), tuple) for t in parameter_tuples):
+        return _legacy_declarations(module)
+    parameters = [p for t in parameter_tuples for p in getattr(module, t)]
+    crosses = [(rule.names, rule.text) for rule in getattr(module, rules)] if rules else []
+    return parameters, crosses
+
+
+def parameter_rules(model: str) -> list[str]:
+    """model_config.h lines of the parameter rules, or none if the C model checks them."""
+    parameters, crosses = parameter_declarations(model)
+    if not parameters:
+        return []
+    rows = []
+    for p in parameters:
+        integral = getattr(p, "integral", None)
+        integral = p.integer if integral is None else integral
+        rows.append(f"    {{VR_{p.name}, {int(integral)}, {_c_double(p.minimum)}, "
+                    f"{_c_double(p.maximum)}, {int(p.min_open)}, {int(p.max_open)}, {int(p.odd)}, "
+                    f"{_c_string(p.allowed())}}}")
+    lines = ["#define PARAMETER_RULES \\", ", \\\n".join(rows), "", "#define CROSS_RULES \\"]
+    for names, text in crosses:
+        refs = ", ".join([f"VR_{n}" for n in names] + ["-1"])
+        lines.append(f"    {{{{{refs}}}, {_c_string(text)}}}, \\")
+    lines.append("")
+    return lines
+
+
+def _glue_checks_finiteness_first() -> list[str]:
+    """The glue of the Python FMUs before the shared Parameter declarations reported any
+    non-finite parameter first, in a message of its own."""
+    if (FMU_SOURCES / "common" / "flexcosim_parameters.py").exists():
+        return []
+    return ["#define CHECK_FINITENESS_FIRST 1", ""]
 
 
 def compile_binary(compiler: str, model_file: str, header: str, out: Path) -> None:

@@ -3,9 +3,9 @@
    are bit-identical (docs/controller.md). One function pair per law: law_N computes the
    output terms at a communication point, advance_law_N integrates its states across a step.
    The parameter rules (ranges, integer and odd flags, the sentences of the error messages)
-   are generated into model_config.h from the Python model's declarations. */
+   are generated into model_config.h from the Python model's declarations; the predicates of
+   the cross-parameter rules are here. */
 #include <math.h>
-#include <stdio.h>
 #include <string.h>
 
 #include "model.h"
@@ -56,68 +56,16 @@ static double spow(double x, double a) {
     return 0.0;
 }
 
-/* ---- parameters ---- */
+/* ---- parameters: the cross rules (the others are generated) ---- */
 
-typedef struct {
-    int vr, integer_variable;
-    double minimum, maximum;
-    int min_open, max_open, integer, odd;
-    const char *allowed;
-} ParameterRule;
-
-static const ParameterRule RULES[] = {PARAMETER_RULES};
-#define N_RULES ((int)(sizeof RULES / sizeof RULES[0]))
-
-/* A number as the Python model writes it: 2 for 2.0, else repr. */
-static const char *number_text(double x, char *buffer) {
-    if (isfinite(x) && x == floor(x) && fabs(x) < 1e15) {
-        snprintf(buffer, 32, "%.0f", x);
-        return buffer;
+int model_cross_rule_holds(int first_vr, const double *numbers) {
+    if (first_vr == VR_q)
+        return numbers[VR_q] < numbers[VR_p];
+    if (first_vr == VR_st_p) {
+        double ratio = numbers[VR_st_p] / numbers[VR_st_q];
+        return 1.0 < ratio && ratio < 2.0;
     }
-    return python_repr(x, buffer);
-}
-
-static double parameter(const Values *v, const ParameterRule *rule) {
-    return rule->integer_variable ? (double)v->integer[rule->vr] : v->real[rule->vr];
-}
-
-static const ParameterRule *rule_of(int vr) {
-    for (int i = 0; i < N_RULES; i++)
-        if (RULES[i].vr == vr)
-            return &RULES[i];
-    return NULL;
-}
-
-static int rule_broken(const ParameterRule *rule, double x) {
-    int bad = x < rule->minimum || x > rule->maximum;
-    bad = bad || (rule->min_open && x == rule->minimum) || (rule->max_open && x == rule->maximum);
-    bad = bad || (rule->integer && x != floor(x));
-    return bad || (rule->odd && x == floor(x) && fmod(x, 2.0) == 0.0);
-}
-
-void model_check_parameters(const Values *v, Message *problems) {
-    char a[32], b[32];
-    int valid[N_VARIABLES] = {0};
-    for (int i = 0; i < N_RULES; i++) {
-        double x = parameter(v, &RULES[i]);
-        if (rule_broken(&RULES[i], x))
-            message_problem(problems, "parameter %s = %s is out of range: %s",
-                            VARIABLE_NAMES[RULES[i].vr], number_text(x, a), RULES[i].allowed);
-        else
-            valid[RULES[i].vr] = 1;
-    }
-    const ParameterRule *p = rule_of(VR_p), *q = rule_of(VR_q);
-    if (valid[VR_p] && valid[VR_q] && parameter(v, q) >= parameter(v, p))
-        message_problem(problems, "parameter q = %s is out of range: %s (p = %s)",
-                        number_text(parameter(v, q), a), q->allowed, number_text(parameter(v, p), b));
-    const ParameterRule *st_p = rule_of(VR_st_p), *st_q = rule_of(VR_st_q);
-    if (valid[VR_st_p] && valid[VR_st_q]) {
-        double ratio = parameter(v, st_p) / parameter(v, st_q);
-        if (!(1.0 < ratio && ratio < 2.0))
-            message_problem(problems, "parameter st_p = %s is out of range: %s (st_q = %s)",
-                            number_text(parameter(v, st_p), a), st_p->allowed,
-                            number_text(parameter(v, st_q), b));
-    }
+    return -1;
 }
 
 /* ---- the observer (neso_observer.NesoObserver) ---- */

@@ -178,21 +178,113 @@ static void set_start_values(Instance *inst) {
     inst->saved.outputs_stale = 1;
 }
 
+#ifdef PARAMETER_RULES
+/* A number as the Python models write it in messages: 2 for 2.0, else repr. */
+static const char *number_text(double x, char *buffer) {
+    if (isfinite(x) && x == floor(x) && fabs(x) < 1e15) {
+        snprintf(buffer, 32, "%.0f", x);
+        return buffer;
+    }
+    return python_repr(x, buffer);
+}
+
+/* One declared parameter: its range, open ends, integrality and the sentence of its error. */
+typedef struct {
+    int vr, integral;
+    double minimum, maximum;
+    int min_open, max_open, odd;
+    const char *allowed;
+} ParameterRule;
+
+/* A condition on several parameters (value references, -1 ends), reported on the first. */
+typedef struct {
+    int names[4];
+    const char *text;
+} CrossRule;
+
+static const ParameterRule PARAMETER_TABLE[] = {PARAMETER_RULES};
+#define N_PARAMETER_RULES ((int)(sizeof PARAMETER_TABLE / sizeof PARAMETER_TABLE[0]))
+static const CrossRule CROSS_TABLE[] = {CROSS_RULES {{-1}, NULL}};
+
+static int out_of_range(const ParameterRule *rule, double x) {
+    int bad = x < rule->minimum || x > rule->maximum;
+    bad = bad || (rule->min_open && x == rule->minimum) || (rule->max_open && x == rule->maximum);
+    bad = bad || (rule->integral && x != floor(x));
+    return bad || (rule->odd && x == floor(x) && fmod(x, 2.0) == 0.0);
+}
+
+static void check_cross_rule(const CrossRule *rule, const int *valid, const double *numbers,
+                             Message *problems) {
+    char value[32];
+    for (int i = 0; i < 4 && rule->names[i] >= 0; i++)
+        if (!valid[rule->names[i]])
+            return; /* an individual problem is reported already */
+    int first = rule->names[0], holds = model_cross_rule_holds(first, numbers);
+    if (holds == 1)
+        return;
+    if (holds < 0) {
+        message_problem(problems, "parameter %s: the rule '%s' has no C check", VARIABLES[first].name,
+                        rule->text);
+        return;
+    }
+    message_problem(problems, "parameter %s = %s is out of range: %s (", VARIABLES[first].name,
+                    number_text(numbers[first], value), rule->text);
+    for (int i = 1; i < 4 && rule->names[i] >= 0; i++)
+        message_append(problems, "%s%s = %s", i > 1 ? ", " : "", VARIABLES[rule->names[i]].name,
+                       number_text(numbers[rule->names[i]], value));
+    message_append(problems, ")");
+}
+
+/* The declared rules, in the order of the Python validator: each parameter, then the cross
+   rules on parameters that are valid one by one. */
+static void check_declared(const Values *v, Message *problems) {
+    int valid[N_VARIABLES] = {0};
+    double numbers[N_VARIABLES] = {0};
+    char value[32];
+    for (int i = 0; i < N_PARAMETER_RULES; i++) {
+        const ParameterRule *rule = &PARAMETER_TABLE[i];
+        double x = VARIABLES[rule->vr].type == TYPE_REAL ? v->real[rule->vr] : v->integer[rule->vr];
+        if (!isfinite(x))
+            message_problem(problems, "parameter %s = %s is not finite: %s",
+                            VARIABLES[rule->vr].name, number_text(x, value), rule->allowed);
+        else if (out_of_range(rule, x))
+            message_problem(problems, "parameter %s = %s is out of range: %s",
+                            VARIABLES[rule->vr].name, number_text(x, value), rule->allowed);
+        else {
+            valid[rule->vr] = 1;
+            numbers[rule->vr] = x;
+        }
+    }
+    for (const CrossRule *rule = CROSS_TABLE; rule->text; rule++)
+        check_cross_rule(rule, valid, numbers, problems);
+}
+#endif
+
+/* Every problem of the parameter values, as the Python glue and model report them. */
+static void check_parameters(const Values *v, Message *problems) {
+#ifdef CHECK_FINITENESS_FIRST
+    char value[32];
+    for (int vr = 0; vr < N_VARIABLES; vr++)
+        if (VARIABLES[vr].causality == CAUSALITY_PARAMETER && VARIABLES[vr].type == TYPE_REAL
+            && !isfinite(v->real[vr]))
+            message_problem(problems, "parameter %s = %s is not finite", VARIABLES[vr].name,
+                            python_repr(v->real[vr], value));
+    if (problems->length)
+        return;
+#endif
+#ifdef PARAMETER_RULES
+    check_declared(v, problems);
+#else
+    model_check_parameters(v, problems);
+#endif
+}
+
 /* Validate the parameters and build the model, unless it is built already. */
 static fmi2Status ensure_started(Instance *inst) {
     Message problems = {{0}, 0};
-    char value[32];
     if (inst->saved.model_started)
         return fmi2OK;
-    for (int vr = 0; vr < N_VARIABLES; vr++) {
-        double x = inst->saved.values.real[vr];
-        if (VARIABLES[vr].causality == CAUSALITY_PARAMETER && VARIABLES[vr].type == TYPE_REAL
-            && !isfinite(x))
-            message_problem(&problems, "parameter %s = %s is not finite", VARIABLES[vr].name,
-                            python_repr(x, value));
-    }
-    if (!problems.length)
-        model_check_parameters(&inst->saved.values, &problems);
+    check_parameters(&inst->saved.values, &problems);
     if (problems.length)
         return fail(inst, problems.text);
     model_start(&inst->saved.values, inst->model);

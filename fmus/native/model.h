@@ -30,8 +30,16 @@ typedef struct {
 /* ---- provided by each model file ---- */
 extern const size_t MODEL_STATE_SIZE;
 
-/* Problems of the (finite) parameter values, in the order the Python model reports them. */
+/* Whether the cross-parameter rule reported on parameter first_vr holds for the parameter
+   values numbers[vr] (1 or 0; -1: no such rule). The rules' parameters, order and sentences
+   are generated into model_config.h (CROSS_RULES); the predicates are the model's. */
+int model_cross_rule_holds(int first_vr, const double *numbers);
+
+#ifndef PARAMETER_RULES
+/* Without generated parameter rules: the problems of the (finite) parameter values, in the
+   order the Python model reports them. */
 void model_check_parameters(const Values *v, Message *problems);
+#endif
 
 /* Build the model and its initial state from valid parameters (and the current inputs). */
 void model_start(const Values *v, void *state);

@@ -32,6 +32,13 @@ const size_t MODEL_STATE_SIZE = sizeof(Plant);
 
 /* ---- parameters ---- */
 
+int model_cross_rule_holds(int first_vr, const double *numbers) {
+    if (first_vr == VR_tau_min)
+        return numbers[VR_tau_min] < numbers[VR_tau_max];
+    return -1;
+}
+
+#ifndef PARAMETER_RULES
 static void check_range(Message *problems, const char *name, double value, int ok,
                         const char *allowed) {
     char text[32];
@@ -66,6 +73,7 @@ void model_check_parameters(const Values *v, Message *problems) {
     check_range(problems, "rtol", p[VR_rtol], p[VR_rtol] > 0.0, "> 0");
     check_range(problems, "atol", p[VR_atol], p[VR_atol] > 0.0, "> 0");
 }
+#endif
 
 /* M^-1 v for M = a I + m_tip u u' (Sherman-Morrison). */
 static void solve_mass(const Plant *m, const double *v, double *out) {

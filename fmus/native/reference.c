@@ -10,6 +10,13 @@ typedef struct {
 
 const size_t MODEL_STATE_SIZE = sizeof(ReferenceState);
 
+int model_cross_rule_holds(int first_vr, const double *numbers) {
+    (void)first_vr;
+    (void)numbers;
+    return -1;
+}
+
+#ifndef PARAMETER_RULES
 void model_check_parameters(const Values *v, Message *problems) {
     char value[32];
     int shape = v->integer[VR_shape];
@@ -20,6 +27,7 @@ void model_check_parameters(const Values *v, Message *problems) {
         message_problem(problems, "parameter duration = %s is out of range: allowed > 0",
                         python_repr(v->real[VR_duration], value));
 }
+#endif
 
 void model_start(const Values *v, void *state) {
     (void)v;
