@@ -8,6 +8,10 @@ Example 1 with the chattering-free law (``example1-cf-atsmc.ssp`` and its native
 - ``master_{gs,jacobi}_{pythonfmu,native}``: orchestrator.master.Master, recording every
   output at every step;
 - ``libcosim_{pythonfmu,native}``: libcosim's fixed-step algorithm, recording the outputs;
+- ``floor_{pythonfmu,native}``: only the 8 FMI calls of a Jacobi step (3 doStep, 3 getReal,
+  2 setReal) and the value copies, in a bare Python loop through pre-bound ctypes functions:
+  the least any Python master on FMPy spends on these FMUs (what is left of the native master
+  step is the master's own Python work);
 - ``pure``: the pure Python modules in a plain loop (no FMI): the floor of the Python models.
 
 Usage: python benchmarks/bench_native.py [--build build] [--rounds 5]
@@ -28,6 +32,59 @@ from timing import interleaved  # noqa: E402
 
 STEPS = round(STOP / STEP)
 
+#: (component, its inputs, its outputs) of the closed loop, and the copies of a Jacobi step
+LOOP = (("reference", [], ["r", "dr", "ddr"]),
+        ("controller", ["r", "dr", "ddr", "y", "tau_applied"], ["u"]),
+        ("plant", ["tau"], ["theta", "tau_applied"]))
+
+
+def _floor(archive: Path):
+    from orchestrator.slave import FmuCache, Slave
+    from orchestrator.ssp import read_system
+
+    system = read_system(archive)
+    cache = FmuCache()
+
+    def start() -> list:
+        slaves = []
+        for name, inputs, outputs in LOOP:
+            slave = Slave(system.components[name], cache)
+            slave.prepare(inputs, outputs)
+            slave.instantiate(0.0, STOP)
+            slave.enter_initialization_mode()
+            for parameter, value in system.components[name].parameters.items():
+                slave.set_start_value(parameter, value)
+            slave.exit_initialization_mode()
+            slaves.append(slave)
+        return slaves
+
+    def run() -> None:
+        slaves = start()
+        reference, controller, plant = slaves
+        steps = [(s._step_call, s._step_time, s._step_size) for s in slaves]
+        gets = [s._get_call for s in slaves]
+        sets = [controller._set_call, plant._set_call]
+        r, u, y = reference.output_values, controller.output_values, plant.output_values
+        c_in, p_in = controller.input_values, plant.input_values
+        for k in range(STEPS):
+            for call in gets:
+                if call():
+                    raise RuntimeError("fmi2GetReal failed")
+            c_in[0], c_in[1], c_in[2], c_in[3], c_in[4] = r[0], r[1], r[2], y[0], y[1]
+            p_in[0] = u[0]
+            for call in sets:
+                if call():
+                    raise RuntimeError("fmi2SetReal failed")
+            for call, step_time, step_size in steps:
+                step_time.value = k * STEP
+                step_size.value = STEP
+                if call():
+                    raise RuntimeError("fmi2DoStep failed")
+        for slave in slaves:
+            slave.terminate()
+
+    return run
+
 
 def run(build: Path, rounds: int = 5) -> dict:
     """Median wall time per macro step [us] of each variant, and the speed-ups."""
@@ -39,6 +96,7 @@ def run(build: Path, rounds: int = 5) -> dict:
         variants[f"master_gs_{kind}"] = _master(archive, "gauss-seidel")
         variants[f"master_jacobi_{kind}"] = _master(archive, "jacobi")
         variants[f"libcosim_{kind}"] = _libcosim(archive)
+        variants[f"floor_{kind}"] = _floor(archive)
     variants["pure"] = _pure()
     median, samples = interleaved(variants, rounds, STEPS)
     ratios = {
@@ -62,6 +120,8 @@ def report(result: dict) -> str:
                               ("libcosim (fixed step)", "libcosim", "libcosim_speedup")):
         rows.append(f"| {label} | {us[key + '_pythonfmu']:.1f} | {us[key + '_native']:.1f} | "
                     f"{ratios[ratio]:.1f} |")
+    rows.append(f"| floor: the 8 FMI calls of a Jacobi step, bare loop | {us['floor_pythonfmu']:.1f} | "
+                f"{us['floor_native']:.1f} | {us['floor_pythonfmu'] / us['floor_native']:.1f} |")
     rows += ["", f"pure Python modules in a loop (no FMI): {us['pure']:.1f} us per step",
              "our master (Jacobi) / libcosim on the native archive: "
              f"{ratios['master_jacobi_native_over_libcosim_native']:.2f}"]

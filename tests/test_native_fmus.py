@@ -205,6 +205,20 @@ def test_controller_equals_the_pythonfmu_controller_for_every_observer(built: Pa
             assert runs[0] == runs[1], values
 
 
+@pytest.mark.parametrize("law", [1, 2, 3, 5])
+def test_controller_state_restores_and_deserialises_bit_for_bit(native: Path, law: int) -> None:
+    driven = DrivenFmu(native / "NesoAtsmcController.fmu", start_values={"law": law})
+    _controller_run(driven, 50, 1e-3)
+    state = driven.fmu.getFMUstate()
+    serialised = driven.fmu.serializeFMUstate(state)
+    first = _controller_run(driven, 100, 1e-3)
+    driven.fmu.setFMUstate(driven.fmu.deSerializeFMUstate(serialised))
+    assert _controller_run(driven, 100, 1e-3) == first
+    driven.fmu.setFMUstate(state)
+    assert _controller_run(driven, 100, 1e-3) == first
+    driven.close()
+
+
 @pytest.mark.parametrize("shape", [1, 2, 3])
 def test_reference_equals_the_pythonfmu_reference(built: Path, native: Path, shape: int) -> None:
     values = {"shape": shape, "amplitude": 0.7, "omega": 2.0, "phase": 0.3, "offset": 0.1,
