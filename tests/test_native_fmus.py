@@ -138,14 +138,16 @@ def test_binary_holds_no_python_symbol(native: Path, tmp_path: Path, model: str)
 PLANT_OUTPUTS = ["theta", "dtheta", "ddtheta", "tip_deflection", "energy"]
 
 
+def _plant_step(driven: DrivenFmu, t: float) -> list[float]:
+    """Set a torque, read the outputs at t, step 1 ms."""
+    driven.set("tau", 2.0 * np.sin(7.0 * t))
+    row = driven.get_many(PLANT_OUTPUTS)
+    driven.step(t, 1e-3)
+    return row
+
+
 def _plant_run(driven: DrivenFmu, start: float, steps: int) -> list[list[float]]:
-    rows = []
-    for k in range(steps):
-        t = start + k * 1e-3
-        driven.set("tau", 2.0 * np.sin(7.0 * t))
-        rows.append(driven.get_many(PLANT_OUTPUTS))
-        driven.step(t, 1e-3)
-    return rows
+    return [_plant_step(driven, start + k * 1e-3) for k in range(steps)]
 
 
 @pytest.mark.parametrize("integrator", [1, 2])
@@ -297,6 +299,33 @@ def test_do_step_misuse_is_refused_with_an_error(native: Path) -> None:
     fmu.doStep(0.0, 1e-3)
     fmu.terminate()
     fmu.freeInstance()
+
+
+def test_variable_misuse_is_refused_and_the_instance_goes_on(native: Path) -> None:
+    from fmpy.fmi1 import FMICallException
+
+    driven = DrivenFmu(native / "FlexibleLinkPlant.fmu")
+    misuse = [lambda: driven.fmu.setReal([driven.vr["theta"]], [1.0]),   # an output
+              lambda: driven.fmu.getReal([999]),                         # no such variable
+              lambda: driven.fmu.getInteger([driven.vr["J_hub"]]),       # a Real
+              lambda: driven.fmu.setReal([driven.vr["J_hub"]], [0.2])]   # fixed, after init
+    for call in misuse:
+        with pytest.raises(FMICallException):
+            call()
+    assert driven.get("J_hub") == 0.1
+    assert _plant_run(driven, 0.0, 10) == _plant_run(DrivenFmu(native / "FlexibleLinkPlant.fmu"), 0.0, 10)
+    driven.close()
+
+
+def test_two_instances_in_one_process_stay_independent(native: Path) -> None:
+    fmu = native / "FlexibleLinkPlant.fmu"
+    alone = [_plant_run(DrivenFmu(fmu, start_values={"m_tip": m}), 0.0, 100) for m in (0.0, 0.2)]
+    both = [DrivenFmu(fmu, f"plant{m}", start_values={"m_tip": m}) for m in (0.0, 0.2)]
+    rows: list[list] = [[], []]
+    for k in range(100):
+        for i, driven in enumerate(both):
+            rows[i].append(_plant_step(driven, 0.0 + k * 1e-3))
+    assert rows == alone
 
 
 # -- hosts without Python --------------------------------------------------------------------
