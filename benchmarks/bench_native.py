@@ -30,6 +30,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent))  # this checkout's orchestrator
 
 from bench_master import ARCHIVE, STEP, STOP, _libcosim, _master, _pure  # noqa: E402
 from timing import interleaved  # noqa: E402

@@ -6,7 +6,10 @@ speed (docs/hosting.md). Every fact about a variable is taken from the completed
 modelDescription.xml of the pythonfmu FMU the build has just made: the native one is that
 file with a GUID of its own and the capability flags of the C code, and the C header of value
 references and start values (``model_config.h``) is generated from it, so nothing is declared
-twice. The archives in ``ssp/native/`` are the pythonfmu archives with the FMU files replaced.
+twice. The parameter rules (ranges, open ends, integrality, the sentences of the error
+messages, the cross-parameter rules) are generated from the Python models' declarations; only
+the cross rules' predicates are written in C. The archives in ``ssp/native/`` are the
+pythonfmu archives with the FMU files replaced.
 
 The system C compiler (``$CC``, else ``cc``) compiles with ``-std=c99 -O2 -ffp-contract=off``
 (no -ffast-math, no fused multiply-add): with the same operations in the same order as the
@@ -17,7 +20,7 @@ line and goes on without the native FMUs.
 from __future__ import annotations
 
 import hashlib
-import importlib.util
+import importlib
 import math
 import os
 import shutil
@@ -130,7 +133,12 @@ def config_header(xml_text: bytes, guid: str) -> str:
              f"#define N_VARIABLES {len(variables)}", "", "enum {"]
     lines += [f"    VR_{v.get('name')} = {v.get('valueReference')}," for v in variables]
     lines += ["};", "", *parameter_rules(model), *_glue_checks_finiteness_first(),
-              "#define MODEL_VARIABLE_TABLE \\"]
+              "#define MODEL_VARIABLE_TABLE \\", _variable_table(model, variables), "", "#endif", ""]
+    return "\n".join(lines)
+
+
+def _variable_table(model: str, variables: list[ET.Element]) -> str:
+    """The initialisers of the glue's table: name, type, causality, variability, start."""
     entries = []
     for variable in variables:
         type_element = variable[0]
@@ -143,9 +151,7 @@ def config_header(xml_text: bytes, guid: str) -> str:
         entries.append(f'    {{"{variable.get("name")}", {_TYPES[type_element.tag]}, '
                        f"CAUSALITY_{causality_name}, VARIABILITY_{variability.upper()}, "
                        f"{_c_start(type_element)}}}")
-    lines.append(", \\\n".join(entries))
-    lines += ["", "#endif", ""]
-    return "\n".join(lines)
+    return ", \\\n".join(entries)
 
 
 def _c_double(value: float) -> str:
@@ -283,8 +289,13 @@ def build_native(out: Path) -> list[Path]:
     """Native FMUs into ``out/fmus/native`` and archives into ``out/ssp/native``.
 
     ``out`` is the folder of a finished pythonfmu build (``out/fmus``, ``out/ssp``). Without
-    a C compiler this prints one line and returns an empty list.
+    a C compiler, or on a system other than Linux (the binary goes to binaries/linux64), this
+    prints one line and returns an empty list.
     """
+    if not sys.platform.startswith("linux"):
+        print(f"flexcosim build: native FMUs are built on Linux only (this is {sys.platform}): "
+              "the native FMUs and archives are not built", file=sys.stderr)
+        return []
     compiler = c_compiler()
     if compiler is None:
         print(f"flexcosim build: no C compiler ({os.environ.get('CC', 'cc')}) found: the native "
