@@ -19,8 +19,10 @@ line and goes on without the native FMUs.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
+import io
 import math
 import os
 import shutil
@@ -133,6 +135,7 @@ def config_header(xml_text: bytes, guid: str) -> str:
              f"#define N_VARIABLES {len(variables)}", "", "enum {"]
     lines += [f"    VR_{v.get('name')} = {v.get('valueReference')}," for v in variables]
     lines += ["};", "", *parameter_rules(model), *_glue_checks_finiteness_first(),
+              *model_constants(model), *_start_rule(model),
               "#define MODEL_VARIABLE_TABLE \\", _variable_table(model, variables), "", "#endif", ""]
     return "\n".join(lines)
 
@@ -166,13 +169,14 @@ def _c_string(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-#: model -> (folder of fmus/, pure module, its tuples of parameter declarations in the FMU's
-#: order, its tuple of cross-parameter rules or None)
+#: model -> (folder of fmus/, pure module, its tuples of parameter declarations and then its
+#: tuples of cross-parameter rules, each in the order of the FMU adapter; a missing rule tuple
+#: counts as empty)
 DECLARATIONS = {
     "FlexibleLinkPlant": ("plant", "flexlink_dynamics", ("PARAMETERS", "INTEGRATOR_PARAMETERS"),
-                          "RULES"),
-    "NesoAtsmcController": ("controller", "neso_atsmc_laws", ("PARAMETERS",), "RULES"),
-    "ReferenceGenerator": ("reference", "reference_trajectories", ("PARAMETERS",), None),
+                          ("RULES", "INTEGRATOR_RULES")),
+    "NesoAtsmcController": ("controller", "neso_atsmc_laws", ("PARAMETERS",), ("RULES",)),
+    "ReferenceGenerator": ("reference", "reference_trajectories", ("PARAMETERS",), ()),
 }
 
 
@@ -199,6 +203,36 @@ def _legacy_declarations(module: object) -> tuple[list, list]:
     return list(specs), crosses
 
 
+#: model -> {C macro: constant of its pure module}: numbers the C model shares with Python
+CONSTANTS = {
+    "FlexibleLinkPlant": {"PLANT_MODE_ROOTS": "MODE_ROOTS",
+                          "RK4_STABILITY_LIMIT": "RK4_STABILITY_LIMIT"},
+}
+
+
+def model_constants(model: str) -> list[str]:
+    """#define lines of the model's shared constants (those its pure module has)."""
+    folder, name, _, _ = DECLARATIONS[model]
+    module = pure_module(folder, name)
+    lines = []
+    for macro, attribute in CONSTANTS.get(model, {}).items():
+        value = getattr(module, attribute, None)
+        if isinstance(value, (int, float)):
+            lines.append(f"#define {macro} {_c_double(value)}")
+        elif isinstance(value, tuple):
+            lines.append(f"#define {macro} {', '.join(_c_double(x) for x in value)}")
+    return [*lines, ""] if lines else []
+
+
+def _start_rule(model: str) -> list[str]:
+    """The controller's start rule: from the inputs of the first doStep if the Python adapter
+    has that rule (its ``awaiting_first_step``), else from those at the end of initialisation."""
+    if model != "NesoAtsmcController":
+        return []
+    adapter = FMU_SOURCES / "controller" / "neso_atsmc_controller_fmu.py"
+    return ["#define START_AT_FIRST_STEP 1", ""] if "awaiting_first_step" in adapter.read_text() else []
+
+
 def parameter_declarations(model: str) -> tuple[list, list]:
     """(parameter declarations, [(names, text)] of the cross rules) of the Python model."""
     folder, name, parameter_tuples, rules = DECLARATIONS[model]
@@ -206,7 +240,7 @@ def parameter_declarations(model: str) -> tuple[list, list]:
     if not all(isinstance(getattr(module, t, None), tuple) for t in parameter_tuples):
         return _legacy_declarations(module)
     parameters = [p for t in parameter_tuples for p in getattr(module, t)]
-    crosses = [(rule.names, rule.text) for rule in getattr(module, rules)] if rules else []
+    crosses = [(rule.names, rule.text) for t in rules for rule in getattr(module, t, ())]
     return parameters, crosses
 
 
@@ -250,37 +284,59 @@ def compile_binary(compiler: str, model_file: str, header: str, out: Path) -> No
             raise BuildError(f"compiling {model_file} failed: {done.stderr.strip()}")
 
 
-def build_native_fmu(compiler: str, python_fmu: Path, out_dir: Path) -> Path:
-    """The native twin of ``python_fmu`` (a pythonfmu FMU the build made), in ``out_dir``."""
-    model = python_fmu.stem
+@functools.cache
+def native_fmu(compiler: str, model: str, python_xml: bytes,
+               documentation: tuple[tuple[str, bytes], ...] = ()) -> bytes:
+    """The native FMU (zip bytes) of ``model`` for the pythonfmu modelDescription.xml and
+    documentation/ files given.
+
+    Cached: the FMUs of every archive whose description is the build's are compiled once.
+    """
     model_file = MODEL_FILES[model]
-    with zipfile.ZipFile(python_fmu) as archive:
-        python_xml = archive.read("modelDescription.xml")
     xml_text, guid = native_model_description(python_xml, model_file)
     header = config_header(xml_text, guid)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    fmu_path = out_dir / f"{model}.fmu"
     with tempfile.TemporaryDirectory(prefix="flexcosim_native_") as tmp:
         binary = Path(tmp) / f"{model}.so"
         compile_binary(compiler, model_file, header, binary)
+        fmu_path = Path(tmp) / f"{model}.fmu"
         with zipfile.ZipFile(fmu_path, "w", zipfile.ZIP_DEFLATED) as archive:
             archive.writestr("modelDescription.xml", xml_text)
             archive.write(binary, f"binaries/linux64/{model}.so")
             for name in (*GLUE_FILES, model_file):
                 archive.write(NATIVE_SOURCES / name, f"sources/{name}")
             archive.writestr("sources/model_config.h", header)
+            for name, payload in documentation:
+                archive.writestr(name, payload)
+        return fmu_path.read_bytes()
+
+
+def _description(fmu: bytes | Path) -> tuple[bytes, tuple[tuple[str, bytes], ...]]:
+    """The modelDescription.xml and the documentation/ files of a pythonfmu FMU."""
+    with zipfile.ZipFile(io.BytesIO(fmu) if isinstance(fmu, bytes) else fmu) as archive:
+        documentation = tuple((n, archive.read(n)) for n in sorted(archive.namelist())
+                              if n.startswith("documentation/") and not n.endswith("/"))
+        return archive.read("modelDescription.xml"), documentation
+
+
+def build_native_fmu(compiler: str, python_fmu: Path, out_dir: Path) -> Path:
+    """The native twin of ``python_fmu`` (a pythonfmu FMU the build made), in ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fmu_path = out_dir / python_fmu.name
+    fmu_path.write_bytes(native_fmu(compiler, python_fmu.stem, *_description(python_fmu)))
     return fmu_path
 
 
-def native_archive(archive: Path, native_fmus: dict[str, Path], out_dir: Path) -> Path:
-    """A copy of the .ssp ``archive`` whose resources/<Name>.fmu are the native FMUs."""
+def native_archive(compiler: str, archive: Path, out_dir: Path) -> Path:
+    """A copy of the .ssp ``archive`` whose FMUs are the native twins of its own FMUs (each
+    from the modelDescription.xml of the archive's copy, start values included)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / archive.name
-    replacements = {f"resources/{name}.fmu": path for name, path in native_fmus.items()}
     with zipfile.ZipFile(archive) as source, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as copy:
         for info in source.infolist():
-            payload = (replacements[info.filename].read_bytes() if info.filename in replacements
-                       else source.read(info.filename))
+            payload = source.read(info.filename)
+            model = Path(info.filename).stem
+            if info.filename.endswith(".fmu") and model in MODEL_FILES:
+                payload = native_fmu(compiler, model, *_description(payload))
             copy.writestr(info, payload, compress_type=zipfile.ZIP_DEFLATED)
     return target
 
@@ -301,9 +357,8 @@ def build_native(out: Path) -> list[Path]:
         print(f"flexcosim build: no C compiler ({os.environ.get('CC', 'cc')}) found: the native "
               "FMUs and archives are not built", file=sys.stderr)
         return []
-    native = {spec.model_name: build_native_fmu(compiler, out / "fmus" / f"{spec.model_name}.fmu",
-                                                out / "fmus" / "native")
-              for spec in FMU_SPECS}
-    archives = [native_archive(path, native, out / "ssp" / "native")
+    fmus = [build_native_fmu(compiler, out / "fmus" / f"{spec.model_name}.fmu", out / "fmus" / "native")
+            for spec in FMU_SPECS]
+    archives = [native_archive(compiler, path, out / "ssp" / "native")
                 for path in sorted((out / "ssp").glob("*.ssp"))]
-    return [*native.values(), *archives]
+    return [*fmus, *archives]

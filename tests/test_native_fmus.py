@@ -13,6 +13,7 @@ import subprocess
 import sys
 import zipfile
 from pathlib import Path
+from xml.etree import ElementTree as ET
 
 import numpy as np
 import other_tools as tools
@@ -74,6 +75,16 @@ def test_native_archives_differ_from_the_pythonfmu_ones_only_in_the_fmus(built: 
             for member in python.namelist():
                 same = python.read(member) == compiled.read(member)
                 assert same != member.endswith(".fmu"), f"{name}!/{member}"
+                if member.endswith(".fmu"):  # the same variables, start values included
+                    assert _variables(python.read(member)) == _variables(compiled.read(member))
+
+
+def _variables(fmu: bytes) -> list[tuple]:
+    import io
+
+    with zipfile.ZipFile(io.BytesIO(fmu)) as archive:
+        root = ET.fromstring(archive.read("modelDescription.xml"))
+    return [(v.attrib, v[0].tag, v[0].attrib) for v in root.iter("ScalarVariable")]
 
 
 # -- the model description -------------------------------------------------------------------
@@ -293,10 +304,13 @@ def test_do_step_misuse_is_refused_with_an_error(native: Path) -> None:
         fmu.doStep(0.0, 1e-3)  # before initialisation
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
-    for step in (0.0, -1e-3, float("nan")):
+    for time, step in ((0.0, 0.0), (0.0, -1e-3), (0.0, float("nan")), (0.5, 1e-3),
+                       (float("nan"), 1e-3), (1e20, 1.0)):
         with pytest.raises(FMICallException):
-            fmu.doStep(0.0, step)
+            fmu.doStep(time, step)
     fmu.doStep(0.0, 1e-3)
+    with pytest.raises(FMICallException):
+        fmu.doStep(0.0, 1e-3)  # the FMU is at t = 1 ms now
     fmu.terminate()
     fmu.freeInstance()
 

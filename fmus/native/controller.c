@@ -4,7 +4,10 @@
    output terms at a communication point, advance_law_N integrates its states across a step.
    The parameter rules (ranges, integer and odd flags, the sentences of the error messages)
    are generated into model_config.h from the Python model's declarations; the predicates of
-   the cross-parameter rules are here. */
+   the cross-parameter rules are here. Start rule: with START_AT_FIRST_STEP (generated when the
+   Python controller has it) the observer and the law start from the inputs of the first
+   doStep, and outputs read before it follow the current inputs; without it they start from
+   the inputs present when initialisation ends. */
 #include <math.h>
 #include <string.h>
 
@@ -36,6 +39,7 @@ typedef struct {
     double wc, pid_kp, pid_ki, pid_kd, pid_u_limit, x2_hat0, Omega_hat0, theta_hat0;
     Observer observer;
     double theta_hat, int_s, int_sgn_s, int_F_e1, u_s, u_s_started, st_w, st_a, pid_int;
+    int awaiting_first_step; /* START_AT_FIRST_STEP: start from the inputs of the first doStep */
     int last_valid;
     double last_y, last_r, last_dr, last_ddr;
     Terms last_terms;
@@ -409,12 +413,17 @@ void model_start(const Values *v, void *state) {
     m->Omega_hat0 = p[VR_Omega_hat0];
     m->theta_hat0 = p[VR_theta_hat0];
     initialize(m, v->real[VR_y]);
+#ifdef START_AT_FIRST_STEP
+    m->awaiting_first_step = 1;
+#endif
 }
 
 void model_compute_outputs(Values *v, void *state) {
     Controller *m = state;
     double *io = v->real, x[3];
     double y = io[VR_y], r = io[VR_r], dr = io[VR_dr], ddr = io[VR_ddr];
+    if (m->awaiting_first_step) /* the start the current inputs would give */
+        initialize(m, y);
     estimates(&m->observer, y, x);
     Terms t = LAW_TERMS[m->law - 1](m, y, r, dr, ddr, x);
     m->last_valid = 1;
@@ -439,6 +448,10 @@ int model_advance(const Values *v, void *state, double time, double step, Messag
     const double *io = v->real;
     double y = io[VR_y], r = io[VR_r], dr = io[VR_dr], ddr = io[VR_ddr], x[3];
     Terms t;
+    if (m->awaiting_first_step) {
+        initialize(m, y);
+        m->awaiting_first_step = 0;
+    }
     if (m->last_valid && m->last_y == y && m->last_r == r && m->last_dr == dr && m->last_ddr == ddr) {
         t = m->last_terms;
     } else {

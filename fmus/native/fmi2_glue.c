@@ -57,6 +57,10 @@ typedef struct {
 
 #define SERIAL_MAGIC 0x464c4358u /* "FLCX" */
 
+/* A doStep must start at the FMU's time within this fraction of max(|t|, h) (the rounding of
+   the host's time arithmetic). */
+#define COMMUNICATION_POINT_TOLERANCE 1e-9
+
 typedef struct {
     uint32_t magic;
     uint32_t model_state_size;
@@ -197,8 +201,9 @@ typedef struct {
 } ParameterRule;
 
 /* A condition on several parameters (value references, -1 ends), reported on the first. */
+#define MAX_RULE_NAMES 12
 typedef struct {
-    int names[4];
+    int names[MAX_RULE_NAMES + 1];
     const char *text;
 } CrossRule;
 
@@ -216,7 +221,7 @@ static int out_of_range(const ParameterRule *rule, double x) {
 static void check_cross_rule(const CrossRule *rule, const int *valid, const double *numbers,
                              Message *problems) {
     char value[32];
-    for (int i = 0; i < 4 && rule->names[i] >= 0; i++)
+    for (int i = 0; rule->names[i] >= 0; i++)
         if (!valid[rule->names[i]])
             return; /* an individual problem is reported already */
     int first = rule->names[0], holds = model_cross_rule_holds(first, numbers);
@@ -229,7 +234,7 @@ static void check_cross_rule(const CrossRule *rule, const int *valid, const doub
     }
     message_problem(problems, "parameter %s = %s is out of range: %s (", VARIABLES[first].name,
                     number_text(numbers[first], value), rule->text);
-    for (int i = 1; i < 4 && rule->names[i] >= 0; i++)
+    for (int i = 1; rule->names[i] >= 0; i++)
         message_append(problems, "%s%s = %s", i > 1 ? ", " : "", VARIABLES[rule->names[i]].name,
                        number_text(numbers[rule->names[i]], value));
     message_append(problems, ")");
@@ -476,8 +481,20 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
                        (unsigned)vr[0]) : fmi2OK;
 }
 
+/* Python's repr() of a variable's value: a float, an int, True or False. */
+static const char *value_repr(const Instance *inst, int vr, char *buffer) {
+    const Values *v = &inst->saved.values;
+    if (VARIABLES[vr].type == TYPE_REAL)
+        return python_repr(v->real[vr], buffer);
+    if (VARIABLES[vr].type == TYPE_BOOLEAN)
+        return strcpy(buffer, v->integer[vr] ? "True" : "False");
+    snprintf(buffer, 32, "%d", v->integer[vr]);
+    return buffer;
+}
+
 /* A variable the host may set now: an input at any time, a parameter before the steps. */
 static fmi2Status check_settable(Instance *inst, fmi2ValueReference vr, int real) {
+    char text[32];
     fmi2Status status = check_reference(inst, vr, real);
     if (status != fmi2OK)
         return status;
@@ -488,8 +505,8 @@ static fmi2Status check_settable(Instance *inst, fmi2ValueReference vr, int real
         if (inst->phase == PHASE_INSTANTIATED || inst->phase == PHASE_INITIALIZATION
             || VARIABLES[vr].variability == VARIABILITY_TUNABLE)
             return fmi2OK;
-        return failf(inst, "parameter %s is fixed: it can be set only before initialisation ends",
-                     VARIABLES[vr].name);
+        return failf(inst, "parameter %s is fixed: it can be set only before initialisation ends "
+                     "(value %s kept)", VARIABLES[vr].name, value_repr(inst, (int)vr, text));
     }
     return failf(inst, "Variable with valueReference=%u is not a settable %s", (unsigned)vr,
                  real ? "Real" : "Integer");
@@ -551,6 +568,12 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                                                           : "doStep called before initialisation ended");
     if (!(0.0 < h && h < INFINITY))
         return failf(inst, "communication step size %s at t = %s s: must be > 0",
+                     python_repr(h, a), python_repr(t, b));
+    if (!(fabs(t - v->time) <= COMMUNICATION_POINT_TOLERANCE * (h > fabs(v->time) ? h : fabs(v->time))))
+        return failf(inst, "doStep at t = %s s: the communication point must be the FMU's current "
+                     "time t = %s s", python_repr(t, a), python_repr(v->time, b));
+    if (t + h == t)
+        return failf(inst, "communication step size %s at t = %s s is too small to advance the time",
                      python_repr(h, a), python_repr(t, b));
     for (int vr = 0; vr < N_VARIABLES; vr++) {
         double x = v->real[vr];

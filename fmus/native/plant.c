@@ -10,7 +10,7 @@
 #define MAX_MODES 3
 #define MAX_DIM (2 + 2 * MAX_MODES)
 
-static const double MODE_ROOTS[MAX_MODES] = {1.8751040687, 4.6940911330, 7.8547574382};
+static const double MODE_ROOTS[MAX_MODES] = {PLANT_MODE_ROOTS};
 
 typedef struct {
     /* the model for one parameter set (FlexibleLinkModel) */
@@ -32,9 +32,25 @@ const size_t MODEL_STATE_SIZE = sizeof(Plant);
 
 /* ---- parameters ---- */
 
+static double py_max(double a, double b) { return b > a ? b : a; }
+
+#ifdef RK4_STABILITY_LIMIT
+/* An upper bound [1/s] of the plant's fastest eigenvalue at rest (fastest_rate). */
+static double fastest_rate(const double *numbers) {
+    double mode = pow(MODE_ROOTS[(int)numbers[VR_n_modes] - 1] / numbers[VR_L], 2.0)
+                  * sqrt(numbers[VR_EI] / numbers[VR_rho]);
+    return py_max(mode, numbers[VR_b_hub] / numbers[VR_J_hub]);
+}
+#endif
+
 int model_cross_rule_holds(int first_vr, const double *numbers) {
     if (first_vr == VR_tau_min)
         return numbers[VR_tau_min] < numbers[VR_tau_max];
+#ifdef RK4_STABILITY_LIMIT
+    if (first_vr == VR_max_internal_step)
+        return numbers[VR_integrator] != 1
+               || numbers[VR_max_internal_step] * fastest_rate(numbers) <= RK4_STABILITY_LIMIT;
+#endif
     return -1;
 }
 
@@ -312,7 +328,6 @@ static void rk4_advance(const Plant *m, double t, double *x, double step, double
 #define E7 (-1.0 / 40.0)
 
 static double py_min(double a, double b) { return b < a ? b : a; }
-static double py_max(double a, double b) { return b > a ? b : a; }
 
 /* One Dormand-Prince trial step of length hh from (tc, x): xn and the error ratio. */
 static double dopri5_trial(const Plant *m, double tc, const double *x, double hh, double tau_applied,
