@@ -270,6 +270,9 @@ BAD_VALUES = [
     ("FlexibleLinkPlant", "n_modes", 4, "parameter"),
     ("FlexibleLinkPlant", "rtol", float("nan"), "parameter"),
     ("FlexibleLinkPlant", "max_internal_step", 0.0, "parameter"),
+    ("FlexibleLinkPlant", "max_internal_step", 0.1, "parameter"),
+    ("FlexibleLinkPlant", "zeta", 2.0, "parameter"),
+    ("NesoAtsmcController", "use_measured_torque", 2, "parameter"),
     ("FlexibleLinkPlant", "tau", float("inf"), "input"),
     ("NesoAtsmcController", "g0", -2.5e-7, "parameter"),
     ("NesoAtsmcController", "q", 11, "parameter"),
@@ -288,6 +291,9 @@ def test_bad_input_gives_the_pythonfmu_message(built: Path, native: Path, model:
     python = run_failing_in_subprocess(built / "fmus" / f"{model}.fmu", name, value, mode, True)
     compiled = run_failing_in_subprocess(native / f"{model}.fmu", name, value, mode, True)
     assert compiled.returncode == 0, compiled.stderr
+    if "NO ERROR" in python.stdout:  # a value this version of the Python model accepts
+        assert "NO ERROR" in compiled.stdout, compiled.stdout + compiled.stderr
+        return
     assert "FMI ERROR" in compiled.stdout and "status 3 (error)" in compiled.stdout
     assert _error_line(compiled) == _error_line(python)
 
