@@ -10,7 +10,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.flexcosim-installed
 BUILD ?= build
 OUT ?= results
-SOURCES := $(shell find fmus orchestrator ssp -name '*.py' -o -name '*.ssd' -o -name '*.ssv' 2>/dev/null)
+SOURCES := $(shell find fmus orchestrator ssp -name '*.py' -o -name '*.ssd' -o -name '*.ssv' -o -name '*.c' -o -name '*.h' 2>/dev/null)
 
 .PHONY: all env build demo test bench lint clean
 
