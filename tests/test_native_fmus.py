@@ -191,10 +191,11 @@ CONTROLLER_INPUTS = ["y", "r", "dr", "ddr", "tau_applied"]
 CONTROLLER_OUTPUTS = ["u", "e", "s", "x1_hat", "x2_hat", "Omega_hat", "theta_hat"]
 
 
-def _controller_run(driven: DrivenFmu, steps: int, h: float) -> list[list[float]]:
+def _controller_run(driven: DrivenFmu, steps: int, h: float, start: int = 0) -> list[list[float]]:
+    """Synthetic inputs at t = (start + k) h, the outputs read there, a step of h."""
     rows = []
     vr_in = [driven.vr[n] for n in CONTROLLER_INPUTS]
-    for k in range(steps):
+    for k in range(start, start + steps):
         t = k * h
         r = np.sin(t)
         y = 1.0 - t + 0.9 * r + 1e-3 * np.sin(40.0 * t)
@@ -224,11 +225,11 @@ def test_controller_state_restores_and_deserialises_bit_for_bit(native: Path, la
     _controller_run(driven, 50, 1e-3)
     state = driven.fmu.getFMUstate()
     serialised = driven.fmu.serializeFMUstate(state)
-    first = _controller_run(driven, 100, 1e-3)
+    first = _controller_run(driven, 100, 1e-3, start=50)
     driven.fmu.setFMUstate(driven.fmu.deSerializeFMUstate(serialised))
-    assert _controller_run(driven, 100, 1e-3) == first
+    assert _controller_run(driven, 100, 1e-3, start=50) == first
     driven.fmu.setFMUstate(state)
-    assert _controller_run(driven, 100, 1e-3) == first
+    assert _controller_run(driven, 100, 1e-3, start=50) == first
     driven.close()
 
 

@@ -2,10 +2,12 @@
 
    The same semantics as the pythonfmu FMUs' glue (fmus/common/fmu_glue.py, docs/hosting.md):
    - variables in arrays indexed by value reference, start values from the generated table;
-   - parameters validated when initialisation ends (non-finite first, then the model's own
-     rules); a bad one is logged at fmi2Error in one line naming the FMU, the instance, the
-     parameter, its value and what is allowed, and the call returns fmi2Error;
-   - a NaN or infinite input is refused at doStep, naming the variable and the time;
+   - parameters validated when initialisation ends, by the rules generated from the Python
+     declarations (ranges, integrality, cross rules); a bad one is logged at fmi2Error in one
+     line naming the FMU, the instance, the parameter, its value and what is allowed, and the
+     call returns fmi2Error; a fixed parameter cannot be set once initialisation has ended;
+   - a doStep must start at the FMU's own time with a step that advances it; a NaN or
+     infinite input is refused there, naming the variable and the time;
    - outputs are computed lazily: setting a variable marks them stale, reading an output
      refreshes them once;
    - the whole state (variables, time, model state) is saved, restored and serialised.
