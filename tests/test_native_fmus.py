@@ -144,6 +144,25 @@ def test_binary_holds_no_python_symbol(native: Path, tmp_path: Path, model: str)
     assert "python" not in needed.lower()
 
 
+@pytest.mark.parametrize("model", MODELS)
+def test_shipped_sources_compile_alone(native: Path, tmp_path: Path, model: str) -> None:
+    """sources/ and the FMI headers are all a user needs to build the binary elsewhere."""
+    from orchestrator.native_build import c_compiler, fmi_headers
+
+    fmu = native / f"{model}.fmu"
+    folder = Path(extract(str(fmu), str(tmp_path / "unzipped")))
+    md = read_model_description(str(fmu))
+    listed = md.buildConfigurations[0].sourceFileSets[0].sourceFiles  # SourceFiles of the XML
+    files = [str(folder / "sources" / name) for name in listed]
+    binary = tmp_path / f"{model}.so"
+    subprocess.run([c_compiler(), "-std=c99", "-O2", "-ffp-contract=off", "-shared", "-fPIC",
+                    f"-I{folder / 'sources'}", f"-I{fmi_headers()}", *files, "-o", str(binary), "-lm"],
+                   check=True, capture_output=True)
+    symbols = subprocess.run(["nm", "-D", "--defined-only", str(binary)], check=True,
+                             capture_output=True, text=True).stdout
+    assert {"fmi2Instantiate", "fmi2DoStep", "fmi2SerializeFMUstate"} <= set(symbols.split())
+
+
 # -- state, reset, errors --------------------------------------------------------------------
 
 PLANT_OUTPUTS = ["theta", "dtheta", "ddtheta", "tip_deflection", "energy"]
