@@ -47,8 +47,10 @@ MODEL_FILES = {
 
 GLUE_FILES = ("fmi2_glue.c", "model.h")
 
+#: How the binaries are compiled: the order of the operations kept (no fused multiply-add, no
+#: -ffast-math). tests/test_native_fmus.py also compiles the sources with -Werror.
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fPIC", "-shared", "-fvisibility=hidden",
-          "-Wall", "-Wextra", "-Werror")
+          "-Wall", "-Wextra")
 
 #: CoSimulation capabilities of the C glue (the pythonfmu-specific needsExecutionTool goes)
 CAPABILITIES = {

@@ -146,7 +146,8 @@ def test_binary_holds_no_python_symbol(native: Path, tmp_path: Path, model: str)
 
 @pytest.mark.parametrize("model", MODELS)
 def test_shipped_sources_compile_alone(native: Path, tmp_path: Path, model: str) -> None:
-    """sources/ and the FMI headers are all a user needs to build the binary elsewhere."""
+    """sources/ and the FMI headers are all a user needs to build the binary elsewhere; the
+    sources compile without a warning."""
     from orchestrator.native_build import c_compiler, fmi_headers
 
     fmu = native / f"{model}.fmu"
@@ -155,9 +156,11 @@ def test_shipped_sources_compile_alone(native: Path, tmp_path: Path, model: str)
     listed = md.buildConfigurations[0].sourceFileSets[0].sourceFiles  # SourceFiles of the XML
     files = [str(folder / "sources" / name) for name in listed]
     binary = tmp_path / f"{model}.so"
-    subprocess.run([c_compiler(), "-std=c99", "-O2", "-ffp-contract=off", "-shared", "-fPIC",
-                    f"-I{folder / 'sources'}", f"-I{fmi_headers()}", *files, "-o", str(binary), "-lm"],
-                   check=True, capture_output=True)
+    done = subprocess.run([c_compiler(), "-std=c99", "-O2", "-ffp-contract=off", "-shared", "-fPIC",
+                           "-Wall", "-Wextra", "-Werror", f"-I{folder / 'sources'}",
+                           f"-I{fmi_headers()}", *files, "-o", str(binary), "-lm"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
     symbols = subprocess.run(["nm", "-D", "--defined-only", str(binary)], check=True,
                              capture_output=True, text=True).stdout
     assert {"fmi2Instantiate", "fmi2DoStep", "fmi2SerializeFMUstate"} <= set(symbols.split())
