@@ -178,7 +178,7 @@ DECLARATIONS = {
     "FlexibleLinkPlant": ("plant", "flexlink_dynamics", ("PARAMETERS", "INTEGRATOR_PARAMETERS"),
                           ("RULES", "INTEGRATOR_RULES")),
     "NesoAtsmcController": ("controller", "neso_atsmc_laws", ("PARAMETERS",), ("RULES",)),
-    "ReferenceGenerator": ("reference", "reference_trajectories", ("PARAMETERS",), ()),
+    "ReferenceGenerator": ("reference", "reference_trajectories", ("PARAMETERS",), ("RULES",)),
 }
 
 

@@ -305,6 +305,7 @@ BAD_VALUES = [
     ("NesoAtsmcController", "y", float("nan"), "input"),
     ("ReferenceGenerator", "duration", 0.0, "parameter"),
     ("ReferenceGenerator", "shape", 7, "parameter"),
+    ("ReferenceGenerator", "amplitude", 2e300, "parameter"),
 ]
 
 

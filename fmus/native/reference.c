@@ -11,8 +11,11 @@ typedef struct {
 const size_t MODEL_STATE_SIZE = sizeof(ReferenceState);
 
 int model_cross_rule_holds(int first_vr, const double *numbers) {
-    (void)first_vr;
-    (void)numbers;
+    if (first_vr == VR_amplitude) { /* a sine's r'' = -amplitude omega^2 sin(.) stays finite */
+        double omega2 = numbers[VR_omega] * numbers[VR_omega];
+        return numbers[VR_shape] != 1.0
+               || fabs(numbers[VR_amplitude]) * (omega2 > 1.0 ? omega2 : 1.0) <= 1e300;
+    }
     return -1;
 }
 
