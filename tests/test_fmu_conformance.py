@@ -52,7 +52,8 @@ FMUS = {
         [], ["r", "dr", "ddr"],
         [("shape", 9, "shape must be one of 1 (sine), 2 (move), 3 (constant)"), ("duration", 0.0, "duration"),
          ("omega", float("nan"), "not finite"),
-         ("omega", 1e300, "omega must be in [-1000, 1000]")],  # ddr = inf otherwise
+         ("omega", 1e300, "omega must be in [-1000, 1000]"),  # ddr = inf otherwise
+         ("amplitude", 1e305, "a sine (shape 1) needs |amplitude| max(1, omega^2) <= 1e300")],
     ),
 }
 

@@ -25,6 +25,7 @@ class ReferenceGenerator(FlexcosimSlave):
         *parameter_variables(traj.PARAMETERS),
     )
     PARAMETERS = traj.PARAMETERS
+    PARAMETER_RULES = traj.RULES
 
     def start_model(self, values: dict[str, Any]) -> None:
         self.trajectory_parameters = dict(values)

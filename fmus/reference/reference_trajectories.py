@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 import flexcosim_parameters as declared
-from flexcosim_parameters import Parameter, enumeration
+from flexcosim_parameters import CrossRule, Parameter, enumeration
 
 #: The shapes: (name, description), the items of the ``shape`` enumeration (1, 2, 3).
 SHAPES = (("sine", "sine"), ("move", "rest-to-rest quintic move"), ("constant", "constant"))
@@ -25,12 +25,20 @@ def _bounded(name: str, default: float, unit: str, description: str, low: float,
 
 PARAMETERS: tuple[Parameter, ...] = (
     enumeration("shape", 1, "Reference shape", SHAPES),
-    _bounded("amplitude", 1.0, "rad", "Sine amplitude, or size of the move", -1e3, 1e3),
+    Parameter("amplitude", 1.0, "rad", "Sine amplitude, or size of the move"),
     _bounded("omega", 1.0, "rad/s", "Sine angular frequency", -1e3, 1e3),
     Parameter("phase", 0.0, "rad", "Sine phase"),
-    _bounded("offset", 0.0, "rad", "Constant offset (start of the move)", -1e3, 1e3),
+    Parameter("offset", 0.0, "rad", "Constant offset (start of the move)"),
     Parameter("t_start", 0.0, "s", "Start time of the move (shape 2)"),
     _bounded("duration", 2.0, "s", "Duration of the move (shape 2)", 1e-3, 1e6),
+)
+
+#: r'' of the sine is -amplitude omega^2 sin(.): bounded so that it stays finite.
+RULES: tuple[CrossRule, ...] = (
+    CrossRule(("amplitude", "shape", "omega"),
+              lambda amplitude, shape, omega: shape != 1
+              or abs(amplitude) * max(1.0, omega * omega) <= 1e300,
+              "a sine (shape 1) needs |amplitude| max(1, omega^2) <= 1e300 (r'' finite)"),
 )
 
 DEFAULT_PARAMETERS: dict[str, float] = declared.defaults(PARAMETERS)
@@ -38,7 +46,7 @@ DEFAULT_PARAMETERS: dict[str, float] = declared.defaults(PARAMETERS)
 
 def validate_parameters(values: dict[str, float]) -> list[str]:
     """One message per invalid parameter, naming it, its value and what is allowed."""
-    return declared.validate(PARAMETERS, values, (), "ReferenceGenerator")
+    return declared.validate(PARAMETERS, values, RULES, "ReferenceGenerator")
 
 
 def reference(t: float, p: dict[str, float]) -> tuple[float, float, float]:
