@@ -1,9 +1,12 @@
 """What every flexcosim FMU must do, checked on each built FMU through FMPy.
 
-`fmpy validate` clean; a unit and a description on every variable; whole-state get/set and
-serialisation, bit exact; fmi2Reset; non-finite inputs fail the step with a message naming
-the FMU, the variable and the time; a bad parameter fails initialisation naming it and its
-range; module names shipped in the FMUs unique across all FMUs.
+`fmpy validate` and `fmutool -check` clean; a unit (or the unit in the description) and a
+description on every variable; min/max, types, license, documentation/index.html and
+model.png as declared; whole-state get/set and serialisation, bit exact; fmi2Reset; non-finite
+inputs fail the step with a message naming the FMU, the variable and the time; a bad
+parameter fails initialisation naming it and its range; misuse (a fixed parameter set after
+initialisation, a doStep at another communication point or too small to advance time) is an
+FMI error with a message; module names shipped in the FMUs unique across all FMUs.
 """
 
 from __future__ import annotations
@@ -115,6 +118,22 @@ def test_fmu_carries_its_documentation_and_icon(built: Path, name: str) -> None:
     for variable in read_model_description(str(fmu_path(built, name))).modelVariables:
         assert f"<td>{variable.name}</td>" in page, variable.name
     assert "How to host it" in page and "must be" in page
+
+
+@pytest.mark.parametrize("name", sorted(FMUS))
+def test_fmu_manipulation_toolbox_finds_no_error(built: Path, name: str) -> None:
+    """``fmutool -input X.fmu -check``: the schema and semantic checks of the FMU
+    Manipulation Toolbox (another reader of modelDescription.xml than FMPy)."""
+    import shutil
+
+    fmutool = shutil.which("fmutool") or str(Path(sys.executable).parent / "fmutool")
+    if not Path(fmutool).exists():
+        pytest.skip("fmu-manipulation-toolbox is not installed")
+    result = subprocess.run([fmutool, "-input", str(fmu_path(built, name)), "-check"],
+                            capture_output=True, text=True, timeout=120)
+    output = result.stdout + result.stderr
+    assert result.returncode == 0, output
+    assert "compliant with FMI-2.0" in output and "No semantic error" in output, output
 
 
 def test_module_names_are_unique_across_fmus(built: Path) -> None:
