@@ -274,8 +274,9 @@ def _documentation(adapter_class: type, spec: FmuSpec) -> dict[str, bytes]:
     """documentation/index.html and model.png of an FMU, from its adapter's tables."""
     from orchestrator.fmu_documentation import index_html, model_png
 
-    source = (FMU_SOURCES / spec.folder / spec.adapter).read_text()
-    summary = ast.get_docstring(ast.parse(source)) or ""
+    modules = (spec.adapter, *spec.pure_modules)
+    summary = "\n\n".join(ast.get_docstring(ast.parse((FMU_SOURCES / spec.folder / m).read_text())) or ""
+                           for m in modules)
     page = index_html(spec.model_name, adapter_class.description, summary, adapter_class.VARIABLES)
     return {"documentation/index.html": page.encode("utf-8"),
             "model.png": model_png(spec.model_name, adapter_class.VARIABLES)}
