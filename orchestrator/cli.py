@@ -188,17 +188,15 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def make_parser() -> argparse.ArgumentParser:
-    """The argument parser of every subcommand."""
-    parser = OneLineParser(
-        prog="flexcosim",
-        description="Co-simulation of a flexible-link robot with the NESO-ATSMC controller.",
-    )
-    sub = parser.add_subparsers(dest="command", required=True)
+def _add_build_parser(sub: argparse._SubParsersAction) -> None:
+    """`flexcosim build`: where the FMUs are written."""
     build = sub.add_parser("build", help="build the FMUs into DIR/fmus/")
     build.add_argument("--out", default="build", help="output folder (default: build)")
     build.set_defaults(func=_cmd_build)
 
+
+def _add_run_parser(sub: argparse._SubParsersAction) -> None:
+    """`flexcosim run`: one co-simulation of an SSP system."""
     run = sub.add_parser("run", help="run one co-simulation of an SSP system")
     run.add_argument("ssp", help=".ssp archive, .ssd file or unpacked SSP folder")
     run.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
@@ -222,6 +220,9 @@ def make_parser() -> argparse.ArgumentParser:
                      help="show the FMUs' log messages on the terminal")
     run.set_defaults(func=_cmd_run)
 
+
+def _add_paper_parser(sub: argparse._SubParsersAction) -> None:
+    """`flexcosim paper`: the paper's figures and metrics for one example."""
     paper = sub.add_parser("paper", help="the paper's figures and a metrics table for one example")
     paper.add_argument("--example", type=int, required=True, choices=[1, 2])
     paper.add_argument("--out", help="output folder (default: results/example<N>)")
@@ -230,6 +231,9 @@ def make_parser() -> argparse.ArgumentParser:
     paper.add_argument("--stop-time", type=float, help="default: the archive's, 20 s")
     paper.set_defaults(func=_cmd_paper)
 
+
+def _add_study_parser(sub: argparse._SubParsersAction) -> None:
+    """`flexcosim study`: the step-size study."""
     study = sub.add_parser("study", help="step-size study: accuracy, stability and control "
                                          "quality against the macro step")
     study.add_argument("ssp", help=".ssp archive (or .ssd file / unpacked SSP folder)")
@@ -248,6 +252,9 @@ def make_parser() -> argparse.ArgumentParser:
     _add_execution_options(study)
     study.set_defaults(func=_cmd_study)
 
+
+def _add_sweep_parser(sub: argparse._SubParsersAction) -> None:
+    """`flexcosim sweep`: a Monte Carlo or grid sweep of parameters."""
     sweep = sub.add_parser("sweep", help="Monte Carlo or grid sweep of parameters: robustness")
     sweep.add_argument("ssp", help=".ssp archive (or .ssd file / unpacked SSP folder)")
     sweep.add_argument("--vary", action="append", required=True,
@@ -265,6 +272,20 @@ def make_parser() -> argparse.ArgumentParser:
                        help="controller sample time [s], an integer multiple of the step")
     _add_execution_options(sweep)
     sweep.set_defaults(func=_cmd_sweep)
+
+
+def make_parser() -> argparse.ArgumentParser:
+    """The argument parser of every subcommand."""
+    parser = OneLineParser(
+        prog="flexcosim",
+        description="Co-simulation of a flexible-link robot with the NESO-ATSMC controller.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_build_parser(sub)
+    _add_run_parser(sub)
+    _add_paper_parser(sub)
+    _add_study_parser(sub)
+    _add_sweep_parser(sub)
     return parser
 
 
