@@ -112,9 +112,9 @@ class _Document:
     ssv: dict[str, etree._Element]   # relative path -> parameter set root
 
 
-def _build_document(system: System, sources: dict[str, str], parameter_sets: ParameterStorage,
-                    parameter_set_name: str) -> _Document:
-    """The SSD (and .ssv roots) of ``system``; FMU sources are the given relative URIs."""
+def _checked_copy(system: System, parameter_sets: ParameterStorage, parameter_set_name: str) -> System:
+    """A copy of ``system`` to write (its parameter dicts coerced in place by the FMU check),
+    after the writer's own arguments and the connections' component names are checked."""
     if parameter_sets not in ("inline", "ssv"):
         raise SspError(f"parameter_sets must be 'inline' or 'ssv', not {parameter_sets!r}")
     if not parameter_set_name:
@@ -127,93 +127,128 @@ def _build_document(system: System, sources: dict[str, str], parameter_sets: Par
         for component in (connection.start_component, connection.end_component):
             if component not in checked.components:
                 raise SspError(f"connection {connection}: unknown component '{component}'")
-    interfaces = _check_against_fmus(checked)
-    types = _variable_types(checked, interfaces)
+    return checked
 
+
+def _root_element(system: System) -> etree._Element:
+    """The SystemStructureDescription, declaring the osp and fc namespaces only where used."""
     nsmap = dict(_SSD_NSMAP)
-    if checked.step_size:
+    if system.step_size:
         nsmap["osp"] = OSP_NAMESPACE
-    if any(c.step_multiple != 1 for c in checked.components.values()):
+    if any(c.step_multiple != 1 for c in system.components.values()):
         nsmap["fc"] = FLEXCOSIM_NAMESPACE
     root = etree.Element(_q(SSD_NS, "SystemStructureDescription"), nsmap=nsmap)
     root.set("version", "1.0")
-    root.set("name", checked.name)
+    root.set("name", system.name)
     root.set("generationTool", GENERATION_TOOL)
-    system_element = etree.SubElement(root, _q(SSD_NS, "System"), name=checked.name)
-    elements = etree.SubElement(system_element, _q(SSD_NS, "Elements"))
+    return root
 
-    connected: dict[str, list[str]] = {name: [] for name in checked.components}
-    for connection in checked.connections:
+
+def _connected_variables(system: System) -> dict[str, list[str]]:
+    """Each component's connected variables, in the order the connections first name them."""
+    connected: dict[str, list[str]] = {name: [] for name in system.components}
+    for connection in system.connections:
         for component, variable in ((connection.start_component, connection.start_variable),
                                     (connection.end_component, connection.end_variable)):
             if variable not in connected[component]:
                 connected[component].append(variable)
+    return connected
 
-    ssv_files: dict[str, etree._Element] = {}
-    used_stems: set[str] = set()
-    for name, component in checked.components.items():
-        element = etree.SubElement(elements, _q(SSD_NS, "Component"), name=name,
-                                   type=FMU_MIME_TYPE, source=sources[name])
-        variables = interfaces[name].variables
-        if connected[name]:
-            connectors = etree.SubElement(element, _q(SSD_NS, "Connectors"))
-            for variable_name in connected[name]:
-                variable = variables[variable_name]
-                if variable.type not in _VALUE_TYPES:
-                    raise SspError(f"connector '{name}.{variable_name}': {variable.type} "
-                                   "connectors are not supported")
-                connector = etree.SubElement(connectors, _q(SSD_NS, "Connector"),
-                                             name=variable_name,
-                                             kind=_KIND_OF_CAUSALITY[variable.causality])
-                etree.SubElement(connector, _q(SSC_NS, variable.type))
-        if component.parameters:
-            bindings = etree.SubElement(element, _q(SSD_NS, "ParameterBindings"))
-            parameter_set = _parameter_set_element(parameter_set_name, component.parameters,
-                                                   types[name], None)
-            if parameter_sets == "inline":
-                binding = etree.SubElement(bindings, _q(SSD_NS, "ParameterBinding"))
-                values = etree.SubElement(binding, _q(SSD_NS, "ParameterValues"))
-                values.append(parameter_set)
-            else:
-                stem = _file_stem(f"{checked.name}-{name}")
-                while stem in used_stems:
-                    stem += "_"
-                used_stems.add(stem)
-                relative = f"resources/{stem}.ssv"
-                etree.SubElement(bindings, _q(SSD_NS, "ParameterBinding"), source=_uri(relative))
-                ssv_files[relative] = _parameter_set_element(parameter_set_name,
-                                                             component.parameters, types[name],
-                                                             {"ssv": SSV_NS})
-        if component.step_multiple != 1:
-            multiple = etree.SubElement(_annotation(element, MULTIRATE_ANNOTATION),
-                                        _q(FLEXCOSIM_NAMESPACE, "StepMultiple"))
-            multiple.set("value", str(component.step_multiple))
-            if checked.step_size:
-                hint = etree.SubElement(_annotation(element, OSP_ANNOTATION),
-                                        _q(OSP_NAMESPACE, "StepSizeHint"))
-                hint.set("value", _format_double(component.step_multiple * checked.step_size))
 
-    if checked.connections:
+def _connectors(element: etree._Element, name: str, variable_names: list[str],
+                interface: _FmuInterface) -> None:
+    """A component's Connectors: kind and type from the FMU's modelDescription."""
+    connectors = etree.SubElement(element, _q(SSD_NS, "Connectors"))
+    for variable_name in variable_names:
+        variable = interface.variables[variable_name]
+        if variable.type not in _VALUE_TYPES:
+            raise SspError(f"connector '{name}.{variable_name}': {variable.type} "
+                           "connectors are not supported")
+        connector = etree.SubElement(connectors, _q(SSD_NS, "Connector"), name=variable_name,
+                                     kind=_KIND_OF_CAUSALITY[variable.causality])
+        etree.SubElement(connector, _q(SSC_NS, variable.type))
+
+
+def _parameter_bindings(element: etree._Element, file_label: str, parameters: dict[str, ParameterValue],
+                        types: dict[str, str], parameter_sets: ParameterStorage,
+                        parameter_set_name: str, ssv_files: dict[str, etree._Element]) -> None:
+    """A component's ParameterBindings: the set inline, or a new .ssv added to ``ssv_files``
+    under a file name not yet taken."""
+    bindings = etree.SubElement(element, _q(SSD_NS, "ParameterBindings"))
+    if parameter_sets == "inline":
+        binding = etree.SubElement(bindings, _q(SSD_NS, "ParameterBinding"))
+        values = etree.SubElement(binding, _q(SSD_NS, "ParameterValues"))
+        values.append(_parameter_set_element(parameter_set_name, parameters, types, None))
+        return
+    stem = _file_stem(file_label)
+    while f"resources/{stem}.ssv" in ssv_files:
+        stem += "_"
+    relative = f"resources/{stem}.ssv"
+    etree.SubElement(bindings, _q(SSD_NS, "ParameterBinding"), source=_uri(relative))
+    ssv_files[relative] = _parameter_set_element(parameter_set_name, parameters, types,
+                                                 {"ssv": SSV_NS})
+
+
+def _step_multiple_annotations(element: etree._Element, step_multiple: int,
+                               step_size: float | None) -> None:
+    """Multi-rate: our StepMultiple, and OSP's StepSizeHint when the base step is known."""
+    multiple = etree.SubElement(_annotation(element, MULTIRATE_ANNOTATION),
+                                _q(FLEXCOSIM_NAMESPACE, "StepMultiple"))
+    multiple.set("value", str(step_multiple))
+    if step_size:
+        hint = etree.SubElement(_annotation(element, OSP_ANNOTATION), _q(OSP_NAMESPACE, "StepSizeHint"))
+        hint.set("value", _format_double(step_multiple * step_size))
+
+
+def _connections_element(system_element: etree._Element, system: System) -> None:
+    if system.connections:
         connections = etree.SubElement(system_element, _q(SSD_NS, "Connections"))
-        for connection in checked.connections:
+        for connection in system.connections:
             etree.SubElement(connections, _q(SSD_NS, "Connection"),
                              startElement=connection.start_component,
                              startConnector=connection.start_variable,
                              endElement=connection.end_component,
                              endConnector=connection.end_variable)
 
+
+def _default_experiment(root: etree._Element, system: System) -> None:
+    """The DefaultExperiment: start/stop time, and the base step as OSP's FixedStepAlgorithm."""
     experiment = etree.SubElement(root, _q(SSD_NS, "DefaultExperiment"))
-    experiment.set("startTime", _format_double(checked.start_time))
-    if checked.stop_time is not None:
-        experiment.set("stopTime", _format_double(checked.stop_time))
-    if checked.step_size:
-        if not (math.isfinite(checked.step_size) and checked.step_size > 0):
-            raise SspError(f"system '{checked.name}': step_size must be a positive number")
+    experiment.set("startTime", _format_double(system.start_time))
+    if system.stop_time is not None:
+        experiment.set("stopTime", _format_double(system.stop_time))
+    if system.step_size:
+        if not (math.isfinite(system.step_size) and system.step_size > 0):
+            raise SspError(f"system '{system.name}': step_size must be a positive number")
         algorithm = etree.SubElement(_annotation(experiment, OSP_ANNOTATION),
                                      _q(OSP_NAMESPACE, "Algorithm"))
         etree.SubElement(algorithm, _q(OSP_NAMESPACE, "FixedStepAlgorithm"),
-                         baseStepSize=_format_double(checked.step_size), numWorkerThreads="0")
+                         baseStepSize=_format_double(system.step_size), numWorkerThreads="0")
 
+
+def _build_document(system: System, sources: dict[str, str], parameter_sets: ParameterStorage,
+                    parameter_set_name: str) -> _Document:
+    """The SSD (and .ssv roots) of ``system``; FMU sources are the given relative URIs."""
+    checked = _checked_copy(system, parameter_sets, parameter_set_name)
+    interfaces = _check_against_fmus(checked)
+    types = _variable_types(checked, interfaces)
+    root = _root_element(checked)
+    system_element = etree.SubElement(root, _q(SSD_NS, "System"), name=checked.name)
+    elements = etree.SubElement(system_element, _q(SSD_NS, "Elements"))
+    connected = _connected_variables(checked)
+    ssv_files: dict[str, etree._Element] = {}
+    for name, component in checked.components.items():
+        element = etree.SubElement(elements, _q(SSD_NS, "Component"), name=name,
+                                   type=FMU_MIME_TYPE, source=sources[name])
+        if connected[name]:
+            _connectors(element, name, connected[name], interfaces[name])
+        if component.parameters:
+            _parameter_bindings(element, f"{checked.name}-{name}", component.parameters, types[name],
+                                parameter_sets, parameter_set_name, ssv_files)
+        if component.step_multiple != 1:
+            _step_multiple_annotations(element, component.step_multiple, checked.step_size)
+    _connections_element(system_element, checked)
+    _default_experiment(root, checked)
     # Our own output must be valid: a failure here is a bug in this module, caught early.
     _validate(root, "ssd", f"{checked.name} ({SSD_FILE_NAME} being written)")
     for relative, ssv in ssv_files.items():
