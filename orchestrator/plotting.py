@@ -81,13 +81,14 @@ def paper_figures(result, out: Path) -> list[Path]:
     """
     from orchestrator.paper import FIGURES
 
-    plt = _pyplot()
-    n = result.example
-    numbers = FIGURES[n]
-    out = Path(out)
-    paths = []
-    runs = result.runs
+    numbers = FIGURES[result.example]
+    figures = (_hub_angle_figure, _tracking_error_figure, _control_figure, _sliding_figure,
+               _observer_error_figure, _tip_deflection_figure)
+    return [figure(result, numbers, Path(out)) for figure in figures]
 
+
+def _hub_angle_figure(result, numbers: dict[str, int], out: Path) -> Path:
+    plt, n, runs = _pyplot(), result.example, result.runs
     fig, axis = plt.subplots(figsize=(9, 4))
     axis.plot(runs[0].data["time"], runs[0].data["reference.r"], "k--", label="reference r = sin t")
     for run in runs:
@@ -97,10 +98,13 @@ def paper_figures(result, out: Path) -> list[Path]:
              title=f"Example {n}: state trajectory of x1 (paper Fig. {numbers['angle']})")
     axis.legend(fontsize=8)
     axis.grid(alpha=0.3)
-    paths.append(_save(fig, out / f"example{n}-fig{numbers['angle']}-hub-angle.png"))
+    return _save(fig, out / f"example{n}-fig{numbers['angle']}-hub-angle.png")
 
+
+def _tracking_error_figure(result, numbers: dict[str, int], out: Path) -> Path:
+    plt, n = _pyplot(), result.example
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    for run in runs:
+    for run in result.runs:
         t, e = run.data["time"], run.data["controller.e"]
         top.plot(t, e, color=_LAW_COLORS[run.law], label=run.name, linewidth=1.0)
         bottom.semilogy(t, np.maximum(np.abs(e), 1e-12), color=_LAW_COLORS[run.law], linewidth=0.8)
@@ -110,8 +114,11 @@ def paper_figures(result, out: Path) -> list[Path]:
     bottom.set(xlabel="time [s]", ylabel="|e| [rad] (log)")
     for axis in (top, bottom):
         axis.grid(alpha=0.3)
-    paths.append(_save(fig, out / f"example{n}-fig{numbers['error']}-tracking-error.png"))
+    return _save(fig, out / f"example{n}-fig{numbers['error']}-tracking-error.png")
 
+
+def _control_figure(result, numbers: dict[str, int], out: Path) -> Path:
+    plt, n, runs = _pyplot(), result.example, result.runs
     fig, axes = plt.subplots(len(runs), 1, figsize=(9, 2.0 * len(runs) + 0.8), sharex=True,
                              squeeze=False)
     for axis, run in zip(axes[:, 0], runs):
@@ -129,9 +136,12 @@ def paper_figures(result, out: Path) -> list[Path]:
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(f"Example {n}: control signals, saturation bounds dashed "
                  f"(paper Fig. {numbers['control']})")
-    paths.append(_save(fig, out / f"example{n}-fig{numbers['control']}-control.png"))
+    return _save(fig, out / f"example{n}-fig{numbers['control']}-control.png")
 
-    sliding = [run for run in runs if run.law in (1, 2, 3)]
+
+def _sliding_figure(result, numbers: dict[str, int], out: Path) -> Path:
+    plt, n = _pyplot(), result.example
+    sliding = [run for run in result.runs if run.law in (1, 2, 3)]
     fig, axes = plt.subplots(len(sliding), 1, figsize=(9, 2.0 * len(sliding) + 0.8), sharex=True,
                              squeeze=False)
     for axis, run in zip(axes[:, 0], sliding):
@@ -142,28 +152,33 @@ def paper_figures(result, out: Path) -> list[Path]:
         axis.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(f"Example {n}: sliding variables (paper Fig. {numbers['sliding']})")
-    paths.append(_save(fig, out / f"example{n}-fig{numbers['sliding']}-sliding.png"))
+    return _save(fig, out / f"example{n}-fig{numbers['sliding']}-sliding.png")
 
+
+def _observer_error_figure(result, numbers: dict[str, int], out: Path) -> Path:
+    plt, n = _pyplot(), result.example
     fig, axis = plt.subplots(figsize=(9, 4))
-    for run in runs:
+    for run in result.runs:
         axis.plot(run.data["time"], run.data["controller.Omega_hat"] - run.data["plant.Omega"],
                   color=_LAW_COLORS[run.law], label=run.name, linewidth=0.8)
     axis.set(xlabel="time [s]", ylabel="Omega_hat - Omega [rad/s2]",
              title=f"Example {n}: disturbance estimation error (paper Fig. {numbers['observer']})")
     axis.legend(fontsize=8)
     axis.grid(alpha=0.3)
-    paths.append(_save(fig, out / f"example{n}-fig{numbers['observer']}-observer-error.png"))
+    return _save(fig, out / f"example{n}-fig{numbers['observer']}-observer-error.png")
 
+
+def _tip_deflection_figure(result, numbers: dict[str, int], out: Path) -> Path:
+    plt, n = _pyplot(), result.example
     fig, axis = plt.subplots(figsize=(9, 4))
-    for run in runs:
+    for run in result.runs:
         axis.plot(run.data["time"], 1e3 * run.data["plant.tip_deflection"],
                   color=_LAW_COLORS[run.law], label=run.name, linewidth=0.8)
     axis.set(xlabel="time [s]", ylabel="tip deflection w(L) [mm]",
              title=f"Example {n}: elastic tip deflection (not in the paper)")
     axis.legend(fontsize=8)
     axis.grid(alpha=0.3)
-    paths.append(_save(fig, out / f"example{n}-tip-deflection.png"))
-    return paths
+    return _save(fig, out / f"example{n}-tip-deflection.png")
 
 
 # -- step-size studies and parameter sweeps (orchestrator.study, orchestrator.sweep) ------------
@@ -196,57 +211,74 @@ def study_figures(result, out: str | Path) -> list[Path]:
     - study-control-vs-step.png: control measures against the macro step;
     - study-wall-vs-error.png: wall time against the RMS theta error (the cost of accuracy).
     """
-    plt = _pyplot()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    paths = []
+    return [_study_error_figure(result, out), _study_control_figure(result, out),
+            _study_wall_figure(result, out)]
+
+
+def _group_rows(result, algorithm: str, group: float | None) -> list[dict]:
+    """The study's runs of one (algorithm, controller step) group, in their order."""
+    return [r for r in result.runs if r["algorithm"] == algorithm and r["group"] == group]
+
+
+def _bounded_rows(result, algorithm: str, group: float | None) -> list[dict]:
+    return [r for r in _group_rows(result, algorithm, group) if r["status"] == "ok"]
+
+
+def _study_error_figure(result, out: Path) -> Path:
     signals = [("theta", "theta [rad]"), ("dtheta", "dtheta [rad/s]"),
                ("tip_deflection", "tip deflection [m]")]
-
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.4), squeeze=False)
+    fig, axes = _pyplot().subplots(1, 3, figsize=(14, 4.4), squeeze=False)
     for axis, (name, label) in zip(axes[0], signals):
         for algorithm, group in result.groups():
-            rows = [r for r in result.runs if r["algorithm"] == algorithm and r["group"] == group]
-            color, marker, line = _group_style(result, algorithm, group)
-            good = [r for r in rows if r["status"] == "ok"]
-            h = _finite([r["step"] for r in good])
-            rms = _finite([r[f"error_{name}_rms"] for r in good])
-            peak = _finite([r[f"error_{name}_max"] for r in good])
-            keep = np.isfinite(rms) & (rms > 0)
-            fit = [o for o in result.orders if o["algorithm"] == algorithm
-                   and o["controller_step"] == group and o["signal"] == name
-                   and o["measure"] == "rms"]
-            order = fit[0]["order"] if fit else float("nan")
-            axis.loglog(h[keep], rms[keep], marker=marker, linestyle=line, color=color,
-                        label=f"{_group_label(algorithm, group)} RMS (p = {order:.2f})")
-            axis.loglog(h[keep], peak[keep], marker=marker, linestyle="none", color=color,
-                        markerfacecolor="none", alpha=0.7)
-            if fit and np.isfinite(order) and fit[0]["step_min"] is not None:
-                span = np.array([fit[0]["step_min"], fit[0]["step_max"]])
-                axis.loglog(span, 10 ** (fit[0]["intercept"] + order * np.log10(span)), "--",
-                            color=color, linewidth=0.8)
-            failed = [r["step"] for r in rows if r["status"] != "ok"]
-            if failed:
-                axis.plot(failed, [0.0] * len(failed), "x", color=color, markersize=9,
-                          clip_on=False, transform=axis.get_xaxis_transform())
+            _error_curves(axis, result, algorithm, group, name)
         axis.set(xlabel="macro step H [s]", ylabel=f"error of {label}",
                  title=f"{name}: error against the reference")
         axis.grid(alpha=0.3, which="both")
         axis.legend(fontsize=7)
     fig.suptitle(f"Step-size study: filled RMS, open max, dashed fit, x = failed run "
                  f"(reference h = {result.config['reference_step']:g} s)")
-    paths.append(_save(fig, out / "study-error-vs-step.png"))
+    return _save(fig, out / "study-error-vs-step.png")
 
+
+def _error_curves(axis, result, algorithm: str, group: float | None, name: str) -> None:
+    """One group's errors of one signal: RMS and max, the fitted order, the failed runs."""
+    rows = _group_rows(result, algorithm, group)
+    color, marker, line = _group_style(result, algorithm, group)
+    good = [r for r in rows if r["status"] == "ok"]
+    h = _finite([r["step"] for r in good])
+    rms = _finite([r[f"error_{name}_rms"] for r in good])
+    peak = _finite([r[f"error_{name}_max"] for r in good])
+    keep = np.isfinite(rms) & (rms > 0)
+    fit = [o for o in result.orders if o["algorithm"] == algorithm
+           and o["controller_step"] == group and o["signal"] == name
+           and o["measure"] == "rms"]
+    order = fit[0]["order"] if fit else float("nan")
+    axis.loglog(h[keep], rms[keep], marker=marker, linestyle=line, color=color,
+                label=f"{_group_label(algorithm, group)} RMS (p = {order:.2f})")
+    axis.loglog(h[keep], peak[keep], marker=marker, linestyle="none", color=color,
+                markerfacecolor="none", alpha=0.7)
+    if fit and np.isfinite(order) and fit[0]["step_min"] is not None:
+        span = np.array([fit[0]["step_min"], fit[0]["step_max"]])
+        axis.loglog(span, 10 ** (fit[0]["intercept"] + order * np.log10(span)), "--",
+                    color=color, linewidth=0.8)
+    failed = [r["step"] for r in rows if r["status"] != "ok"]
+    if failed:
+        axis.plot(failed, [0.0] * len(failed), "x", color=color, markersize=9,
+                  clip_on=False, transform=axis.get_xaxis_transform())
+
+
+def _study_control_figure(result, out: Path) -> Path:
     measures = [("rms_error", "RMS e after transient [rad]"), ("max_error", "max |e| [rad]"),
                 ("max_abs_u", "max |u| [N.m]"), ("control_effort", "int u^2 dt [N2.m2.s]"),
                 ("total_variation_rate", "TV(u) per s [N.m/s]"),
                 ("rms_observer_error", "RMS Omega_hat - Omega [rad/s2]")]
-    fig, axes = plt.subplots(2, 3, figsize=(14, 7), squeeze=False)
+    fig, axes = _pyplot().subplots(2, 3, figsize=(14, 7), squeeze=False)
     for axis, (name, label) in zip(axes.flat, measures):
         spread: list[float] = []
         for algorithm, group in result.groups():
-            rows = [r for r in result.runs if r["algorithm"] == algorithm and r["group"] == group
-                    and r["status"] == "ok"]
+            rows = _bounded_rows(result, algorithm, group)
             color, marker, line = _group_style(result, algorithm, group)
             values = _finite([r[name] for r in rows])
             h = _finite([r["step"] for r in rows])
@@ -261,12 +293,13 @@ def study_figures(result, out: str | Path) -> list[Path]:
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("Control measures (docs/controller.md) against the macro step, "
                  "bounded runs")
-    paths.append(_save(fig, out / "study-control-vs-step.png"))
+    return _save(fig, out / "study-control-vs-step.png")
 
-    fig, axis = plt.subplots(figsize=(7.5, 5))
+
+def _study_wall_figure(result, out: Path) -> Path:
+    fig, axis = _pyplot().subplots(figsize=(7.5, 5))
     for algorithm, group in result.groups():
-        rows = [r for r in result.runs if r["algorithm"] == algorithm and r["group"] == group
-                and r["status"] == "ok"]
+        rows = _bounded_rows(result, algorithm, group)
         color, marker, line = _group_style(result, algorithm, group)
         error = _finite([r["error_theta_rms"] for r in rows])
         wall = _finite([r["wall_time"] for r in rows])
@@ -281,8 +314,7 @@ def study_figures(result, out: str | Path) -> list[Path]:
              title="Cost of accuracy")
     axis.grid(alpha=0.3, which="both")
     axis.legend(fontsize=8)
-    paths.append(_save(fig, out / "study-wall-vs-error.png"))
-    return paths
+    return _save(fig, out / "study-wall-vs-error.png")
 
 
 def sweep_figures(result, out: str | Path, bins: int = 8) -> list[Path]:
@@ -293,16 +325,19 @@ def sweep_figures(result, out: str | Path, bins: int = 8) -> list[Path]:
     - sweep-converged-share.png: the share of runs that converged (bounded), in bins of each
       varied parameter, with the overall share in the title.
     """
-    plt = _pyplot()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     varied = [name for name in result.varied
               if all(isinstance(r[name], (int, float)) and not isinstance(r[name], bool)
                      for r in result.runs)]
-    paths = []
     if not varied:
-        return paths
-    fig, axes = plt.subplots(1, len(varied), figsize=(5 * len(varied), 4), squeeze=False)
+        return []
+    return [_sweep_error_figure(result, varied, out),
+            _sweep_share_figure(result, varied, out, bins)]
+
+
+def _sweep_error_figure(result, varied: list[str], out: Path) -> Path:
+    fig, axes = _pyplot().subplots(1, len(varied), figsize=(5 * len(varied), 4), squeeze=False)
     for axis, name in zip(axes[0], varied):
         good = [r for r in result.runs if r["status"] == "ok"]
         bad = [r for r in result.runs if r["status"] != "ok"]
@@ -318,26 +353,32 @@ def sweep_figures(result, out: str | Path, bins: int = 8) -> list[Path]:
         axis.grid(alpha=0.3, which="both")
         axis.legend(fontsize=8)
     fig.suptitle(f"Sweep: {len(result.runs)} runs")
-    paths.append(_save(fig, out / "sweep-rms-error.png"))
+    return _save(fig, out / "sweep-rms-error.png")
 
-    fig, axes = plt.subplots(1, len(varied), figsize=(5 * len(varied), 3.6), squeeze=False)
+
+def _sweep_share_figure(result, varied: list[str], out: Path, bins: int) -> Path:
+    fig, axes = _pyplot().subplots(1, len(varied), figsize=(5 * len(varied), 3.6), squeeze=False)
     for axis, name in zip(axes[0], varied):
-        x = _finite([r[name] for r in result.runs])
-        ok = np.array([r["status"] == "ok" for r in result.runs])
-        low, high = np.nanmin(x), np.nanmax(x)
-        edges = np.linspace(low, high, bins + 1) if high > low else np.array([low - 0.5, low + 0.5])
-        index = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
-        counts = np.bincount(index, minlength=len(edges) - 1)
-        good = np.bincount(index, weights=ok.astype(float), minlength=len(edges) - 1)
-        share = np.divide(good, counts, out=np.full(len(counts), np.nan), where=counts > 0)
-        axis.bar(0.5 * (edges[:-1] + edges[1:]), share, width=np.diff(edges) * 0.9,
-                 color="tab:green")
-        for centre, value, count in zip(0.5 * (edges[:-1] + edges[1:]), share, counts):
-            if count:
-                axis.annotate(f"n={count}", (centre, value), fontsize=6, ha="center",
-                              xytext=(0, 2), textcoords="offset points")
-        axis.set(xlabel=name, ylabel="share converged", ylim=(0, 1.1))
-        axis.grid(alpha=0.3)
+        _converged_share_panel(axis, result, name, bins)
     fig.suptitle(f"Share of runs that converged: {100 * result.converged_share:.0f} % overall")
-    paths.append(_save(fig, out / "sweep-converged-share.png"))
-    return paths
+    return _save(fig, out / "sweep-converged-share.png")
+
+
+def _converged_share_panel(axis, result, name: str, bins: int) -> None:
+    """The share of bounded runs in ``bins`` equal bins of parameter ``name``, with counts."""
+    x = _finite([r[name] for r in result.runs])
+    ok = np.array([r["status"] == "ok" for r in result.runs])
+    low, high = np.nanmin(x), np.nanmax(x)
+    edges = np.linspace(low, high, bins + 1) if high > low else np.array([low - 0.5, low + 0.5])
+    index = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
+    counts = np.bincount(index, minlength=len(edges) - 1)
+    good = np.bincount(index, weights=ok.astype(float), minlength=len(edges) - 1)
+    share = np.divide(good, counts, out=np.full(len(counts), np.nan), where=counts > 0)
+    axis.bar(0.5 * (edges[:-1] + edges[1:]), share, width=np.diff(edges) * 0.9,
+             color="tab:green")
+    for centre, value, count in zip(0.5 * (edges[:-1] + edges[1:]), share, counts):
+        if count:
+            axis.annotate(f"n={count}", (centre, value), fontsize=6, ha="center",
+                          xytext=(0, 2), textcoords="offset points")
+    axis.set(xlabel=name, ylabel="share converged", ylim=(0, 1.1))
+    axis.grid(alpha=0.3)
