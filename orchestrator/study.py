@@ -370,27 +370,47 @@ def run_study(config: StudyConfig, out: Path | None = None, executor=None,
     specs = list(plan.references.values()) + [spec for _, spec in plan.grid]
     batch = execute(specs, store, executor=executor, workers=workers, progress=progress,
                     on_record=on_record)
-    references = []
-    ref_signals = {}
-    for group, spec in plan.references.items():
-        record = batch.records[spec.key]
-        ref_signals[group] = store.signals(spec.key) if record.get("status") == "ok" else None
-        references.append(_row(spec, record, group))
-    rows = []
+    references, reference_signals = _reference_rows(plan, batch.records, store)
     grid_step, exact = error_grid(plan)
-    t0 = plan.start_time
+    rows = _grid_rows(plan, batch.records, store, reference_signals, grid_step)
+    orders, boundaries = _orders_and_boundaries(rows)
+    return StudyResult(_summary(config, plan, grid_step, exact), rows, references, orders,
+                       boundaries, batch.executed, batch.reused, wallclock.perf_counter() - start)
+
+
+def _reference_rows(plan: StudyPlan, records: dict[str, dict[str, Any]],
+                    store: RunStore) -> tuple[list[dict[str, Any]], dict[float | None, Any]]:
+    """The reference runs' rows, and each group's reference signals (None if it failed)."""
+    references = []
+    signals = {}
+    for group, spec in plan.references.items():
+        record = records[spec.key]
+        signals[group] = store.signals(spec.key) if record.get("status") == "ok" else None
+        references.append(_row(spec, record, group))
+    return references, signals
+
+
+def _grid_rows(plan: StudyPlan, records: dict[str, dict[str, Any]], store: RunStore,
+               reference_signals: dict[float | None, Any], grid_step: float) -> list[dict[str, Any]]:
+    """One row per grid run, with its errors against its group's reference, in column order:
+    RUN_COLUMNS, the metrics, the rest."""
+    rows = []
     for group, spec in plan.grid:
-        record = batch.records[spec.key]
+        record = records[spec.key]
         row = _row(spec, record, group)
         signals = store.signals(spec.key) if record.get("completed") else None
-        row.update(compare(signals, ref_signals[group], grid_step, t0, spec.roles.plant))
-        rows.append(row)
-    for row in rows:  # column order: RUN_COLUMNS, metrics, the rest
+        row.update(compare(signals, reference_signals[group], grid_step, plan.start_time,
+                           spec.roles.plant))
         ordered = {c: row[c] for c in RUN_COLUMNS}
         ordered.update({c: row[c] for c in METRIC_UNITS})
         ordered.update({c: v for c, v in row.items() if c not in ordered})
-        row.clear()
-        row.update(ordered)
+        rows.append(ordered)
+    return rows
+
+
+def _orders_and_boundaries(rows: list[dict[str, Any]]) -> tuple[list[dict], list[dict]]:
+    """Per (algorithm, group), in the order of the rows: the fitted orders of every error
+    signal and measure (bounded runs only), and the stability boundary."""
     orders = []
     boundaries = []
     pairs = []
@@ -402,33 +422,36 @@ def run_study(config: StudyConfig, out: Path | None = None, executor=None,
         good = [r for r in members if r["status"] == "ok"]
         for name in ERROR_SIGNALS:
             for measure in ("rms", "max"):
-                slope, intercept, n = fit_order([r["step"] for r in good],
-                                                [r[f"error_{name}_{measure}"] for r in good])
-                used = [r["step"] for r in good
-                        if math.isfinite(r[f"error_{name}_{measure}"])
-                        and r[f"error_{name}_{measure}"] > 0]
-                orders.append({"algorithm": algorithm, "controller_step": group,
-                               "signal": name, "measure": measure, "order": slope,
-                               "intercept": intercept, "points": n,
-                               "step_min": min(used) if used else None,
-                               "step_max": max(used) if used else None})
+                orders.append({"algorithm": algorithm, "controller_step": group, "signal": name,
+                               "measure": measure, **_fit(good, f"error_{name}_{measure}")})
         boundary = stability_boundary([r["step"] for r in members],
                                       [r["status"] == "ok" for r in members])
         boundaries.append({"algorithm": algorithm, "controller_step": group, **boundary})
-    summary = {"ssp": str(config.ssp), "steps": sorted({float(h) for h in config.steps}),
-               "algorithms": list(config.algorithms),
-               "controller_steps": (sorted({float(c) for c in config.controller_steps})
-                                    if config.controller_steps is not None else None),
-               "controller": plan.references[next(iter(plan.references))].roles.controller,
-               "stop_time": plan.stop_time,
-               "reference_step": plan.reference_step,
-               "reference_algorithm": config.reference_algorithm,
-               "transient": plan.transient, "bound": config.bound,
-               "error_grid": grid_step, "error_grid_exact": exact,
-               "analysis_dt": config.analysis_dt,
-               "parameters": dict(config.parameters)}
-    return StudyResult(summary, rows, references, orders, boundaries, batch.executed,
-                       batch.reused, wallclock.perf_counter() - start)
+    return orders, boundaries
+
+
+def _fit(good: list[dict[str, Any]], column: str) -> dict[str, Any]:
+    """The order fitted to ``column`` against the step, and the step range of the points used."""
+    slope, intercept, n = fit_order([r["step"] for r in good], [r[column] for r in good])
+    used = [r["step"] for r in good if math.isfinite(r[column]) and r[column] > 0]
+    return {"order": slope, "intercept": intercept, "points": n,
+            "step_min": min(used) if used else None, "step_max": max(used) if used else None}
+
+
+def _summary(config: StudyConfig, plan: StudyPlan, grid_step: float, exact: bool) -> dict[str, Any]:
+    """The study's settings as run (results.json's "config")."""
+    return {"ssp": str(config.ssp), "steps": sorted({float(h) for h in config.steps}),
+            "algorithms": list(config.algorithms),
+            "controller_steps": (sorted({float(c) for c in config.controller_steps})
+                                 if config.controller_steps is not None else None),
+            "controller": plan.references[next(iter(plan.references))].roles.controller,
+            "stop_time": plan.stop_time,
+            "reference_step": plan.reference_step,
+            "reference_algorithm": config.reference_algorithm,
+            "transient": plan.transient, "bound": config.bound,
+            "error_grid": grid_step, "error_grid_exact": exact,
+            "analysis_dt": config.analysis_dt,
+            "parameters": dict(config.parameters)}
 
 
 def write_results(result: StudyResult, out: Path) -> list[Path]:
