@@ -78,51 +78,76 @@ def control_metrics(data: np.ndarray, transient: float = 5.0, band: float = 0.02
     """
     plant, controller, reference = prefix
     grid = _grid(data, dt)
-    names = set(data.dtype.names)
-    if f"{controller}.e" in names:
-        error = _linear(data, f"{controller}.e", grid)
-    else:
-        error = _linear(data, f"{plant}.theta", grid) - _linear(data, f"{reference}.r", grid)
+    error = _tracking_error(data, grid, plant, controller, reference)
     abs_error = np.abs(error)
-    after = grid >= grid[0] + transient
-    if not after.any():
-        after = np.ones_like(grid, dtype=bool)
-    u = _hold(data, f"{controller}.u", grid) if f"{controller}.u" in names else np.zeros_like(grid)
-    if f"{plant}.tau_applied" in names:
-        applied = _hold(data, f"{plant}.tau_applied", grid)
-        if tau_min is not None and tau_max is not None:
-            at_bound = (applied <= tau_min + 1e-12) | (applied >= tau_max - 1e-12)
-        else:
-            at_bound = np.abs(applied - u) > 1e-12
-    else:
-        at_bound = np.zeros_like(grid, dtype=bool)
-    outside = np.nonzero(abs_error > band)[0]
-    if len(outside) == 0:
-        settling = 0.0
-    elif outside[-1] == len(grid) - 1:
-        settling = float("nan")
-    else:
-        settling = float(grid[outside[-1] + 1] - grid[0])
-    if f"{controller}.Omega_hat" in names and f"{plant}.Omega" in names:
-        observer_error = (_linear(data, f"{controller}.Omega_hat", grid)
-                          - _linear(data, f"{plant}.Omega", grid))
-        rms_observer = float(np.sqrt(np.mean(observer_error[after] ** 2)))
-    else:
-        rms_observer = float("nan")
+    after = _after_transient(grid, transient)
+    u = _hold(data, f"{controller}.u", grid) if _has(data, f"{controller}.u") else np.zeros_like(grid)
+    at_bound = _at_bound(data, grid, u, f"{plant}.tau_applied", tau_min, tau_max)
     duration = grid[-1] - grid[0]
     tip = (np.abs(_linear(data, f"{plant}.tip_deflection", grid)[after]).max()
-           if f"{plant}.tip_deflection" in names else float("nan"))
+           if _has(data, f"{plant}.tip_deflection") else float("nan"))
     return ControlMetrics(
         iae=float(np.sum(abs_error) * dt),
         ise=float(np.sum(error ** 2) * dt),
         itae=float(np.sum((grid - grid[0]) * abs_error) * dt),
         rms_error=float(np.sqrt(np.mean(error[after] ** 2))),
         max_error=float(abs_error[after].max()),
-        settling_time=settling,
+        settling_time=_settling_time(grid, abs_error, band),
         max_abs_u=float(np.abs(u).max()),
         saturated_time=float(np.count_nonzero(at_bound) * dt),
         control_effort=float(np.sum(u ** 2) * dt),
         total_variation_rate=float(np.sum(np.abs(np.diff(u))) / duration) if duration > 0 else 0.0,
-        rms_observer_error=rms_observer,
+        rms_observer_error=_rms_observer_error(data, grid, after, plant, controller),
         max_abs_tip_deflection=float(tip),
     )
+
+
+def _has(data: np.ndarray, column: str) -> bool:
+    return column in data.dtype.names
+
+
+def _tracking_error(data: np.ndarray, grid: np.ndarray, plant: str, controller: str,
+                    reference: str) -> np.ndarray:
+    """The controller's recorded e, else theta - r from the plant and the reference."""
+    if _has(data, f"{controller}.e"):
+        return _linear(data, f"{controller}.e", grid)
+    return _linear(data, f"{plant}.theta", grid) - _linear(data, f"{reference}.r", grid)
+
+
+def _after_transient(grid: np.ndarray, transient: float) -> np.ndarray:
+    """The grid points after the transient window (all of them if the run is shorter)."""
+    after = grid >= grid[0] + transient
+    if not after.any():
+        after = np.ones_like(grid, dtype=bool)
+    return after
+
+
+def _at_bound(data: np.ndarray, grid: np.ndarray, u: np.ndarray, applied_column: str,
+              tau_min: float | None, tau_max: float | None) -> np.ndarray:
+    """Where the applied torque is at a saturation bound (given), or differs from the command."""
+    if not _has(data, applied_column):
+        return np.zeros_like(grid, dtype=bool)
+    applied = _hold(data, applied_column, grid)
+    if tau_min is not None and tau_max is not None:
+        return (applied <= tau_min + 1e-12) | (applied >= tau_max - 1e-12)
+    return np.abs(applied - u) > 1e-12
+
+
+def _settling_time(grid: np.ndarray, abs_error: np.ndarray, band: float) -> float:
+    """The time after which |e| stays within ``band`` (nan: it is outside at the end)."""
+    outside = np.nonzero(abs_error > band)[0]
+    if len(outside) == 0:
+        return 0.0
+    if outside[-1] == len(grid) - 1:
+        return float("nan")
+    return float(grid[outside[-1] + 1] - grid[0])
+
+
+def _rms_observer_error(data: np.ndarray, grid: np.ndarray, after: np.ndarray, plant: str,
+                        controller: str) -> float:
+    """RMS of Omega_hat - Omega after the transient (nan without both signals)."""
+    if not (_has(data, f"{controller}.Omega_hat") and _has(data, f"{plant}.Omega")):
+        return float("nan")
+    observer_error = (_linear(data, f"{controller}.Omega_hat", grid)
+                      - _linear(data, f"{plant}.Omega", grid))
+    return float(np.sqrt(np.mean(observer_error[after] ** 2)))
