@@ -169,13 +169,34 @@ def _declare_range(type_element: ET.Element, parameter: object, spec: FmuSpec,
 def complete_model_description(xml_text: bytes, variables: tuple, spec: FmuSpec) -> bytes:
     """Add units, descriptions, ModelStructure and DefaultExperiment to pythonfmu's XML."""
     root = ET.fromstring(xml_text)
-    by_name = {v.name: v for v in variables}
     model_variables = root.find("ModelVariables")
-    scalar_variables = list(model_variables)
+    type_definitions = ET.Element("TypeDefinitions")
+    index_of, used_units = _annotate_variables(model_variables, variables, spec, type_definitions)
+    # UnitDefinitions come first among the children of fmiModelDescription (FMI 2.0 schema).
+    unit_definitions = _unit_definitions(used_units, spec)
+    root.insert(list(root).index(root.find("CoSimulation")) + 1, unit_definitions)
+    if len(type_definitions):  # TypeDefinitions follow UnitDefinitions
+        root.insert(list(root).index(unit_definitions) + 1, type_definitions)
+    # DefaultExperiment goes after LogCategories, before ModelVariables.
+    old = root.find("DefaultExperiment")
+    if old is not None:
+        root.remove(old)
+    experiment = ET.Element("DefaultExperiment", startTime="0.0", stopTime=repr(spec.stop_time),
+                            stepSize=repr(spec.step_size))
+    root.insert(list(root).index(model_variables), experiment)
+    _fill_model_structure(root.find("ModelStructure"), variables, index_of)
+    ET.indent(root)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
+
+
+def _annotate_variables(model_variables: ET.Element, variables: tuple, spec: FmuSpec,
+                        type_definitions: ET.Element) -> tuple[dict[str, int], set[str]]:
+    """Each ScalarVariable's description, unit, and (parameters) range and start, from its
+    declaration; returns the variables' 1-based indices and the units used."""
+    by_name = {v.name: v for v in variables}
     index_of = {}
     used_units = set()
-    type_definitions = ET.Element("TypeDefinitions")
-    for index, element in enumerate(scalar_variables, start=1):
+    for index, element in enumerate(list(model_variables), start=1):
         name = element.get("name")
         declared = by_name[name]
         index_of[name] = index
@@ -187,7 +208,11 @@ def complete_model_description(xml_text: bytes, variables: tuple, spec: FmuSpec)
         if declared.parameter is not None:
             _declare_range(type_element, declared.parameter, spec, type_definitions)
             type_element.set("start", _start_text(declared.start, type_element.tag))
-    # UnitDefinitions come first among the children of fmiModelDescription (FMI 2.0 schema).
+    return index_of, used_units
+
+
+def _unit_definitions(used_units: set[str], spec: FmuSpec) -> ET.Element:
+    """UnitDefinitions of the used units, in name order, with their SI base-unit exponents."""
     unit_definitions = ET.Element("UnitDefinitions")
     for unit in sorted(used_units):
         if unit not in UNIT_DEFINITIONS:
@@ -196,19 +221,11 @@ def complete_model_description(xml_text: bytes, variables: tuple, spec: FmuSpec)
         exponents = UNIT_DEFINITIONS[unit]
         if exponents is not None:
             ET.SubElement(unit_element, "BaseUnit", {k: str(v) for k, v in exponents.items()})
-    co_simulation = root.find("CoSimulation")
-    root.insert(list(root).index(co_simulation) + 1, unit_definitions)
-    if len(type_definitions):  # TypeDefinitions follow UnitDefinitions
-        root.insert(list(root).index(unit_definitions) + 1, type_definitions)
-    # DefaultExperiment goes after LogCategories, before ModelVariables.
-    old = root.find("DefaultExperiment")
-    if old is not None:
-        root.remove(old)
-    experiment = ET.Element("DefaultExperiment", startTime="0.0", stopTime=repr(spec.stop_time),
-                            stepSize=repr(spec.step_size))
-    root.insert(list(root).index(model_variables), experiment)
-    # ModelStructure: outputs with their direct dependencies on inputs, and InitialUnknowns.
-    structure = root.find("ModelStructure")
+    return unit_definitions
+
+
+def _fill_model_structure(structure: ET.Element, variables: tuple, index_of: dict[str, int]) -> None:
+    """ModelStructure anew: outputs with their direct dependencies on inputs, and InitialUnknowns."""
     for child in list(structure):
         structure.remove(child)
     outputs = [v for v in variables if v.causality == "output"]
@@ -224,8 +241,6 @@ def complete_model_description(xml_text: bytes, variables: tuple, spec: FmuSpec)
         initial_element = ET.SubElement(structure, "InitialUnknowns")
         for var in sorted(initial, key=lambda v: index_of[v.name]):
             ET.SubElement(initial_element, "Unknown", index=str(index_of[var.name]))
-    ET.indent(root)
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 
 
 _SHARED_PARAMETERS_IMPORT = re.compile(r"^(\s*(?:import|from)\s+)flexcosim_parameters\b", re.M)
