@@ -164,18 +164,31 @@ def _read_component(element: etree._Element, system: System, origins: _Origins,
     what = f"component '{name}'"
     if name in system.components:
         _raise(where, line, f"{what} is defined twice")
-    mime = element.get("type", FMU_MIME_TYPE)
-    if mime != FMU_MIME_TYPE:
-        _raise(where, line, f"{what}: components of type '{mime}' are not supported (only FMUs, "
-               f"{FMU_MIME_TYPE})")
-    if element.get("implementation", "any") == "ModelExchange":
-        _raise(where, line, f"{what}: implementation=\"ModelExchange\" is not supported "
-               "(co-simulation only)")
+    _check_component_kind(element, where, what)
     source = element.get("source", "")
     fmu = _resolve_uri(source, location, where, line, what)
     if not fmu.is_file():
         _raise(where, line, f"{what}: FMU '{source}' not found")
+    system.add_component(name, fmu, step_multiple=_step_multiple(element, system, where, what))
+    origins.components[name] = _Origin(where, line)
+    _read_connectors(element, name, origins, where)
+    return _bindings(element, location, where, what, validate, parameter_set)
 
+
+def _check_component_kind(element: etree._Element, where: str, what: str) -> None:
+    """Only co-simulation FMUs are components we run."""
+    mime = element.get("type", FMU_MIME_TYPE)
+    if mime != FMU_MIME_TYPE:
+        _raise(where, element.sourceline, f"{what}: components of type '{mime}' are not supported "
+               f"(only FMUs, {FMU_MIME_TYPE})")
+    if element.get("implementation", "any") == "ModelExchange":
+        _raise(where, element.sourceline, f"{what}: implementation=\"ModelExchange\" is not "
+               "supported (co-simulation only)")
+
+
+def _step_multiple(element: etree._Element, system: System, where: str, what: str) -> int:
+    """The component's step multiple: our fc:StepMultiple, else OSP's StepSizeHint over the
+    base step, else 1."""
     step_multiple = 1
     annotated = False
     for annotation in _annotations(element, MULTIRATE_ANNOTATION):
@@ -196,10 +209,11 @@ def _read_component(element: etree._Element, system: System, origins: _Origins,
                     _raise(where, hint.sourceline, f"{what}: osp:StepSizeHint is not a whole "
                            f"multiple of the base step {system.step_size!r}")
                 step_multiple = round(ratio)
+    return step_multiple
 
-    system.add_component(name, fmu, step_multiple=step_multiple)
-    origins.components[name] = _Origin(where, line)
 
+def _read_connectors(element: etree._Element, name: str, origins: _Origins, where: str) -> None:
+    """Record each connector's kind, type and origin (checked against the FMU later)."""
     connectors = _child(element, SSD_NS, "Connectors")
     for connector in _children(connectors, SSD_NS, "Connector") if connectors is not None else []:
         connector_name = connector.get("name", "")
@@ -209,7 +223,6 @@ def _read_component(element: etree._Element, system: System, origins: _Origins,
                    "declared twice")
         origins.connectors[key] = (connector.get("kind", ""), _connector_type(connector),
                                    _Origin(where, connector.sourceline))
-    return _bindings(element, location, where, what, validate, parameter_set)
 
 
 def _read_connection(element: etree._Element, system: System, origins: _Origins,
@@ -268,7 +281,6 @@ def _load(path: str | os.PathLike[str], validate: bool, check_fmus: bool,
         _validate(root, "ssd", where)
     elif root.tag != _q(SSD_NS, "SystemStructureDescription"):
         _raise(where, root.sourceline, "the root element is not ssd:SystemStructureDescription")
-
     system_element = _child(root, SSD_NS, "System")
     if system_element is None:
         _raise(where, root.sourceline, "no ssd:System")
@@ -276,7 +288,23 @@ def _load(path: str | os.PathLike[str], validate: bool, check_fmus: bool,
                     source=given)
     _read_default_experiment(root, system, where)
     origins = _Origins()
+    bound = _read_elements(system_element, system, origins, location, where, validate, parameter_set)
+    connections = _child(system_element, SSD_NS, "Connections")
+    for connection in _children(connections, SSD_NS, "Connection") if connections is not None else []:
+        _read_connection(connection, system, origins, where)
+    bound += _system_bindings(system_element, system, location, where, validate, parameter_set)
+    for component, value in bound:
+        system.components[component].parameters[value.name] = value.value
+        origins.parameters[(component, value.name)] = value.origin
+    if check_fmus:
+        _check_against_fmus(system, origins)
+    return system
 
+
+def _read_elements(system_element: etree._Element, system: System, origins: _Origins,
+                   location: _Location, where: str, validate: bool,
+                   parameter_set: str | None) -> list[tuple[str, _BoundValue]]:
+    """Add the system's components; returns their bound parameter values, by component."""
     bound: list[tuple[str, _BoundValue]] = []
     elements = _child(system_element, SSD_NS, "Elements")
     for element in elements if elements is not None else []:
@@ -293,13 +321,15 @@ def _load(path: str | os.PathLike[str], validate: bool, check_fmus: bool,
                    "dictionaries)")
     if system_element.find(f"{_q(SSD_NS, 'SignalDictionaries')}") is not None:
         _raise(where, system_element.sourceline, "signal dictionaries are not supported")
+    return bound
 
-    connections = _child(system_element, SSD_NS, "Connections")
-    for connection in _children(connections, SSD_NS, "Connection") if connections is not None else []:
-        _read_connection(connection, system, origins, where)
 
-    # System-level bindings name 'component.variable' (after their prefix) and take
-    # precedence over the components' own bindings (SSP 1.0, ParameterBinding).
+def _system_bindings(system_element: etree._Element, system: System, location: _Location,
+                     where: str, validate: bool,
+                     parameter_set: str | None) -> list[tuple[str, _BoundValue]]:
+    """System-level bindings name 'component.variable' (after their prefix) and take
+    precedence over the components' own bindings (SSP 1.0, ParameterBinding)."""
+    bound = []
     for value in _bindings(system_element, location, where, f"system '{system.name}'",
                            validate, parameter_set):
         component, _, variable = value.name.partition(".")
@@ -308,13 +338,7 @@ def _load(path: str | os.PathLike[str], validate: bool, check_fmus: bool,
                                      f"unknown component '{component}' (names on the system level "
                                      "are component.variable)")
         bound.append((component, replace(value, name=variable)))
-    for component, value in bound:
-        system.components[component].parameters[value.name] = value.value
-        origins.parameters[(component, value.name)] = value.origin
-
-    if check_fmus:
-        _check_against_fmus(system, origins)
-    return system
+    return bound
 
 
 def read_system(path: str | os.PathLike[str], *, validate: bool = True, check_fmus: bool = True,
