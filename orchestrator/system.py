@@ -157,29 +157,39 @@ def _default_error(key: ProblemKey, message: str) -> Exception:
     return SystemDefinitionError(message)
 
 
+#: The range of an fmi2Integer (a C int).
+FMI_INTEGER_MIN, FMI_INTEGER_MAX = -(2 ** 31), 2 ** 31 - 1
+
+
 def coerce_value(value: ParameterValue, variable: Variable) -> ParameterValue:
     """``value`` converted to the FMU variable's type, or ValueError if it does not fit.
 
-    An int is accepted for a Real (it is exact); a float for an Integer only when integral.
-    bool is kept apart from numbers: True for a Real is almost surely a mistake. An
-    Enumeration takes its integer or an item name (set through fmi2SetInteger, FMI 2.0).
+    An int is accepted for a Real when a double holds it; a float for an Integer only when
+    integral, and an Integer only within fmi2Integer's range. bool is kept apart from numbers:
+    True for a Real is almost surely a mistake. An Enumeration takes its integer or an item
+    name (set through fmi2SetInteger, FMI 2.0).
     """
     if variable.type == "Enumeration" and isinstance(value, str):
         return _enumeration_value(value, variable)
     kind = "Integer" if variable.type == "Enumeration" else variable.type
     if kind == "Real" and isinstance(value, int | float) and not isinstance(value, bool):
+        if isinstance(value, int) and abs(value) > 2.0 ** 1023:
+            raise ValueError(f"is Real in the FMU, and {value} is beyond a double")
         return float(value)
     if kind == "Integer" and not isinstance(value, bool):
-        if isinstance(value, int):
-            return value
         if isinstance(value, float) and value.is_integer():
-            return int(value)
+            value = int(value)
+        if isinstance(value, int):
+            if not FMI_INTEGER_MIN <= value <= FMI_INTEGER_MAX:
+                raise ValueError(f"is {variable.type} in the FMU, and {value:.6g} does not fit an "
+                                 f"fmi2Integer ({FMI_INTEGER_MIN} to {FMI_INTEGER_MAX})")
+            return value
     if kind == "Boolean" and isinstance(value, bool):
         return value
     if kind == "String" and isinstance(value, str):
         return value
     raise ValueError(f"is {variable.type} in the FMU, but the value {value!r} is "
-                     f"{_value_type_name(value)}")
+                     f"{value_type_name(value)}")
 
 
 def enumeration_items(variable: object) -> tuple[tuple[str, int], ...]:
@@ -204,7 +214,40 @@ def _enumeration_value(text: str, variable: Variable) -> int:
                      f"{allowed}")
 
 
-def _value_type_name(value: object) -> str:
+def declared_range(variable: object) -> tuple[float, float]:
+    """The [min, max] an FMU declares for a variable (FMPy keeps them as text, FmuVariable as
+    numbers); -inf and inf where it declares none."""
+    low, high = getattr(variable, "min", None), getattr(variable, "max", None)
+    return (-math.inf if low is None else float(low), math.inf if high is None else float(high))
+
+
+def range_text(low: float, high: float) -> str:
+    """A declared range in words: '1 to 3', '> 0' (min 5e-324, the smallest double, is how
+    an open bound at zero is declared), '>= 0', '<= 1', 'any value'."""
+    low_text = "> 0" if low == 5e-324 else f">= {low:g}"
+    if math.isinf(low) and math.isinf(high):
+        return "any value"
+    if math.isinf(high):
+        return low_text
+    if math.isinf(low):
+        return f"<= {high:g}"
+    return f"{low_text} and <= {high:g}" if low == 5e-324 else f"{low:g} to {high:g}"
+
+
+def out_of_range(value: ParameterValue, variable: Variable) -> str | None:
+    """None when ``value`` lies within the variable's declared [min, max] (or is not a
+    number), else the reason in words, naming the variable, the value and the range."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    low, high = declared_range(variable)
+    if low <= value <= high:
+        return None
+    return (f"{variable.name} = {value!r} is outside the range its FMU declares "
+            f"({range_text(low, high)})")
+
+
+def value_type_name(value: object) -> str:
+    """The FMI type a Python value is written as (bool before int: True is not 1 here)."""
     for kind, name in ((bool, "Boolean"), (int, "Integer"), (float, "Real"), (str, "String")):
         if isinstance(value, kind):
             return name

@@ -505,13 +505,13 @@ def test_enumeration_values_are_read_as_their_integer(tmp_path: Path, plant_fmu:
     system = ssp.read_system(unpacked(tmp_path / "enum", plant_fmu, text), check_fmus=False)
     assert system.components["plant_a"].parameters["law"] == "cf_atsmc"
     assert system.components["plant_a"].parameters["flag"] is True
-    from orchestrator.ssp.validation import _coerce
+    from orchestrator.system import coerce_value
 
     law = ssp.FmuVariable("law", "Enumeration", "parameter", "fixed",
                           (("atsmc", 1), ("cf_atsmc", 2), ("astsmc", 3)))
-    assert _coerce("cf_atsmc", law) == 2
-    assert _coerce("3", law) == 3 and _coerce(1, law) == 1
+    assert coerce_value("cf_atsmc", law) == 2
+    assert coerce_value("3", law) == 3 and coerce_value(1, law) == 1
     with pytest.raises(ValueError, match=r"'sat' is not one of its items: atsmc \(1\)"):
-        _coerce("sat", law)
+        coerce_value("sat", law)
     with pytest.raises(ssp.SspError, match="has no variable 'law'"):  # the real check still runs
         ssp.validate_ssp(tmp_path / "enum")

@@ -100,6 +100,23 @@ def test_initial_exact_does_not_make_a_variable_settable(built: Path, variables)
         system, with_local)
 
 
+@pytest.mark.parametrize("reference, value, words", [
+    ("plant.n_modes", 1e300, "is Integer in the FMU, and 1e+300 does not fit an fmi2Integer "
+                             "(-2147483648 to 2147483647)"),
+    ("plant.n_modes", 2 ** 31, "does not fit an fmi2Integer"),
+    ("plant.m_tip", 10 ** 400, "is Real in the FMU, and 1000"),
+    ("plant.m_tip", True, "is Real in the FMU, but the value True is Boolean"),
+])
+def test_values_a_c_int_or_a_double_cannot_hold_are_refused(built: Path, variables, reference: str,
+                                                              value, words: str) -> None:
+    """Before the fold into the one check, the master passed 1e300 for an Integer on to
+    ctypes.c_int, which wraps it (the FMU then saw 0); the SSP reader refused it."""
+    system = loop(built)
+    system.set_parameter(reference, value)
+    text = message(system, variables)
+    assert text.startswith(f"parameter '{reference}' ") and words in text
+
+
 def test_enumeration_by_item_name(built: Path, variables) -> None:
     """FMPy's own ScalarVariable and SimpleType, as read_model_description builds them."""
     from fmpy.model_description import Item, SimpleType

@@ -11,7 +11,8 @@ from pathlib import Path
 
 from orchestrator.messages import one_line
 from orchestrator.ssp.xmltools import SspError, _located
-from orchestrator.system import Connection, ParameterValue, System
+from orchestrator.system import ProblemKey, System, enumeration_items
+from orchestrator.system import check_system as check_against_variables
 
 
 @dataclass(frozen=True)
@@ -19,7 +20,8 @@ class FmuVariable:
     """One variable of an FMU's modelDescription.xml, as the checks need it.
 
     ``items``: an Enumeration's item names and their integer values (FMI 2.0 sets
-    enumerations through fmi2SetInteger); empty for other types.
+    enumerations through fmi2SetInteger); empty for other types. ``min``/``max``: the declared
+    range of a Real, Integer or Enumeration (None where it declares none).
     """
 
     name: str
@@ -27,6 +29,8 @@ class FmuVariable:
     causality: str
     variability: str
     items: tuple[tuple[str, int], ...] = ()
+    min: float | None = None
+    max: float | None = None
 
 
 @dataclass(frozen=True)
@@ -36,9 +40,12 @@ class _FmuInterface:
     variables: dict[str, FmuVariable]
 
 
-def _items(variable: object) -> tuple[tuple[str, int], ...]:
-    declared = getattr(variable, "declaredType", None)
-    return tuple((item.name, int(item.value)) for item in getattr(declared, "items", None) or ())
+def _fmu_variable(variable: object) -> FmuVariable:
+    """FMPy's ScalarVariable as the checks need it (min and max as numbers)."""
+    low, high = getattr(variable, "min", None), getattr(variable, "max", None)
+    return FmuVariable(variable.name, variable.type, variable.causality, variable.variability,
+                       enumeration_items(variable), None if low is None else float(low),
+                       None if high is None else float(high))
 
 
 @lru_cache(maxsize=64)
@@ -46,8 +53,7 @@ def _read_interface(path: str, _mtime_ns: int, _size: int) -> _FmuInterface:
     from fmpy import read_model_description
 
     description = read_model_description(path, validate=False)
-    variables = {v.name: FmuVariable(v.name, v.type, v.causality, v.variability, _items(v))
-                 for v in description.modelVariables}
+    variables = {v.name: _fmu_variable(v) for v in description.modelVariables}
     return _FmuInterface(description.modelName, description.coSimulation is not None, variables)
 
 
@@ -71,63 +77,6 @@ _KIND_OF_CAUSALITY = {"input": "input", "output": "output", "parameter": "parame
                       "calculatedParameter": "calculatedParameter"}
 
 
-#: The range of an fmi2Integer (a C int).
-FMI_INTEGER_MIN, FMI_INTEGER_MAX = -(2 ** 31), 2 ** 31 - 1
-
-
-def _coerce(value: ParameterValue, variable: FmuVariable) -> ParameterValue:
-    """``value`` converted to the FMU variable's type, or ValueError if it does not fit.
-
-    An int is accepted for a Real (it is exact); a float for an Integer only when integral.
-    bool is kept apart from numbers: True for a Real is almost surely a mistake.
-    """
-    if variable.type == "Enumeration" and isinstance(value, str):
-        return _enumeration_value(value, variable)
-    kind = "Integer" if variable.type == "Enumeration" else variable.type
-    if kind == "Real" and isinstance(value, int | float) and not isinstance(value, bool):
-        if isinstance(value, int) and abs(value) > 2.0 ** 1023:
-            raise ValueError(f"is Real in the FMU, and {value} is beyond a double")
-        return float(value)
-    if kind == "Integer" and not isinstance(value, bool):
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        if isinstance(value, int):
-            if not FMI_INTEGER_MIN <= value <= FMI_INTEGER_MAX:
-                raise ValueError(f"is {variable.type} in the FMU, and {value:.6g} does not fit an "
-                                 f"fmi2Integer ({FMI_INTEGER_MIN} to {FMI_INTEGER_MAX})")
-            return value
-    if kind == "Boolean" and isinstance(value, bool):
-        return value
-    if kind == "String" and isinstance(value, str):
-        return value
-    raise ValueError(f"is {variable.type} in the FMU, but the value {value!r} is "
-                     f"{_python_type_name(value)}")
-
-
-def _enumeration_value(text: str, variable: FmuVariable) -> int:
-    """An enumeration item given by name (or by its integer value written as text)."""
-    items = dict(variable.items)
-    if text.strip() in items:
-        return items[text.strip()]
-    if text.strip().lstrip("+-").isdigit():
-        return int(text)
-    allowed = ", ".join(f"{name} ({value})" for name, value in variable.items) or "none declared"
-    raise ValueError(f"is an Enumeration in the FMU, and {text!r} is not one of its items: "
-                     f"{allowed}")
-
-
-def _python_type_name(value: object) -> str:
-    if isinstance(value, bool):
-        return "Boolean"
-    if isinstance(value, int):
-        return "Integer"
-    if isinstance(value, float):
-        return "Real"
-    if isinstance(value, str):
-        return "String"
-    return type(value).__name__
-
-
 @dataclass
 class _Origin:
     """Where a fact came from in the SSP files, for error messages."""
@@ -148,11 +97,12 @@ class _Origins:
 
 
 def _check_against_fmus(system: System, origins: _Origins | None = None) -> dict[str, _FmuInterface]:
-    """Check components, connections and parameters against the FMUs' modelDescription.
+    """Check components, connectors, connections and parameters against the FMUs'
+    modelDescription (connections and parameters by orchestrator.system.check_system).
 
     Returns each component's interface. Parameter values are converted in place to the
     variables' types (an Integer in an .ssv bound to a Real variable becomes a float).
-    Errors name the SSP file and line when ``origins`` knows them, else the component.
+    Errors name the SSP file and line when ``origins`` knows them, else the system.
     """
     interfaces: dict[str, _FmuInterface] = {}
     for name, component in system.components.items():
@@ -180,51 +130,18 @@ def _check_against_fmus(system: System, origins: _Origins | None = None) -> dict
                 raise origin.error(f"{what} is declared ssc:{type_} but the FMU variable is "
                                    f"{variable.type}")
 
-    seen_inputs: dict[tuple[str, str], Connection] = {}
-    for index, connection in enumerate(system.connections):
-        origin = (origins.connections[index] if origins and index < len(origins.connections)
-                  else _Origin(f"system '{system.name}'"))
-        prefix = f"connection {connection}"
-        start = interfaces[connection.start_component].variables.get(connection.start_variable)
-        end = interfaces[connection.end_component].variables.get(connection.end_variable)
-        for side, variable, component_name, variable_name in (
-                ("start", start, connection.start_component, connection.start_variable),
-                ("end", end, connection.end_component, connection.end_variable)):
-            if variable is None:
-                raise origin.error(f"{prefix}: {system.components[component_name].fmu.name} "
-                                   f"('{component_name}') has no variable '{variable_name}'")
-            wanted = "output" if side == "start" else "input"
-            if variable.causality != wanted:
-                raise origin.error(f"{prefix}: '{component_name}.{variable_name}' has causality "
-                                   f"'{variable.causality}', a connection {side} must be an {wanted}")
-        assert start is not None and end is not None
-        if start.type != end.type:
-            raise origin.error(f"{prefix}: connects a {start.type} to a {end.type}")
-        key = (connection.end_component, connection.end_variable)
-        if key in seen_inputs:
-            raise origin.error(f"{prefix}: input '{key[0]}.{key[1]}' is already driven by "
-                               f"{seen_inputs[key]}")
-        seen_inputs[key] = connection
+    def located(key: ProblemKey, message: str) -> SspError:
+        origin = None
+        if origins and key[0] == "connection" and key[1] < len(origins.connections):
+            origin = origins.connections[key[1]]
+        elif origins and key[0] == "parameter":
+            origin = origins.parameters.get((key[1], key[2]))
+        return (origin or _Origin(f"system '{system.name}'")).error(message)
 
-    for name, component in system.components.items():
-        interface = interfaces[name]
-        for variable_name, value in list(component.parameters.items()):
-            origin = (origins.parameters.get((name, variable_name)) if origins else None) \
-                or _Origin(f"system '{system.name}'")
-            what = f"parameter '{name}.{variable_name}'"
-            variable = interface.variables.get(variable_name)
-            if variable is None:
-                raise origin.error(f"{what}: {component.fmu.name} has no variable "
-                                   f"'{variable_name}'")
-            if variable.causality not in ("parameter", "input") or variable.variability == "constant":
-                raise origin.error(f"{what}: the FMU variable has causality "
-                                   f"'{variable.causality}' and variability "
-                                   f"'{variable.variability}', it cannot be set (parameters and "
-                                   f"inputs can)")
-            try:
-                component.parameters[variable_name] = _coerce(value, variable)
-            except ValueError as error:
-                raise origin.error(f"{what} {error}") from None
+    converted = check_against_variables(
+        system, {name: i.variables for name, i in interfaces.items()}, located)
+    for name, values in converted.items():
+        system.components[name].parameters.update(values)
     return interfaces
 
 

@@ -20,10 +20,8 @@ from orchestrator.files import atomic_file, write_atomically
 from orchestrator.ssp.validation import (
     _KIND_OF_CAUSALITY,
     _check_against_fmus,
-    _coerce,
     _fmu_interface,
     _FmuInterface,
-    _python_type_name,
 )
 from orchestrator.ssp.xmltools import (
     _SSD_NSMAP,
@@ -44,7 +42,7 @@ from orchestrator.ssp.xmltools import (
     _q,
     _validate,
 )
-from orchestrator.system import ParameterValue, System
+from orchestrator.system import ParameterValue, System, coerce_value, value_type_name
 
 
 def _format_double(value: float) -> str:
@@ -323,12 +321,12 @@ def write_ssv(path: str | os.PathLike[str], parameters: dict[str, ParameterValue
                 raise SspError(f"{path}: parameter '{variable_name}': {Path(fmu).name} has no "
                                f"variable '{variable_name}'")
             try:
-                values[variable_name] = _coerce(value, variable)
+                values[variable_name] = coerce_value(value, variable)
             except ValueError as error:
                 raise SspError(f"{path}: parameter '{variable_name}' {error}") from None
             types[variable_name] = "Integer" if variable.type == "Enumeration" else variable.type
     else:
-        types = {k: _python_type_name(v) for k, v in values.items()}
+        types = {k: value_type_name(v) for k, v in values.items()}
         unknown = [k for k, t in types.items() if t not in _VALUE_TYPES]
         if unknown:
             raise SspError(f"{path}: parameter '{unknown[0]}' has a value of type "
