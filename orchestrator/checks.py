@@ -14,7 +14,13 @@ from pathlib import Path
 
 from orchestrator.messages import one_line
 from orchestrator.runs import RunSpec, SetupError
-from orchestrator.system import ParameterValue, System, SystemDefinitionError, integer_multiple
+from orchestrator.system import (
+    ParameterValue,
+    System,
+    SystemDefinitionError,
+    integer_multiple,
+    out_of_range,
+)
 
 
 def step_multiple(value: float, base: float, what: str) -> int:
@@ -95,8 +101,9 @@ def load_system(ssp: Path) -> System:
 
 def check_overrides(system: System, values: dict[str, ParameterValue], option: str) -> None:
     """Apply ``values`` to ``system`` and check them against the FMUs as ``run`` does (an
-    unknown component or variable, a wrong type: one line naming the option and the value)."""
-    from orchestrator.ssp import check_system
+    unknown component or variable, a wrong type, an Integer beyond fmi2Integer, a value
+    outside the FMU's declared [min, max]: one line naming the option and the value)."""
+    from orchestrator.ssp import check_system, fmu_variables
 
     for reference, value in values.items():
         component, _, variable = reference.partition(".")
@@ -116,6 +123,10 @@ def check_overrides(system: System, values: dict[str, ParameterValue], option: s
         except SystemDefinitionError as error:
             text = str(error).split(": ", 1)[-1]
             raise SetupError(f"{option} {reference}={value}: {text}") from None
+        declared = fmu_variables(system.components[component].fmu)[variable]
+        problem = out_of_range(system.components[component].parameters[variable], declared)
+        if problem:
+            raise SetupError(f"{option} {reference}={value}: {problem}")
 
 
 def run_window(system: System, stop_time: float | None, transient: float | None,

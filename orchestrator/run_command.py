@@ -31,6 +31,7 @@ from orchestrator.system import (
     SystemDefinitionError,
     coerce_value,
     integer_multiple,
+    out_of_range,
     split_reference,
 )
 
@@ -87,15 +88,27 @@ def _parse_text(text: str, variable, option: str) -> ParameterValue:
     return number
 
 
+def checked_setting(option: str, reference: str, value: ParameterValue, variable) -> ParameterValue:
+    """``value`` converted to the variable's type (an Integer within fmi2Integer's range) and
+    within the [min, max] its FMU declares, or a RunOptionError naming ``option``."""
+    try:
+        value = coerce_value(value, variable)
+    except ValueError as error:
+        raise RunOptionError(f"{option}: {reference} {error}") from None
+    problem = out_of_range(value, variable)
+    if problem:
+        raise RunOptionError(f"{option}: {problem}")
+    return value
+
+
 def apply_settings(system: System, assignments: list[str]) -> None:
     """Apply ``--set component.variable=value`` options, each checked against the FMU.
 
     A connected input is refused: its value would be overwritten by the connection at
     initialisation and at every step, so the option would silently do nothing.
     """
-    from fmpy import read_model_description
+    from orchestrator.ssp import fmu_variables
 
-    descriptions: dict[Path, dict] = {}
     driven = {(c.end_component, c.end_variable): c for c in system.connections}
     for text in assignments:
         option = f"--set {text}"
@@ -111,10 +124,7 @@ def apply_settings(system: System, assignments: list[str]) -> None:
         if component is None:
             raise RunOptionError(f"{option}: unknown component '{component_name}' (the system has "
                                  f"{', '.join(system.components)})")
-        if component.fmu not in descriptions:
-            md = read_model_description(str(component.fmu), validate=False)
-            descriptions[component.fmu] = {v.name: v for v in md.modelVariables}
-        variable = descriptions[component.fmu].get(variable_name)
+        variable = fmu_variables(component.fmu).get(variable_name)
         if variable is None:
             raise RunOptionError(f"{option}: {component.fmu.name} has no variable '{variable_name}'")
         if variable.causality not in SETTABLE_CAUSALITIES or variable.variability == "constant":
@@ -124,7 +134,8 @@ def apply_settings(system: System, assignments: list[str]) -> None:
             raise RunOptionError(f"{option}: {reference} is driven by the connection "
                                  f"{driven[(component_name, variable_name)]}, which overwrites the "
                                  "value at every step; only unconnected inputs and parameters can be set")
-        system.set_parameter(reference, _parse_text(value_text, variable, option))
+        value = _parse_text(value_text, variable, option)
+        system.set_parameter(reference, checked_setting(option, reference, value, variable))
 
 
 def apply_component_steps(system: System, assignments: list[str]) -> None:

@@ -55,7 +55,7 @@ from orchestrator.runs import (
     write_json,
     write_table,
 )
-from orchestrator.system import ParameterValue, System, parse_value
+from orchestrator.system import ParameterValue, System, declared_range, parse_value, range_text
 
 #: The name of the macro step as a sweep axis (``--vary step=1e-3,2e-3``).
 STEP_AXIS = "step"
@@ -101,7 +101,9 @@ class Variation:
         if self.values is not None:
             return list(self.values)
         assert self.low is not None and self.high is not None
-        points = np.linspace(self.low, self.high, count) if count > 1 else np.array([self.low])
+        low, high = (math.ceil(self.low), math.floor(self.high)) if self.integer \
+            else (self.low, self.high)
+        points = np.linspace(low, high, count) if count > 1 else np.array([low])
         if self.integer:
             return sorted({round(float(p)) for p in points})
         return [float(p) for p in points]
@@ -152,6 +154,29 @@ def typed_variation(variation: Variation, system: System) -> Variation:
         raise SetupError(f"--vary {variation.reference}={variation.low:g}:{variation.high:g}: "
                          f"the variable is {declared.type} and the range holds no integer")
     return replace(variation, integer=integer)
+
+
+def check_variation(variation: Variation, system: System) -> None:
+    """Every value of a set, and both ends of a range, checked as ``--set`` values are
+    (orchestrator.checks.check_overrides); a range that leaves the FMU's declared [min, max]
+    is refused in one line naming it and the declared range."""
+    if variation.reference == STEP_AXIS:
+        return
+    if variation.values is not None:
+        for value in variation.values:
+            check_overrides(system, {variation.reference: value}, "--vary")
+        return
+    assert variation.low is not None and variation.high is not None
+    ends = (math.ceil(variation.low), math.floor(variation.high)) if variation.integer \
+        else (variation.low, variation.high)
+    from orchestrator.ssp import fmu_variables
+
+    component, _, name = variation.reference.partition(".")
+    low, high = declared_range(fmu_variables(system.components[component].fmu)[name])
+    if not (low <= ends[0] and ends[1] <= high):
+        raise SetupError(f"--vary {variation.reference}={variation.low:g}:{variation.high:g}: the "
+                         f"range leaves the one its FMU declares for {name} ({range_text(low, high)})")
+    check_overrides(system, {variation.reference: ends[0]}, "--vary")
 
 
 @dataclass
@@ -268,9 +293,8 @@ def plan_sweep(config: SweepConfig) -> SweepPlan:
     variations = [typed_variation(v, system) for v in config.variations]
     config = replace(config, variations=variations)
     points = sample_points(config)
-    check_overrides(system, {v.reference: (v.values[0] if v.values is not None else
-                                           (math.ceil(v.low) if v.integer else v.low))
-                             for v in variations if v.reference != STEP_AXIS}, "--vary")
+    for variation in variations:
+        check_variation(variation, system)
     roles = Roles.for_system(system, plant=config.plant, controller=config.controller,
                              reference=config.reference)
     stop_time, transient = run_window(system, config.stop_time, config.transient, config.bound)

@@ -86,12 +86,13 @@ def test_unwritable_output_is_refused_before_running(archive: Path, tmp_path: Pa
 
 
 def test_a_bad_set_is_reported_as_the_bad_set(archive: Path, tmp_path: Path) -> None:
-    """The run fails at initialisation (J_hub must be positive): that error, with the CSV of
-    the (zero) steps written, and a summary saying 0 steps were done."""
+    """The run fails at initialisation (tau_min must stay below tau_max, a rule across two
+    parameters that no declared range holds): that error, with the CSV of the (zero) steps
+    written, and a summary saying 0 steps were done."""
     output = tmp_path / "out.csv"
-    completed = run(archive, "--set", "plant.J_hub=-1", "--output", str(output))
+    completed = run(archive, "--set", "plant.tau_min=20", "--output", str(output))
     line = one_line_error(completed)
-    assert line.startswith("flexcosim run: error: plant: ") and "J_hub" in line, line
+    assert line.startswith("flexcosim run: error: plant: ") and "tau_min < tau_max" in line, line
     assert "0 of 20000 steps" in completed.stdout
     assert output.exists()
 
@@ -114,6 +115,15 @@ def test_a_bad_set_is_reported_as_the_bad_set(archive: Path, tmp_path: Path) -> 
     (["--set", "plant.tau=1"], ["--set plant.tau=1: plant.tau is driven by the connection "
                                 "controller.u -> plant.tau"]),
     (["--set", "plant"], ["--set plant: expected component.variable=value"]),
+    # before, 1e300 reached the FMU through ctypes.c_int as 0 ("n_modes = 0 is out of range")
+    (["--set", "plant.n_modes=1e300"], ["--set plant.n_modes=1e300: plant.n_modes is Integer in "
+                                        "the FMU, and 1e+300 does not fit an fmi2Integer"]),
+    (["--set", "plant.n_modes=7"], ["--set plant.n_modes=7: n_modes = 7 is outside the range its "
+                                    "FMU declares (1 to 3)"]),
+    (["--set", "plant.J_hub=-1"], ["--set plant.J_hub=-1: J_hub = -1.0 is outside the range its "
+                                   "FMU declares (> 0)"]),
+    (["--set", "plant.zeta=1.5"], ["--set plant.zeta=1.5: zeta = 1.5 is outside the range its FMU "
+                                   "declares (0 to 1)"]),
 ])
 def test_bad_option_is_one_line_naming_it(archive: Path, tmp_path: Path, options: list[str],
                                           words: list[str]) -> None:
@@ -145,13 +155,13 @@ def test_summary_mentions_the_shortened_last_step(archive: Path, tmp_path: Path)
 def test_fmu_messages_go_to_the_log_unless_asked(archive: Path, tmp_path: Path) -> None:
     """The FMU's own error print stays off the terminal by default (the one error line
     carries it); --log FILE keeps every message; --verbose shows them."""
-    bad = ["--set", "plant.J_hub=-1"]
+    bad = ["--set", "plant.tau_min=20"]
     quiet = run(archive, *bad, "--output", str(tmp_path / "a.csv"))
     line = one_line_error(quiet)
     log = tmp_path / "fmus.log"
     logged = run(archive, *bad, "--output", str(tmp_path / "b.csv"), "--log", str(log))
     assert logged.stderr.splitlines() == [line.replace("a.csv", "b.csv")]
-    assert "plant: " in log.read_text() and "J_hub" in log.read_text()
+    assert "plant: " in log.read_text() and "tau_min" in log.read_text()
     verbose = run(archive, *bad, "--output", str(tmp_path / "c.csv"), "-v")
     assert verbose.returncode == 1
     assert len(verbose.stderr.splitlines()) > 1 and "plant: " in verbose.stderr

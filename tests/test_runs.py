@@ -170,16 +170,16 @@ def test_study_with_its_output_inside_the_unpacked_archive_resumes(built: Path,
 
 
 def test_fmu_messages_go_to_the_run_record_not_the_terminal(built: Path, tmp_path: Path) -> None:
-    args = ["sweep", str(_archive(built)), "--vary", "plant.max_internal_step=-1,0.002",
+    args = ["sweep", str(_archive(built)), "--vary", "plant.max_internal_step=1,0.002",
             "--grid", "1", "--stop-time", "0.5", "--workers", "1", "--no-plots"]
     quiet = _cli(*args, "--out", str(tmp_path / "quiet"))
     assert quiet.returncode == 0 and quiet.stderr == ""
     records = [json.loads(line) for line in (tmp_path / "quiet" / "runs.jsonl").read_text()
                .splitlines()]
     logs = {r["spec"]["parameters"][0][1]: r["log"] for r in records}
-    assert any("max_internal_step" in line for line in logs[-1]) and logs[0.002] == []
+    assert any("max_internal_step" in line for line in logs[1]) and logs[0.002] == []
     verbose = _cli(*args, "--out", str(tmp_path / "verbose"), "--verbose")
-    assert "max_internal_step = -1" in verbose.stderr
+    assert "max_internal_step = 1 is out of range" in verbose.stderr
 
 
 @pytest.mark.parametrize(("args", "expected"), [
@@ -202,6 +202,15 @@ def test_fmu_messages_go_to_the_run_record_not_the_terminal(built: Path, tmp_pat
     (["sweep", "--vary", "plant.m_tip=0:1", "--vary", "plant.EI=1:2", "--vary",
       "plant.d_cos=0:1", "--grid", "1000"], "--max-runs"),
     (["sweep", "--vary", "plant.m_tip=0:1", "--samples", "20001"], "--max-runs"),
+    (["study", "--steps", "1e-3", "--set", "plant.n_modes=4"],
+     "--set plant.n_modes=4: n_modes = 4 is outside the range its FMU declares (1 to 3)"),
+    (["sweep", "--vary", "plant.m_tip=-1:0.1", "--samples", "2"],
+     "--vary plant.m_tip=-1:0.1: the range leaves the one its FMU declares for m_tip (>= 0)"),
+    (["sweep", "--vary", "plant.n_modes=1:5", "--grid", "2"],
+     "--vary plant.n_modes=1:5: the range leaves the one its FMU declares for n_modes (1 to 3)"),
+    (["sweep", "--vary", "plant.zeta=0.1,2", "--grid", "2"],
+     "--vary plant.zeta=2: zeta = 2.0 is outside the range its FMU declares (0 to 1)"),
+    (["sweep", "--vary", "plant.n_modes=1e300,2", "--grid", "2"], "does not fit an fmi2Integer"),
 ])
 def test_nonsense_options_are_refused_before_anything_runs(built: Path, tmp_path: Path,
                                                            capsys: pytest.CaptureFixture,
@@ -239,6 +248,10 @@ def test_real_ranges_stay_real_and_integer_ranges_draw_integers(built: Path) -> 
     grid = plan_sweep(SweepConfig(_archive(built), [parse_variation("plant.m_tip=0:1")],
                                   levels=5, stop_time=1.0))
     assert [p["plant.m_tip"] for p in grid.points] == [0.0, 0.25, 0.5, 0.75, 1.0]
+    # an integer range's grid spans the integers inside it (once 0.5:3.5 gave 0 and 4)
+    inner = plan_sweep(SweepConfig(_archive(built), [parse_variation("plant.n_modes=0.5:3.5")],
+                                   levels=2, stop_time=1.0))
+    assert [p["plant.n_modes"] for p in inner.points] == [1, 3]
 
 
 def test_sweep_tables_have_the_chosen_measures_and_count_diverged_runs(built: Path,

@@ -176,15 +176,16 @@ def test_dask_local_cluster_gives_the_local_pool_results_to_the_last_digit(built
 
 
 def test_failing_run_is_recorded_and_the_sweep_goes_on(built: Path, tmp_path: Path) -> None:
-    """A real FMU error (the plant refuses max_internal_step = -1) in one run of two."""
+    """A real FMU error in one run of two: the plant refuses max_internal_step = 1 at
+    initialisation (RK4 would be unstable; a rule across parameters, not a declared range)."""
     done = _cli("sweep", str(_archive(built, "cf-atsmc")), "--vary",
-                "plant.max_internal_step=-1,0.002", "--grid", "1", "--stop-time", "1",
+                "plant.max_internal_step=1,0.002", "--grid", "1", "--stop-time", "1",
                 "--workers", "2", "--out", str(tmp_path), "--no-plots", timeout=120)
     assert done.returncode == 0, done.stderr
     rows = json.loads((tmp_path / "results.json").read_text())["runs"]
     assert [r["status"] for r in rows] == ["failed", "ok"]
     assert rows[0]["failure"] == "fmu" and "max_internal_step" in rows[0]["message"]
-    assert "sample 0 (plant.max_internal_step = -1) failed" in done.stdout
+    assert "sample 0 (plant.max_internal_step = 1) failed" in done.stdout
 
 
 def _crash_on_two(task: int, shared: object) -> int:
