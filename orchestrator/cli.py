@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from orchestrator.checks import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS
-from orchestrator.coupling import ALGORITHMS
+from orchestrator.coupling import ALGORITHMS, CORES
 from orchestrator.system import parse_value
 
 
@@ -212,7 +212,7 @@ def make_parser() -> argparse.ArgumentParser:
                      help="override a parameter (repeatable)")
     run.add_argument("--component-step", action="append", metavar="COMPONENT=N",
                      help="multi-rate: COMPONENT steps every N macro steps (repeatable)")
-    run.add_argument("--core", choices=("auto", "python", "compiled"), default="auto",
+    run.add_argument("--core", choices=CORES, default="auto",
                      help="stepping loop: compiled C (built with cc on first use), the Python "
                           "loop, or auto (compiled when a C compiler is there; the default)")
     run.add_argument("--max-steps", type=float, default=MAX_RUN_STEPS,

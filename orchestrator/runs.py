@@ -251,12 +251,6 @@ def _materialize(spec: RunSpec, archive: bytes | None) -> str:
     return str(target)
 
 
-def analysis_grid(t0: float, t_end: float, dt: float) -> np.ndarray:
-    """The common grid t0 + k dt up to t_end (inclusive within rounding)."""
-    n = math.floor((t_end - t0) / dt * (1.0 + 1e-12) + 1e-9) + 1
-    return t0 + dt * np.arange(max(n, 0))
-
-
 def boundedness(data: np.ndarray, transient: float, bound: float,
                 roles: Roles = Roles()) -> tuple[bool, float]:
     """(bounded, max |theta - r| after the transient) of recorded rows (see the module doc)."""

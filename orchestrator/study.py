@@ -43,7 +43,7 @@ from orchestrator.checks import (
     step_multiple,
 )
 from orchestrator.master import ALGORITHMS
-from orchestrator.metrics import METRIC_UNITS
+from orchestrator.metrics import METRIC_UNITS, time_grid
 from orchestrator.runs import (
     STORE_DT,
     STORED_PLANT_SIGNALS,
@@ -51,7 +51,6 @@ from orchestrator.runs import (
     RunSpec,
     RunStore,
     SetupError,
-    analysis_grid,
     content_digest,
     execute,
     jsonable,
@@ -238,7 +237,7 @@ def compare(signals: dict[str, np.ndarray] | None, reference: dict[str, np.ndarr
     if len(signals["time"]) == 0 or len(reference["time"]) == 0:
         return out
     t_end = min(float(signals["time"][-1]), float(reference["time"][-1]))
-    grid = analysis_grid(t0, t_end, grid_step)
+    grid = time_grid(t0, t_end, grid_step)
     for name in ERROR_SIGNALS:
         column = f"{plant}.{name}"
         difference = (np.interp(grid, signals["time"], signals[column])
