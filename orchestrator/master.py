@@ -194,8 +194,12 @@ def _compiled_core(core: str) -> bool:
 
 
 def _release(instances, cache: FmuCache) -> None:
-    """Terminate and free every instance (none after fmi2Fatal), remove the extracted files."""
+    """Terminate and free every instance (FmuInstance.terminate: after fmi2Error only freed),
+    none of an FMU one of whose instances returned fmi2Fatal; remove the extracted files."""
+    instances = list(instances)
+    fatal_fmus = {instance.unzip_dir for instance in instances if instance.fatal}
     for instance in instances:
+        instance.fatal = instance.fatal or instance.unzip_dir in fatal_fmus
         try:
             instance.terminate()
         except Exception:

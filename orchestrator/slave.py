@@ -8,10 +8,14 @@ value arrays that the stepping loop uses without any lookup (``do_step_call`` wi
 straight to the ctypes functions FMPy loaded, skipping its per-call Python wrapper.
 
 Any status other than fmi2OK raises ``CosimError`` naming the component, the FMI call, the
-time and the FMU's own log messages (the instance logs and keeps the messages it receives).
-The FMU's binary is never unloaded (a pythonfmu binary unloaded from a Python process corrupts
-the heap), and after fmi2Fatal no further function of the instance is called, not even
-fmi2FreeInstance (FMI 2.0, section 2.1.3); see docs/cosimulation.md.
+time and the FMU's own log messages (the instance logs and keeps the messages it receives),
+and ends the run. What the master calls afterwards follows FMI 2.0 (section 2.1.3): after
+fmi2Error only fmi2FreeInstance (no fmi2Terminate); after fmi2Fatal nothing at all, on no
+instance of that FMU. pythonfmu's binary, as ``flexcosim build`` patches it
+(orchestrator.pythonfmu_patch), reports a Python exception as fmi2Error and keeps the
+instance's objects until fmi2FreeInstance, so freeing a failed instance is safe. The FMU's
+binary is never unloaded (a pythonfmu binary unloaded from a Python process corrupts the
+heap); see docs/cosimulation.md.
 """
 
 from __future__ import annotations
@@ -115,7 +119,8 @@ class FmuInstance:
         self.n_outputs = 0
         # the instance pointer as one ctypes object, shared by the pre-bound per-step calls
         self._instance = ctypes.c_void_p()
-        self.fatal = False  # the instance returned fmi2Fatal: call nothing on it any more
+        self.failed = False  # the instance returned fmi2Error: only fmi2FreeInstance is left
+        self.fatal = False   # it returned fmi2Fatal: call nothing on it (or its FMU) any more
 
     # -- logging ---------------------------------------------------------------------------
     def _make_callbacks(self) -> fmi2CallbackFunctions:
@@ -144,8 +149,8 @@ class FmuInstance:
     def check(self, call: str, status: int, time: float | None = None) -> None:
         """Raise the CosimError of ``call`` unless ``status`` is fmi2OK (0)."""
         if status != 0:  # any status other than fmi2OK ends the run, fmi2Warning included
-            if status == 4:
-                self.fatal = True
+            self.failed = self.failed or status == 3
+            self.fatal = self.fatal or status == 4
             raise self.failure(call, status, time)
 
     # -- life cycle --------------------------------------------------------------------------
@@ -173,16 +178,14 @@ class FmuInstance:
                     self._functions["fmi2ExitInitializationMode"](self.c), self.time)
 
     def terminate(self) -> None:
-        """fmi2Terminate and fmi2FreeInstance; no call at all after fmi2Fatal (FMI 2.0)."""
-        if self.fatal:
-            self.c = None
-            self._instance.value = None
-            return
-        if getattr(self, "c", None):
-            self._functions["fmi2Terminate"](self.c)
+        """fmi2Terminate and fmi2FreeInstance; after fmi2Error fmi2FreeInstance alone, after
+        fmi2Fatal no call at all (FMI 2.0, section 2.1.3)."""
+        if getattr(self, "c", None) and not self.fatal:
+            if not self.failed:
+                self._functions["fmi2Terminate"](self.c)
             self._functions["fmi2FreeInstance"](self.c)
-            self.c = None
-            self._instance.value = None
+        self.c = None
+        self._instance.value = None
 
     # -- values by name (set-up) -------------------------------------------------------------
     def variable(self, name: str):

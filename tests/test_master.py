@@ -23,8 +23,9 @@ What each test checks, and where its number comes from:
 - Multi-rate (controller 5 ms over a 1 ms plant) equals a 5 ms run whose plant substeps 1 ms
   to 1e-12 rad (measured 3e-15).
 - Bad input through the command line: one line on stderr, exit status 1, nothing written.
-- A run that fails mid-way: the error names component, call and time; rows kept; nothing is
-  called on an instance after its fmi2Fatal.
+- A run that fails mid-way: the error names component, call and time; rows kept; an
+  instance that returned fmi2Error is only freed (fmi2FreeInstance, no fmi2Terminate), and
+  failed runs in a row leave the interpreter sound.
 - Time as an integer counter: exact communication points, no drift.
 """
 
@@ -444,9 +445,10 @@ def test_bad_connection_and_parameter_through_the_system_api(fmus: dict[str, Pat
 # 5. A run that fails mid-way
 # --------------------------------------------------------------------------------------------
 
-#: From t = 1 s the reference moves by 1e308 rad: r, dr, ddr overflow within 0.05 s and the
-#: controller's u becomes NaN (measured: at 1.052 s under both algorithms).
-EXPLODING_REFERENCE = {"shape": 2, "t_start": 1.0, "amplitude": 1e308}
+#: The observer's disturbance estimate starts at 1e308 (Omega_hat0 declares no bound; the
+#: reference's parameters are bounded so that it cannot overflow): the controller's u becomes
+#: NaN at 0.06 s (measured, under both algorithms).
+EXPLODING_CONTROLLER = {"law": 2, "Omega_hat0": 1e308}
 
 
 @pytest.mark.parametrize("algorithm, component, call, variable", [
@@ -460,12 +462,13 @@ def test_failure_mid_way_names_component_call_and_time(fmus: dict[str, Path], al
                                                        component: str, call: str,
                                                        variable: str) -> None:
     step = 1e-3
-    result = Master(example1(fmus, step=step, stop=3.0, reference=EXPLODING_REFERENCE),
-                    algorithm=algorithm).run()
+    system = example1(fmus, step=step, stop=3.0)
+    system.components["controller"].parameters.update(EXPLODING_CONTROLLER)
+    result = Master(system, algorithm=algorithm).run()
     error = result.error
     assert not result.ok and error is not None
     assert (error.component, error.call) == (component, call)
-    assert 1.0 < error.time < 1.1
+    assert 0.05 < error.time < 0.1
     message = str(error)
     assert message.startswith(f"{component}: {call} failed at t = {error.time:.9g} s")
     assert variable in message
@@ -481,14 +484,15 @@ def test_failure_mid_way_names_component_call_and_time(fmus: dict[str, Path], al
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_failure_mid_way_through_the_cli_keeps_the_csv(cli_inputs: dict[str, Path], tmp_path: Path,
                                                        algorithm: str) -> None:
-    """Exit status 1, not a crash (status 139 before the master stopped freeing instances
-    after fmi2Fatal, see test_no_fmi_call_after_fatal). One line on stderr: the FMU's own
+    """Exit status 1, not a crash (status 139 when pythonfmu's fmi2Fatal and the master's
+    teardown released the objects twice, see test_failed_instances_are_freed_without_harm).
+    One line on stderr: the FMU's own
     print of the message (fmu_glue writes it to stderr for hosts that do not log) is held
     back, the master's error carries it."""
     output = tmp_path / "failed.csv"
     args = [str(cli_inputs["archive"]), "--algorithm", algorithm, "--output", str(output)]
-    for name, value in EXPLODING_REFERENCE.items():
-        args += ["--set", f"reference.{name}={value}"]
+    for name, value in EXPLODING_CONTROLLER.items():
+        args += ["--set", f"controller.{name}={value}"]
     completed = flexcosim_run(args, cli_inputs["cache"])
     assert completed.returncode == 1, completed.stderr
     lines = completed.stderr.splitlines()
@@ -499,25 +503,26 @@ def test_failure_mid_way_through_the_cli_keeps_the_csv(cli_inputs: dict[str, Pat
     assert match.group(1) == "controller"
     assert Path(match.group(5)) == output
     rows = read_csv(output)
-    assert len(rows) == int(match.group(4)) > 1000
+    assert len(rows) == int(match.group(4)) > 50
     assert rows["time"][-1] < float(match.group(3))
 
 
-NO_CALL_AFTER_FATAL = f"CONNECTIONS = {EXAMPLE1_CONNECTIONS!r}\n" + """
+FAILED_RUNS_THEN_GC = f"CONNECTIONS = {EXAMPLE1_CONNECTIONS!r}\n" + """
 import gc, sys
 from orchestrator.master import Master
 from orchestrator.system import System
 fmus = dict(arg.split("=", 1) for arg in sys.argv[1:])
 system = System("failing")
-system.add_component("reference", fmus["reference"], {"shape": 2, "t_start": 1.0, "amplitude": 1e308})
-system.add_component("controller", fmus["controller"], {"law": 2})
+system.add_component("reference", fmus["reference"], {"shape": 2, "t_start": 1.0})
+system.add_component("controller", fmus["controller"], {"law": 2, "Omega_hat0": 1e308})
 system.add_component("plant", fmus["plant"])
 for start, end in CONNECTIONS:
     system.connect(start, end)
 for _ in range(3):
     result = Master(system, 1e-3, "gauss-seidel", record=["plant.theta"]).run(1.1)
-    # only theta is recorded, so the NaN torque reaches the plant and the controller (through
-    # tau_applied), whose doStep input checks fail: fmi2Fatal from pythonfmu
+    # an observer started at 1e308 (no declared bound) makes a NaN torque; only theta is
+    # recorded, so it reaches the plant and the controller (through tau_applied), whose doStep
+    # input check raises: fmi2Error from the patched pythonfmu
     assert result.error is not None and result.error.call == "fmi2DoStep", result.error
     del result
     gc.collect()
@@ -525,17 +530,56 @@ print("clean")
 """
 
 
-def test_no_fmi_call_after_fatal(fmus: dict[str, Path]) -> None:
-    """FMI 2.0 (2.1.3): after fmi2Fatal no function of the instance may be called. pythonfmu
-    0.7.0 releases its Python objects when it reports fmi2Fatal and again in
-    fmi2FreeInstance; a master that still terminates and frees the instance corrupts the
-    interpreter's heap: this script then crashed in gc.collect() 7 times out of 8 (measured,
-    SIGSEGV). In a subprocess, so that a regression cannot take the test session down."""
+def test_failed_instances_are_freed_without_harm(fmus: dict[str, Path]) -> None:
+    """Three runs in a row that end on an FMU error, then gc.collect(). pythonfmu 0.7.0 as
+    shipped released an instance's Python objects when a call failed (fmi2Fatal) and again in
+    fmi2FreeInstance: this script then crashed in gc.collect() 7 times out of 8 (measured,
+    SIGSEGV) unless the master called nothing after the failure. The build's patch
+    (orchestrator.pythonfmu_patch) makes the failure an fmi2Error with the objects intact, and
+    the master frees the failed instance (fmi2FreeInstance only). In a subprocess, so that a
+    regression cannot take the test session down."""
     completed = subprocess.run(
-        [sys.executable, "-c", NO_CALL_AFTER_FATAL, *(f"{k}={v}" for k, v in fmus.items())],
+        [sys.executable, "-c", FAILED_RUNS_THEN_GC, *(f"{k}={v}" for k, v in fmus.items())],
         cwd=REPO_ROOT, capture_output=True, text=True, timeout=300)
     assert completed.returncode == 0, (completed.returncode, completed.stderr[-2000:])
     assert completed.stdout.strip() == "clean"
+
+
+def _recorded_teardown(instance) -> list[str]:
+    """The teardown calls ``instance`` makes to its (real) FMU, recorded as they pass."""
+    calls: list[str] = []
+    for name in ("fmi2Terminate", "fmi2FreeInstance"):
+        function = instance._functions[name]
+        instance._functions[name] = lambda c, f=function, n=name: (calls.append(n), f(c))[1]
+    return calls
+
+
+def test_after_fmi2error_the_instance_is_only_freed(fmus: dict[str, Path]) -> None:
+    """FMI 2.0 (2.1.3): after fmi2Error only fmi2FreeInstance (or fmi2Reset) may follow; the
+    master once called fmi2Terminate first. A healthy instance is terminated, then freed."""
+    from orchestrator.slave import CosimError, FmuCache, FmuInstance
+    from orchestrator.system import Component
+
+    cache = FmuCache()
+    healthy = FmuInstance(Component("ok", fmus["plant"]), cache)
+    failing = FmuInstance(Component("bad", fmus["plant"]), cache)
+    healthy_calls, failing_calls = _recorded_teardown(healthy), _recorded_teardown(failing)
+    try:
+        for instance in (healthy, failing):
+            instance.instantiate(0.0, 1.0)
+            instance.enter_initialization_mode()
+        failing.set_start_value("tau_min", 20.0)  # tau_min < tau_max fails at initialisation
+        with pytest.raises(CosimError, match=r"fmi2Error: .*tau_min < tau_max"):
+            failing.exit_initialization_mode()
+            failing.get_real(["theta"])
+        healthy.exit_initialization_mode()
+        assert failing.failed and not failing.fatal and not healthy.failed
+    finally:
+        healthy.terminate()
+        failing.terminate()
+        cache.cleanup()
+    assert healthy_calls == ["fmi2Terminate", "fmi2FreeInstance"]
+    assert failing_calls == ["fmi2FreeInstance"]
 
 
 # --------------------------------------------------------------------------------------------
