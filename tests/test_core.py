@@ -73,10 +73,11 @@ def test_same_rows_with_an_output_interval_and_a_stop_between_points(
 @pytest.mark.parametrize("record, call", [(None, "output check"), (["plant.theta"], "fmi2DoStep")])
 def test_failures_name_the_same_component_call_and_time(built: Path, algorithm: str,
                                                         record: list[str] | None, call: str) -> None:
-    """An observer started at 1e308 makes the torque NaN at 0.06 s: the finiteness check stops
-    at the controller's u when it is recorded, else a doStep fails on the NaN (fmi2Error)."""
+    """Law 1 with beta1 = 1e308 (no range can refuse a large gain) overflows to u = -inf after
+    a few steps: the finiteness check stops at the controller's u when it is recorded, else
+    the plant's doStep refuses the infinite torque (fmi2Error)."""
     system = loop(built)
-    system.components["controller"].parameters.update({"law": 2, "Omega_hat0": 1e308})
+    system.components["controller"].parameters["beta1"] = 1e308
     runs = [Master(system, 1e-3, algorithm, record=record, core=name).run(stop_time=1.5)
             for name in ("python", "compiled")]
     errors = [run.error for run in runs]
@@ -84,7 +85,7 @@ def test_failures_name_the_same_component_call_and_time(built: Path, algorithm: 
     assert str(errors[0]) == str(errors[1])
     assert runs[0].steps_done == runs[1].steps_done
     assert runs[0].data.tobytes() == runs[1].data.tobytes()
-    assert np.all(np.isfinite(runs[1].data["time"])) and 0.05 < errors[1].time < 0.1
+    assert np.all(np.isfinite(runs[1].data["time"])) and 0.0 < errors[1].time < 1.5
 
 
 def test_without_a_compiler_the_python_loop_runs(built: Path, tmp_path: Path) -> None:
