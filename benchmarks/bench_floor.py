@@ -18,6 +18,13 @@ import sys
 import tempfile
 from pathlib import Path
 
+# pythonfmu's builder, imported before any FMU runs in this process. A pythonfmu FMU that ships
+# pythonfmu under its own name (the unpatched null FMU, or FMUs of older builds), instantiated
+# while the host has not imported pythonfmu yet, makes ``pythonfmu`` its extracted copy; the
+# builder imported from there finds no binaries and writes a null FMU without them ("Cannot
+# find shared library FlexcosimNullSlave.so" when run after bench_master).
+import pythonfmu.builder  # noqa: F401
+
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 

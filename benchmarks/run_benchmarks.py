@@ -12,7 +12,9 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
+# the repository these benchmarks live in comes first: an installed (or editable) flexcosim
+# elsewhere must not be the code that is measured
+sys.path[:0] = [str(HERE.parent), str(HERE)]
 
 import bench_controller  # noqa: E402
 import bench_floor  # noqa: E402
