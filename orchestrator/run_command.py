@@ -1,7 +1,8 @@
 """The ``flexcosim run`` subcommand: one co-simulation of an SSP system into a CSV file.
 
 Everything is checked before anything runs: the output path, every ``--set`` (component,
-variable, value, not a connected input), the times, the number of steps (refused above
+variable, not a connected input, a value of the variable's type within the [min, max] its FMU
+declares), the times, the number of steps (refused above
 ``--max-steps``) and the output interval; each refusal is one line naming the option, the
 value and what is allowed. SIGINT and SIGTERM end the run at the next step (never inside an
 FMI call): the rows recorded so far are written, and the exit status is 130 or 143. The

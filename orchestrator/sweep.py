@@ -14,6 +14,9 @@ Variations (``--vary NAME=SPEC``, NAME a ``component.variable`` or ``step``, the
 - ``V1,V2,...``: a discrete set. Monte Carlo draws one of them with equal probability; a grid
   takes them all.
 
+Every value of a set and both ends of a range are checked before anything runs, as ``--set``
+values are: the type, and the [min, max] the FMU declares.
+
 Samples are drawn with ``numpy.random.default_rng(seed)``, one variation after the other for
 each sample, so the same seed gives the same samples and the same run keys: a sweep resumes
 from its runs.jsonl as a study does. Failed runs are recorded with their message; the summary
