@@ -269,6 +269,20 @@ def test_written_files_are_valid_ssp_and_fmpy_reads_them(tmp_path: Path, plant_f
                 for c in description.system.connections] == [("plant_a", "theta", "plant_b", "tau")]
 
 
+def test_connectors_carry_the_fmus_units(tmp_path: Path, plant_fmu: Path) -> None:
+    """Each Real connector declares its variable's unit, and ssd:Units defines it with the SI
+    base-unit exponents of the FMU's UnitDefinitions (theta: rad, tau: N.m)."""
+    archive = ssp.write_ssp(duo(plant_fmu), tmp_path / "units.ssp")
+    with zipfile.ZipFile(archive) as zf:
+        root = etree.fromstring(zf.read("SystemStructure.ssd"))
+    ssd, ssc = f"{{{ssp.SSD_NS}}}", f"{{{ssp.SSC_NS}}}"
+    units = {c.get("name"): c.find(f"{ssc}Real").get("unit") for c in root.iter(f"{ssd}Connector")}
+    assert units == {"theta": "rad", "tau": "N.m"}
+    defined = {u.get("name"): dict(u.find(f"{ssc}BaseUnit").attrib)
+               for u in root.find(f"{ssd}Units")}
+    assert defined == {"rad": {"rad": "1"}, "N.m": {"kg": "1", "m": "2", "s": "-2"}}
+
+
 @pytest.mark.parametrize("parameter_sets", ["ssv", "inline"])
 def test_libcosim_loads_the_archive_and_applies_its_parameters(tmp_path: Path, plant_fmu: Path,
                                                                parameter_sets: str) -> None:

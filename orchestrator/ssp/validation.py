@@ -21,7 +21,8 @@ class FmuVariable:
 
     ``items``: an Enumeration's item names and their integer values (FMI 2.0 sets
     enumerations through fmi2SetInteger); empty for other types. ``min``/``max``: the declared
-    range of a Real, Integer or Enumeration (None where it declares none).
+    range of a Real, Integer or Enumeration (None where it declares none). ``unit``: a Real's
+    unit name (None where it declares none).
     """
 
     name: str
@@ -31,6 +32,7 @@ class FmuVariable:
     items: tuple[tuple[str, int], ...] = ()
     min: float | None = None
     max: float | None = None
+    unit: str | None = None
 
 
 @dataclass(frozen=True)
@@ -38,6 +40,8 @@ class _FmuInterface:
     model_name: str
     co_simulation: bool
     variables: dict[str, FmuVariable]
+    #: unit name -> SI base-unit exponents, factor and offset (None: declared without a BaseUnit)
+    units: dict[str, dict[str, float] | None] = field(default_factory=dict)
 
 
 def _fmu_variable(variable: object) -> FmuVariable:
@@ -45,7 +49,7 @@ def _fmu_variable(variable: object) -> FmuVariable:
     low, high = getattr(variable, "min", None), getattr(variable, "max", None)
     return FmuVariable(variable.name, variable.type, variable.causality, variable.variability,
                        enumeration_items(variable), None if low is None else float(low),
-                       None if high is None else float(high))
+                       None if high is None else float(high), getattr(variable, "unit", None))
 
 
 @lru_cache(maxsize=64)
@@ -54,7 +58,19 @@ def _read_interface(path: str, _mtime_ns: int, _size: int) -> _FmuInterface:
 
     description = read_model_description(path, validate=False)
     variables = {v.name: _fmu_variable(v) for v in description.modelVariables}
-    return _FmuInterface(description.modelName, description.coSimulation is not None, variables)
+    units = {unit.name: _base_unit(unit.baseUnit) for unit in description.unitDefinitions}
+    return _FmuInterface(description.modelName, description.coSimulation is not None, variables, units)
+
+
+#: The attributes of an FMI 2.0 BaseUnit, which SSP's ssc:BaseUnit shares.
+BASE_UNIT_ATTRIBUTES = ("kg", "m", "s", "A", "K", "mol", "cd", "rad", "factor", "offset")
+
+
+def _base_unit(base_unit: object | None) -> dict[str, float] | None:
+    """FMPy's BaseUnit as a dict of its attributes (None for a unit declared without one)."""
+    if base_unit is None:
+        return None
+    return {name: getattr(base_unit, name) for name in BASE_UNIT_ATTRIBUTES}
 
 
 def _fmu_interface(fmu: Path, context: str) -> _FmuInterface:

@@ -153,9 +153,16 @@ def _connected_variables(system: System) -> dict[str, list[str]]:
     return connected
 
 
+def _connector_unit(variable_name: str, interface: _FmuInterface) -> str | None:
+    """The unit a connector declares: the variable's, if its FMU defines it by SI base units
+    (an SSP unit needs a BaseUnit; a unit declared by name only is left out)."""
+    unit = interface.variables[variable_name].unit
+    return unit if unit is not None and interface.units.get(unit) is not None else None
+
+
 def _connectors(element: etree._Element, name: str, variable_names: list[str],
                 interface: _FmuInterface) -> None:
-    """A component's Connectors: kind and type from the FMU's modelDescription."""
+    """A component's Connectors: kind, type and unit from the FMU's modelDescription."""
     connectors = etree.SubElement(element, _q(SSD_NS, "Connectors"))
     for variable_name in variable_names:
         variable = interface.variables[variable_name]
@@ -164,7 +171,36 @@ def _connectors(element: etree._Element, name: str, variable_names: list[str],
                            "connectors are not supported")
         connector = etree.SubElement(connectors, _q(SSD_NS, "Connector"), name=variable_name,
                                      kind=_KIND_OF_CAUSALITY[variable.causality])
-        etree.SubElement(connector, _q(SSC_NS, variable.type))
+        type_element = etree.SubElement(connector, _q(SSC_NS, variable.type))
+        unit = _connector_unit(variable_name, interface) if variable.type == "Real" else None
+        if unit is not None:
+            type_element.set("unit", unit)
+
+
+def _units_element(root: etree._Element, connected: dict[str, list[str]],
+                   interfaces: dict[str, _FmuInterface]) -> None:
+    """ssd:Units: the definition of every unit a connector declares, from its FMU."""
+    definitions: dict[str, dict[str, float]] = {}
+    for name, variable_names in connected.items():
+        interface = interfaces[name]
+        for variable_name in variable_names:
+            unit = _connector_unit(variable_name, interface)
+            if unit is None:
+                continue
+            definition = interface.units[unit]
+            if definitions.setdefault(unit, definition) != definition:
+                raise SspError(f"unit '{unit}' of '{name}.{variable_name}' is defined differently "
+                               "by another FMU of the system")
+    if not definitions:
+        return
+    units = etree.SubElement(root, _q(SSD_NS, "Units"))
+    for unit in sorted(definitions):
+        element = etree.SubElement(etree.SubElement(units, _q(SSC_NS, "Unit"), name=unit),
+                                   _q(SSC_NS, "BaseUnit"))
+        for attribute, value in definitions[unit].items():
+            if value != (1.0 if attribute == "factor" else 0):
+                element.set(attribute, _format_double(value) if attribute in ("factor", "offset")
+                            else str(int(value)))
 
 
 def _parameter_bindings(element: etree._Element, file_label: str, parameters: dict[str, ParameterValue],
@@ -246,6 +282,7 @@ def _build_document(system: System, sources: dict[str, str], parameter_sets: Par
         if component.step_multiple != 1:
             _step_multiple_annotations(element, component.step_multiple, checked.step_size)
     _connections_element(system_element, checked)
+    _units_element(root, connected, interfaces)
     _default_experiment(root, checked)
     # Our own output must be valid: a failure here is a bug in this module, caught early.
     _validate(root, "ssd", f"{checked.name} ({SSD_FILE_NAME} being written)")
