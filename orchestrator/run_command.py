@@ -3,9 +3,10 @@
 Everything is checked before anything runs: the output path, every ``--set`` (component,
 variable, not a connected input, a value of the variable's type within the [min, max] its FMU
 declares), the times, the number of steps (refused above ``--max-steps``) and the output
-interval; each refusal is one line naming the option, the value and what is allowed. SIGINT and SIGTERM end the run at the next step (never inside an
-FMI call): the rows recorded so far are written, and the exit status is 130 or 143. The
-FMUs' messages go to ``--log FILE`` (or the terminal with ``--verbose``), not the terminal.
+interval; each refusal is one line naming the option, the value and what is allowed.
+SIGINT and SIGTERM end the run at the next step (never inside an FMI call): the rows
+recorded so far are written, and the exit status is 130 or 143. The FMUs' messages go to
+``--log FILE`` (or the terminal with ``--verbose``), not the terminal.
 ``--core`` picks the stepping loop (orchestrator.core: compiled C where a compiler is there).
 See docs/cosimulation.md.
 """
