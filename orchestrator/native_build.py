@@ -136,8 +136,7 @@ def config_header(xml_text: bytes, guid: str) -> str:
              f'#define MODEL_IDENTIFIER_STRING "{model}"', f'#define MODEL_GUID "{guid}"',
              f"#define N_VARIABLES {len(variables)}", "", "enum {"]
     lines += [f"    VR_{v.get('name')} = {v.get('valueReference')}," for v in variables]
-    lines += ["};", "", *parameter_rules(model), *_glue_checks_finiteness_first(),
-              *model_constants(model), *_start_rule(model),
+    lines += ["};", "", *parameter_rules(model), *model_constants(model),
               "#define MODEL_VARIABLE_TABLE \\", _variable_table(model, variables), "", "#endif", ""]
     return "\n".join(lines)
 
@@ -172,13 +171,12 @@ def _c_string(text: str) -> str:
 
 
 #: model -> (folder of fmus/, pure module, its tuples of parameter declarations and then its
-#: tuples of cross-parameter rules, each in the order of the FMU adapter; a missing rule tuple
-#: counts as empty)
+#: tuples of cross-parameter rules, each in the order of the FMU adapter)
 DECLARATIONS = {
     "FlexibleLinkPlant": ("plant", "flexlink_dynamics", ("PARAMETERS", "INTEGRATOR_PARAMETERS"),
                           ("RULES", "INTEGRATOR_RULES")),
     "NesoAtsmcController": ("controller", "neso_atsmc_laws", ("PARAMETERS",), ("RULES",)),
-    "ReferenceGenerator": ("reference", "reference_trajectories", ("PARAMETERS",), ("RULES",)),
+    "ReferenceGenerator": ("reference", "reference_trajectories", ("PARAMETERS",), ()),
 }
 
 
@@ -195,16 +193,6 @@ def pure_module(folder: str, name: str) -> object:
             del sys.modules[added]
 
 
-def _legacy_declarations(module: object) -> tuple[list, list]:
-    """Pure modules from before the shared Parameter declarations: the controller's
-    PARAMETER_SPECS and its two cross rules; the plant and reference check in C."""
-    specs = getattr(module, "PARAMETER_SPECS", None)
-    if specs is None:
-        return [], []
-    crosses = [(("q", "p"), module._PQ_RULE), (("st_p", "st_q"), module._ST_PQ_RULE)]
-    return list(specs), crosses
-
-
 #: model -> {C macro: constant of its pure module}: numbers the C model shares with Python
 CONSTANTS = {
     "FlexibleLinkPlant": {"PLANT_MODE_ROOTS": "MODE_ROOTS",
@@ -213,49 +201,32 @@ CONSTANTS = {
 
 
 def model_constants(model: str) -> list[str]:
-    """#define lines of the model's shared constants (those its pure module has)."""
+    """#define lines of the model's shared constants (a number or a tuple of numbers each)."""
     folder, name, _, _ = DECLARATIONS[model]
     module = pure_module(folder, name)
     lines = []
     for macro, attribute in CONSTANTS.get(model, {}).items():
-        value = getattr(module, attribute, None)
-        if isinstance(value, (int, float)):
-            lines.append(f"#define {macro} {_c_double(value)}")
-        elif isinstance(value, tuple):
-            lines.append(f"#define {macro} {', '.join(_c_double(x) for x in value)}")
+        value = getattr(module, attribute)
+        numbers = value if isinstance(value, tuple) else (value,)
+        lines.append(f"#define {macro} {', '.join(_c_double(x) for x in numbers)}")
     return [*lines, ""] if lines else []
-
-
-def _start_rule(model: str) -> list[str]:
-    """The controller's start rule: from the inputs of the first doStep if the Python adapter
-    has that rule (its ``awaiting_first_step``), else from those at the end of initialisation."""
-    if model != "NesoAtsmcController":
-        return []
-    adapter = FMU_SOURCES / "controller" / "neso_atsmc_controller_fmu.py"
-    return ["#define START_AT_FIRST_STEP 1", ""] if "awaiting_first_step" in adapter.read_text() else []
 
 
 def parameter_declarations(model: str) -> tuple[list, list]:
     """(parameter declarations, [(names, text)] of the cross rules) of the Python model."""
     folder, name, parameter_tuples, rules = DECLARATIONS[model]
     module = pure_module(folder, name)
-    if not all(isinstance(getattr(module, t, None), tuple) for t in parameter_tuples):
-        return _legacy_declarations(module)
     parameters = [p for t in parameter_tuples for p in getattr(module, t)]
-    crosses = [(rule.names, rule.text) for t in rules for rule in getattr(module, t, ())]
+    crosses = [(rule.names, rule.text) for t in rules for rule in getattr(module, t)]
     return parameters, crosses
 
 
 def parameter_rules(model: str) -> list[str]:
-    """model_config.h lines of the parameter rules, or none if the C model checks them."""
+    """model_config.h lines of the parameter rules (PARAMETER_RULES, CROSS_RULES)."""
     parameters, crosses = parameter_declarations(model)
-    if not parameters:
-        return []
     rows = []
     for p in parameters:
-        integral = getattr(p, "integral", None)
-        integral = p.integer if integral is None else integral
-        rows.append(f"    {{VR_{p.name}, {int(integral)}, {_c_double(p.minimum)}, "
+        rows.append(f"    {{VR_{p.name}, {int(p.integral)}, {_c_double(p.minimum)}, "
                     f"{_c_double(p.maximum)}, {int(p.min_open)}, {int(p.max_open)}, {int(p.odd)}, "
                     f"{_c_string(p.allowed())}}}")
     lines = ["#define PARAMETER_RULES \\", ", \\\n".join(rows), "", "#define CROSS_RULES \\"]
@@ -264,14 +235,6 @@ def parameter_rules(model: str) -> list[str]:
         lines.append(f"    {{{{{refs}}}, {_c_string(text)}}}, \\")
     lines.append("")
     return lines
-
-
-def _glue_checks_finiteness_first() -> list[str]:
-    """The glue of the Python FMUs before the shared Parameter declarations reported any
-    non-finite parameter first, in a message of its own."""
-    if (FMU_SOURCES / "common" / "flexcosim_parameters.py").exists():
-        return []
-    return ["#define CHECK_FINITENESS_FIRST 1", ""]
 
 
 def compile_binary(compiler: str, model_file: str, header: str, out: Path) -> None:

@@ -4,10 +4,9 @@
    output terms at a communication point, advance_law_N integrates its states across a step.
    The parameter rules (ranges, integer and odd flags, the sentences of the error messages)
    are generated into model_config.h from the Python model's declarations; the predicates of
-   the cross-parameter rules are here. Start rule: with START_AT_FIRST_STEP (generated when the
-   Python controller has it) the observer and the law start from the inputs of the first
-   doStep, and outputs read before it follow the current inputs; without it they start from
-   the inputs present when initialisation ends. */
+   the cross-parameter rules are here. Start rule, as the Python controller's: the observer and
+   the law start from the inputs of the first doStep, and outputs read before it follow the
+   current inputs (docs/hosting.md). */
 #include <math.h>
 #include <string.h>
 
@@ -39,7 +38,7 @@ typedef struct {
     double wc, pid_kp, pid_ki, pid_kd, pid_u_limit, x2_hat0, Omega_hat0, theta_hat0;
     Observer observer;
     double theta_hat, int_s, int_sgn_s, int_F_e1, u_s, u_s_started, st_w, st_a, pid_int;
-    int awaiting_first_step; /* START_AT_FIRST_STEP: start from the inputs of the first doStep */
+    int awaiting_first_step; /* start from the inputs of the first doStep */
     int last_valid;
     double last_y, last_r, last_dr, last_ddr;
     Terms last_terms;
@@ -413,9 +412,7 @@ void model_start(const Values *v, void *state) {
     m->Omega_hat0 = p[VR_Omega_hat0];
     m->theta_hat0 = p[VR_theta_hat0];
     initialize(m, v->real[VR_y]);
-#ifdef START_AT_FIRST_STEP
     m->awaiting_first_step = 1;
-#endif
 }
 
 void model_compute_outputs(Values *v, void *state) {

@@ -184,7 +184,6 @@ static void set_start_values(Instance *inst) {
     inst->saved.outputs_stale = 1;
 }
 
-#ifdef PARAMETER_RULES
 /* A number as the Python models write it in messages: 2 for 2.0, else repr. */
 static const char *number_text(double x, char *buffer) {
     if (isfinite(x) && x == floor(x) && fabs(x) < 1e15) {
@@ -242,9 +241,9 @@ static void check_cross_rule(const CrossRule *rule, const int *valid, const doub
     message_append(problems, ")");
 }
 
-/* The declared rules, in the order of the Python validator: each parameter, then the cross
-   rules on parameters that are valid one by one. */
-static void check_declared(const Values *v, Message *problems) {
+/* Every problem of the parameter values, in the order of the Python validator: each
+   parameter, then the cross rules on parameters that are valid one by one. */
+static void check_parameters(const Values *v, Message *problems) {
     int valid[N_VARIABLES] = {0};
     double numbers[N_VARIABLES] = {0};
     char value[32];
@@ -264,26 +263,6 @@ static void check_declared(const Values *v, Message *problems) {
     }
     for (const CrossRule *rule = CROSS_TABLE; rule->text; rule++)
         check_cross_rule(rule, valid, numbers, problems);
-}
-#endif
-
-/* Every problem of the parameter values, as the Python glue and model report them. */
-static void check_parameters(const Values *v, Message *problems) {
-#ifdef CHECK_FINITENESS_FIRST
-    char value[32];
-    for (int vr = 0; vr < N_VARIABLES; vr++)
-        if (VARIABLES[vr].causality == CAUSALITY_PARAMETER && VARIABLES[vr].type == TYPE_REAL
-            && !isfinite(v->real[vr]))
-            message_problem(problems, "parameter %s = %s is not finite", VARIABLES[vr].name,
-                            python_repr(v->real[vr], value));
-    if (problems->length)
-        return;
-#endif
-#ifdef PARAMETER_RULES
-    check_declared(v, problems);
-#else
-    model_check_parameters(v, problems);
-#endif
 }
 
 /* Validate the parameters and build the model, unless it is built already. */

@@ -35,12 +35,6 @@ extern const size_t MODEL_STATE_SIZE;
    are generated into model_config.h (CROSS_RULES); the predicates are the model's. */
 int model_cross_rule_holds(int first_vr, const double *numbers);
 
-#ifndef PARAMETER_RULES
-/* Without generated parameter rules: the problems of the (finite) parameter values, in the
-   order the Python model reports them. */
-void model_check_parameters(const Values *v, Message *problems);
-#endif
-
 /* Build the model and its initial state from valid parameters (and the current inputs). */
 void model_start(const Values *v, void *state);
 

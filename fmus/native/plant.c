@@ -34,62 +34,21 @@ const size_t MODEL_STATE_SIZE = sizeof(Plant);
 
 static double py_max(double a, double b) { return b > a ? b : a; }
 
-#ifdef RK4_STABILITY_LIMIT
 /* An upper bound [1/s] of the plant's fastest eigenvalue at rest (fastest_rate). */
 static double fastest_rate(const double *numbers) {
     double mode = pow(MODE_ROOTS[(int)numbers[VR_n_modes] - 1] / numbers[VR_L], 2.0)
                   * sqrt(numbers[VR_EI] / numbers[VR_rho]);
     return py_max(mode, numbers[VR_b_hub] / numbers[VR_J_hub]);
 }
-#endif
 
 int model_cross_rule_holds(int first_vr, const double *numbers) {
     if (first_vr == VR_tau_min)
         return numbers[VR_tau_min] < numbers[VR_tau_max];
-#ifdef RK4_STABILITY_LIMIT
     if (first_vr == VR_max_internal_step)
         return numbers[VR_integrator] != 1
                || numbers[VR_max_internal_step] * fastest_rate(numbers) <= RK4_STABILITY_LIMIT;
-#endif
     return -1;
 }
-
-#ifndef PARAMETER_RULES
-static void check_range(Message *problems, const char *name, double value, int ok,
-                        const char *allowed) {
-    char text[32];
-    if (!ok)
-        message_problem(problems, "parameter %s = %s is out of range: allowed %s", name,
-                        python_repr(value, text), allowed);
-}
-
-void model_check_parameters(const Values *v, Message *problems) {
-    const double *p = v->real;
-    char a[32], b[32];
-    check_range(problems, "J_hub", p[VR_J_hub], p[VR_J_hub] > 0.0, "J_hub > 0");
-    check_range(problems, "L", p[VR_L], p[VR_L] > 0.0, "L > 0");
-    check_range(problems, "rho", p[VR_rho], p[VR_rho] > 0.0, "rho > 0");
-    check_range(problems, "EI", p[VR_EI], p[VR_EI] > 0.0, "EI > 0");
-    check_range(problems, "m_tip", p[VR_m_tip], p[VR_m_tip] >= 0.0, "m_tip >= 0");
-    int n_modes = v->integer[VR_n_modes];
-    if (n_modes < 1 || n_modes > 3)
-        message_problem(problems, "parameter n_modes = %d is out of range: allowed n_modes in 1..3",
-                        n_modes);
-    check_range(problems, "zeta", p[VR_zeta], p[VR_zeta] >= 0.0, "zeta >= 0");
-    check_range(problems, "b_hub", p[VR_b_hub], p[VR_b_hub] >= 0.0, "b_hub >= 0");
-    if (p[VR_tau_min] >= p[VR_tau_max])
-        message_problem(problems, "parameter tau_min = %s is out of range: allowed tau_min < tau_max "
-                        "(tau_max = %s)", python_repr(p[VR_tau_min], a), python_repr(p[VR_tau_max], b));
-    int integrator = v->integer[VR_integrator];
-    if (integrator != 1 && integrator != 2)
-        message_problem(problems, "parameter integrator = %d is out of range: allowed 1 or 2",
-                        integrator);
-    check_range(problems, "max_internal_step", p[VR_max_internal_step],
-                p[VR_max_internal_step] > 0.0, "> 0");
-    check_range(problems, "rtol", p[VR_rtol], p[VR_rtol] > 0.0, "> 0");
-    check_range(problems, "atol", p[VR_atol], p[VR_atol] > 0.0, "> 0");
-}
-#endif
 
 /* M^-1 v for M = a I + m_tip u u' (Sherman-Morrison). */
 static void solve_mass(const Plant *m, const double *v, double *out) {

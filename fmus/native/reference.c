@@ -11,26 +11,10 @@ typedef struct {
 const size_t MODEL_STATE_SIZE = sizeof(ReferenceState);
 
 int model_cross_rule_holds(int first_vr, const double *numbers) {
-    if (first_vr == VR_amplitude) { /* a sine's r'' = -amplitude omega^2 sin(.) stays finite */
-        double omega2 = numbers[VR_omega] * numbers[VR_omega];
-        return numbers[VR_shape] != 1.0
-               || fabs(numbers[VR_amplitude]) * (omega2 > 1.0 ? omega2 : 1.0) <= 1e300;
-    }
-    return -1;
+    (void)first_vr;
+    (void)numbers;
+    return -1; /* the reference declares no cross rule */
 }
-
-#ifndef PARAMETER_RULES
-void model_check_parameters(const Values *v, Message *problems) {
-    char value[32];
-    int shape = v->integer[VR_shape];
-    if (shape < 1 || shape > 3)
-        message_problem(problems, "parameter shape = %d is out of range: allowed 1 (sine), "
-                        "2 (rest-to-rest move) or 3 (constant)", shape);
-    if (!(v->real[VR_duration] > 0.0))
-        message_problem(problems, "parameter duration = %s is out of range: allowed > 0",
-                        python_repr(v->real[VR_duration], value));
-}
-#endif
 
 void model_start(const Values *v, void *state) {
     (void)v;
