@@ -60,7 +60,7 @@ def _cmd_paper(args: argparse.Namespace) -> None:
     out = Path(args.out) if args.out else Path("results") / f"example{args.example}"
     bar = ProgressBar(f"example {args.example}")
     result = run_example(args.example, Path(args.build), step_size=args.step,
-                         stop_time=args.stop_time, progress=bar)
+                         stop_time=args.stop_time, progress=bar, native=args.native)
     bar.close()
     for path in write_outputs(result, out):
         print(path)
@@ -75,11 +75,20 @@ def _overrides(assignments: list[str] | None) -> dict[str, float | int | bool | 
     return {reference: parse_value(value) for reference, value in pairs}
 
 
+def _archive(args: argparse.Namespace) -> Path:
+    """The archive of a study or sweep: the one given, or with --native its native twin."""
+    if not args.native:
+        return Path(args.ssp)
+    from orchestrator.native_build import native_archive
+
+    return native_archive(args.ssp)
+
+
 def _cmd_study(args: argparse.Namespace) -> None:
     from orchestrator.plotting import study_figures
     from orchestrator.study import StudyConfig, run_study, summary_lines, write_results
 
-    config = StudyConfig(ssp=Path(args.ssp), steps=args.steps, algorithms=args.algorithms,
+    config = StudyConfig(ssp=_archive(args), steps=args.steps, algorithms=args.algorithms,
                          controller_steps=args.controller_steps, stop_time=args.stop_time,
                          reference_step=args.reference_step, transient=args.transient,
                          bound=args.bound, error_grid=args.error_grid,
@@ -142,7 +151,7 @@ def _cmd_sweep(args: argparse.Namespace) -> None:
     from orchestrator.plotting import sweep_figures
     from orchestrator.sweep import SweepConfig, parse_variation, run_sweep, summary_lines, write_results
 
-    config = SweepConfig(ssp=Path(args.ssp), variations=[parse_variation(v) for v in args.vary],
+    config = SweepConfig(ssp=_archive(args), variations=[parse_variation(v) for v in args.vary],
                          samples=args.samples, seed=args.seed, levels=args.grid,
                          algorithm=args.algorithm, step=args.step, stop_time=args.stop_time,
                          controller_step=args.controller_step, transient=args.transient,
@@ -171,6 +180,9 @@ def _add_execution_options(command: argparse.ArgumentParser) -> None:
                          help=f"refuse more macro steps over all runs (default {MAX_STEPS:g})")
     command.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
                          help="override a parameter in every run (repeatable)")
+    command.add_argument("--native", action="store_true",
+                         help="use the native (C) FMUs: the archive of the same name in native/ beside "
+                              "the given one, as `flexcosim build` writes it (same results, faster)")
     command.add_argument("--out", help="output folder; runs.jsonl there makes a restart resume")
     command.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     command.add_argument("--scheduler", metavar="ADDRESS",
@@ -228,6 +240,9 @@ def make_parser() -> argparse.ArgumentParser:
     paper.add_argument("--build", default="build", help="where `flexcosim build` wrote (default: build)")
     paper.add_argument("--step", type=float, help="macro step [s] (default: the archive's, 1 ms)")
     paper.add_argument("--stop-time", type=float, help="default: the archive's, 20 s")
+    paper.add_argument("--native", action="store_true",
+                       help="use the native (C) FMUs: the archives of BUILD/ssp/native "
+                            "(same results, faster)")
     paper.set_defaults(func=_cmd_paper)
 
     study = sub.add_parser("study", help="step-size study: accuracy, stability and control "

@@ -47,6 +47,9 @@ MODEL_FILES = {
 
 GLUE_FILES = ("fmi2_glue.c", "model.h")
 
+#: The native FMUs and archives go to <build>/fmus/native and <build>/ssp/native.
+NATIVE_FOLDER = "native"
+
 #: How the binaries are compiled: the order of the operations kept (no fused multiply-add, no
 #: -ffast-math). tests/test_native_fmus.py also compiles the sources with -Werror.
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fPIC", "-shared", "-fvisibility=hidden",
@@ -291,7 +294,7 @@ def build_native_fmu(compiler: str, python_fmu: Path, out_dir: Path) -> Path:
     return fmu_path
 
 
-def native_archive(compiler: str, archive: Path, out_dir: Path) -> Path:
+def build_native_archive(compiler: str, archive: Path, out_dir: Path) -> Path:
     """A copy of the .ssp ``archive`` whose FMUs are the native twins of its own FMUs (each
     from the modelDescription.xml of the archive's copy, start values included)."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -322,8 +325,23 @@ def build_native(out: Path) -> list[Path]:
         print(f"flexcosim build: no C compiler ({os.environ.get('CC', 'cc')}) found: the native "
               "FMUs and archives are not built", file=sys.stderr)
         return []
-    fmus = [build_native_fmu(compiler, out / "fmus" / f"{spec.model_name}.fmu", out / "fmus" / "native")
+    fmus = [build_native_fmu(compiler, out / "fmus" / f"{spec.model_name}.fmu",
+                             out / "fmus" / NATIVE_FOLDER)
             for spec in FMU_SPECS]
-    archives = [native_archive(compiler, path, out / "ssp" / "native")
+    archives = [build_native_archive(compiler, path, out / "ssp" / NATIVE_FOLDER)
                 for path in sorted((out / "ssp").glob("*.ssp"))]
     return [*fmus, *archives]
+
+
+def native_archive(archive: Path | str) -> Path:
+    """The native twin of an .ssp archive ``flexcosim build`` wrote: the archive of the same
+    name in the native/ folder beside it (the ``--native`` option of study, sweep and paper).
+
+    Raises FileNotFoundError, in one line, when there is none.
+    """
+    path = Path(archive)
+    twin = path.parent / NATIVE_FOLDER / path.name
+    if not twin.is_file():
+        raise FileNotFoundError(f"--native: {path} has no native twin {twin} (`flexcosim build` "
+                                "writes it when a C compiler is there)")
+    return twin

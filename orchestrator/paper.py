@@ -24,6 +24,7 @@ import numpy as np
 from orchestrator.build import LAW_SUFFIXES, ssp_name
 from orchestrator.master import Master
 from orchestrator.metrics import METRIC_UNITS, ControlMetrics, control_metrics
+from orchestrator.native_build import native_archive
 from orchestrator.recorder import write_csv
 from orchestrator.ssp import read_system
 
@@ -77,8 +78,9 @@ class ExampleResult:
 def run_example(example: int, build: Path, laws: tuple[int, ...] = PAPER_LAWS,
                 step_size: float | None = None, stop_time: float | None = None,
                 algorithm: str = "gauss-seidel", transient: float = 5.0,
-                progress=None) -> ExampleResult:
-    """Run example ``example`` (1 or 2) for each law; ``transient``: RMS window start [s]."""
+                progress=None, native: bool = False) -> ExampleResult:
+    """Run example ``example`` (1 or 2) for each law; ``transient``: RMS window start [s];
+    ``native``: on the native twins of the archives (orchestrator.native_build)."""
     if example not in FIGURES:
         raise ValueError(f"example {example} does not exist: the paper has examples 1 and 2")
     runs = []
@@ -88,6 +90,8 @@ def run_example(example: int, build: Path, laws: tuple[int, ...] = PAPER_LAWS,
         archive = build / "ssp" / ssp_name(example, law)
         if not archive.exists():
             raise FileNotFoundError(f"{archive}: run `flexcosim build` first")
+        if native:
+            archive = native_archive(archive)
         system = read_system(archive)
         plant = system.components["plant"].parameters
         tau_min, tau_max = float(plant["tau_min"]), float(plant["tau_max"])

@@ -494,3 +494,54 @@ def test_without_a_c_compiler_the_build_says_so_in_one_line(tmp_path: Path, caps
     lines = capsys.readouterr().err.splitlines()
     assert len(lines) == 1 and "no C compiler" in lines[0] and "no-such-cc" in lines[0]
     assert not (tmp_path / "fmus" / "native").exists()
+
+
+# -- studies and sweeps on the native archives ----------------------------------------------
+
+def _results_without_timing(out: Path) -> list[list[str]]:
+    """results.csv of a study or sweep without the columns that differ by nature: the run's
+    wall time and its key (a hash of the archive's content)."""
+    import csv
+
+    with open(out / "results.csv", newline="") as table:
+        rows = list(csv.reader(table))
+    dropped = {rows[0].index(name) for name in ("wall_time", "key")}
+    return [[cell for i, cell in enumerate(row) if i not in dropped] for row in rows]
+
+
+@pytest.mark.parametrize("command", [
+    ["study", "--steps", "2e-3", "4e-3", "--algorithms", "jacobi", "gauss-seidel"],
+    ["sweep", "--vary", "plant.m_tip=0:0.2", "--samples", "2", "--algorithm", "jacobi"],
+])
+def test_study_and_sweep_with_native_give_the_pythonfmu_results(built: Path, native: Path,
+                                                                tmp_path: Path, command: list[str]) -> None:
+    archive = built / "ssp" / "example1-atsmc.ssp"
+    for option, out in (([], tmp_path / "python"), (["--native"], tmp_path / "native")):
+        subprocess.run([sys.executable, "-m", "orchestrator.cli", command[0], str(archive), *command[1:],
+                        "--stop-time", "2", "--workers", "1", "--no-plots", "--out", str(out), *option],
+                       check=True, capture_output=True, text=True, cwd=REPO_ROOT)
+    python, compiled = (_results_without_timing(tmp_path / kind) for kind in ("python", "native"))
+    assert len(python) == len(compiled) > 2
+    assert compiled == python
+
+
+def test_native_without_a_twin_is_one_line_naming_the_missing_archive(built: Path, tmp_path: Path) -> None:
+    lonely = tmp_path / "example1-atsmc.ssp"
+    shutil.copy(built / "ssp" / "example1-atsmc.ssp", lonely)
+    done = subprocess.run([sys.executable, "-m", "orchestrator.cli", "study", str(lonely), "--steps", "1e-3",
+                           "--native", "--out", str(tmp_path / "out")],
+                          capture_output=True, text=True, cwd=REPO_ROOT)
+    assert done.returncode == 1
+    assert done.stderr.count("\n") == 1
+    assert "--native" in done.stderr and str(tmp_path / "native" / "example1-atsmc.ssp") in done.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_paper_example_with_native_gives_the_pythonfmu_data(built: Path, native: Path) -> None:
+    from orchestrator.paper import run_example
+
+    python, compiled = (run_example(1, built, laws=(1, 4), stop_time=2.0, native=flag)
+                        for flag in (False, True))
+    for p, c in zip(python.runs, compiled.runs):
+        assert c.error is None and len(c.data) == 2001
+        assert c.data.tobytes() == p.data.tobytes()
