@@ -1,31 +1,40 @@
-"""Wall time per macro step: the native (C) FMUs against the pythonfmu FMUs, in our master and
-in libcosim, on the same archive.
+"""Wall time per macro step: native (C) FMUs against pythonfmu FMUs, our master's Python loop
+against its compiled stepping core, and libcosim, on the same archives in one run.
 
 Example 1 with the chattering-free law (``example1-cf-atsmc.ssp`` and its native twin
 ``ssp/native/example1-cf-atsmc.ssp``; law 1 diverges under libcosim's Jacobi scheme at 1 ms),
-1 ms over 20 s, interleaved round by round, medians (the variants of bench_master.py):
+1 ms over 20 s, whole runs (set-up included), interleaved round by round, medians:
 
-- ``master_{gs,jacobi}_{pythonfmu,native}``: orchestrator.master.Master, recording every
-  output at every step;
+- ``master_{jacobi,gs}_{python,compiled}_{pythonfmu,native}``: orchestrator.master.Master,
+  recording every output at every step, with the Python loop or the compiled core;
 - ``libcosim_{pythonfmu,native}``: libcosim's fixed-step algorithm, recording the outputs;
 - ``floor_{pythonfmu,native}``: only the 8 FMI calls of a Jacobi step (3 doStep, 3 getReal,
-  2 setReal) and the value copies, in a bare Python loop through pre-bound ctypes functions:
-  the least any Python master on FMPy spends on these FMUs (what is left of the native master
-  step is the master's own Python work);
+  2 setReal) and the value copies, in a bare Python loop through pre-bound ctypes functions;
 - ``pure``: the pure Python modules in a plain loop (no FMI): the floor of the Python models;
 - ``c_loop_native``: the same Jacobi calls from a C program (compiled here) on the native FMUs:
-  the floor of a compiled stepping core, i.e. what the FMUs themselves cost.
+  what the FMUs themselves cost, the floor of any compiled host;
+- ``before_{jacobi,gs}`` (with ``--before CHECKOUT``): the master of an older checkout on that
+  checkout's own pythonfmu build (CHECKOUT/build), each run in a process of its own that
+  times it the same way.
 
-Usage: python benchmarks/bench_native.py [--build build] [--rounds 5]
+The master variants of one scheme must end on the same bits (checked every round). With
+``--studies``: one step-size study and one sweep (bench_study.py's 16-run study; 16 Monte
+Carlo samples of the tip mass), each on the pythonfmu and on the native archive, results
+checked identical, wall times of the whole runs.
+
+Usage: python benchmarks/bench_native.py [--build build] [--rounds 5] [--before CHECKOUT]
+       [--studies]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -44,7 +53,7 @@ LOOP = (("reference", [], ["r", "dr", "ddr"]),
 
 
 def _floor(archive: Path):
-    from orchestrator.slave import FmuCache, Slave
+    from orchestrator.slave import FmuCache, FmuInstance
     from orchestrator.ssp import read_system
 
     system = read_system(archive)
@@ -53,7 +62,7 @@ def _floor(archive: Path):
     def start() -> list:
         slaves = []
         for name, inputs, outputs in LOOP:
-            slave = Slave(system.components[name], cache)
+            slave = FmuInstance(system.components[name], cache)
             slave.prepare(inputs, outputs)
             slave.instantiate(0.0, STOP)
             slave.enter_initialization_mode()
@@ -66,9 +75,9 @@ def _floor(archive: Path):
     def run() -> None:
         slaves = start()
         reference, controller, plant = slaves
-        steps = [(s._step_call, s._step_time, s._step_size) for s in slaves]
-        gets = [s._get_call for s in slaves]
-        sets = [controller._set_call, plant._set_call]
+        steps = [(s.do_step_call, s.step_start, s.step_length) for s in slaves]
+        gets = [s.get_outputs_call for s in slaves]
+        sets = [controller.set_inputs_call, plant.set_inputs_call]
         r, u, y = reference.output_values, controller.output_values, plant.output_values
         c_in, p_in = controller.input_values, plant.input_values
         for k in range(STEPS):
@@ -195,63 +204,219 @@ def _c_loop(build: Path, folder: Path):
     return run, times
 
 
-def run(build: Path, rounds: int = 5) -> dict:
-    """Median wall time per macro step [us] of each variant, and the speed-ups."""
+#: A run of an older checkout's master, timed in its own process (the checkout's orchestrator)
+BEFORE_RUN = """
+import sys, time
+from orchestrator.master import Master
+from orchestrator.ssp import read_system
+system = read_system(sys.argv[1])
+start = time.perf_counter()
+result = Master(system, algorithm=sys.argv[2]).run(stop_time=float(sys.argv[3]))
+wall = time.perf_counter() - start
+if result.error:
+    raise SystemExit(str(result.error))
+print(float(result.data["plant.theta"][-1]).hex(), wall)
+"""
+
+
+def _before(checkout: Path, algorithm: str):
+    """The master of ``checkout`` on CHECKOUT/build's archive; its own clock, per step [us]."""
+    import subprocess
+
+    archive = checkout / "build" / "ssp" / ARCHIVE
+    if not archive.is_file():
+        raise SystemExit(f"--before: {archive} not found: build that checkout into CHECKOUT/build")
+    times: list[float] = []
+
+    def run() -> float:
+        done = subprocess.run([sys.executable, "-c", BEFORE_RUN, str(archive), algorithm, str(STOP)],
+                              cwd=checkout, check=True, capture_output=True, text=True)
+        theta, wall = done.stdout.split()
+        times.append(float(wall) / STEPS * 1e6)
+        return float.fromhex(theta)
+
+    return run, times
+
+
+SCHEMES = {"jacobi": "jacobi", "gs": "gauss-seidel"}
+CORES = ("python", "compiled")
+
+
+def _checked(variant, name: str, ends: dict[str, set]):
+    """``variant`` that records the bits of theta at the stop time it returns, by scheme."""
+    scheme = name.split("_")[1]
+
+    def run() -> None:
+        ends.setdefault(scheme, set()).add(variant())
+
+    return run
+
+
+def _variants(build: Path, before: Path | None, ends: dict[str, set]) -> tuple[dict, dict]:
+    """The timed variants, and those whose time is their own clock's (by name)."""
+    from orchestrator import core
+
     archives = {"pythonfmu": build / "ssp" / ARCHIVE, "native": build / "ssp" / "native" / ARCHIVE}
     if not archives["native"].exists():
         raise SystemExit(f"{archives['native']} not found: build with a C compiler first")
-    variants = {}
+    if not core.available():
+        raise SystemExit(f"the compiled core is not available: {core.unavailable_reason()}")
+    variants, own_clock = {}, {}
     for kind, archive in archives.items():
-        variants[f"master_gs_{kind}"] = _master(archive, "gauss-seidel")
-        variants[f"master_jacobi_{kind}"] = _master(archive, "jacobi")
+        for short, scheme in SCHEMES.items():
+            for core_name in CORES:
+                name = f"master_{short}_{core_name}_{kind}"
+                variants[name] = _checked(_master(archive, scheme, core_name), name, ends)
         variants[f"libcosim_{kind}"] = _libcosim(archive)
         variants[f"floor_{kind}"] = _floor(archive)
     variants["pure"] = _pure()
+    if before is not None:
+        for short, scheme in SCHEMES.items():
+            name = f"before_{short}"
+            timed, own_clock[name] = _before(before, scheme)
+            variants[name] = _checked(timed, name, ends)
+    return variants, own_clock
+
+
+def _ratios(us: dict[str, float]) -> dict[str, float]:
+    ratios = {}
+    for short in SCHEMES:
+        fastest = us[f"master_{short}_compiled_native"]
+        ratios[f"{short}_default_over_fastest"] = us[f"master_{short}_python_pythonfmu"] / fastest
+        ratios[f"{short}_fastest_over_libcosim_native"] = fastest / us["libcosim_native"]
+        ratios[f"{short}_python_native_over_libcosim_native"] = (
+            us[f"master_{short}_python_native"] / us["libcosim_native"])
+        if f"before_{short}" in us:
+            ratios[f"{short}_before_over_fastest"] = us[f"before_{short}"] / fastest
+    return ratios
+
+
+def run(build: Path, rounds: int = 5, before: Path | None = None) -> dict:
+    """Median wall time per macro step [us] of each variant, and the ratios of the goals."""
+    ends: dict[str, set] = {}
+    variants, own_clock = _variants(build, before, ends)
     with tempfile.TemporaryDirectory() as tmp:
         c_loop = _c_loop(build, Path(tmp))
         if c_loop is not None:
-            variants["c_loop_native"] = c_loop[0]
+            variants["c_loop_native"], own_clock["c_loop_native"] = c_loop
         median, samples = interleaved(variants, rounds, STEPS)
-    if c_loop is not None:  # the program's own clock, without its start-up
-        median["c_loop_native"] = statistics.median(c_loop[1])
-        samples["c_loop_native"] = c_loop[1]
-    ratios = {
-        "master_gs_speedup": median["master_gs_pythonfmu"] / median["master_gs_native"],
-        "master_jacobi_speedup": median["master_jacobi_pythonfmu"] / median["master_jacobi_native"],
-        "libcosim_speedup": median["libcosim_pythonfmu"] / median["libcosim_native"],
-        "master_jacobi_native_over_libcosim_native":
-            median["master_jacobi_native"] / median["libcosim_native"],
-    }
-    return {"archive": ARCHIVE, "us_per_step": median, "samples": samples, "ratios": ratios}
+    for name, times in own_clock.items():  # the process's own clock, without its start-up
+        median[name], samples[name] = statistics.median(times), times
+    differing = {scheme: sorted(float(x).hex() for x in bits) for scheme, bits in ends.items()
+                 if len(bits) != 1}
+    if differing:
+        raise SystemExit(f"the master variants end on different values of theta: {differing}")
+    return {"archive": ARCHIVE, "us_per_step": median, "samples": samples, "ratios": _ratios(median),
+            "load_average": os.getloadavg()}
+
+
+ROWS = (("our master, Jacobi, Python loop", "master_jacobi_python"),
+        ("our master, Jacobi, compiled core", "master_jacobi_compiled"),
+        ("our master, Gauss-Seidel, Python loop", "master_gs_python"),
+        ("our master, Gauss-Seidel, compiled core", "master_gs_compiled"),
+        ("libcosim (fixed step)", "libcosim"),
+        ("floor: the 8 FMI calls of a Jacobi step, bare Python loop", "floor"))
 
 
 def report(result: dict) -> str:
     us, ratios = result["us_per_step"], result["ratios"]
-    rows = [
-        f"| {result['archive']}, 20 s at 1 ms | pythonfmu FMUs, us | native FMUs, us | speed-up |",
-        "|---|---|---|---|",
-    ]
-    for label, key, ratio in (("our master, Gauss-Seidel", "master_gs", "master_gs_speedup"),
-                              ("our master, Jacobi", "master_jacobi", "master_jacobi_speedup"),
-                              ("libcosim (fixed step)", "libcosim", "libcosim_speedup")):
-        rows.append(f"| {label} | {us[key + '_pythonfmu']:.1f} | {us[key + '_native']:.1f} | "
-                    f"{ratios[ratio]:.1f} |")
-    rows.append(f"| floor: the 8 FMI calls of a Jacobi step, bare loop | {us['floor_pythonfmu']:.1f} | "
-                f"{us['floor_native']:.1f} | {us['floor_pythonfmu'] / us['floor_native']:.1f} |")
+    rows = [f"| {result['archive']}, 20 s at 1 ms, us per macro step | pythonfmu FMUs | native FMUs | "
+            "pythonfmu / native |", "|---|---|---|---|"]
+    for label, key in ROWS:
+        python, native = us[key + "_pythonfmu"], us[key + "_native"]
+        rows.append(f"| {label} | {python:.1f} | {native:.2f} | {python / native:.1f} |")
     if "c_loop_native" in us:
-        rows.append(f"| the same calls from a C program | | {us['c_loop_native']:.2f} | |")
-    rows += ["", f"pure Python modules in a loop (no FMI): {us['pure']:.1f} us per step",
-             "our master (Jacobi) / libcosim on the native archive: "
-             f"{ratios['master_jacobi_native_over_libcosim_native']:.2f}"]
+        rows.append(f"| the same 8 calls from a C program | | {us['c_loop_native']:.2f} | |")
+    rows.append(f"| pure Python modules in a loop (no FMI) | {us['pure']:.1f} | | |")
+    for short, label in (("jacobi", "Jacobi"), ("gs", "Gauss-Seidel")):
+        if f"before_{short}" in us:
+            rows.append(f"| before: {label}, the older checkout's master | {us['before_' + short]:.1f} | | |")
+    rows.append("")
+    for short, label in (("jacobi", "Jacobi"), ("gs", "Gauss-Seidel")):
+        line = (f"{label}: Python loop on pythonfmu / compiled core on native = "
+                f"{ratios[short + '_default_over_fastest']:.1f}")
+        if short + "_before_over_fastest" in ratios:
+            line += f"; before / compiled core on native = {ratios[short + '_before_over_fastest']:.1f}"
+        rows.append(line + f"; compiled core on native / libcosim on native = "
+                    f"{ratios[short + '_fastest_over_libcosim_native']:.2f} (Python loop: "
+                    f"{ratios[short + '_python_native_over_libcosim_native']:.2f})")
+    rows.append("load average (1, 5, 15 min) at the end: "
+                + ", ".join(f"{x:.1f}" for x in result["load_average"]))
+    if "studies" in result:
+        rows += ["", studies_report(result["studies"])]
     return "\n".join(rows)
+
+
+# -- a study and a sweep on both archives ------------------------------------------------------
+
+def _comparable(result) -> list[dict]:
+    """The per-run rows without what differs by nature: wall time and key (the archive hash)."""
+    return [{k: v for k, v in row.items() if k not in ("wall_time", "key")}
+            for row in result.to_json()["runs"]]
+
+
+def _study_and_sweep(archive: Path, out: Path) -> dict[str, tuple[float, list]]:
+    from bench_study import STEPS as STUDY_STEPS
+    from bench_study import STOP as STUDY_STOP
+
+    from orchestrator.executor import LocalExecutor
+    from orchestrator.study import StudyConfig, run_study
+    from orchestrator.sweep import SweepConfig, parse_variation, run_sweep
+
+    study = StudyConfig(archive, STUDY_STEPS, ["jacobi", "gauss-seidel"], stop_time=STUDY_STOP,
+                        reference_step=STUDY_STEPS[0])
+    sweep = SweepConfig(archive, [parse_variation("plant.m_tip=0:0.2")], samples=16,
+                        stop_time=STUDY_STOP)
+    walls = {}
+    for name, runner, config in (("study", run_study, study), ("sweep", run_sweep, sweep)):
+        start = time.perf_counter()
+        with LocalExecutor(1) as executor:
+            result = runner(config, out=out / name, executor=executor)
+        walls[name] = (time.perf_counter() - start, _comparable(result))
+    return walls
+
+
+def studies(build: Path, rounds: int = 2) -> dict:
+    """Wall time [s] of a 16-run study and a 16-run sweep on 1 worker, pythonfmu and native."""
+    archives = {"pythonfmu": build / "ssp" / ARCHIVE, "native": build / "ssp" / "native" / ARCHIVE}
+    walls: dict[str, list[float]] = {}
+    rows: dict[str, list] = {}
+    for _ in range(rounds):
+        for kind, archive in archives.items():
+            with tempfile.TemporaryDirectory() as tmp:
+                for name, (wall, comparable) in _study_and_sweep(archive, Path(tmp)).items():
+                    walls.setdefault(f"{name}_{kind}", []).append(wall)
+                    rows.setdefault(name, []).append(comparable)
+    for name, results in rows.items():
+        if any(result != results[0] for result in results):
+            raise SystemExit(f"the {name} results differ between the pythonfmu and the native archive")
+    return {"wall_s": {k: statistics.median(v) for k, v in walls.items()}, "samples": walls,
+            "identical": True}
+
+
+def studies_report(result: dict) -> str:
+    wall = result["wall_s"]
+    rows = ["| 1 worker, example1-cf-atsmc.ssp, 10 s | pythonfmu, s | native, s | speed-up |",
+            "|---|---|---|---|"]
+    for name, label in (("study", "step-size study, 16 runs (Jacobi + Gauss-Seidel x 8 steps 1-10 ms)"),
+                        ("sweep", "sweep, 16 Monte Carlo samples of plant.m_tip in [0, 0.2], 1 ms")):
+        python, native = wall[f"{name}_pythonfmu"], wall[f"{name}_native"]
+        rows.append(f"| {label} | {python:.2f} | {native:.2f} | {python / native:.1f} |")
+    return "\n".join([*rows, "", "results identical (every run's row but its wall time and key)"])
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--build", default="build")
     parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--before", type=Path, metavar="CHECKOUT",
+                        help="also time the master of an older checkout, built into CHECKOUT/build")
+    parser.add_argument("--studies", action="store_true",
+                        help="also a study and a sweep on the pythonfmu and on the native archive")
     args = parser.parse_args(argv)
-    result = run(Path(args.build), args.rounds)
+    result = run(Path(args.build), args.rounds, args.before)
+    if args.studies:
+        result["studies"] = studies(Path(args.build))
     out = HERE / "results"
     out.mkdir(exist_ok=True)
     (out / "native.json").write_text(json.dumps(result, indent=2))
