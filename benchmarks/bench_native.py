@@ -13,6 +13,9 @@ Example 1 with the chattering-free law (``example1-cf-atsmc.ssp`` and its native
 - ``pure``: the pure Python modules in a plain loop (no FMI): the floor of the Python models;
 - ``c_loop_native``: the same Jacobi calls from a C program (compiled here) on the native FMUs:
   what the FMUs themselves cost, the floor of any compiled host;
+- ``split_setup_native`` / ``split_one_column_native``: where the compiled core's Jacobi run
+  on the native archive spends its time: a run of one macro step (loading, instantiating,
+  initialising: the set-up, spread over the 20000 steps), and a whole run recording only theta;
 - ``before_{jacobi,gs}`` (with ``--before CHECKOUT``): the master of an older checkout on that
   checkout's own pythonfmu build (CHECKOUT/build), each run in a process of its own that
   times it the same way.
@@ -252,6 +255,15 @@ def _checked(variant, name: str, ends: dict[str, set]):
     return run
 
 
+def _split(archive: Path, stop: float, record: list[str] | None = None):
+    """The compiled core's Jacobi run to ``stop``, recording ``record`` (default: all outputs)."""
+    from orchestrator.master import Master
+    from orchestrator.ssp import read_system
+
+    system = read_system(archive)
+    return lambda: Master(system, algorithm="jacobi", core="compiled", record=record).run(stop_time=stop)
+
+
 def _variants(build: Path, before: Path | None, ends: dict[str, set]) -> tuple[dict, dict]:
     """The timed variants, and those whose time is their own clock's (by name)."""
     from orchestrator import core
@@ -270,6 +282,8 @@ def _variants(build: Path, before: Path | None, ends: dict[str, set]) -> tuple[d
         variants[f"libcosim_{kind}"] = _libcosim(archive)
         variants[f"floor_{kind}"] = _floor(archive)
     variants["pure"] = _pure()
+    variants["split_setup_native"] = _split(archives["native"], STEP)
+    variants["split_one_column_native"] = _split(archives["native"], STOP, ["plant.theta"])
     if before is not None:
         for short, scheme in SCHEMES.items():
             name = f"before_{short}"
@@ -328,6 +342,9 @@ def report(result: dict) -> str:
     if "c_loop_native" in us:
         rows.append(f"| the same 8 calls from a C program | | {us['c_loop_native']:.2f} | |")
     rows.append(f"| pure Python modules in a loop (no FMI) | {us['pure']:.1f} | | |")
+    rows.append(f"| split: the set-up alone (a run of one step) | | {us['split_setup_native']:.2f} | |")
+    rows.append("| split: compiled core, Jacobi, recording theta only | | "
+                f"{us['split_one_column_native']:.2f} | |")
     for short, label in (("jacobi", "Jacobi"), ("gs", "Gauss-Seidel")):
         if f"before_{short}" in us:
             rows.append(f"| before: {label}, the older checkout's master | {us['before_' + short]:.1f} | | |")
