@@ -179,7 +179,7 @@ DECLARATIONS = {
     "FlexibleLinkPlant": ("plant", "flexlink_dynamics", ("PARAMETERS", "INTEGRATOR_PARAMETERS"),
                           ("RULES", "INTEGRATOR_RULES")),
     "NesoAtsmcController": ("controller", "neso_atsmc_laws", ("PARAMETERS",), ("RULES",)),
-    "ReferenceGenerator": ("reference", "reference_trajectories", ("PARAMETERS",), ()),
+    "ReferenceGenerator": ("reference", "reference_trajectories", ("PARAMETERS",), ("RULES",)),
 }
 
 
@@ -200,6 +200,7 @@ def pure_module(folder: str, name: str) -> object:
 CONSTANTS = {
     "FlexibleLinkPlant": {"PLANT_MODE_ROOTS": "MODE_ROOTS",
                           "RK4_STABILITY_LIMIT": "RK4_STABILITY_LIMIT"},
+    "ReferenceGenerator": {"SINE_LIMIT": "SINE_LIMIT"},
 }
 
 

@@ -10,10 +10,15 @@ typedef struct {
 
 const size_t MODEL_STATE_SIZE = sizeof(ReferenceState);
 
+/* The cross rule of reference_trajectories.RULES: a sine keeps r'' finite. */
 int model_cross_rule_holds(int first_vr, const double *numbers) {
-    (void)first_vr;
-    (void)numbers;
-    return -1; /* the reference declares no cross rule */
+    if (first_vr == VR_amplitude) {
+        double omega = numbers[VR_omega];
+        double square = omega * omega;
+        return numbers[VR_shape] != 1.0
+               || fabs(numbers[VR_amplitude]) * (square > 1.0 ? square : 1.0) <= SINE_LIMIT;
+    }
+    return -1;
 }
 
 void model_start(const Values *v, void *state) {

@@ -33,12 +33,16 @@ PARAMETERS: tuple[Parameter, ...] = (
     _bounded("duration", 2.0, "s", "Duration of the move (shape 2)", 1e-3, 1e6),
 )
 
-#: r'' of the sine is -amplitude omega^2 sin(.): bounded so that it stays finite.
+#: r'' of the sine is -amplitude omega^2 sin(.): |amplitude| max(1, omega^2) is bounded by
+#: this, so that r, r' and r'' stay finite.
+SINE_LIMIT = 1e300
+
 RULES: tuple[CrossRule, ...] = (
     CrossRule(("amplitude", "shape", "omega"),
               lambda amplitude, shape, omega: shape != 1
-              or abs(amplitude) * max(1.0, omega * omega) <= 1e300,
-              "a sine (shape 1) needs |amplitude| max(1, omega^2) <= 1e300 (r'' finite)"),
+              or abs(amplitude) * max(1.0, omega * omega) <= SINE_LIMIT,
+              f"a sine (shape 1) needs |amplitude| max(1, omega^2) <= {SINE_LIMIT:.0e} (r'' finite)"
+              .replace("e+", "e")),
 )
 
 DEFAULT_PARAMETERS: dict[str, float] = declared.defaults(PARAMETERS)
