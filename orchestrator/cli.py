@@ -151,6 +151,75 @@ def _cmd_sweep(args: argparse.Namespace) -> None:
                         summary_lines)
 
 
+def _cmd_robustness(args: argparse.Namespace) -> None:
+    from orchestrator.robustness import (
+        RobustnessConfig,
+        VerdictOptions,
+        parse_axis,
+        parse_scale,
+        run_robustness,
+        step_axis,
+        summary_lines,
+        write_results,
+    )
+    from orchestrator.robustness_plot import robustness_figures
+
+    axes = [parse_axis(text) for text in args.axis or []]
+    axes += [parse_scale(text) for text in args.scale or []]
+    if args.steps:
+        axes.append(step_axis(args.steps))
+    options = VerdictOptions(bound=args.bound, window=args.window, band=args.band,
+                             drift=args.drift)
+    config = RobustnessConfig(archives=[Path(p) for p in args.ssp], axes=axes, step=args.step,
+                              stop_time=args.stop_time, algorithm=args.algorithm,
+                              controller=args.controller, resolution=args.resolution,
+                              options=options, parameters=_overrides(args.set))
+    args.out = args.out or str(Path("results") / "robustness")
+    _execute_and_report(args, "robustness", run_robustness, config, write_results,
+                        robustness_figures, summary_lines)
+
+
+def _add_robustness_parser(sub) -> None:
+    """The ``robustness`` subcommand: maps of the bounded region, one axis at a time."""
+    command = sub.add_parser("robustness", help="where each controller variant stays bounded: "
+                                                "one axis at a time, boundaries bisected")
+    command.add_argument("ssp", nargs="+", help=".ssp archives, one controller variant each")
+    command.add_argument("--axis", action="append", metavar="COMPONENT.VARIABLE=LOW:HIGH[:N]",
+                         help="a parameter varied alone around the nominal point (repeatable; "
+                              "N grid points, default 7, log-spaced when HIGH >= 10 LOW > 0)")
+    command.add_argument("--scale", action="append", metavar="NAME=C.V1,C.V2:LOW:HIGH[:N]",
+                         help="one factor multiplying the nominal values of several parameters")
+    command.add_argument("--steps", type=float, nargs="+", metavar="H",
+                         help="the macro step as an axis: these steps, boundary bisected")
+    command.add_argument("--resolution", type=float, default=0.02,
+                         help="bisect each boundary to this fraction of the axis span "
+                              "(of its log span when log-spaced; default 0.02)")
+    command.add_argument("--window", type=float,
+                         help="final window of the verdict [s] (default: the last quarter)")
+    command.add_argument("--bound", type=float, default=1.0,
+                         help="diverged: max |e| over the final window above this [rad] "
+                              "(default 1), or a non-finite value / FMU error")
+    command.add_argument("--band", type=float, default=0.02,
+                         help="settling band on |e| [rad] (default 0.02)")
+    command.add_argument("--drift", type=float, default=0.05,
+                         help="report the adaptive gain drifting when it changes by more than "
+                              "this fraction over the final window (default 0.05)")
+    command.add_argument("--step", type=float, help="macro step [s]; default: the archive's")
+    command.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
+    command.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"], default="gauss-seidel")
+    command.add_argument("--controller", default="controller",
+                         help="the controller component (default: controller)")
+    command.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
+                         help="override a parameter in every run (repeatable)")
+    command.add_argument("--out", help="output folder (default results/robustness); "
+                                       "runs.jsonl there makes a restart resume")
+    command.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    command.add_argument("--scheduler", metavar="ADDRESS",
+                         help="run on a Dask cluster (one archive: it travels with the work)")
+    command.add_argument("--no-plots", action="store_true", help="write results only")
+    command.set_defaults(func=_cmd_robustness)
+
+
 def _add_execution_options(command: argparse.ArgumentParser) -> None:
     """Options shared by study and sweep: the run's analysis and where it executes."""
     command.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
@@ -246,6 +315,7 @@ def make_parser() -> argparse.ArgumentParser:
                        help="controller sample time [s], an integer multiple of the step")
     _add_execution_options(sweep)
     sweep.set_defaults(func=_cmd_sweep)
+    _add_robustness_parser(sub)
     return parser
 
 

@@ -408,11 +408,14 @@ class Batch:
 
 
 def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: int | None = None,
-            progress: Callable[[float], None] | None = None, keep_signals: bool = True) -> Batch:
+            progress: Callable[[float], None] | None = None, keep_signals: bool = True,
+            task: Callable[[RunSpec, bytes | None], dict[str, Any]] | None = None) -> Batch:
     """Run the specs the store lacks (longest first), storing each as it ends.
 
     ``executor``: an orchestrator.executor.Executor; by default a local pool of ``workers``
-    processes is started for the missing runs and closed afterwards.
+    processes is started for the missing runs and closed afterwards. ``task``: the function
+    that runs one spec in a worker (default :func:`execute_run`; an importable module-level
+    function returning ``{"record": ..., "signals": ...}``).
     """
     from orchestrator.executor import LocalExecutor, TaskFailure
 
@@ -446,7 +449,7 @@ def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: i
                     raise StudyError("a Dask study ships the system to the workers: give one "
                                      ".ssp archive")
                 shared = Path(next(iter(archives))).read_bytes()
-            for index, outcome in executor.map(execute_run, missing, shared):
+            for index, outcome in executor.map(task or execute_run, missing, shared):
                 spec = missing[index]
                 if isinstance(outcome, TaskFailure):
                     outcome = {"record": {"key": spec.key, "status": "failed",

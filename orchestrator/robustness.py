@@ -1,0 +1,651 @@
+"""Robustness maps: where each controller variant stays bounded, one axis at a time.
+
+``flexcosim robustness A.ssp B.ssp --axis plant.m_tip=0:0.2 --scale actuator=plant.tau_min,
+plant.tau_max:0.1:1 --steps 0.001 0.05`` runs every archive (one controller variant each) at
+the points of every axis, the other parameters at the archive's nominal values, then bisects
+the boundary between bounded and diverged on each side of the nominal point to a stated
+resolution. An axis is a parameter (``C.V=LOW:HIGH[:N]``), a factor multiplying the nominal
+values of several parameters (``NAME=C.V1,C.V2:LOW:HIGH[:N]``), or the macro step
+(``--steps``). Definitions of the verdict and of the measures: docs/robustness.md.
+
+Runs go through the run machinery of studies (RunSpec, RunStore, execute): parallel on a
+local pool or Dask, stored as they finish, resumed from ``runs.jsonl``. The verdict, the
+settling time and the gain trend are pure functions of what a run stored, so the thresholds
+that do not enter a run (band, drift) can change without running again.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import time as wallclock
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from orchestrator.study import (
+    ALGORITHMS,
+    RunSpec,
+    RunStore,
+    StudyError,
+    content_digest,
+    execute,
+    jsonable,
+    write_table,
+)
+from orchestrator.system import ParameterValue
+
+#: Spacing of the stored signals [s] (suffix maximum of |e| and theta_hat): settling times are
+#: resolved to it.
+SIGNAL_DT = 0.01
+
+#: Grid points of an axis when ``:N`` is not given.
+DEFAULT_POINTS = 7
+
+#: An axis is geometric (points and bisection evenly spaced in log) when 0 < LOW and
+#: HIGH >= GEOMETRIC_RATIO * LOW.
+GEOMETRIC_RATIO = 10.0
+
+
+# -- axes ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Axis:
+    """One axis: ``kind`` "parameter" (sets one value), "scale" (multiplies the nominal values
+    of ``references``) or "step" (the macro step); ``values`` an explicit grid (steps)."""
+
+    name: str
+    kind: str
+    references: tuple[str, ...]
+    low: float
+    high: float
+    points: int = DEFAULT_POINTS
+    values: tuple[float, ...] | None = None
+
+    @property
+    def geometric(self) -> bool:
+        return self.low > 0.0 and self.high >= GEOMETRIC_RATIO * self.low
+
+    def grid(self) -> list[float]:
+        """The grid values, low to high."""
+        if self.values is not None:
+            return sorted(set(self.values))
+        if self.points < 2 or self.high == self.low:
+            return [self.low]
+        if self.geometric:
+            return [float(v) for v in np.geomspace(self.low, self.high, self.points)]
+        return [float(v) for v in np.linspace(self.low, self.high, self.points)]
+
+    def position(self, value: float) -> float:
+        """Where a value lies along the axis, 0 at LOW and 1 at HIGH (in log if geometric)."""
+        if self.high == self.low:
+            return 0.0
+        if self.geometric:
+            return math.log(value / self.low) / math.log(self.high / self.low)
+        return (value - self.low) / (self.high - self.low)
+
+    def midpoint(self, a: float, b: float) -> float:
+        """The bisection point of [a, b] (geometric mean on a geometric axis)."""
+        if self.geometric and a > 0.0 and b > 0.0:
+            return math.sqrt(a * b)
+        return 0.5 * (a + b)
+
+
+def _range(text: str, option: str) -> tuple[float, float, int]:
+    """``LOW:HIGH[:N]`` -> (low, high, points); real numbers always (0:1 is a range)."""
+    parts = [p.strip() for p in text.split(":")]
+    if len(parts) not in (2, 3):
+        raise StudyError(f"{option}: expected LOW:HIGH or LOW:HIGH:N, got '{text}'")
+    try:
+        low, high = float(parts[0]), float(parts[1])
+        points = int(parts[2]) if len(parts) == 3 else DEFAULT_POINTS
+    except ValueError:
+        raise StudyError(f"{option}: LOW and HIGH must be numbers and N an integer") from None
+    if not (math.isfinite(low) and math.isfinite(high)) or high < low or points < 1:
+        raise StudyError(f"{option}: need finite LOW <= HIGH and N >= 1")
+    return low, high, points
+
+
+def _reference(text: str, option: str) -> str:
+    component, dot, variable = text.strip().partition(".")
+    if not dot or not component or not variable:
+        raise StudyError(f"{option}: '{text}' is not of the form component.variable")
+    return text.strip()
+
+
+def parse_axis(text: str) -> Axis:
+    """``component.variable=LOW:HIGH[:N]``: one parameter varied alone."""
+    name, sep, spec = text.partition("=")
+    option = f"--axis {text}"
+    if not sep:
+        raise StudyError(f"{option}: expected component.variable=LOW:HIGH[:N]")
+    reference = _reference(name, option)
+    low, high, points = _range(spec, option)
+    return Axis(reference, "parameter", (reference,), low, high, points)
+
+
+def parse_scale(text: str) -> Axis:
+    """``NAME=C.V1,C.V2:LOW:HIGH[:N]``: one factor multiplying several nominal values."""
+    name, sep, spec = text.partition("=")
+    option = f"--scale {text}"
+    references, colon, span = spec.partition(":")
+    if not sep or not name.strip() or not colon:
+        raise StudyError(f"{option}: expected NAME=C.V1,C.V2:LOW:HIGH[:N]")
+    refs = tuple(_reference(r, option) for r in references.split(",") if r.strip())
+    if not refs:
+        raise StudyError(f"{option}: no parameters to scale")
+    low, high, points = _range(span, option)
+    return Axis(name.strip(), "scale", refs, low, high, points)
+
+
+def step_axis(steps: list[float]) -> Axis:
+    """The macro step as an axis; the given steps are its grid."""
+    if not steps or any(not (h > 0.0 and math.isfinite(h)) for h in steps):
+        raise StudyError("--steps: give positive step sizes [s]")
+    return Axis("step", "step", (), min(steps), max(steps), len(set(steps)), tuple(steps))
+
+
+# -- bisection (pure) --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Bracket:
+    """A boundary known to lie between a bounded and a diverged value of one axis."""
+
+    bounded: float
+    diverged: float
+
+    def width(self, axis: Axis) -> float:
+        return abs(axis.position(self.bounded) - axis.position(self.diverged))
+
+
+def resolved(bracket: Bracket, axis: Axis, resolution: float) -> bool:
+    """The bracket is narrower than ``resolution`` (a fraction of the axis span)."""
+    return bracket.width(axis) <= resolution
+
+
+def narrow(bracket: Bracket, value: float, bounded: bool) -> Bracket:
+    """The half of the bracket that still holds the boundary after a run at ``value``."""
+    return replace(bracket, bounded=value) if bounded else replace(bracket, diverged=value)
+
+
+def brackets_around(values: list[float], bounded: list[bool], nominal: float) -> dict[str, Any]:
+    """The bounded interval of a grid that contains the nominal point.
+
+    Returns ``lower``/``upper``: a Bracket, or None when the grid is bounded up to its end;
+    ``low_end``/``high_end``: the extreme bounded values of that interval; ``islands``: bounded
+    points beyond a diverged one; ``nominal_bounded``.
+    """
+    pairs = sorted(zip(values, bounded))
+    index = min(range(len(pairs)), key=lambda i: abs(pairs[i][0] - nominal))
+    out: dict[str, Any] = {"lower": None, "upper": None, "low_end": None, "high_end": None,
+                           "islands": 0, "nominal_bounded": pairs[index][1]}
+    if not pairs[index][1]:
+        out["islands"] = sum(ok for _, ok in pairs)
+        return out
+    low = index
+    while low > 0 and pairs[low - 1][1]:
+        low -= 1
+    high = index
+    while high < len(pairs) - 1 and pairs[high + 1][1]:
+        high += 1
+    out["low_end"], out["high_end"] = pairs[low][0], pairs[high][0]
+    if low > 0:
+        out["lower"] = Bracket(pairs[low][0], pairs[low - 1][0])
+    if high < len(pairs) - 1:
+        out["upper"] = Bracket(pairs[high][0], pairs[high + 1][0])
+    out["islands"] = sum(ok for i, (_, ok) in enumerate(pairs) if i < low or i > high)
+    return out
+
+
+# -- verdicts (pure) ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class VerdictOptions:
+    """Thresholds of the verdict (docs/robustness.md). ``window``: the final window [s]
+    (None: the last quarter of the run); ``bound``: max |e| allowed over it [rad]; ``band``:
+    settling band [rad]; ``drift``: relative change of theta_hat over the window above which
+    the gain is reported drifting."""
+
+    bound: float = 1.0
+    window: float | None = None
+    band: float = 0.02
+    drift: float = 0.05
+
+    def window_for(self, duration: float) -> float:
+        return self.window if self.window is not None else 0.25 * duration
+
+
+def suffix_max(values: np.ndarray) -> np.ndarray:
+    """max |v| over [i, end] for every i; a non-finite value counts as infinite."""
+    magnitude = np.abs(np.asarray(values, dtype=float))
+    magnitude[~np.isfinite(magnitude)] = np.inf
+    return np.maximum.accumulate(magnitude[::-1])[::-1]
+
+
+def settling_time(time: np.ndarray, suffix: np.ndarray, band: float) -> float:
+    """The first time after which |e| stays inside the band (nan: it never does)."""
+    inside = np.nonzero(suffix <= band)[0]
+    if len(inside) == 0:
+        return math.nan
+    return float(time[inside[0]] - time[0])
+
+
+def trend(time: np.ndarray, values: np.ndarray, t_from: float) -> float:
+    """Least-squares slope of values over t >= t_from [unit/s] (nan with < 2 finite points)."""
+    keep = (time >= t_from - 1e-12) & np.isfinite(values)
+    if np.count_nonzero(keep) < 2:
+        return math.nan
+    return float(np.polyfit(time[keep], values[keep], 1)[0])
+
+
+def verdict(record: dict[str, Any], signals: dict[str, np.ndarray] | None,
+            options: VerdictOptions, window: float) -> dict[str, Any]:
+    """bounded or diverged, with settling time, gain trend and the notes an engineer reads.
+
+    Diverged: the run did not complete (FMU error, non-finite value) or max |e| over the
+    final window exceeds ``bound``. A bounded run that settles only inside the window is a
+    late recovery; a gain changing by more than ``drift`` (relative) over the window drifts.
+    """
+    worst = record.get("max_abs_e_window")
+    worst = math.inf if worst is None else float(worst)
+    bounded = bool(record.get("completed")) and worst <= options.bound
+    out: dict[str, Any] = {"verdict": "bounded" if bounded else "diverged",
+                           "settling_time": math.nan, "theta_hat_trend": math.nan,
+                           "gain_drift": False, "late_recovery": False}
+    if not signals or len(signals.get("time", ())) == 0:
+        return out
+    time = signals["time"]
+    settled = settling_time(time, signals["suffix_max_e"], options.band)
+    out["settling_time"] = settled
+    window_start = float(time[-1]) - window
+    slope = trend(time, signals["theta_hat"], window_start)
+    out["theta_hat_trend"] = slope
+    at_start = np.interp(window_start, time, signals["theta_hat"])
+    scale = max(abs(float(at_start)), 1e-12)
+    out["gain_drift"] = bool(math.isfinite(slope) and abs(slope) * window / scale > options.drift)
+    out["late_recovery"] = bool(bounded and math.isfinite(settled)
+                                and time[0] + settled > window_start)
+    return out
+
+
+# -- one run (in a worker process) -------------------------------------------------------------
+def _column(data: np.ndarray, *names: str) -> np.ndarray | None:
+    for name in names:
+        if name in data.dtype.names:
+            return np.asarray(data[name], dtype=float)
+    return None
+
+
+def _finite_max(values: np.ndarray | None) -> float:
+    if values is None or len(values) == 0:
+        return math.nan
+    magnitude = np.abs(values)
+    return float(np.max(magnitude)) if np.all(np.isfinite(magnitude)) else math.inf
+
+
+def measures(data: np.ndarray, window_start: float, controller: str) -> tuple[dict, dict]:
+    """(record measures, stored signals) of a run's rows: RMS and max |e| over the final
+    window, max |tau_applied|, |u| and theta_hat over the run; |e|'s suffix maximum and
+    theta_hat every SIGNAL_DT."""
+    time = np.asarray(data["time"], dtype=float)
+    error = _column(data, f"{controller}.e")
+    if error is None:
+        error = np.asarray(data["plant.theta"], dtype=float) - np.asarray(data["reference.r"])
+    theta_hat = _column(data, f"{controller}.theta_hat")
+    theta_hat = np.zeros_like(time) if theta_hat is None else theta_hat
+    after = time >= window_start - 1e-12
+    with np.errstate(all="ignore"):
+        rms = float(np.sqrt(np.mean(error[after] ** 2))) if after.any() else math.nan
+    suffix = suffix_max(error)
+    record = {"rms_e": rms, "max_abs_e_window": float(suffix[after][0]) if after.any() else math.inf,
+              "max_abs_tau_applied": _finite_max(_column(data, "plant.tau_applied")),
+              "max_abs_u": _finite_max(_column(data, f"{controller}.u")),
+              "max_theta_hat": float(np.max(theta_hat)) if np.all(np.isfinite(theta_hat))
+              else math.inf}
+    stride = max(1, round(SIGNAL_DT / max(time[1] - time[0], 1e-12))) if len(time) > 1 else 1
+    rows = np.arange(0, len(time), stride)
+    if rows[-1] != len(time) - 1:
+        rows = np.append(rows, len(time) - 1)
+    signals = {"time": time[rows], "suffix_max_e": suffix[rows], "theta_hat": theta_hat[rows]}
+    return record, signals
+
+
+def measure_point(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:
+    """Run one point of a map and measure it (the task of the run machinery's executors).
+
+    ``spec.transient`` is the start of the final window. Never raises for a failing run: the
+    failure is in the record, and the measures cover the rows recorded up to it.
+    """
+    from orchestrator.master import Master
+    from orchestrator.ssp import read_system
+    from orchestrator.study import _materialize, _one_line
+
+    record: dict[str, Any] = {"key": spec.key, "status": "failed", "failure": None,
+                              "message": "", "completed": False, "t_end": math.nan}
+    try:
+        system = read_system(_materialize(spec, archive))
+        for reference, value in spec.parameters:
+            system.set_parameter(reference, value)
+        result = Master(system, step_size=spec.step, algorithm=spec.algorithm).run(
+            stop_time=spec.stop_time)
+    except Exception as error:  # set-up errors: bad parameter, missing FMU, ...
+        record.update(failure="setup", message=_one_line(error))
+        return {"record": record, "signals": {}}
+    signals: dict[str, np.ndarray] = {}
+    if len(result.data) > 1:
+        found, signals = measures(result.data, spec.transient, spec.controller)
+        record.update(found)
+        record["t_end"] = float(result.data["time"][-1])
+    record["completed"] = result.error is None
+    record["wall_time"] = result.wall_time
+    if result.error is not None:
+        record.update(failure="fmu", message=_one_line(result.error))
+    else:
+        record["status"] = "ok"
+    return {"record": record, "signals": signals}
+
+
+# -- the map -----------------------------------------------------------------------------------
+@dataclass
+class RobustnessConfig:
+    """Archives, axes, the run (step, stop time, coupling) and the verdict's thresholds."""
+
+    archives: list[Path]
+    axes: list[Axis]
+    step: float | None = None
+    stop_time: float | None = None
+    algorithm: str = "gauss-seidel"
+    controller: str = "controller"
+    resolution: float = 0.02
+    options: VerdictOptions = field(default_factory=VerdictOptions)
+    parameters: dict[str, ParameterValue] = field(default_factory=dict)
+
+
+@dataclass
+class _Archive:
+    """One archive as the map sees it: its base run and the nominal values of its axes."""
+
+    name: str
+    base: RunSpec
+    nominal: dict[str, float]
+    values: dict[str, float]  # nominal value of every scaled or varied parameter
+
+
+def _start_values(system, reference: str) -> float:
+    """The value a parameter has in the system: its binding, else the FMU's start value."""
+    from fmpy import read_model_description
+
+    component, _, variable = reference.partition(".")
+    if component not in system.components:
+        raise StudyError(f"{reference}: the system has no component '{component}'")
+    bound = system.components[component].parameters
+    if variable in bound:
+        return float(bound[variable])
+    description = read_model_description(str(system.components[component].fmu))
+    for scalar in description.modelVariables:
+        if scalar.name == variable and scalar.start is not None:
+            return float(scalar.start)
+    raise StudyError(f"{reference}: no such parameter with a start value")
+
+
+def _describe_archive(path: Path, config: RobustnessConfig) -> _Archive:
+    from orchestrator.ssp import read_system
+
+    if not path.exists():
+        raise StudyError(f"{path}: no such file or folder")
+    system = read_system(path)
+    for reference, value in config.parameters.items():
+        system.set_parameter(reference, value)
+    step = config.step if config.step is not None else system.step_size
+    stop = config.stop_time if config.stop_time is not None else system.stop_time
+    if step is None or not step > 0:
+        raise StudyError(f"{path.name}: no step: give --step or set it in the system")
+    if stop is None or not stop > system.start_time:
+        raise StudyError(f"{path.name}: no stop time: give --stop-time or set the DefaultExperiment")
+    duration = stop - system.start_time
+    window = config.options.window_for(duration)
+    if not 0.0 < window <= duration:
+        raise StudyError(f"--window {window:g}: must be in (0, {duration:g}] s")
+    values = {ref: _start_values(system, ref) for axis in config.axes for ref in axis.references}
+    nominal = {axis.name: (float(step) if axis.kind == "step" else 1.0 if axis.kind == "scale"
+                           else values[axis.references[0]]) for axis in config.axes}
+    base = RunSpec(ssp=str(path.resolve()), ssp_digest=content_digest(path),
+                   algorithm=config.algorithm, step=float(step), stop_time=float(stop),
+                   transient=float(stop - window), bound=float(config.options.bound),
+                   controller=config.controller,
+                   parameters=tuple(sorted(config.parameters.items())))
+    return _Archive(path.stem, base, nominal, values)
+
+
+def point_spec(archive: _Archive, axis: Axis, value: float) -> RunSpec:
+    """The run of one archive at one value of one axis (the others nominal)."""
+    if axis.kind == "step":
+        return replace(archive.base, step=float(value))
+    parameters = dict(archive.base.parameters)
+    for reference in axis.references:
+        parameters[reference] = (float(value) * archive.values[reference] if axis.kind == "scale"
+                                 else float(value))
+    return replace(archive.base, parameters=tuple(sorted(parameters.items())))
+
+
+@dataclass
+class RobustnessResult:
+    """One row per run (``runs``), one per archive and axis (``boundaries``)."""
+
+    config: dict[str, Any]
+    runs: list[dict[str, Any]]
+    boundaries: list[dict[str, Any]]
+    executed: int = 0
+    reused: int = 0
+    wall_time: float = 0.0
+
+    def boundary(self, archive: str, axis: str) -> dict[str, Any]:
+        for row in self.boundaries:
+            if row["archive"] == archive and row["axis"] == axis:
+                return row
+        raise KeyError(f"no boundary for {archive}, {axis}")
+
+    def to_json(self) -> dict[str, Any]:
+        return jsonable({"config": self.config, "runs": self.runs,
+                         "boundaries": self.boundaries, "executed": self.executed,
+                         "reused": self.reused, "wall_time": self.wall_time})
+
+
+class _Runner:
+    """Executes batches of points through the run machinery and keeps their rows."""
+
+    def __init__(self, config: RobustnessConfig, store: RunStore, executor, workers,
+                 progress: Callable[[float], None] | None) -> None:
+        self.config, self.store, self.executor, self.workers = config, store, executor, workers
+        self.progress = progress
+        self.rows: list[dict[str, Any]] = []
+        self.executed = self.reused = 0
+        self.done = 0
+        self.expected = 1
+
+    def run(self, points: list[tuple[_Archive, Axis, float, str]]) -> list[bool]:
+        """Run the points (archive, axis, value, phase); return whether each stayed bounded."""
+        specs = [point_spec(a, axis, v) for a, axis, v, _ in points]
+
+        def report(fraction: float) -> None:
+            if self.progress is not None:
+                self.progress(min(1.0, (self.done + fraction * len(specs)) / self.expected))
+
+        batch = execute(specs, self.store, executor=self.executor, workers=self.workers,
+                        progress=report, task=measure_point)
+        self.executed += batch.executed
+        self.reused += batch.reused
+        self.done += len(specs)
+        flags = []
+        for (archive, axis, value, phase), spec in zip(points, specs):
+            row = self._row(archive, axis, value, phase, spec, batch.records[spec.key])
+            self.rows.append(row)
+            flags.append(row["verdict"] == "bounded")
+        return flags
+
+    def _row(self, archive: _Archive, axis: Axis, value: float, phase: str, spec: RunSpec,
+             record: dict[str, Any]) -> dict[str, Any]:
+        window = spec.stop_time - spec.transient
+        judged = verdict(record, self.store.signals(spec.key), self.config.options, window)
+        row = {"archive": archive.name, "axis": axis.name, "value": float(value), "phase": phase,
+               "verdict": judged["verdict"]}
+        for name in ("rms_e", "max_abs_e_window", "max_abs_tau_applied", "max_abs_u",
+                     "max_theta_hat"):
+            row[name] = _number(record.get(name))
+        row.update({k: judged[k] for k in ("theta_hat_trend", "gain_drift", "settling_time",
+                                           "late_recovery")})
+        row.update(t_end=_number(record.get("t_end")), wall_time=_number(record.get("wall_time")),
+                   message=record.get("message", ""), key=spec.key)
+        return row
+
+
+def _number(value: Any) -> float:
+    return math.nan if value is None else float(value)
+
+
+def _rounds_needed(axis: Axis, resolution: float) -> int:
+    grid = axis.grid()
+    if len(grid) < 2:
+        return 0
+    widest = max(abs(axis.position(b) - axis.position(a)) for a, b in itertools.pairwise(grid))
+    return max(0, math.ceil(math.log2(widest / resolution))) if widest > resolution else 0
+
+
+def _grid_points(archives: list[_Archive], axes: list[Axis]) -> list[tuple]:
+    points = []
+    for archive in archives:
+        for axis in axes:
+            values = sorted(set(axis.grid()) | {archive.nominal[axis.name]})
+            points += [(archive, axis, v, "grid") for v in values]
+    return points
+
+
+def _bisect(runner: _Runner, brackets: dict[tuple[int, str, str], tuple], resolution: float) -> None:
+    """Bisect every open bracket in rounds (one batch per round, all brackets together)."""
+    while True:
+        open_ = {k: b for k, b in brackets.items() if not resolved(b[2], b[1], resolution)}
+        if not open_:
+            return
+        points = [(a, axis, axis.midpoint(br.bounded, br.diverged), "bisection")
+                  for a, axis, br in open_.values()]
+        for key, flag, point in zip(open_, runner.run(points), points):
+            archive, axis, bracket = brackets[key]
+            brackets[key] = (archive, axis, narrow(bracket, point[2], flag))
+
+
+def run_robustness(config: RobustnessConfig, out: Path | None = None, executor=None,
+                   workers: int | None = None,
+                   progress: Callable[[float], None] | None = None) -> RobustnessResult:
+    """Run (or resume, from ``out``/runs.jsonl) the maps and locate every boundary."""
+    start = wallclock.perf_counter()
+    _check(config)
+    archives = [_describe_archive(Path(p), config) for p in config.archives]
+    runner = _Runner(config, RunStore(out), executor, workers, progress)
+    points = _grid_points(archives, config.axes)
+    runner.expected = len(points) + sum(2 * _rounds_needed(axis, config.resolution)
+                                        for axis in config.axes) * len(archives)
+    flags = runner.run(points)
+    found: dict[tuple[int, str], dict[str, Any]] = {}
+    for i, archive in enumerate(archives):
+        for axis in config.axes:
+            pairs = [(p[2], f) for p, f in zip(points, flags) if p[0] is archive and p[1] is axis]
+            found[(i, axis.name)] = brackets_around([v for v, _ in pairs], [f for _, f in pairs],
+                                                    archive.nominal[axis.name])
+    brackets = {(i, name, side): (archives[i], _axis(config, name), info[side])
+                for (i, name), info in found.items() for side in ("lower", "upper")
+                if info[side] is not None}
+    _bisect(runner, brackets, config.resolution)
+    boundaries = [_boundary_row(archives[i], _axis(config, name), info, brackets, i, config)
+                  for (i, name), info in found.items()]
+    described = {"archives": [str(p) for p in config.archives],
+                 "axes": [{"name": a.name, "kind": a.kind, "references": list(a.references),
+                           "low": a.low, "high": a.high, "points": a.points,
+                           "geometric": a.geometric} for a in config.axes],
+                 "algorithm": config.algorithm, "resolution": config.resolution,
+                 "bound": config.options.bound, "window": config.options.window,
+                 "band": config.options.band, "drift": config.options.drift,
+                 "parameters": dict(config.parameters)}
+    if progress is not None:
+        progress(1.0)
+    return RobustnessResult(described, runner.rows, boundaries, runner.executed, runner.reused,
+                            wallclock.perf_counter() - start)
+
+
+def _check(config: RobustnessConfig) -> None:
+    if not config.archives:
+        raise StudyError("no archives: give one .ssp per controller variant")
+    if not config.axes:
+        raise StudyError("no axes: give --axis, --scale or --steps")
+    names = [a.name for a in config.axes]
+    if len(set(names)) != len(names):
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise StudyError(f"an axis is given twice: {', '.join(twice)}")
+    if config.algorithm not in ALGORITHMS:
+        raise StudyError(f"unknown algorithm '{config.algorithm}'")
+    if not 0.0 < config.resolution < 1.0:
+        raise StudyError(f"--resolution {config.resolution:g}: must be in (0, 1), a fraction of "
+                         "the axis span")
+    stems = [Path(p).stem for p in config.archives]
+    if len(set(stems)) != len(stems):
+        raise StudyError("two archives have the same name: give each variant its own file name")
+
+
+def _axis(config: RobustnessConfig, name: str) -> Axis:
+    return next(a for a in config.axes if a.name == name)
+
+
+def _boundary_row(archive: _Archive, axis: Axis, info: dict[str, Any], brackets: dict,
+                  index: int, config: RobustnessConfig) -> dict[str, Any]:
+    """One row of boundaries.csv: the bounded interval around the nominal point."""
+    row: dict[str, Any] = {"archive": archive.name, "axis": axis.name,
+                           "nominal": archive.nominal[axis.name], "tested_low": axis.low,
+                           "tested_high": axis.high,
+                           "nominal_bounded": bool(info["nominal_bounded"])}
+    for side, end in (("lower", "low_end"), ("upper", "high_end")):
+        bracket = brackets.get((index, axis.name, side))
+        if bracket is not None:
+            bracket = bracket[2]
+            row[f"{side}_bounded"], row[f"{side}_diverged"] = bracket.bounded, bracket.diverged
+            row[side] = axis.midpoint(bracket.bounded, bracket.diverged)
+        else:  # bounded to the end of the tested range (or nothing bounded at all)
+            row[f"{side}_bounded"], row[f"{side}_diverged"] = info[end], None
+            row[side] = info[end]
+    row["islands"] = info["islands"]
+    row["resolution"] = config.resolution
+    return row
+
+
+def write_results(result: RobustnessResult, out: Path) -> list[Path]:
+    """robustness.csv (one row per run), boundaries.csv and robustness.json into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [write_table(result.runs, out / "robustness.csv"),
+             write_table(result.boundaries, out / "boundaries.csv")]
+    json_path = out / "robustness.json"
+    json_path.write_text(json.dumps(result.to_json(), indent=1) + "\n", encoding="utf-8")
+    return [*paths, json_path]
+
+
+def _interval_text(row: dict[str, Any]) -> str:
+    if not row["nominal_bounded"]:
+        return "diverged at the nominal point"
+    ends = []
+    for side in ("lower", "upper"):
+        if row[f"{side}_diverged"] is None:
+            ends.append(f"{row[side]:.4g} (end of range)")
+        else:
+            ends.append(f"{row[side]:.4g}")
+    return f"bounded over [{ends[0]}, {ends[1]}]"
+
+
+def summary_lines(result: RobustnessResult) -> list[str]:
+    """A line per archive and axis, then the counts."""
+    lines = [f"{row['archive']}, {row['axis']}: {_interval_text(row)}"
+             + (f", {row['islands']} bounded point(s) beyond" if row["islands"] else "")
+             for row in result.boundaries]
+    diverged = sum(r["verdict"] == "diverged" for r in result.runs)
+    drifting = sum(bool(r["gain_drift"]) for r in result.runs)
+    lines.append(f"{len(result.runs)} runs ({diverged} diverged, {drifting} with a drifting "
+                 f"gain); {result.executed} executed, {result.reused} reused from runs.jsonl")
+    return lines

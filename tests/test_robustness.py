@@ -1,0 +1,176 @@
+"""Robustness maps: the pure bisection and verdict functions, and a map of a real loop FMU whose
+boundary is known in closed form (tests/loop_fmu.py)."""
+
+from __future__ import annotations
+
+import math
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator.robustness import (
+    Axis,
+    Bracket,
+    RobustnessConfig,
+    VerdictOptions,
+    brackets_around,
+    narrow,
+    parse_axis,
+    parse_scale,
+    resolved,
+    run_robustness,
+    settling_time,
+    step_axis,
+    suffix_max,
+    trend,
+    verdict,
+    write_results,
+)
+from orchestrator.study import StudyError
+
+HERE = Path(__file__).resolve().parent
+
+
+# -- parsing ----------------------------------------------------------------------------------
+def test_a_range_of_integers_is_a_real_range() -> None:
+    axis = parse_axis("plant.m_tip=0:1:5")
+    assert axis.grid() == [0.0, 0.25, 0.5, 0.75, 1.0]
+
+
+def test_wide_positive_ranges_are_log_spaced() -> None:
+    axis = parse_scale("disturbance=plant.d_cos,plant.d_sin:1:100:3")
+    assert axis.references == ("plant.d_cos", "plant.d_sin")
+    assert axis.grid() == pytest.approx([1.0, 10.0, 100.0])
+    assert axis.midpoint(1.0, 100.0) == pytest.approx(10.0)
+
+
+@pytest.mark.parametrize("text", ["plant.m_tip", "m_tip=0:1", "plant.m_tip=1:0", "plant.m_tip=a:1",
+                                  "plant.m_tip=0:1:2:3"])
+def test_bad_axes_are_refused_in_one_line(text: str) -> None:
+    with pytest.raises(StudyError, match="--axis"):
+        parse_axis(text)
+
+
+def test_steps_are_an_axis() -> None:
+    axis = step_axis([0.05, 0.001, 0.01])
+    assert (axis.kind, axis.grid()) == ("step", [0.001, 0.01, 0.05])
+    with pytest.raises(StudyError, match="--steps"):
+        step_axis([0.001, -0.01])
+
+
+# -- bisection --------------------------------------------------------------------------------
+def test_brackets_around_the_nominal_point() -> None:
+    values = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+    bounded = [False, True, True, False, True, False]
+    found = brackets_around(values, bounded, nominal=2.0)
+    assert found["lower"] == Bracket(1.0, 0.0)
+    assert found["upper"] == Bracket(2.0, 3.0)
+    assert (found["low_end"], found["high_end"], found["islands"]) == (1.0, 2.0, 1)
+    open_ended = brackets_around(values[:3], [True] * 3, nominal=0.0)
+    assert open_ended["lower"] is None and open_ended["upper"] is None
+    assert brackets_around(values, [False] * 6, nominal=2.0)["nominal_bounded"] is False
+
+
+def test_bisection_converges_to_a_known_boundary() -> None:
+    axis = Axis("x", "parameter", ("c.x",), 0.0, 10.0)
+    bracket = Bracket(bounded=0.0, diverged=10.0)
+    boundary = math.pi
+    while not resolved(bracket, axis, 1e-4):
+        value = axis.midpoint(bracket.bounded, bracket.diverged)
+        bracket = narrow(bracket, value, value < boundary)
+    assert bracket.bounded <= boundary <= bracket.diverged
+    assert bracket.diverged - bracket.bounded <= 1e-3
+
+
+# -- verdicts ---------------------------------------------------------------------------------
+def _signals(time: np.ndarray, error: np.ndarray, gain: np.ndarray) -> dict[str, np.ndarray]:
+    return {"time": time, "suffix_max_e": suffix_max(error), "theta_hat": gain}
+
+
+def test_suffix_max_and_settling() -> None:
+    error = np.array([3.0, -2.0, 0.5, np.nan, 0.01, -0.001])
+    assert list(suffix_max(error)) == [np.inf, np.inf, np.inf, np.inf, 0.01, 0.001]
+    time = np.arange(6.0)
+    assert settling_time(time, suffix_max(error), 0.02) == 4.0
+    assert math.isnan(settling_time(time, suffix_max(error), 1e-4))
+
+
+def test_a_late_recovery_is_bounded_and_reported() -> None:
+    time = np.linspace(0.0, 20.0, 2001)
+    error = np.where(time < 17.0, 0.5 * np.sin(10 * time), 1e-4)
+    judged = verdict({"completed": True, "max_abs_e_window": 0.5},
+                     _signals(time, error, np.full_like(time, 5.0)), VerdictOptions(), window=5.0)
+    assert judged["verdict"] == "bounded" and judged["late_recovery"]
+    assert judged["settling_time"] == pytest.approx(17.0, abs=0.02)
+    assert not judged["gain_drift"] and judged["theta_hat_trend"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_a_drifting_gain_and_divergence() -> None:
+    time = np.linspace(0.0, 20.0, 2001)
+    gain = 5.0 + 0.5 * time           # +2.5 over the last 5 s: 20 % of 12.5
+    judged = verdict({"completed": True, "max_abs_e_window": 1e-3},
+                     _signals(time, np.full_like(time, 1e-3), gain), VerdictOptions(), window=5.0)
+    assert judged["gain_drift"] and judged["theta_hat_trend"] == pytest.approx(0.5)
+    assert trend(time, gain, 15.0) == pytest.approx(0.5)
+    worse = verdict({"completed": True, "max_abs_e_window": 1.5}, None, VerdictOptions(), 5.0)
+    failed = verdict({"completed": False, "max_abs_e_window": 0.0}, None, VerdictOptions(), 5.0)
+    assert worse["verdict"] == failed["verdict"] == "diverged"
+
+
+# -- a real loop FMU with a known boundary ------------------------------------------------------
+@pytest.fixture(scope="module")
+def loop_ssp(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """tests/loop_fmu.py built with pythonfmu (binary patched as our FMUs are) in an .ssp."""
+    from pythonfmu.builder import FmuBuilder
+
+    from orchestrator.build import patch_pythonfmu_binary
+    from orchestrator.ssp import write_ssp
+    from orchestrator.system import System
+
+    folder = tmp_path_factory.mktemp("loop")
+    built = Path(FmuBuilder.build_FMU(HERE / "loop_fmu.py", dest=folder / "raw"))
+    fmu = folder / built.name
+    with zipfile.ZipFile(built) as source, zipfile.ZipFile(fmu, "w") as target:
+        for info in source.infolist():
+            payload = source.read(info.filename)
+            if info.filename.endswith(".so"):
+                payload = patch_pythonfmu_binary(payload)
+            target.writestr(info, payload)
+    system = System(name="loop", stop_time=1.0, step_size=1e-3)
+    system.add_component("controller", fmu, {"k": 1000.0, "x0": 1.0})
+    return write_ssp(system, folder / "loop.ssp")
+
+
+def test_bisection_finds_the_loop_boundary(loop_ssp: Path, tmp_path: Path) -> None:
+    """|e| at the start of the final window [0.75, 1] s is |1 - k h|^750: it exceeds the bound
+    0.5 exactly above k_b = (1 + 0.5^(1/750)) / h, the boundary the map must bracket to its
+    resolution (0.001 of the 2000-wide axis: 2)."""
+    h, bound, n = 1e-3, 0.5, 750
+    expected = (1.0 + bound ** (1.0 / n)) / h
+    config = RobustnessConfig([loop_ssp], [parse_axis("controller.k=1000:3000:5")],
+                              resolution=0.001, options=VerdictOptions(bound=bound, window=0.25))
+    result = run_robustness(config, out=tmp_path, workers=1)
+    row = result.boundary("loop", "controller.k")
+    assert row["upper_bounded"] <= expected <= row["upper_diverged"]
+    assert row["upper_diverged"] - row["upper_bounded"] <= 2.0 + 1e-9
+    assert row["lower_diverged"] is None and row["lower"] == 1000.0
+    paths = write_results(result, tmp_path)
+    header = paths[0].read_text().splitlines()[0].split(",")
+    for column in ("archive", "axis", "value", "verdict", "rms_e", "max_abs_tau_applied",
+                   "max_theta_hat", "theta_hat_trend", "settling_time"):
+        assert column in header
+
+
+def test_a_resumed_map_reruns_only_missing_runs(loop_ssp: Path, tmp_path: Path) -> None:
+    config = RobustnessConfig([loop_ssp], [parse_axis("controller.k=1000:3000:3")],
+                              resolution=0.05, options=VerdictOptions(bound=0.5, window=0.25))
+    first = run_robustness(config, out=tmp_path, workers=1)
+    journal = tmp_path / "runs.jsonl"
+    lines = journal.read_text().splitlines(keepends=True)
+    journal.write_text("".join(lines[:-2]))
+    again = run_robustness(config, out=tmp_path, workers=1)
+    assert (again.executed, again.reused) == (2, len(lines) - 2)
+    assert [r["verdict"] for r in again.runs] == [r["verdict"] for r in first.runs]
+    assert run_robustness(config, out=tmp_path, workers=1).executed == 0
