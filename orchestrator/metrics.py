@@ -1,4 +1,4 @@
-"""Measures of control quality from recorded runs (design/controller.md section 6).
+"""Measures of control quality from recorded runs (defined in docs/controller.md).
 
 Every measure is computed on a fixed analysis grid (default 1 ms), whatever the macro step
 of the run, so that runs with different step sizes compare: tracking signals are linearly
@@ -8,6 +8,7 @@ sampled-data loop, and its total variation must not depend on the recording inte
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -42,10 +43,15 @@ METRIC_UNITS = {
 }
 
 
+def time_grid(t0: float, t_end: float, dt: float) -> np.ndarray:
+    """The grid t0 + k dt up to t_end (inclusive within rounding): the one grid builder."""
+    n = math.floor((t_end - t0) / dt * (1.0 + 1e-12) + 1e-9) + 1
+    return t0 + dt * np.arange(max(n, 0))
+
+
 def _grid(data: np.ndarray, dt: float) -> np.ndarray:
     t = data["time"]
-    n = int(np.floor((t[-1] - t[0]) / dt * (1 + 1e-12))) + 1
-    return t[0] + dt * np.arange(n)
+    return time_grid(float(t[0]), float(t[-1]), dt)
 
 
 def _linear(data: np.ndarray, name: str, grid: np.ndarray) -> np.ndarray:
@@ -65,8 +71,8 @@ def control_metrics(data: np.ndarray, transient: float = 5.0, band: float = 0.02
                         "plant", "controller", "reference")) -> ControlMetrics:
     """All measures of one run recorded with the column names of our systems.
 
-    ``transient``: the window excluded from RMS/max measures [s] (issue 5 uses the last 15 of
-    20 s). ``band``: settling band on |e| [rad]. The saturation bounds default to the extreme
+    ``transient``: the window excluded from RMS/max measures [s] (the paper's comparisons use
+    the last 15 of 20 s). ``band``: settling band on |e| [rad]. The saturation bounds default to the extreme
     values of ``plant.tau_applied`` only if given; otherwise ``saturated_time`` counts samples
     where the applied torque differs from the command (the bound was hit).
     """

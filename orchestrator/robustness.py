@@ -17,7 +17,6 @@ that do not enter a run (band, drift) can change without running again.
 from __future__ import annotations
 
 import itertools
-import json
 import math
 import time as wallclock
 from collections.abc import Callable
@@ -27,14 +26,17 @@ from typing import Any
 
 import numpy as np
 
-from orchestrator.study import (
-    ALGORITHMS,
+from orchestrator.coupling import ALGORITHMS
+from orchestrator.messages import one_line
+from orchestrator.runs import (
+    Roles,
     RunSpec,
     RunStore,
-    StudyError,
+    SetupError,
     content_digest,
     execute,
     jsonable,
+    write_json,
     write_table,
 )
 from orchestrator.system import ParameterValue
@@ -98,21 +100,21 @@ def _range(text: str, option: str) -> tuple[float, float, int]:
     """``LOW:HIGH[:N]`` -> (low, high, points); real numbers always (0:1 is a range)."""
     parts = [p.strip() for p in text.split(":")]
     if len(parts) not in (2, 3):
-        raise StudyError(f"{option}: expected LOW:HIGH or LOW:HIGH:N, got '{text}'")
+        raise SetupError(f"{option}: expected LOW:HIGH or LOW:HIGH:N, got '{text}'")
     try:
         low, high = float(parts[0]), float(parts[1])
         points = int(parts[2]) if len(parts) == 3 else DEFAULT_POINTS
     except ValueError:
-        raise StudyError(f"{option}: LOW and HIGH must be numbers and N an integer") from None
+        raise SetupError(f"{option}: LOW and HIGH must be numbers and N an integer") from None
     if not (math.isfinite(low) and math.isfinite(high)) or high < low or points < 1:
-        raise StudyError(f"{option}: need finite LOW <= HIGH and N >= 1")
+        raise SetupError(f"{option}: need finite LOW <= HIGH and N >= 1")
     return low, high, points
 
 
 def _reference(text: str, option: str) -> str:
     component, dot, variable = text.strip().partition(".")
     if not dot or not component or not variable:
-        raise StudyError(f"{option}: '{text}' is not of the form component.variable")
+        raise SetupError(f"{option}: '{text}' is not of the form component.variable")
     return text.strip()
 
 
@@ -121,7 +123,7 @@ def parse_axis(text: str) -> Axis:
     name, sep, spec = text.partition("=")
     option = f"--axis {text}"
     if not sep:
-        raise StudyError(f"{option}: expected component.variable=LOW:HIGH[:N]")
+        raise SetupError(f"{option}: expected component.variable=LOW:HIGH[:N]")
     reference = _reference(name, option)
     low, high, points = _range(spec, option)
     return Axis(reference, "parameter", (reference,), low, high, points)
@@ -133,10 +135,10 @@ def parse_scale(text: str) -> Axis:
     option = f"--scale {text}"
     references, colon, span = spec.partition(":")
     if not sep or not name.strip() or not colon:
-        raise StudyError(f"{option}: expected NAME=C.V1,C.V2:LOW:HIGH[:N]")
+        raise SetupError(f"{option}: expected NAME=C.V1,C.V2:LOW:HIGH[:N]")
     refs = tuple(_reference(r, option) for r in references.split(",") if r.strip())
     if not refs:
-        raise StudyError(f"{option}: no parameters to scale")
+        raise SetupError(f"{option}: no parameters to scale")
     low, high, points = _range(span, option)
     return Axis(name.strip(), "scale", refs, low, high, points)
 
@@ -144,7 +146,7 @@ def parse_scale(text: str) -> Axis:
 def step_axis(steps: list[float]) -> Axis:
     """The macro step as an axis; the given steps are its grid."""
     if not steps or any(not (h > 0.0 and math.isfinite(h)) for h in steps):
-        raise StudyError("--steps: give positive step sizes [s]")
+        raise SetupError("--steps: give positive step sizes [s]")
     return Axis("step", "step", (), min(steps), max(steps), len(set(steps)), tuple(steps))
 
 
@@ -284,14 +286,16 @@ def _finite_max(values: np.ndarray | None) -> float:
     return float(np.max(magnitude)) if np.all(np.isfinite(magnitude)) else math.inf
 
 
-def measures(data: np.ndarray, window_start: float, controller: str) -> tuple[dict, dict]:
+def measures(data: np.ndarray, window_start: float, roles: Roles) -> tuple[dict, dict]:
     """(record measures, stored signals) of a run's rows: RMS and max |e| over the final
     window, max |tau_applied|, |u| and theta_hat over the run; |e|'s suffix maximum and
     theta_hat every SIGNAL_DT."""
     time = np.asarray(data["time"], dtype=float)
+    controller = roles.controller
     error = _column(data, f"{controller}.e")
     if error is None:
-        error = np.asarray(data["plant.theta"], dtype=float) - np.asarray(data["reference.r"])
+        error = (np.asarray(data[f"{roles.plant}.theta"], dtype=float)
+                 - np.asarray(data[f"{roles.reference}.r"], dtype=float))
     theta_hat = _column(data, f"{controller}.theta_hat")
     theta_hat = np.zeros_like(time) if theta_hat is None else theta_hat
     after = time >= window_start - 1e-12
@@ -299,7 +303,7 @@ def measures(data: np.ndarray, window_start: float, controller: str) -> tuple[di
         rms = float(np.sqrt(np.mean(error[after] ** 2))) if after.any() else math.nan
     suffix = suffix_max(error)
     record = {"rms_e": rms, "max_abs_e_window": float(suffix[after][0]) if after.any() else math.inf,
-              "max_abs_tau_applied": _finite_max(_column(data, "plant.tau_applied")),
+              "max_abs_tau_applied": _finite_max(_column(data, f"{roles.plant}.tau_applied")),
               "max_abs_u": _finite_max(_column(data, f"{controller}.u")),
               "max_theta_hat": float(np.max(theta_hat)) if np.all(np.isfinite(theta_hat))
               else math.inf}
@@ -318,29 +322,33 @@ def measure_point(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]
     failure is in the record, and the measures cover the rows recorded up to it.
     """
     from orchestrator.master import Master
+    from orchestrator.runs import _RUN_LOCK, LOG_LINES, _materialize, captured_stderr
     from orchestrator.ssp import read_system
-    from orchestrator.study import _materialize, _one_line
 
     record: dict[str, Any] = {"key": spec.key, "status": "failed", "failure": None,
                               "message": "", "completed": False, "t_end": math.nan}
-    try:
-        system = read_system(_materialize(spec, archive))
-        for reference, value in spec.parameters:
-            system.set_parameter(reference, value)
-        result = Master(system, step_size=spec.step, algorithm=spec.algorithm).run(
-            stop_time=spec.stop_time)
-    except Exception as error:  # set-up errors: bad parameter, missing FMU, ...
-        record.update(failure="setup", message=_one_line(error))
+    result = None
+    with _RUN_LOCK, captured_stderr() as log:
+        try:
+            system = read_system(_materialize(spec, archive))
+            for reference, value in spec.parameters:
+                system.set_parameter(reference, value)
+            result = Master(system, step_size=spec.step, algorithm=spec.algorithm).run(
+                stop_time=spec.stop_time)
+        except Exception as error:  # set-up errors: bad parameter, missing FMU, ...
+            record.update(failure="setup", message=one_line(error))
+    record["log"] = log[-LOG_LINES:]
+    if result is None:
         return {"record": record, "signals": {}}
     signals: dict[str, np.ndarray] = {}
     if len(result.data) > 1:
-        found, signals = measures(result.data, spec.transient, spec.controller)
+        found, signals = measures(result.data, spec.transient, spec.roles)
         record.update(found)
         record["t_end"] = float(result.data["time"][-1])
     record["completed"] = result.error is None
     record["wall_time"] = result.wall_time
     if result.error is not None:
-        record.update(failure="fmu", message=_one_line(result.error))
+        record.update(failure="fmu", message=one_line(result.error))
     else:
         record["status"] = "ok"
     return {"record": record, "signals": signals}
@@ -356,7 +364,9 @@ class RobustnessConfig:
     step: float | None = None
     stop_time: float | None = None
     algorithm: str = "gauss-seidel"
-    controller: str = "controller"
+    plant: str | None = None
+    controller: str | None = None
+    reference: str | None = None
     resolution: float = 0.02
     options: VerdictOptions = field(default_factory=VerdictOptions)
     parameters: dict[str, ParameterValue] = field(default_factory=dict)
@@ -378,7 +388,8 @@ def _start_values(system, reference: str) -> float:
 
     component, _, variable = reference.partition(".")
     if component not in system.components:
-        raise StudyError(f"{reference}: the system has no component '{component}'")
+        raise SetupError(f"--axis/--scale {reference}: the system has no component "
+                         f"'{component}' (components: {', '.join(system.components)})")
     bound = system.components[component].parameters
     if variable in bound:
         return float(bound[variable])
@@ -386,34 +397,37 @@ def _start_values(system, reference: str) -> float:
     for scalar in description.modelVariables:
         if scalar.name == variable and scalar.start is not None:
             return float(scalar.start)
-    raise StudyError(f"{reference}: no such parameter with a start value")
+    raise SetupError(f"--axis/--scale {reference}: '{component}' has no parameter "
+                     f"'{variable}' with a start value")
 
 
 def _describe_archive(path: Path, config: RobustnessConfig) -> _Archive:
     from orchestrator.ssp import read_system
 
     if not path.exists():
-        raise StudyError(f"{path}: no such file or folder")
+        raise SetupError(f"{path}: no such file or folder")
     system = read_system(path)
     for reference, value in config.parameters.items():
         system.set_parameter(reference, value)
     step = config.step if config.step is not None else system.step_size
     stop = config.stop_time if config.stop_time is not None else system.stop_time
     if step is None or not step > 0:
-        raise StudyError(f"{path.name}: no step: give --step or set it in the system")
+        raise SetupError(f"{path.name}: no step: give --step or set it in the system")
     if stop is None or not stop > system.start_time:
-        raise StudyError(f"{path.name}: no stop time: give --stop-time or set the DefaultExperiment")
+        raise SetupError(f"{path.name}: no stop time: give --stop-time or set the DefaultExperiment")
     duration = stop - system.start_time
     window = config.options.window_for(duration)
     if not 0.0 < window <= duration:
-        raise StudyError(f"--window {window:g}: must be in (0, {duration:g}] s")
+        raise SetupError(f"--window {window:g}: must be in (0, {duration:g}] s")
     values = {ref: _start_values(system, ref) for axis in config.axes for ref in axis.references}
     nominal = {axis.name: (float(step) if axis.kind == "step" else 1.0 if axis.kind == "scale"
                            else values[axis.references[0]]) for axis in config.axes}
     base = RunSpec(ssp=str(path.resolve()), ssp_digest=content_digest(path),
                    algorithm=config.algorithm, step=float(step), stop_time=float(stop),
                    transient=float(stop - window), bound=float(config.options.bound),
-                   controller=config.controller,
+                   roles=Roles.for_system(system, plant=config.plant,
+                                          controller=config.controller,
+                                          reference=config.reference),
                    parameters=tuple(sorted(config.parameters.items())))
     return _Archive(path.stem, base, nominal, values)
 
@@ -456,9 +470,9 @@ class _Runner:
     """Executes batches of points through the run machinery and keeps their rows."""
 
     def __init__(self, config: RobustnessConfig, store: RunStore, executor, workers,
-                 progress: Callable[[float], None] | None) -> None:
+                 progress: Callable[[float], None] | None, on_record=None) -> None:
         self.config, self.store, self.executor, self.workers = config, store, executor, workers
-        self.progress = progress
+        self.progress, self.on_record = progress, on_record
         self.rows: list[dict[str, Any]] = []
         self.executed = self.reused = 0
         self.done = 0
@@ -473,7 +487,7 @@ class _Runner:
                 self.progress(min(1.0, (self.done + fraction * len(specs)) / self.expected))
 
         batch = execute(specs, self.store, executor=self.executor, workers=self.workers,
-                        progress=report, task=measure_point)
+                        progress=report, on_record=self.on_record, task=measure_point)
         self.executed += batch.executed
         self.reused += batch.reused
         self.done += len(specs)
@@ -536,12 +550,17 @@ def _bisect(runner: _Runner, brackets: dict[tuple[int, str, str], tuple], resolu
 
 def run_robustness(config: RobustnessConfig, out: Path | None = None, executor=None,
                    workers: int | None = None,
-                   progress: Callable[[float], None] | None = None) -> RobustnessResult:
-    """Run (or resume, from ``out``/runs.jsonl) the maps and locate every boundary."""
+                   progress: Callable[[float], None] | None = None,
+                   on_record: Callable[[RunSpec, dict[str, Any]], None] | None = None
+                   ) -> RobustnessResult:
+    """Run (or resume, from ``out``/runs.jsonl) the maps and locate every boundary.
+
+    ``progress``: called with the done fraction; ``on_record``: with each new run's spec and
+    record (as orchestrator.runs.execute does)."""
     start = wallclock.perf_counter()
     _check(config)
     archives = [_describe_archive(Path(p), config) for p in config.archives]
-    runner = _Runner(config, RunStore(out), executor, workers, progress)
+    runner = _Runner(config, RunStore(out), executor, workers, progress, on_record)
     points = _grid_points(archives, config.axes)
     runner.expected = len(points) + sum(2 * _rounds_needed(axis, config.resolution)
                                         for axis in config.axes) * len(archives)
@@ -574,21 +593,21 @@ def run_robustness(config: RobustnessConfig, out: Path | None = None, executor=N
 
 def _check(config: RobustnessConfig) -> None:
     if not config.archives:
-        raise StudyError("no archives: give one .ssp per controller variant")
+        raise SetupError("no archives: give one .ssp per controller variant")
     if not config.axes:
-        raise StudyError("no axes: give --axis, --scale or --steps")
+        raise SetupError("no axes: give --axis, --scale or --steps")
     names = [a.name for a in config.axes]
     if len(set(names)) != len(names):
         twice = sorted({n for n in names if names.count(n) > 1})
-        raise StudyError(f"an axis is given twice: {', '.join(twice)}")
+        raise SetupError(f"an axis is given twice: {', '.join(twice)}")
     if config.algorithm not in ALGORITHMS:
-        raise StudyError(f"unknown algorithm '{config.algorithm}'")
+        raise SetupError(f"unknown algorithm '{config.algorithm}'")
     if not 0.0 < config.resolution < 1.0:
-        raise StudyError(f"--resolution {config.resolution:g}: must be in (0, 1), a fraction of "
+        raise SetupError(f"--resolution {config.resolution:g}: must be in (0, 1), a fraction of "
                          "the axis span")
     stems = [Path(p).stem for p in config.archives]
     if len(set(stems)) != len(stems):
-        raise StudyError("two archives have the same name: give each variant its own file name")
+        raise SetupError("two archives have the same name: give each variant its own file name")
 
 
 def _axis(config: RobustnessConfig, name: str) -> Axis:
@@ -622,9 +641,7 @@ def write_results(result: RobustnessResult, out: Path) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     paths = [write_table(result.runs, out / "robustness.csv"),
              write_table(result.boundaries, out / "boundaries.csv")]
-    json_path = out / "robustness.json"
-    json_path.write_text(json.dumps(result.to_json(), indent=1) + "\n", encoding="utf-8")
-    return [*paths, json_path]
+    return [*paths, write_json(result.to_json(), out / "robustness.json")]
 
 
 def _interval_text(row: dict[str, Any]) -> str:

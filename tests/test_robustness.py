@@ -28,9 +28,12 @@ from orchestrator.robustness import (
     verdict,
     write_results,
 )
-from orchestrator.study import StudyError
+from orchestrator.runs import SetupError as StudyError
 
 HERE = Path(__file__).resolve().parent
+
+#: The loop FMU is the whole closed loop: it plays every role (its e is the error).
+LOOP_ROLES = {"plant": "controller", "reference": "controller"}
 
 
 # -- parsing ----------------------------------------------------------------------------------
@@ -150,7 +153,8 @@ def test_bisection_finds_the_loop_boundary(loop_ssp: Path, tmp_path: Path) -> No
     h, bound, n = 1e-3, 0.5, 750
     expected = (1.0 + bound ** (1.0 / n)) / h
     config = RobustnessConfig([loop_ssp], [parse_axis("controller.k=1000:3000:5")],
-                              resolution=0.001, options=VerdictOptions(bound=bound, window=0.25))
+                              resolution=0.001, options=VerdictOptions(bound=bound, window=0.25),
+                              **LOOP_ROLES)
     result = run_robustness(config, out=tmp_path, workers=1)
     row = result.boundary("loop", "controller.k")
     assert row["upper_bounded"] <= expected <= row["upper_diverged"]
@@ -165,7 +169,8 @@ def test_bisection_finds_the_loop_boundary(loop_ssp: Path, tmp_path: Path) -> No
 
 def test_a_resumed_map_reruns_only_missing_runs(loop_ssp: Path, tmp_path: Path) -> None:
     config = RobustnessConfig([loop_ssp], [parse_axis("controller.k=1000:3000:3")],
-                              resolution=0.05, options=VerdictOptions(bound=0.5, window=0.25))
+                              resolution=0.05, options=VerdictOptions(bound=0.5, window=0.25),
+                              **LOOP_ROLES)
     first = run_robustness(config, out=tmp_path, workers=1)
     journal = tmp_path / "runs.jsonl"
     lines = journal.read_text().splitlines(keepends=True)
