@@ -1,23 +1,29 @@
 """Build the FMUs with pythonfmu and complete their modelDescription.xml.
 
 pythonfmu 0.7.0 writes no units, no UnitDefinitions, no output dependencies, no
-InitialUnknowns and no DefaultExperiment; ``fmpy validate`` then fails (design/toolchain.md).
-This module stages each FMU's sources (adapter, pure modules, and the shared glue under an
-FMU-specific name), lets pythonfmu build the archive, and rewrites modelDescription.xml from
-the adapter's own ``VARIABLES`` table, so that names, units and descriptions are declared once.
+InitialUnknowns and no DefaultExperiment; ``fmpy validate`` then fails (docs/hosting.md).
+This module stages each FMU's sources (adapter, pure modules, and the shared modules of
+fmus/common under FMU-specific names), lets pythonfmu build the archive, and rewrites
+modelDescription.xml from the adapter's own ``VARIABLES`` table, so that names, units and
+descriptions are declared once.
 """
 
 from __future__ import annotations
 
+import ast
+import importlib
 import importlib.util
+import math
+import re
 import shutil
-import struct
 import sys
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree as ET
+
+from orchestrator.pythonfmu_patch import patch_fmu_entries
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 FMU_SOURCES = REPO_ROOT / "fmus"
@@ -39,11 +45,16 @@ class FmuSpec:
         """The name the shared glue gets inside this FMU."""
         return f"flexcosim_{self.folder}_glue"
 
+    @property
+    def parameters_module(self) -> str:
+        """The name the shared parameter declarations get inside this FMU."""
+        return f"flexcosim_{self.folder}_parameters"
+
 
 FMU_SPECS: tuple[FmuSpec, ...] = (
     FmuSpec("FlexibleLinkPlant", "plant", "flexlink_plant_fmu.py", ("flexlink_dynamics.py",)),
     FmuSpec("NesoAtsmcController", "controller", "neso_atsmc_controller_fmu.py",
-            ("neso_observer.py", "neso_atsmc_laws.py")),
+            ("neso_observer.py", "neso_control_laws.py", "neso_atsmc_laws.py")),
     FmuSpec("ReferenceGenerator", "reference", "reference_generator_fmu.py",
             ("reference_trajectories.py",)),
 )
@@ -73,6 +84,7 @@ UNIT_DEFINITIONS: dict[str, dict[str, int] | None] = {
     "N.m/(rad.s)": {"kg": 1, "m": 2, "s": -3, "rad": -1},
     "1/s2": {"s": -2},
     "1/s3": {"s": -3},
+    "s2": {"s": 2},
     # Gains of the super-twisting law multiply |s|^(1/2): FMI 2.0 base-unit exponents are
     # integers, so these units are declared by name only (no BaseUnit).
     "rad^0.5/s": None,
@@ -83,6 +95,27 @@ UNIT_DEFINITIONS: dict[str, dict[str, int] | None] = {
 
 class BuildError(RuntimeError):
     """A build step failed; the message says which FMU and why."""
+
+
+def source_module(folder: str, name: str) -> object:
+    """Import a pure module of fmus/<folder> without leaving it (or its imports) in sys.modules.
+
+    The FMUs loaded later in this process import their own copies of these modules.
+    """
+    before = set(sys.modules)
+    paths = [str(FMU_SOURCES / folder), str(FMU_SOURCES / "common")]
+    sys.path[:0] = paths
+    try:
+        return importlib.import_module(name)
+    finally:
+        del sys.path[:len(paths)]
+        for added in set(sys.modules) - before:
+            del sys.modules[added]
+
+
+def _start_text(value: object, fmi_type: str) -> str:
+    """A start attribute that the FMU reads back as exactly ``value`` (fmus/common)."""
+    return source_module("common", "flexcosim_parameters").start_text(value, fmi_type)
 
 
 def _load_adapter_class(stage: Path, spec: FmuSpec) -> type:
@@ -98,6 +131,41 @@ def _load_adapter_class(stage: Path, spec: FmuSpec) -> type:
     return getattr(module, spec.model_name)
 
 
+#: Write the selectors (law, observer, integrator, shape, ...) as FMI Enumerations with their
+#: items. Off: libcosim and ecos ignore Enumeration variables ("FMI 2.0 Enumeration variable
+#: type not supported, variable ... will be ignored"), so these hosts could no longer select
+#: a law; the selectors are Integers with min/max and the items in their description.
+SELECTORS_AS_ENUMERATIONS = False
+
+
+def _bound(value: float, open_end: bool, inward: float, integral: bool) -> str:
+    """An FMI min/max attribute (closed): an open end is the nearest value inside."""
+    if integral:
+        return str(int(value))
+    return repr(math.nextafter(float(value), inward) if open_end else float(value))
+
+
+def _declare_range(type_element: ET.Element, parameter: object, spec: FmuSpec,
+                   type_definitions: ET.Element) -> None:
+    """min/max of a declared parameter; an Enumeration gets its items as a SimpleType."""
+    if parameter.type == "Boolean":
+        return
+    if parameter.type == "Enumeration" and SELECTORS_AS_ENUMERATIONS:
+        type_name = f"{spec.model_name}.{parameter.name}"
+        simple = ET.SubElement(type_definitions, "SimpleType", name=type_name)
+        enumeration = ET.SubElement(simple, "Enumeration")
+        for value, (item, text) in enumerate(parameter.items, start=1):
+            ET.SubElement(enumeration, "Item", name=item, value=str(value), description=text)
+        type_element.tag = "Enumeration"
+        type_element.set("declaredType", type_name)
+        return
+    integral = parameter.type in ("Integer", "Enumeration")
+    if math.isfinite(parameter.minimum):
+        type_element.set("min", _bound(parameter.minimum, parameter.min_open, math.inf, integral))
+    if math.isfinite(parameter.maximum):
+        type_element.set("max", _bound(parameter.maximum, parameter.max_open, -math.inf, integral))
+
+
 def complete_model_description(xml_text: bytes, variables: tuple, spec: FmuSpec) -> bytes:
     """Add units, descriptions, ModelStructure and DefaultExperiment to pythonfmu's XML."""
     root = ET.fromstring(xml_text)
@@ -106,15 +174,19 @@ def complete_model_description(xml_text: bytes, variables: tuple, spec: FmuSpec)
     scalar_variables = list(model_variables)
     index_of = {}
     used_units = set()
+    type_definitions = ET.Element("TypeDefinitions")
     for index, element in enumerate(scalar_variables, start=1):
         name = element.get("name")
         declared = by_name[name]
         index_of[name] = index
         element.set("description", declared.description)
         type_element = element[0]
-        if type_element.tag == "Real":
+        if type_element.tag == "Real" and declared.unit:
             type_element.set("unit", declared.unit)
             used_units.add(declared.unit)
+        if declared.parameter is not None:
+            _declare_range(type_element, declared.parameter, spec, type_definitions)
+            type_element.set("start", _start_text(declared.start, type_element.tag))
     # UnitDefinitions come first among the children of fmiModelDescription (FMI 2.0 schema).
     unit_definitions = ET.Element("UnitDefinitions")
     for unit in sorted(used_units):
@@ -126,6 +198,8 @@ def complete_model_description(xml_text: bytes, variables: tuple, spec: FmuSpec)
             ET.SubElement(unit_element, "BaseUnit", {k: str(v) for k, v in exponents.items()})
     co_simulation = root.find("CoSimulation")
     root.insert(list(root).index(co_simulation) + 1, unit_definitions)
+    if len(type_definitions):  # TypeDefinitions follow UnitDefinitions
+        root.insert(list(root).index(unit_definitions) + 1, type_definitions)
     # DefaultExperiment goes after LogCategories, before ModelVariables.
     old = root.find("DefaultExperiment")
     if old is not None:
@@ -154,23 +228,34 @@ def complete_model_description(xml_text: bytes, variables: tuple, spec: FmuSpec)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 
 
+_SHARED_PARAMETERS_IMPORT = re.compile(r"^(\s*(?:import|from)\s+)flexcosim_parameters\b", re.M)
+
+
+def _stage_module(source: Path, target: Path, spec: FmuSpec) -> Path:
+    """Copy one module into the stage, importing the shared parameters under this FMU's name."""
+    text = _SHARED_PARAMETERS_IMPORT.sub(rf"\g<1>{spec.parameters_module}", source.read_text())
+    target.write_text(text)
+    return target
+
+
 def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
     """Build one FMU into ``out_dir`` and return its path."""
     from pythonfmu.builder import FmuBuilder
 
     source = FMU_SOURCES / spec.folder
+    common = FMU_SOURCES / "common"
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"flexcosim_{spec.folder}_") as tmp:
         stage = Path(tmp)
-        shutil.copy2(source / spec.adapter, stage / spec.adapter)
-        project_files = []
-        for module in spec.pure_modules:
-            shutil.copy2(source / module, stage / module)
-            project_files.append(stage / module)
-        glue = stage / f"{spec.glue_module}.py"
-        shutil.copy2(FMU_SOURCES / "common" / "fmu_glue.py", glue)
-        project_files.append(glue)
+        _stage_module(source / spec.adapter, stage / spec.adapter, spec)
+        project_files = [_stage_module(source / module, stage / module, spec)
+                         for module in spec.pure_modules]
+        project_files.append(_stage_module(common / "fmu_glue.py",
+                                           stage / f"{spec.glue_module}.py", spec))
+        project_files.append(_stage_module(common / "flexcosim_parameters.py",
+                                           stage / f"{spec.parameters_module}.py", spec))
         adapter_class = _load_adapter_class(stage, spec)
+        documentation = _documentation(adapter_class, spec)
         fmu_path = FmuBuilder.build_FMU(
             stage / spec.adapter,
             dest=out_dir / f"{spec.model_name}.fmu",
@@ -178,76 +263,53 @@ def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
             canGetAndSetFMUstate=True,
             canSerializeFMUstate=True,
         )
-        sys.modules.pop(Path(spec.adapter).stem, None)
+        for module in (Path(spec.adapter).stem, *(Path(m).stem for m in spec.pure_modules),
+                       spec.glue_module, spec.parameters_module):
+            sys.modules.pop(module, None)
     _rewrite_model_description(Path(fmu_path), adapter_class.VARIABLES, spec)
+    _add_entries(Path(fmu_path), documentation)
     return Path(fmu_path)
 
 
-def elf_symbol_offset(image: bytes, name: bytes) -> int:
-    """File offset of the code of symbol ``name`` in a 64-bit little-endian ELF image."""
-    if image[:4] != b"\x7fELF" or image[4] != 2 or image[5] != 1:
-        raise BuildError("not a 64-bit little-endian ELF file")
-    (section_table,) = struct.unpack_from("<Q", image, 0x28)
-    entry_size, count, _ = struct.unpack_from("<HHH", image, 0x3A)
-    sections = [struct.unpack_from("<IIQQQQIIQQ", image, section_table + i * entry_size)
-                for i in range(count)]
-    for _, kind, _, _, offset, size, link, _, _, sym_size in sections:
-        if kind not in (2, 11):  # SHT_SYMTAB, SHT_DYNSYM
-            continue
-        strings = sections[link][4]
-        for j in range(size // sym_size):
-            st_name, _, _, st_shndx, st_value, _ = struct.unpack_from(
-                "<IBBHQQ", image, offset + j * sym_size)
-            start = strings + st_name
-            if image[start:image.index(b"\0", start)] == name and st_value and st_shndx:
-                home = sections[st_shndx]
-                return st_value - home[3] + home[4]
-    raise BuildError(f"symbol {name.decode()} not found")
+def _documentation(adapter_class: type, spec: FmuSpec) -> dict[str, bytes]:
+    """documentation/index.html and model.png of an FMU, from its adapter's tables."""
+    from orchestrator.fmu_documentation import index_html, model_png
+
+    source = (FMU_SOURCES / spec.folder / spec.adapter).read_text()
+    summary = ast.get_docstring(ast.parse(source)) or ""
+    page = index_html(spec.model_name, adapter_class.description, summary, adapter_class.VARIABLES)
+    return {"documentation/index.html": page.encode("utf-8"),
+            "model.png": model_png(spec.model_name, adapter_class.VARIABLES)}
 
 
-#: endbr64 (kept: _dl_fini calls the function indirectly) followed by ret.
-_RETURN_AT_ONCE = bytes.fromhex("f30f1efac3")
-
-
-def patch_pythonfmu_binary(image: bytes) -> bytes:
-    """Disable pythonfmu 0.7.0's ``finalizePythonInterpreter`` in its Linux binary.
-
-    Measured with valgrind on this project's FMUs: at process exit (or at dlclose) the
-    binary's static destructor releases the shared_ptr holding its interpreter state, then
-    its ELF fini function ``finalizePythonInterpreter`` releases the same shared_ptr again,
-    reading and decrementing a freed control block ("Invalid read of size 4 ... 8 bytes
-    inside a block of size 128 free'd"). Depending on what reused that memory, the host then
-    aborts at exit ("corrupted double-linked list"). The function only resets that
-    shared_ptr, which the static destructor does anyway, so making it return at once leaves
-    a single, correct release. The patch keeps the function's endbr64 landing pad.
-    """
-    offset = elf_symbol_offset(image, b"finalizePythonInterpreter")
-    if image[offset:offset + 4] != _RETURN_AT_ONCE[:4]:
-        raise BuildError("unexpected code at finalizePythonInterpreter: pythonfmu changed?")
-    if image[offset:offset + 5] == _RETURN_AT_ONCE:
-        return image
-    return image[:offset] + _RETURN_AT_ONCE + image[offset + 5:]
+def _add_entries(fmu_path: Path, entries: dict[str, bytes]) -> None:
+    """Append files to a built FMU (a zip archive)."""
+    with zipfile.ZipFile(fmu_path, "a", zipfile.ZIP_DEFLATED) as archive:
+        for name, payload in entries.items():
+            archive.writestr(name, payload)
 
 
 def _rewrite_model_description(fmu_path: Path, variables: tuple, spec: FmuSpec) -> None:
-    """Complete modelDescription.xml and patch the Linux binary inside a built FMU."""
+    """Complete modelDescription.xml and apply orchestrator.pythonfmu_patch to a built FMU."""
     with zipfile.ZipFile(fmu_path) as archive:
         entries = [(info, archive.read(info.filename)) for info in archive.infolist()]
+    entries = patch_fmu_entries(entries, spec.model_name)
     tmp_path = fmu_path.with_suffix(".fmu.tmp")
     with zipfile.ZipFile(tmp_path, "w", zipfile.ZIP_DEFLATED) as archive:
         for info, payload in entries:
             if info.filename == "modelDescription.xml":
                 payload = complete_model_description(payload, variables, spec)
-            elif info.filename == f"binaries/linux64/{spec.model_name}.so":
-                payload = patch_pythonfmu_binary(payload)
             archive.writestr(info.filename, payload)
     tmp_path.replace(fmu_path)
 
 
 SSP_SOURCES = REPO_ROOT / "ssp"
 
-#: law number -> archive suffix (interfaces.md: example1-atsmc.ssp, example1-cf-atsmc.ssp, ...)
-LAW_SUFFIXES = {1: "atsmc", 2: "cf-atsmc", 3: "astsmc", 4: "ladrc", 5: "pid"}
+
+#: law number -> archive suffix (example1-atsmc.ssp, example1-cf-atsmc.ssp, ...), from the
+#: controller's law registry.
+LAW_SUFFIXES: dict[int, str] = {law.number: law.suffix
+                                for law in source_module("controller", "neso_control_laws").LAWS}
 
 #: example -> the parameter sets of ssp/ bound to each component
 EXAMPLE_PARAMETER_SETS = {
@@ -263,13 +325,44 @@ def ssp_name(example: int, law: int) -> str:
     return f"example{example}-{LAW_SUFFIXES[law]}.ssp"
 
 
+def with_start_values(fmu: Path, target: Path, values: dict) -> Path:
+    """A copy of ``fmu`` at ``target`` whose parameters start from ``values``.
+
+    Only the start attributes of modelDescription.xml change: the FMU's glue takes its
+    parameters' values from there, so a host that applies no parameter bindings (FMPy's
+    simulate_ssp, say) runs with ``values`` too.
+    """
+    with zipfile.ZipFile(fmu) as archive:
+        entries = [(info, archive.read(info.filename)) for info in archive.infolist()]
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as archive:
+        for info, payload in entries:
+            if info.filename == "modelDescription.xml":
+                payload = _replace_starts(payload, values, fmu.name)
+            archive.writestr(info, payload)
+    return target
+
+
+def _replace_starts(xml_text: bytes, values: dict, fmu_name: str) -> bytes:
+    root = ET.fromstring(xml_text)
+    elements = {element.get("name"): element for element in root.iter("ScalarVariable")}
+    for name, value in values.items():
+        element = elements.get(name)
+        if element is None or element.get("causality") != "parameter":
+            raise BuildError(f"{fmu_name}: no parameter '{name}' to start from {value!r}")
+        element[0].set("start", _start_text(value, element[0].tag))
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
+
+
 def build_systems(out: Path, fmu_dir: Path) -> list[Path]:
     """One .ssp archive per paper example and law, from ssp/closed-loop.ssd and the .ssv sets.
 
     The template is read with the built FMUs beside it (so that its connectors are checked
     against the FMUs' interfaces), each scenario's parameter sets are bound to the components
     and the law is selected; orchestrator.ssp writes the archive (FMUs in resources/, one
-    .ssv per component, every set named "default").
+    .ssv per component, every set named "default"). Each archive's FMUs are copies that start
+    from the archive's parameter values (``with_start_values``), for the hosts that ignore
+    the bindings.
     """
     from orchestrator.ssp import read_ssv, read_system, write_ssp
 
@@ -288,6 +381,10 @@ def build_systems(out: Path, fmu_dir: Path) -> list[Path]:
                 for component, ssv in sets.items():
                     system.components[component].parameters.update(read_ssv(SSP_SOURCES / ssv))
                 system.components["controller"].parameters["law"] = law
+                copies = stage / system.name
+                for component in system.components.values():
+                    component.fmu = with_start_values(component.fmu, copies / component.fmu.name,
+                                                      component.parameters)
                 written.append(write_ssp(system, out / ssp_name(example, law)))
     return written
 

@@ -9,7 +9,6 @@ import json
 from pathlib import Path
 
 import pytest
-
 from golden_cases import CASES, GOLDEN_FILE, run_case
 
 GOLDEN = json.loads(GOLDEN_FILE.read_text())

@@ -1,48 +1,42 @@
 """FMI glue shared by every flexcosim FMU: variables from one table, checks, state, errors.
 
-The equations live in each FMU's pure modules; this module is the thin layer between them and
-pythonfmu's ``Fmi2Slave``, written once. ``flexcosim build`` ships it inside each FMU under a
-name of that FMU's own (``flexcosim_<folder>_glue.py``, e.g. ``flexcosim_plant_glue``): all
-pythonfmu FMUs in one process share one interpreter, so two FMUs carrying a module of the same
-name would collide (design/toolchain.md). The adapters import it under that name.
+The thin layer between an FMU's pure modules and pythonfmu's ``Fmi2Slave``, written once. It
+registers the adapter's variables and its declared parameters (flexcosim_parameters), takes
+the parameters' start values from the FMU's own modelDescription.xml, checks the parameters
+when initialisation ends, refuses misuse (a fixed parameter set afterwards, a doStep at
+another time or too small to advance it, non-finite inputs), computes outputs lazily (an
+input setter marks them stale, an output getter refreshes them once), saves and restores the
+whole state, and reports every error through ``fail`` (docs/hosting.md). ``flexcosim
+build`` ships it inside each FMU as ``flexcosim_<folder>_glue``: all pythonfmu FMUs in one
+process share one interpreter, so the name is FMU-specific.
 
-What the glue does for an adapter that declares ``VARIABLES`` and implements four hooks:
-
-- registers every variable (value references follow the table's order) with getters and
-  setters; the build reads the same table for units, descriptions and ModelStructure, so each
-  fact is declared once;
-- validates every parameter when initialisation ends; a bad one is logged at fmi2Error,
-  naming the parameter and its allowed range, and the call fails;
-- rejects a NaN or infinite input at a step with a message naming the FMU, the instance, the
-  variable and the time;
-- computes outputs lazily: a setter of an input marks them stale, a getter of an output
-  refreshes them once, so direct-feedthrough outputs always reflect the current inputs;
-- saves and restores the whole internal state (fmi2GetFMUstate/SetFMUstate, serialisable).
-
-pythonfmu 0.7.0 turns every Python exception into ``fmi2Fatal`` (its C++ wrapper has no way to
-return ``fmi2Error`` from Python), so the failing call returns fmi2Fatal after our fmi2Error log
-message; the host process keeps running and other instances are unaffected. pythonfmu also
-forwards log messages only to hosts that turned logging on, so ``fail`` writes the message to
-standard error as well. (pythonfmu's binary has a double release at exit that can abort the
-host; flexcosim build patches it: see orchestrator.build.patch_pythonfmu_binary.)
+A failing call raises an exception; the binary as flexcosim build patches it
+(orchestrator.pythonfmu_patch) returns it to the host as fmi2Error and keeps the instance
+intact. After a non-recoverable failure (a step that stopped half-way) doStep is refused
+until the host restores a state (fmi2SetFMUstate) or resets the instance. pythonfmu forwards
+log messages only to hosts that turned logging on, so ``fail`` writes them to stderr as well.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import sys
 from typing import Any
+from xml.etree import ElementTree
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+import flexcosim_parameters as declared
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 
 class Variable:
     """One FMI variable of a flexcosim FMU: the single declaration of its name and meaning.
 
-    ``kind``: "Real" or "Integer". ``causality``: parameter, calculatedParameter, input, output
-    or local. ``depends_on`` (outputs only): the names of the inputs the output depends on
-    directly (direct feedthrough); an empty tuple means it depends on the state only.
+    ``kind``: "Real", "Integer" or "Boolean" (the pythonfmu type). ``causality``: parameter,
+    calculatedParameter, input, output or local. ``depends_on`` (outputs only): the inputs the
+    output depends on directly (direct feedthrough). ``parameter``: the declaration of a
+    parameter (type, range, enumeration items), which the build writes to modelDescription.xml.
     """
 
     __slots__ = (
@@ -51,6 +45,7 @@ class Variable:
         "description",
         "kind",
         "name",
+        "parameter",
         "start",
         "unit",
         "variability",
@@ -66,8 +61,10 @@ class Variable:
         kind: str = "Real",
         variability: str | None = None,
         depends_on: tuple[str, ...] = (),
+        parameter: declared.Parameter | None = None,
     ) -> None:
         self.name = name
+        self.parameter = parameter
         self.kind = kind
         self.causality = causality
         if variability is None:
@@ -84,6 +81,25 @@ class Variable:
         self.start = start
         self.depends_on = depends_on
 
+
+def parameter_variables(parameters: tuple[declared.Parameter, ...]) -> tuple[Variable, ...]:
+    """The FMI variables of declared parameters (an Enumeration is set as an Integer)."""
+    kinds = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
+    variables = []
+    for p in parameters:
+        kind = kinds[p.type]
+        start = float(p.default) if kind == "Real" else bool(p.default) if kind == "Boolean" \
+            else int(p.default)
+        variables.append(Variable(p.name, "parameter", p.unit if kind == "Real" else "",
+                                  p.description, start, kind=kind, parameter=p))
+    return tuple(variables)
+
+
+#: A doStep must start at the FMU's time within this fraction of max(|t|, h) (rounding of the
+#: host's time arithmetic).
+COMMUNICATION_POINT_TOLERANCE = 1e-9
+
+_VARIABLE_CLASSES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 
 _CAUSALITY = {
     "parameter": Fmi2Causality.parameter,
@@ -103,9 +119,10 @@ _VARIABILITY = {
 class FlexcosimSlave(Fmi2Slave):
     """Base of the flexcosim FMU adapters.
 
-    Subclasses set ``VARIABLES`` (a tuple of ``Variable``) and implement:
+    Subclasses set ``VARIABLES`` (a tuple of ``Variable``, the parameters' from
+    ``parameter_variables``), ``PARAMETERS`` and ``PARAMETER_RULES`` (the declarations the
+    parameter values are checked against when initialisation ends) and implement:
 
-    - ``check_parameters(values) -> list[str]``: problems with the parameter values;
     - ``start_model(values)``: build the model and its initial state from valid parameters;
     - ``compute_outputs(time) -> sequence``: every output (and calculated parameter) for the
       current state and inputs, in the order they are declared in ``VARIABLES``;
@@ -116,10 +133,19 @@ class FlexcosimSlave(Fmi2Slave):
     setters); outputs are stored in ``self.output_values`` (a tuple in ``output_order``).
     """
 
+    author = "flexcosim"
+    license = "MIT"
+    copyright = "Copyright (c) 2026 the flexcosim authors"
+    version = "0.1.0"
+
     VARIABLES: tuple[Variable, ...] = ()
+    PARAMETERS: tuple[declared.Parameter, ...] = ()
+    PARAMETER_RULES: tuple[declared.CrossRule, ...] = ()
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
+        self._leave_sys_path()
+        self.failure: str | None = None  # the message of a non-recoverable failure
         self.parameter_names = tuple(
             v.name for v in self.VARIABLES if v.causality == "parameter"
         )
@@ -133,6 +159,7 @@ class FlexcosimSlave(Fmi2Slave):
             v.name for v in self.VARIABLES if v.causality in ("output", "calculatedParameter"))
         for var in self.VARIABLES:
             self.register_declared(var)
+        self.apply_declared_starts()
         self._index_real_variables()
 
     # -- registration ----------------------------------------------------------------------
@@ -146,7 +173,9 @@ class FlexcosimSlave(Fmi2Slave):
             def getter(name: str = name) -> Any:
                 return self.__dict__[name]
 
-            def setter(value: Any, name: str = name) -> None:
+            def setter(value: Any, name: str = name, fixed: bool = causality == "parameter") -> None:
+                if fixed and self.model_started:
+                    self.refuse_fixed_parameter(name)
                 self.__dict__[name] = value
                 self.outputs_stale = True
 
@@ -160,7 +189,7 @@ class FlexcosimSlave(Fmi2Slave):
                 return self.output_values[position]
 
             setter = None
-        cls = Real if var.kind == "Real" else Integer
+        cls = _VARIABLE_CLASSES[var.kind]
         options: dict[str, Any] = {
             "causality": _CAUSALITY[causality],
             "variability": _VARIABILITY[var.variability],
@@ -172,11 +201,35 @@ class FlexcosimSlave(Fmi2Slave):
             options["initial"] = Fmi2Initial.calculated
         self.register_variable(cls(name, **options), nested=False)
 
+    def apply_declared_starts(self) -> None:
+        """Parameters start from the start attributes of this FMU's own modelDescription.xml.
+
+        An archive's copy of the FMU declares the archive's values there (flexcosim build), so
+        a host that applies no parameter bindings runs the archive's system, and the values the
+        FMU uses when nobody sets them are always the ones it declares.
+        """
+        if not self.resources:
+            return
+        path = os.path.join(os.path.dirname(os.path.abspath(self.resources)), "modelDescription.xml")
+        if not os.path.isfile(path):
+            return
+        kinds = {v.name: v.kind for v in self.VARIABLES if v.causality == "parameter"}
+        for element in ElementTree.parse(path).getroot().iter("ScalarVariable"):
+            name = element.get("name")
+            start = element[0].get("start") if name in kinds and len(element) else None
+            if start is not None:
+                self.__dict__[name] = declared.parse_start(start, kinds[name])
+
     # -- the per-step FMI calls, faster than pythonfmu's generic loops --------------------------
     def _index_real_variables(self) -> None:
-        """Tables of the fast get/set path: value reference -> Real value, output names."""
+        """Tables of the fast get/set path: value reference -> Real value, output names.
+
+        ``_settable_reals`` is the table of the current mode: inputs and parameters until
+        initialisation ends, the inputs only after (fixed parameters are refused then).
+        """
         self._real_values: dict[int, float] = {}
-        self._settable_reals: dict[int, str] = {}
+        self._real_inputs_and_parameters: dict[int, str] = {}
+        self._real_inputs: dict[int, str] = {}
         self._output_references: list[int] = []  # value references in output_order
         for variable in self.vars.values():
             if not isinstance(variable, Real):
@@ -186,9 +239,22 @@ class FlexcosimSlave(Fmi2Slave):
                 self._output_references.append(vr)
                 self._real_values[vr] = 0.0
             else:
-                self._settable_reals[vr] = variable.name
+                self._real_inputs_and_parameters[vr] = variable.name
+                if variable.name in self.input_names:
+                    self._real_inputs[vr] = variable.name
                 self._real_values[vr] = self.__dict__[variable.name]
+        self._settable_reals = self._real_inputs_and_parameters
         self._output_vr_set = frozenset(self._output_references)
+
+    def set_started(self, started: bool) -> None:
+        """Enter (True) or leave (False) the stepping mode, where fixed parameters are refused."""
+        self.model_started = started
+        self._settable_reals = self._real_inputs if started else self._real_inputs_and_parameters
+
+    def refuse_fixed_parameter(self, name: str) -> None:
+        """Fail a set of a fixed parameter after initialisation, its value unchanged."""
+        self.fail(f"parameter {name} is fixed: it can be set only before initialisation ends "
+                  f"(value {self.__dict__[name]!r} kept)")
 
     def get_real(self, vrs: list[int]) -> list[float]:
         """fmi2GetReal: refresh the outputs once if needed, then one dict lookup per value."""
@@ -212,6 +278,8 @@ class FlexcosimSlave(Fmi2Slave):
                 table[vr] = value
         except KeyError:
             bad = next(vr for vr in vrs if vr not in names)
+            if bad in self._real_inputs_and_parameters:
+                self.refuse_fixed_parameter(self._real_inputs_and_parameters[bad])
             raise TypeError(f"Variable with valueReference={bad} is not a settable Real") from None
         self.outputs_stale = True
 
@@ -220,15 +288,29 @@ class FlexcosimSlave(Fmi2Slave):
         """The current parameter values by name."""
         return {name: self.__dict__[name] for name in self.parameter_names}
 
-    def fail(self, message: str) -> None:
-        """Log ``message`` at fmi2Error and abort the current FMI call.
+    def _leave_sys_path(self) -> None:
+        """Remove the resources folder pythonfmu put on sys.path for this instance.
 
-        pythonfmu forwards log messages to the host only when the host turned logging on
-        (fmi2Instantiate's loggingOn or fmi2SetDebugLogging). So that the reason reaches the
-        user of a host that did not (``fmpy simulate`` without --debug-logging, say), the same
-        single line also goes to the process's standard error.
+        pythonfmu's binary inserts it before importing the FMU's modules, once per instance,
+        and never removes it; the modules are imported by now and import nothing later. (At
+        build time pythonfmu's builder instantiates the class from a folder it removes itself,
+        one without slavemodule.txt.)
+        """
+        if self.resources in sys.path and os.path.isfile(os.path.join(self.resources, "slavemodule.txt")):
+            sys.path.remove(self.resources)
+
+    def fail(self, message: str, recoverable: bool = True) -> None:
+        """Log ``message`` at fmi2Error and make the current FMI call return fmi2Error.
+
+        ``recoverable``: the instance is unchanged and the host may go on (a bad argument);
+        otherwise (the state may be half-updated) doStep is refused until fmi2SetFMUstate or
+        fmi2Reset. pythonfmu forwards log messages to the host only when the host turned
+        logging on (fmi2Instantiate's loggingOn or fmi2SetDebugLogging); so that the reason
+        reaches the user of a host that did not, the line also goes to standard error.
         """
         text = f"{self.modelName} '{self.instance_name}': {message}"
+        if not recoverable:
+            self.failure = message
         self.log(text, Fmi2Status.error)
         print(text, file=sys.stderr, flush=True)
         raise RuntimeError(text)
@@ -238,12 +320,7 @@ class FlexcosimSlave(Fmi2Slave):
         if self.model_started:
             return
         values = self.parameter_values()
-        problems = []
-        for name, value in values.items():
-            if isinstance(value, float) and not math.isfinite(value):
-                problems.append(f"parameter {name} = {value} is not finite")
-        if not problems:
-            problems = self.check_parameters(values)
+        problems = declared.validate(self.PARAMETERS, values, self.PARAMETER_RULES, self.modelName)
         if problems:
             self.fail("; ".join(problems))
         self.start_model(values)
@@ -253,8 +330,10 @@ class FlexcosimSlave(Fmi2Slave):
         if not self.model_started:
             # Initialisation mode: outputs follow the parameters set so far.
             self.ensure_started()
-            self.model_started = False
-        values = self.output_values = tuple(self.compute_outputs(self.time))
+        try:
+            values = self.output_values = tuple(self.compute_outputs(self.time))
+        except (ArithmeticError, ValueError) as error:
+            self.fail(f"outputs at t = {self.time!r} s failed: {error}")
         self._real_values.update(zip(self._output_references, values))
         self.outputs_stale = False
 
@@ -267,26 +346,48 @@ class FlexcosimSlave(Fmi2Slave):
                 self.fail(f"input {name} = {value} is not finite at t = {time!r} s")
 
     # -- FMI hooks --------------------------------------------------------------------------
+    def setup_experiment(self, start_time: float, stop_time: Any = None, tolerance: Any = None) -> None:
+        self.time = start_time
+
     def enter_initialization_mode(self) -> None:
-        self.model_started = False
+        self.set_started(False)
         self.outputs_stale = True
 
     def exit_initialization_mode(self) -> None:
-        self.model_started = False
+        self.set_started(False)
         self.ensure_started()
-        self.model_started = True
+        self.set_started(True)
         self.outputs_stale = True
 
-    def do_step(self, current_time: float, step_size: float) -> bool:
+    def refuse_step(self, current_time: float, step_size: float) -> None:
+        """Fail with the reason a doStep cannot be taken (``do_step`` found one)."""
+        if self.failure is not None:
+            self.fail(f"doStep refused until fmi2SetFMUstate or fmi2Reset, after: {self.failure}")
         if not self.model_started:
             self.fail("doStep called before initialisation ended")
         if not 0.0 < step_size < math.inf:
             self.fail(f"communication step size {step_size} at t = {current_time!r} s: must be > 0")
+        if not abs(current_time - self.time) <= COMMUNICATION_POINT_TOLERANCE * max(
+                abs(self.time), step_size):
+            self.fail(f"doStep at t = {current_time!r} s: the communication point must be the "
+                      f"FMU's current time t = {self.time!r} s")
+        if current_time + step_size == current_time:
+            self.fail(f"communication step size {step_size} at t = {current_time!r} s is too "
+                      "small to advance the time")
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        # One test on the hot path: started, 0 < h < inf, at the FMU's time, advancing it.
+        time = self.time
+        if not (self.model_started and self.failure is None and 0.0 < step_size < math.inf
+                and abs(current_time - time) <= COMMUNICATION_POINT_TOLERANCE * (
+                    step_size if step_size > abs(time) else abs(time))
+                and current_time + step_size != current_time):
+            self.refuse_step(current_time, step_size)
         self.check_inputs(current_time)
         try:
             self.advance(current_time, step_size)
         except (ArithmeticError, ValueError) as error:
-            self.fail(f"step from t = {current_time!r} s failed: {error}")
+            self.fail(f"step from t = {current_time!r} s failed: {error}", recoverable=False)
         self.time = current_time + step_size
         self.outputs_stale = True
         return True
@@ -303,20 +404,18 @@ class FlexcosimSlave(Fmi2Slave):
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
         for name, value in state["variables"].items():
             self.__dict__[name] = value
-        for vr, name in self._settable_reals.items():
+        for vr, name in self._real_inputs_and_parameters.items():
             self._real_values[vr] = self.__dict__[name]
         self.time = state["time"]
-        self.model_started = False
+        self.failure = None
+        self.set_started(False)
         if state["model_started"]:
             self.ensure_started()
             self.restore_model_state(state["model"])
-            self.model_started = True
+            self.set_started(True)
         self.outputs_stale = True
 
     # -- to be implemented by the adapter ---------------------------------------------------
-    def check_parameters(self, values: dict[str, Any]) -> list[str]:
-        raise NotImplementedError
-
     def start_model(self, values: dict[str, Any]) -> None:
         raise NotImplementedError
 

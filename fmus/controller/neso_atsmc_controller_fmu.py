@@ -1,22 +1,14 @@
 """NesoAtsmcController: the FMI 2.0 co-simulation adapter of the NESO-ATSMC controller.
 
-Thin by design: the variables come from ``neso_atsmc_laws.PARAMETER_SPECS`` (parameters) and
-the table below (inputs, outputs); the equations are ``neso_observer`` and ``neso_atsmc_laws``.
-The shared FMI glue is shipped as ``flexcosim_controller_glue`` (fmus/common/fmu_glue.py).
+Thin by design: the parameters are ``neso_atsmc_laws.PARAMETERS``, the inputs and outputs the
+table below; the equations are ``neso_atsmc_laws`` (observer + law). Outputs depend directly on
+y, r, dr, ddr; doStep advances observer and law with the u of the current inputs held. What
+this means under Gauss-Seidel and Jacobi masters: docs/cosimulation.md.
 
-Sampled-data semantics: at a communication point the outputs are a function of the current
-inputs and the internal state (direct feedthrough of y, r, dr, ddr, declared so in
-ModelStructure); reading them again gives the same values. doStep advances the observer, the
-integrals and the adaptation across the step with the u of the current inputs held.
-
-Reading an output never changes what doStep computes (FMI 2.0): the torque fed to the
-observer is the u of the inputs set when doStep is called. Under a Gauss-Seidel exchange
-(flexcosim's default) that is exactly the u the plant receives. A Jacobi master (libcosim,
-ecos, ``--algorithm jacobi``) reads u before it writes the new inputs, so the plant gets the
-u of the previous measurement while the observer integrates the u of the new one: the
-coupling error of Jacobi with direct feedthrough, which the step-size studies measure (with a
-switching law it shows as Omega_hat errors of ~10 rad/s2 at 1 ms). Wiring the plant's
-tau_applied and setting use_measured_torque = 1 feeds the observer the measured torque instead.
+Start rule (host-independent): the observer and the law start from the inputs present at the
+first doStep (x1_hat = y then); outputs read before it are those of that start from the
+current inputs. So a host may set the inputs in initialisation mode or only before the first
+doStep (docs/hosting.md).
 """
 
 from __future__ import annotations
@@ -24,38 +16,32 @@ from __future__ import annotations
 from typing import Any
 
 import neso_atsmc_laws as laws
-from flexcosim_controller_glue import FlexcosimSlave, Variable
+from flexcosim_controller_glue import FlexcosimSlave, Variable, parameter_variables
 
 _FEEDTHROUGH = ("y", "r", "dr", "ddr")
 
 _OUTPUTS = (
     ("u", "N.m", "Torque command"),
     ("e", "rad", "Tracking error y - r"),
-    ("s", "1", "Sliding variable of the active law (0 for laws 4 and 5)"),
+    ("s", "rad", "Sliding variable of the active law (0 for laws 4 and 5)"),
     ("x1_hat", "rad", "Observer estimate of the hub angle"),
     ("x2_hat", "rad/s", "Observer estimate of the hub velocity"),
     ("Omega_hat", "rad/s2", "Observer estimate of the lumped disturbance (extended state)"),
-    ("theta_hat", "1", "Adaptive gain of the active law (law 3: super-twisting gain a)"),
+    ("theta_hat", "", "Adaptive gain of the active law (law 3: super-twisting gain a) [unit: "
+                      "rad/s for law 1, rad/s2 for law 2, rad^0.5/s2 for law 3]"),
 )
-
-
-def _parameter_variable(spec: laws.ParameterSpec) -> Variable:
-    kind = "Integer" if spec.integer else "Real"
-    start = int(spec.default) if spec.integer else float(spec.default)
-    unit = spec.unit if kind == "Real" else "1"
-    return Variable(spec.name, "parameter", unit, spec.description, start, kind=kind)
 
 
 class NesoAtsmcController(FlexcosimSlave):
     """NESO + adaptive integral terminal sliding mode control (and comparison laws)."""
 
-    author = "flexcosim"
     description = (
         "Nonlinear extended state observer with the adaptive integral terminal sliding mode "
         "laws of the NESO-ATSMC paper (eq. 17 and the chattering-free eq. 28), a reconstruction "
-        "of its ref. [1] (adaptive super-twisting TSMC), linear ADRC and PID"
+        "of its ref. [1] (adaptive super-twisting TSMC), linear ADRC and PID. The observer and "
+        "the law start from the inputs present at the first doStep (outputs read before it "
+        "follow the current inputs)"
     )
-    version = "0.1.0"
 
     VARIABLES = (
         Variable("y", "input", "rad", "Measured hub angle"),
@@ -63,31 +49,33 @@ class NesoAtsmcController(FlexcosimSlave):
         Variable("dr", "input", "rad/s", "First derivative of the reference"),
         Variable("ddr", "input", "rad/s2", "Second derivative of the reference"),
         Variable("tau_applied", "input", "N.m",
-                 "Measured applied torque (used by the observer only if use_measured_torque = 1)"),
+                 "Measured applied torque (used by the observer only if use_measured_torque is true)"),
         *(Variable(name, "output", unit, text, depends_on=_FEEDTHROUGH)
           for name, unit, text in _OUTPUTS),
-        *(_parameter_variable(spec) for spec in laws.PARAMETER_SPECS),
+        *parameter_variables(laws.PARAMETERS),
     )
-
-    def setup_experiment(self, start_time: float, stop_time: Any = None, tolerance: Any = None) -> None:
-        self.time = start_time
-
-    def check_parameters(self, values: dict[str, Any]) -> list[str]:
-        return laws.validate_parameters(values)
+    PARAMETERS = laws.PARAMETERS
+    PARAMETER_RULES = laws.RULES
 
     def start_model(self, values: dict[str, Any]) -> None:
         self.model = laws.NesoAtsmcModel(values)
-        self.model.initialize(self.time, self.y)
+        self.awaiting_first_step = True  # the start rule of the module docstring
 
     def compute_outputs(self, time: float) -> tuple:
+        if self.awaiting_first_step:  # the start the current inputs would give
+            self.model.initialize(self.time, self.y)
         # (u, e, s, x1_hat, x2_hat, Omega_hat, theta_hat): the order of _OUTPUTS
         return self.model.output(time, self.y, self.r, self.dr, self.ddr, self.tau_applied)
 
     def advance(self, time: float, step: float) -> None:
+        if self.awaiting_first_step:
+            self.model.initialize(self.time, self.y)
+            self.awaiting_first_step = False
         self.model.advance(time, step, self.y, self.r, self.dr, self.ddr, self.tau_applied)
 
     def model_state(self) -> dict[str, Any]:
-        return self.model.get_state()
+        return {"awaiting_first_step": self.awaiting_first_step, **self.model.get_state()}
 
     def restore_model_state(self, state: dict[str, Any]) -> None:
         self.model.set_state(state)
+        self.awaiting_first_step = state["awaiting_first_step"]
