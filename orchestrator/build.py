@@ -375,18 +375,32 @@ def build_systems(out: Path, fmu_dir: Path) -> list[Path]:
         for spec in FMU_SPECS:
             shutil.copy2(fmu_dir / f"{spec.model_name}.fmu", stage / "resources")
         for example, sets in EXAMPLE_PARAMETER_SETS.items():
-            for law in LAW_SUFFIXES:
+            for law, robust in archive_variants():
                 system = read_system(stage)
-                system.name = f"example{example}-{LAW_SUFFIXES[law]}"
+                system.name = f"example{example}-{LAW_SUFFIXES[law]}" + ("-robust" if robust else "")
                 for component, ssv in sets.items():
                     system.components[component].parameters.update(read_ssv(SSP_SOURCES / ssv))
+                if robust:  # the safeguards over the example's controller set
+                    system.components["controller"].parameters.update(
+                        read_ssv(SSP_SOURCES / f"{system.name}.ssv"))
                 system.components["controller"].parameters["law"] = law
                 copies = stage / system.name
                 for component in system.components.values():
                     component.fmu = with_start_values(component.fmu, copies / component.fmu.name,
                                                       component.parameters)
-                written.append(write_ssp(system, out / ssp_name(example, law)))
+                written.append(write_ssp(system, out / f"{system.name}.ssp"))
     return written
+
+
+# -- robust variants (docs/robustness.md#robust-archives) ----------------------------------------
+#: Laws that also get an archive with safeguards, example<N>-<suffix>-robust.ssp, its controller
+#: set ssp/example<N>-<suffix>-robust.ssv applied over the example's.
+ROBUST_LAWS = (1, 2)
+
+
+def archive_variants() -> list[tuple[int, bool]]:
+    """(law, robust) of every archive of an example: each law, then the robust variants."""
+    return [(law, False) for law in LAW_SUFFIXES] + [(law, True) for law in ROBUST_LAWS]
 
 
 def build_all(out: Path) -> list[Path]:

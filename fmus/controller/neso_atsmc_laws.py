@@ -116,6 +116,20 @@ PARAMETERS: tuple[Parameter, ...] = (
     nonnegative("pid_ki", 100.0, "N.m/(rad.s)", "Law 5: integral gain"),
     nonnegative("pid_kd", 3.0, "N.m.s/rad", "Law 5: derivative gain"),
     positive("pid_u_limit", 10.0, "N.m", "Law 5: conditional integration stops while |u| >= pid_u_limit"),
+    # safeguards of laws 1 and 2, off by default (docs/robustness.md#safeguards)
+    Parameter("anti_windup", False, "",
+              "Laws 1, 2: while the measured applied torque falls short of u, integrators do not "
+              "advance the way that widens the shortfall and the adaptation is frozen",
+              type="Boolean", rule="anti_windup must be 0 or 1 (false or true)"),
+    nonnegative("theta_hat_max", 0.0, "",
+                "Laws 1, 2: projection theta_hat <= theta_hat_max (0: off) [unit: as theta_hat0]"),
+    nonnegative("sigma", 0.0, "1/s",
+                "Laws 1, 2: leakage theta_hat' = ... - sigma (theta_hat - theta_hat0) (0: off)"),
+    nonnegative("l1_relay_eps", 0.0, "rad",
+                "Law 1: boundary layer of the near-relay terms: |e|^(q/p) linear (fal) within "
+                "l1_relay_eps (0: off, eq. 17)"),
+    nonnegative("l1_sign_layer", 0.0, "1",
+                "Law 1: boundary layer of sgn s: sat(s / l1_sign_layer) (0: off, eq. 17)"),
 )
 
 #: Conditions on several parameters.
@@ -222,5 +236,5 @@ class NesoAtsmcModel:
             x1, x2, x3 = self.observer.estimates(y)
             self._last_u = self.law.output(y, r, dr, ddr, x1, x2, x3)[0]
         self._last_inputs = None  # the state changes below
-        self.law.advance(h)
+        self.law.advance(h, tau_measured)
         self.observer.advance(h, y, tau_measured if self.use_measured_torque else self._last_u)

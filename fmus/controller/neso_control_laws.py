@@ -56,8 +56,9 @@ class ControlLaw:
         """(u, s, adaptive gain) at the point; keeps the terms ``advance`` needs."""
         raise NotImplementedError
 
-    def advance(self, h: float) -> None:
-        """Integrate the law's state across h with the terms of the last ``output``."""
+    def advance(self, h: float, tau_applied: float) -> None:
+        """Integrate the law's state across h with the terms of the last ``output``;
+        ``tau_applied``: the measured torque applied across the step (anti-windup)."""
 
     def get_state(self) -> dict[str, float]:
         """The law's state as floats, keys STATE_KEYS."""
@@ -67,6 +68,53 @@ class ControlLaw:
         """Restore a state of get_state()."""
         for key in self.STATE_KEYS:
             setattr(self, key, float(state[key]))
+
+
+class Safeguards:
+    """The safeguards of laws 1 and 2, each off by default (docs/robustness.md#safeguards).
+
+    Anti-windup (``anti_windup``): while the measured applied torque falls short of the
+    command, an integrator is not advanced in the direction that widens the shortfall
+    (conditional integration) and the adaptation is frozen. Projection (``theta_hat_max`` > 0)
+    keeps theta_hat <= theta_hat_max; leakage (``sigma`` > 0) pulls it back to theta_hat0.
+    """
+
+    def __init__(self, p: Mapping[str, float]) -> None:
+        self.anti_windup = p["anti_windup"] == 1.0
+        self.theta_hat_max = p["theta_hat_max"]
+        self.sigma = p["sigma"]
+        self.theta_hat0 = p["theta_hat0"]
+        self.shortfall = 0.0
+
+    def measure(self, u: float, tau_applied: float) -> None:
+        """The step's shortfall u - tau_applied (0 without anti-windup or when they agree)."""
+        gap = u - tau_applied
+        saturated = self.anti_windup and abs(gap) > SATURATION_TOLERANCE * max(1.0, abs(u))
+        self.shortfall = gap if saturated else 0.0
+
+    def allows(self, effect_on_u: float) -> bool:
+        """Whether an integrator whose increment moves u by ``effect_on_u`` may advance."""
+        return not self.shortfall * effect_on_u > 0.0
+
+    def adapt(self, theta_hat: float, increment: float, h: float) -> float:
+        """theta_hat after one step of its adaptation law (``increment``) and the safeguards."""
+        if self.shortfall != 0.0:
+            increment = 0.0
+        if self.sigma > 0.0:
+            theta_hat -= h * self.sigma * (theta_hat - self.theta_hat0)
+        theta_hat += increment
+        if self.theta_hat_max > 0.0 and theta_hat > self.theta_hat_max:
+            theta_hat = self.theta_hat_max
+        return theta_hat
+
+
+#: Relative difference between command and measured torque read as saturation.
+SATURATION_TOLERANCE = 1e-9
+
+
+def sat(x: float) -> float:
+    """x clipped to [-1, 1] (the boundary layer's replacement of sgn)."""
+    return -1.0 if x < -1.0 else 1.0 if x > 1.0 else x
 
 
 class Atsmc(ControlLaw):
@@ -80,7 +128,9 @@ class Atsmc(ControlLaw):
         self.inv_lam_g0 = 1.0 / (p["lambda"] * p["g0"])
         self.beta1, self.beta2 = p["beta1"], p["beta2"]
         self.K, self.z, self.eta, self.zeta = p["K"], p["z"], p["eta"], p["zeta"]
-        self.s = self.integrand = self.sg = 0.0
+        self.relay_eps, self.sign_layer = p["l1_relay_eps"], p["l1_sign_layer"]
+        self.guard = Safeguards(p)
+        self.s = self.integrand = self.sg = self.u = 0.0
 
     def reset(self, p: Mapping[str, float]) -> None:
         self.theta_hat = p["theta_hat0"]
@@ -91,20 +141,28 @@ class Atsmc(ControlLaw):
                x1: float, x2: float, x3: float) -> tuple[float, float, float]:
         e1 = y - r
         e2 = x2 - dr
-        integrand = self.beta2 * spow(e2, self.qp) + self.beta1 * spow(e1, self.qp)
+        if self.relay_eps > 0.0:  # boundary layer: the near-relay terms linear near 0
+            integrand = (self.beta2 * neso_observer.fal(e2, self.qp, self.relay_eps)
+                         + self.beta1 * neso_observer.fal(e1, self.qp, self.relay_eps))
+        else:
+            integrand = self.beta2 * spow(e2, self.qp) + self.beta1 * spow(e1, self.qp)
         s = self.lam * e2 + self.int_s
-        sg = sgn(s)
+        sg = sat(s / self.sign_layer) if self.sign_layer > 0.0 else sgn(s)
         u = -self.inv_lam_g0 * (
             self.lam * (x3 - ddr) + integrand + self.theta_hat * sg
             + self.K * abs(s) ** self.z * sg + self.eta * self.int_sgn_s
         )
-        self.s, self.integrand, self.sg = s, integrand, sg
+        self.s, self.integrand, self.sg, self.u = s, integrand, sg, u
         return u, s, self.theta_hat
 
-    def advance(self, h: float) -> None:
-        self.int_s += h * self.integrand
-        self.int_sgn_s += h * self.sg
-        self.theta_hat += h * self.zeta * abs(self.s)
+    def advance(self, h: float, tau_applied: float) -> None:
+        guard = self.guard
+        guard.measure(self.u, tau_applied)
+        if guard.allows(-self.integrand):  # int_s raises s, which lowers u
+            self.int_s += h * self.integrand
+        if guard.allows(-self.sg):
+            self.int_sgn_s += h * self.sg
+        self.theta_hat = guard.adapt(self.theta_hat, h * self.zeta * abs(self.s), h)
 
 
 class ChatteringFreeAtsmc(ControlLaw):
@@ -119,7 +177,8 @@ class ChatteringFreeAtsmc(ControlLaw):
         self.m1, self.m2, self.alpha = p["m1"], p["m2"], p["alpha"]
         self.inv_ell = 1.0 / p["ell"]
         self.b, self.cf_eps, self.cf_u0 = p["b"], p["cf_eps"], p["cf_u0"]
-        self.f1 = self.u_s_held = 0.0
+        self.guard = Safeguards(p)
+        self.f1 = self.u_s_held = self.u = 0.0
 
     def reset(self, p: Mapping[str, float]) -> None:
         self.theta_hat = p["theta_hat0"]
@@ -135,18 +194,20 @@ class ChatteringFreeAtsmc(ControlLaw):
         s = self.kp * e1 + self.ki * self.int_F_e1 + self.kd * e2
         u_eq = -(self.kp * e2 + self.ki * f1 + self.kd * (x3 - ddr)) / self.kd_g0
         u_s = self.u_s if self.u_s_started else self.cf_u0 - u_eq
-        self.f1, self.u_s_held = f1, u_s
-        return u_eq + u_s, s, self.theta_hat
+        self.f1, self.u_s_held, self.u = f1, u_s, u_eq + u_s
+        return self.u, s, self.theta_hat
 
-    def advance(self, h: float) -> None:
+    def advance(self, h: float, tau_applied: float) -> None:
+        guard = self.guard
+        guard.measure(self.u, tau_applied)
         u_s = self.u_s_held
         sdot = self.kd_g0 * u_s                       # s'_hat
-        self.int_F_e1 += h * self.f1
+        self.int_F_e1 += h * self.f1  # in s only: u_eq and u_s do not depend on it
         if u_s != 0.0:
             push = (self.theta_hat + self.m2 * abs(sdot) ** self.alpha) / self.kd_g0
             new = (u_s - h * push * sgn(u_s)) / (1.0 + h * (self.b + self.m1))
             u_s = 0.0 if new * u_s <= 0.0 else new
-        self.theta_hat += h * abs(sdot) * self.inv_ell
+        self.theta_hat = guard.adapt(self.theta_hat, h * abs(sdot) * self.inv_ell, h)
         self.u_s = u_s
         self.u_s_started = 1.0
 
@@ -181,7 +242,7 @@ class SuperTwistingTsmc(ControlLaw):
         self.s, self.a, self.sg = s, a, sg
         return u, s, a
 
-    def advance(self, h: float) -> None:
+    def advance(self, h: float, tau_applied: float) -> None:
         a = self.a
         self.st_w -= h * self.st_eps * a * self.sg    # w' = -(b/2) sgn s, b = 2 eps a
         a += h * self.st_omega * sgn(abs(self.s) - self.st_mu)
@@ -223,7 +284,7 @@ class Pid(ControlLaw):
         self.u, self.e = u, e
         return u, 0.0, 0.0
 
-    def advance(self, h: float) -> None:
+    def advance(self, h: float, tau_applied: float) -> None:
         if abs(self.u) >= self.pid_u_limit and self.e * self.u < 0.0:
             return                                    # integrating would wind up further
         self.pid_int += h * self.e
