@@ -179,3 +179,39 @@ def test_a_resumed_map_reruns_only_missing_runs(loop_ssp: Path, tmp_path: Path) 
     assert (again.executed, again.reused) == (2, len(lines) - 2)
     assert [r["verdict"] for r in again.runs] == [r["verdict"] for r in first.runs]
     assert run_robustness(config, out=tmp_path, workers=1).executed == 0
+
+
+# -- the robust archives -------------------------------------------------------------------------
+#: (archive, parameter overrides, step): points where the paper variant diverges and its robust
+#: variant must stay bounded, at least one on every axis where the safeguards widen the map
+#: (docs/robustness.md#robust-archives; measured 20 s at 1 ms unless the step says otherwise).
+WIDENED = [
+    ("example1-atsmc", {"plant.m_tip": 0.05}, 1e-3),
+    ("example1-atsmc", {"plant.tau_min": -2.1, "plant.tau_max": 2.0}, 1e-3),
+    ("example1-atsmc", {}, 0.02),
+    ("example2-atsmc", {"plant.m_tip": 0.1}, 1e-3),
+    ("example1-cf-atsmc", {"plant.tau_min": -2.1, "plant.tau_max": 2.0}, 1e-3),
+    ("example1-cf-atsmc", {"plant.d_cos": 30.0, "plant.d_sin": 90.0}, 1e-3),
+    ("example1-cf-atsmc", {}, 0.05),
+    ("example2-cf-atsmc", {"plant.tau_min": -0.5, "plant.tau_max": 0.4}, 1e-3),
+    ("example2-cf-atsmc", {}, 0.01),
+]
+
+
+def _verdict_of(ssp: Path, parameters: dict, step: float) -> str:
+    from orchestrator.robustness import measure_point
+    from orchestrator.runs import RunSpec, content_digest
+
+    spec = RunSpec(str(ssp), content_digest(ssp), "gauss-seidel", step, 20.0, 15.0, 1.0,
+                   parameters=tuple(sorted(parameters.items())))
+    outcome = measure_point(spec)
+    return verdict(outcome["record"], outcome["signals"], VerdictOptions(), 5.0)["verdict"]
+
+
+@pytest.mark.parametrize(("archive", "parameters", "step"), WIDENED,
+                         ids=[f"{a}-{'-'.join(p) or 'step'}-{h:g}" for a, p, h in WIDENED])
+def test_robust_archives_hold_where_the_paper_laws_diverge(built: Path, archive: str,
+                                                            parameters: dict, step: float) -> None:
+    ssp = built / "ssp"
+    assert _verdict_of(ssp / f"{archive}.ssp", parameters, step) == "diverged"
+    assert _verdict_of(ssp / f"{archive}-robust.ssp", parameters, step) == "bounded"
