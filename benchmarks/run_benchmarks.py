@@ -18,10 +18,12 @@ import bench_controller  # noqa: E402
 import bench_floor  # noqa: E402
 import bench_master  # noqa: E402
 import bench_plant  # noqa: E402
+import bench_robustness  # noqa: E402
 import bench_study  # noqa: E402
 
 BENCHMARKS = {"plant": bench_plant, "controller": bench_controller, "master": bench_master,
-              "floor": bench_floor, "study": bench_study}
+              "floor": bench_floor, "study": bench_study,
+              "robustness": bench_robustness}
 
 
 def machine() -> str:

@@ -215,3 +215,27 @@ def test_robust_archives_hold_where_the_paper_laws_diverge(built: Path, archive:
     ssp = built / "ssp"
     assert _verdict_of(ssp / f"{archive}.ssp", parameters, step) == "diverged"
     assert _verdict_of(ssp / f"{archive}-robust.ssp", parameters, step) == "bounded"
+
+
+# -- the paper's robustness section ---------------------------------------------------------------
+def _boundary(archive: str, axis: str, upper_diverged: float | None) -> dict:
+    return {"archive": archive, "axis": axis, "nominal": 1.0, "tested_low": 0.1,
+            "tested_high": 2.0, "nominal_bounded": True, "lower": 0.1, "lower_bounded": 0.1,
+            "lower_diverged": None, "upper": 1.5 if upper_diverged else 2.0,
+            "upper_bounded": 1.4 if upper_diverged else 2.0, "upper_diverged": upper_diverged,
+            "islands": 0, "resolution": 0.05}
+
+
+def test_the_claims_rows_state_the_measured_boundaries() -> None:
+    from orchestrator.robustness import RobustnessResult
+    from orchestrator.robustness_paper import boundaries_table, robustness_claims
+
+    axes = ["plant.m_tip", "actuator", "disturbance"]
+    rows = [_boundary(f"example1-{law}", axis, 1.6 if (law, axis) == ("atsmc", "plant.m_tip") else None)
+            for law in ("atsmc", "cf-atsmc") for axis in axes]
+    result = RobustnessResult({"axes": [{"name": a} for a in axes]}, [], rows)
+    boundedness, saturation, parametric = robustness_claims(result, 1)
+    assert not boundedness.holds and saturation.holds and not parametric.holds
+    assert "law 1: plant.m_tip [0.1 (end), 1.5]" in parametric.evidence
+    assert boundaries_table(result)[2] == ("| example1-atsmc | [0.1 (end), 1.5] | [0.1 (end), 2 (end)] "
+                                           "| [0.1 (end), 2 (end)] |")
