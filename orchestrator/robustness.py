@@ -557,11 +557,16 @@ def run_robustness(config: RobustnessConfig, out: Path | None = None, executor=N
 
     ``progress``: called with the done fraction; ``on_record``: with each new run's spec and
     record (as orchestrator.runs.execute does)."""
+    from orchestrator.checks import Limits, check_output_folder
+
     start = wallclock.perf_counter()
     _check(config)
+    check_output_folder(out)
     archives = [_describe_archive(Path(p), config) for p in config.archives]
     runner = _Runner(config, RunStore(out), executor, workers, progress, on_record)
     points = _grid_points(archives, config.axes)
+    Limits().check_runs(len(points), "the grid of the axes")
+    Limits().check_steps(point_spec(a, axis, v) for a, axis, v, _ in points)
     runner.expected = len(points) + sum(2 * _rounds_needed(axis, config.resolution)
                                         for axis in config.axes) * len(archives)
     flags = runner.run(points)
