@@ -125,21 +125,20 @@ def test_a_drifting_gain_and_divergence() -> None:
 # -- a real loop FMU with a known boundary ------------------------------------------------------
 @pytest.fixture(scope="module")
 def loop_ssp(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """tests/loop_fmu.py built with pythonfmu (binary patched as our FMUs are) in an .ssp."""
+    """tests/loop_fmu.py built with pythonfmu (patched as the build patches ours) in an .ssp."""
     from pythonfmu.builder import FmuBuilder
 
-    from orchestrator.build import patch_pythonfmu_binary
+    from orchestrator.pythonfmu_patch import patch_fmu_entries
     from orchestrator.ssp import write_ssp
     from orchestrator.system import System
 
     folder = tmp_path_factory.mktemp("loop")
     built = Path(FmuBuilder.build_FMU(HERE / "loop_fmu.py", dest=folder / "raw"))
     fmu = folder / built.name
-    with zipfile.ZipFile(built) as source, zipfile.ZipFile(fmu, "w") as target:
-        for info in source.infolist():
-            payload = source.read(info.filename)
-            if info.filename.endswith(".so"):
-                payload = patch_pythonfmu_binary(payload)
+    with zipfile.ZipFile(built) as source:
+        entries = [(info, source.read(info.filename)) for info in source.infolist()]
+    with zipfile.ZipFile(fmu, "w") as target:
+        for info, payload in patch_fmu_entries(entries, built.stem):
             target.writestr(info, payload)
     system = System(name="loop", stop_time=1.0, step_size=1e-3)
     system.add_component("controller", fmu, {"k": 1000.0, "x0": 1.0})
