@@ -28,6 +28,24 @@ import numpy as np
 
 from orchestrator.coupling import ALGORITHMS
 from orchestrator.messages import one_line
+from orchestrator.robustness_axes import (  # noqa: F401 (the map's public API)
+    Axis,
+    Bracket,
+    brackets_around,
+    narrow,
+    parse_axis,
+    parse_scale,
+    resolved,
+    step_axis,
+)
+from orchestrator.robustness_verdict import (  # noqa: F401 (the map's public API)
+    VerdictOptions,
+    measures,
+    settling_time,
+    suffix_max,
+    trend,
+    verdict,
+)
 from orchestrator.runs import (
     Roles,
     RunSpec,
@@ -40,279 +58,6 @@ from orchestrator.runs import (
     write_table,
 )
 from orchestrator.system import ParameterValue
-
-#: Spacing of the stored signals [s] (suffix maximum of |e| and theta_hat): settling times are
-#: resolved to it.
-SIGNAL_DT = 0.01
-
-#: Grid points of an axis when ``:N`` is not given.
-DEFAULT_POINTS = 7
-
-#: An axis is geometric (points and bisection evenly spaced in log) when 0 < LOW and
-#: HIGH >= GEOMETRIC_RATIO * LOW.
-GEOMETRIC_RATIO = 10.0
-
-
-# -- axes ------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Axis:
-    """One axis: ``kind`` "parameter" (sets one value), "scale" (multiplies the nominal values
-    of ``references``) or "step" (the macro step); ``values`` an explicit grid (steps)."""
-
-    name: str
-    kind: str
-    references: tuple[str, ...]
-    low: float
-    high: float
-    points: int = DEFAULT_POINTS
-    values: tuple[float, ...] | None = None
-
-    @property
-    def geometric(self) -> bool:
-        return self.low > 0.0 and self.high >= GEOMETRIC_RATIO * self.low
-
-    def grid(self) -> list[float]:
-        """The grid values, low to high."""
-        if self.values is not None:
-            return sorted(set(self.values))
-        if self.points < 2 or self.high == self.low:
-            return [self.low]
-        if self.geometric:
-            return [float(v) for v in np.geomspace(self.low, self.high, self.points)]
-        return [float(v) for v in np.linspace(self.low, self.high, self.points)]
-
-    def position(self, value: float) -> float:
-        """Where a value lies along the axis, 0 at LOW and 1 at HIGH (in log if geometric)."""
-        if self.high == self.low:
-            return 0.0
-        if self.geometric:
-            return math.log(value / self.low) / math.log(self.high / self.low)
-        return (value - self.low) / (self.high - self.low)
-
-    def midpoint(self, a: float, b: float) -> float:
-        """The bisection point of [a, b] (geometric mean on a geometric axis)."""
-        if self.geometric and a > 0.0 and b > 0.0:
-            return math.sqrt(a * b)
-        return 0.5 * (a + b)
-
-
-def _range(text: str, option: str) -> tuple[float, float, int]:
-    """``LOW:HIGH[:N]`` -> (low, high, points); real numbers always (0:1 is a range)."""
-    parts = [p.strip() for p in text.split(":")]
-    if len(parts) not in (2, 3):
-        raise SetupError(f"{option}: expected LOW:HIGH or LOW:HIGH:N, got '{text}'")
-    try:
-        low, high = float(parts[0]), float(parts[1])
-        points = int(parts[2]) if len(parts) == 3 else DEFAULT_POINTS
-    except ValueError:
-        raise SetupError(f"{option}: LOW and HIGH must be numbers and N an integer") from None
-    if not (math.isfinite(low) and math.isfinite(high)) or high < low or points < 1:
-        raise SetupError(f"{option}: need finite LOW <= HIGH and N >= 1")
-    return low, high, points
-
-
-def _reference(text: str, option: str) -> str:
-    component, dot, variable = text.strip().partition(".")
-    if not dot or not component or not variable:
-        raise SetupError(f"{option}: '{text}' is not of the form component.variable")
-    return text.strip()
-
-
-def parse_axis(text: str) -> Axis:
-    """``component.variable=LOW:HIGH[:N]``: one parameter varied alone."""
-    name, sep, spec = text.partition("=")
-    option = f"--axis {text}"
-    if not sep:
-        raise SetupError(f"{option}: expected component.variable=LOW:HIGH[:N]")
-    reference = _reference(name, option)
-    low, high, points = _range(spec, option)
-    return Axis(reference, "parameter", (reference,), low, high, points)
-
-
-def parse_scale(text: str) -> Axis:
-    """``NAME=C.V1,C.V2:LOW:HIGH[:N]``: one factor multiplying several nominal values."""
-    name, sep, spec = text.partition("=")
-    option = f"--scale {text}"
-    references, colon, span = spec.partition(":")
-    if not sep or not name.strip() or not colon:
-        raise SetupError(f"{option}: expected NAME=C.V1,C.V2:LOW:HIGH[:N]")
-    refs = tuple(_reference(r, option) for r in references.split(",") if r.strip())
-    if not refs:
-        raise SetupError(f"{option}: no parameters to scale")
-    low, high, points = _range(span, option)
-    return Axis(name.strip(), "scale", refs, low, high, points)
-
-
-def step_axis(steps: list[float]) -> Axis:
-    """The macro step as an axis; the given steps are its grid."""
-    if not steps or any(not (h > 0.0 and math.isfinite(h)) for h in steps):
-        raise SetupError("--steps: give positive step sizes [s]")
-    return Axis("step", "step", (), min(steps), max(steps), len(set(steps)), tuple(steps))
-
-
-# -- bisection (pure) --------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Bracket:
-    """A boundary known to lie between a bounded and a diverged value of one axis."""
-
-    bounded: float
-    diverged: float
-
-    def width(self, axis: Axis) -> float:
-        return abs(axis.position(self.bounded) - axis.position(self.diverged))
-
-
-def resolved(bracket: Bracket, axis: Axis, resolution: float) -> bool:
-    """The bracket is narrower than ``resolution`` (a fraction of the axis span)."""
-    return bracket.width(axis) <= resolution
-
-
-def narrow(bracket: Bracket, value: float, bounded: bool) -> Bracket:
-    """The half of the bracket that still holds the boundary after a run at ``value``."""
-    return replace(bracket, bounded=value) if bounded else replace(bracket, diverged=value)
-
-
-def brackets_around(values: list[float], bounded: list[bool], nominal: float) -> dict[str, Any]:
-    """The bounded interval of a grid that contains the nominal point.
-
-    Returns ``lower``/``upper``: a Bracket, or None when the grid is bounded up to its end;
-    ``low_end``/``high_end``: the extreme bounded values of that interval; ``islands``: bounded
-    points beyond a diverged one; ``nominal_bounded``.
-    """
-    pairs = sorted(zip(values, bounded))
-    index = min(range(len(pairs)), key=lambda i: abs(pairs[i][0] - nominal))
-    out: dict[str, Any] = {"lower": None, "upper": None, "low_end": None, "high_end": None,
-                           "islands": 0, "nominal_bounded": pairs[index][1]}
-    if not pairs[index][1]:
-        out["islands"] = sum(ok for _, ok in pairs)
-        return out
-    low = index
-    while low > 0 and pairs[low - 1][1]:
-        low -= 1
-    high = index
-    while high < len(pairs) - 1 and pairs[high + 1][1]:
-        high += 1
-    out["low_end"], out["high_end"] = pairs[low][0], pairs[high][0]
-    if low > 0:
-        out["lower"] = Bracket(pairs[low][0], pairs[low - 1][0])
-    if high < len(pairs) - 1:
-        out["upper"] = Bracket(pairs[high][0], pairs[high + 1][0])
-    out["islands"] = sum(ok for i, (_, ok) in enumerate(pairs) if i < low or i > high)
-    return out
-
-
-# -- verdicts (pure) ---------------------------------------------------------------------------
-@dataclass(frozen=True)
-class VerdictOptions:
-    """Thresholds of the verdict (docs/robustness.md). ``window``: the final window [s]
-    (None: the last quarter of the run); ``bound``: max |e| allowed over it [rad]; ``band``:
-    settling band [rad]; ``drift``: relative change of theta_hat over the window above which
-    the gain is reported drifting."""
-
-    bound: float = 1.0
-    window: float | None = None
-    band: float = 0.02
-    drift: float = 0.05
-
-    def window_for(self, duration: float) -> float:
-        return self.window if self.window is not None else 0.25 * duration
-
-
-def suffix_max(values: np.ndarray) -> np.ndarray:
-    """max |v| over [i, end] for every i; a non-finite value counts as infinite."""
-    magnitude = np.abs(np.asarray(values, dtype=float))
-    magnitude[~np.isfinite(magnitude)] = np.inf
-    return np.maximum.accumulate(magnitude[::-1])[::-1]
-
-
-def settling_time(time: np.ndarray, suffix: np.ndarray, band: float) -> float:
-    """The first time after which |e| stays inside the band (nan: it never does)."""
-    inside = np.nonzero(suffix <= band)[0]
-    if len(inside) == 0:
-        return math.nan
-    return float(time[inside[0]] - time[0])
-
-
-def trend(time: np.ndarray, values: np.ndarray, t_from: float) -> float:
-    """Least-squares slope of values over t >= t_from [unit/s] (nan with < 2 finite points)."""
-    keep = (time >= t_from - 1e-12) & np.isfinite(values)
-    if np.count_nonzero(keep) < 2:
-        return math.nan
-    return float(np.polyfit(time[keep], values[keep], 1)[0])
-
-
-def verdict(record: dict[str, Any], signals: dict[str, np.ndarray] | None,
-            options: VerdictOptions, window: float) -> dict[str, Any]:
-    """bounded or diverged, with settling time, gain trend and the notes an engineer reads.
-
-    Diverged: the run did not complete (FMU error, non-finite value) or max |e| over the
-    final window exceeds ``bound``. A bounded run that settles only inside the window is a
-    late recovery; a gain changing by more than ``drift`` (relative) over the window drifts.
-    """
-    worst = record.get("max_abs_e_window")
-    worst = math.inf if worst is None else float(worst)
-    bounded = bool(record.get("completed")) and worst <= options.bound
-    out: dict[str, Any] = {"verdict": "bounded" if bounded else "diverged",
-                           "settling_time": math.nan, "theta_hat_trend": math.nan,
-                           "gain_drift": False, "late_recovery": False}
-    if not signals or len(signals.get("time", ())) == 0:
-        return out
-    time = signals["time"]
-    settled = settling_time(time, signals["suffix_max_e"], options.band)
-    out["settling_time"] = settled
-    window_start = float(time[-1]) - window
-    slope = trend(time, signals["theta_hat"], window_start)
-    out["theta_hat_trend"] = slope
-    at_start = np.interp(window_start, time, signals["theta_hat"])
-    scale = max(abs(float(at_start)), 1e-12)
-    out["gain_drift"] = bool(math.isfinite(slope) and abs(slope) * window / scale > options.drift)
-    out["late_recovery"] = bool(bounded and math.isfinite(settled)
-                                and time[0] + settled > window_start)
-    return out
-
-
-# -- one run (in a worker process) -------------------------------------------------------------
-def _column(data: np.ndarray, *names: str) -> np.ndarray | None:
-    for name in names:
-        if name in data.dtype.names:
-            return np.asarray(data[name], dtype=float)
-    return None
-
-
-def _finite_max(values: np.ndarray | None) -> float:
-    if values is None or len(values) == 0:
-        return math.nan
-    magnitude = np.abs(values)
-    return float(np.max(magnitude)) if np.all(np.isfinite(magnitude)) else math.inf
-
-
-def measures(data: np.ndarray, window_start: float, roles: Roles) -> tuple[dict, dict]:
-    """(record measures, stored signals) of a run's rows: RMS and max |e| over the final
-    window, max |tau_applied|, |u| and theta_hat over the run; |e|'s suffix maximum and
-    theta_hat every SIGNAL_DT."""
-    time = np.asarray(data["time"], dtype=float)
-    controller = roles.controller
-    error = _column(data, f"{controller}.e")
-    if error is None:
-        error = (np.asarray(data[f"{roles.plant}.theta"], dtype=float)
-                 - np.asarray(data[f"{roles.reference}.r"], dtype=float))
-    theta_hat = _column(data, f"{controller}.theta_hat")
-    theta_hat = np.zeros_like(time) if theta_hat is None else theta_hat
-    after = time >= window_start - 1e-12
-    with np.errstate(all="ignore"):
-        rms = float(np.sqrt(np.mean(error[after] ** 2))) if after.any() else math.nan
-    suffix = suffix_max(error)
-    record = {"rms_e": rms, "max_abs_e_window": float(suffix[after][0]) if after.any() else math.inf,
-              "max_abs_tau_applied": _finite_max(_column(data, f"{roles.plant}.tau_applied")),
-              "max_abs_u": _finite_max(_column(data, f"{controller}.u")),
-              "max_theta_hat": float(np.max(theta_hat)) if np.all(np.isfinite(theta_hat))
-              else math.inf}
-    stride = max(1, round(SIGNAL_DT / max(time[1] - time[0], 1e-12))) if len(time) > 1 else 1
-    rows = np.arange(0, len(time), stride)
-    if rows[-1] != len(time) - 1:
-        rows = np.append(rows, len(time) - 1)
-    signals = {"time": time[rows], "suffix_max_e": suffix[rows], "theta_hat": theta_hat[rows]}
-    return record, signals
 
 
 def measure_point(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:

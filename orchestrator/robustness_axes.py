@@ -1,0 +1,174 @@
+"""Axes of a robustness map and the bisection of their boundaries (pure functions).
+
+An axis is a parameter, a factor over several parameters or the macro step, with a grid of
+values; a :class:`Bracket` holds a boundary between a bounded and a diverged value and is
+narrowed by bisection to a resolution stated as a fraction of the axis span
+(docs/robustness.md#maps).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from orchestrator.runs import SetupError
+
+#: Grid points of an axis when ``:N`` is not given.
+DEFAULT_POINTS = 7
+
+#: An axis is geometric (points and bisection evenly spaced in log) when 0 < LOW and
+#: HIGH >= GEOMETRIC_RATIO * LOW.
+GEOMETRIC_RATIO = 10.0
+
+
+# -- axes ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Axis:
+    """One axis: ``kind`` "parameter" (sets one value), "scale" (multiplies the nominal values
+    of ``references``) or "step" (the macro step); ``values`` an explicit grid (steps)."""
+
+    name: str
+    kind: str
+    references: tuple[str, ...]
+    low: float
+    high: float
+    points: int = DEFAULT_POINTS
+    values: tuple[float, ...] | None = None
+
+    @property
+    def geometric(self) -> bool:
+        return self.low > 0.0 and self.high >= GEOMETRIC_RATIO * self.low
+
+    def grid(self) -> list[float]:
+        """The grid values, low to high."""
+        if self.values is not None:
+            return sorted(set(self.values))
+        if self.points < 2 or self.high == self.low:
+            return [self.low]
+        if self.geometric:
+            return [float(v) for v in np.geomspace(self.low, self.high, self.points)]
+        return [float(v) for v in np.linspace(self.low, self.high, self.points)]
+
+    def position(self, value: float) -> float:
+        """Where a value lies along the axis, 0 at LOW and 1 at HIGH (in log if geometric)."""
+        if self.high == self.low:
+            return 0.0
+        if self.geometric:
+            return math.log(value / self.low) / math.log(self.high / self.low)
+        return (value - self.low) / (self.high - self.low)
+
+    def midpoint(self, a: float, b: float) -> float:
+        """The bisection point of [a, b] (geometric mean on a geometric axis)."""
+        if self.geometric and a > 0.0 and b > 0.0:
+            return math.sqrt(a * b)
+        return 0.5 * (a + b)
+
+
+def _range(text: str, option: str) -> tuple[float, float, int]:
+    """``LOW:HIGH[:N]`` -> (low, high, points); real numbers always (0:1 is a range)."""
+    parts = [p.strip() for p in text.split(":")]
+    if len(parts) not in (2, 3):
+        raise SetupError(f"{option}: expected LOW:HIGH or LOW:HIGH:N, got '{text}'")
+    try:
+        low, high = float(parts[0]), float(parts[1])
+        points = int(parts[2]) if len(parts) == 3 else DEFAULT_POINTS
+    except ValueError:
+        raise SetupError(f"{option}: LOW and HIGH must be numbers and N an integer") from None
+    if not (math.isfinite(low) and math.isfinite(high)) or high < low or points < 1:
+        raise SetupError(f"{option}: need finite LOW <= HIGH and N >= 1")
+    return low, high, points
+
+
+def _reference(text: str, option: str) -> str:
+    component, dot, variable = text.strip().partition(".")
+    if not dot or not component or not variable:
+        raise SetupError(f"{option}: '{text}' is not of the form component.variable")
+    return text.strip()
+
+
+def parse_axis(text: str) -> Axis:
+    """``component.variable=LOW:HIGH[:N]``: one parameter varied alone."""
+    name, sep, spec = text.partition("=")
+    option = f"--axis {text}"
+    if not sep:
+        raise SetupError(f"{option}: expected component.variable=LOW:HIGH[:N]")
+    reference = _reference(name, option)
+    low, high, points = _range(spec, option)
+    return Axis(reference, "parameter", (reference,), low, high, points)
+
+
+def parse_scale(text: str) -> Axis:
+    """``NAME=C.V1,C.V2:LOW:HIGH[:N]``: one factor multiplying several nominal values."""
+    name, sep, spec = text.partition("=")
+    option = f"--scale {text}"
+    references, colon, span = spec.partition(":")
+    if not sep or not name.strip() or not colon:
+        raise SetupError(f"{option}: expected NAME=C.V1,C.V2:LOW:HIGH[:N]")
+    refs = tuple(_reference(r, option) for r in references.split(",") if r.strip())
+    if not refs:
+        raise SetupError(f"{option}: no parameters to scale")
+    low, high, points = _range(span, option)
+    return Axis(name.strip(), "scale", refs, low, high, points)
+
+
+def step_axis(steps: list[float]) -> Axis:
+    """The macro step as an axis; the given steps are its grid."""
+    if not steps or any(not (h > 0.0 and math.isfinite(h)) for h in steps):
+        raise SetupError("--steps: give positive step sizes [s]")
+    return Axis("step", "step", (), min(steps), max(steps), len(set(steps)), tuple(steps))
+
+
+# -- bisection (pure) --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Bracket:
+    """A boundary known to lie between a bounded and a diverged value of one axis."""
+
+    bounded: float
+    diverged: float
+
+    def width(self, axis: Axis) -> float:
+        return abs(axis.position(self.bounded) - axis.position(self.diverged))
+
+
+def resolved(bracket: Bracket, axis: Axis, resolution: float) -> bool:
+    """The bracket is narrower than ``resolution`` (a fraction of the axis span)."""
+    return bracket.width(axis) <= resolution
+
+
+def narrow(bracket: Bracket, value: float, bounded: bool) -> Bracket:
+    """The half of the bracket that still holds the boundary after a run at ``value``."""
+    return replace(bracket, bounded=value) if bounded else replace(bracket, diverged=value)
+
+
+def brackets_around(values: list[float], bounded: list[bool], nominal: float) -> dict[str, Any]:
+    """The bounded interval of a grid that contains the nominal point.
+
+    Returns ``lower``/``upper``: a Bracket, or None when the grid is bounded up to its end;
+    ``low_end``/``high_end``: the extreme bounded values of that interval; ``islands``: bounded
+    points beyond a diverged one; ``nominal_bounded``.
+    """
+    pairs = sorted(zip(values, bounded))
+    index = min(range(len(pairs)), key=lambda i: abs(pairs[i][0] - nominal))
+    out: dict[str, Any] = {"lower": None, "upper": None, "low_end": None, "high_end": None,
+                           "islands": 0, "nominal_bounded": pairs[index][1]}
+    if not pairs[index][1]:
+        out["islands"] = sum(ok for _, ok in pairs)
+        return out
+    low = index
+    while low > 0 and pairs[low - 1][1]:
+        low -= 1
+    high = index
+    while high < len(pairs) - 1 and pairs[high + 1][1]:
+        high += 1
+    out["low_end"], out["high_end"] = pairs[low][0], pairs[high][0]
+    if low > 0:
+        out["lower"] = Bracket(pairs[low][0], pairs[low - 1][0])
+    if high < len(pairs) - 1:
+        out["upper"] = Bracket(pairs[high][0], pairs[high + 1][0])
+    out["islands"] = sum(ok for i, (_, ok) in enumerate(pairs) if i < low or i > high)
+    return out
+
+
