@@ -37,10 +37,10 @@ def axis_figure(result, axis: dict[str, Any], path: Path) -> Path:
         colour = colours[index % len(colours)]
         rows = sorted((r for r in result.runs if r["archive"] == archive
                        and r["axis"] == axis["name"]), key=lambda r: r["value"])
-        good = [r for r in rows if r["verdict"] == "bounded" and _finite(r["rms_e"])
-                and r["rms_e"] > 0]
-        plot.plot([r["value"] for r in good], [r["rms_e"] for r in good], "o-", ms=3,
-                  color=colour, label=archive)
+        # the line breaks at diverged runs (nan), so an island stands alone
+        shown = [r["rms_e"] if r["verdict"] == "bounded" and _finite(r["rms_e"]) and r["rms_e"] > 0
+                 else math.nan for r in rows]
+        plot.plot([r["value"] for r in rows], shown, "o-", ms=3, color=colour, label=archive)
         bad = [r["value"] for r in rows if r["verdict"] == "diverged"]
         plot.plot(bad, [ceiling] * len(bad), "x", color=colour, ms=6)
         boundary = result.boundary(archive, axis["name"])
