@@ -320,9 +320,10 @@ EXAMPLE_PARAMETER_SETS = {
 }
 
 
-def ssp_name(example: int, law: int) -> str:
-    """The archive name of an example and law, e.g. ``example1-cf-atsmc.ssp``."""
-    return f"example{example}-{LAW_SUFFIXES[law]}.ssp"
+def ssp_name(example: int, law: int, robust: bool = False) -> str:
+    """The archive name of an example and law, e.g. ``example1-cf-atsmc.ssp`` (with
+    ``robust``: ``example1-cf-atsmc-robust.ssp``, docs/robustness.md#robust-archives)."""
+    return f"example{example}-{LAW_SUFFIXES[law]}{'-robust' if robust else ''}.ssp"
 
 
 def with_start_values(fmu: Path, target: Path, values: dict) -> Path:
@@ -377,7 +378,7 @@ def build_systems(out: Path, fmu_dir: Path) -> list[Path]:
         for example, sets in EXAMPLE_PARAMETER_SETS.items():
             for law, robust in archive_variants():
                 system = read_system(stage)
-                system.name = f"example{example}-{LAW_SUFFIXES[law]}" + ("-robust" if robust else "")
+                system.name = ssp_name(example, law, robust).removesuffix(".ssp")
                 for component, ssv in sets.items():
                     system.components[component].parameters.update(read_ssv(SSP_SOURCES / ssv))
                 if robust:  # the safeguards over the example's controller set
@@ -388,7 +389,7 @@ def build_systems(out: Path, fmu_dir: Path) -> list[Path]:
                 for component in system.components.values():
                     component.fmu = with_start_values(component.fmu, copies / component.fmu.name,
                                                       component.parameters)
-                written.append(write_ssp(system, out / f"{system.name}.ssp"))
+                written.append(write_ssp(system, out / ssp_name(example, law, robust)))
     return written
 
 

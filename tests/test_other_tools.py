@@ -50,7 +50,7 @@ import other_tools as tools
 import pytest
 from lxml import etree
 
-from orchestrator.build import LAW_SUFFIXES, ssp_name
+from orchestrator.build import LAW_SUFFIXES, archive_variants, ssp_name
 
 THETA_TOL = 1e-11  # rad
 U_TOL = 1e-9       # N.m
@@ -135,7 +135,8 @@ def _max_abs(a: np.ndarray, b: np.ndarray) -> float:
 # --------------------------------------------------------------------------------------------
 
 def test_every_example_and_law_has_an_archive(built: Path) -> None:
-    expected = {ssp_name(example, law) for example in (1, 2) for law in LAW_SUFFIXES}
+    expected = {ssp_name(example, law, robust) for example in (1, 2)
+                for law, robust in archive_variants()}
     assert {p.name for p in (built / "ssp").glob("*.ssp")} == expected
 
 
