@@ -64,6 +64,15 @@ def _cmd_paper(args: argparse.Namespace) -> None:
     bar.close()
     for path in write_outputs(result, out):
         print(path)
+    if args.robustness:  # docs/robustness.md#what-the-maps-show
+        from orchestrator.robustness_paper import robustness_section
+
+        bar = ProgressBar(f"example {args.example} robustness")
+        paths, _ = robustness_section(args.example, Path(args.build), out / "robustness",
+                                      progress=bar)
+        bar.close()
+        for path in paths:
+            print(path)
     failed = [run for run in result.runs if run.error]
     if failed:
         raise CliError("; ".join(f"law {run.law}: {run.error}" for run in failed))
@@ -304,6 +313,9 @@ def make_parser() -> argparse.ArgumentParser:
     paper.add_argument("--build", default="build", help="where `flexcosim build` wrote (default: build)")
     paper.add_argument("--step", type=float, help="macro step [s] (default: the archive's, 1 ms)")
     paper.add_argument("--stop-time", type=float, help="default: the archive's, 20 s")
+    paper.add_argument("--robustness", action="store_true",
+                       help="also map laws 1-4 and the robust variants (about 300 runs of 20 s, "
+                            "resumable) into OUT/robustness, with the boundedness claims")
     paper.set_defaults(func=_cmd_paper)
 
     study = sub.add_parser("study", help="step-size study: accuracy, stability and control "

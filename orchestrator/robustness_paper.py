@@ -67,8 +67,23 @@ def robustness_section(example: int, build: Path, out: Path, executor=None,
     config = RobustnessConfig(archives, paper_axes(), resolution=PAPER_RESOLUTION)
     result = run_robustness(config, out=out, executor=executor, workers=workers,
                             progress=progress)
+    claims = robustness_claims(result, example)
     paths = write_results(result, out) + robustness_figures(result, out)
-    return paths, robustness_claims(result, example)
+    return [*paths, write_summary(result, claims, example, out / "robustness.md")], claims
+
+
+def write_summary(result: RobustnessResult, claims: list, example: int, path: Path) -> Path:
+    """robustness.md: the claims rows and the bounded interval of every archive and axis."""
+    from orchestrator.files import write_atomically
+
+    lines = [f"# Example {example}: robustness maps", "",
+             "Bounded interval around the nominal point per archive and axis (docs/robustness.md"
+             "#verdicts; boundaries to "
+             f"{100 * result.config['resolution']:g} % of each axis span).", "",
+             *boundaries_table(result), "", "## The paper's boundedness claims, measured", "",
+             "| claim | holds here | evidence |", "|---|---|---|",
+             *[f"| {c.claim} | {'yes' if c.holds else 'no'} | {c.evidence} |" for c in claims]]
+    return write_atomically(path, ("\n".join(lines) + "\n").encode("utf-8"))
 
 
 def _interval(row: dict[str, Any]) -> str:

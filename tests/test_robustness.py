@@ -225,16 +225,18 @@ def _boundary(archive: str, axis: str, upper_diverged: float | None) -> dict:
             "islands": 0, "resolution": 0.05}
 
 
-def test_the_claims_rows_state_the_measured_boundaries() -> None:
+def test_the_claims_rows_state_the_measured_boundaries(tmp_path: Path) -> None:
     from orchestrator.robustness import RobustnessResult
-    from orchestrator.robustness_paper import boundaries_table, robustness_claims
+    from orchestrator.robustness_paper import boundaries_table, robustness_claims, write_summary
 
     axes = ["plant.m_tip", "actuator", "disturbance"]
     rows = [_boundary(f"example1-{law}", axis, 1.6 if (law, axis) == ("atsmc", "plant.m_tip") else None)
             for law in ("atsmc", "cf-atsmc") for axis in axes]
-    result = RobustnessResult({"axes": [{"name": a} for a in axes]}, [], rows)
+    result = RobustnessResult({"axes": [{"name": a} for a in axes], "resolution": 0.05}, [], rows)
     boundedness, saturation, parametric = robustness_claims(result, 1)
     assert not boundedness.holds and saturation.holds and not parametric.holds
     assert "law 1: plant.m_tip [0.1 (end), 1.5]" in parametric.evidence
     assert boundaries_table(result)[2] == ("| example1-atsmc | [0.1 (end), 1.5] | [0.1 (end), 2 (end)] "
                                            "| [0.1 (end), 2 (end)] |")
+    text = write_summary(result, [boundedness, saturation, parametric], 1, tmp_path / "r.md").read_text()
+    assert boundaries_table(result)[2] in text and "| no |" in text and "| yes |" in text
