@@ -1,7 +1,7 @@
 """Runs per second of a robustness map (``flexcosim robustness``) with 1 and with 2 workers.
 
 The map: Example 1's ATSMC and chattering-free ATSMC (``example1-atsmc.ssp``,
-``example1-cf-atsmc.ssp``), 5 s runs, the tip payload over 0-0.2 kg (5 points) and the macro
+``example1-cf-atsmc.ssp``), 20 s runs, the tip payload over 0-0.2 kg (5 points) and the macro
 step over 1-50 ms (3 points), boundaries bisected to 10 % of each axis: a grid batch then
 bisection rounds, each round one batch of every open boundary. Each measurement is a whole
 ``run_robustness`` into a fresh output folder (nothing reused), the local pool's ``spawn``
@@ -24,7 +24,7 @@ from pathlib import Path
 ARCHIVES = ("example1-atsmc.ssp", "example1-cf-atsmc.ssp")
 PAYLOAD = "plant.m_tip=0:0.2:5"
 STEPS = [1e-3, 1e-2, 5e-2]
-STOP = 5.0
+STOP = 20.0
 RESOLUTION = 0.1
 WORKERS = (1, 2)
 
