@@ -58,6 +58,19 @@ def test_native_archive_gives_the_pythonfmu_results_bit_for_bit(built: Path, nat
         assert compiled == python, f"{name} ({algorithm}): the native results differ"
 
 
+@pytest.mark.parametrize("name", [f"example{n}-{law}-robust.ssp" for n in (1, 2)
+                                  for law in ("atsmc", "cf-atsmc")])
+def test_native_safeguards_give_the_pythonfmu_results_bit_for_bit(built: Path, native: Path,
+                                                                  tmp_path: Path, name: str) -> None:
+    """The robust archives where their safeguards act (a payload and a 0.2 x actuator: the
+    torque saturates, anti-windup and projection engage), 10 s: byte-identical CSVs."""
+    options = ("--stop-time", "10", "--set", "plant.m_tip=0.05", "--set", "plant.tau_max=0.4",
+               "--set", "plant.tau_min=-0.5")
+    python = _run_master(built / "ssp" / name, tmp_path / "python.csv", *options)
+    compiled = _run_master(built / "ssp" / "native" / name, tmp_path / "native.csv", *options)
+    assert compiled == python, f"{name}: the native results differ"
+
+
 def test_native_multirate_run_is_bit_identical(built: Path, native: Path, tmp_path: Path) -> None:
     options = ("--algorithm", "jacobi", "--step", "0.0005", "--component-step", "controller=2",
                "--output-interval", "0.001", "--stop-time", "10")

@@ -37,6 +37,8 @@ typedef struct {
     double kp, ki, kd, kd_g0, m1, m2, alpha, inv_ell, b, cf_eps, cf_u0;
     double st_c, st_gamma, st_a_min, st_omega, st_mu, st_eps, st_a0;
     double wc, pid_kp, pid_ki, pid_kd, pid_u_limit, x2_hat0, Omega_hat0, theta_hat0;
+    int anti_windup; /* safeguards of laws 1 and 2 (docs/robustness.md#safeguards) */
+    double theta_hat_max, sigma, relay_eps, sign_layer, tau_applied, shortfall;
     Observer observer;
     double theta_hat, int_s, int_sgn_s, int_F_e1, u_s, u_s_started, st_w, st_a, pid_int;
     int awaiting_first_step; /* START_AT_FIRST_STEP: start from the inputs of the first doStep */
@@ -255,22 +257,47 @@ static void observer_advance(Observer *o, double h, double y, double u_obs) {
     o->h_last = h;
 }
 
+/* ---- safeguards of laws 1 and 2, each off by default: Safeguards of neso_control_laws.py ---- */
+
+static void guard_measure(Controller *m, double u) {
+    double gap = u - m->tau_applied;
+    double scale = fabs(u) > 1.0 ? fabs(u) : 1.0;
+    m->shortfall = m->anti_windup && fabs(gap) > 1e-9 * scale ? gap : 0.0;
+}
+
+static int guard_allows(const Controller *m, double effect_on_u) {
+    return !(m->shortfall * effect_on_u > 0.0);
+}
+
+static double guard_adapt(const Controller *m, double theta_hat, double increment, double h) {
+    if (m->shortfall != 0.0) increment = 0.0;
+    if (m->sigma > 0.0) theta_hat -= h * m->sigma * (theta_hat - m->theta_hat0);
+    theta_hat += increment;
+    if (m->theta_hat_max > 0.0 && theta_hat > m->theta_hat_max) theta_hat = m->theta_hat_max;
+    return theta_hat;
+}
+
+static double sat1(double x) { return x < -1.0 ? -1.0 : x > 1.0 ? 1.0 : x; }
+
 /* ---- law 1: ATSMC (eq. 17) ---- */
 
 static Terms law1(const Controller *m, double y, double r, double dr, double ddr, const double *x) {
     double e1 = y - r, e2 = x[1] - dr;
-    double integrand = m->beta2 * spow(e2, m->qp) + m->beta1 * spow(e1, m->qp);
+    double integrand = m->relay_eps > 0.0
+        ? m->beta2 * fal(e2, m->qp, m->relay_eps) + m->beta1 * fal(e1, m->qp, m->relay_eps)
+        : m->beta2 * spow(e2, m->qp) + m->beta1 * spow(e1, m->qp);
     double s = m->lam * e2 + m->int_s;
-    double sg = sgn(s);
+    double sg = m->sign_layer > 0.0 ? sat1(s / m->sign_layer) : sgn(s);
     double u = -m->inv_lam_g0 * (m->lam * (x[2] - ddr) + integrand + m->theta_hat * sg
                                  + m->K * pow(fabs(s), m->z) * sg + m->eta * m->int_sgn_s);
     return (Terms){u, s, m->theta_hat, integrand, sg};
 }
 
 static void advance_law1(Controller *m, double h, const Terms *t) {
-    m->int_s += h * t->term1;
-    m->int_sgn_s += h * t->term2;
-    m->theta_hat += h * m->zeta * fabs(t->s);
+    guard_measure(m, t->u);
+    if (guard_allows(m, -t->term1)) m->int_s += h * t->term1;
+    if (guard_allows(m, -t->term2)) m->int_sgn_s += h * t->term2;
+    m->theta_hat = guard_adapt(m, m->theta_hat, h * m->zeta * fabs(t->s), h);
 }
 
 /* ---- law 2: chattering-free integral ATSMC (eqs. 27-33) ---- */
@@ -285,6 +312,7 @@ static Terms law2(const Controller *m, double y, double r, double dr, double ddr
 }
 
 static void advance_law2(Controller *m, double h, const Terms *t) {
+    guard_measure(m, t->u);
     double u_s = t->term2;
     double sdot = m->kd_g0 * u_s;
     m->int_F_e1 += h * t->term1;
@@ -293,7 +321,7 @@ static void advance_law2(Controller *m, double h, const Terms *t) {
         double next = (u_s - h * push * sgn(u_s)) / (1.0 + h * (m->b + m->m1));
         u_s = next * u_s <= 0.0 ? 0.0 : next;
     }
-    m->theta_hat += h * fabs(sdot) * m->inv_ell;
+    m->theta_hat = guard_adapt(m, m->theta_hat, h * fabs(sdot) * m->inv_ell, h);
     m->u_s = u_s;
     m->u_s_started = 1.0;
 }
@@ -375,6 +403,11 @@ void model_start(const Values *v, void *state) {
     memset(m, 0, sizeof *m);
     m->law = v->integer[VR_law];
     m->use_measured_torque = v->integer[VR_use_measured_torque] == 1;
+    m->anti_windup = v->integer[VR_anti_windup] == 1;
+    m->theta_hat_max = p[VR_theta_hat_max];
+    m->sigma = p[VR_sigma];
+    m->relay_eps = p[VR_l1_relay_eps];
+    m->sign_layer = p[VR_l1_sign_layer];
     m->g0 = p[VR_g0];
     observer_init(&m->observer, v);
     m->qp = (double)v->integer[VR_q] / (double)v->integer[VR_p];
@@ -459,6 +492,7 @@ int model_advance(const Values *v, void *state, double time, double step, Messag
         t = LAW_TERMS[m->law - 1](m, y, r, dr, ddr, x);
     }
     m->last_valid = 0; /* the state changes below */
+    m->tau_applied = io[VR_tau_applied];
     LAW_ADVANCE[m->law - 1](m, step, &t);
     double u_obs = m->use_measured_torque ? io[VR_tau_applied] : t.u;
     observer_advance(&m->observer, step, y, u_obs);
