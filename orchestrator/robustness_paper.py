@@ -52,15 +52,18 @@ def paper_axes() -> list:
 
 def robustness_section(example: int, build: Path, out: Path, executor=None,
                        workers: int | None = None,
-                       progress: Callable[[float], None] | None = None) -> tuple[list[Path], list]:
+                       progress: Callable[[float], None] | None = None,
+                       native: bool = False) -> tuple[list[Path], list]:
     """Map example ``example`` for every variant into ``out`` (resumable from its runs.jsonl).
 
-    Returns (written paths, claims): the claims are orchestrator.paper.Claim rows for
-    Theorem 1's boundedness, robustness to unknown saturation and to parametric uncertainty.
+    ``native``: the archives of BUILD/ssp/native (the compiled FMUs, same results). Returns
+    (written paths, claims): the claims are orchestrator.paper.Claim rows for Theorem 1's
+    boundedness, robustness to unknown saturation and to parametric uncertainty.
     """
     from orchestrator.robustness_plot import robustness_figures
 
-    archives = [build / "ssp" / f"example{example}-{name}.ssp" for name in PAPER_VARIANTS]
+    folder = build / "ssp" / "native" if native else build / "ssp"
+    archives = [folder / f"example{example}-{name}.ssp" for name in PAPER_VARIANTS]
     missing = [str(p) for p in archives if not p.exists()]
     if missing:
         raise FileNotFoundError(f"{missing[0]}: run `flexcosim build` first")
