@@ -64,6 +64,15 @@ def _cmd_paper(args: argparse.Namespace) -> None:
     bar.close()
     for path in write_outputs(result, out):
         print(path)
+    if args.robustness:  # docs/robustness.md#what-the-maps-show
+        from orchestrator.robustness_paper import robustness_section
+
+        bar = ProgressBar(f"example {args.example} robustness")
+        paths, _ = robustness_section(args.example, Path(args.build), out / "robustness",
+                                      progress=bar, native=args.native)
+        bar.close()
+        for path in paths:
+            print(path)
     failed = [run for run in result.runs if run.error]
     if failed:
         raise CliError("; ".join(f"law {run.law}: {run.error}" for run in failed))
@@ -161,6 +170,85 @@ def _cmd_sweep(args: argparse.Namespace) -> None:
                         summary_lines)
 
 
+def _cmd_robustness(args: argparse.Namespace) -> None:
+    from orchestrator.robustness import (
+        RobustnessConfig,
+        VerdictOptions,
+        parse_axis,
+        parse_scale,
+        run_robustness,
+        step_axis,
+        summary_lines,
+        write_results,
+    )
+    from orchestrator.robustness_plot import robustness_figures
+
+    axes = [parse_axis(text) for text in args.axis or []]
+    axes += [parse_scale(text) for text in args.scale or []]
+    if args.steps:
+        axes.append(step_axis(args.steps))
+    options = VerdictOptions(bound=args.bound, window=args.window, band=args.band,
+                             drift=args.drift)
+    config = RobustnessConfig(archives=[Path(p) for p in args.ssp], axes=axes, step=args.step,
+                              stop_time=args.stop_time, algorithm=args.algorithm,
+                              plant=args.plant, controller=args.controller,
+                              reference=args.reference, resolution=args.resolution,
+                              options=options, parameters=_overrides(args.set))
+    args.out = args.out or str(Path("results") / "robustness")
+    _execute_and_report(args, "robustness", run_robustness, config, write_results,
+                        robustness_figures, summary_lines)
+
+
+def _add_robustness_parser(sub) -> None:
+    """The ``robustness`` subcommand: maps of the bounded region, one axis at a time."""
+    command = sub.add_parser("robustness", help="where each controller variant stays bounded: "
+                                                "one axis at a time, boundaries bisected")
+    command.add_argument("ssp", nargs="+", help=".ssp archives, one controller variant each")
+    command.add_argument("--axis", action="append", metavar="COMPONENT.VARIABLE=LOW:HIGH[:N]",
+                         help="a parameter varied alone around the nominal point (repeatable; "
+                              "N grid points, default 7, log-spaced when HIGH >= 10 LOW > 0)")
+    command.add_argument("--scale", action="append", metavar="NAME=C.V1,C.V2:LOW:HIGH[:N]",
+                         help="one factor multiplying the nominal values of several parameters")
+    command.add_argument("--steps", type=float, nargs="+", metavar="H",
+                         help="the macro step as an axis: these steps, boundary bisected")
+    command.add_argument("--resolution", type=float, default=0.02,
+                         help="bisect each boundary to this fraction of the axis span "
+                              "(of its log span when log-spaced; default 0.02)")
+    command.add_argument("--window", type=float,
+                         help="final window of the verdict [s] (default: the last quarter)")
+    command.add_argument("--bound", type=float, default=1.0,
+                         help="diverged: max |e| over the final window above this [rad] "
+                              "(default 1), or a non-finite value / FMU error")
+    command.add_argument("--band", type=float, default=0.02,
+                         help="settling band on |e| [rad] (default 0.02)")
+    command.add_argument("--drift", type=float, default=0.05,
+                         help="report the adaptive gain drifting when it changes by more than "
+                              "this fraction over the final window (default 0.05)")
+    command.add_argument("--step", type=float, help="macro step [s]; default: the archive's")
+    command.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
+    command.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"], default="gauss-seidel")
+    _add_role_options(command)
+    command.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
+                         help="override a parameter in every run (repeatable)")
+    command.add_argument("--out", help="output folder (default results/robustness); "
+                                       "runs.jsonl there makes a restart resume")
+    command.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    command.add_argument("--scheduler", metavar="ADDRESS",
+                         help="run on a Dask cluster (one archive: it travels with the work)")
+    command.add_argument("--no-plots", action="store_true", help="write results only")
+    command.add_argument("-v", "--verbose", action="store_true",
+                         help="show the FMUs' messages of each run on the terminal")
+    command.set_defaults(func=_cmd_robustness)
+
+
+def _add_role_options(command: argparse.ArgumentParser) -> None:
+    """--plant, --controller, --reference: which component plays each role."""
+    for role in ("plant", "controller", "reference"):
+        command.add_argument(f"--{role}", metavar="COMPONENT",
+                             help=f"the {role} component (default: the one named {role}, else the "
+                                  f"one whose FMU has the {role}'s signals)")
+
+
 def _add_execution_options(command: argparse.ArgumentParser) -> None:
     """Options shared by study and sweep: the run's analysis and where it executes."""
     command.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
@@ -170,10 +258,7 @@ def _add_execution_options(command: argparse.ArgumentParser) -> None:
     command.add_argument("--bound", type=float, default=1.0,
                          help="a run is bounded if max |theta - r| after the transient stays "
                               "below this [rad] (default 1)")
-    for role in ("plant", "controller", "reference"):
-        command.add_argument(f"--{role}", metavar="COMPONENT",
-                             help=f"the {role} component (default: the one named {role}, else the "
-                                  f"one whose FMU has the {role}'s signals)")
+    _add_role_options(command)
     command.add_argument("--max-runs", type=int, default=MAX_RUNS,
                          help=f"refuse more runs than this (default {MAX_RUNS})")
     command.add_argument("--max-steps", type=float, default=MAX_STEPS,
@@ -244,6 +329,9 @@ def _add_paper_parser(sub: argparse._SubParsersAction) -> None:
     paper.add_argument("--native", action="store_true",
                        help="use the native (C) FMUs: the archives of BUILD/ssp/native "
                             "(same results, faster)")
+    paper.add_argument("--robustness", action="store_true",
+                       help="also map laws 1-4 and the robust variants (about 300 runs of 20 s, "
+                            "resumable) into OUT/robustness, with the boundedness claims")
     paper.set_defaults(func=_cmd_paper)
 
 
@@ -301,6 +389,7 @@ def make_parser() -> argparse.ArgumentParser:
     _add_paper_parser(sub)
     _add_study_parser(sub)
     _add_sweep_parser(sub)
+    _add_robustness_parser(sub)
     return parser
 
 

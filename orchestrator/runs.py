@@ -571,7 +571,8 @@ def _shared_archive(specs: list[RunSpec]) -> bytes:
 
 def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: int | None = None,
             progress: Callable[[float], None] | None = None, keep_signals: bool = True,
-            on_record: Callable[[RunSpec, dict[str, Any]], None] | None = None) -> Batch:
+            on_record: Callable[[RunSpec, dict[str, Any]], None] | None = None,
+            task: Callable[[RunSpec, bytes | None], dict[str, Any]] | None = None) -> Batch:
     """Run the specs the store lacks (longest first), storing each as it ends.
 
     ``executor``: an orchestrator.executor.Executor; by default a local pool of ``workers``
@@ -579,7 +580,10 @@ def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: i
     with the done fraction of the estimated cost; ``on_record`` with each new run's spec and
     record. ``keep_signals=False`` stores records only. On an interruption (any exception,
     :class:`Interrupted` included) the executor's workers are stopped at once; every run
-    stored so far stays, and the next call with the same store runs only the rest.
+    stored so far stays, and the next call with the same store runs only the rest. ``task``:
+    the function that runs one spec in a worker (default :func:`execute_run`; an importable
+    module-level function returning ``{"record": ..., "signals": ...}``, e.g. a robustness
+    map's).
     """
     from orchestrator.executor import LocalExecutor, TaskFailure
 
@@ -606,7 +610,7 @@ def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: i
             executor = LocalExecutor(min(workers or os.cpu_count() or 1, len(missing)))
         try:
             shared = _shared_archive(missing) if executor.ships_shared else None
-            for index, outcome in executor.map(execute_run, missing, shared):
+            for index, outcome in executor.map(task or execute_run, missing, shared):
                 spec = missing[index]
                 if isinstance(outcome, TaskFailure):
                     outcome = _worker_failure(spec, outcome.message)

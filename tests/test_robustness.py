@@ -1,0 +1,242 @@
+"""Robustness maps: the pure bisection and verdict functions, and a map of a real loop FMU whose
+boundary is known in closed form (tests/loop_fmu.py)."""
+
+from __future__ import annotations
+
+import math
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator.robustness import (
+    Axis,
+    Bracket,
+    RobustnessConfig,
+    VerdictOptions,
+    brackets_around,
+    narrow,
+    parse_axis,
+    parse_scale,
+    resolved,
+    run_robustness,
+    settling_time,
+    step_axis,
+    suffix_max,
+    trend,
+    verdict,
+    write_results,
+)
+from orchestrator.runs import SetupError as StudyError
+
+HERE = Path(__file__).resolve().parent
+
+#: The loop FMU is the whole closed loop: it plays every role (its e is the error).
+LOOP_ROLES = {"plant": "controller", "reference": "controller"}
+
+
+# -- parsing ----------------------------------------------------------------------------------
+def test_a_range_of_integers_is_a_real_range() -> None:
+    axis = parse_axis("plant.m_tip=0:1:5")
+    assert axis.grid() == [0.0, 0.25, 0.5, 0.75, 1.0]
+
+
+def test_wide_positive_ranges_are_log_spaced() -> None:
+    axis = parse_scale("disturbance=plant.d_cos,plant.d_sin:1:100:3")
+    assert axis.references == ("plant.d_cos", "plant.d_sin")
+    assert axis.grid() == pytest.approx([1.0, 10.0, 100.0])
+    assert axis.midpoint(1.0, 100.0) == pytest.approx(10.0)
+
+
+@pytest.mark.parametrize("text", ["plant.m_tip", "m_tip=0:1", "plant.m_tip=1:0", "plant.m_tip=a:1",
+                                  "plant.m_tip=0:1:2:3"])
+def test_bad_axes_are_refused_in_one_line(text: str) -> None:
+    with pytest.raises(StudyError, match="--axis"):
+        parse_axis(text)
+
+
+def test_steps_are_an_axis() -> None:
+    axis = step_axis([0.05, 0.001, 0.01])
+    assert (axis.kind, axis.grid()) == ("step", [0.001, 0.01, 0.05])
+    with pytest.raises(StudyError, match="--steps"):
+        step_axis([0.001, -0.01])
+
+
+# -- bisection --------------------------------------------------------------------------------
+def test_brackets_around_the_nominal_point() -> None:
+    values = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+    bounded = [False, True, True, False, True, False]
+    found = brackets_around(values, bounded, nominal=2.0)
+    assert found["lower"] == Bracket(1.0, 0.0)
+    assert found["upper"] == Bracket(2.0, 3.0)
+    assert (found["low_end"], found["high_end"], found["islands"]) == (1.0, 2.0, 1)
+    open_ended = brackets_around(values[:3], [True] * 3, nominal=0.0)
+    assert open_ended["lower"] is None and open_ended["upper"] is None
+    assert brackets_around(values, [False] * 6, nominal=2.0)["nominal_bounded"] is False
+
+
+def test_bisection_converges_to_a_known_boundary() -> None:
+    axis = Axis("x", "parameter", ("c.x",), 0.0, 10.0)
+    bracket = Bracket(bounded=0.0, diverged=10.0)
+    boundary = math.pi
+    while not resolved(bracket, axis, 1e-4):
+        value = axis.midpoint(bracket.bounded, bracket.diverged)
+        bracket = narrow(bracket, value, value < boundary)
+    assert bracket.bounded <= boundary <= bracket.diverged
+    assert bracket.diverged - bracket.bounded <= 1e-3
+
+
+# -- verdicts ---------------------------------------------------------------------------------
+def _signals(time: np.ndarray, error: np.ndarray, gain: np.ndarray) -> dict[str, np.ndarray]:
+    return {"time": time, "suffix_max_e": suffix_max(error), "theta_hat": gain}
+
+
+def test_suffix_max_and_settling() -> None:
+    error = np.array([3.0, -2.0, 0.5, np.nan, 0.01, -0.001])
+    assert list(suffix_max(error)) == [np.inf, np.inf, np.inf, np.inf, 0.01, 0.001]
+    time = np.arange(6.0)
+    assert settling_time(time, suffix_max(error), 0.02) == 4.0
+    assert math.isnan(settling_time(time, suffix_max(error), 1e-4))
+
+
+def test_a_late_recovery_is_bounded_and_reported() -> None:
+    time = np.linspace(0.0, 20.0, 2001)
+    error = np.where(time < 17.0, 0.5 * np.sin(10 * time), 1e-4)
+    judged = verdict({"completed": True, "max_abs_e_window": 0.5},
+                     _signals(time, error, np.full_like(time, 5.0)), VerdictOptions(), window=5.0)
+    assert judged["verdict"] == "bounded" and judged["late_recovery"]
+    assert judged["settling_time"] == pytest.approx(17.0, abs=0.02)
+    assert not judged["gain_drift"] and judged["theta_hat_trend"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_a_drifting_gain_and_divergence() -> None:
+    time = np.linspace(0.0, 20.0, 2001)
+    gain = 5.0 + 0.5 * time           # +2.5 over the last 5 s: 20 % of 12.5
+    judged = verdict({"completed": True, "max_abs_e_window": 1e-3},
+                     _signals(time, np.full_like(time, 1e-3), gain), VerdictOptions(), window=5.0)
+    assert judged["gain_drift"] and judged["theta_hat_trend"] == pytest.approx(0.5)
+    assert trend(time, gain, 15.0) == pytest.approx(0.5)
+    worse = verdict({"completed": True, "max_abs_e_window": 1.5}, None, VerdictOptions(), 5.0)
+    failed = verdict({"completed": False, "max_abs_e_window": 0.0}, None, VerdictOptions(), 5.0)
+    assert worse["verdict"] == failed["verdict"] == "diverged"
+
+
+# -- a real loop FMU with a known boundary ------------------------------------------------------
+@pytest.fixture(scope="module")
+def loop_ssp(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """tests/loop_fmu.py built with pythonfmu (patched as the build patches ours) in an .ssp."""
+    from pythonfmu.builder import FmuBuilder
+
+    from orchestrator.pythonfmu_patch import patch_fmu_entries
+    from orchestrator.ssp import write_ssp
+    from orchestrator.system import System
+
+    folder = tmp_path_factory.mktemp("loop")
+    built = Path(FmuBuilder.build_FMU(HERE / "loop_fmu.py", dest=folder / "raw"))
+    fmu = folder / built.name
+    with zipfile.ZipFile(built) as source:
+        entries = [(info, source.read(info.filename)) for info in source.infolist()]
+    with zipfile.ZipFile(fmu, "w") as target:
+        for info, payload in patch_fmu_entries(entries, built.stem):
+            target.writestr(info, payload)
+    system = System(name="loop", stop_time=1.0, step_size=1e-3)
+    system.add_component("controller", fmu, {"k": 1000.0, "x0": 1.0})
+    return write_ssp(system, folder / "loop.ssp")
+
+
+def test_bisection_finds_the_loop_boundary(loop_ssp: Path, tmp_path: Path) -> None:
+    """|e| at the start of the final window [0.75, 1] s is |1 - k h|^750: it exceeds the bound
+    0.5 exactly above k_b = (1 + 0.5^(1/750)) / h, the boundary the map must bracket to its
+    resolution (0.001 of the 2000-wide axis: 2)."""
+    h, bound, n = 1e-3, 0.5, 750
+    expected = (1.0 + bound ** (1.0 / n)) / h
+    config = RobustnessConfig([loop_ssp], [parse_axis("controller.k=1000:3000:5")],
+                              resolution=0.001, options=VerdictOptions(bound=bound, window=0.25),
+                              **LOOP_ROLES)
+    result = run_robustness(config, out=tmp_path, workers=1)
+    row = result.boundary("loop", "controller.k")
+    assert row["upper_bounded"] <= expected <= row["upper_diverged"]
+    assert row["upper_diverged"] - row["upper_bounded"] <= 2.0 + 1e-9
+    assert row["lower_diverged"] is None and row["lower"] == 1000.0
+    paths = write_results(result, tmp_path)
+    header = paths[0].read_text().splitlines()[0].split(",")
+    for column in ("archive", "axis", "value", "verdict", "rms_e", "max_abs_tau_applied",
+                   "max_theta_hat", "theta_hat_trend", "settling_time"):
+        assert column in header
+
+
+def test_a_resumed_map_reruns_only_missing_runs(loop_ssp: Path, tmp_path: Path) -> None:
+    config = RobustnessConfig([loop_ssp], [parse_axis("controller.k=1000:3000:3")],
+                              resolution=0.05, options=VerdictOptions(bound=0.5, window=0.25),
+                              **LOOP_ROLES)
+    first = run_robustness(config, out=tmp_path, workers=1)
+    journal = tmp_path / "runs.jsonl"
+    lines = journal.read_text().splitlines(keepends=True)
+    journal.write_text("".join(lines[:-2]))
+    again = run_robustness(config, out=tmp_path, workers=1)
+    assert (again.executed, again.reused) == (2, len(lines) - 2)
+    assert [r["verdict"] for r in again.runs] == [r["verdict"] for r in first.runs]
+    assert run_robustness(config, out=tmp_path, workers=1).executed == 0
+
+
+# -- the robust archives -------------------------------------------------------------------------
+#: (archive, parameter overrides, step): points where the paper variant diverges and its robust
+#: variant must stay bounded, at least one on every axis where the safeguards widen the map
+#: (docs/robustness.md#robust-archives; measured 20 s at 1 ms unless the step says otherwise).
+WIDENED = [
+    ("example1-atsmc", {"plant.m_tip": 0.05}, 1e-3),
+    ("example1-atsmc", {"plant.tau_min": -2.1, "plant.tau_max": 2.0}, 1e-3),
+    ("example1-atsmc", {}, 0.02),
+    ("example2-atsmc", {"plant.m_tip": 0.1}, 1e-3),
+    ("example1-cf-atsmc", {"plant.tau_min": -2.1, "plant.tau_max": 2.0}, 1e-3),
+    ("example1-cf-atsmc", {"plant.d_cos": 30.0, "plant.d_sin": 90.0}, 1e-3),
+    ("example1-cf-atsmc", {}, 0.05),
+    ("example2-cf-atsmc", {"plant.tau_min": -0.5, "plant.tau_max": 0.4}, 1e-3),
+    ("example2-cf-atsmc", {}, 0.01),
+]
+
+
+def _verdict_of(ssp: Path, parameters: dict, step: float) -> str:
+    from orchestrator.robustness import measure_point
+    from orchestrator.runs import RunSpec, content_digest
+
+    spec = RunSpec(str(ssp), content_digest(ssp), "gauss-seidel", step, 20.0, 15.0, 1.0,
+                   parameters=tuple(sorted(parameters.items())))
+    outcome = measure_point(spec)
+    return verdict(outcome["record"], outcome["signals"], VerdictOptions(), 5.0)["verdict"]
+
+
+@pytest.mark.parametrize(("archive", "parameters", "step"), WIDENED,
+                         ids=[f"{a}-{'-'.join(p) or 'step'}-{h:g}" for a, p, h in WIDENED])
+def test_robust_archives_hold_where_the_paper_laws_diverge(built: Path, archive: str,
+                                                            parameters: dict, step: float) -> None:
+    ssp = built / "ssp"
+    assert _verdict_of(ssp / f"{archive}.ssp", parameters, step) == "diverged"
+    assert _verdict_of(ssp / f"{archive}-robust.ssp", parameters, step) == "bounded"
+
+
+# -- the paper's robustness section ---------------------------------------------------------------
+def _boundary(archive: str, axis: str, upper_diverged: float | None) -> dict:
+    return {"archive": archive, "axis": axis, "nominal": 1.0, "tested_low": 0.1,
+            "tested_high": 2.0, "nominal_bounded": True, "lower": 0.1, "lower_bounded": 0.1,
+            "lower_diverged": None, "upper": 1.5 if upper_diverged else 2.0,
+            "upper_bounded": 1.4 if upper_diverged else 2.0, "upper_diverged": upper_diverged,
+            "islands": 0, "resolution": 0.05}
+
+
+def test_the_claims_rows_state_the_measured_boundaries(tmp_path: Path) -> None:
+    from orchestrator.robustness import RobustnessResult
+    from orchestrator.robustness_paper import boundaries_table, robustness_claims, write_summary
+
+    axes = ["plant.m_tip", "actuator", "disturbance"]
+    rows = [_boundary(f"example1-{law}", axis, 1.6 if (law, axis) == ("atsmc", "plant.m_tip") else None)
+            for law in ("atsmc", "cf-atsmc") for axis in axes]
+    result = RobustnessResult({"axes": [{"name": a} for a in axes], "resolution": 0.05}, [], rows)
+    boundedness, saturation, parametric = robustness_claims(result, 1)
+    assert not boundedness.holds and saturation.holds and not parametric.holds
+    assert "law 1: plant.m_tip [0.1 (end), 1.5]" in parametric.evidence
+    assert boundaries_table(result)[2] == ("| example1-atsmc | [0.1 (end), 1.5] | [0.1 (end), 2 (end)] "
+                                           "| [0.1 (end), 2 (end)] |")
+    text = write_summary(result, [boundedness, saturation, parametric], 1, tmp_path / "r.md").read_text()
+    assert boundaries_table(result)[2] in text and "| no |" in text and "| yes |" in text
