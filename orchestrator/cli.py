@@ -84,13 +84,15 @@ def _overrides(assignments: list[str] | None) -> dict[str, float | int | bool | 
     return {reference: parse_value(value) for reference, value in pairs}
 
 
-def _archive(args: argparse.Namespace) -> Path:
-    """The archive of a study or sweep: the one given, or with --native its native twin."""
+def _archive(args: argparse.Namespace, path: str | None = None) -> Path:
+    """The archive of a study, sweep or map (``path``, default the SSP argument): the one
+    given, or with --native its native twin."""
+    path = args.ssp if path is None else path
     if not args.native:
-        return Path(args.ssp)
+        return Path(path)
     from orchestrator.native_build import native_archive
 
-    return native_archive(args.ssp)
+    return native_archive(path)
 
 
 def _cmd_study(args: argparse.Namespace) -> None:
@@ -189,7 +191,7 @@ def _cmd_robustness(args: argparse.Namespace) -> None:
         axes.append(step_axis(args.steps))
     options = VerdictOptions(bound=args.bound, window=args.window, band=args.band,
                              drift=args.drift)
-    config = RobustnessConfig(archives=[Path(p) for p in args.ssp], axes=axes, step=args.step,
+    config = RobustnessConfig(archives=[_archive(args, p) for p in args.ssp], axes=axes, step=args.step,
                               stop_time=args.stop_time, algorithm=args.algorithm,
                               plant=args.plant, controller=args.controller,
                               reference=args.reference, resolution=args.resolution,
@@ -226,10 +228,13 @@ def _add_robustness_parser(sub) -> None:
                               "this fraction over the final window (default 0.05)")
     command.add_argument("--step", type=float, help="macro step [s]; default: the archive's")
     command.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
-    command.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"], default="gauss-seidel")
+    command.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     _add_role_options(command)
     command.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
                          help="override a parameter in every run (repeatable)")
+    command.add_argument("--native", action="store_true",
+                         help="use the native (C) FMUs: each archive's twin of the same name in native/ "
+                              "beside it, as `flexcosim build` writes them (same results, faster)")
     command.add_argument("--out", help="output folder (default results/robustness); "
                                        "runs.jsonl there makes a restart resume")
     command.add_argument("--workers", type=int, help="local worker processes (default: one per core)")

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import importlib
 import io
 import math
 import os
@@ -34,7 +33,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from orchestrator.build import FMU_SOURCES, FMU_SPECS, BuildError
+from orchestrator.build import FMU_SPECS, BuildError, source_module
 
 NATIVE_SOURCES = Path(__file__).resolve().parents[1] / "fmus" / "native"
 
@@ -183,19 +182,6 @@ DECLARATIONS = {
 }
 
 
-def pure_module(folder: str, name: str) -> object:
-    """Import a pure module of fmus/<folder>, leaving nothing of it in sys.modules."""
-    before = set(sys.modules)
-    paths = [str(FMU_SOURCES / folder), str(FMU_SOURCES / "common")]
-    sys.path[:0] = paths
-    try:
-        return importlib.import_module(name)
-    finally:
-        del sys.path[:len(paths)]
-        for added in set(sys.modules) - before:
-            del sys.modules[added]
-
-
 #: model -> {C macro: constant of its pure module}: numbers the C model shares with Python
 CONSTANTS = {
     "FlexibleLinkPlant": {"PLANT_MODE_ROOTS": "MODE_ROOTS",
@@ -207,7 +193,7 @@ CONSTANTS = {
 def model_constants(model: str) -> list[str]:
     """#define lines of the model's shared constants (a number or a tuple of numbers each)."""
     folder, name, _, _ = DECLARATIONS[model]
-    module = pure_module(folder, name)
+    module = source_module(folder, name)
     lines = []
     for macro, attribute in CONSTANTS.get(model, {}).items():
         value = getattr(module, attribute)
@@ -219,7 +205,7 @@ def model_constants(model: str) -> list[str]:
 def parameter_declarations(model: str) -> tuple[list, list]:
     """(parameter declarations, [(names, text)] of the cross rules) of the Python model."""
     folder, name, parameter_tuples, rules = DECLARATIONS[model]
-    module = pure_module(folder, name)
+    module = source_module(folder, name)
     parameters = [p for t in parameter_tuples for p in getattr(module, t)]
     crosses = [(rule.names, rule.text) for t in rules for rule in getattr(module, t)]
     return parameters, crosses

@@ -67,19 +67,16 @@ def measure_point(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]
     failure is in the record, and the measures cover the rows recorded up to it.
     """
     from orchestrator.master import Master
-    from orchestrator.runs import _RUN_LOCK, LOG_LINES, _materialize, captured_stderr
-    from orchestrator.ssp import read_system
+    from orchestrator.runs import LOG_LINES, guarded_run, spec_system
 
     record: dict[str, Any] = {"key": spec.key, "status": "failed", "failure": None,
                               "message": "", "completed": False, "t_end": math.nan}
     result = None
-    with _RUN_LOCK, captured_stderr() as log:
+    with guarded_run() as log:
         try:
-            system = read_system(_materialize(spec, archive))
-            for reference, value in spec.parameters:
-                system.set_parameter(reference, value)
-            result = Master(system, step_size=spec.step, algorithm=spec.algorithm).run(
-                stop_time=spec.stop_time)
+            master = Master(spec_system(spec, archive), step_size=spec.step,
+                            algorithm=spec.algorithm)
+            result = master.run(stop_time=spec.stop_time)
         except Exception as error:  # set-up errors: bad parameter, missing FMU, ...
             record.update(failure="setup", message=one_line(error))
     record["log"] = log[-LOG_LINES:]

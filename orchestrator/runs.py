@@ -251,6 +251,25 @@ def _materialize(spec: RunSpec, archive: bytes | None) -> str:
     return str(target)
 
 
+@contextlib.contextmanager
+def guarded_run() -> Iterator[list[str]]:
+    """The frame of one run in a worker: one run at a time per process, its FMU messages
+    captured (the lines are given when the block ends)."""
+    with _RUN_LOCK, captured_stderr() as log:
+        yield log
+
+
+def spec_system(spec: RunSpec, archive: bytes | None = None) -> System:
+    """The system of a run: the spec's archive read (from ``archive``'s bytes on a worker
+    that cannot see the path) with the spec's parameters set."""
+    from orchestrator.ssp import read_system
+
+    system = read_system(_materialize(spec, archive))
+    for reference, value in spec.parameters:
+        system.set_parameter(reference, value)
+    return system
+
+
 def boundedness(data: np.ndarray, transient: float, bound: float,
                 roles: Roles = Roles()) -> tuple[bool, float]:
     """(bounded, max |theta - r| after the transient) of recorded rows (see the module doc)."""
@@ -320,17 +339,14 @@ def execute_run(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:
     record. ``archive``: the .ssp's bytes when the spec's path is not valid here (Dask).
     """
     from orchestrator.master import Master
-    from orchestrator.ssp import read_system
 
     roles = spec.roles
     record = _new_record(spec)
     signals: dict[str, np.ndarray] = {}
     result = None
-    with _RUN_LOCK, captured_stderr() as log:
+    with guarded_run() as log:
         try:
-            system = read_system(_materialize(spec, archive))
-            for reference, value in spec.parameters:
-                system.set_parameter(reference, value)
+            system = spec_system(spec, archive)
             controller = system.components.get(roles.controller)
             if spec.controller_multiple is not None:
                 if controller is None:

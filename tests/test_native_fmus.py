@@ -511,14 +511,14 @@ def test_without_a_c_compiler_the_build_says_so_in_one_line(tmp_path: Path, caps
 
 # -- studies and sweeps on the native archives ----------------------------------------------
 
-def _results_without_timing(out: Path) -> list[list[str]]:
-    """results.csv of a study or sweep without the columns that differ by nature: the run's
+def _results_without_timing(out: Path, table_name: str = "results.csv") -> list[list[str]]:
+    """The table of a study, sweep or map without the columns that differ by nature: the run's
     wall time and its key (a hash of the archive's content)."""
     import csv
 
-    with open(out / "results.csv", newline="") as table:
+    with open(out / table_name, newline="") as table:
         rows = list(csv.reader(table))
-    dropped = {rows[0].index(name) for name in ("wall_time", "key")}
+    dropped = {rows[0].index(name) for name in ("wall_time", "key") if name in rows[0]}
     return [[cell for i, cell in enumerate(row) if i not in dropped] for row in rows]
 
 
@@ -536,6 +536,21 @@ def test_study_and_sweep_with_native_give_the_pythonfmu_results(built: Path, nat
     python, compiled = (_results_without_timing(tmp_path / kind) for kind in ("python", "native"))
     assert len(python) == len(compiled) > 2
     assert compiled == python
+
+
+def test_robustness_map_with_native_gives_the_pythonfmu_map(built: Path, native: Path,
+                                                            tmp_path: Path) -> None:
+    archive = built / "ssp" / "example1-atsmc.ssp"
+    for option, out in (([], tmp_path / "python"), (["--native"], tmp_path / "native")):
+        subprocess.run([sys.executable, "-m", "orchestrator.cli", "robustness", str(archive),
+                        "--axis", "plant.m_tip=0:0.05:2", "--resolution", "0.5", "--stop-time", "2",
+                        "--workers", "1", "--no-plots", "--out", str(out), *option],
+                       check=True, capture_output=True, text=True, cwd=REPO_ROOT)
+    for table in ("robustness.csv", "boundaries.csv"):
+        python, compiled = (_results_without_timing(tmp_path / kind, table)
+                            for kind in ("python", "native"))
+        assert len(python) == len(compiled) >= 2
+        assert compiled == python, table
 
 
 def test_native_without_a_twin_is_one_line_naming_the_missing_archive(built: Path, tmp_path: Path) -> None:
