@@ -406,6 +406,51 @@ _E1, _E3, _E4, _E5, _E6, _E7 = (
 )
 
 
+def _dopri5_step(f, tc: float, x: list[float], hh: float, k1: list[float], tau_applied: float,
+                 tau_ext: float) -> tuple[list[float], tuple[list[float], ...]]:
+    """One Dormand-Prince 5(4) step of length hh from (tc, x) with first stage k1: the
+    fifth-order solution and the stages k1, k3..k7 (k7 = f at the solution) of its error."""
+    rng = range(len(x))
+    y2 = [x[i] + hh * _A21 * k1[i] for i in rng]
+    k2 = f(tc + hh / 5, y2, tau_applied, tau_ext)
+    y3 = [x[i] + hh * (_A31 * k1[i] + _A32 * k2[i]) for i in rng]
+    k3 = f(tc + 3 * hh / 10, y3, tau_applied, tau_ext)
+    y4 = [x[i] + hh * (_A41 * k1[i] + _A42 * k2[i] + _A43 * k3[i]) for i in rng]
+    k4 = f(tc + 4 * hh / 5, y4, tau_applied, tau_ext)
+    y5 = [
+        x[i] + hh * (_A51 * k1[i] + _A52 * k2[i] + _A53 * k3[i] + _A54 * k4[i])
+        for i in rng
+    ]
+    k5 = f(tc + 8 * hh / 9, y5, tau_applied, tau_ext)
+    y6 = [
+        x[i] + hh * (_A61 * k1[i] + _A62 * k2[i] + _A63 * k3[i] + _A64 * k4[i]
+                     + _A65 * k5[i])
+        for i in rng
+    ]
+    k6 = f(tc + hh, y6, tau_applied, tau_ext)
+    xn = [
+        x[i] + hh * (_B1 * k1[i] + _B3 * k3[i] + _B4 * k4[i] + _B5 * k5[i] + _B6 * k6[i])
+        for i in rng
+    ]
+    k7 = f(tc + hh, xn, tau_applied, tau_ext)
+    return xn, (k1, k3, k4, k5, k6, k7)
+
+
+def _dopri5_error(hh: float, stages: tuple[list[float], ...], x: list[float], xn: list[float],
+                  rtol: float, atol: float) -> float:
+    """The step's error estimate in the max norm scaled by atol + rtol max(|x|, |xn|)."""
+    k1, k3, k4, k5, k6, k7 = stages
+    err = 0.0
+    for i in range(len(x)):
+        ei = hh * (_E1 * k1[i] + _E3 * k3[i] + _E4 * k4[i] + _E5 * k5[i] + _E6 * k6[i]
+                   + _E7 * k7[i])
+        sc = atol + rtol * max(abs(x[i]), abs(xn[i]))
+        r = abs(ei) / sc
+        if r > err:
+            err = r
+    return err
+
+
 def dopri5_advance(
     model: FlexibleLinkModel,
     t: float,
@@ -429,8 +474,6 @@ def dopri5_advance(
     tau_applied = model.saturate(tau)
     f = model.derivatives_applied
     t_end = t + step
-    dim = len(x)
-    rng = range(dim)
     h = min(h_try if h_try > 0.0 else step, max_internal_step, step)
     tc = t
     k1 = f(tc, x, tau_applied, tau_ext)
@@ -441,43 +484,15 @@ def dopri5_advance(
             break
         last = h >= remaining
         hh = remaining if last else h
-        y2 = [x[i] + hh * _A21 * k1[i] for i in rng]
-        k2 = f(tc + hh / 5, y2, tau_applied, tau_ext)
-        y3 = [x[i] + hh * (_A31 * k1[i] + _A32 * k2[i]) for i in rng]
-        k3 = f(tc + 3 * hh / 10, y3, tau_applied, tau_ext)
-        y4 = [x[i] + hh * (_A41 * k1[i] + _A42 * k2[i] + _A43 * k3[i]) for i in rng]
-        k4 = f(tc + 4 * hh / 5, y4, tau_applied, tau_ext)
-        y5 = [
-            x[i] + hh * (_A51 * k1[i] + _A52 * k2[i] + _A53 * k3[i] + _A54 * k4[i])
-            for i in rng
-        ]
-        k5 = f(tc + 8 * hh / 9, y5, tau_applied, tau_ext)
-        y6 = [
-            x[i] + hh * (_A61 * k1[i] + _A62 * k2[i] + _A63 * k3[i] + _A64 * k4[i]
-                         + _A65 * k5[i])
-            for i in rng
-        ]
-        k6 = f(tc + hh, y6, tau_applied, tau_ext)
-        xn = [
-            x[i] + hh * (_B1 * k1[i] + _B3 * k3[i] + _B4 * k4[i] + _B5 * k5[i] + _B6 * k6[i])
-            for i in rng
-        ]
-        k7 = f(tc + hh, xn, tau_applied, tau_ext)
-        err = 0.0
-        for i in rng:
-            ei = hh * (_E1 * k1[i] + _E3 * k3[i] + _E4 * k4[i] + _E5 * k5[i] + _E6 * k6[i]
-                       + _E7 * k7[i])
-            sc = atol + rtol * max(abs(x[i]), abs(xn[i]))
-            r = abs(ei) / sc
-            if r > err:
-                err = r
+        xn, stages = _dopri5_step(f, tc, x, hh, k1, tau_applied, tau_ext)
+        err = _dopri5_error(hh, stages, x, xn, rtol, atol)
         if err != err:  # NaN: the state blew up
             raise ArithmeticError(f"non-finite state in the adaptive integrator at t = {tc}")
         factor = 5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 * err ** -0.2))
         if err <= 1.0:
             tc = t_end if last else tc + hh
             x = xn
-            k1 = k7  # first-same-as-last
+            k1 = stages[-1]  # first-same-as-last
             if not last:
                 h = min(hh * factor, max_internal_step)
                 h_next = h
