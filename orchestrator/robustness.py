@@ -16,6 +16,7 @@ that do not enter a run (band, drift) can change without running again.
 
 from __future__ import annotations
 
+import copy
 import itertools
 import math
 import time as wallclock
@@ -26,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from orchestrator.checks import check_overrides
 from orchestrator.coupling import ALGORITHMS
 from orchestrator.messages import one_line
 from orchestrator.robustness_axes import (  # noqa: F401 (the map's public API)
@@ -57,7 +59,7 @@ from orchestrator.runs import (
     write_json,
     write_table,
 )
-from orchestrator.system import ParameterValue
+from orchestrator.system import ParameterValue, System
 
 
 def measure_point(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:
@@ -143,14 +145,36 @@ def _start_values(system, reference: str) -> float:
                      f"'{variable}' with a start value")
 
 
+def _axis_ends(axis: Axis, values: dict[str, float]) -> dict[str, tuple[float, float]]:
+    """The values each parameter of an axis takes at the axis' two ends."""
+    if axis.kind == "scale":
+        return {ref: (axis.low * values[ref], axis.high * values[ref]) for ref in axis.references}
+    return {ref: (axis.low, axis.high) for ref in axis.references}
+
+
+def _check_axes(system: System, config: RobustnessConfig, values: dict[str, float]) -> None:
+    """Refuse an axis that leaves a parameter's declared range before anything runs: the FMU
+    would refuse those points at initialisation, and they would count as diverged."""
+    for axis in config.axes:
+        if axis.kind == "step":
+            continue
+        option = f"--{'scale' if axis.kind == 'scale' else 'axis'} {axis.name}={axis.low:g}:{axis.high:g}"
+        for reference, ends in _axis_ends(axis, values).items():
+            for value in ends:
+                try:
+                    check_overrides(copy.deepcopy(system), {reference: value}, option)
+                except SetupError as error:
+                    problem = str(error).split(": ", 1)[-1]
+                    raise SetupError(f"{option}: at its end {reference} = {value:g}, {problem}") from None
+
+
 def _describe_archive(path: Path, config: RobustnessConfig) -> _Archive:
     from orchestrator.ssp import read_system
 
     if not path.exists():
         raise SetupError(f"{path}: no such file or folder")
     system = read_system(path)
-    for reference, value in config.parameters.items():
-        system.set_parameter(reference, value)
+    check_overrides(system, config.parameters, "--set")
     step = config.step if config.step is not None else system.step_size
     stop = config.stop_time if config.stop_time is not None else system.stop_time
     if step is None or not step > 0:
@@ -162,6 +186,7 @@ def _describe_archive(path: Path, config: RobustnessConfig) -> _Archive:
     if not 0.0 < window <= duration:
         raise SetupError(f"--window {window:g}: must be in (0, {duration:g}] s")
     values = {ref: _start_values(system, ref) for axis in config.axes for ref in axis.references}
+    _check_axes(system, config, values)
     nominal = {axis.name: (float(step) if axis.kind == "step" else 1.0 if axis.kind == "scale"
                            else values[axis.references[0]]) for axis in config.axes}
     base = RunSpec(ssp=str(path.resolve()), ssp_digest=content_digest(path),

@@ -240,3 +240,18 @@ def test_the_claims_rows_state_the_measured_boundaries(tmp_path: Path) -> None:
                                            "| [0.1 (end), 2 (end)] |")
     text = write_summary(result, [boundedness, saturation, parametric], 1, tmp_path / "r.md").read_text()
     assert boundaries_table(result)[2] in text and "| no |" in text and "| yes |" in text
+
+
+@pytest.mark.parametrize(("axis", "words"), [
+    (parse_axis("plant.m_tip=-0.1:0.05:2"), "--axis plant.m_tip=-0.1:0.05: at its end plant.m_tip = -0.1"),
+    (parse_scale("actuator=plant.tau_min,plant.tau_max:0.1:1e7"), "--scale actuator=0.1:1e+07"),
+])
+def test_an_axis_leaving_the_declared_range_is_refused_before_any_run(
+        built: Path, tmp_path: Path, axis: Axis, words: str) -> None:
+    """The FMU would refuse those points at initialisation: counted as diverged, they would
+    draw the declared range as a boundary of the controller."""
+    config = RobustnessConfig([built / "ssp" / "example1-atsmc.ssp"], [axis], stop_time=1.0)
+    with pytest.raises(StudyError, match="outside the range its FMU declares") as refused:
+        run_robustness(config, out=tmp_path / "map", workers=1)
+    assert words in str(refused.value)
+    assert not (tmp_path / "map" / "runs.jsonl").exists()
