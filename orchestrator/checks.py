@@ -19,7 +19,6 @@ from orchestrator.system import (
     System,
     SystemDefinitionError,
     integer_multiple,
-    out_of_range,
 )
 
 
@@ -99,34 +98,16 @@ def load_system(ssp: Path) -> System:
     return read_system(path)
 
 
-def check_overrides(system: System, values: dict[str, ParameterValue], option: str) -> None:
-    """Apply ``values`` to ``system`` and check them against the FMUs as ``run`` does (an
-    unknown component or variable, a wrong type, an Integer beyond fmi2Integer, a value
-    outside the FMU's declared [min, max]: one line naming the option and the value)."""
-    from orchestrator.ssp import check_system, fmu_variables
+def check_overrides(system: System, values: dict[str, ParameterValue],
+                    option: str = "--set") -> dict[str, ParameterValue]:
+    """Check ``values`` against the FMUs as every command does (orchestrator.settings) and set
+    them on ``system``; the values as set, of the FMUs' types."""
+    from orchestrator.settings import SettingError, apply_settings
 
-    for reference, value in values.items():
-        component, _, variable = reference.partition(".")
-        if component not in system.components or not variable:
-            raise SetupError(f"{option} {reference}={value}: the system has no component "
-                             f"'{component}' (components: {', '.join(system.components)})")
-        if isinstance(value, float) and not math.isfinite(value):
-            raise SetupError(f"{option} {reference}={value}: must be a finite number")
-        driving = next((c for c in system.connections
-                        if (c.end_component, c.end_variable) == (component, variable)), None)
-        if driving is not None:
-            raise SetupError(f"{option} {reference}={value}: the input is driven by the connection "
-                             f"{driving}, which overwrites the value at every step")
-        system.set_parameter(reference, value)
-        try:
-            check_system(system)
-        except SystemDefinitionError as error:
-            text = str(error).split(": ", 1)[-1]
-            raise SetupError(f"{option} {reference}={value}: {text}") from None
-        declared = fmu_variables(system.components[component].fmu)[variable]
-        problem = out_of_range(system.components[component].parameters[variable], declared)
-        if problem:
-            raise SetupError(f"{option} {reference}={value}: {problem}")
+    try:
+        return apply_settings(system, values, option)
+    except SettingError as error:
+        raise SetupError(str(error)) from None
 
 
 def run_window(system: System, stop_time: float | None, transient: float | None,

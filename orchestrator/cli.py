@@ -11,7 +11,7 @@ from pathlib import Path
 
 from orchestrator.checks import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS
 from orchestrator.coupling import ALGORITHMS, CORES
-from orchestrator.system import parse_value
+from orchestrator.system import ParameterValue
 
 
 class CliError(Exception):
@@ -23,13 +23,6 @@ def _cmd_build(args: argparse.Namespace) -> None:
 
     for path in build_all(Path(args.out)):
         print(path)
-
-
-def _parse_assignment(text: str) -> tuple[str, str]:
-    reference, sep, value = text.partition("=")
-    if not sep or "." not in reference:
-        raise CliError(f"--set {text}: expected component.variable=value")
-    return reference.strip(), value.strip()
 
 
 def load_system(path: str, assignments: list[str] | None = None):
@@ -78,10 +71,12 @@ def _cmd_paper(args: argparse.Namespace) -> None:
         raise CliError("; ".join(f"law {run.law}: {run.error}" for run in failed))
 
 
-def _overrides(assignments: list[str] | None) -> dict[str, float | int | bool | str]:
-    """``--set component.variable=value`` options as a dict."""
-    pairs = [_parse_assignment(text) for text in assignments or []]
-    return {reference: parse_value(value) for reference, value in pairs}
+def _overrides(assignments: list[str] | None) -> dict[str, ParameterValue]:
+    """``--set component.variable=value`` options as {reference: value text}; the study, sweep
+    or map reads each text as its variable's type when it checks it (orchestrator.settings)."""
+    from orchestrator.settings import parse_assignment
+
+    return dict(parse_assignment(text) for text in assignments or [])
 
 
 def _archive(args: argparse.Namespace, path: str | None = None) -> Path:

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from orchestrator.checks import check_overrides
 from orchestrator.coupling import ALGORITHMS
 from orchestrator.messages import one_line
 from orchestrator.robustness_axes import (  # noqa: F401 (the map's public API)
@@ -149,8 +150,7 @@ def _describe_archive(path: Path, config: RobustnessConfig) -> _Archive:
     if not path.exists():
         raise SetupError(f"{path}: no such file or folder")
     system = read_system(path)
-    for reference, value in config.parameters.items():
-        system.set_parameter(reference, value)
+    parameters = check_overrides(system, config.parameters, "--set")
     step = config.step if config.step is not None else system.step_size
     stop = config.stop_time if config.stop_time is not None else system.stop_time
     if step is None or not step > 0:
@@ -170,7 +170,7 @@ def _describe_archive(path: Path, config: RobustnessConfig) -> _Archive:
                    roles=Roles.for_system(system, plant=config.plant,
                                           controller=config.controller,
                                           reference=config.reference),
-                   parameters=tuple(sorted(config.parameters.items())))
+                   parameters=tuple(sorted(parameters.items())))
     return _Archive(path.stem, base, nominal, values)
 
 
@@ -331,7 +331,7 @@ def run_robustness(config: RobustnessConfig, out: Path | None = None, executor=N
                  "algorithm": config.algorithm, "resolution": config.resolution,
                  "bound": config.options.bound, "window": config.options.window,
                  "band": config.options.band, "drift": config.options.drift,
-                 "parameters": dict(config.parameters)}
+                 "parameters": dict(archives[0].base.parameters)}
     if progress is not None:
         progress(1.0)
     return RobustnessResult(described, runner.rows, boundaries, runner.executed, runner.reused,

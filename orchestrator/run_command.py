@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import math
 import os
 import signal
 import sys
@@ -25,16 +24,7 @@ from pathlib import Path
 
 from orchestrator.master import Master, RunResult
 from orchestrator.stepping import StopRequest, TimeGrid
-from orchestrator.system import (
-    SETTABLE_CAUSALITIES,
-    ParameterValue,
-    System,
-    SystemDefinitionError,
-    coerce_value,
-    integer_multiple,
-    out_of_range,
-    split_reference,
-)
+from orchestrator.system import System, SystemDefinitionError, integer_multiple
 
 
 class RunOptionError(ValueError):
@@ -61,82 +51,17 @@ def check_output(path: Path) -> None:
                              "folder)")
 
 
-def _parse_text(text: str, variable, option: str) -> ParameterValue:
-    """A --set value written on the command line, read as the variable's type."""
-    kind = "Integer" if variable.type == "Enumeration" else variable.type
-    if kind == "String":
-        return text
-    if variable.type == "Enumeration" and not text.strip().lstrip("+-").isdigit():
-        try:
-            return coerce_value(text, variable)
-        except ValueError as error:
-            raise RunOptionError(f"{option}: {variable.name} {error}") from None
-    if kind == "Boolean":
-        if text.lower() in ("true", "1", "false", "0"):
-            return text.lower() in ("true", "1")
-        raise RunOptionError(f"{option}: {variable.name} is Boolean, give true or false")
-    try:
-        number = float(text)
-    except ValueError:
-        raise RunOptionError(f"{option}: '{text}' is not a number ({variable.name} is "
-                             f"{variable.type})") from None
-    if not math.isfinite(number):
-        raise RunOptionError(f"{option}: {variable.name} must be a finite number")
-    if kind == "Integer":
-        if not number.is_integer():
-            raise RunOptionError(f"{option}: {variable.name} is Integer, '{text}' is not an integer")
-        return int(number)
-    return number
-
-
-def checked_setting(option: str, reference: str, value: ParameterValue, variable) -> ParameterValue:
-    """``value`` converted to the variable's type (an Integer within fmi2Integer's range) and
-    within the [min, max] its FMU declares, or a RunOptionError naming ``option``."""
-    try:
-        value = coerce_value(value, variable)
-    except ValueError as error:
-        raise RunOptionError(f"{option}: {reference} {error}") from None
-    problem = out_of_range(value, variable)
-    if problem:
-        raise RunOptionError(f"{option}: {problem}")
-    return value
-
-
 def apply_settings(system: System, assignments: list[str]) -> None:
-    """Apply ``--set component.variable=value`` options, each checked against the FMU.
+    """Apply ``--set component.variable=value`` options, each checked against the FMU
+    (orchestrator.settings: the one checker of every command's ``--set``)."""
+    from orchestrator.settings import SettingError, checked_setting, parse_assignment
 
-    A connected input is refused: its value would be overwritten by the connection at
-    initialisation and at every step, so the option would silently do nothing.
-    """
-    from orchestrator.ssp import fmu_variables
-
-    driven = {(c.end_component, c.end_variable): c for c in system.connections}
-    for text in assignments:
-        option = f"--set {text}"
-        reference, sep, value_text = text.partition("=")
-        reference, value_text = reference.strip(), value_text.strip()
-        try:
-            component_name, variable_name = split_reference(reference)
-        except SystemDefinitionError:
-            component_name = variable_name = ""
-        if not sep or not variable_name:
-            raise RunOptionError(f"{option}: expected component.variable=value")
-        component = system.components.get(component_name)
-        if component is None:
-            raise RunOptionError(f"{option}: unknown component '{component_name}' (the system has "
-                                 f"{', '.join(system.components)})")
-        variable = fmu_variables(component.fmu).get(variable_name)
-        if variable is None:
-            raise RunOptionError(f"{option}: {component.fmu.name} has no variable '{variable_name}'")
-        if variable.causality not in SETTABLE_CAUSALITIES or variable.variability == "constant":
-            raise RunOptionError(f"{option}: {reference} has causality '{variable.causality}', "
-                                 "only parameters and inputs can be set")
-        if (component_name, variable_name) in driven:
-            raise RunOptionError(f"{option}: {reference} is driven by the connection "
-                                 f"{driven[(component_name, variable_name)]}, which overwrites the "
-                                 "value at every step; only unconnected inputs and parameters can be set")
-        value = _parse_text(value_text, variable, option)
-        system.set_parameter(reference, checked_setting(option, reference, value, variable))
+    try:
+        for text in assignments:
+            reference, value_text = parse_assignment(text)
+            system.set_parameter(reference, checked_setting(system, reference, value_text))
+    except SettingError as error:
+        raise RunOptionError(str(error)) from None
 
 
 def apply_component_steps(system: System, assignments: list[str]) -> None:

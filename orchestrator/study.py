@@ -159,7 +159,7 @@ def plan_study(config: StudyConfig) -> StudyPlan:
     steps = _checked_steps(config)
     check_output_folder(config.out)
     system = load_system(config.ssp)
-    check_overrides(system, config.parameters, "--set")
+    parameters = check_overrides(system, config.parameters, "--set")
     roles = Roles.for_system(system, plant=config.plant, controller=config.controller,
                              reference=config.reference)
     stop_time, transient = run_window(system, config.stop_time, config.transient, config.bound)
@@ -174,7 +174,7 @@ def plan_study(config: StudyConfig) -> StudyPlan:
                    algorithm="gauss-seidel", step=steps[0], stop_time=stop_time,
                    transient=transient, bound=float(config.bound),
                    analysis_dt=float(config.analysis_dt), roles=roles,
-                   parameters=tuple(sorted(config.parameters.items())))
+                   parameters=tuple(sorted(parameters.items())))
     grid: list[tuple[float | None, RunSpec]] = []
     references: dict[float | None, RunSpec] = {}
     groups: list[float | None] = controller_steps if controller_steps is not None else [None]

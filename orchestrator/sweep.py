@@ -292,9 +292,9 @@ def plan_sweep(config: SweepConfig) -> SweepPlan:
     check_positive(config.analysis_dt, "the analysis grid step")
     check_output_folder(config.out)
     system = load_system(config.ssp)
-    check_overrides(system, config.parameters, "--set")
+    parameters = check_overrides(system, config.parameters, "--set")
     variations = [typed_variation(v, system) for v in config.variations]
-    config = replace(config, variations=variations)
+    config = replace(config, variations=variations, parameters=parameters)
     points = sample_points(config)
     for variation in variations:
         check_variation(variation, system)

@@ -108,8 +108,10 @@ def test_a_bad_set_is_reported_as_the_bad_set(archive: Path, tmp_path: Path) -> 
     (["--output-interval", "0"], ["--output-interval 0.0 is not an integer multiple (>= 1) of "
                                   "0.001 s: give a positive multiple of the step"]),
     (["--output-interval", "0.0015"], ["--output-interval 0.0015 is not an integer multiple"]),
-    (["--set", "plant.m_tip=abc"], ["--set plant.m_tip=abc: 'abc' is not a number (m_tip is Real)"]),
-    (["--set", "controller.law=1.5"], ["--set controller.law=1.5: law is Integer"]),
+    (["--set", "plant.m_tip=abc"], ["--set plant.m_tip=abc: plant.m_tip is Real in the FMU, and 'abc' is "
+                                     "not a number"]),
+    (["--set", "controller.law=1.5"], ["--set controller.law=1.5: controller.law is Integer in the "
+                                       "FMU, and '1.5' is not an integer"]),
     (["--set", "plant.nope=1"], ["--set plant.nope=1: FlexibleLinkPlant.fmu has no variable 'nope'"]),
     (["--set", "plant.theta=1"], ["--set plant.theta=1: plant.theta has causality 'output'"]),
     (["--set", "plant.tau=1"], ["--set plant.tau=1: plant.tau is driven by the connection "

@@ -191,9 +191,11 @@ def test_fmu_messages_go_to_the_run_record_not_the_terminal(built: Path, tmp_pat
     (["study", "--steps", "1e-3", "--controller-steps", "0"], "--controller-steps 0"),
     (["study", "--steps", "1e-300"], "--max-steps"),
     (["study", "--steps", "1e-3", "--set", "plant.nosuch=1"], "--set plant.nosuch=1"),
-    (["study", "--steps", "1e-3", "--set", "plant.m_tip=abc"], "--set plant.m_tip=abc"),
+    (["study", "--steps", "1e-3", "--set", "plant.m_tip=abc"],
+     "--set plant.m_tip=abc: plant.m_tip is Real in the FMU, and 'abc' is not a number"),
     (["study", "--steps", "1e-3", "--set", "plant.tau=1"], "driven by the connection"),
-    (["study", "--steps", "1e-3", "--set", "plant.m_tip=nan"], "--set plant.m_tip=nan: must be"),
+    (["study", "--steps", "1e-3", "--set", "plant.m_tip=nan"],
+     "--set plant.m_tip=nan: m_tip must be a finite number"),
     (["study", "--steps", "1e-3", "--set", "plant.n_modes=1e300"], "does not fit an fmi2Integer"),
     (["study", "--steps", "1e-3", "--set", "plant.m_tip=1" + "0" * 400], "beyond a double"),
     (["sweep", "--vary", "plant.m_tip=0:1", "--samples", "2", "--step", "0"], "--step 0"),
@@ -223,6 +225,30 @@ def test_nonsense_options_are_refused_before_anything_runs(built: Path, tmp_path
     stderr = capsys.readouterr().err
     assert status == 1 and stderr.count("\n") == 1 and expected in stderr, stderr
     assert elapsed < 10 and not (out / "runs.jsonl").exists()
+
+
+@pytest.mark.parametrize("setting", ["plant.m_tip=abc", "controller.law=1.5", "plant.n_modes=1e300",
+                                     "plant.zeta=1.5", "plant.tau=1", "plant.theta=1", "robot.m_tip=1",
+                                     "plant.m_tip=nan", "plant"])
+def test_every_command_refuses_a_bad_set_with_the_same_line(built: Path, tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture,
+                                                            setting: str) -> None:
+    """run, study, sweep and robustness check --set with one checker: the same one line."""
+    archive = str(_archive(built))
+    commands = {"run": ["run", archive, "--output", str(tmp_path / "run.csv")],
+                "study": ["study", archive, "--steps", "1e-3", "--out", str(tmp_path / "study")],
+                "sweep": ["sweep", archive, "--vary", "plant.m_tip=0:0.1", "--samples", "2",
+                          "--out", str(tmp_path / "sweep")],
+                "robustness": ["robustness", archive, "--axis", "plant.m_tip=0:0.1",
+                               "--out", str(tmp_path / "robustness")]}
+    lines = {}
+    for name, args in commands.items():
+        assert main([*args, "--set", setting, "--no-plots"] if name != "run"
+                    else [*args, "--set", setting]) == 1
+        stderr = capsys.readouterr().err
+        assert stderr.count("\n") == 1, stderr
+        lines[name] = stderr.split(": error: ", 1)[-1]
+    assert len(set(lines.values())) == 1 and lines["run"].startswith(f"--set {setting}"), lines
 
 
 def test_unwritable_output_folder_is_refused_first(built: Path, tmp_path: Path,

@@ -19,6 +19,7 @@ log messages only to hosts that turned logging on, so ``fail`` writes them to st
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import sys
@@ -80,6 +81,42 @@ class Variable:
         self.description = description
         self.start = start
         self.depends_on = depends_on
+
+
+class FmiCallError(RuntimeError):
+    """A failed FMI call, already reported (logged and written to stderr) by ``fail``."""
+
+
+def _kind(value: Any) -> str:
+    if isinstance(value, bool) or value is None:
+        return type(value).__name__
+    if isinstance(value, (int, float)):
+        return "number" if math.isfinite(value) else "non-finite number"
+    return type(value).__name__
+
+
+#: The key of the state _fmu_state_from_bytes returns for data it cannot read.
+UNREADABLE_STATE = "unreadable"
+
+
+def state_problem(state: Any, current: dict[str, Any]) -> str | None:
+    """None if ``state`` has the layout of ``current`` (a state of this FMU), else what
+    differs; the model's part is checked when it is restored."""
+    if isinstance(state, dict) and UNREADABLE_STATE in state:
+        return str(state[UNREADABLE_STATE])
+    if not isinstance(state, dict) or set(state) != set(current):
+        return f"expected an object with {', '.join(sorted(current))}"
+    variables = state["variables"]
+    if not isinstance(variables, dict) or set(variables) != set(current["variables"]):
+        return "its variables are not this FMU's parameters and inputs"
+    for name, value in [*variables.items(), ("time", state["time"])]:
+        wanted = _kind(current["variables"].get(name, current["time"]))
+        if _kind(value) != wanted:
+            return f"{name} is {_kind(value)}, expected {wanted}"
+    if not isinstance(state["model_started"], bool) or \
+            not isinstance(state["model"], dict if state["model_started"] else type(None)):
+        return "model_started and model do not fit"
+    return None
 
 
 def parameter_variables(parameters: tuple[declared.Parameter, ...]) -> tuple[Variable, ...]:
@@ -313,7 +350,7 @@ class FlexcosimSlave(Fmi2Slave):
             self.failure = message
         self.log(text, Fmi2Status.error)
         print(text, file=sys.stderr, flush=True)
-        raise RuntimeError(text)
+        raise FmiCallError(text)
 
     def ensure_started(self) -> None:
         """Build the model from the current parameters if not done yet (or still in init)."""
@@ -402,6 +439,23 @@ class FlexcosimSlave(Fmi2Slave):
         }
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        """Restore ``state``; if it cannot be restored, the instance keeps the state it had
+        and the call fails with the reason."""
+        previous, failure = self._get_fmu_state(), self.failure
+        problem = state_problem(state, previous)
+        if problem:
+            self.fail(f"fmi2SetFMUstate: the state is not one of this FMU's ({problem})")
+        try:
+            self._restore(state)
+        except Exception as error:
+            self._restore(previous)
+            self.failure = failure
+            if isinstance(error, FmiCallError):
+                raise
+            self.fail(f"fmi2SetFMUstate: the state cannot be restored ({type(error).__name__}: "
+                      f"{error})")
+
+    def _restore(self, state: dict[str, Any]) -> None:
         for name, value in state["variables"].items():
             self.__dict__[name] = value
         for vr, name in self._real_inputs_and_parameters.items():
@@ -414,6 +468,16 @@ class FlexcosimSlave(Fmi2Slave):
             self.restore_model_state(state["model"])
             self.set_started(True)
         self.outputs_stale = True
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes) -> dict[str, Any]:
+        """A serialised state (fmi2DeSerializeFMUstate). pythonfmu calls this on the class, so
+        there is no instance to report through: data that is not JSON becomes a state that
+        fmi2SetFMUstate refuses, saying why (as it refuses JSON that is not a state of this FMU)."""
+        try:
+            return json.loads(bytes(data).decode("utf-8"))
+        except (UnicodeDecodeError, ValueError) as error:
+            return {UNREADABLE_STATE: f"not the JSON this FMU writes: {error}"}
 
     # -- to be implemented by the adapter ---------------------------------------------------
     def start_model(self, values: dict[str, Any]) -> None:

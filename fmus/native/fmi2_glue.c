@@ -67,7 +67,15 @@ typedef struct {
     uint32_t magic;
     uint32_t model_state_size;
     char guid[64];
+    uint64_t checksum; /* FNV-1a of the state's bytes: a damaged state is refused, not restored */
 } SerialHeader;
+
+static uint64_t fnv1a(const unsigned char *bytes, size_t size) {
+    uint64_t hash = 14695981039346656037ull;
+    for (size_t i = 0; i < size; i++)
+        hash = (hash ^ bytes[i]) * 1099511628211ull;
+    return hash;
+}
 
 /* ---- messages ---------------------------------------------------------------------------- */
 
@@ -686,10 +694,11 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
                                  size_t size) {
-    SerialHeader header = {SERIAL_MAGIC, (uint32_t)MODEL_STATE_SIZE, {0}};
+    SerialHeader header = {SERIAL_MAGIC, (uint32_t)MODEL_STATE_SIZE, {0}, 0};
     if (size < sizeof header + sizeof(Saved) + MODEL_STATE_SIZE)
         return fail(c, "fmi2SerializeFMUstate: the buffer is smaller than fmi2SerializedFMUstateSize");
     snprintf(header.guid, sizeof header.guid, "%s", MODEL_GUID);
+    header.checksum = fnv1a(FMUstate, sizeof(Saved) + MODEL_STATE_SIZE);
     memcpy(serializedState, &header, sizeof header);
     memcpy(serializedState + sizeof header, FMUstate, sizeof(Saved) + MODEL_STATE_SIZE);
     return fmi2OK;
@@ -704,6 +713,9 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     if (header.magic != SERIAL_MAGIC || header.model_state_size != MODEL_STATE_SIZE
         || strncmp(header.guid, MODEL_GUID, sizeof header.guid) != 0)
         return fail(c, "fmi2DeSerializeFMUstate: the data is not a state of this FMU");
+    if (header.checksum != fnv1a((const unsigned char *)serializedState + sizeof header,
+                                 sizeof(Saved) + MODEL_STATE_SIZE))
+        return fail(c, "fmi2DeSerializeFMUstate: the state is damaged (its checksum does not match)");
     unsigned char *copy = *FMUstate ? *FMUstate : malloc(sizeof(Saved) + MODEL_STATE_SIZE);
     if (!copy)
         return fail(c, "fmi2DeSerializeFMUstate: out of memory");

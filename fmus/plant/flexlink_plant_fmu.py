@@ -8,6 +8,7 @@ Thin by design: the parameters are ``flexlink_dynamics.PARAMETERS`` and
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import flexlink_dynamics as dyn
@@ -99,8 +100,11 @@ class FlexibleLinkPlant(FlexcosimSlave):
         return {"x": list(self.state), "h_adaptive": self.h_adaptive}
 
     def restore_model_state(self, state: dict[str, Any]) -> None:
+        x = list(state["x"])
+        if len(x) != len(self.state) or not all(isinstance(v, float) and math.isfinite(v) for v in x):
+            raise ValueError(f"x must be {len(self.state)} finite numbers for these parameters")
         self.first_stage = None
-        self.state = list(state["x"])
+        self.state = x
         self.h_adaptive = state["h_adaptive"]
 
 
