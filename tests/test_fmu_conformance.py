@@ -11,9 +11,11 @@ FMI error with a message; module names shipped in the FMUs unique across all FMU
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
+import textwrap
 import zipfile
 from pathlib import Path
 
@@ -181,6 +183,55 @@ def test_state_round_trip_and_reset(built: Path, name: str) -> None:
     fmu.fmu.exitInitializationMode()
     assert _drive(fmu, inputs, outputs, 0, 500) == first_half
     fmu.close()
+
+
+_DAMAGED_STATE = """
+    import json, sys
+    sys.path.insert(0, sys.argv[2])
+    from fmu_driver import DrivenFmu
+    from fmpy.fmi1 import FMICallException
+    victim, clean = (DrivenFmu(sys.argv[1], instance_name=n, logging_on=True) for n in ("victim", "clean"))
+    outputs = [v.name for v in victim.md.modelVariables if v.causality == "output" and v.type == "Real"]
+    for k in range(3):
+        victim.step(k * 1e-3, 1e-3)
+        clean.step(k * 1e-3, 1e-3)
+    raw = bytes(victim.fmu.serializeFMUstate(victim.fmu.getFMUstate()))
+    damaged = {"truncated": raw[:len(raw) // 2], "last byte flipped": raw[:-1] + bytes([raw[-1] ^ 1]),
+               "garbled": bytes(b ^ 0x5A for b in raw), "another layout": b'{"variables": {}}'}
+    statuses = {}
+    for label, data in damaged.items():
+        try:
+            victim.fmu.setFMUstate(victim.fmu.deSerializeFMUstate(data))
+            statuses[label] = "OK"
+        except FMICallException as error:
+            statuses[label] = error.status
+    victim.step(3e-3, 1e-3)
+    clean.step(3e-3, 1e-3)
+    untouched = victim.get_many(outputs) == clean.get_many(outputs)
+    print(json.dumps({"statuses": statuses, "untouched": untouched}))
+"""
+
+
+@pytest.mark.parametrize("native", [False, True], ids=["pythonfmu", "native"])
+@pytest.mark.parametrize("name", sorted(FMUS))
+def test_a_damaged_state_is_refused_with_a_message_and_changes_nothing(built: Path, name: str,
+                                                                        native: bool) -> None:
+    """A truncated, bit-flipped, garbled or foreign serialised state: fmi2DeSerializeFMUstate
+    (native: the size, header and checksum) or fmi2SetFMUstate (pythonfmu: its JSON and the
+    layout of this FMU's state) returns fmi2Error, with one line naming the FMU and the
+    instance on stderr and in the FMI log (FMPy prints it on stdout); the instance then steps
+    exactly as a twin that was never given it."""
+    path = built / "fmus" / ("native" if native else "") / f"{name}.fmu"
+    if not path.is_file():
+        pytest.skip("no native FMUs: the build found no C compiler")
+    done = subprocess.run([sys.executable, "-c", textwrap.dedent(_DAMAGED_STATE), str(path),
+                           str(Path(__file__).parent)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    report = json.loads(done.stdout.splitlines()[-1])
+    assert set(report["statuses"].values()) == {3} and report["untouched"], report
+    refusals = [line for line in done.stderr.splitlines() if f"{name} 'victim': fmi2" in line]
+    assert len(refusals) == 4 and all("state" in line for line in refusals), done.stderr
+    assert all(line in done.stdout for line in refusals), done.stdout
 
 
 NON_FINITE_CASES = [(name, input_name, value) for name, (inputs, _, _) in sorted(FMUS.items())
