@@ -47,7 +47,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
 
 
 def _cmd_paper(args: argparse.Namespace) -> None:
-    from orchestrator.paper import run_example, write_outputs
+    from orchestrator.paper import run_example, write_metrics, write_outputs
     from orchestrator.progress import ProgressBar
 
     out = Path(args.out) if args.out else Path("results") / f"example{args.example}"
@@ -61,10 +61,11 @@ def _cmd_paper(args: argparse.Namespace) -> None:
         from orchestrator.robustness_paper import robustness_section
 
         bar = ProgressBar(f"example {args.example} robustness")
-        paths, _ = robustness_section(args.example, Path(args.build), out / "robustness",
-                                      progress=bar, native=args.native)
+        paths, rows = robustness_section(args.example, Path(args.build), out / "robustness",
+                                         progress=bar, native=args.native,
+                                         stop_time=args.stop_time)
         bar.close()
-        for path in paths:
+        for path in [*paths, *write_metrics(result, out, rows)]:
             print(path)
     failed = [run for run in result.runs if run.error]
     if failed:

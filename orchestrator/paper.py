@@ -150,14 +150,31 @@ def check_claims(result: ExampleResult) -> list[Claim]:
     return claims
 
 
-def metrics_table(result: ExampleResult) -> tuple[list[str], list[list[str]]]:
-    """Header and rows of the metrics table (one row per law)."""
+@dataclass
+class RobustnessRows:
+    """What ``flexcosim paper --robustness`` adds to the claims table (orchestrator.robustness_paper):
+    Theorem 1's claims measured on the maps, and the bounded interval of every law (by its
+    archive suffix) on every axis."""
+
+    claims: list[Claim]
+    axes: list[str]
+    intervals: dict[str, dict[str, str]]
+
+
+def metrics_table(result: ExampleResult, robustness: RobustnessRows | None = None
+                  ) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the metrics table (one row per law); with ``robustness``, a column
+    per map axis: the law's bounded interval around the nominal point."""
     fields = list(METRIC_UNITS)
+    axes = robustness.axes if robustness else []
     header = ["law", "name"] + [f"{f} [{METRIC_UNITS[f]}]" for f in fields]
+    header += [f"bounded {axis}" for axis in axes]
     rows = []
     for run in result.runs:
         values = run.metrics.as_dict()
-        rows.append([str(run.law), run.name] + [f"{values[f]:.4g}" for f in fields])
+        intervals = robustness.intervals.get(LAW_SUFFIXES[run.law], {}) if robustness else {}
+        rows.append([str(run.law), run.name] + [f"{values[f]:.4g}" for f in fields]
+                    + [intervals.get(axis, "not mapped") for axis in axes])
     return header, rows
 
 
@@ -171,31 +188,39 @@ def write_outputs(result: ExampleResult, out: Path) -> list[Path]:
         written.append(write_csv(run.data, out / f"example{result.example}-"
                                  f"{LAW_SUFFIXES[run.law]}.csv"))
     written += plotting.paper_figures(result, out)
-    header, rows = metrics_table(result)
+    return written + write_metrics(result, out)
+
+
+def write_metrics(result: ExampleResult, out: Path, robustness: RobustnessRows | None = None
+                  ) -> list[Path]:
+    """metrics.csv and metrics.md (the measures and the claims table); ``robustness`` adds the
+    maps' claims rows and each law's bounded intervals (docs/robustness.md)."""
+    header, rows = metrics_table(result, robustness)
     csv_path = out / "metrics.csv"
     with open(csv_path, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(header)
         writer.writerows(rows)
-    written.append(csv_path)
     md_path = out / "metrics.md"
     lines = [f"# Example {result.example}: control measures",
              "",
              f"Step {result.step_size:g} s (Gauss-Seidel), {result.stop_time:g} s; RMS, max and "
              f"observer measures over t >= 5 s; saturation [{result.tau_min:g}, "
-             f"{result.tau_max:g}] N.m. Measures: docs/controller.md.",
+             f"{result.tau_max:g}] N.m. Measures: docs/controller.md."
+             + (" Bounded intervals: the robustness maps (robustness/robustness.md)."
+                if robustness else ""),
              "",
              "| " + " | ".join(header) + " |",
              "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
-    if {1, 2, 3} <= {run.law for run in result.runs}:
+    claims = check_claims(result) if {1, 2, 3} <= {run.law for run in result.runs} else []
+    claims += robustness.claims if robustness else []
+    if claims:
         lines += ["", "## The paper's claims, measured on this plant", "",
                   "| claim | holds here | evidence |", "|---|---|---|"]
-        lines += [f"| {c.claim} | {'yes' if c.holds else 'no'} | {c.evidence} |"
-                  for c in check_claims(result)]
+        lines += [f"| {c.claim} | {'yes' if c.holds else 'no'} | {c.evidence} |" for c in claims]
     failures = [f"- law {run.law}: {run.error}" for run in result.runs if run.error]
     if failures:
         lines += ["", "Runs that ended early:", *failures]
     md_path.write_text("\n".join(lines) + "\n")
-    written.append(md_path)
-    return written
+    return [csv_path, md_path]

@@ -53,12 +53,15 @@ def paper_axes() -> list:
 def robustness_section(example: int, build: Path, out: Path, executor=None,
                        workers: int | None = None,
                        progress: Callable[[float], None] | None = None,
-                       native: bool = False) -> tuple[list[Path], list]:
+                       native: bool = False, stop_time: float | None = None,
+                       resolution: float = PAPER_RESOLUTION) -> tuple[list[Path], Any]:
     """Map example ``example`` for every variant into ``out`` (resumable from its runs.jsonl).
 
-    ``native``: the archives of BUILD/ssp/native (the compiled FMUs, same results). Returns
-    (written paths, claims): the claims are orchestrator.paper.Claim rows for Theorem 1's
-    boundedness, robustness to unknown saturation and to parametric uncertainty.
+    ``native``: the archives of BUILD/ssp/native (the compiled FMUs, same results);
+    ``stop_time``: default the archives'. Returns (written paths, the
+    orchestrator.paper.RobustnessRows of the claims table: Claim rows for Theorem 1's
+    boundedness, robustness to unknown saturation and to parametric uncertainty, and every
+    law's bounded intervals).
     """
     from orchestrator.robustness_plot import robustness_figures
 
@@ -67,12 +70,24 @@ def robustness_section(example: int, build: Path, out: Path, executor=None,
     missing = [str(p) for p in archives if not p.exists()]
     if missing:
         raise FileNotFoundError(f"{missing[0]}: run `flexcosim build` first")
-    config = RobustnessConfig(archives, paper_axes(), resolution=PAPER_RESOLUTION)
+    from orchestrator.paper import RobustnessRows
+
+    config = RobustnessConfig(archives, paper_axes(), stop_time=stop_time, resolution=resolution)
     result = run_robustness(config, out=out, executor=executor, workers=workers,
                             progress=progress)
     claims = robustness_claims(result, example)
     paths = write_results(result, out) + robustness_figures(result, out)
-    return [*paths, write_summary(result, claims, example, out / "robustness.md")], claims
+    rows = RobustnessRows(claims, [a["name"] for a in result.config["axes"]],
+                          law_intervals(result, example))
+    return [*paths, write_summary(result, claims, example, out / "robustness.md")], rows
+
+
+def law_intervals(result: RobustnessResult, example: int) -> dict[str, dict[str, str]]:
+    """{archive suffix (atsmc, cf-atsmc, ...): {axis: bounded interval}} of every mapped archive."""
+    prefix = f"example{example}-"
+    archives = dict.fromkeys(row["archive"] for row in result.boundaries)
+    return {archive.removeprefix(prefix): {axis["name"]: _interval(result.boundary(archive, axis["name"]))
+                                           for axis in result.config["axes"]} for archive in archives}
 
 
 def write_summary(result: RobustnessResult, claims: list, example: int, path: Path) -> Path:
