@@ -60,8 +60,9 @@ def _read_text(text: str, variable: Variable) -> ParameterValue:
     return int(number) if variable.type == "Integer" and math.isfinite(number) else number
 
 
-def _settable(system: System, reference: str, prefix: str) -> Variable:
-    """The FMU variable ``reference`` names, if a value may be set on it."""
+def settable_variable(system: System, reference: str, prefix: str) -> Variable:
+    """The FMU variable ``reference`` names, if a value may be set on it; else a SettingError
+    starting with ``prefix`` (the option and the value as given)."""
     from orchestrator.ssp import fmu_variables
 
     component_name, _, variable_name = reference.partition(".")
@@ -89,7 +90,7 @@ def checked_setting(system: System, reference: str, value: ParameterValue,
     """``value`` for ``reference`` (text from a command line, or a typed value) converted to
     the variable's type and checked; a SettingError naming ``option`` otherwise."""
     prefix = f"{option} {reference}={_given(value)}"
-    variable = _settable(system, reference, prefix)
+    variable = settable_variable(system, reference, prefix)
     try:
         if isinstance(value, str):
             value = _read_text(value, variable)

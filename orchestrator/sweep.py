@@ -139,16 +139,13 @@ def typed_variation(variation: Variation, system: System) -> Variation:
     Integer and Enumeration ranges draw integers; Boolean and String take value sets only."""
     if variation.values is not None or variation.reference == STEP_AXIS:
         return variation
-    from orchestrator.ssp import fmu_variables
+    from orchestrator.settings import SettingError, settable_variable
 
-    component, _, name = variation.reference.partition(".")
-    if component not in system.components:
-        raise SetupError(f"--vary {variation.reference}: the system has no component "
-                         f"'{component}' (components: {', '.join(system.components)})")
-    declared = fmu_variables(system.components[component].fmu).get(name)
-    if declared is None:
-        raise SetupError(f"--vary {variation.reference}: {system.components[component].fmu.name} "
-                         f"has no variable '{name}'")
+    try:
+        declared = settable_variable(system, variation.reference, f"--vary {variation.reference}="
+                                     f"{variation.low:g}:{variation.high:g}")
+    except SettingError as error:
+        raise SetupError(str(error)) from None
     if declared.type in ("Boolean", "String"):
         raise SetupError(f"--vary {variation.reference}={variation.low:g}:{variation.high:g}: "
                          f"the variable is {declared.type}, give a set of values V1,V2,...")

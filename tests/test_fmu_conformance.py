@@ -198,6 +198,10 @@ _DAMAGED_STATE = """
     raw = bytes(victim.fmu.serializeFMUstate(victim.fmu.getFMUstate()))
     damaged = {"truncated": raw[:len(raw) // 2], "last byte flipped": raw[:-1] + bytes([raw[-1] ^ 1]),
                "garbled": bytes(b ^ 0x5A for b in raw), "another layout": b'{"variables": {}}'}
+    if raw.startswith(b"{") and json.loads(raw)["model"]:  # pythonfmu: JSON, a model part
+        state = json.loads(raw)
+        state["model"] = {key: "junk" for key in state["model"]}
+        damaged["a model part of another layout"] = json.dumps(state).encode()
     statuses = {}
     for label, data in damaged.items():
         try:
@@ -217,10 +221,10 @@ _DAMAGED_STATE = """
 def test_a_damaged_state_is_refused_with_a_message_and_changes_nothing(built: Path, name: str,
                                                                         native: bool) -> None:
     """A truncated, bit-flipped, garbled or foreign serialised state: fmi2DeSerializeFMUstate
-    (native: the size, header and checksum) or fmi2SetFMUstate (pythonfmu: its JSON and the
-    layout of this FMU's state) returns fmi2Error, with one line naming the FMU and the
-    instance on stderr and in the FMI log (FMPy prints it on stdout); the instance then steps
-    exactly as a twin that was never given it."""
+    (native: the size, header and checksum) or fmi2SetFMUstate (pythonfmu: its JSON, the
+    layout of this FMU's state, then the model's part as it is restored) returns fmi2Error,
+    with one line naming the FMU and the instance on stderr and in the FMI log (FMPy prints it
+    on stdout); the instance then steps exactly as a twin that was never given it."""
     path = built / "fmus" / ("native" if native else "") / f"{name}.fmu"
     if not path.is_file():
         pytest.skip("no native FMUs: the build found no C compiler")
@@ -230,7 +234,8 @@ def test_a_damaged_state_is_refused_with_a_message_and_changes_nothing(built: Pa
     report = json.loads(done.stdout.splitlines()[-1])
     assert set(report["statuses"].values()) == {3} and report["untouched"], report
     refusals = [line for line in done.stderr.splitlines() if f"{name} 'victim': fmi2" in line]
-    assert len(refusals) == 4 and all("state" in line for line in refusals), done.stderr
+    assert len(refusals) == len(report["statuses"]) and all("state" in line for line in refusals), \
+        done.stderr
     assert all(line in done.stdout for line in refusals), done.stdout
 
 

@@ -200,6 +200,8 @@ def test_fmu_messages_go_to_the_run_record_not_the_terminal(built: Path, tmp_pat
     (["study", "--steps", "1e-3", "--set", "plant.m_tip=1" + "0" * 400], "beyond a double"),
     (["sweep", "--vary", "plant.m_tip=0:1", "--samples", "2", "--step", "0"], "--step 0"),
     (["sweep", "--vary", "plant.nosuch=0:1", "--samples", "2"], "--vary plant.nosuch"),
+    (["sweep", "--vary", "plant.tau=0:1", "--samples", "2"],
+     "--vary plant.tau=0:1: plant.tau is driven by the connection controller.u -> plant.tau"),
     (["sweep", "--vary", "plant.m_tip=0:1", "--samples", "2", "--seed", "-1"], "--seed -1"),
     (["sweep", "--vary", "plant.m_tip=0:1", "--vary", "plant.EI=1:2", "--vary",
       "plant.d_cos=0:1", "--grid", "1000"], "--max-runs"),
