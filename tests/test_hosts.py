@@ -66,10 +66,10 @@ RECORDED = ["plant.theta", "plant.tip_deflection", "controller.u", "controller.e
 
 #: FMPy's simulate_ssp sets every connector to 0 for the first step: the controller is then
 #: really given y = 0 (not "no input"), 1 rad from the plant's theta0, and the paper's law 2
-#: winds its internal torque state up against the actuator from that start (docs/hosting.md#fmpy).
+#: does not recover from that start (docs/hosting.md#fmpy).
 ZERO_FIRST_STEP = (
     "simulate_ssp feeds y = 0 at the first step (1 rad off); the paper's law 2 does not recover "
-    "from that start (no anti-windup in the published law)")
+    "from that start (its robust archive does: docs/robustness.md)")
 LAWS_UNDER_SIMULATE_SSP = [
     1, pytest.param(2, marks=pytest.mark.xfail(strict=True, reason=ZERO_FIRST_STEP))]
 
@@ -216,6 +216,17 @@ def test_fmpy_simulate_ssp_runs_the_archive_system(built: Path, ours, law: int) 
     shifted = tools.Trajectories(mine.time[1:], {v: mine[v][1:] for v in RECORDED})
     _assert_same_system(shifted.time, result["plant.theta"], result["reference.r"],
                         result["controller.u"], shifted)
+
+
+def test_fmpy_simulate_ssp_runs_the_robust_law_2_archive_from_its_zero_first_step(built: Path) -> None:
+    """The robust variant of law 2 (measured torque, projected gain: docs/robustness.md)
+    recovers from simulate_ssp's y = 0 first step that the paper's law 2 does not: measured
+    RMS e over 4-5 s 7.8e-4 rad, inside the TRACKING bound."""
+    from fmpy.ssp.simulation import simulate_ssp
+
+    result = simulate_ssp(str(built / "ssp" / "example1-cf-atsmc-robust.ssp"), stop_time=STOP_TIME,
+                          step_size=STEP)
+    assert _rms_tracking_error(result["time"], result["plant.theta"], result["reference.r"]) < TRACKING
 
 
 # --------------------------------------------------------------------------------------------

@@ -125,10 +125,10 @@ PARAMETERS: tuple[Parameter, ...] = (
                 "Laws 1, 2: projection theta_hat <= theta_hat_max (0: off) [unit: as theta_hat0]"),
     nonnegative("sigma", 0.0, "1/s",
                 "Laws 1, 2: leakage theta_hat' = ... - sigma (theta_hat - theta_hat0) (0: off)"),
-    nonnegative("l1_relay_eps", 0.0, "rad",
+    nonnegative("l1_relay_eps", 0.0, "",
                 "Law 1: boundary layer of the near-relay terms: |e|^(q/p) linear (fal) within "
-                "l1_relay_eps (0: off, eq. 17)"),
-    nonnegative("l1_sign_layer", 0.0, "1",
+                "l1_relay_eps (0: off, eq. 17) [unit: rad for e1, rad/s for e2]"),
+    nonnegative("l1_sign_layer", 0.0, "rad",
                 "Law 1: boundary layer of sgn s: sat(s / l1_sign_layer) (0: off, eq. 17)"),
 )
 
