@@ -46,7 +46,7 @@ import numpy as np
 
 from orchestrator.files import atomic_file, write_atomically
 from orchestrator.messages import one_line
-from orchestrator.metrics import control_metrics
+from orchestrator.metrics import METRIC_UNITS, control_metrics
 from orchestrator.system import ParameterValue, System
 
 #: Stored signals keep about one sample per STORE_DT (runs with longer steps keep every point).
@@ -426,6 +426,15 @@ def jsonable(value: Any) -> Any:
 
 def nan_if_none(value: Any) -> Any:
     return math.nan if value is None else value
+
+
+def metric_columns(record: dict[str, Any], measures: tuple[str, ...] = ()) -> dict[str, Any]:
+    """A run's control metrics (every METRIC_UNITS name) and the chosen ``measures`` as table
+    columns, NaN where the run has none."""
+    metrics = record.get("metrics") or {}
+    found = record.get("measures") or {}
+    return {**{name: nan_if_none(metrics.get(name)) for name in METRIC_UNITS},
+            **{name: nan_if_none(found.get(name)) for name in measures}}
 
 
 class RunStore:

@@ -54,6 +54,7 @@ from orchestrator.runs import (
     content_digest,
     execute,
     jsonable,
+    metric_columns,
     nan_if_none,
     write_json,
     write_table,
@@ -351,8 +352,7 @@ def _row(spec: RunSpec, record: dict[str, Any], group: float | None) -> dict[str
            "max_tracking_error": nan_if_none(record.get("max_tracking_error")),
            "wall_time": nan_if_none(record.get("wall_time")),
            "message": record.get("message", ""), "key": spec.key}
-    for name in METRIC_UNITS:
-        row[name] = nan_if_none((record.get("metrics") or {}).get(name))
+    row.update(metric_columns(record))
     return row
 
 

@@ -54,6 +54,7 @@ from orchestrator.runs import (
     content_digest,
     execute,
     jsonable,
+    metric_columns,
     nan_if_none,
     write_json,
     write_table,
@@ -353,10 +354,7 @@ def _row(index: int, point: dict[str, ParameterValue], spec: RunSpec,
                            "status": record.get("status"), "failure": record.get("failure"),
                            "bounded": bool(record.get("bounded")), "diverged": diverged(record),
                            "max_tracking_error": nan_if_none(record.get("max_tracking_error"))}
-    for name in METRIC_UNITS:
-        row[name] = nan_if_none((record.get("metrics") or {}).get(name))
-    for name in EXTRA_MEASURES:
-        row[name] = nan_if_none((record.get("measures") or {}).get(name))
+    row.update(metric_columns(record, EXTRA_MEASURES))
     row["wall_time"] = nan_if_none(record.get("wall_time"))
     row["message"] = record.get("message", "")
     row["key"] = spec.key
