@@ -7,7 +7,8 @@ build fixes them in the built archive:
 - byte patches of the Linux binary, applied only to the exact binary they were verified on
   (its SHA-256): one release of the interpreter at exit instead of two, no release of the
   instance's Python objects when a call fails, fmi2Error instead of fmi2Fatal for a Python
-  exception, and no release of a borrowed reference at instantiate (``LINUX64_PATCHES``);
+  exception, no release of a borrowed reference at instantiate, and no second log line
+  ("Fatal py exception encountered: ...") after the glue's own (``LINUX64_PATCHES``);
 - the same fixes in the win64 binary (``WIN64_PATCHES``), checked by disassembly only;
 - pythonfmu's build tools are left out (its builder needs Python 3.10; without it the FMUs
   run on Python 3.7 and later);
@@ -47,6 +48,9 @@ LINUX64_SHA256 = "4be156a552c16f30eb4395805c59855d8d4086056d0f165442565f6c5fbac0
 _HANDLE_PY_EXCEPTION = (b"_ZNK15PySlaveInstance19handle_py_exceptionERKNSt7__cxx1112basic_string"
                         b"IcSt11char_traitsIcESaIcEEE16PyGILState_STATE")
 
+_PY_LOGGER_LOG = (b"_ZN9pythonfmu8PyLogger3logE10fmi2StatusRKNSt7__cxx1112basic_stringIcSt11char"
+                  b"_traitsIcESaIcEEE")
+
 _PY_SLAVE_INSTANCE_CONSTRUCTOR = (b"_ZZN15PySlaveInstanceC4EN9pythonfmu8fmu_dataEENKUl16PyGILState_STATE"
                                   b"E_clES2_")
 
@@ -82,6 +86,26 @@ LINUX64_PATCHES: tuple[CodePatch, ...] = (
     # +0x1153, the start of that Py_DECREF, becomes jmp +0x116b (past it) and a 5-byte nop.
     CodePatch(_PY_SLAVE_INSTANCE_CONSTRUCTOR, 0x1153, bytes.fromhex("488b8da8f8ffff"),
               bytes.fromhex("eb160f1f440000")),
+    # After a Python exception every fmi2 function logs, at fmi2Error with no category, the
+    # message handle_py_exception built: "Fatal py exception encountered: [doStep]
+    # PyObject_CallMethod" and "unknown error" (the log flush before PyErr_Fetch loses the
+    # exception), a second line after the glue's own, which names the reason (the glue turns
+    # every exception into its one line, fmu_glue.reported). PyLogger::log(status, message),
+    # called through the PLT by those functions only with such a message or "FMI function not
+    # supported: ...", now skips a message that starts with "Fatal py": its test of the
+    # logging flag, cmpb $0x0,0x8(%rdi), and the movb $0x0,0x10(%rsp) after it become a call
+    # of _LOG_FILTER (below) and mov %al,0x10(%rsp) (eax is 0 there and after the call).
+    CodePatch(_PY_LOGGER_LOG, 0x27, bytes.fromhex("807f0800c644241000"),
+              bytes.fromhex("e8") + struct.pack("<i", 0x2F7E8 - 0x1C2EC) + bytes.fromhex("88442410")),
+    # The filter, in the dead code of finalizePythonInterpreter after its patched ret (+8,
+    # vaddr 0x2f7e8): mov (%rdx),%rax; movabs $"Fatal py",%rcx; cmp %rcx,(%rax); je +4;
+    # cmpb $0x0,0x8(%rdi); mov $0,%eax; ret. ZF set (equal prefix, or logging off) makes the
+    # caller's je skip the message; rcx is free there and a std::string's buffer holds >= 16
+    # bytes, so the 8-byte read stays inside it.
+    CodePatch(b"finalizePythonInterpreter", 8,
+              bytes.fromhex("c0534883ec08488b2d736401000f2905646401004885ed741a488b1d"),
+              bytes.fromhex("488b02" "48b9" + b"Fatal py".hex() + "483908" "7404" "807f0800"
+                            "b800000000" "c3")),
 )
 
 

@@ -19,6 +19,7 @@ log messages only to hosts that turned logging on, so ``fail`` writes them to st
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -98,6 +99,12 @@ def _kind(value: Any) -> str:
 #: The key of the state _fmu_state_from_bytes returns for data it cannot read.
 UNREADABLE_STATE = "unreadable"
 
+#: The phases of FMI 2.0's co-simulation state machine the glue keeps (part of the state, so
+#: that a state restored into a fresh instance continues from where it was taken).
+INSTANTIATED, INITIALIZATION, STEP, TERMINATED = (
+    "instantiated", "initializationMode", "stepMode", "terminated")
+PHASES = (INSTANTIATED, INITIALIZATION, STEP, TERMINATED)
+
 
 def state_problem(state: Any, current: dict[str, Any]) -> str | None:
     """None if ``state`` has the layout of ``current`` (a state of this FMU), else what
@@ -116,6 +123,9 @@ def state_problem(state: Any, current: dict[str, Any]) -> str | None:
     if not isinstance(state["model_started"], bool) or \
             not isinstance(state["model"], dict if state["model_started"] else type(None)):
         return "model_started and model do not fit"
+    if state["phase"] not in PHASES or state["model_started"] != (
+            state["phase"] in (STEP, TERMINATED)):
+        return "its phase and its model do not fit"
     return None
 
 
@@ -151,6 +161,27 @@ _VARIABILITY = {
     "continuous": Fmi2Variability.continuous,
     "discrete": Fmi2Variability.discrete,
 }
+
+
+def reported(method: Any) -> Any:
+    """``method`` (an FMI hook pythonfmu's binary calls) with any exception that ``fail`` did
+    not report turned into ``fail``'s one line: the patched binary logs no line of its own
+    (orchestrator.pythonfmu_patch), so every failed call says why exactly once."""
+    @functools.wraps(method)
+    def hook(self: FlexcosimSlave, *args: Any) -> Any:
+        try:
+            return method(self, *args)
+        except FmiCallError:
+            raise
+        except Exception as error:  # a defect: report it, the host goes on
+            self.fail(f"{method.__name__} failed: {type(error).__name__}: {error}")
+    return hook
+
+
+#: The hooks pythonfmu's binary calls by name on an instance.
+_HOOKS = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "do_step",
+          "terminate", "get_real", "get_integer", "get_boolean", "get_string", "set_real",
+          "set_integer", "set_boolean", "set_string", "_get_fmu_state", "_set_fmu_state")
 
 
 class FlexcosimSlave(Fmi2Slave):
@@ -191,6 +222,7 @@ class FlexcosimSlave(Fmi2Slave):
         self.output_order: list[str] = []  # outputs and calculated parameters, declared order
         self.outputs_stale = True
         self.model_started = False
+        self.phase = INSTANTIATED
         self.time = 0.0
         self.output_names_declared = frozenset(
             v.name for v in self.VARIABLES if v.causality in ("output", "calculatedParameter"))
@@ -302,23 +334,65 @@ class FlexcosimSlave(Fmi2Slave):
             return [values[vr] for vr in vrs]
         except KeyError:
             bad = next(vr for vr in vrs if vr not in values)
-            raise TypeError(f"Variable with valueReference={bad} is not of type Real!") from None
+            self.fail(f"Variable with valueReference={bad} is not of type Real!")
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
         """fmi2SetReal of Real inputs and parameters (outputs cannot be set)."""
         names = self._settable_reals
-        table = self._real_values
-        attributes = self.__dict__
-        try:
-            for vr, value in zip(vrs, values):
-                attributes[names[vr]] = value
-                table[vr] = value
+        try:  # all or nothing: every reference is checked before anything is set
+            targets = [names[vr] for vr in vrs]
         except KeyError:
             bad = next(vr for vr in vrs if vr not in names)
             if bad in self._real_inputs_and_parameters:
                 self.refuse_fixed_parameter(self._real_inputs_and_parameters[bad])
-            raise TypeError(f"Variable with valueReference={bad} is not a settable Real") from None
+            if bad not in self._real_values:
+                self.fail(f"Variable with valueReference={bad} is not of type Real!")
+            self.fail(f"Variable with valueReference={bad} is not a settable Real")
+        table = self._real_values
+        attributes = self.__dict__
+        for vr, name, value in zip(vrs, targets, values):
+            attributes[name] = value
+            table[vr] = value
         self.outputs_stale = True
+
+    def _discrete_variables(self, vrs: list[int], settable: bool) -> list[Any]:
+        """The Integer or Boolean variables of ``vrs`` (the C build keeps both in one table,
+        and so do its messages), each checked (settable: an input, or a parameter before
+        initialisation ends) before any is used; else the call fails naming the first bad one."""
+        found = []
+        for vr in vrs:
+            var = self.vars.get(vr)
+            if not isinstance(var, (Integer, Boolean)):
+                self.fail(f"Variable with valueReference={vr} is not of type Integer!")
+            if settable and var.setter is None:
+                self.fail(f"Variable with valueReference={vr} is not a settable Integer")
+            if settable and self.model_started and var.name in self.parameter_names:
+                self.refuse_fixed_parameter(var.name)
+            found.append(var)
+        return found
+
+    def get_integer(self, vrs: list[int]) -> list[int]:
+        return [int(var.getter()) for var in self._discrete_variables(vrs, False)]
+
+    def get_boolean(self, vrs: list[int]) -> list[bool]:
+        return [bool(var.getter()) for var in self._discrete_variables(vrs, False)]
+
+    def set_integer(self, vrs: list[int], values: list[int]) -> None:
+        for var, value in zip(self._discrete_variables(vrs, True), values):
+            var.setter(bool(value) if isinstance(var, Boolean) else int(value))
+
+    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
+        for var, value in zip(self._discrete_variables(vrs, True), values):
+            var.setter(bool(value) if isinstance(var, Boolean) else int(value))
+
+    def get_string(self, vrs: list[int]) -> list[str]:
+        if vrs:
+            self.fail(f"Variable with valueReference={vrs[0]} is not of type String!")
+        return []
+
+    def set_string(self, vrs: list[int], values: list[str]) -> None:
+        if vrs:
+            self.fail(f"Variable with valueReference={vrs[0]} is not of type String!")
 
     # -- values ----------------------------------------------------------------------------
     def parameter_values(self) -> dict[str, Any]:
@@ -384,24 +458,36 @@ class FlexcosimSlave(Fmi2Slave):
 
     # -- FMI hooks --------------------------------------------------------------------------
     def setup_experiment(self, start_time: float, stop_time: Any = None, tolerance: Any = None) -> None:
+        if self.phase != INSTANTIATED:
+            self.fail("fmi2SetupExperiment called after initialisation started")
         self.time = start_time
 
     def enter_initialization_mode(self) -> None:
+        if self.phase != INSTANTIATED:
+            self.fail("fmi2EnterInitializationMode called twice or after initialisation")
+        self.phase = INITIALIZATION
         self.set_started(False)
         self.outputs_stale = True
 
     def exit_initialization_mode(self) -> None:
+        if self.phase != INITIALIZATION:
+            self.fail("fmi2ExitInitializationMode called outside initialisation mode")
         self.set_started(False)
         self.ensure_started()
         self.set_started(True)
+        self.phase = STEP
         self.outputs_stale = True
+
+    def terminate(self) -> None:
+        self.phase = TERMINATED
 
     def refuse_step(self, current_time: float, step_size: float) -> None:
         """Fail with the reason a doStep cannot be taken (``do_step`` found one)."""
+        if self.phase != STEP:
+            self.fail("doStep called after fmi2Terminate" if self.phase == TERMINATED
+                      else "doStep called before initialisation ended")
         if self.failure is not None:
             self.fail(f"doStep refused until fmi2SetFMUstate or fmi2Reset, after: {self.failure}")
-        if not self.model_started:
-            self.fail("doStep called before initialisation ended")
         if not 0.0 < step_size < math.inf:
             self.fail(f"communication step size {step_size} at t = {current_time!r} s: must be > 0")
         if not abs(current_time - self.time) <= COMMUNICATION_POINT_TOLERANCE * max(
@@ -415,7 +501,7 @@ class FlexcosimSlave(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         # One test on the hot path: started, 0 < h < inf, at the FMU's time, advancing it.
         time = self.time
-        if not (self.model_started and self.failure is None and 0.0 < step_size < math.inf
+        if not (self.phase is STEP and self.failure is None and 0.0 < step_size < math.inf
                 and abs(current_time - time) <= COMMUNICATION_POINT_TOLERANCE * (
                     step_size if step_size > abs(time) else abs(time))
                 and current_time + step_size != current_time):
@@ -434,6 +520,7 @@ class FlexcosimSlave(Fmi2Slave):
             "variables": {name: self.__dict__[name]
                           for name in self.parameter_names + self.input_names},
             "time": self.time,
+            "phase": self.phase,
             "model_started": self.model_started,
             "model": self.model_state() if self.model_started else None,
         }
@@ -467,6 +554,7 @@ class FlexcosimSlave(Fmi2Slave):
             self.ensure_started()
             self.restore_model_state(state["model"])
             self.set_started(True)
+        self.phase = PHASES[PHASES.index(state["phase"])]  # the constant itself (do_step's `is`)
         self.outputs_stale = True
 
     @staticmethod
@@ -478,6 +566,14 @@ class FlexcosimSlave(Fmi2Slave):
             return json.loads(bytes(data).decode("utf-8"))
         except (UnicodeDecodeError, ValueError) as error:
             return {UNREADABLE_STATE: f"not the JSON this FMU writes: {error}"}
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Every hook of an adapter reports its exceptions (``reported``)."""
+        super().__init_subclass__(**kwargs)
+        for name in _HOOKS:
+            method = getattr(cls, name)
+            if not hasattr(method, "__wrapped__"):
+                setattr(cls, name, reported(method))
 
     # -- to be implemented by the adapter ---------------------------------------------------
     def start_model(self, values: dict[str, Any]) -> None:

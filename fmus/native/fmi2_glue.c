@@ -10,8 +10,16 @@
      infinite input is refused there, naming the variable and the time;
    - outputs are computed lazily: setting a variable marks them stale, reading an output
      refreshes them once;
-   - the whole state (variables, time, model state) is saved, restored and serialised.
-   Messages go to the host's logger and to standard error, as the pythonfmu FMUs do. */
+   - the whole state (the phase of the FMI state machine, variables, time, model state) is
+     saved, restored and serialised; a state is checked on every use (its tag, its FMU, its
+     checksum), so a freed state, another FMU's or a damaged one is refused, not restored;
+   - every call checks that its instance is a live one of this FMU (NULL, freed or another
+     FMU's instance: fmi2Error and a line on standard error, no crash where it can be told);
+   - a setter checks every value reference first and sets nothing if one is refused.
+   Messages go to the host's logger when logging is on and the category logStatusError is
+   enabled (FMI 2.0's loggingOn and fmi2SetDebugLogging, as the pythonfmu FMUs do), and always
+   to standard error. The message is passed as the logger's format, with '%' doubled and no
+   arguments, so that a host that formats and one that does not show the same line. */
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -51,24 +59,44 @@ typedef struct {
     fmi2CallbackLogger logger;
     fmi2ComponentEnvironment environment;
     char name[256];
+    uint32_t tag; /* INSTANCE_TAG while the instance lives, 0 once freed */
+    const char *owner; /* OWNER of the library that made it: another FMU's instance differs */
     int logging_on;
+    int log_errors; /* the category logStatusError is enabled (fmi2SetDebugLogging) */
     Phase phase;
     Saved saved;
     void *model;
 } Instance;
 
-#define SERIAL_MAGIC 0x464c4358u /* "FLCX" */
+#define INSTANCE_TAG 0x464c4349u /* "FLCI" */
+#define STATE_TAG 0x464c4358u /* "FLCX": an FMU state, in memory and serialised */
+#define FREED_STATE_TAG 0x46524545u /* "FREE": written into a state by fmi2FreeFMUstate */
+
+/* This library's identity (its address differs in every loaded FMU binary). */
+static const char OWNER[] = MODEL_GUID;
 
 /* A doStep must start at the FMU's time within this fraction of max(|t|, h) (the rounding of
    the host's time arithmetic). */
 #define COMMUNICATION_POINT_TOLERANCE 1e-9
 
+/* An FMU state, as fmi2GetFMUstate makes it and fmi2SerializeFMUstate writes it: this header,
+   then a StateBody, then the model's MODEL_STATE_SIZE bytes. The header names the FMU (GUID)
+   and its layout and checks the bytes that follow; it is checked on every use of the state. */
 typedef struct {
-    uint32_t magic;
+    uint32_t tag;
     uint32_t model_state_size;
     char guid[64];
-    uint64_t checksum; /* FNV-1a of the state's bytes: a damaged state is refused, not restored */
-} SerialHeader;
+    uint64_t checksum; /* FNV-1a of the bytes after the header: a damaged state is refused */
+} StateHeader;
+
+typedef struct {
+    int32_t phase; /* the FMI state machine's phase: a fresh instance continues from the state */
+    int32_t body_size; /* sizeof(StateBody): the layout of this glue */
+    Saved saved;
+} StateBody;
+
+#define STATE_PAYLOAD (sizeof(StateBody) + MODEL_STATE_SIZE)
+#define STATE_SIZE (sizeof(StateHeader) + STATE_PAYLOAD)
 
 static uint64_t fnv1a(const unsigned char *bytes, size_t size) {
     uint64_t hash = 14695981039346656037ull;
@@ -158,15 +186,50 @@ const char *python_repr(double x, char *buffer) {
     return buffer;
 }
 
+/* One error line: to the host's logger if logging_on and the category allow it (with '%'
+   doubled, the line is its own format), and to standard error. */
+static void log_error(fmi2CallbackLogger logger, fmi2ComponentEnvironment environment,
+                      const char *instance_name, int logging_on, const char *line) {
+    char format[8900];
+    size_t n = 0;
+    if (logger && logging_on) {
+        for (const char *p = line; *p && n + 2 < sizeof format; p++) {
+            if (*p == '%')
+                format[n++] = '%';
+            format[n++] = *p;
+        }
+        format[n] = '\0';
+        logger(environment, instance_name, fmi2Error, "logStatusError", format);
+    }
+    fprintf(stderr, "%s\n", line);
+    fflush(stderr);
+}
+
 static fmi2Status fail(Instance *inst, const char *text) {
     char line[4400];
     snprintf(line, sizeof line, "%s '%s': %s", MODEL_IDENTIFIER_STRING, inst->name, text);
-    if (inst->logger)
-        inst->logger(inst->environment, inst->name, fmi2Error, "logStatusError", "%s", line);
-    fprintf(stderr, "%s\n", line);
-    fflush(stderr);
+    log_error(inst->logger, inst->environment, inst->name, inst->logging_on && inst->log_errors,
+              line);
     return fmi2Error;
 }
+
+/* The instance c if it is a live instance of this FMU, else NULL after a line on standard
+   error (there is no logger to use). A freed instance is told while its memory still holds
+   the cleared tag (the allocator may reuse it: FMI 2.0 leaves such calls undefined). */
+static Instance *live_instance(fmi2Component c, const char *call) {
+    Instance *inst = c;
+    if (inst && inst->tag == INSTANCE_TAG && inst->owner == OWNER)
+        return inst;
+    fprintf(stderr, "%s: %s called with %s\n", MODEL_IDENTIFIER_STRING, call,
+            inst ? "an instance that is freed or not one of this FMU" : "no instance (NULL)");
+    fflush(stderr);
+    return NULL;
+}
+
+#define LIVE_INSTANCE(inst, c, call)                                                           \
+    Instance *inst = live_instance(c, call);                                                    \
+    if (!inst)                                                                                 \
+    return fmi2Error
 
 static fmi2Status failf(Instance *inst, const char *format, ...) {
     Message m = {{0}, 0};
@@ -311,21 +374,20 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation,
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
                               fmi2Boolean loggingOn) {
-    (void)fmuResourceLocation;
     (void)visible;
+    (void)fmuResourceLocation; /* not used: the start values are compiled in (any URI runs) */
     const char *name = instanceName ? instanceName : "";
     fmi2CallbackLogger logger = functions ? functions->logger : NULL;
     void *environment = functions ? functions->componentEnvironment : NULL;
     const char *problem = NULL;
+    char line[4400];
     if (fmuType != fmi2CoSimulation)
         problem = "fmi2Instantiate: only co-simulation is supported";
     else if (fmuGUID && strcmp(fmuGUID, MODEL_GUID) != 0)
         problem = "fmi2Instantiate: the GUID does not match this FMU's modelDescription.xml";
     if (problem) {
-        if (logger)
-            logger(environment, name, fmi2Error, "logStatusError", "%s '%s': %s",
-                   MODEL_IDENTIFIER_STRING, name, problem);
-        fprintf(stderr, "%s '%s': %s\n", MODEL_IDENTIFIER_STRING, name, problem);
+        snprintf(line, sizeof line, "%s '%s': %s", MODEL_IDENTIFIER_STRING, name, problem);
+        log_error(logger, environment, name, loggingOn, line);
         return NULL;
     }
     Instance *inst = calloc(1, sizeof *inst);
@@ -339,25 +401,34 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->logger = logger;
     inst->environment = environment;
     snprintf(inst->name, sizeof inst->name, "%s", name);
+    inst->tag = INSTANCE_TAG;
+    inst->owner = OWNER;
     inst->logging_on = loggingOn;
+    inst->log_errors = 1;
     inst->phase = PHASE_INSTANTIATED;
     set_start_values(inst);
     return inst;
 }
 
+/* A second call with the same instance is undefined in FMI 2.0: told (one line, nothing freed)
+   while the freed memory still holds the cleared tag. */
 void fmi2FreeInstance(fmi2Component c) {
-    Instance *inst = c;
+    Instance *inst = live_instance(c, "fmi2FreeInstance");
     if (!inst)
         return;
+    inst->tag = 0;
     free(inst->model);
     free(inst);
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
-    (void)nCategories;
-    (void)categories;
-    ((Instance *)c)->logging_on = loggingOn;
+    LIVE_INSTANCE(inst, c, "fmi2SetDebugLogging");
+    inst->logging_on = loggingOn;
+    inst->log_errors = nCategories == 0;
+    for (size_t i = 0; i < nCategories && categories; i++)
+        if (categories[i] && strcmp(categories[i], "logStatusError") == 0)
+            inst->log_errors = 1;
     return fmi2OK;
 }
 
@@ -368,7 +439,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     (void)tolerance;
     (void)stopTimeDefined;
     (void)stopTime;
-    Instance *inst = c;
+    LIVE_INSTANCE(inst, c, "fmi2SetupExperiment");
     if (inst->phase != PHASE_INSTANTIATED)
         return fail(inst, "fmi2SetupExperiment called after initialisation started");
     inst->saved.values.time = startTime;
@@ -376,7 +447,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    Instance *inst = c;
+    LIVE_INSTANCE(inst, c, "fmi2EnterInitializationMode");
     if (inst->phase != PHASE_INSTANTIATED)
         return fail(inst, "fmi2EnterInitializationMode called twice or after initialisation");
     inst->phase = PHASE_INITIALIZATION;
@@ -386,7 +457,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    Instance *inst = c;
+    LIVE_INSTANCE(inst, c, "fmi2ExitInitializationMode");
     if (inst->phase != PHASE_INITIALIZATION)
         return fail(inst, "fmi2ExitInitializationMode called outside initialisation mode");
     inst->saved.model_started = 0;
@@ -400,12 +471,13 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    ((Instance *)c)->phase = PHASE_TERMINATED;
+    LIVE_INSTANCE(inst, c, "fmi2Terminate");
+    inst->phase = PHASE_TERMINATED;
     return fmi2OK;
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
-    Instance *inst = c;
+    LIVE_INSTANCE(inst, c, "fmi2Reset");
     inst->phase = PHASE_INSTANTIATED;
     set_start_values(inst);
     memset(inst->model, 0, MODEL_STATE_SIZE);
@@ -432,7 +504,7 @@ static fmi2Status refresh_if_needed(Instance *inst, const fmi2ValueReference vr[
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
-    Instance *inst = c;
+    LIVE_INSTANCE(inst, c, "fmi2GetReal");
     fmi2Status status = refresh_if_needed(inst, vr, nvr);
     for (size_t i = 0; i < nvr && status == fmi2OK; i++) {
         status = check_reference(inst, vr[i], 1);
@@ -455,18 +527,21 @@ static fmi2Status get_integers(Instance *inst, const fmi2ValueReference vr[], si
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Integer value[]) {
-    return get_integers(c, vr, nvr, value);
+    LIVE_INSTANCE(inst, c, "fmi2GetInteger");
+    return get_integers(inst, vr, nvr, value);
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Boolean value[]) {
-    return get_integers(c, vr, nvr, value);
+    LIVE_INSTANCE(inst, c, "fmi2GetBoolean");
+    return get_integers(inst, vr, nvr, value);
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          fmi2String value[]) {
+    LIVE_INSTANCE(inst, c, "fmi2GetString");
     (void)value;
-    return nvr ? failf(c, "Variable with valueReference=%u is not of type String!",
+    return nvr ? failf(inst, "Variable with valueReference=%u is not of type String!",
                        (unsigned)vr[0]) : fmi2OK;
 }
 
@@ -503,43 +578,48 @@ static fmi2Status check_settable(Instance *inst, fmi2ValueReference vr, int real
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
-    Instance *inst = c;
-    for (size_t i = 0; i < nvr; i++) {
+    LIVE_INSTANCE(inst, c, "fmi2SetReal");
+    for (size_t i = 0; i < nvr; i++) { /* all or nothing: every reference checked first */
         fmi2Status status = check_settable(inst, vr[i], 1);
         if (status != fmi2OK)
             return status;
-        inst->saved.values.real[vr[i]] = value[i];
     }
+    for (size_t i = 0; i < nvr; i++)
+        inst->saved.values.real[vr[i]] = value[i];
     inst->saved.outputs_stale = 1;
     return fmi2OK;
 }
 
 static fmi2Status set_integers(Instance *inst, const fmi2ValueReference vr[], size_t nvr,
                                const int value[], int boolean) {
-    for (size_t i = 0; i < nvr; i++) {
+    for (size_t i = 0; i < nvr; i++) { /* all or nothing: every reference checked first */
         fmi2Status status = check_settable(inst, vr[i], 0);
         if (status != fmi2OK)
             return status;
-        inst->saved.values.integer[vr[i]] = boolean ? value[i] != 0 : value[i];
     }
+    for (size_t i = 0; i < nvr; i++)
+        inst->saved.values.integer[vr[i]] = boolean ? value[i] != 0 : value[i];
     inst->saved.outputs_stale = 1;
     return fmi2OK;
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Integer value[]) {
-    return set_integers(c, vr, nvr, value, 0);
+    LIVE_INSTANCE(inst, c, "fmi2SetInteger");
+    return set_integers(inst, vr, nvr, value, 0);
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[]) {
-    return set_integers(c, vr, nvr, value, 1);
+    LIVE_INSTANCE(inst, c, "fmi2SetBoolean");
+    return set_integers(inst, vr, nvr, value, 1);
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          const fmi2String value[]) {
+    LIVE_INSTANCE(inst, c, "fmi2SetString");
     (void)value;
-    return nvr ? failf(c, "Variable with valueReference=%u is not of type String!",
+    return nvr ? failf(inst, "Variable with valueReference=%u is not of type String!",
                        (unsigned)vr[0]) : fmi2OK;
 }
 
@@ -547,8 +627,8 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    LIVE_INSTANCE(inst, c, "fmi2DoStep");
     (void)noSetFMUStatePriorToCurrentPoint;
-    Instance *inst = c;
     Values *v = &inst->saved.values;
     char a[32], b[32];
     double t = currentCommunicationPoint, h = communicationStepSize;
@@ -579,147 +659,230 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
-    return fail(c, "fmi2CancelStep: doStep never returns fmi2Pending");
+    LIVE_INSTANCE(inst, c, "fmi2CancelStep");
+    return fail(inst, "fmi2CancelStep: doStep never returns fmi2Pending");
 }
 
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[]) {
+    LIVE_INSTANCE(inst, c, "fmi2SetRealInputDerivatives");
     (void)vr;
     (void)nvr;
     (void)order;
     (void)value;
-    return fail(c, "fmi2SetRealInputDerivatives: canInterpolateInputs is false");
+    return fail(inst, "fmi2SetRealInputDerivatives: canInterpolateInputs is false");
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[]) {
+    LIVE_INSTANCE(inst, c, "fmi2GetRealOutputDerivatives");
     (void)vr;
     (void)nvr;
     (void)order;
     (void)value;
-    return fail(c, "fmi2GetRealOutputDerivatives: maxOutputDerivativeOrder is 0");
+    return fail(inst, "fmi2GetRealOutputDerivatives: maxOutputDerivativeOrder is 0");
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
                                         size_t nUnknown, const fmi2ValueReference vKnown_ref[],
                                         size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    LIVE_INSTANCE(inst, c, "fmi2GetDirectionalDerivative");
     (void)vUnknown_ref;
     (void)nUnknown;
     (void)vKnown_ref;
     (void)nKnown;
     (void)dvKnown;
     (void)dvUnknown;
-    return fail(c, "fmi2GetDirectionalDerivative: providesDirectionalDerivative is false");
+    return fail(inst, "fmi2GetDirectionalDerivative: providesDirectionalDerivative is false");
 }
 
-static fmi2Status no_status(fmi2Component c, const char *what) {
-    return failf(c, "%s: doStep is synchronous, there is no asynchronous status", what);
+static fmi2Status no_status(Instance *inst, const char *what) {
+    return failf(inst, "%s: doStep is synchronous, there is no asynchronous status", what);
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    LIVE_INSTANCE(inst, c, "fmi2GetStatus");
     (void)s;
     (void)value;
-    return no_status(c, "fmi2GetStatus");
+    return no_status(inst, "fmi2GetStatus");
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    LIVE_INSTANCE(inst, c, "fmi2GetRealStatus");
     if (s == fmi2LastSuccessfulTime) {
-        *value = ((Instance *)c)->saved.values.time;
+        *value = inst->saved.values.time;
         return fmi2OK;
     }
-    return no_status(c, "fmi2GetRealStatus");
+    return no_status(inst, "fmi2GetRealStatus");
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    LIVE_INSTANCE(inst, c, "fmi2GetIntegerStatus");
     (void)s;
     (void)value;
-    return no_status(c, "fmi2GetIntegerStatus");
+    return no_status(inst, "fmi2GetIntegerStatus");
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    LIVE_INSTANCE(inst, c, "fmi2GetBooleanStatus");
     if (s == fmi2Terminated) {
         *value = fmi2False;
         return fmi2OK;
     }
-    return no_status(c, "fmi2GetBooleanStatus");
+    return no_status(inst, "fmi2GetBooleanStatus");
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    LIVE_INSTANCE(inst, c, "fmi2GetStringStatus");
     (void)s;
     (void)value;
-    return no_status(c, "fmi2GetStringStatus");
+    return no_status(inst, "fmi2GetStringStatus");
+}
+
+/* ---- FMU states: capture, check, restore (the FMI version's functions call these) ------- */
+
+static uint64_t state_checksum(const unsigned char *state) {
+    return fnv1a(state + sizeof(StateHeader), STATE_PAYLOAD);
+}
+
+/* Write the instance's whole state into state (STATE_SIZE bytes). */
+static void state_capture(const Instance *inst, unsigned char *state) {
+    StateHeader header = {STATE_TAG, (uint32_t)MODEL_STATE_SIZE, {0}, 0};
+    StateBody body;
+    memset(&body, 0, sizeof body);
+    body.phase = (int32_t)inst->phase;
+    body.body_size = (int32_t)sizeof(StateBody);
+    body.saved = inst->saved;
+    snprintf(header.guid, sizeof header.guid, "%s", MODEL_GUID);
+    memcpy(state + sizeof header, &body, sizeof body);
+    memcpy(state + sizeof header + sizeof body, inst->model, MODEL_STATE_SIZE);
+    header.checksum = state_checksum(state);
+    memcpy(state, &header, sizeof header);
+}
+
+/* NULL if state is an intact state of this FMU, else why not (for "the state is not one of
+   this FMU's (...)"). Read on every use: a freed state, another FMU's or a damaged one. */
+static const char *state_problem(const unsigned char *state) {
+    StateHeader header;
+    StateBody body;
+    if (!state)
+        return "no state given (NULL)";
+    memcpy(&header, state, sizeof header);
+    if (header.tag == FREED_STATE_TAG)
+        return "it was freed by fmi2FreeFMUstate";
+    if (header.tag != STATE_TAG)
+        return "not an FMU state of a flexcosim native FMU, or one already freed";
+    if (header.model_state_size != MODEL_STATE_SIZE
+        || strncmp(header.guid, MODEL_GUID, sizeof header.guid) != 0)
+        return "it is another FMU's state (its GUID or its layout differs)";
+    if (header.checksum != state_checksum(state))
+        return "it is damaged (its checksum does not match)";
+    memcpy(&body, state + sizeof header, sizeof body);
+    if (body.body_size != (int32_t)sizeof(StateBody) || body.phase < PHASE_INSTANTIATED
+        || body.phase > PHASE_TERMINATED
+        || (body.saved.model_started != 0) != (body.phase >= PHASE_STEP))
+        return "its phase and its model do not fit";
+    return NULL;
+}
+
+/* Restore a state that state_problem accepted: phase, variables, time and the model. */
+static void state_restore(Instance *inst, const unsigned char *state) {
+    StateBody body;
+    memcpy(&body, state + sizeof(StateHeader), sizeof body);
+    inst->phase = (Phase)body.phase;
+    inst->saved = body.saved;
+    memcpy(inst->model, state + sizeof(StateHeader) + sizeof body, MODEL_STATE_SIZE);
+    inst->saved.outputs_stale = 1;
+    if (inst->saved.model_started)
+        model_state_restored(inst->model);
+}
+
+static fmi2Status refuse_state(Instance *inst, const char *call, const char *problem) {
+    return failf(inst, "%s: the state is not one of this FMU's (%s)", call, problem);
 }
 
 /* ---- FMI functions: FMU state ----------------------------------------------------------- */
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    Instance *inst = c;
-    unsigned char *copy = *FMUstate ? *FMUstate : malloc(sizeof(Saved) + MODEL_STATE_SIZE);
+    LIVE_INSTANCE(inst, c, "fmi2GetFMUstate");
+    const char *problem;
+    if (!FMUstate)
+        return fail(inst, "fmi2GetFMUstate: no place for the state given (NULL)");
+    if (*FMUstate && (problem = state_problem(*FMUstate)) != NULL
+        && strncmp(problem, "it is damaged", 13) != 0)
+        return refuse_state(inst, "fmi2GetFMUstate", problem); /* not overwritten */
+    unsigned char *copy = *FMUstate ? *FMUstate : malloc(STATE_SIZE);
     if (!copy)
         return fail(inst, "fmi2GetFMUstate: out of memory");
-    memcpy(copy, &inst->saved, sizeof(Saved));
-    memcpy(copy + sizeof(Saved), inst->model, MODEL_STATE_SIZE);
+    state_capture(inst, copy);
     *FMUstate = copy;
     return fmi2OK;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
-    Instance *inst = c;
-    const unsigned char *copy = FMUstate;
-    if (!copy)
-        return fail(inst, "fmi2SetFMUstate: no state given");
-    memcpy(&inst->saved, copy, sizeof(Saved));
-    memcpy(inst->model, copy + sizeof(Saved), MODEL_STATE_SIZE);
-    inst->saved.outputs_stale = 1;
-    if (inst->saved.model_started)
-        model_state_restored(inst->model);
+    LIVE_INSTANCE(inst, c, "fmi2SetFMUstate");
+    const char *problem = state_problem(FMUstate);
+    if (problem)
+        return refuse_state(inst, "fmi2SetFMUstate", problem);
+    state_restore(inst, FMUstate);
     return fmi2OK;
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    (void)c;
-    if (FMUstate) {
-        free(*FMUstate);
-        *FMUstate = NULL;
-    }
+    LIVE_INSTANCE(inst, c, "fmi2FreeFMUstate");
+    const char *problem;
+    if (!FMUstate || !*FMUstate)
+        return fmi2OK; /* nothing to free */
+    problem = state_problem(*FMUstate);
+    if (problem && strncmp(problem, "it is damaged", 13) != 0)
+        return refuse_state(inst, "fmi2FreeFMUstate", problem);
+    uint32_t freed = FREED_STATE_TAG;
+    memcpy(*FMUstate, &freed, sizeof freed);
+    free(*FMUstate);
+    *FMUstate = NULL;
     return fmi2OK;
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
-    (void)c;
-    (void)FMUstate;
-    *size = sizeof(SerialHeader) + sizeof(Saved) + MODEL_STATE_SIZE;
+    LIVE_INSTANCE(inst, c, "fmi2SerializedFMUstateSize");
+    const char *problem = state_problem(FMUstate);
+    if (problem)
+        return refuse_state(inst, "fmi2SerializedFMUstateSize", problem);
+    if (!size)
+        return fail(inst, "fmi2SerializedFMUstateSize: no place for the size given (NULL)");
+    *size = STATE_SIZE;
     return fmi2OK;
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
                                  size_t size) {
-    SerialHeader header = {SERIAL_MAGIC, (uint32_t)MODEL_STATE_SIZE, {0}, 0};
-    if (size < sizeof header + sizeof(Saved) + MODEL_STATE_SIZE)
-        return fail(c, "fmi2SerializeFMUstate: the buffer is smaller than fmi2SerializedFMUstateSize");
-    snprintf(header.guid, sizeof header.guid, "%s", MODEL_GUID);
-    header.checksum = fnv1a(FMUstate, sizeof(Saved) + MODEL_STATE_SIZE);
-    memcpy(serializedState, &header, sizeof header);
-    memcpy(serializedState + sizeof header, FMUstate, sizeof(Saved) + MODEL_STATE_SIZE);
+    LIVE_INSTANCE(inst, c, "fmi2SerializeFMUstate");
+    const char *problem = state_problem(FMUstate);
+    if (problem)
+        return refuse_state(inst, "fmi2SerializeFMUstate", problem);
+    if (!serializedState || size < STATE_SIZE)
+        return fail(inst, "fmi2SerializeFMUstate: the buffer is smaller than fmi2SerializedFMUstateSize");
+    memcpy(serializedState, FMUstate, STATE_SIZE);
     return fmi2OK;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
-    SerialHeader header;
-    if (size != sizeof header + sizeof(Saved) + MODEL_STATE_SIZE)
-        return fail(c, "fmi2DeSerializeFMUstate: the data is not a state of this FMU (wrong size)");
-    memcpy(&header, serializedState, sizeof header);
-    if (header.magic != SERIAL_MAGIC || header.model_state_size != MODEL_STATE_SIZE
-        || strncmp(header.guid, MODEL_GUID, sizeof header.guid) != 0)
-        return fail(c, "fmi2DeSerializeFMUstate: the data is not a state of this FMU");
-    if (header.checksum != fnv1a((const unsigned char *)serializedState + sizeof header,
-                                 sizeof(Saved) + MODEL_STATE_SIZE))
-        return fail(c, "fmi2DeSerializeFMUstate: the state is damaged (its checksum does not match)");
-    unsigned char *copy = *FMUstate ? *FMUstate : malloc(sizeof(Saved) + MODEL_STATE_SIZE);
+    LIVE_INSTANCE(inst, c, "fmi2DeSerializeFMUstate");
+    const char *problem;
+    if (!serializedState || size != STATE_SIZE)
+        return fail(inst, "fmi2DeSerializeFMUstate: the data is not a state of this FMU (wrong size)");
+    if ((problem = state_problem((const unsigned char *)serializedState)) != NULL)
+        return failf(inst, "fmi2DeSerializeFMUstate: the data is not a state of this FMU (%s)",
+                     problem);
+    if (!FMUstate)
+        return fail(inst, "fmi2DeSerializeFMUstate: no place for the state given (NULL)");
+    if (*FMUstate && (problem = state_problem(*FMUstate)) != NULL)
+        return refuse_state(inst, "fmi2DeSerializeFMUstate", problem); /* not overwritten */
+    unsigned char *copy = *FMUstate ? *FMUstate : malloc(STATE_SIZE);
     if (!copy)
-        return fail(c, "fmi2DeSerializeFMUstate: out of memory");
-    memcpy(copy, serializedState + sizeof header, sizeof(Saved) + MODEL_STATE_SIZE);
+        return fail(inst, "fmi2DeSerializeFMUstate: out of memory");
+    memcpy(copy, serializedState, STATE_SIZE);
     *FMUstate = copy;
     return fmi2OK;
 }
