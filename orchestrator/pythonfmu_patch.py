@@ -88,24 +88,25 @@ LINUX64_PATCHES: tuple[CodePatch, ...] = (
               bytes.fromhex("eb160f1f440000")),
     # After a Python exception every fmi2 function logs, at fmi2Error with no category, the
     # message handle_py_exception built: "Fatal py exception encountered: [doStep]
-    # PyObject_CallMethod" and "unknown error" (the log flush before PyErr_Fetch loses the
-    # exception), a second line after the glue's own, which names the reason (the glue turns
-    # every exception into its one line, fmu_glue.reported). PyLogger::log(status, message),
-    # called through the PLT by those functions only with such a message or "FMI function not
-    # supported: ...", now skips a message that starts with "Fatal py": its test of the
-    # logging flag, cmpb $0x0,0x8(%rdi), and the movb $0x0,0x10(%rsp) after it become a call
-    # of _LOG_FILTER (below) and mov %al,0x10(%rsp) (eax is 0 there and after the call).
+    # PyObject_CallMethod" and, when the glue has logged its own line (the flush of that line
+    # before PyErr_Fetch loses the exception), "unknown error": a second line after the one
+    # that names the reason. PyLogger::log(status, message), the logger of those functions
+    # (called through the PLT), now skips a message that ends with "unknown error"; any other
+    # (an exception raised before the glue ran, "FMI function not supported") still shows.
+    # Its test of the logging flag, cmpb $0x0,0x8(%rdi), and the movb $0x0,0x10(%rsp) after
+    # it become a call of the filter below and mov %al,0x10(%rsp) (eax is 0 there and after).
     CodePatch(_PY_LOGGER_LOG, 0x27, bytes.fromhex("807f0800c644241000"),
               bytes.fromhex("e8") + struct.pack("<i", 0x2F7E8 - 0x1C2EC) + bytes.fromhex("88442410")),
     # The filter, in the dead code of finalizePythonInterpreter after its patched ret (+8,
-    # vaddr 0x2f7e8): mov (%rdx),%rax; movabs $"Fatal py",%rcx; cmp %rcx,(%rax); je +4;
-    # cmpb $0x0,0x8(%rdi); mov $0,%eax; ret. ZF set (equal prefix, or logging off) makes the
-    # caller's je skip the message; rcx is free there and a std::string's buffer holds >= 16
-    # bytes, so the 8-byte read stays inside it.
+    # vaddr 0x2f7e8): mov 0x8(%rdx),%rcx (the size); cmp $8,%rcx; jb +0x17; mov (%rdx),%rax;
+    # mov -0x8(%rax,%rcx),%rax (the last 8 bytes); movabs $"wn error",%rcx; cmp %rcx,%rax;
+    # je +4; cmpb $0x0,0x8(%rdi); mov $0,%eax; ret. ZF set (that ending, or logging off)
+    # makes the caller's je skip the message; rcx is free there.
     CodePatch(b"finalizePythonInterpreter", 8,
-              bytes.fromhex("c0534883ec08488b2d736401000f2905646401004885ed741a488b1d"),
-              bytes.fromhex("488b02" "48b9" + b"Fatal py".hex() + "483908" "7404" "807f0800"
-                            "b800000000" "c3")),
+              bytes.fromhex("c0534883ec08488b2d736401000f2905646401004885ed741a488b1d0856010080"
+                            "3b0074538b45088d50ff"),
+              bytes.fromhex("488b4a08" "4883f908" "7217" "488b02" "488b4408f8" "48b9")
+              + b"wn error" + bytes.fromhex("4839c8" "7404" "807f0800" "b800000000" "c3")),
 )
 
 

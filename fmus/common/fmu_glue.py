@@ -222,7 +222,7 @@ class FlexcosimSlave(Fmi2Slave):
         self.output_order: list[str] = []  # outputs and calculated parameters, declared order
         self.outputs_stale = True
         self.model_started = False
-        self.phase = INSTANTIATED
+        self.fmi_phase = INSTANTIATED
         self.time = 0.0
         self.output_names_declared = frozenset(
             v.name for v in self.VARIABLES if v.causality in ("output", "calculatedParameter"))
@@ -458,33 +458,33 @@ class FlexcosimSlave(Fmi2Slave):
 
     # -- FMI hooks --------------------------------------------------------------------------
     def setup_experiment(self, start_time: float, stop_time: Any = None, tolerance: Any = None) -> None:
-        if self.phase != INSTANTIATED:
+        if self.fmi_phase != INSTANTIATED:
             self.fail("fmi2SetupExperiment called after initialisation started")
         self.time = start_time
 
     def enter_initialization_mode(self) -> None:
-        if self.phase != INSTANTIATED:
+        if self.fmi_phase != INSTANTIATED:
             self.fail("fmi2EnterInitializationMode called twice or after initialisation")
-        self.phase = INITIALIZATION
+        self.fmi_phase = INITIALIZATION
         self.set_started(False)
         self.outputs_stale = True
 
     def exit_initialization_mode(self) -> None:
-        if self.phase != INITIALIZATION:
+        if self.fmi_phase != INITIALIZATION:
             self.fail("fmi2ExitInitializationMode called outside initialisation mode")
         self.set_started(False)
         self.ensure_started()
         self.set_started(True)
-        self.phase = STEP
+        self.fmi_phase = STEP
         self.outputs_stale = True
 
     def terminate(self) -> None:
-        self.phase = TERMINATED
+        self.fmi_phase = TERMINATED
 
     def refuse_step(self, current_time: float, step_size: float) -> None:
         """Fail with the reason a doStep cannot be taken (``do_step`` found one)."""
-        if self.phase != STEP:
-            self.fail("doStep called after fmi2Terminate" if self.phase == TERMINATED
+        if self.fmi_phase != STEP:
+            self.fail("doStep called after fmi2Terminate" if self.fmi_phase == TERMINATED
                       else "doStep called before initialisation ended")
         if self.failure is not None:
             self.fail(f"doStep refused until fmi2SetFMUstate or fmi2Reset, after: {self.failure}")
@@ -501,7 +501,7 @@ class FlexcosimSlave(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         # One test on the hot path: started, 0 < h < inf, at the FMU's time, advancing it.
         time = self.time
-        if not (self.phase is STEP and self.failure is None and 0.0 < step_size < math.inf
+        if not (self.fmi_phase is STEP and self.failure is None and 0.0 < step_size < math.inf
                 and abs(current_time - time) <= COMMUNICATION_POINT_TOLERANCE * (
                     step_size if step_size > abs(time) else abs(time))
                 and current_time + step_size != current_time):
@@ -520,7 +520,7 @@ class FlexcosimSlave(Fmi2Slave):
             "variables": {name: self.__dict__[name]
                           for name in self.parameter_names + self.input_names},
             "time": self.time,
-            "phase": self.phase,
+            "phase": self.fmi_phase,
             "model_started": self.model_started,
             "model": self.model_state() if self.model_started else None,
         }
@@ -554,7 +554,7 @@ class FlexcosimSlave(Fmi2Slave):
             self.ensure_started()
             self.restore_model_state(state["model"])
             self.set_started(True)
-        self.phase = PHASES[PHASES.index(state["phase"])]  # the constant itself (do_step's `is`)
+        self.fmi_phase = PHASES[PHASES.index(state["phase"])]  # the constant itself (do_step's `is`)
         self.outputs_stale = True
 
     @staticmethod
