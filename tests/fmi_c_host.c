@@ -15,11 +15,19 @@
  * FMI 2.0, what several hosts do). The time of point k is k * STEP, the step
  * (k + 1) * STEP - k * STEP, as in flexcosim's master, so both hosts pass the same doubles.
  * Any FMI status other than fmi2OK ends the run with exit status 2.
+ *
+ *   fmi_c_host probe SO GUID URI
+ *
+ * Misuse of one FMU, for tests/test_fmu_twins.py (run in a child process, so that a crash
+ * is an exit status): fmi2Instantiate with the resources URI given ("NULL" for NULL), one
+ * step if an instance came back, fmi2FreeInstance twice and a call on the freed instance;
+ * prints one line per call ("instantiate: instance" or "NULL", "doStep: <status>", ...).
  */
 #include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 
 #include "fmi2Functions.h"
 
@@ -112,7 +120,46 @@ static void exchange(Fmu *ref, Fmu *ctrl, Fmu *plant, const References *vr, doub
     *theta = values[0];
 }
 
+static int probe(const char *so, const char *guid, const char *uri) {
+    static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+    Fmu fmu;
+    fmu.library = dlopen(so, RTLD_NOW | RTLD_LOCAL);
+    if (!fmu.library) {
+        fprintf(stderr, "dlopen failed: %s\n", dlerror());
+        return 1;
+    }
+    fmu.instantiate = (fmi2InstantiateTYPE *)symbol(&fmu, "fmi2Instantiate");
+    fmu.setupExperiment = (fmi2SetupExperimentTYPE *)symbol(&fmu, "fmi2SetupExperiment");
+    fmu.enterInitializationMode =
+        (fmi2EnterInitializationModeTYPE *)symbol(&fmu, "fmi2EnterInitializationMode");
+    fmu.exitInitializationMode =
+        (fmi2ExitInitializationModeTYPE *)symbol(&fmu, "fmi2ExitInitializationMode");
+    fmu.doStep = (fmi2DoStepTYPE *)symbol(&fmu, "fmi2DoStep");
+    fmu.freeInstance = (fmi2FreeInstanceTYPE *)symbol(&fmu, "fmi2FreeInstance");
+    fmu.instance = fmu.instantiate("probe", fmi2CoSimulation, guid,
+                                   strcmp(uri, "NULL") == 0 ? NULL : uri, &callbacks, fmi2False,
+                                   fmi2True);
+    printf("instantiate: %s\n", fmu.instance ? "instance" : "NULL");
+    fflush(stdout);
+    if (!fmu.instance)
+        return 0;
+    fmu.setupExperiment(fmu.instance, fmi2False, 0.0, 0.0, fmi2False, 0.0);
+    fmu.enterInitializationMode(fmu.instance);
+    fmu.exitInitializationMode(fmu.instance);
+    printf("doStep: %d\n", (int)fmu.doStep(fmu.instance, 0.0, 1e-3, fmi2True));
+    fmu.freeInstance(fmu.instance);
+    printf("freeInstance: done\n");
+    fflush(stdout);
+    fmu.freeInstance(fmu.instance);
+    printf("freeInstance again: done\n");
+    fflush(stdout);
+    printf("doStep on the freed instance: %d\n", (int)fmu.doStep(fmu.instance, 1e-3, 1e-3, fmi2True));
+    return 0;
+}
+
 int main(int argc, char **argv) {
+    if (argc == 5 && strcmp(argv[1], "probe") == 0)
+        return probe(argv[2], argv[3], argv[4]);
     if (argc != 25) {
         fprintf(stderr, "usage: see the comment at the top of fmi_c_host.c (%d args)\n", argc);
         return 1;

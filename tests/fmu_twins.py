@@ -90,6 +90,19 @@ start(fmu)
 call("doStep after reset", fmu.doStep, 0.0, 1e-3)
 read(fmu, "after reset")
 """,
+    # A step that fails half-way (the plant's state overflows): later steps are refused
+    # until a state is restored, then the instance steps as if it never failed.
+    "a failed step": """
+start(fmu)
+call("doStep", fmu.doStep, 0.0, 1e-3)
+state = call("getFMUstate", fmu.getFMUstate)
+call("setReal tau_ext = 1e308", fmu.setReal, [vr["tau_ext"]], [1e308])
+call("doStep that overflows", fmu.doStep, 1e-3, 1e-3)
+call("doStep after the failure", fmu.doStep, 1e-3, 1e-3)
+call("setFMUstate", fmu.setFMUstate, state)
+call("doStep after restoring", fmu.doStep, 1e-3, 1e-3)
+read(fmu, "restored")
+""",
 }
 
 _CHILD = """
@@ -100,8 +113,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, calloc, free)
 
-path, other_path, scenario = sys.argv[1], sys.argv[2], sys.argv[3]
-report, lines = [], []
+path, other_path, scenarios = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
+reports, report, lines = {}, [], []
 
 def log(env, name, status, category, message):
     lines.append([status, category.decode() if category else None, message.decode()])
@@ -146,30 +159,28 @@ REAL_INPUT = next(v.name for v in md.modelVariables if v.causality in ("input", 
                   and v.type == "Real")
 INTEGER_PARAMETER = next((v.name for v in md.modelVariables if v.causality == "parameter"
                           and v.type in ("Integer", "Enumeration")), None)
-fmu = instance("twin")
-other = instance("other", other_path)
 try:
-    exec(scenario)
+    for name, code in scenarios.items():
+        reports[name] = report = []
+        fmu = instance("twin")
+        other = instance("other", other_path)
+        exec(code)
 finally:
-    print(json.dumps(report))
+    print(json.dumps(reports))
 """
 
 
-def run_scenario(fmu: Path, other: Path, scenario: str) -> tuple[int, list, str]:
-    """Run ``SCENARIOS[scenario]`` on ``fmu`` (``other``: an FMU of another model) in a child
-    process: its exit status, the report (label, status, values, log lines per call) and
-    its standard error."""
-    done = subprocess.run([sys.executable, "-c", _CHILD, str(fmu), str(other), SCENARIOS[scenario]],
-                          capture_output=True, text=True, timeout=120)
+def run_scenarios(fmu: Path, other: Path, names: list[str]) -> dict:
+    """Run ``SCENARIOS[name]`` for each name on ``fmu`` (``other``: an FMU of another model),
+    each on fresh instances, in one child process: {"exit": its exit status, "stderr": its
+    standard error, "calls": {name: [[label, status, values, log lines] per call]}}."""
+    done = subprocess.run([sys.executable, "-c", _CHILD, str(fmu), str(other),
+                           json.dumps({name: SCENARIOS[name] for name in names})],
+                          capture_output=True, text=True, timeout=300)
     lines = done.stdout.strip().splitlines()
-    return done.returncode, json.loads(lines[-1]) if lines else [], done.stderr
+    return {"exit": done.returncode, "calls": json.loads(lines[-1]) if lines else {},
+            "stderr": done.stderr}
 
 
-def report_of(path: Path, other: Path, scenario: str) -> dict:
-    """``run_scenario`` as one comparable dictionary."""
-    code, report, stderr = run_scenario(path, other, scenario)
-    return {"exit": code, "calls": report, "stderr": stderr}
-
-
-if __name__ == "__main__":  # print a scenario's report: fmu_twins.py FMU OTHER SCENARIO
-    print(json.dumps(report_of(Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3]), indent=1))
+if __name__ == "__main__":  # print the reports: fmu_twins.py FMU OTHER SCENARIO...
+    print(json.dumps(run_scenarios(Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3:]), indent=1))

@@ -9,22 +9,37 @@ words (why a state is not this FMU's: JSON against bytes), the line must still s
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 
 import pytest
-from fmu_twins import report_of
+from fmu_twins import SCENARIOS, run_scenarios
+from test_hosts import c_host  # noqa: F401 - the C host compiled here (a fixture)
 
 MODELS = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator")
 OTHER = {"FlexibleLinkPlant": "ReferenceGenerator", "NesoAtsmcController": "FlexibleLinkPlant",
          "ReferenceGenerator": "NesoAtsmcController"}
 
 
-def _reports(built: Path, name: str, scenario: str) -> tuple[dict, dict]:
+@pytest.fixture(scope="module")
+def twin_reports(built: Path) -> dict:
+    """Per model, the reports of both builds (pythonfmu, native) over every scenario that
+    applies to it (the failed step needs the plant's tau_ext): one child process each."""
     native = built / "fmus" / "native"
     if not native.is_dir():
         pytest.skip("no native FMUs: the build found no C compiler")
-    return tuple(report_of(folder / f"{name}.fmu", folder / f"{OTHER[name]}.fmu", scenario)
-                 for folder in (built / "fmus", native))
+    reports = {}
+    for name in MODELS:
+        names = [n for n in SCENARIOS if n != "a failed step" or name == "FlexibleLinkPlant"]
+        reports[name] = tuple(run_scenarios(folder / f"{name}.fmu", folder / f"{OTHER[name]}.fmu",
+                                            names) for folder in (built / "fmus", native))
+    return reports
+
+
+def _reports(twin_reports: dict, name: str, scenario: str) -> tuple[dict, dict]:
+    """The two builds' reports of one scenario: exit status, its calls, standard error."""
+    return tuple({"exit": r["exit"], "calls": r["calls"].get(scenario, []), "stderr": r["stderr"]}
+                 for r in twin_reports[name])
 
 
 def _error_lines(stderr: str, name: str) -> list[str]:
@@ -33,13 +48,16 @@ def _error_lines(stderr: str, name: str) -> list[str]:
 
 @pytest.mark.parametrize("scenario", ["state into a fresh instance", "call order and setters"])
 @pytest.mark.parametrize("name", MODELS)
-def test_both_builds_answer_a_call_sequence_alike(built: Path, name: str, scenario: str) -> None:
-    python, native = _reports(built, name, scenario)
+def test_both_builds_answer_a_call_sequence_alike(twin_reports: dict, name: str,
+                                                  scenario: str) -> None:
+    python, native = _reports(twin_reports, name, scenario)
     assert python["exit"] == native["exit"] == 0, (python["stderr"], native["stderr"])
     assert len(python["calls"]) == len(native["calls"]) > 5
     for ours, theirs in zip(python["calls"], native["calls"]):
         assert ours == theirs, f"{name}, {ours[0]}: pythonfmu {ours[1:]}, native {theirs[1:]}"
-    assert _error_lines(python["stderr"], name) == _error_lines(native["stderr"], name)
+    for report in (python, native):  # every logged line also went to standard error
+        logged = [line[2] for _, _, _, lines in report["calls"] for line in lines]
+        assert set(logged) <= set(_error_lines(report["stderr"], name))
     calls = {label: (status, values, lines) for label, status, values, lines in python["calls"]}
     if scenario == "state into a fresh instance":
         # The fresh instances continue from the state: the same outputs as the original.
@@ -56,16 +74,32 @@ def test_both_builds_answer_a_call_sequence_alike(built: Path, name: str, scenar
         assert calls["getReal of the good one"][1] != [0.25]  # all or nothing
 
 
+def test_a_step_failed_half_way_is_refused_alike_until_a_state_is_restored(
+        twin_reports: dict) -> None:
+    python, native = _reports(twin_reports, "FlexibleLinkPlant", "a failed step")
+    assert python["exit"] == native["exit"] == 0, (python["stderr"], native["stderr"])
+    def cut(report: dict) -> list:  # why the step failed: Python's math error, C's NaN check
+        return [[label, status, values, [[*line[:2], line[2].split(" failed: ")[0]]
+                                         for line in lines]]
+                for label, status, values, lines in report["calls"]]
+
+    assert cut(python) == cut(native)
+    calls = {label: (status, values, lines) for label, status, values, lines in python["calls"]}
+    assert calls["doStep that overflows"][0] == calls["doStep after the failure"][0] == 3
+    assert "doStep refused until fmi2SetFMUstate" in calls["doStep after the failure"][2][0][2]
+    assert calls["doStep after restoring"][0] == 0 and calls["outputs of restored"][0] == 0
+
+
 def _prefix(line: str) -> str:
     return line.split(" (", 1)[0]
 
 
-def test_a_wrong_or_freed_state_is_refused_and_never_crashes(built: Path) -> None:
+def test_a_wrong_or_freed_state_is_refused_and_never_crashes(twin_reports: dict) -> None:
     """Another FMU's state, a freed one, NULL: fmi2Error with one line in both builds (the
     line starts alike), and the instance steps on as if never given it. The native build also
     refuses to overwrite another FMU's state and to free a state twice (pythonfmu's binary
     replaces the host's pointer and ignores the second free: docs/hosting.md)."""
-    python, native = _reports(built, "FlexibleLinkPlant", "wrong and freed states")
+    python, native = _reports(twin_reports, "FlexibleLinkPlant", "wrong and freed states")
     assert python["exit"] == native["exit"] == 0, (python["stderr"], native["stderr"])
     calls = [{label: (status, values, lines) for label, status, values, lines in report["calls"]}
              for report in (python, native)]
@@ -81,3 +115,41 @@ def test_a_wrong_or_freed_state_is_refused_and_never_crashes(built: Path) -> Non
     assert native_calls["another FMU's state still its own"][0] == 0
     assert calls[0]["outputs of after"] == native_calls["outputs of after"]
     assert native_calls["outputs of after"][0] == 0
+
+
+# -- a C host, in a child process: resources URIs, a wrong GUID, fmi2FreeInstance twice ------
+
+def _probe(program: Path, library: Path, guid: str, uri: str) -> subprocess.CompletedProcess:
+    return subprocess.run([str(program), "probe", str(library), guid, uri], capture_output=True,
+                          text=True, timeout=60)
+
+
+def test_native_fmus_take_any_resources_uri_and_survive_a_second_free(
+        built: Path, c_host: Path, tmp_path: Path) -> None:  # noqa: F811 - the fixture
+    """The native FMUs use no resources: every URI (NULL, "", http, the unzip root, a missing
+    folder) gives an instance that steps. A second fmi2FreeInstance and a call on the freed
+    instance are told in one line each, not a crash; a wrong GUID gives NULL and one line."""
+    from fmpy import extract, read_model_description
+
+    fmu = built / "fmus" / "native" / "FlexibleLinkPlant.fmu"
+    if not fmu.is_file():
+        pytest.skip("no native FMUs: the build found no C compiler")
+    md = read_model_description(str(fmu))
+    folder = Path(extract(str(fmu), unzipdir=str(tmp_path / "plant")))
+    library = folder / "binaries" / "linux64" / "FlexibleLinkPlant.so"
+    for uri in ((folder / "resources").as_uri(), "NULL", "", "http://example.com/resources",
+                folder.as_uri(), (tmp_path / "missing").as_uri()):
+        done = _probe(c_host, library, md.guid, uri)
+        assert done.returncode == 0, (uri, done.stderr)
+        assert done.stdout.splitlines() == [
+            "instantiate: instance", "doStep: 0", "freeInstance: done", "freeInstance again: done",
+            "doStep on the freed instance: 3"], uri
+        assert done.stderr.splitlines() == [
+            "FlexibleLinkPlant: fmi2FreeInstance called with an instance that is freed or not one "
+            "of this FMU", "FlexibleLinkPlant: fmi2DoStep called with an instance that is freed or "
+            "not one of this FMU"], uri
+    done = _probe(c_host, library, "{not-this-fmu}", "NULL")
+    assert done.returncode == 0 and done.stdout == "instantiate: NULL\n"
+    assert [line for line in done.stderr.splitlines() if line.startswith("FlexibleLinkPlant")] \
+        == ["FlexibleLinkPlant 'probe': fmi2Instantiate: the GUID does not match this FMU's "
+            "modelDescription.xml"]

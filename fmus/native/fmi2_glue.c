@@ -66,6 +66,9 @@ typedef struct {
     Phase phase;
     Saved saved;
     void *model;
+    /* The message of a step that failed half-way, "" if none: doStep is refused until
+       fmi2SetFMUstate or fmi2Reset (not part of a state). */
+    Message failure;
 } Instance;
 
 #define INSTANCE_TAG 0x464c4349u /* "FLCI" */
@@ -416,7 +419,7 @@ void fmi2FreeInstance(fmi2Component c) {
     Instance *inst = live_instance(c, "fmi2FreeInstance");
     if (!inst)
         return;
-    inst->tag = 0;
+    *(volatile uint32_t *)&inst->tag = 0; /* volatile: a store before free() is otherwise dropped */
     free(inst->model);
     free(inst);
 }
@@ -479,6 +482,7 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 fmi2Status fmi2Reset(fmi2Component c) {
     LIVE_INSTANCE(inst, c, "fmi2Reset");
     inst->phase = PHASE_INSTANTIATED;
+    inst->failure.length = 0;
     set_start_values(inst);
     memset(inst->model, 0, MODEL_STATE_SIZE);
     return fmi2OK;
@@ -635,6 +639,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     if (inst->phase != PHASE_STEP || !inst->saved.model_started)
         return fail(inst, inst->phase == PHASE_TERMINATED ? "doStep called after fmi2Terminate"
                                                           : "doStep called before initialisation ended");
+    if (inst->failure.length)
+        return failf(inst, "doStep refused until fmi2SetFMUstate or fmi2Reset, after: %s",
+                     inst->failure.text);
     if (!(0.0 < h && h < INFINITY))
         return failf(inst, "communication step size %s at t = %s s: must be > 0",
                      python_repr(h, a), python_repr(t, b));
@@ -651,8 +658,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                          python_repr(x, a), python_repr(t, b));
     }
     Message error = {{0}, 0};
-    if (model_advance(v, inst->model, t, h, &error) != 0)
-        return failf(inst, "step from t = %s s failed: %s", python_repr(t, a), error.text);
+    if (model_advance(v, inst->model, t, h, &error) != 0) {
+        message_append(&inst->failure, "step from t = %s s failed: %s", python_repr(t, a),
+                       error.text);
+        return fail(inst, inst->failure.text);
+    }
     v->time = t + h;
     inst->saved.outputs_stale = 1;
     return fmi2OK;
@@ -825,6 +835,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     if (problem)
         return refuse_state(inst, "fmi2SetFMUstate", problem);
     state_restore(inst, FMUstate);
+    inst->failure.length = 0;
     return fmi2OK;
 }
 
@@ -836,8 +847,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     problem = state_problem(*FMUstate);
     if (problem && strncmp(problem, "it is damaged", 13) != 0)
         return refuse_state(inst, "fmi2FreeFMUstate", problem);
-    uint32_t freed = FREED_STATE_TAG;
-    memcpy(*FMUstate, &freed, sizeof freed);
+    *(volatile uint32_t *)*FMUstate = FREED_STATE_TAG; /* volatile: kept before free() */
     free(*FMUstate);
     *FMUstate = NULL;
     return fmi2OK;
