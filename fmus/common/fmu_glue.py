@@ -165,8 +165,9 @@ _VARIABILITY = {
 
 def reported(method: Any) -> Any:
     """``method`` (an FMI hook pythonfmu's binary calls) with any exception that ``fail`` did
-    not report turned into ``fail``'s one line: the patched binary logs no line of its own
-    (orchestrator.pythonfmu_patch), so every failed call says why exactly once."""
+    not report turned into ``fail``'s one line (and standard error), so that a failed call
+    says why in the glue's words; the patched binary then adds no line of its own
+    (orchestrator.pythonfmu_patch)."""
     @functools.wraps(method)
     def hook(self: FlexcosimSlave, *args: Any) -> Any:
         try:
@@ -178,10 +179,13 @@ def reported(method: Any) -> Any:
     return hook
 
 
-#: The hooks pythonfmu's binary calls by name on an instance.
-_HOOKS = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "do_step",
-          "terminate", "get_real", "get_integer", "get_boolean", "get_string", "set_real",
-          "set_integer", "set_boolean", "set_string", "_get_fmu_state", "_set_fmu_state")
+#: The hooks pythonfmu's binary calls by name on an instance, but for the per-step ones
+#: (do_step, get_real, set_real: the wrapper costs about a microsecond a call), which report
+#: their expected errors through ``fail`` themselves; an unexpected exception there still
+#: reaches the host, as the binary's line with the exception's repr.
+_HOOKS = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode",
+          "terminate", "get_integer", "get_boolean", "get_string", "set_integer", "set_boolean",
+          "set_string", "_get_fmu_state", "_set_fmu_state")
 
 
 class FlexcosimSlave(Fmi2Slave):
