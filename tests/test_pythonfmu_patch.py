@@ -108,6 +108,27 @@ def test_patched_code_disassembles_as_intended(built: Path, tmp_path: Path) -> N
         in _disassemble(shipped, constructor, 0x1153, 2)
 
 
+def test_log_filter_disassembles_as_intended(built: Path, tmp_path: Path) -> None:
+    """PyLogger::log calls the filter in finalizePythonInterpreter's dead code, which tests
+    the last 8 bytes of the message ("wn error") before the logging flag and returns."""
+    if shutil.which("objdump") is None:
+        pytest.skip("binutils (objdump) not installed")
+    with zipfile.ZipFile(fmu_path(built, "FlexibleLinkPlant")) as archive:
+        shipped = tmp_path / "shipped.so"
+        shipped.write_bytes(archive.read("binaries/linux64/FlexibleLinkPlant.so"))
+    log, filter_at = LINUX64_PATCHES[4].symbol, LINUX64_PATCHES[5]
+    image = shipped.read_bytes()
+    call = _disassemble(shipped, log, 0x27, 9)
+    target = elf_symbol_offset(image, filter_at.symbol) + filter_at.offset
+    assert f"call   {target:x} <" in call and "mov    %al,0x10(%rsp)" in call
+    code = [line.split("\t")[-1] for line in _disassemble(
+        shipped, filter_at.symbol, filter_at.offset, len(filter_at.replacement)).splitlines()
+        if line.startswith("   ")]
+    assert [c.split()[0] for c in code] == ["mov", "cmp", "jb", "mov", "mov", "movabs", "cmp",
+                                             "je", "cmpb", "mov", "ret"], code
+    assert "$0x726f727265206e77" in code[5] and code[8] == "cmpb   $0x0,0x8(%rdi)"
+
+
 def test_another_binary_is_refused() -> None:
     for platform, patch in (("linux64", patch_pythonfmu_binary), ("win64", patch_pythonfmu_win64_binary)):
         image = bytearray(pythonfmu_binary(platform))
