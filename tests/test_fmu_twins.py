@@ -71,6 +71,7 @@ def test_both_builds_answer_a_call_sequence_alike(twin_reports: dict, name: str,
         assert all(len(calls[label][2]) == 1 for label in refused
                    if "not logged" not in label and "logging off" not in label)
         assert calls["doStep at another time, not logged"] == (3, None, [])
+        assert len(calls["doStep at another time, logged"][2]) == 1
         assert calls["getReal of the good one"][1] != [0.25]  # all or nothing
 
 
