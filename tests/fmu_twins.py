@@ -38,7 +38,9 @@ read(third, "third")
 call("doStep of the original", fmu.doStep, 3e-3, 1e-3)
 read(fmu, "original")
 """,
-    # Misuse of states: another FMU's, a freed one, freed twice, NULL, into another's.
+    # Misuse of states: another FMU's, NULL, into another's; a freed one and freed twice on
+    # the native build only (pythonfmu's binary hands the glue the released Python object, a
+    # use after free inside the interpreter that happens to be refused: not a promise).
     "wrong and freed states": """
 start(fmu)
 start(other)
@@ -49,8 +51,9 @@ call("getFMUstate into another FMU's state", fmu.fmi2GetFMUstate, fmu.component,
 call("another FMU's state still its own", other.setFMUstate, foreign)
 own = fmu.getFMUstate()
 call("freeFMUstate", fmu.fmi2FreeFMUstate, fmu.component, byref(c_void_p(own.value)))
-call("setFMUstate with a freed state", fmu.setFMUstate, own)
-call("freeFMUstate again", fmu.fmi2FreeFMUstate, fmu.component, byref(c_void_p(own.value)))
+if not md.coSimulation.needsExecutionTool:  # pythonfmu would use a released Python object
+    call("setFMUstate with a freed state", fmu.setFMUstate, own)
+    call("freeFMUstate again", fmu.fmi2FreeFMUstate, fmu.component, byref(c_void_p(own.value)))
 size = c_size_t()
 call("serializedFMUstateSize of NULL", fmu.fmi2SerializedFMUstateSize, fmu.component, None,
      byref(size))

@@ -96,20 +96,21 @@ def _prefix(line: str) -> str:
 
 
 def test_a_wrong_or_freed_state_is_refused_and_never_crashes(twin_reports: dict) -> None:
-    """Another FMU's state, a freed one, NULL: fmi2Error with one line in both builds (the
-    line starts alike), and the instance steps on as if never given it. The native build also
-    refuses to overwrite another FMU's state and to free a state twice (pythonfmu's binary
-    replaces the host's pointer and ignores the second free: docs/hosting.md)."""
+    """Another FMU's state: fmi2Error with one line in both builds (the line starts alike),
+    and the instance steps on as if never given it. The native build also refuses NULL, a
+    freed state, a second free and to overwrite another FMU's state (pythonfmu's binary
+    replaces the host's pointer, and hands the glue a released object: docs/hosting.md)."""
     python, native = _reports(twin_reports, "FlexibleLinkPlant", "wrong and freed states")
     assert python["exit"] == native["exit"] == 0, (python["stderr"], native["stderr"])
     calls = [{label: (status, values, lines) for label, status, values, lines in report["calls"]}
              for report in (python, native)]
-    for label in ("setFMUstate with another FMU's state", "setFMUstate with a freed state"):
+    for label in ("setFMUstate with another FMU's state",):
         (status_p, _, lines_p), (status_n, _, lines_n) = (c[label] for c in calls)
         assert status_p == status_n == 3 and len(lines_p) == len(lines_n) == 1
         assert _prefix(lines_p[0][2]) == _prefix(lines_n[0][2])
     native_calls = calls[1]
-    for label in ("getFMUstate into another FMU's state", "freeFMUstate again",
+    for label in ("getFMUstate into another FMU's state", "setFMUstate with a freed state",
+                  "freeFMUstate again",
                   "serializedFMUstateSize of NULL", "serializeFMUstate of NULL",
                   "setFMUstate of NULL"):
         assert native_calls[label][0] == 3 and len(native_calls[label][2]) == 1, label
