@@ -7,8 +7,9 @@ build fixes them in the built archive:
 - byte patches of the Linux binary, applied only to the exact binary they were verified on
   (its SHA-256): one release of the interpreter at exit instead of two, no release of the
   instance's Python objects when a call fails, fmi2Error instead of fmi2Fatal for a Python
-  exception, no release of a borrowed reference at instantiate, and no second log line
-  ("Fatal py exception encountered: ...") after the glue's own (``LINUX64_PATCHES``);
+  exception, no release of a borrowed reference at instantiate, no second log line
+  ("Fatal py exception encountered: ...") after the glue's own (``LINUX64_PATCHES``), and a
+  check of the resources URI at fmi2Instantiate (``LINUX64_FILE_PATCHES``);
 - the same fixes in the win64 binary (``WIN64_PATCHES``), checked by disassembly only;
 - pythonfmu's build tools are left out (its builder needs Python 3.10; without it the FMUs
   run on Python 3.7 and later);
@@ -102,11 +103,63 @@ LINUX64_PATCHES: tuple[CodePatch, ...] = (
     # mov -0x8(%rax,%rcx),%rax (the last 8 bytes); movabs $"wn error",%rcx; cmp %rcx,%rax;
     # je +4; cmpb $0x0,0x8(%rdi); mov $0,%eax; ret. ZF set (that ending, or logging off)
     # makes the caller's je skip the message; rcx is free there.
+    # fmi2Instantiate first runs the check of fmuResourceLocation (RESOURCES_CHECK, below):
+    # push %r15; push %r14; push %r13 after its endbr64 become jmp to the check and a nop;
+    # the check does the three pushes before it jumps back (+0xa), or returns NULL.
+    CodePatch(b"fmi2Instantiate", 4, bytes.fromhex("415741564155"),
+              bytes.fromhex("e9") + struct.pack("<i", 0x38B20 - 0x1A869) + bytes.fromhex("90")),
     CodePatch(b"finalizePythonInterpreter", 8,
               bytes.fromhex("c0534883ec08488b2d736401000f2905646401004885ed741a488b1d0856010080"
                             "3b0074538b45088d50ff"),
               bytes.fromhex("488b4a08" "4883f908" "7217" "488b02" "488b4408f8" "48b9")
               + b"wn error" + bytes.fromhex("4839c8" "7404" "807f0800" "b800000000" "c3")),
+)
+
+
+@dataclass(frozen=True)
+class FilePatch:
+    """Bytes replaced at file offset ``offset``, where there is no symbol: a program header
+    field, code in the padding of the executable segment."""
+
+    offset: int
+    original: bytes
+    replacement: bytes
+    what: str
+
+
+#: The check of fmuResourceLocation (orchestrator/pythonfmu_resources_check.S, assembled),
+#: with the rel32 of its jump back into fmi2Instantiate left 0 here.
+_RESOURCES_CHECK_CODE = bytes.fromhex(
+    "4885c90f848e0000004989ca80392f741d488d05f6000000440fb6184585db740d45381a757148ffc049ffc2"
+    "ebea4c89d0440fb6184585db740b4183fb25744c48ffc0ebec57565251415041514c89d7be00000100b80200"
+    "00000f054885c0781e504889c7488d35aa00000031d2b80d0100000f055f50b8030000000f05584159415859"
+    "5a5e5f4885c0750b415741564155e900000000574150b801000000bf02000000488d358a000000ba62000000"
+    "0f05b801000000bf02000000488d35d5000000ba010000000f0541585f837c24080074374d85c07432498b00"
+    "4885c0742a4883ec084889fe498b7820ba03000000488d0d2e0000004c8d05360000004989c331c041ffd348"
+    "83c40831c0c366696c653a2f2f00736c6176656d6f64756c652e747874006c6f675374617475734572726f72"
+    "00666d6932496e7374616e74696174653a20666d755265736f757263654c6f636174696f6e206973206e6f74"
+    "207468652066696c653a2f2f20555249206f662074686520756e7a697070656420464d552773207265736f75"
+    "7263657320666f6c646572000a")
+
+#: Where it goes: the zero padding after the executable segment (file offset == vaddr there;
+#: the segment ends at 0x38b19 and the next one starts at 0x39000).
+RESOURCES_CHECK_AT = 0x38B20
+_SEGMENT_END = 0x38B19 - 0x13000  # p_filesz = p_memsz of the R E segment as shipped
+_JUMP_BACK = _RESOURCES_CHECK_CODE.index(bytes.fromhex("e900000000"))
+RESOURCES_CHECK = (_RESOURCES_CHECK_CODE[:_JUMP_BACK + 1]
+                   + struct.pack("<i", 0x1A86A - (RESOURCES_CHECK_AT + _JUMP_BACK + 5))
+                   + _RESOURCES_CHECK_CODE[_JUMP_BACK + 5:])
+_NEW_SEGMENT_END = RESOURCES_CHECK_AT + len(RESOURCES_CHECK) - 0x13000
+
+#: The check and the segment grown over it (p_filesz and p_memsz of the second program
+#: header, at 64 + 56 + 32 and + 40), so that the loader maps it as code it declares.
+LINUX64_FILE_PATCHES: tuple[FilePatch, ...] = (
+    FilePatch(152, struct.pack("<Q", _SEGMENT_END), struct.pack("<Q", _NEW_SEGMENT_END),
+              "p_filesz of the executable segment"),
+    FilePatch(160, struct.pack("<Q", _SEGMENT_END), struct.pack("<Q", _NEW_SEGMENT_END),
+              "p_memsz of the executable segment"),
+    FilePatch(RESOURCES_CHECK_AT, bytes(len(RESOURCES_CHECK)), RESOURCES_CHECK,
+              "the resources check"),
 )
 
 
@@ -155,8 +208,9 @@ def patch_pythonfmu_binary(image: bytes) -> bytes:
     by running the FMUs, on this one only.
     """
     return _patched(image, "linux64", LINUX64_SHA256, [
-        (elf_symbol_offset(image, p.symbol) + p.offset, p.original, p.replacement,
-         f"{p.symbol.decode()}+{p.offset:#x}") for p in LINUX64_PATCHES])
+        *[(elf_symbol_offset(image, p.symbol) + p.offset, p.original, p.replacement,
+           f"{p.symbol.decode()}+{p.offset:#x}") for p in LINUX64_PATCHES],
+        *[(p.offset, p.original, p.replacement, p.what) for p in LINUX64_FILE_PATCHES]])
 
 
 # -- win64 ---------------------------------------------------------------------------------

@@ -16,12 +16,13 @@
  * (k + 1) * STEP - k * STEP, as in flexcosim's master, so both hosts pass the same doubles.
  * Any FMI status other than fmi2OK ends the run with exit status 2.
  *
- *   fmi_c_host probe SO GUID URI
+ *   fmi_c_host probe SO GUID URI [once]
  *
  * Misuse of one FMU, for tests/test_fmu_twins.py (run in a child process, so that a crash
  * is an exit status): fmi2Instantiate with the resources URI given ("NULL" for NULL), one
  * step if an instance came back, fmi2FreeInstance twice and a call on the freed instance;
  * prints one line per call ("instantiate: instance" or "NULL", "doStep: <status>", ...).
+ * With "once", fmi2FreeInstance is called once only (pythonfmu's binary aborts on the second).
  */
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -120,7 +121,7 @@ static void exchange(Fmu *ref, Fmu *ctrl, Fmu *plant, const References *vr, doub
     *theta = values[0];
 }
 
-static int probe(const char *so, const char *guid, const char *uri) {
+static int probe(const char *so, const char *guid, const char *uri, int free_once) {
     static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
     Fmu fmu;
     fmu.library = dlopen(so, RTLD_NOW | RTLD_LOCAL);
@@ -150,6 +151,8 @@ static int probe(const char *so, const char *guid, const char *uri) {
     fmu.freeInstance(fmu.instance);
     printf("freeInstance: done\n");
     fflush(stdout);
+    if (free_once)
+        return 0;
     fmu.freeInstance(fmu.instance);
     printf("freeInstance again: done\n");
     fflush(stdout);
@@ -158,8 +161,8 @@ static int probe(const char *so, const char *guid, const char *uri) {
 }
 
 int main(int argc, char **argv) {
-    if (argc == 5 && strcmp(argv[1], "probe") == 0)
-        return probe(argv[2], argv[3], argv[4]);
+    if ((argc == 5 || argc == 6) && strcmp(argv[1], "probe") == 0)
+        return probe(argv[2], argv[3], argv[4], argc == 6 && strcmp(argv[5], "once") == 0);
     if (argc != 25) {
         fprintf(stderr, "usage: see the comment at the top of fmi_c_host.c (%d args)\n", argc);
         return 1;

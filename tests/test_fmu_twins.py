@@ -9,9 +9,11 @@ words (why a state is not this FMU's: JSON against bytes), the line must still s
 
 from __future__ import annotations
 
+import os
 import subprocess
 from pathlib import Path
 
+import other_tools as tools
 import pytest
 from fmu_twins import SCENARIOS, run_scenarios
 from test_hosts import c_host  # noqa: F401 - the C host compiled here (a fixture)
@@ -121,9 +123,19 @@ def test_a_wrong_or_freed_state_is_refused_and_never_crashes(twin_reports: dict)
 
 # -- a C host, in a child process: resources URIs, a wrong GUID, fmi2FreeInstance twice ------
 
-def _probe(program: Path, library: Path, guid: str, uri: str) -> subprocess.CompletedProcess:
-    return subprocess.run([str(program), "probe", str(library), guid, uri], capture_output=True,
-                          text=True, timeout=60)
+def _probe(program: Path, library: Path, guid: str, uri: str, preload: str | None = None,
+           *options: str) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONPATH")}
+    if preload:
+        env["LD_PRELOAD"] = preload
+    return subprocess.run([str(program), "probe", str(library), guid, uri, *options],
+                          capture_output=True, text=True, timeout=60, env=env)
+
+
+def _bad_uris(folder: Path, tmp_path: Path) -> tuple[str, ...]:
+    """Resources URIs that are not the unzipped FMU's resources folder."""
+    return ("NULL", "", "http://example.com/resources", folder.as_uri(),
+            (tmp_path / "missing").as_uri(), "file:relative/resources")
 
 
 def test_native_fmus_take_any_resources_uri_and_survive_a_second_free(
@@ -139,8 +151,7 @@ def test_native_fmus_take_any_resources_uri_and_survive_a_second_free(
     md = read_model_description(str(fmu))
     folder = Path(extract(str(fmu), unzipdir=str(tmp_path / "plant")))
     library = folder / "binaries" / "linux64" / "FlexibleLinkPlant.so"
-    for uri in ((folder / "resources").as_uri(), "NULL", "", "http://example.com/resources",
-                folder.as_uri(), (tmp_path / "missing").as_uri()):
+    for uri in ((folder / "resources").as_uri(), *_bad_uris(folder, tmp_path)):
         done = _probe(c_host, library, md.guid, uri)
         assert done.returncode == 0, (uri, done.stderr)
         assert done.stdout.splitlines() == [
@@ -155,3 +166,28 @@ def test_native_fmus_take_any_resources_uri_and_survive_a_second_free(
     assert [line for line in done.stderr.splitlines() if line.startswith("FlexibleLinkPlant")] \
         == ["FlexibleLinkPlant 'probe': fmi2Instantiate: the GUID does not match this FMU's "
             "modelDescription.xml"]
+
+
+def test_pythonfmu_fmus_refuse_a_bad_resources_uri_with_one_line(c_host: Path,  # noqa: F811
+                                                                  built: Path,
+                                                                  tmp_path: Path) -> None:
+    """The pythonfmu binary cannot run without its resources folder: NULL, "", an http URI, the
+    unzip root, a missing folder or a relative path give NULL and one line (standard error,
+    and the host's logger, which the C host prints there too) instead of a crash; the
+    resources folder, as a file: URI or a bare path, gives an instance."""
+    from fmpy import extract, read_model_description
+
+    fmu = built / "fmus" / "ReferenceGenerator.fmu"
+    md = read_model_description(str(fmu))
+    folder = Path(extract(str(fmu), unzipdir=str(tmp_path / "reference")))
+    library = folder / "binaries" / "linux64" / "ReferenceGenerator.so"
+    line = ("fmi2Instantiate: fmuResourceLocation is not the file:// URI of the unzipped FMU's "
+            "resources folder")
+    for uri in _bad_uris(folder, tmp_path):
+        done = _probe(c_host, library, md.guid, uri, tools.libpython())
+        assert done.returncode == 0 and done.stdout == "instantiate: NULL\n", (uri, done.stderr)
+        assert done.stderr.splitlines() == [line, f"[probe] logStatusError: {line}"], uri
+    for uri in ((folder / "resources").as_uri(), str(folder / "resources")):
+        done = _probe(c_host, library, md.guid, uri, tools.libpython(), "once")
+        assert done.returncode == 0, (uri, done.stderr)
+        assert done.stdout == "instantiate: instance\ndoStep: 0\nfreeInstance: done\n", uri

@@ -24,7 +24,10 @@ from pathlib import Path
 import pytest
 
 from orchestrator.pythonfmu_patch import (
+    LINUX64_FILE_PATCHES,
     LINUX64_PATCHES,
+    RESOURCES_CHECK,
+    RESOURCES_CHECK_AT,
     WIN64_PATCHES,
     PatchError,
     elf_symbol_offset,
@@ -74,6 +77,10 @@ def test_shipped_binary_is_pythonfmus_with_the_patches_only(built: Path, name: s
         at = elf_symbol_offset(original, patch.symbol) + patch.offset
         assert original[at:at + len(patch.original)] == patch.original
         patched |= set(range(at, at + len(patch.replacement)))
+    for file_patch in LINUX64_FILE_PATCHES:
+        at = file_patch.offset
+        assert original[at:at + len(file_patch.original)] == file_patch.original
+        patched |= set(range(at, at + len(file_patch.replacement)))
     assert changed <= patched and len(changed) >= len(LINUX64_PATCHES)
 
 
@@ -116,7 +123,9 @@ def test_log_filter_disassembles_as_intended(built: Path, tmp_path: Path) -> Non
     with zipfile.ZipFile(fmu_path(built, "FlexibleLinkPlant")) as archive:
         shipped = tmp_path / "shipped.so"
         shipped.write_bytes(archive.read("binaries/linux64/FlexibleLinkPlant.so"))
-    log, filter_at = LINUX64_PATCHES[4].symbol, LINUX64_PATCHES[5]
+    log = next(p.symbol for p in LINUX64_PATCHES if b"PyLogger" in p.symbol)
+    filter_at = next(p for p in LINUX64_PATCHES if p.symbol == b"finalizePythonInterpreter"
+                     and p.offset == 8)
     image = shipped.read_bytes()
     call = _disassemble(shipped, log, 0x27, 9)
     target = elf_symbol_offset(image, filter_at.symbol) + filter_at.offset
@@ -127,6 +136,36 @@ def test_log_filter_disassembles_as_intended(built: Path, tmp_path: Path) -> Non
     assert [c.split()[0] for c in code] == ["mov", "cmp", "jb", "mov", "mov", "movabs", "cmp",
                                              "je", "cmpb", "mov", "ret"], code
     assert "$0x726f727265206e77" in code[5] and code[8] == "cmpb   $0x0,0x8(%rdi)"
+
+
+def test_resources_check_is_its_assembly_source_and_is_reached(built: Path, tmp_path: Path) -> None:
+    """RESOURCES_CHECK is orchestrator/pythonfmu_resources_check.S assembled (when binutils'
+    assembler is here), in the padding of the executable segment, which now covers it, and
+    fmi2Instantiate jumps to it first."""
+    for tool in ("as", "objcopy", "objdump", "readelf"):
+        if shutil.which(tool) is None:
+            pytest.skip(f"binutils ({tool}) not installed")
+    source = Path(__file__).parents[1] / "orchestrator" / "pythonfmu_resources_check.S"
+    subprocess.run(["as", "--64", str(source), "-o", str(tmp_path / "check.o")], check=True)
+    subprocess.run(["objcopy", "-O", "binary", "-j", ".text", str(tmp_path / "check.o"),
+                    str(tmp_path / "check.bin")], check=True)
+    assembled = (tmp_path / "check.bin").read_bytes()
+    jump = assembled.index(bytes.fromhex("e900000000"))
+    assert assembled[:jump + 1] == RESOURCES_CHECK[:jump + 1]
+    assert assembled[jump + 5:] == RESOURCES_CHECK[jump + 5:]
+    with zipfile.ZipFile(fmu_path(built, "FlexibleLinkPlant")) as archive:
+        shipped = tmp_path / "shipped.so"
+        shipped.write_bytes(archive.read("binaries/linux64/FlexibleLinkPlant.so"))
+    entry = _disassemble(shipped, b"fmi2Instantiate", 4, 6)
+    assert f"jmp    {RESOURCES_CHECK_AT:x}" in entry
+    image = shipped.read_bytes()
+    (back,) = struct.unpack_from("<i", image, RESOURCES_CHECK_AT + jump + 1)
+    assert image[RESOURCES_CHECK_AT:RESOURCES_CHECK_AT + len(RESOURCES_CHECK)] == RESOURCES_CHECK
+    assert RESOURCES_CHECK_AT + jump + 5 + back == elf_symbol_offset(image, b"fmi2Instantiate") + 0xA
+    segments = subprocess.run(["readelf", "-lW", str(shipped)], capture_output=True, text=True,
+                              check=True).stdout
+    code = next(line.split() for line in segments.splitlines() if "R E" in line)
+    assert int(code[1], 16) + int(code[4], 16) >= RESOURCES_CHECK_AT + len(RESOURCES_CHECK)
 
 
 def test_another_binary_is_refused() -> None:
