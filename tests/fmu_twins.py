@@ -118,7 +118,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, calloc, free)
 
-path, other_path, scenarios = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
+jobs = json.loads(sys.argv[1])
 reports, report, lines = {}, [], []
 
 def log(env, name, status, category, message):
@@ -128,7 +128,8 @@ callbacks = fmi2CallbackFunctions(logger=fmi2CallbackLoggerTYPE(log),
                                   allocateMemory=fmi2CallbackAllocateMemoryTYPE(calloc),
                                   freeMemory=fmi2CallbackFreeMemoryTYPE(free))
 
-def instance(name, fmu_path=path):
+def instance(name, fmu_path=None):
+    fmu_path = fmu_path or path
     md = read_model_description(fmu_path)
     slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu_path),
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
@@ -158,29 +159,33 @@ def read(slave, label):
     names = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
     call(f"outputs of {label}", slave.getReal, [vr[n] for n in names])
 
-md = read_model_description(path)
-vr = {v.name: v.valueReference for v in md.modelVariables}
-REAL_INPUT = next(v.name for v in md.modelVariables if v.causality in ("input", "parameter")
-                  and v.type == "Real")
-INTEGER_PARAMETER = next((v.name for v in md.modelVariables if v.causality == "parameter"
-                          and v.type in ("Integer", "Enumeration")), None)
 try:
-    for name, code in scenarios.items():
-        reports[name] = report = []
-        fmu = instance("twin")
-        other = instance("other", other_path)
-        exec(code)
+    for path, other_path, scenarios in jobs:
+        md = read_model_description(path)
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        REAL_INPUT = next(v.name for v in md.modelVariables
+                          if v.causality in ("input", "parameter") and v.type == "Real")
+        INTEGER_PARAMETER = next((v.name for v in md.modelVariables if v.causality == "parameter"
+                                  and v.type in ("Integer", "Enumeration")), None)
+        reports[path] = {}
+        for name, code in scenarios.items():
+            reports[path][name] = report = []
+            fmu = instance("twin")
+            other = instance("other", other_path)
+            exec(code)
 finally:
     print(json.dumps(reports))
 """
 
 
-def run_scenarios(fmu: Path, other: Path, names: list[str]) -> dict:
-    """Run ``SCENARIOS[name]`` for each name on ``fmu`` (``other``: an FMU of another model),
-    each on fresh instances, in one child process: {"exit": its exit status, "stderr": its
-    standard error, "calls": {name: [[label, status, values, log lines] per call]}}."""
-    done = subprocess.run([sys.executable, "-c", _CHILD, str(fmu), str(other),
-                           json.dumps({name: SCENARIOS[name] for name in names})],
+def run_scenarios(jobs: list[tuple[Path, Path, list[str]]]) -> dict:
+    """For each job (an FMU, an FMU of another model, scenario names), run ``SCENARIOS[name]``
+    for each name on fresh instances, all in one child process: {"exit": its exit status,
+    "stderr": its standard error, "calls": {FMU path: {name: [[label, status, values, log
+    lines] per call]}}}."""
+    payload = [[str(fmu), str(other), {name: SCENARIOS[name] for name in names}]
+               for fmu, other, names in jobs]
+    done = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(payload)],
                           capture_output=True, text=True, timeout=300)
     lines = done.stdout.strip().splitlines()
     return {"exit": done.returncode, "calls": json.loads(lines[-1]) if lines else {},
@@ -188,4 +193,5 @@ def run_scenarios(fmu: Path, other: Path, names: list[str]) -> dict:
 
 
 if __name__ == "__main__":  # print the reports: fmu_twins.py FMU OTHER SCENARIO...
-    print(json.dumps(run_scenarios(Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3:]), indent=1))
+    print(json.dumps(run_scenarios([(Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3:])]),
+                     indent=1))

@@ -24,24 +24,24 @@ OTHER = {"FlexibleLinkPlant": "ReferenceGenerator", "NesoAtsmcController": "Flex
 
 
 @pytest.fixture(scope="module")
-def twin_reports(built: Path) -> dict:
-    """Per model, the reports of both builds (pythonfmu, native) over every scenario that
-    applies to it (the failed step needs the plant's tau_ext): one child process each."""
+def twin_reports(built: Path) -> tuple[dict, dict]:
+    """The reports of both builds (pythonfmu, native), one child process each, over every
+    scenario that applies to a model (the failed step needs the plant's tau_ext)."""
     native = built / "fmus" / "native"
     if not native.is_dir():
         pytest.skip("no native FMUs: the build found no C compiler")
-    reports = {}
-    for name in MODELS:
-        names = [n for n in SCENARIOS if n != "a failed step" or name == "FlexibleLinkPlant"]
-        reports[name] = tuple(run_scenarios(folder / f"{name}.fmu", folder / f"{OTHER[name]}.fmu",
-                                            names) for folder in (built / "fmus", native))
-    return reports
+    return tuple(run_scenarios([
+        (folder / f"{name}.fmu", folder / f"{OTHER[name]}.fmu",
+         [n for n in SCENARIOS if n != "a failed step" or name == "FlexibleLinkPlant"])
+        for name in MODELS]) for folder in (built / "fmus", native))
 
 
-def _reports(twin_reports: dict, name: str, scenario: str) -> tuple[dict, dict]:
-    """The two builds' reports of one scenario: exit status, its calls, standard error."""
-    return tuple({"exit": r["exit"], "calls": r["calls"].get(scenario, []), "stderr": r["stderr"]}
-                 for r in twin_reports[name])
+def _reports(twin_reports: tuple[dict, dict], name: str, scenario: str) -> tuple[dict, dict]:
+    """The two builds' reports of one scenario of one model: exit status, calls, stderr."""
+    return tuple({"exit": r["exit"], "stderr": r["stderr"],
+                  "calls": next(calls for path, calls in r["calls"].items()
+                                if Path(path).stem == name).get(scenario, [])}
+                 for r in twin_reports)
 
 
 def _error_lines(stderr: str, name: str) -> list[str]:
@@ -50,7 +50,7 @@ def _error_lines(stderr: str, name: str) -> list[str]:
 
 @pytest.mark.parametrize("scenario", ["state into a fresh instance", "call order and setters"])
 @pytest.mark.parametrize("name", MODELS)
-def test_both_builds_answer_a_call_sequence_alike(twin_reports: dict, name: str,
+def test_both_builds_answer_a_call_sequence_alike(twin_reports: tuple[dict, dict], name: str,
                                                   scenario: str) -> None:
     python, native = _reports(twin_reports, name, scenario)
     assert python["exit"] == native["exit"] == 0, (python["stderr"], native["stderr"])
@@ -78,7 +78,7 @@ def test_both_builds_answer_a_call_sequence_alike(twin_reports: dict, name: str,
 
 
 def test_a_step_failed_half_way_is_refused_alike_until_a_state_is_restored(
-        twin_reports: dict) -> None:
+        twin_reports: tuple[dict, dict]) -> None:
     python, native = _reports(twin_reports, "FlexibleLinkPlant", "a failed step")
     assert python["exit"] == native["exit"] == 0, (python["stderr"], native["stderr"])
     def cut(report: dict) -> list:  # why the step failed: Python's math error, C's NaN check
@@ -97,7 +97,7 @@ def _prefix(line: str) -> str:
     return line.split(" (", 1)[0]
 
 
-def test_a_wrong_or_freed_state_is_refused_and_never_crashes(twin_reports: dict) -> None:
+def test_a_wrong_or_freed_state_is_refused_and_never_crashes(twin_reports: tuple[dict, dict]) -> None:
     """Another FMU's state: fmi2Error with one line in both builds (the line starts alike),
     and the instance steps on as if never given it. The native build also refuses NULL, a
     freed state, a second free and to overwrite another FMU's state (pythonfmu's binary
