@@ -64,6 +64,8 @@ UNIT_DEFINITIONS: dict[str, dict[str, int] | None] = {
     "1": {},
     "s": {"s": 1},
     "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
     "kg": {"kg": 1},
     "rad": {"rad": 1},
     "rad/s": {"rad": 1, "s": -1},

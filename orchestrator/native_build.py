@@ -34,6 +34,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from orchestrator.build import FMU_SPECS, BuildError, source_module
+from orchestrator.native_me import add_model_exchange, header_lines
 
 NATIVE_SOURCES = Path(__file__).resolve().parents[1] / "fmus" / "native"
 
@@ -44,7 +45,7 @@ MODEL_FILES = {
     "ReferenceGenerator": "reference.c",
 }
 
-GLUE_FILES = ("fmi2_glue.c", "model.h")
+GLUE_FILES = ("fmi2_glue.c", "fmi2_model_exchange.c", "model.h")
 
 #: The native FMUs and archives go to <build>/fmus/native and <build>/ssp/native.
 NATIVE_FOLDER = "native"
@@ -99,7 +100,7 @@ def native_model_description(xml_text: bytes, model_file: str) -> tuple[bytes, s
     guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "flexcosim-native:"
                                 + _source_digest(model_file, xml_text))) + "}"
     root.set("guid", guid)
-    root.set("generationTool", "flexcosim native (C, FMI 2.0 co-simulation)")
+    root.set("generationTool", "flexcosim native (C, FMI 2.0)")
     co_simulation = root.find("CoSimulation")
     if co_simulation is None:
         raise BuildError(f"{root.get('modelName')}: modelDescription.xml has no CoSimulation")
@@ -110,6 +111,7 @@ def native_model_description(xml_text: bytes, model_file: str) -> tuple[bytes, s
     source_files = ET.SubElement(co_simulation, "SourceFiles")  # shipped in sources/
     for name in ("fmi2_glue.c", model_file):
         ET.SubElement(source_files, "File", name=name)
+    add_model_exchange(root, root.get("modelName"))
     ET.indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8"), guid
 
@@ -138,7 +140,7 @@ def config_header(xml_text: bytes, guid: str) -> str:
              f'#define MODEL_IDENTIFIER_STRING "{model}"', f'#define MODEL_GUID "{guid}"',
              f"#define N_VARIABLES {len(variables)}", "", "enum {"]
     lines += [f"    VR_{v.get('name')} = {v.get('valueReference')}," for v in variables]
-    lines += ["};", "", *parameter_rules(model), *model_constants(model),
+    lines += ["};", "", *header_lines(root), *parameter_rules(model), *model_constants(model),
               "#define MODEL_VARIABLE_TABLE \\", _variable_table(model, variables), "", "#endif", ""]
     return "\n".join(lines)
 

@@ -22,6 +22,8 @@ from fmpy import extract, read_model_description
 from fmpy.validation import validate_fmu
 from fmu_driver import DrivenFmu, run_failing_in_subprocess
 
+from orchestrator.native_me import MODEL_EXCHANGE_MODELS, added_locals
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator")
 ARCHIVES = tuple(f"example{n}-{law}.ssp" for n in (1, 2)
@@ -112,10 +114,14 @@ def test_model_description_is_the_pythonfmu_one_with_its_own_guid(built: Path, n
     assert compiled.description == python.description
     fields = ("name", "valueReference", "causality", "variability", "type", "unit", "start",
               "description", "min", "max", "initial")
-    for ours, theirs in zip(compiled.modelVariables, python.modelVariables, strict=True):
+    added = compiled.modelVariables[len(python.modelVariables):]  # the ME plant's modal states
+    assert [v.name for v in added] == [v.name for v in added_locals()] * (model in MODEL_EXCHANGE_MODELS)
+    for ours, theirs in zip(compiled.modelVariables, python.modelVariables):
         for field in fields:
             assert getattr(ours, field) == getattr(theirs, field), f"{model}.{ours.name}.{field}"
-    assert [u.name for u in compiled.unitDefinitions] == [u.name for u in python.unitDefinitions]
+    units = {u.name for u in compiled.unitDefinitions}
+    python_units = {u.name for u in python.unitDefinitions}
+    assert python_units <= units and units - python_units <= {v.unit for v in added} <= units
     cs = compiled.coSimulation
     assert not cs.needsExecutionTool
     assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
@@ -177,6 +183,7 @@ def test_shipped_sources_compile_alone(native: Path, tmp_path: Path, model: str)
     symbols = subprocess.run(["nm", "-D", "--defined-only", str(binary)], check=True,
                              capture_output=True, text=True).stdout
     assert {"fmi2Instantiate", "fmi2DoStep", "fmi2SerializeFMUstate"} <= set(symbols.split())
+    assert ("fmi2GetDerivatives" in symbols.split()) == (model in MODEL_EXCHANGE_MODELS)
 
 
 # -- state, reset, errors --------------------------------------------------------------------

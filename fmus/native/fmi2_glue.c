@@ -63,6 +63,7 @@ typedef struct {
     const char *owner; /* OWNER of the library that made it: another FMU's instance differs */
     int logging_on;
     int log_errors; /* the category logStatusError is enabled (fmi2SetDebugLogging) */
+    int model_exchange; /* instantiated as fmi2ModelExchange (fmi2_model_exchange.c) */
     Phase phase;
     Saved saved;
     void *model;
@@ -362,9 +363,10 @@ static fmi2Status refresh_outputs(Instance *inst) {
     return fmi2OK;
 }
 
-static int is_output(int vr) {
+static int is_computed(int vr) {
     int causality = VARIABLES[vr].causality;
-    return causality == CAUSALITY_OUTPUT || causality == CAUSALITY_CALCULATED_PARAMETER;
+    return causality == CAUSALITY_OUTPUT || causality == CAUSALITY_CALCULATED_PARAMETER
+           || causality == CAUSALITY_LOCAL;
 }
 
 /* ---- FMI functions: instance ------------------------------------------------------------- */
@@ -384,8 +386,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     void *environment = functions ? functions->componentEnvironment : NULL;
     const char *problem = NULL;
     char line[4400];
+#ifdef MODEL_EXCHANGE
+    if (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange)
+        problem = "fmi2Instantiate: the fmuType is neither co-simulation nor model exchange";
+#else
     if (fmuType != fmi2CoSimulation)
         problem = "fmi2Instantiate: only co-simulation is supported";
+#endif
     else if (fmuGUID && strcmp(fmuGUID, MODEL_GUID) != 0)
         problem = "fmi2Instantiate: the GUID does not match this FMU's modelDescription.xml";
     if (problem) {
@@ -408,6 +415,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->owner = OWNER;
     inst->logging_on = loggingOn;
     inst->log_errors = 1;
+    inst->model_exchange = fmuType == fmi2ModelExchange;
     inst->phase = PHASE_INSTANTIATED;
     set_start_values(inst);
     return inst;
@@ -501,7 +509,7 @@ static fmi2Status refresh_if_needed(Instance *inst, const fmi2ValueReference vr[
     if (!inst->saved.outputs_stale)
         return fmi2OK;
     for (size_t i = 0; i < nvr; i++)
-        if (vr[i] < N_VARIABLES && is_output((int)vr[i]))
+        if (vr[i] < N_VARIABLES && is_computed((int)vr[i]))
             return refresh_outputs(inst);
     return fmi2OK;
 }
@@ -636,6 +644,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     Values *v = &inst->saved.values;
     char a[32], b[32];
     double t = currentCommunicationPoint, h = communicationStepSize;
+    if (inst->model_exchange)
+        return fail(inst, "doStep called on a model exchange instance");
     if (inst->phase != PHASE_STEP || !inst->saved.model_started)
         return fail(inst, inst->phase == PHASE_TERMINATED ? "doStep called after fmi2Terminate"
                                                           : "doStep called before initialisation ended");
@@ -896,3 +906,9 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     *FMUstate = copy;
     return fmi2OK;
 }
+
+#ifdef MODEL_EXCHANGE
+/* The Model Exchange functions use the instance and the checks above: one translation unit. */
+#define FLEXCOSIM_FMI2_GLUE
+#include "fmi2_model_exchange.c"
+#endif

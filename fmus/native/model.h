@@ -47,6 +47,13 @@ int model_advance(const Values *v, void *state, double time, double step, Messag
 /* Called after the glue restored a saved state (drops what depends on object identity). */
 void model_state_restored(void *state);
 
+#ifdef MODEL_EXCHANGE
+/* Model Exchange (fmi2_model_exchange.c): set the continuous states from the host's vector of
+   N_CONTINUOUS_STATES values, in the order of ME_STATE_VRS. The states and their derivatives
+   are read from the variables model_compute_outputs writes (ME_STATE_VRS, ME_DERIVATIVE_VRS). */
+void model_set_continuous_states(void *state, const double *x);
+#endif
+
 /* ---- provided by the glue ---- */
 
 /* Append printf-formatted text; message_problem() first adds "; " if text is not empty. */

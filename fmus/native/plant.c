@@ -222,6 +222,13 @@ void model_compute_outputs(Values *v, void *state) {
     out[VR_energy] = 0.5 * (m->J_t + dmd) * w * w + w * hv + 0.5 * vmv + 0.5 * elastic;
     out[VR_power_dissipated] = m->b_hub * w * w + dissipated;
     out[VR_g0] = m->g0;
+#ifdef MODEL_EXCHANGE
+    for (int i = 0; i < MAX_MODES; i++) { /* the ME state vector's locals, 0 beyond n_modes */
+        out[VR_delta_1 + i] = i < n ? x[2 + i] : 0.0;
+        out[VR_delta_dot_1 + i] = i < n ? x[2 + n + i] : 0.0;
+        out[VR_delta_ddot_1 + i] = i < n ? m->stage_derivative[2 + n + i] : 0.0;
+    }
+#endif
     m->stage_valid = 1;
     m->stage_time = v->time;
     m->stage_tau = tau;
@@ -416,3 +423,23 @@ int model_advance(const Values *v, void *state, double time, double step, Messag
 }
 
 void model_state_restored(void *state) { ((Plant *)state)->stage_valid = 0; }
+
+#ifdef MODEL_EXCHANGE
+#if N_CONTINUOUS_STATES != MAX_DIM
+#error "the ME state vector (native_me.py) and plant.c's MAX_MODES disagree"
+#endif
+
+/* The ME state vector (theta, dtheta, delta_1..MAX_MODES, delta_dot_1..MAX_MODES) into the
+   plant's packed state; the modes beyond n_modes are not part of the model and stay 0. */
+void model_set_continuous_states(void *state, const double *x) {
+    Plant *m = state;
+    int n = m->n;
+    m->x[0] = x[0];
+    m->x[1] = x[1];
+    for (int i = 0; i < n; i++) {
+        m->x[2 + i] = x[2 + i];
+        m->x[2 + n + i] = x[2 + MAX_MODES + i];
+    }
+    m->stage_valid = 0;
+}
+#endif
