@@ -9,7 +9,8 @@ references and start values (``model_config.h``) is generated from it, so nothin
 twice. The parameter rules (ranges, open ends, integrality, the sentences of the error
 messages, the cross-parameter rules) are generated from the Python models' declarations; only
 the cross rules' predicates are written in C. The archives in ``ssp/native/`` are the
-pythonfmu archives with the FMU files replaced.
+pythonfmu archives with the FMU files replaced. The plant also declares Model Exchange
+(orchestrator/native_me.py).
 
 The system C compiler (``$CC``, else ``cc``) compiles with ``-std=c99 -O2 -ffp-contract=off``
 (no -ffast-math, no fused multiply-add): with the same operations in the same order as the
