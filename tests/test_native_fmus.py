@@ -99,7 +99,10 @@ def _variables(fmu: bytes) -> list[tuple]:
 
     with zipfile.ZipFile(io.BytesIO(fmu)) as archive:
         root = ET.fromstring(archive.read("modelDescription.xml"))
-    return [(v.attrib, v[0].tag, v[0].attrib) for v in root.iter("ScalarVariable")]
+    added = {local.name for local in added_locals()}  # Model Exchange's locals and attributes
+    return [(v.attrib, v[0].tag, {k: x for k, x in v[0].attrib.items()
+                                  if k not in ("derivative", "nominal")})
+            for v in root.iter("ScalarVariable") if v.get("name") not in added]
 
 
 # -- the model description -------------------------------------------------------------------
