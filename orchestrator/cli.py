@@ -39,18 +39,20 @@ def load_system(path: str, assignments: list[str] | None = None):
 
 
 def _cmd_run(args: argparse.Namespace) -> None:
-    from orchestrator.run_command import check_output, run_command
+    from orchestrator.run_command import check_outputs, run_command
 
     output = Path(args.output) if args.output else Path(Path(args.ssp).stem + ".csv")
-    check_output(output)
+    check_outputs(args, output)
     run_command(args, load_system(args.ssp, args.set), output)
 
 
 def _cmd_paper(args: argparse.Namespace) -> None:
+    from orchestrator.checks import check_output_folder
     from orchestrator.paper import run_example, write_metrics, write_outputs
     from orchestrator.progress import ProgressBar
 
     out = Path(args.out) if args.out else Path("results") / f"example{args.example}"
+    check_output_folder(out)  # before any law runs
     bar = ProgressBar(f"example {args.example}")
     result = run_example(args.example, Path(args.build), step_size=args.step,
                          stop_time=args.stop_time, progress=bar, native=args.native)
@@ -301,7 +303,9 @@ def _add_run_parser(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--step", type=float, help="macro step [s]; default: the OSP annotation")
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel",
                      help="coupling (default gauss-seidel: no delay through the controller feedthrough)")
-    run.add_argument("--output", help="CSV file (FMPy format); default: <name>.csv")
+    run.add_argument("--output", help="result file, its format by extension: .csv (FMPy's "
+                     "format), .mat (MAT v4, Dymola/OpenModelica layout) or .npz; "
+                     "default: <name>.csv")
     run.add_argument("--output-interval", type=float, help="recording interval [s] (multiple of the step)")
     run.add_argument("--plot", help="PNG file with the main signals")
     run.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",

@@ -28,6 +28,7 @@ from orchestrator.slave import CosimError, FmuInstance
 from orchestrator.stepping import LoopState, RunInterruptedError, StopRequest, TimeGrid
 
 SOURCE = Path(__file__).with_name("core.c")
+SOURCES = (SOURCE, Path(__file__).with_name("csv_format.c"))  # the stepping loop, the CSV text
 FLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math")
 CALLS = {1: "fmi2DoStep", 2: "fmi2GetReal", 3: "fmi2SetReal"}
 OUTPUT_CHECK = 4
@@ -81,8 +82,24 @@ def _headers() -> Path:
 
 
 def cache_dir() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "flexcosim" / "core"
+    """Where the compiled core is kept (orchestrator.cache: the one cache folder)."""
+    from orchestrator.cache import cache_folder
+
+    return cache_folder("core")
+
+
+def ryu_tables() -> str:
+    """The two tables of 128-bit multipliers of the Ryu shortest-digits algorithm (5^-q and
+    5^i, scaled to 125 bits, exact: Python integers), as C for csv_format.c."""
+    def pair(value: int) -> str:
+        return f"{{{value & ((1 << 64) - 1)}ull, {value >> 64}ull}}"
+
+    inverse = [pair((1 << (5 ** q).bit_length() - 1 + 125) // 5 ** q + 1) for q in range(342)]
+    powers = [pair(5 ** i >> (5 ** i).bit_length() - 125 if (5 ** i).bit_length() >= 125
+                   else 5 ** i << 125 - (5 ** i).bit_length()) for i in range(326)]
+    return ("#include <stdint.h>\n"
+            "static const uint64_t FC_POW5_INV_SPLIT[342][2] = {\n" + ",\n".join(inverse) + "};\n"
+            "static const uint64_t FC_POW5_SPLIT[326][2] = {\n" + ",\n".join(powers) + "};\n")
 
 
 @lru_cache(maxsize=1)
@@ -92,24 +109,48 @@ def _library() -> ctypes.PyDLL:
     compiler = shutil.which(name)
     if compiler is None:
         raise CoreUnavailableError(f"no C compiler ('{name}' not found)")
-    source = SOURCE.read_bytes()
+    source = b"".join(path.read_bytes() for path in SOURCES)
     digest = hashlib.sha256(source + " ".join((compiler, *FLAGS)).encode()).hexdigest()[:16]
     target = cache_dir() / f"flexcosim_core_{digest}.so"
     if not target.exists():
-        target.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-            built = Path(tmp) / target.name
-            done = subprocess.run([compiler, *FLAGS, f"-I{_headers()}", str(SOURCE), "-o", str(built)],
-                                  capture_output=True, text=True)
-            if done.returncode != 0:
-                first = (done.stderr.strip().splitlines() or ["no message"])[0]
-                raise CoreUnavailableError(f"the compiled core did not build: {first}")
-            os.replace(built, target)
+        _build(compiler, target)
     library = ctypes.PyDLL(str(target))  # keeps the GIL: pythonfmu FMUs run Python inside
     library.fc_run.argtypes = [ctypes.POINTER(_Plan), ctypes.c_longlong, ctypes.c_longlong,
                                ctypes.c_void_p, ctypes.POINTER(_Outcome)]
     library.fc_run.restype = ctypes.c_int
+    library.fc_format_csv.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_size_t,
+                                      ctypes.c_void_p]
+    library.fc_format_csv.restype = ctypes.c_size_t
     return library
+
+
+def _build(compiler: str, target: Path) -> None:
+    """Compile the sources (and the generated Ryu tables) into ``target``, atomically."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
+        built = Path(tmp) / target.name
+        Path(tmp, "csv_format_tables.h").write_text(ryu_tables())
+        done = subprocess.run([compiler, *FLAGS, f"-I{_headers()}", f"-I{tmp}",
+                               *map(str, SOURCES), "-o", str(built)],
+                              capture_output=True, text=True)
+        if done.returncode != 0:
+            first = (done.stderr.strip().splitlines() or ["no message"])[0]
+            raise CoreUnavailableError(f"the compiled core did not build: {first}")
+        os.replace(built, target)
+
+
+def format_csv_rows(rows: memoryview, n_rows: int, width: int) -> bytes:
+    """``n_rows`` rows of ``width`` C doubles as CSV lines, each value as ``repr`` writes it
+    (csv_format.c); raises CoreUnavailableError without a C compiler."""
+    library = _library()
+    text = ctypes.create_string_buffer(n_rows * (CSV_ROOM * width + 1) + 1)
+    source = (ctypes.c_char * len(rows)).from_buffer(rows) if len(rows) else None
+    n = library.fc_format_csv(ctypes.addressof(source) if source is not None else None, n_rows,
+                              width, text)
+    return text.raw[:n]
+
+
+CSV_ROOM = 25  # characters a value takes at most, with its separator ("-2.2250738585072014e-308,")
 
 
 def available() -> bool:

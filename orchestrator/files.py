@@ -60,3 +60,39 @@ def write_atomically(path: str | os.PathLike[str], data: bytes) -> Path:
     with atomic_file(path) as stream:
         stream.write(data)
     return Path(path)
+
+
+def probe_writable(path: str | os.PathLike[str]) -> str | None:
+    """Whether ``path`` can be written the way :func:`atomic_file` writes it, found by trying:
+    the missing folders are created (and removed again), a sibling is created and removed,
+    and an existing file is opened for appending (nothing is truncated). ``os.access`` is not
+    asked: it says yes to root on read-only mounts and /proc. The reason in a few words, or
+    None when it can be written."""
+    path = Path(path)
+    if path.is_dir():
+        return "is a folder, give a file name"
+    created: list[Path] = []
+    try:
+        folder = path.parent
+        missing = []
+        while not folder.exists() and folder != folder.parent:
+            missing.append(folder)
+            folder = folder.parent
+        for step in reversed(missing):
+            step.mkdir()
+            created.append(step)
+        handle, sibling = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe",
+                                           dir=path.parent)
+        os.close(handle)
+        os.unlink(sibling)
+        if path.exists():
+            with open(path, "ab"):
+                pass
+    except OSError as error:
+        where = f" ({error.filename})" if error.filename and str(error.filename) != str(path) else ""
+        return f"cannot be written: {error.strerror or error}{where}"
+    finally:
+        for step in reversed(created):
+            with contextlib.suppress(OSError):
+                step.rmdir()
+    return None

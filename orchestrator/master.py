@@ -11,15 +11,18 @@ the shortened last step are described in docs/cosimulation.md.
 from __future__ import annotations
 
 import math
+import sys
 import time as wallclock
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from orchestrator.coupling import ALGORITHMS, CORES
 from orchestrator.exchange import initialise, schedule
 from orchestrator.recorder import Recorder
+from orchestrator.results import open_writer
 from orchestrator.slave import CosimError, FmuCache, FmuInstance
 from orchestrator.stepping import (
     LoopState,
@@ -50,6 +53,8 @@ class RunResult:
     steps_done: int = 0           # base steps completed
     last_step: float = 0.0        # length of a shortened last step, 0 if none
     interrupted: RunInterruptedError | None = None
+    n_rows: int = 0               # rows recorded (in ``data``, or in ``output``)
+    output: Path | None = None    # the result file the rows went to, if any
 
     @property
     def ok(self) -> bool:
@@ -117,12 +122,14 @@ class Master:
 
     def run(self, stop_time: float | None = None, start_time: float | None = None,
             progress: Callable[[float], None] | None = None,
-            stop: StopRequest | None = None) -> RunResult:
+            stop: StopRequest | None = None, output: Path | None = None) -> RunResult:
         """Initialise, step to the stop time, and return the recorded result.
 
         An FMU error or a non-finite recorded value ends the run: ``RunResult.error`` says
         which component, call and time, and ``RunResult.data`` holds the rows recorded so far;
         a ``stop`` request (a signal) ends it with ``RunResult.interrupted`` likewise.
+        ``output``: a result file (.csv, .mat, .npz) the rows go to as the run goes instead of
+        ``data`` (orchestrator.results; written also when the run ends early).
         """
         grid = self.time_grid(stop_time, start_time)
         sample_every = self.sample_every()
@@ -136,7 +143,9 @@ class Master:
             wiring = wire(self.system, cache, self.record_request, instances)
             exchanges = schedule(wiring, self.system.connections, self.algorithm)
             plan = wiring.record_plan()
-            recorder = Recorder([f"{c}.{v}" for c, v in wiring.columns])
+            columns = [f"{c}.{v}" for c, v in wiring.columns]
+            recorder = Recorder(columns, writer=None if output is None else
+                                open_writer(output, columns, compiled=self.compiled))
             loop = SteppingLoop(wiring.instances, wiring.multiples, exchanges, plan, sample_every)
             observers = [finite_check(plan), recorder.record]
             self._initialise(wiring, grid)
@@ -158,12 +167,18 @@ class Master:
         finally:
             logs = {name: list(instance.log) for name, instance in instances.items()}
             _release(instances.values(), cache)
+            if recorder is not None and recorder.writer is not None and sys.exc_info()[0]:
+                recorder.writer.discard()  # an unexpected error (a write failure): no file
+        if recorder is not None and recorder.writer is not None:
+            recorder.flush()
+            recorder.writer.close()
         data = recorder.result() if recorder is not None else np.zeros(0, dtype=[("time", float)])
         return RunResult(data=data, algorithm=self.algorithm, step_size=grid.step,
                          stop_time=grid.stop, n_steps=grid.n_steps,
                          wall_time=wallclock.perf_counter() - wall_start, error=error, log=logs,
                          steps_done=done.steps_done, last_step=grid.last_step,
-                         interrupted=interrupted)
+                         interrupted=interrupted, n_rows=recorder.n_rows if recorder else 0,
+                         output=output if recorder is not None else None)
 
     def _initialise(self, wiring: Wiring, grid: TimeGrid) -> None:
         """Instantiate, set the parameters, settle the connected values, leave init mode."""

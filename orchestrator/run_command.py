@@ -35,20 +35,64 @@ class RunFailedError(RuntimeError):
     """The run ended early on an FMU error or a non-finite value (its rows are written)."""
 
 
-def check_output(path: Path) -> None:
-    """``--output``: a file that can be created or overwritten (nothing is created here)."""
-    if path.is_dir():
-        raise RunOptionError(f"--output {path}: is a folder, give a file name")
-    if path.exists():
-        if not os.access(path, os.W_OK):
-            raise RunOptionError(f"--output {path}: the file exists and is not writable")
-        return
-    folder = path.parent
-    while not folder.exists():
-        folder = folder.parent
-    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
-        raise RunOptionError(f"--output {path}: cannot create a file in {folder} (not a writable "
-                             "folder)")
+def check_output(path: Path, option: str = "--output") -> None:
+    """An output file that can be created or overwritten, found by trying (the folders and a
+    sibling are created and removed again; orchestrator.files.probe_writable)."""
+    from orchestrator.files import probe_writable
+
+    problem = probe_writable(path)
+    if problem is not None:
+        raise RunOptionError(f"{option} {path}: {problem}")
+
+
+PLOT_FORMATS = (".png", ".pdf", ".svg")
+
+
+def check_outputs(args: argparse.Namespace, output: Path) -> None:
+    """Every file ``flexcosim run`` writes, checked before anything runs: ``--output`` of a
+    known format (by extension), ``--log``, ``--plot`` (a .png, .pdf or .svg), each one that
+    can be written, none of them the archive the run reads or another of them."""
+    from orchestrator.results import result_format
+
+    try:
+        result_format(output)
+    except ValueError as error:
+        raise RunOptionError(f"--output {output}: {error}") from None
+    files = {"--output": output}
+    if args.log:
+        files["--log"] = Path(args.log)
+    if args.plot:
+        plot = Path(args.plot)
+        if plot.suffix.lower() not in PLOT_FORMATS and not plot.is_dir():
+            raise RunOptionError(f"--plot {plot}: give a file name ending in "
+                                 f"{', '.join(PLOT_FORMATS)}")
+        files["--plot"] = plot
+    check_not_inputs(files, [Path(args.ssp)])
+    for option, path in files.items():
+        check_output(path, option)
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
+    except OSError:
+        return False
+
+
+def check_not_inputs(files: dict[str, Path], inputs: list[Path]) -> None:
+    """Refuse an output that is one of the run's inputs (the archive, its .ssd or FMUs) or
+    the same file as another output."""
+    seen: list[tuple[str, Path]] = []
+    for option, path in files.items():
+        for source in inputs:
+            if _same_file(path, source):
+                raise RunOptionError(f"{option} {path}: is an input of the run ({source}); "
+                                     "give another file name")
+        for other, earlier in seen:
+            if _same_file(path, earlier):
+                raise RunOptionError(f"{option} {path}: is also given to {other}; give each "
+                                     "output its own file")
+        seen.append((option, path))
 
 
 def apply_settings(system: System, assignments: list[str]) -> None:
@@ -121,27 +165,35 @@ def summary(result: RunResult, output: Path) -> str:
     shortened = ""
     if result.last_step and result.steps_done == result.n_steps:
         shortened = f", the last shortened to {result.last_step:.6g} s"
-    return (f"{output}: {len(result.data)} rows, {steps} of {result.step_size:g} s{shortened} "
+    return (f"{output}: {result.n_rows} rows, {steps} of {result.step_size:g} s{shortened} "
             f"({result.algorithm}) in {result.wall_time:.2f} s")
 
 
-def _write_fmu_messages(result: RunResult, captured: str, args: argparse.Namespace) -> None:
+def _write_fmu_messages(result: RunResult, captured: str, args: argparse.Namespace) -> str:
     """The FMUs' log messages and their own error prints: to --log FILE, or the terminal
     with --verbose; otherwise kept out of the terminal (the error line carries the gist)."""
     lines = [f"{name}: {message}" for name, messages in result.log.items() for message in messages]
     text = "".join(line + "\n" for line in lines) + captured
     if args.log:
-        Path(args.log).write_text(text)
+        from orchestrator.files import write_atomically
+
+        try:
+            write_atomically(args.log, text.encode())
+        except OSError as error:
+            return f"--log {args.log}: cannot be written ({error.strerror or error})"
     if args.verbose and text:
         sys.stderr.write(text)
+    return ""
 
 
 def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
     """Run ``system`` with the options of ``flexcosim run``; raise on refusal or failure,
     exit with 130/143 on SIGINT/SIGTERM after writing the rows recorded so far."""
     from orchestrator.progress import ProgressBar
-    from orchestrator.recorder import write_csv
+    from orchestrator.results import ResultWriteError
 
+    check_not_inputs({"--output": output, **({"--log": Path(args.log)} if args.log else {})},
+                     [component.fmu for component in system.components.values()])
     apply_component_steps(system, args.component_step or [])
     if args.core == "compiled":
         from orchestrator import core
@@ -158,20 +210,32 @@ def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
     bar = ProgressBar(f"{Path(args.ssp).name}")  # keeps the real standard error
     fmu_stderr = io.StringIO()  # the FMUs print their errors to stderr too, for hosts without a log
     with stop_on_signals() as stop:
-        with contextlib.redirect_stderr(fmu_stderr):
-            result = master.run(stop_time=args.stop_time, progress=bar, stop=stop)
+        try:
+            with contextlib.redirect_stderr(fmu_stderr):
+                result = master.run(stop_time=args.stop_time, progress=bar, stop=stop,
+                                    output=output)
+        except ResultWriteError as error:
+            bar.close()
+            raise RunFailedError(str(error)) from None
         bar.close()
-        _write_fmu_messages(result, fmu_stderr.getvalue(), args)
-        write_csv(result.data, output)
+        log_problem = _write_fmu_messages(result, fmu_stderr.getvalue(), args)
     print(summary(result, output))
     if args.plot:
-        from orchestrator.plotting import plot_run
-
-        print(plot_run(result.data, args.plot, title=f"{Path(args.ssp).name} ({result.algorithm}, "
-                                                      f"h = {result.step_size:g} s)"))
-    recorded = f"the {len(result.data)} rows recorded up to then are in {output}"
+        _plot(args, result, output)
+    recorded = f"the {result.n_rows} rows recorded up to then are in {output}"
     if result.interrupted is not None:
         print(f"flexcosim run: {result.interrupted} ({recorded})", file=sys.stderr)
         raise SystemExit(128 + result.interrupted.signal)
     if result.error is not None:
         raise RunFailedError(f"{result.error} ({recorded})")
+    if log_problem:
+        raise RunFailedError(log_problem)
+
+
+def _plot(args: argparse.Namespace, result: RunResult, output: Path) -> None:
+    """``--plot``: the main signals, read back from the result file."""
+    from orchestrator.plotting import plot_run
+    from orchestrator.results import read_result
+
+    print(plot_run(read_result(output), args.plot, title=f"{Path(args.ssp).name} "
+                   f"({result.algorithm}, h = {result.step_size:g} s)"))

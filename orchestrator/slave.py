@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import hashlib
 import shutil
 import tempfile
 from pathlib import Path
@@ -38,6 +39,7 @@ from fmpy.fmi2 import (
 )
 from fmpy.model_description import ModelDescription
 
+from orchestrator.ssp.archive import intact
 from orchestrator.system import Component
 
 FMI_STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal",
@@ -62,8 +64,19 @@ _libc.free.argtypes = [ctypes.c_void_p]
 _libc.free.restype = None
 
 
+_EXTRACTED: dict[tuple[str, int, int], tuple[ModelDescription, str]] = {}  # this process's
+
+
 class FmuCache:
-    """Model descriptions and extracted folders, shared by all instances of the same FMU."""
+    """Model descriptions and extracted folders, shared by all instances of the same FMU.
+
+    An FMU is extracted once into the cache folder (orchestrator.cache, ``fmu/``), in a folder
+    named after its content hash and checked against its manifest at each use (a missing or
+    edited file: extracted anew); a process keeps what it read (the model description)
+    for its later runs, so the runs of a study's worker extract and parse each FMU once.
+    Where the cache folder cannot be written, the FMU goes to a temporary folder removed by
+    ``cleanup``.
+    """
 
     def __init__(self) -> None:
         self._entries: dict[Path, tuple[ModelDescription, str]] = {}
@@ -74,19 +87,52 @@ class FmuCache:
         if key not in self._entries:
             if not key.exists():
                 raise FileNotFoundError(f"FMU not found: {fmu}")
-            md = read_model_description(str(key))
-            unzip_dir = tempfile.mkdtemp(prefix=f"flexcosim_{md.modelName}_")
-            self._tmp_dirs.append(unzip_dir)
-            extract(str(key), unzip_dir)
-            self._entries[key] = (md, unzip_dir)
+            status = key.stat()
+            ident = (str(key), status.st_size, status.st_mtime_ns)
+            entry = _EXTRACTED.get(ident)
+            if entry is None or not intact(Path(entry[1])):
+                entry = self._extract(key)
+                if entry[1] not in self._tmp_dirs:
+                    _EXTRACTED[ident] = entry
+            self._entries[key] = entry
         return self._entries[key]
 
+    def _extract(self, fmu: Path) -> tuple[ModelDescription, str]:
+        try:
+            folder = cached_extraction(fmu)
+        except OSError:  # no writable cache folder: a temporary one, as FMPy does
+            folder = Path(tempfile.mkdtemp(prefix="flexcosim_"))
+            self._tmp_dirs.append(str(folder))
+            extract(str(fmu), str(folder))
+        return read_model_description(str(folder / "modelDescription.xml")), str(folder)
+
     def cleanup(self) -> None:
-        """Remove the extracted folders (the binaries stay mapped; unlinking is safe on POSIX)."""
+        """Remove the temporary folders (the binaries stay mapped; unlinking is safe on POSIX);
+        the cached extractions stay for the next run."""
         for folder in self._tmp_dirs:
             shutil.rmtree(folder, ignore_errors=True)
         self._tmp_dirs.clear()
         self._entries.clear()
+
+
+def cached_extraction(fmu: Path) -> Path:
+    """The folder of ``fmu`` extracted in the cache (extracted now if absent or not intact)."""
+    from orchestrator.cache import cache_folder
+    from orchestrator.ssp.archive import _replace_folder, extract_checked
+
+    digest = hashlib.sha256(fmu.read_bytes()).hexdigest()[:16]
+    root = cache_folder("fmu")
+    target = root / f"{fmu.stem}-{digest}"
+    if intact(target):
+        return target
+    root.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".extract-", dir=root))
+    try:
+        extract_checked(fmu, staging, str(fmu), required="modelDescription.xml")
+        _replace_folder(staging, target)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return target
 
 
 class FmuInstance:

@@ -5,14 +5,13 @@ cache), an unpacked folder or an .ssd file, and how its relative URIs resolve.
 from __future__ import annotations
 
 import hashlib
-import os
+import json
 import shutil
 import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from urllib.parse import unquote, urlsplit
-from urllib.request import url2pathname
 
 from orchestrator.ssp.xmltools import SSD_FILE_NAME, _raise
 
@@ -39,13 +38,12 @@ class _Location:
 
 
 def default_cache_dir() -> Path:
-    """Where archives are extracted: $FLEXCOSIM_CACHE_DIR, else $XDG_CACHE_HOME/flexcosim/ssp,
-    else ~/.cache/flexcosim/ssp."""
-    explicit = os.environ.get("FLEXCOSIM_CACHE_DIR")
-    if explicit:
-        return Path(explicit)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "flexcosim" / "ssp"
+    """Where archives are extracted: the ``ssp`` folder of the one cache folder
+    (orchestrator.cache: $FLEXCOSIM_CACHE_DIR, else $XDG_CACHE_HOME/flexcosim, else
+    ~/.cache/flexcosim)."""
+    from orchestrator.cache import cache_folder
+
+    return cache_folder("ssp")
 
 
 def _extract_archive(archive: Path, cache_dir: Path | None) -> Path:
@@ -66,32 +64,86 @@ def _extract_archive(archive: Path, cache_dir: Path | None) -> Path:
         _raise(where, None, f"cannot read the archive ({error.strerror or error})")
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     target = root / f"{archive.stem}-{digest.hexdigest()[:16]}"
-    if (target / SSD_FILE_NAME).is_file():
+    if intact(target):
         return target
     root.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=".extract-", dir=root))
     try:
-        try:
-            with zipfile.ZipFile(archive) as zf:
-                names = zf.namelist()
-                if SSD_FILE_NAME not in names:
-                    _raise(where, None, f"no {SSD_FILE_NAME} at the root of the archive")
-                for name in names:
-                    member = PurePosixPath(name)
-                    if member.is_absolute() or ".." in member.parts or ":" in name:
-                        _raise(where, None, f"archive member '{name}' points outside the archive")
-                zf.extractall(staging)
-        except zipfile.BadZipFile as error:
-            _raise(where, None, f"not an SSP archive (zip): {error}")
-        try:
-            staging.rename(target)
-        except OSError:
-            if not (target / SSD_FILE_NAME).is_file():  # not a concurrent reader's result
-                raise
+        extract_checked(archive, staging, where)
+        _replace_folder(staging, target)
     finally:
         if staging.exists():
             shutil.rmtree(staging, ignore_errors=True)
     return target
+
+
+def extract_checked(archive: Path, folder: Path, where: str, required: str = SSD_FILE_NAME
+                    ) -> None:
+    """Extract a zip into ``folder`` (no member outside it) and write its manifest."""
+    try:
+        with zipfile.ZipFile(archive) as zf:
+            names = zf.namelist()
+            if required not in names:
+                _raise(where, None, f"no {required} at the root of the archive")
+            for name in names:
+                member = PurePosixPath(name)
+                if member.is_absolute() or ".." in member.parts or ":" in name:
+                    _raise(where, None, f"archive member '{name}' points outside the archive")
+            zf.extractall(folder)
+    except zipfile.BadZipFile as error:
+        _raise(where, None, f"not an SSP archive (zip): {error}")
+    write_manifest(folder)
+
+
+MANIFEST = ".flexcosim-manifest.json"
+
+
+def write_manifest(folder: Path) -> None:
+    """Record every extracted file's size and modification time (``intact`` compares them)."""
+    entries = {}
+    for path in sorted(folder.rglob("*")):
+        if path.is_file():
+            status = path.stat()
+            entries[path.relative_to(folder).as_posix()] = [status.st_size, status.st_mtime_ns]
+    (folder / MANIFEST).write_text(json.dumps(entries))
+
+
+def intact(folder: Path) -> bool:
+    """Whether a cached extraction still holds what was extracted: every file of its manifest
+    with the same size and modification time (a stat each: cheap). A folder without a
+    manifest, with a missing or an edited file, is not; it is extracted anew."""
+    try:
+        entries = json.loads((folder / MANIFEST).read_text())
+        for name, (size, mtime) in entries.items():
+            status = (folder / name).stat()
+            if status.st_size != size or status.st_mtime_ns != mtime:
+                return False
+    except (OSError, ValueError, TypeError):
+        return False
+    return True
+
+
+def _replace_folder(staging: Path, target: Path) -> None:
+    """Rename ``staging`` to ``target``; a stale ``target`` is moved aside and removed first,
+    a concurrent reader's intact one is kept."""
+    try:
+        staging.rename(target)
+        return
+    except OSError:
+        if intact(target):
+            return
+    stale = Path(tempfile.mkdtemp(prefix=".stale-", dir=target.parent))
+    try:
+        target.rename(stale / target.name)
+    except OSError:
+        pass
+    try:
+        staging.rename(target)
+    except OSError:
+        if not intact(target):
+            raise
+    finally:
+        shutil.rmtree(stale, ignore_errors=True)
 
 
 def _locate(path: Path, cache_dir: Path | None) -> _Location:
@@ -115,6 +167,8 @@ def _resolve_uri(uri: str, location: _Location, where: str, line: int | None, wh
     if parts.fragment:
         _raise(where, line, f"{what}: source '{uri}' selects a fragment, which is not supported")
     if parts.scheme == "file":
+        from urllib.request import url2pathname  # lazily: urllib.request costs 20-100 ms
+
         return Path(url2pathname(unquote(parts.path)))
     if parts.scheme or parts.netloc:
         _raise(where, line, f"{what}: source '{uri}' is not a relative or file: URI")
