@@ -12,6 +12,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+from orchestrator.limits import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS  # noqa: F401 (re-exported)
 from orchestrator.messages import one_line
 from orchestrator.runs import RunSpec, SetupError
 from orchestrator.system import (
@@ -30,11 +31,6 @@ def step_multiple(value: float, base: float, what: str) -> int:
         raise SetupError(str(error)) from None
 
 
-#: Default limits of one study, sweep or map; the options --max-runs and --max-steps raise them.
-MAX_RUNS = 10_000
-MAX_STEPS = 1e9  # macro steps over all runs (about a day of pythonfmu FMUs on one core)
-#: Default limit of base steps of one `flexcosim run` (its --max-steps raises it).
-MAX_RUN_STEPS = 1e8
 
 
 @dataclass(frozen=True)

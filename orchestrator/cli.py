@@ -9,8 +9,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from orchestrator.checks import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS
 from orchestrator.coupling import ALGORITHMS, CORES
+from orchestrator.limits import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS
 from orchestrator.system import ParameterValue
 
 
