@@ -21,12 +21,13 @@ import bench_floor  # noqa: E402
 import bench_master  # noqa: E402
 import bench_native  # noqa: E402
 import bench_plant  # noqa: E402
+import bench_results  # noqa: E402
 import bench_robustness  # noqa: E402
 import bench_study  # noqa: E402
 
 BENCHMARKS = {"plant": bench_plant, "controller": bench_controller, "master": bench_master,
               "floor": bench_floor, "study": bench_study, "native": bench_native,
-              "robustness": bench_robustness}
+              "robustness": bench_robustness, "results": bench_results}
 
 
 def machine() -> str:
