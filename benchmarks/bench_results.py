@@ -1,12 +1,15 @@
 """Result writing and the whole `flexcosim run`: the compiled CSV writer against the Python
-one (same bytes), the end-to-end run of Example 1's native archive against the Python loop
-on the pythonfmu archive, and the peak memory (RSS) of runs of 2e5 and 2e6 rows.
+one and release 0.1.0's loop (same bytes); the end-to-end run of Example 1's native archive
+(20 s at 1 ms, Jacobi, 20,001 rows of 21 columns to CSV) against the Python loop on the
+pythonfmu archive, libcosim on the native archive with its file observer (every variable of
+every component to CSV at every step) and FMPy's simulate_fmu + write_csv on the native plant
+alone; the peak memory (RSS) of runs of 2e5 and 2e6 rows.
 
     python benchmarks/run_benchmarks.py --build build --only results
 
-End-to-end times are of the whole command, `flexcosim run ARCHIVE --algorithm jacobi --output
-o.csv` (20 s at 1 ms, 20,001 rows of 21 columns), interleaved round by round; the stepping
-time is run(20 s) - run(1 ms) of the same command. Peak RSS is the child's ru_maxrss.
+Each end-to-end variant is a whole command (interpreter start included), run for 20 s and for
+1 ms, interleaved round by round; 20 s - 1 ms is its stepping and recording. Peak RSS is the
+child's ru_maxrss.
 """
 
 from __future__ import annotations
@@ -26,42 +29,86 @@ ROUNDS = 3
 REPO = Path(__file__).resolve().parents[1]
 
 
+def _todays_writer(columns: list[np.ndarray]) -> str:
+    """The CSV loop of release 0.1.0 (repr of each value, column by column), for the ratio."""
+    return "".join(",".join(repr(float(column[i])) for column in columns) + "\n"
+                   for i in range(len(columns[0])))
+
+
 def _writers() -> dict[str, float]:
-    """Seconds to format 20,001 rows of 21 columns of CSV, compiled and Python, median of 3."""
+    """Seconds to format 20,001 rows of 21 columns of CSV: compiled, the Python writer, and
+    release 0.1.0's loop; median of 3."""
     from orchestrator.core import format_csv_rows
     from orchestrator.results import python_csv_rows
 
     rows = np.random.default_rng(1).standard_normal((20_001, 21))
     raw = memoryview(rows).cast("B")
     assert format_csv_rows(raw, 20_001, 21) == python_csv_rows(raw, 20_001, 21)
-    times: dict[str, list[float]] = {"compiled": [], "python": []}
+    columns = [rows[:, j].copy() for j in range(21)]
+    variants = {"compiled": lambda: format_csv_rows(raw, 20_001, 21),
+                "python": lambda: python_csv_rows(raw, 20_001, 21),
+                "0.1.0": lambda: _todays_writer(columns)}
+    times: dict[str, list[float]] = {name: [] for name in variants}
     for _ in range(ROUNDS):
-        for name, fmt in (("compiled", format_csv_rows), ("python", python_csv_rows)):
+        for name, variant in variants.items():
             t0 = time.perf_counter()
-            fmt(raw, 20_001, 21)
+            variant()
             times[name].append(time.perf_counter() - t0)
     return {name: statistics.median(values) for name, values in times.items()}
 
 
-def _command(archive: Path, stop: str, output: Path, *extra: str) -> float:
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(archive), "--algorithm",
-                    "jacobi", "--stop-time", stop, "--output", str(output), *extra], check=True,
-                   cwd=REPO, capture_output=True)
-    return time.perf_counter() - t0
+LIBCOSIM = """
+import sys
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+from libcosimpy.CosimObserver import CosimObserver
+log_output_level(CosimLogLevel.WARNING)
+execution = CosimExecution.from_ssp_file(sys.argv[1])
+execution.add_observer(CosimObserver.create_to_dir(sys.argv[3]))
+assert execution.simulate_until(round(float(sys.argv[2]) * 1e9))
+"""
+FMPY = """
+import sys
+from fmpy import simulate_fmu
+from fmpy.util import write_csv
+result = simulate_fmu(sys.argv[1], stop_time=float(sys.argv[2]), step_size=1e-3,
+                      output_interval=1e-3)
+write_csv(sys.argv[3] + "/fmpy.csv", result)
+"""
+
+
+def _commands(build: Path, folder: Path) -> dict[str, object]:
+    """The end-to-end variants: argv for a stop time, each writing every step to a file."""
+    native = build / "ssp" / "native" / "example1-cf-atsmc.ssp"
+    plant = build / "fmus" / "native" / "FlexibleLinkPlant.fmu"
+    ours = [sys.executable, "-m", "orchestrator.cli", "run", "--algorithm", "jacobi",
+            "--output", str(folder / "o.csv")]
+    return {
+        "flexcosim run, native archive, compiled core": lambda stop: [*ours, str(native),
+                                                                    "--stop-time", stop],
+        "flexcosim run, pythonfmu archive, Python loop": lambda stop: [
+            *ours, str(build / "ssp" / "example1-cf-atsmc.ssp"), "--stop-time", stop,
+            "--core", "python"],
+        "libcosim, native archive, file observer (CSV, all variables)": lambda stop: [
+            sys.executable, "-c", LIBCOSIM, str(native), stop, str(folder / "libcosim")],
+        "FMPy simulate_fmu + write_csv, native plant FMU alone": lambda stop: [
+            sys.executable, "-c", FMPY, str(plant), stop, str(folder)],
+    }
 
 
 def _end_to_end(build: Path, folder: Path) -> dict[str, dict[str, float]]:
-    variants = {"native, compiled core": (build / "ssp" / "native" / "example1-cf-atsmc.ssp", ()),
-                "pythonfmu, Python loop": (build / "ssp" / "example1-cf-atsmc.ssp",
-                                           ("--core", "python"))}
+    """Median wall seconds of each command for 20 s and for 1 ms, interleaved round by round."""
+    (folder / "libcosim").mkdir(exist_ok=True)
+    variants = _commands(build, folder)
     samples = {name: {"20": [], "0.001": []} for name in variants}
-    for archive, extra in variants.values():  # warm the caches
-        _command(archive, "0.001", folder / "warm.csv", *extra)
+    for argv in variants.values():  # warm the caches
+        subprocess.run(argv("0.001"), check=True, cwd=REPO, capture_output=True)
     for _ in range(ROUNDS):
-        for name, (archive, extra) in variants.items():
+        for name, argv in variants.items():
             for stop in ("20", "0.001"):
-                samples[name][stop].append(_command(archive, stop, folder / "o.csv", *extra))
+                t0 = time.perf_counter()
+                subprocess.run(argv(stop), check=True, cwd=REPO, capture_output=True)
+                samples[name][stop].append(time.perf_counter() - t0)
     return {name: {"total": statistics.median(s["20"]), "start": statistics.median(s["0.001"])}
             for name, s in samples.items()}
 
@@ -91,19 +138,22 @@ def run(build: Path) -> dict:
 def report(result: dict) -> str:
     w = result["writers_s"]
     e = result["end_to_end_s"]
-    native, python = e["native, compiled core"], e["pythonfmu, Python loop"]
-    lines = ["| measure | value |", "|---|---|",
-             f"| CSV text of 20,001 x 21 values, Python writer (s) | {w['python']:.3f} |",
-             f"| the same, compiled writer (s) | {w['compiled']:.4f} |",
-             f"| Python / compiled writer | {w['python'] / w['compiled']:.1f} |"]
-    for name, value in e.items():
-        lines.append(f"| `flexcosim run` {name}: 20 s run / 1 ms run (s) | "
-                     f"{value['total']:.2f} / {value['start']:.2f} |")
-    lines.append(f"| end to end, Python loop on pythonfmu / native compiled | "
-                 f"{python['total'] / native['total']:.1f} |")
-    lines.append(f"| stepping+recording (20 s - 1 ms runs), same ratio | "
-                 f"{(python['total'] - python['start']) / (native['total'] - native['start']):.1f} |")
+    names = list(e)
+    native = e[names[0]]
+    lines = ["| CSV text of 20,001 rows x 21 values | s | / compiled |", "|---|---|---|"]
+    for name, label in (("0.1.0", "release 0.1.0's loop (repr per value)"),
+                        ("python", "the Python writer now (Python loop)"),
+                        ("compiled", "the compiled writer (csv_format.c)")):
+        lines.append(f"| {label} | {w[name]:.4f} | {w[name] / w['compiled']:.1f} |")
+    lines += ["", "| end to end, 20 s at 1 ms, every step to a file | 20 s run (s) | 1 ms run (s) "
+              "| 20 s - 1 ms (s) | 20 s run / ours |", "|---|---|---|---|---|"]
+    for name in names:
+        value = e[name]
+        lines.append(f"| {name} | {value['total']:.2f} | {value['start']:.2f} | "
+                     f"{value['total'] - value['start']:.2f} | "
+                     f"{value['total'] / native['total']:.1f} |")
+    lines += ["", "| peak RSS of `flexcosim run` (native, CSV) | MB |", "|---|---|"]
     for rows, mb in result["peak_rss_mb"].items():
-        lines.append(f"| peak RSS of `flexcosim run` writing {int(rows):,} rows (MB) | {mb:.0f} |")
-    lines.append(f"| load average during the run | {result['load'][0]:.1f} |")
+        lines.append(f"| {int(rows):,} rows | {mb:.0f} |")
+    lines.append(f"\nload average (1 min) at the end: {result['load'][0]:.1f}")
     return "\n".join(lines)

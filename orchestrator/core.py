@@ -143,14 +143,26 @@ def format_csv_rows(rows: memoryview, n_rows: int, width: int) -> bytes:
     """``n_rows`` rows of ``width`` C doubles as CSV lines, each value as ``repr`` writes it
     (csv_format.c); raises CoreUnavailableError without a C compiler."""
     library = _library()
-    text = ctypes.create_string_buffer(n_rows * (CSV_ROOM * width + 1) + 1)
+    room = n_rows * (CSV_ROOM * width + 1)
+    text = _text_buffer(room)
     source = (ctypes.c_char * len(rows)).from_buffer(rows) if len(rows) else None
     n = library.fc_format_csv(ctypes.addressof(source) if source is not None else None, n_rows,
                               width, text)
-    return text.raw[:n]
+    return ctypes.string_at(text, n)
 
 
 CSV_ROOM = 25  # characters a value takes at most, with its separator ("-2.2250738585072014e-308,")
+
+
+
+@lru_cache(maxsize=1)
+def _buffer(size: int) -> ctypes.Array:
+    return ctypes.create_string_buffer(size)
+
+
+def _text_buffer(room: int) -> ctypes.Array:
+    """One text buffer for the CSV blocks, reused (grown to the next power of two)."""
+    return _buffer(1 << max(16, (room - 1).bit_length()))
 
 
 def available() -> bool:

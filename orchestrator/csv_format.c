@@ -179,17 +179,27 @@ static size_t format_double(double value, char *out)
     char text[20];
     int n = 0;
     uint64_t d = digits;
-    while (d >= 100) {
-        const uint32_t pair = (uint32_t)(d % 100);
-        d /= 100;
-        memcpy(text + 18 - n, DIGIT_PAIRS + 2 * pair, 2);
+    while (d >> 32) { /* 8 digits at a time in 32-bit arithmetic, as Ryu does */
+        const uint64_t q = d / 100000000;
+        uint32_t low = (uint32_t)(d - q * 100000000);
+        d = q;
+        for (int pair = 0; pair < 4; pair++) {
+            memcpy(text + 18 - n, DIGIT_PAIRS + 2 * (low % 100), 2);
+            low /= 100;
+            n += 2;
+        }
+    }
+    uint32_t rest = (uint32_t)d;
+    while (rest >= 100) {
+        memcpy(text + 18 - n, DIGIT_PAIRS + 2 * (rest % 100), 2);
+        rest /= 100;
         n += 2;
     }
-    if (d >= 10) {
-        memcpy(text + 18 - n, DIGIT_PAIRS + 2 * d, 2);
+    if (rest >= 10) {
+        memcpy(text + 18 - n, DIGIT_PAIRS + 2 * rest, 2);
         n += 2;
     } else {
-        text[19 - n++] = (char)('0' + d);
+        text[19 - n++] = (char)('0' + rest);
     }
     const char *first = text + 20 - n;
     const int decpt = n + exponent; /* value = 0.DIGITS x 10^decpt */

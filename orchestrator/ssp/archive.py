@@ -8,7 +8,6 @@ import hashlib
 import json
 import shutil
 import tempfile
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from urllib.parse import unquote, urlsplit
@@ -80,6 +79,8 @@ def _extract_archive(archive: Path, cache_dir: Path | None) -> Path:
 def extract_checked(archive: Path, folder: Path, where: str, required: str = SSD_FILE_NAME
                     ) -> None:
     """Extract a zip into ``folder`` (no member outside it) and write its manifest."""
+    import zipfile  # only when extracting: a cached archive starts without it
+
     try:
         with zipfile.ZipFile(archive) as zf:
             names = zf.namelist()
