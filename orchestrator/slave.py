@@ -20,6 +20,7 @@ heap); see docs/cosimulation.md.
 
 from __future__ import annotations
 
+import copy
 import ctypes
 import functools
 import hashlib
@@ -135,6 +136,25 @@ def cached_extraction(fmu: Path) -> Path:
     return target
 
 
+_LOADED: dict[tuple[str, str], FMU2Slave] = {}  # this process's, by folder and model
+
+
+def loaded_slave(md: ModelDescription, unzip_dir: str, name: str) -> FMU2Slave:
+    """FMPy's FMU2Slave of an extracted FMU for one more instance. The binary is loaded and
+    its functions wrapped once per process (FMPy inspects the signature of every FMI function,
+    about half of a short run's set-up); each instance gets a shallow copy with its own name
+    and component, sharing the loaded functions."""
+    key = (unzip_dir, md.coSimulation.modelIdentifier)
+    if key not in _LOADED:
+        _LOADED[key] = FMU2Slave(guid=md.guid, unzipDirectory=unzip_dir,
+                                 modelIdentifier=md.coSimulation.modelIdentifier,
+                                 instanceName=name)
+    slave = copy.copy(_LOADED[key])
+    slave.instanceName = name
+    slave.component = None
+    return slave
+
+
 class FmuInstance:
     """One instantiated FMU of a system, addressed by variable names at set-up only.
 
@@ -151,9 +171,7 @@ class FmuInstance:
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.log: list[str] = []
         self.max_log = max_log
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=self.name)
+        self.fmu = loaded_slave(self.md, self.unzip_dir, self.name)
         self._functions = self.fmu._functions
         self._callbacks = self._make_callbacks()
         self.time = 0.0
