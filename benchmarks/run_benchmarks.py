@@ -16,6 +16,7 @@ HERE = Path(__file__).resolve().parent
 # elsewhere must not be the code that is measured
 sys.path[:0] = [str(HERE.parent), str(HERE)]
 
+import bench_batches  # noqa: E402
 import bench_controller  # noqa: E402
 import bench_floor  # noqa: E402
 import bench_master  # noqa: E402
@@ -27,7 +28,8 @@ import bench_study  # noqa: E402
 
 BENCHMARKS = {"plant": bench_plant, "controller": bench_controller, "master": bench_master,
               "floor": bench_floor, "study": bench_study, "native": bench_native,
-              "robustness": bench_robustness, "results": bench_results}
+              "robustness": bench_robustness, "results": bench_results,
+              "batches": bench_batches}
 
 
 def machine() -> str:
