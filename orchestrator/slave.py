@@ -150,6 +150,7 @@ def loaded_slave(md: ModelDescription, unzip_dir: str, name: str) -> FMU2Slave:
                                  modelIdentifier=md.coSimulation.modelIdentifier,
                                  instanceName=name)
     slave = copy.copy(_LOADED[key])
+    slave._functions = dict(slave._functions)  # an instance's own table (a host may wrap calls)
     slave.instanceName = name
     slave.component = None
     return slave
