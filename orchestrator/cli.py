@@ -307,7 +307,7 @@ def _add_run_parser(sub: argparse._SubParsersAction) -> None:
                      "format), .mat (MAT v4, Dymola/OpenModelica layout) or .npz; "
                      "default: <name>.csv")
     run.add_argument("--output-interval", type=float, help="recording interval [s] (multiple of the step)")
-    run.add_argument("--plot", help="PNG file with the main signals")
+    run.add_argument("--plot", help="figure of the main signals: a .png (or .pdf, .svg) file")
     run.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
                      help="override a parameter (repeatable)")
     run.add_argument("--component-step", action="append", metavar="COMPONENT=N",
