@@ -71,13 +71,14 @@ def probe_writable(path: str | os.PathLike[str]) -> str | None:
     path = Path(path)
     if path.is_dir():
         return "is a folder, give a file name"
+    folder, missing = path.parent, []
+    while not folder.exists() and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    if not folder.is_dir():
+        return f"cannot create a file in {folder} (not a folder)"
     created: list[Path] = []
     try:
-        folder = path.parent
-        missing = []
-        while not folder.exists() and folder != folder.parent:
-            missing.append(folder)
-            folder = folder.parent
         for step in reversed(missing):
             step.mkdir()
             created.append(step)
@@ -85,14 +86,16 @@ def probe_writable(path: str | os.PathLike[str]) -> str | None:
                                            dir=path.parent)
         os.close(handle)
         os.unlink(sibling)
-        if path.exists():
-            with open(path, "ab"):
-                pass
     except OSError as error:
-        where = f" ({error.filename})" if error.filename and str(error.filename) != str(path) else ""
-        return f"cannot be written: {error.strerror or error}{where}"
+        return f"cannot create a file in {path.parent} ({error.strerror or error})"
     finally:
         for step in reversed(created):
             with contextlib.suppress(OSError):
                 step.rmdir()
+    if path.exists():
+        try:
+            with open(path, "ab"):
+                pass
+        except OSError as error:
+            return f"the file exists and cannot be written ({error.strerror or error})"
     return None

@@ -157,13 +157,14 @@ def test_a_failing_write_keeps_the_earlier_file_and_names_it(native_archive: Pat
 
 
 @pytest.mark.parametrize("options, message", [
-    (["--output", "/proc/none/out.csv"], "--output /proc/none/out.csv: cannot be written"),
+    (["--output", "/proc/none/out.csv"], "--output /proc/none/out.csv: cannot create a file in "
+                                         "/proc/none (No such file or directory)"),
     (["--output", "{tmp}/r.csv", "--plot", "{tmp}/p.xyz"], "--plot {tmp}/p.xyz: give a file name"),
     (["--output", "{tmp}/r.csv", "--plot", "{tmp}"], "--plot {tmp}: is a folder"),
     (["--output", "{tmp}/r.txt"], "--output {tmp}/r.txt: unknown result format '.txt'"),
     (["--output", "{tmp}/r.csv", "--log", "{archive}"], "--log {archive}: is an input of the run"),
     (["--output", "{tmp}/r.csv", "--log", "{tmp}/r.csv"], "--log {tmp}/r.csv: is also given to"),
-    (["--output", "{tmp}/r.csv", "--log", "/proc/none/log.txt"], "--log /proc/none/log.txt: cannot"),
+    (["--output", "{tmp}/r.csv", "--log", "/proc/none/log.txt"], "--log /proc/none/log.txt: cannot create"),
 ])
 def test_outputs_are_refused_before_the_run(native_archive: Path, tmp_path: Path,
                                             options: list[str], message: str) -> None:
