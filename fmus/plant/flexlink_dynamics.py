@@ -100,6 +100,18 @@ def validate_parameters(values: dict[str, float]) -> list[str]:
     return declared.validate(PARAMETERS, values, RULES, "FlexibleLinkPlant model")
 
 
+def dot(u: list[float], v: list[float]) -> float:
+    """sum_i u_i v_i, added left to right from 0.0, as the C twin does (fmus/native/plant.c).
+
+    Not ``sum()``: from Python 3.12 it adds floats with compensation, so its last bit depends
+    on the interpreter (docs/model.md, "Order of operations").
+    """
+    total = 0.0
+    for ui, vi in zip(u, v):
+        total += ui * vi
+    return total
+
+
 def mode_shape_at_tip(i: int) -> float:
     """phi_i(L) for the clamped-free mode i (0-based): 2 (-1)^i, closed form (docs/model.md)."""
     return 2.0 if i % 2 == 0 else -2.0
@@ -164,9 +176,9 @@ class FlexibleLinkModel:
         ]
         self.k = [w * w * self.a for w in self.omega_clamped]
         self.dmp = [2.0 * zeta * w * self.a for w in self.omega_clamped]
-        self.sm_den = self.a + m_tip * sum(ui * ui for ui in self.phi_tip)
+        self.sm_den = self.a + m_tip * dot(self.phi_tip, self.phi_tip)
         self.c = self.solve_mass(self.h)           # M^-1 h, constant
-        self.hMh = sum(hi * ci for hi, ci in zip(self.h, self.c))
+        self.hMh = dot(self.h, self.c)
         self.mr0 = self.J_t - self.hMh             # M_r*(0)
         self.g0 = 1.0 / self.mr0
         self.ck = [ci * ki for ci, ki in zip(self.c, self.k)]
@@ -179,7 +191,7 @@ class FlexibleLinkModel:
         if m == 0.0:
             inv_a = 1.0 / self.a
             return [vi * inv_a for vi in v]
-        uv = sum(ui * vi for ui, vi in zip(self.phi_tip, v))
+        uv = dot(self.phi_tip, v)
         corr = m * uv / self.sm_den
         inv_a = 1.0 / self.a
         return [(vi - corr * ui) * inv_a for vi, ui in zip(v, self.phi_tip)]
@@ -190,7 +202,7 @@ class FlexibleLinkModel:
         a = self.a
         if m == 0.0:
             return [a * vi for vi in v]
-        uv = m * sum(ui * vi for ui, vi in zip(self.phi_tip, v))
+        uv = m * dot(self.phi_tip, v)
         return [a * vi + uv * ui for vi, ui in zip(v, self.phi_tip)]
 
     # -- the model ---------------------------------------------------------------------------
@@ -213,7 +225,7 @@ class FlexibleLinkModel:
     def reduced_inertia(self, delta: list[float]) -> float:
         """M_r*(delta) = J_t + delta' M delta - h' M^-1 h."""
         md = self.mass_times(delta)
-        return self.J_t + sum(di * mi for di, mi in zip(delta, md)) - self.hMh
+        return self.J_t + dot(delta, md) - self.hMh
 
     def derivatives(self, t: float, x: list[float], tau: float, tau_ext: float) -> list[float]:
         """dx/dt for the commanded torque tau (saturated here) and the extra torque tau_ext."""
@@ -244,8 +256,8 @@ class FlexibleLinkModel:
             elastic += cki * di + cdi * vi
         if m != 0.0:
             u = self.phi_tip
-            ud = sum(ui * di for ui, di in zip(u, delta))
-            uv = sum(ui * vi for ui, vi in zip(u, ddelta))
+            ud = dot(u, delta)
+            uv = dot(u, ddelta)
             dmd = a * d_dot_d + m * ud * ud
             vmd = a * dd_dot_d + m * uv * ud
         else:
@@ -261,7 +273,7 @@ class FlexibleLinkModel:
         w2 = w * w
         inv_a = 1.0 / a
         if m != 0.0:
-            corr = m * sum(ui * ri for ui, ri in zip(self.phi_tip, rhs)) / self.sm_den
+            corr = m * dot(self.phi_tip, rhs) / self.sm_den
             rhs = [ri - corr * ui for ri, ui in zip(rhs, self.phi_tip)]
         out = [w, ddtheta]
         out.extend(ddelta)
@@ -272,7 +284,7 @@ class FlexibleLinkModel:
     def tip_deflection(self, x: list[float]) -> float:
         """w(L, t) = sum phi_i(L) delta_i [m]."""
         n = self.n
-        return sum(self.phi_tip[i] * x[2 + i] for i in range(n))
+        return dot(self.phi_tip, x[2:2 + n])
 
     def energy(self, x: list[float]) -> float:
         """E = 1/2 (J_t + d'Md) w^2 + w h'd' + 1/2 d''M d' + 1/2 d'K d [J] (docs/model.md)."""
@@ -281,26 +293,25 @@ class FlexibleLinkModel:
         delta = x[2:2 + n]
         ddelta = x[2 + n:]
         a = self.a
-        dmd = a * sum(di * di for di in delta)
-        vmv = a * sum(vi * vi for vi in ddelta)
+        dmd = a * dot(delta, delta)
+        vmv = a * dot(ddelta, ddelta)
         if self.m_tip != 0.0:
-            ud = sum(ui * di for ui, di in zip(self.phi_tip, delta))
-            uv = sum(ui * vi for ui, vi in zip(self.phi_tip, ddelta))
+            ud = dot(self.phi_tip, delta)
+            uv = dot(self.phi_tip, ddelta)
             dmd += self.m_tip * ud * ud
             vmv += self.m_tip * uv * uv
         return (
             0.5 * (self.J_t + dmd) * w * w
-            + w * sum(hi * vi for hi, vi in zip(self.h, ddelta))
+            + w * dot(self.h, ddelta)
             + 0.5 * vmv
-            + 0.5 * sum(ki * di * di for ki, di in zip(self.k, delta))
+            + 0.5 * dot([ki * di for ki, di in zip(self.k, delta)], delta)
         )
 
     def power_dissipated(self, x: list[float]) -> float:
         """Dissipation b_hub w^2 + d''D d' [W]: dE/dt = w tau_total - power_dissipated."""
         w = x[1]
-        return self.b_hub * w * w + sum(
-            di * vi * vi for di, vi in zip(self.dmp, x[2 + self.n:])
-        )
+        ddelta = x[2 + self.n:]
+        return self.b_hub * w * w + dot([di * vi for di, vi in zip(self.dmp, ddelta)], ddelta)
 
     def outputs(self, t: float, x: list[float], tau: float, tau_ext: float) -> dict[str, float]:
         """Every output of the FMU at (t, x) with the current inputs, by name (OUTPUT_NAMES)."""
@@ -511,8 +522,13 @@ def symmetric_eigenvalues(matrix: list[list[float]]) -> list[float]:
     a = [row[:] for row in matrix]
     n = len(a)
     for _ in range(100):
-        off = sum(a[i][j] ** 2 for i in range(n) for j in range(n) if i != j)
-        if off < 1e-30 * max(1e-300, sum(a[i][i] ** 2 for i in range(n))):
+        off = diagonal = 0.0
+        for i in range(n):
+            for j in range(n):
+                if i != j:
+                    off += a[i][j] ** 2
+            diagonal += a[i][i] ** 2
+        if off < 1e-30 * max(1e-300, diagonal):
             break
         for p in range(n):
             for q in range(p + 1, n):
