@@ -315,8 +315,25 @@ def _rewrite_model_description(fmu_path: Path, variables: tuple, spec: FmuSpec) 
         for info, payload in entries:
             if info.filename == "modelDescription.xml":
                 payload = complete_model_description(payload, variables, spec)
+                archive.writestr(zipfile.ZipInfo(START_VALUES_ENTRY, info.date_time),
+                                 start_values_json(payload), zipfile.ZIP_DEFLATED)
             archive.writestr(info.filename, payload)
     tmp_path.replace(fmu_path)
+
+
+#: Where a pythonfmu FMU's glue reads its parameters' start values (fmus/common/fmu_glue.py):
+#: in resources/, which every host extracts (FMPy's simulate_fmu extracts only binaries/ and
+#: resources/), from the one modelDescription.xml they are declared in.
+START_VALUES_ENTRY = "resources/" + source_module("common", "flexcosim_parameters").START_VALUES_FILE
+
+
+def start_values_json(xml_text: bytes) -> bytes:
+    """The START_VALUES_ENTRY of an FMU: the start attribute of every parameter of its
+    modelDescription.xml ``xml_text``, by name."""
+    starts = {element.get("name"): element[0].get("start")
+              for element in ET.fromstring(xml_text).iter("ScalarVariable")
+              if element.get("causality") == "parameter"}
+    return source_module("common", "flexcosim_parameters").start_values_text(starts).encode("utf-8")
 
 
 SSP_SOURCES = REPO_ROOT / "ssp"
@@ -345,17 +362,21 @@ def ssp_name(example: int, law: int, robust: bool = False) -> str:
 def with_start_values(fmu: Path, target: Path, values: dict) -> Path:
     """A copy of ``fmu`` at ``target`` whose parameters start from ``values``.
 
-    Only the start attributes of modelDescription.xml change: the FMU's glue takes its
-    parameters' values from there, so a host that applies no parameter bindings (FMPy's
-    simulate_ssp, say) runs with ``values`` too.
+    Only the start attributes of modelDescription.xml change, and START_VALUES_ENTRY with
+    them: the FMU's glue takes its parameters' values from there, so a host that applies no
+    parameter bindings (FMPy's simulate_ssp, say) runs with ``values`` too.
     """
     with zipfile.ZipFile(fmu) as archive:
-        entries = [(info, archive.read(info.filename)) for info in archive.infolist()]
+        entries = {info.filename: (info, archive.read(info.filename)) for info in archive.infolist()}
+    if START_VALUES_ENTRY not in entries:
+        raise BuildError(f"{fmu.name}: no {START_VALUES_ENTRY} (not an FMU flexcosim build made)")
+    info, xml_text = entries["modelDescription.xml"]
+    xml_text = _replace_starts(xml_text, values, fmu.name)
+    entries["modelDescription.xml"] = info, xml_text
+    entries[START_VALUES_ENTRY] = entries[START_VALUES_ENTRY][0], start_values_json(xml_text)
     target.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as archive:
-        for info, payload in entries:
-            if info.filename == "modelDescription.xml":
-                payload = _replace_starts(payload, values, fmu.name)
+        for info, payload in entries.values():
             archive.writestr(info, payload)
     return target
 

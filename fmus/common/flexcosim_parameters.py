@@ -8,6 +8,7 @@ as a top-level module; it knows nothing of FMI.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
@@ -211,3 +212,50 @@ def start_text(value: Any, fmi_type: str) -> str:
     if fmi_type == "Boolean":
         return "true" if value else "false"
     return str(int(value))
+
+
+#: The file of a pythonfmu FMU's resources/ folder holding its parameters' start values: the
+#: start attributes of its modelDescription.xml, written by the build (every host extracts
+#: resources/, not every one modelDescription.xml: docs/hosting.md#parameters-the-archives-carry).
+START_VALUES_FILE = "start_values.json"
+
+
+def start_values_text(starts: Mapping[str, str]) -> str:
+    """START_VALUES_FILE's text: each parameter's start attribute, by name."""
+    return json.dumps(dict(starts), indent=1, sort_keys=True) + "\n"
+
+
+def read_start_values(text: str, kinds: Mapping[str, str]) -> dict[str, Any]:
+    """The start values in START_VALUES_FILE's ``text`` of the parameters ``kinds`` (name ->
+    FMI type); ValueError saying what is wrong (not JSON, a parameter missing or unknown, a
+    start that is not a value of its type)."""
+    try:
+        starts = json.loads(text)
+    except ValueError as error:
+        raise ValueError(f"not JSON ({error})") from None
+    if not isinstance(starts, dict):
+        raise ValueError("not an object of start values by parameter name")
+    missing = [name for name in kinds if name not in starts]
+    unknown = [name for name in starts if name not in kinds]
+    problems = [f"no start for {', '.join(missing)}"] if missing else []
+    problems += [f"not parameters: {', '.join(unknown)}"] if unknown else []
+    values = {}
+    for name, kind in kinds.items():
+        start = starts.get(name)
+        value = _start_value(start, kind)
+        if value is None and name in starts:
+            problems.append(f"start of {name} is {start!r}, not a {kind} value")
+        values[name] = value
+    if problems:
+        raise ValueError("; ".join(problems))
+    return values
+
+
+def _start_value(start: object, kind: str) -> Any:
+    """``parse_start`` of ``start`` if it is the text of a ``kind`` value, else None."""
+    if not isinstance(start, str) or (kind == "Boolean" and start not in ("true", "false", "1", "0")):
+        return None
+    try:
+        return parse_start(start, kind)
+    except ValueError:
+        return None

@@ -2,7 +2,7 @@
 
 The thin layer between an FMU's pure modules and pythonfmu's ``Fmi2Slave``, written once. It
 registers the adapter's variables and its declared parameters (flexcosim_parameters), takes
-the parameters' start values from the FMU's own modelDescription.xml, checks the parameters
+the parameters' start values from the FMU's resources/start_values.json, checks the parameters
 when initialisation ends, refuses misuse (a fixed parameter set afterwards, a doStep at
 another time or too small to advance it, non-finite inputs), computes outputs lazily (an
 input setter marks them stale, an output getter refreshes them once), saves and restores the
@@ -24,7 +24,6 @@ import math
 import os
 import sys
 from typing import Any
-from xml.etree import ElementTree
 
 import flexcosim_parameters as declared
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -239,23 +238,26 @@ class FlexcosimSlave(Fmi2Slave):
         self.register_variable(cls(name, **options), nested=False)
 
     def apply_declared_starts(self) -> None:
-        """Parameters start from the start attributes of this FMU's own modelDescription.xml.
+        """Parameters start from this FMU's declared starts, in resources/start_values.json.
 
-        An archive's copy of the FMU declares the archive's values there (flexcosim build), so
-        a host that applies no parameter bindings runs the archive's system, and the values the
-        FMU uses when nobody sets them are always the ones it declares.
+        ``flexcosim build`` writes that file from the FMU's modelDescription.xml (an archive's
+        copy declares the archive's values there), into resources/, which every host
+        extracts: so the values the FMU uses when nobody sets them are the ones it declares,
+        however it was unpacked. Inside an FMU (pythonfmu's slavemodule.txt beside it) a
+        missing or unreadable file fails fmi2Instantiate with the reason; the adapter made
+        outside an FMU (by pythonfmu's builder, or a test) keeps the declarations' defaults.
         """
-        if not self.resources:
-            return
-        path = os.path.join(os.path.dirname(os.path.abspath(self.resources)), "modelDescription.xml")
-        if not os.path.isfile(path):
+        if not self.resources or not os.path.isfile(os.path.join(self.resources, "slavemodule.txt")):
             return
         kinds = {v.name: v.kind for v in self.VARIABLES if v.causality == "parameter"}
-        for element in ElementTree.parse(path).getroot().iter("ScalarVariable"):
-            name = element.get("name")
-            start = element[0].get("start") if name in kinds and len(element) else None
-            if start is not None:
-                self.__dict__[name] = declared.parse_start(start, kinds[name])
+        path = os.path.join(self.resources, declared.START_VALUES_FILE)
+        try:
+            with open(path, encoding="utf-8") as file:
+                starts = declared.read_start_values(file.read(), kinds)
+        except (OSError, ValueError) as error:
+            self.fail(f"fmi2Instantiate: the parameters' start values cannot be read from {path}: "
+                      f"{error}")
+        self.__dict__.update(starts)
 
     # -- the per-step FMI calls, faster than pythonfmu's generic loops --------------------------
     def _index_real_variables(self) -> None:
@@ -348,9 +350,13 @@ class FlexcosimSlave(Fmi2Slave):
         text = f"{self.modelName} '{self.instance_name}': {message}"
         if not recoverable:
             self.failure = message
-        self.log(text, Fmi2Status.error)
+        # pythonfmu passes both to the host's logger as its printf format, with no argument
+        # (FMI 2.0, 2.1.5): a '%' goes as "%%", so that a host formatting it gets the text
+        # the native FMUs pass as "%s" and the line (docs/hosting.md#misuse-and-errors).
+        for_logger = text.replace("%", "%%")
+        self.log(for_logger, Fmi2Status.error)
         print(text, file=sys.stderr, flush=True)
-        raise FmiCallError(text)
+        raise FmiCallError(for_logger)
 
     def ensure_started(self) -> None:
         """Build the model from the current parameters if not done yet (or still in init)."""
