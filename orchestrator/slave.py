@@ -22,8 +22,10 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import itertools
 import shutil
 import tempfile
+import weakref
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +37,7 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
     fmi2StepFinishedTYPE,
+    printLogMessage,
 )
 from fmpy.model_description import ModelDescription
 
@@ -60,6 +63,36 @@ _libc.calloc.restype = ctypes.c_void_p
 _libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
 _libc.free.argtypes = [ctypes.c_void_p]
 _libc.free.restype = None
+
+
+# -- log messages ------------------------------------------------------------------------------
+# An FMU's logger message is a printf format with variadic arguments (FMI 2.0, 2.1.5; the
+# native FMUs pass "%s" and the line), which a ctypes callback cannot receive. FMPy's native
+# proxy (fmpy.logging.addLoggerProxy) formats them and calls one Python logger, the same for the
+# whole process: the last one installed. Every instance installs this dispatcher, which hands
+# the text to the instance its componentEnvironment names, and anything else to FMPy's default
+# printer (FMPy's own default callbacks go through the same proxy). docs/hosting.md#misuse-and-errors
+_LOGGING_INSTANCES: weakref.WeakValueDictionary[int, FmuInstance] = weakref.WeakValueDictionary()
+_environment_keys = itertools.count(1)
+
+
+def _dispatch_log(environment: int | None, instance: bytes, status: int, category: bytes,
+                  message: bytes) -> None:
+    target = _LOGGING_INSTANCES.get(environment) if environment else None
+    if target is not None:
+        target.receive_log(message)
+    else:
+        printLogMessage(environment, instance, status, category, message)
+
+
+_DISPATCH_LOG = fmi2CallbackLoggerTYPE(_dispatch_log)
+
+try:
+    from fmpy import logging as _fmpy_logging
+
+    _add_logger_proxy = _fmpy_logging.addLoggerProxy
+except (ImportError, OSError, AttributeError):  # no proxy library: messages unformatted
+    _add_logger_proxy = None
 
 
 class FmuCache:
@@ -124,18 +157,23 @@ class FmuInstance:
 
     # -- logging ---------------------------------------------------------------------------
     def _make_callbacks(self) -> fmi2CallbackFunctions:
-        def logger(env: Any, instance: bytes, status: int, category: bytes, message: bytes) -> None:
-            text = message.decode("utf-8", "replace") if message else ""
-            if len(self.log) < self.max_log:
-                self.log.append(text)
-
+        """The FMU's callbacks: its log messages, formatted, go to ``receive_log``."""
+        key = next(_environment_keys)
+        _LOGGING_INSTANCES[key] = self
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.logger = _DISPATCH_LOG
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
         callbacks.stepFinished = fmi2StepFinishedTYPE()
-        callbacks.componentEnvironment = None
+        callbacks.componentEnvironment = key
+        if _add_logger_proxy is not None:
+            _add_logger_proxy(ctypes.byref(callbacks))
         return callbacks
+
+    def receive_log(self, message: bytes | None) -> None:
+        """Keep one formatted log message of the FMU (up to ``max_log``)."""
+        if len(self.log) < self.max_log:
+            self.log.append(message.decode("utf-8", "replace") if message else "")
 
     def failure(self, call: str, status: int | None, time: float | None) -> CosimError:
         """The error for a failed call: status and the most telling log message."""
