@@ -1,6 +1,8 @@
 # flexcosim: every target creates what it needs on a fresh machine.
 #   make demo   environment + FMUs + .ssp archives, then the paper's examples (plots, CSV)
-#   make test   environment + FMUs, then the whole test suite
+#   make test   environment + FMUs, then the whole test suite, then test-interpreters
+#   make test-interpreters  the golden, native-identity and FMU tests on every other Python
+#               3.10-3.13 this machine has (a venv each, .venv-3.X)
 #   make test-properties  the property-based tests, long profile
 #   make bench  benchmarks (see benchmarks/README.md)
 #   make lint   ruff
@@ -9,11 +11,12 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.flexcosim-installed
+EXTRAS ?= test,tools,dask
 BUILD ?= build
 OUT ?= results
 SOURCES := $(shell find fmus orchestrator ssp -name '*.py' -o -name '*.ssd' -o -name '*.ssv' -o -name '*.c' -o -name '*.h' 2>/dev/null)
 
-.PHONY: all env build demo test test-properties bench lint clean
+.PHONY: all env build demo test test-interpreters test-properties bench lint clean
 
 all: build
 
@@ -31,7 +34,7 @@ $(STAMP): pyproject.toml
 	fi
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[test,tools,dask]"
+	$(PY) -m pip install --quiet -e ".[$(EXTRAS)]"
 	@# ecospy installs its ecos program without the execute bit
 	-chmod +x $(VENV)/Scripts/ecos $(VENV)/Scripts/proxyfmu 2>/dev/null
 	touch $(STAMP)
@@ -49,6 +52,33 @@ demo: build
 
 test: build
 	FLEXCOSIM_BUILD_DIR= $(PY) -m pytest -q -ra
+	$(MAKE) --no-print-directory test-interpreters
+
+# The tests whose results are promised bit for bit (goldens, native twins) and the FMUs' own,
+# on each of INTERPRETERS other than $(PYTHON)'s: one venv per interpreter (.venv-3.X, the
+# project with its fmu-tests extra) over the FMUs and archives of $(BUILD), which hold no
+# compiled Python (the pythonfmu FMUs run in the host's interpreter). A missing interpreter is
+# skipped in one line (docs/README.md, "Testing").
+INTERPRETERS ?= 3.10 3.11 3.12 3.13
+INTERPRETER_TESTS ?= tests/test_golden.py tests/test_native_fmus.py tests/test_plant_fmu.py \
+	tests/test_controller_fmu.py tests/test_reference.py tests/test_fmu_conformance.py \
+	tests/test_start_values.py
+
+test-interpreters: build
+	@default=$$($(PY) -c 'import sys; print("%d.%d" % sys.version_info[:2])'); \
+	for version in $(INTERPRETERS); do \
+	  [ "$$version" = "$$default" ] && continue; \
+	  python=; \
+	  for candidate in $$(command -v python$$version) \
+	      $$(ls -d $${PYENV_ROOT:-$$HOME/.pyenv}/versions/$$version.*/bin/python$$version 2>/dev/null | sort -V -r); do \
+	    if "$$candidate" -c 'import sys' >/dev/null 2>&1; then python=$$candidate; break; fi; \
+	  done; \
+	  if [ -z "$$python" ]; then echo "test-interpreters: no python$$version on this machine: skipped"; continue; fi; \
+	  echo "test-interpreters: Python $$version ($$python)"; \
+	  $(MAKE) --no-print-directory env PYTHON=$$python VENV=.venv-$$version EXTRAS=fmu-tests >/dev/null || exit 1; \
+	  FLEXCOSIM_BUILD_DIR=$(abspath $(BUILD)) .venv-$$version/bin/python -m pytest -q -p no:cacheprovider \
+	    $(INTERPRETER_TESTS) || exit 1; \
+	done
 
 # The property-based tests with many more examples than the suite's bounded profile.
 test-properties: build

@@ -1,7 +1,8 @@
 /* FlexibleLinkPlant: the flexible-link manipulator, the operations of
    fmus/plant/flexlink_dynamics.py and of the adapter flexlink_plant_fmu.py in the same order,
-   so that results are bit-identical (docs/model.md). Sums run left to right from 0.0 as
-   Python's sum() does; x ** y is pow(). */
+   so that results are bit-identical (docs/model.md). Sums run left to right from 0.0, as
+   the Python module's explicit loops do (its dot(); not sum(), compensated from Python 3.12);
+   x ** y is pow(). */
 #include <math.h>
 #include <string.h>
 

@@ -104,7 +104,7 @@ def dot(u: list[float], v: list[float]) -> float:
     """sum_i u_i v_i, added left to right from 0.0, as the C twin does (fmus/native/plant.c).
 
     Not ``sum()``: from Python 3.12 it adds floats with compensation, so its last bit depends
-    on the interpreter (docs/model.md, "Order of operations").
+    on the interpreter (docs/model.md#integration-across-a-communication-step).
     """
     total = 0.0
     for ui, vi in zip(u, v):
