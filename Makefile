@@ -62,7 +62,7 @@ test: build
 INTERPRETERS ?= 3.10 3.11 3.12 3.13
 INTERPRETER_TESTS ?= tests/test_golden.py tests/test_native_fmus.py tests/test_plant_fmu.py \
 	tests/test_controller_fmu.py tests/test_reference.py tests/test_fmu_conformance.py \
-	tests/test_start_values.py
+	tests/test_start_values.py tests/test_fmu_messages.py tests/test_order_of_operations.py
 
 test-interpreters: build
 	@default=$$($(PY) -c 'import sys; print("%d.%d" % sys.version_info[:2])'); \
@@ -74,10 +74,12 @@ test-interpreters: build
 	    if "$$candidate" -c 'import sys' >/dev/null 2>&1; then python=$$candidate; break; fi; \
 	  done; \
 	  if [ -z "$$python" ]; then echo "test-interpreters: no python$$version on this machine: skipped"; continue; fi; \
-	  echo "test-interpreters: Python $$version ($$python)"; \
+	  echo "test-interpreters: Python $$version ($$python), venv .venv-$$version"; \
+	  start=$$(date +%s); \
 	  $(MAKE) --no-print-directory env PYTHON=$$python VENV=.venv-$$version EXTRAS=fmu-tests >/dev/null || exit 1; \
 	  FLEXCOSIM_BUILD_DIR=$(abspath $(BUILD)) .venv-$$version/bin/python -m pytest -q -p no:cacheprovider \
 	    $(INTERPRETER_TESTS) || exit 1; \
+	  echo "test-interpreters: Python $$version passed in $$(( $$(date +%s) - start )) s"; \
 	done
 
 # The property-based tests with many more examples than the suite's bounded profile.
