@@ -72,15 +72,20 @@ _libc.free.restype = None
 # whole process: the last one installed. Every instance installs this dispatcher, which hands
 # the text to the instance its componentEnvironment names, and anything else to FMPy's default
 # printer (FMPy's own default callbacks go through the same proxy). docs/hosting.md#misuse-and-errors
-_LOGGING_INSTANCES: weakref.WeakValueDictionary[int, FmuInstance] = weakref.WeakValueDictionary()
+_LOGS: dict[int, list] = {}  # componentEnvironment -> [raw messages, how many more to keep]
 _environment_keys = itertools.count(1)
 
 
 def _dispatch_log(environment: int | None, instance: bytes, status: int, category: bytes,
                   message: bytes) -> None:
-    target = _LOGGING_INSTANCES.get(environment) if environment else None
-    if target is not None:
-        target.receive_log(message)
+    # pythonfmu calls the logger with a Python exception still set (it flushes its log queue
+    # before clearing it), and Python 3.13 fails any call made then ("SystemError: ...
+    # returned a result with an exception set"): operators only for our instances, no call.
+    if environment in _LOGS:
+        record = _LOGS[environment]
+        if record[1] > 0:
+            record[0] += [message]
+            record[1] -= 1
     else:
         printLogMessage(environment, instance, status, category, message)
 
@@ -136,7 +141,7 @@ class FmuInstance:
         self.component = component
         self.md, self.unzip_dir = cache.get(component.fmu)
         self.variables = {v.name: v for v in self.md.modelVariables}
-        self.log: list[str] = []
+        self._raw_log: list[bytes | None] = []
         self.max_log = max_log
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
@@ -157,9 +162,10 @@ class FmuInstance:
 
     # -- logging ---------------------------------------------------------------------------
     def _make_callbacks(self) -> fmi2CallbackFunctions:
-        """The FMU's callbacks: its log messages, formatted, go to ``receive_log``."""
+        """The FMU's callbacks: its log messages, formatted, go to ``log``."""
         key = next(_environment_keys)
-        _LOGGING_INSTANCES[key] = self
+        _LOGS[key] = [self._raw_log, self.max_log]
+        weakref.finalize(self, _LOGS.pop, key, None)
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = _DISPATCH_LOG
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
@@ -170,10 +176,10 @@ class FmuInstance:
             _add_logger_proxy(ctypes.byref(callbacks))
         return callbacks
 
-    def receive_log(self, message: bytes | None) -> None:
-        """Keep one formatted log message of the FMU (up to ``max_log``)."""
-        if len(self.log) < self.max_log:
-            self.log.append(message.decode("utf-8", "replace") if message else "")
+    @property
+    def log(self) -> list[str]:
+        """The FMU's log messages, formatted (up to ``max_log``)."""
+        return [m.decode("utf-8", "replace") if m else "" for m in self._raw_log]
 
     def failure(self, call: str, status: int | None, time: float | None) -> CosimError:
         """The error for a failed call: status and the most telling log message."""
