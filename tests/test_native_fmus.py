@@ -460,6 +460,7 @@ def test_a_c_host_runs_the_native_plant_like_fmpy_runs_the_pythonfmu_one(
 
 def test_libcosim_gives_the_same_results_with_native_and_pythonfmu_fmus(built: Path,
                                                                         native: Path) -> None:
+    pytest.importorskip("libcosimpy")  # in the test extra; not in fmu-tests (other interpreters)
     variables = ["plant.theta", "controller.u", "controller.Omega_hat"]
     name = "example1-atsmc.ssp"
     python = tools.run_libcosim(built / "ssp" / name, 2.0, variables)
