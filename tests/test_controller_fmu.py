@@ -239,6 +239,7 @@ def libcosim_loop(built: Path, law: int, stop: float, h: float = STEP) -> np.nda
     controller and plant FMUs, five connections, law set as an initial value; the rows are
     the last-value observer's values after each step, in jacobi_hand_loop's columns. r comes
     from ReferenceGenerator.fmu (its default is r = sin t, exact: 0 + 1 sin(1 t + 0))."""
+    pytest.importorskip("libcosimpy")  # in the test extra; not in fmu-tests
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver

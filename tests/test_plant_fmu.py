@@ -155,6 +155,7 @@ def test_libcosim_gives_the_fmpy_trajectory(plant_fmu: Path) -> None:
     """libcosim (OSP's C++ master) loads the FMU and, under the same chirp input applied by
     its override manipulator, gives FMPy's trajectory (to 1e-12 rad: same binary, same
     inputs, so only the hosts differ)."""
+    pytest.importorskip("libcosimpy")  # in the test extra; not in fmu-tests
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
