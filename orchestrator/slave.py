@@ -24,8 +24,10 @@ import copy
 import ctypes
 import functools
 import hashlib
+import itertools
 import shutil
 import tempfile
+import weakref
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +39,7 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
     fmi2StepFinishedTYPE,
+    printLogMessage,
 )
 from fmpy.model_description import ModelDescription
 
@@ -66,6 +69,41 @@ _libc.free.restype = None
 
 
 _EXTRACTED: dict[tuple[str, int, int], tuple[ModelDescription, str]] = {}  # this process's
+
+
+# -- log messages ------------------------------------------------------------------------------
+# An FMU's logger message is a printf format with variadic arguments (FMI 2.0, 2.1.5; the
+# native FMUs pass "%s" and the line), which a ctypes callback cannot receive. FMPy's native
+# proxy (fmpy.logging.addLoggerProxy) formats them and calls one Python logger, the same for the
+# whole process: the last one installed. Every instance installs this dispatcher, which hands
+# the text to the instance its componentEnvironment names, and anything else to FMPy's default
+# printer (FMPy's own default callbacks go through the same proxy). docs/hosting.md#misuse-and-errors
+_LOGS: dict[int, list] = {}  # componentEnvironment -> [raw messages, how many more to keep]
+_environment_keys = itertools.count(1)
+
+
+def _dispatch_log(environment: int | None, instance: bytes, status: int, category: bytes,
+                  message: bytes) -> None:
+    # pythonfmu calls the logger with a Python exception still set (it flushes its log queue
+    # before clearing it), and Python 3.13 fails any call made then ("SystemError: ...
+    # returned a result with an exception set"): operators only for our instances, no call.
+    if environment in _LOGS:
+        record = _LOGS[environment]
+        if record[1] > 0:
+            record[0] += [message]
+            record[1] -= 1
+    else:
+        printLogMessage(environment, instance, status, category, message)
+
+
+_DISPATCH_LOG = fmi2CallbackLoggerTYPE(_dispatch_log)
+
+try:
+    from fmpy import logging as _fmpy_logging
+
+    _add_logger_proxy = _fmpy_logging.addLoggerProxy
+except (ImportError, OSError, AttributeError):  # no proxy library: messages unformatted
+    _add_logger_proxy = None
 
 
 class FmuCache:
@@ -170,7 +208,7 @@ class FmuInstance:
         self.component = component
         self.md, self.unzip_dir = cache.get(component.fmu)
         self.variables = {v.name: v for v in self.md.modelVariables}
-        self.log: list[str] = []
+        self._raw_log: list[bytes | None] = []
         self.max_log = max_log
         self.fmu = loaded_slave(self.md, self.unzip_dir, self.name)
         self._functions = self.fmu._functions
@@ -189,18 +227,24 @@ class FmuInstance:
 
     # -- logging ---------------------------------------------------------------------------
     def _make_callbacks(self) -> fmi2CallbackFunctions:
-        def logger(env: Any, instance: bytes, status: int, category: bytes, message: bytes) -> None:
-            text = message.decode("utf-8", "replace") if message else ""
-            if len(self.log) < self.max_log:
-                self.log.append(text)
-
+        """The FMU's callbacks: its log messages, formatted, go to ``log``."""
+        key = next(_environment_keys)
+        _LOGS[key] = [self._raw_log, self.max_log]
+        weakref.finalize(self, _LOGS.pop, key, None)
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.logger = _DISPATCH_LOG
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
         callbacks.stepFinished = fmi2StepFinishedTYPE()
-        callbacks.componentEnvironment = None
+        callbacks.componentEnvironment = key
+        if _add_logger_proxy is not None:
+            _add_logger_proxy(ctypes.byref(callbacks))
         return callbacks
+
+    @property
+    def log(self) -> list[str]:
+        """The FMU's log messages, formatted (up to ``max_log``)."""
+        return [m.decode("utf-8", "replace") if m else "" for m in self._raw_log]
 
     def failure(self, call: str, status: int | None, time: float | None) -> CosimError:
         """The error for a failed call: status and the most telling log message."""
