@@ -191,7 +191,10 @@ def _cmd_robustness(args: argparse.Namespace) -> None:
                               stop_time=args.stop_time, algorithm=args.algorithm,
                               plant=args.plant, controller=args.controller,
                               reference=args.reference, resolution=args.resolution,
-                              options=options, parameters=_overrides(args.set))
+                              options=options, parameters=_overrides(args.set),
+                              combined=args.combined or 0,
+                              combined_axes=args.combined_axes.split(",") if args.combined_axes
+                              else None)
     args.out = args.out or str(Path("results") / "robustness")
     _execute_and_report(args, "robustness", run_robustness, config, write_results,
                         robustness_figures, summary_lines)
@@ -224,7 +227,14 @@ def _add_robustness_parser(sub) -> None:
                               "this fraction over the final window (default 0.05)")
     command.add_argument("--step", type=float, help="macro step [s]; default: the archive's")
     command.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
-    command.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
+    command.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel",
+                         help="coupling scheme of every run (map each scheme in its own --out)")
+    command.add_argument("--combined", type=int, metavar="N",
+                         help="also vary the axes together: every corner of their ranges and N "
+                              "points of a space-filling (Halton) sample; the share bounded per "
+                              "archive in combined-shares.csv")
+    command.add_argument("--combined-axes", metavar="AXIS,AXIS,...",
+                         help="the axes --combined varies together (default: every axis)")
     _add_role_options(command)
     command.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
                          help="override a parameter in every run (repeatable)")
@@ -331,8 +341,9 @@ def _add_paper_parser(sub: argparse._SubParsersAction) -> None:
                        help="use the native (C) FMUs: the archives of BUILD/ssp/native "
                             "(same results, faster)")
     paper.add_argument("--robustness", action="store_true",
-                       help="also map laws 1-4 and the robust variants (about 300 runs of 20 s, "
-                            "resumable) into OUT/robustness, with the boundedness claims")
+                       help="also map laws 1-4 and the robust variants under Gauss-Seidel and "
+                            "Jacobi (about 1,500 runs of 20 s, resumable) into "
+                            "OUT/robustness/<scheme>, with the boundedness claims")
     paper.set_defaults(func=_cmd_paper)
 
 

@@ -3,8 +3,10 @@
 ``flexcosim robustness A.ssp B.ssp --axis plant.m_tip=0:0.2 --scale actuator=plant.tau_min,
 plant.tau_max:0.1:1 --steps 0.001 0.05`` runs every archive (one controller variant each) at
 the points of every axis, the other parameters at the archive's nominal values, then bisects
-the boundary between bounded and diverged on each side of the nominal point to a stated
-resolution. An axis is a parameter (``C.V=LOW:HIGH[:N]``), a factor multiplying the nominal
+every boundary between two neighbouring values of different verdicts to a stated resolution
+and reports every bounded band. The combined mode (``combined`` > 0) then runs the corners of
+several axes at once and a space-filling (Halton) sample of them, and gives the share
+bounded. An axis is a parameter (``C.V=LOW:HIGH[:N]``), a factor multiplying the nominal
 values of several parameters (``NAME=C.V1,C.V2:LOW:HIGH[:N]``), or the macro step
 (``--steps``). Definitions of the verdict and of the measures: docs/robustness.md.
 
@@ -33,12 +35,17 @@ from orchestrator.messages import one_line
 from orchestrator.robustness_axes import (  # noqa: F401 (the map's public API)
     Axis,
     Bracket,
+    at_position,
+    band_text,
+    bands,
     brackets_around,
+    halton,
     narrow,
     parse_axis,
     parse_scale,
     resolved,
     step_axis,
+    verdict_changes,
 )
 from orchestrator.robustness_verdict import (  # noqa: F401 (the map's public API)
     VerdictOptions,
@@ -114,6 +121,8 @@ class RobustnessConfig:
     resolution: float = 0.02
     options: VerdictOptions = field(default_factory=VerdictOptions)
     parameters: dict[str, ParameterValue] = field(default_factory=dict)
+    combined: int = 0                 # space-filling points of the combined mode (0: off)
+    combined_axes: list[str] | None = None   # the axes varied together (default: all)
 
 
 @dataclass
@@ -199,15 +208,21 @@ def _describe_archive(path: Path, config: RobustnessConfig) -> _Archive:
     return _Archive(path.stem, base, nominal, values)
 
 
-def point_spec(archive: _Archive, axis: Axis, value: float) -> RunSpec:
-    """The run of one archive at one value of one axis (the others nominal)."""
-    if axis.kind == "step":
-        return replace(archive.base, step=float(value))
+def point_spec(archive: _Archive, axis: Axis | tuple, value: float | tuple) -> RunSpec:
+    """The run of one archive at one value of one axis (the others nominal), or at one
+    value of each of several axes (tuples: the combined mode)."""
+    axes = axis if isinstance(axis, tuple) else (axis,)
+    values = value if isinstance(value, tuple) else (value,)
+    spec = archive.base
     parameters = dict(archive.base.parameters)
-    for reference in axis.references:
-        parameters[reference] = (float(value) * archive.values[reference] if axis.kind == "scale"
-                                 else float(value))
-    return replace(archive.base, parameters=tuple(sorted(parameters.items())))
+    for one, v in zip(axes, values):
+        if one.kind == "step":
+            spec = replace(spec, step=float(v))
+            continue
+        for reference in one.references:
+            parameters[reference] = (float(v) * archive.values[reference] if one.kind == "scale"
+                                     else float(v))
+    return replace(spec, parameters=tuple(sorted(parameters.items())))
 
 
 @dataclass
@@ -217,6 +232,8 @@ class RobustnessResult:
     config: dict[str, Any]
     runs: list[dict[str, Any]]
     boundaries: list[dict[str, Any]]
+    combined: list[dict[str, Any]] = field(default_factory=list)
+    shares: list[dict[str, Any]] = field(default_factory=list)
     executed: int = 0
     reused: int = 0
     wall_time: float = 0.0
@@ -229,7 +246,8 @@ class RobustnessResult:
 
     def to_json(self) -> dict[str, Any]:
         return jsonable({"config": self.config, "runs": self.runs,
-                         "boundaries": self.boundaries, "executed": self.executed,
+                         "boundaries": self.boundaries, "combined": self.combined,
+                         "shares": self.shares, "executed": self.executed,
                          "reused": self.reused, "wall_time": self.wall_time})
 
 
@@ -265,12 +283,17 @@ class _Runner:
             flags.append(row["verdict"] == "bounded")
         return flags
 
-    def _row(self, archive: _Archive, axis: Axis, value: float, phase: str, spec: RunSpec,
-             record: dict[str, Any]) -> dict[str, Any]:
+    def _row(self, archive: _Archive, axis: Axis | tuple, value: float | tuple, phase: str,
+             spec: RunSpec, record: dict[str, Any]) -> dict[str, Any]:
         window = spec.stop_time - spec.transient
         judged = verdict(record, self.store.signals(spec.key), self.config.options, window)
-        row = {"archive": archive.name, "axis": axis.name, "value": float(value), "phase": phase,
-               "verdict": judged["verdict"]}
+        if isinstance(axis, tuple):  # the combined mode: one column per axis
+            row = {"archive": archive.name, "algorithm": spec.algorithm, "point": phase,
+                   **{a.name: float(v) for a, v in zip(axis, value)}}
+        else:
+            row = {"archive": archive.name, "axis": axis.name, "value": float(value),
+                   "phase": phase}
+        row["verdict"] = judged["verdict"]
         for name in ("rms_e", "max_abs_e_window", "max_abs_tau_applied", "max_abs_u",
                      "max_theta_hat"):
             row[name] = _number(record.get(name))
@@ -334,33 +357,78 @@ def run_robustness(config: RobustnessConfig, out: Path | None = None, executor=N
     points = _grid_points(archives, config.axes)
     Limits().check_runs(len(points), "the grid of the axes")
     Limits().check_steps(point_spec(a, axis, v) for a, axis, v, _ in points)
+    n_combined = len(archives) * (2 ** len(_combined_names(config)) + config.combined
+                                  if config.combined else 0)
     runner.expected = len(points) + sum(2 * _rounds_needed(axis, config.resolution)
-                                        for axis in config.axes) * len(archives)
-    flags = runner.run(points)
-    found: dict[tuple[int, str], dict[str, Any]] = {}
-    for i, archive in enumerate(archives):
-        for axis in config.axes:
-            pairs = [(p[2], f) for p, f in zip(points, flags) if p[0] is archive and p[1] is axis]
-            found[(i, axis.name)] = brackets_around([v for v, _ in pairs], [f for _, f in pairs],
-                                                    archive.nominal[axis.name])
-    brackets = {(i, name, side): (archives[i], _axis(config, name), info[side])
-                for (i, name), info in found.items() for side in ("lower", "upper")
-                if info[side] is not None}
+                                        for axis in config.axes) * len(archives) + n_combined
+    runner.run(points)
+    brackets = {(i, axis.name, j): (archive, axis, bracket)
+                for i, archive in enumerate(archives) for axis in config.axes
+                for j, bracket in enumerate(verdict_changes(*_tested(runner.rows, archive, axis)))}
+    runner.expected = len(points) + n_combined + sum(  # every change of verdict is bisected
+        _rounds_needed(axis, config.resolution) for _, axis, _ in brackets.values())
     _bisect(runner, brackets, config.resolution)
-    boundaries = [_boundary_row(archives[i], _axis(config, name), info, brackets, i, config)
-                  for (i, name), info in found.items()]
+    boundaries = [_boundary_row(archive, axis, *_tested(runner.rows, archive, axis), config)
+                  for archive in archives for axis in config.axes]
+    map_rows = list(runner.rows)
+    combined, shares = _combined(runner, archives, config)
     described = {"archives": [str(p) for p in config.archives],
                  "axes": [{"name": a.name, "kind": a.kind, "references": list(a.references),
                            "low": a.low, "high": a.high, "points": a.points,
                            "geometric": a.geometric} for a in config.axes],
+                 "combined": config.combined, "combined_axes": _combined_names(config),
                  "algorithm": config.algorithm, "resolution": config.resolution,
                  "bound": config.options.bound, "window": config.options.window,
                  "band": config.options.band, "drift": config.options.drift,
                  "parameters": dict(archives[0].base.parameters)}
     if progress is not None:
         progress(1.0)
-    return RobustnessResult(described, runner.rows, boundaries, runner.executed, runner.reused,
-                            wallclock.perf_counter() - start)
+    return RobustnessResult(described, map_rows, boundaries, combined, shares, runner.executed,
+                            runner.reused, wallclock.perf_counter() - start)
+
+
+def _tested(rows: list[dict[str, Any]], archive: _Archive, axis: Axis) -> tuple[list, list]:
+    """(values, bounded flags) of every run of one archive on one axis so far."""
+    mine = [r for r in rows if r.get("axis") == axis.name and r["archive"] == archive.name]
+    return [r["value"] for r in mine], [r["verdict"] == "bounded" for r in mine]
+
+
+def _combined_names(config: RobustnessConfig) -> list[str]:
+    if not config.combined:
+        return []
+    return list(config.combined_axes or [a.name for a in config.axes])
+
+
+def combined_points(axes: list[Axis], count: int) -> list[tuple[str, tuple[float, ...]]]:
+    """(label, values) of the combined mode: every corner of the axes' box, then ``count``
+    points of a Halton sample of it (in log along a log-spaced axis)."""
+    corners = itertools.product(*[(a.low, a.high) for a in axes])
+    points = [(f"corner {i + 1}", tuple(float(v) for v in c)) for i, c in enumerate(corners)]
+    points += [(f"sample {i + 1}", tuple(at_position(a, x) for a, x in zip(axes, p)))
+               for i, p in enumerate(halton(count, len(axes)))]
+    return points
+
+
+def _combined(runner: _Runner, archives: list[_Archive], config: RobustnessConfig
+              ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Run the combined mode; its rows and the share bounded per archive (and scheme)."""
+    names = _combined_names(config)
+    if not names:
+        return [], []
+    axes = tuple(_axis(config, name) for name in names)
+    points = [(archive, axes, values, label) for archive in archives
+              for label, values in combined_points(list(axes), config.combined)]
+    first = len(runner.rows)
+    runner.run(points)
+    rows = runner.rows[first:]
+    shares = []
+    for archive in archives:
+        mine = [r for r in rows if r["archive"] == archive.name]
+        bounded = sum(r["verdict"] == "bounded" for r in mine)
+        shares.append({"archive": archive.name, "algorithm": config.algorithm,
+                       "axes": " x ".join(names), "points": len(mine), "bounded": bounded,
+                       "share": bounded / len(mine) if mine else math.nan})
+    return rows, shares
 
 
 def _check(config: RobustnessConfig) -> None:
@@ -377,6 +445,15 @@ def _check(config: RobustnessConfig) -> None:
     if not 0.0 < config.resolution < 1.0:
         raise SetupError(f"--resolution {config.resolution:g}: must be in (0, 1), a fraction of "
                          "the axis span")
+    if config.combined < 0:
+        raise SetupError(f"--combined {config.combined}: must be >= 0 (points of the sample)")
+    combined = _combined_names(config)
+    unknown = [name for name in combined if name not in names]
+    if unknown:
+        raise SetupError(f"combined axes {', '.join(unknown)}: not axes of the map "
+                         f"(axes: {', '.join(names)})")
+    if combined and len(combined) < 2:
+        raise SetupError(f"--combined {config.combined}: needs two or more axes to vary together")
     stems = [Path(p).stem for p in config.archives]
     if len(set(stems)) != len(stems):
         raise SetupError("two archives have the same name: give each variant its own file name")
@@ -386,23 +463,22 @@ def _axis(config: RobustnessConfig, name: str) -> Axis:
     return next(a for a in config.axes if a.name == name)
 
 
-def _boundary_row(archive: _Archive, axis: Axis, info: dict[str, Any], brackets: dict,
-                  index: int, config: RobustnessConfig) -> dict[str, Any]:
-    """One row of boundaries.csv: the bounded interval around the nominal point."""
-    row: dict[str, Any] = {"archive": archive.name, "axis": axis.name,
-                           "nominal": archive.nominal[axis.name], "tested_low": axis.low,
-                           "tested_high": axis.high,
-                           "nominal_bounded": bool(info["nominal_bounded"])}
-    for side, end in (("lower", "low_end"), ("upper", "high_end")):
-        bracket = brackets.get((index, axis.name, side))
-        if bracket is not None:
-            bracket = bracket[2]
-            row[f"{side}_bounded"], row[f"{side}_diverged"] = bracket.bounded, bracket.diverged
-            row[side] = axis.midpoint(bracket.bounded, bracket.diverged)
-        else:  # bounded to the end of the tested range (or nothing bounded at all)
-            row[f"{side}_bounded"], row[f"{side}_diverged"] = info[end], None
-            row[side] = info[end]
-    row["islands"] = info["islands"]
+def _boundary_row(archive: _Archive, axis: Axis, values: list[float], bounded: list[bool],
+                  config: RobustnessConfig) -> dict[str, Any]:
+    """One row of boundaries.csv: the bounded band that contains the nominal point (its ends
+    and brackets), how many other bounded bands there are (``islands``) and all of them."""
+    nominal = archive.nominal[axis.name]
+    found = bands(axis, values, bounded)
+    row: dict[str, Any] = {"archive": archive.name, "axis": axis.name, "nominal": nominal,
+                           "tested_low": axis.low, "tested_high": axis.high,
+                           "log_spaced": axis.geometric, "algorithm": config.algorithm}
+    home = next((b for b in found if b["lower_bounded"] <= nominal <= b["upper_bounded"]), None)
+    row["nominal_bounded"] = home is not None
+    for side in ("lower", "upper"):
+        for key in (side, f"{side}_bounded", f"{side}_diverged"):
+            row[key] = home[key] if home is not None else None
+    row["islands"] = len(found) - (1 if home is not None else 0)
+    row["bands"] = "; ".join(band_text(b) for b in found) or "none"
     row["resolution"] = config.resolution
     return row
 
@@ -413,6 +489,9 @@ def write_results(result: RobustnessResult, out: Path) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     paths = [write_table(result.runs, out / "robustness.csv"),
              write_table(result.boundaries, out / "boundaries.csv")]
+    if result.combined:
+        paths += [write_table(result.combined, out / "combined.csv"),
+                  write_table(result.shares, out / "combined-shares.csv")]
     return [*paths, write_json(result.to_json(), out / "robustness.json")]
 
 
@@ -430,9 +509,12 @@ def _interval_text(row: dict[str, Any]) -> str:
 
 def summary_lines(result: RobustnessResult) -> list[str]:
     """A line per archive and axis, then the counts."""
-    lines = [f"{row['archive']}, {row['axis']}: {_interval_text(row)}"
-             + (f", {row['islands']} bounded point(s) beyond" if row["islands"] else "")
+    lines = [f"{row['archive']}, {row['axis']}{' (log)' if row['log_spaced'] else ''}: "
+             f"{_interval_text(row)}"
+             + (f"; every bounded band: {row['bands']}" if row["islands"] else "")
              for row in result.boundaries]
+    lines += [f"{share['archive']} ({share['algorithm']}), {share['axes']} together: "
+              f"{share['bounded']} of {share['points']} points bounded" for share in result.shares]
     diverged = sum(r["verdict"] == "diverged" for r in result.runs)
     drifting = sum(bool(r["gain_drift"]) for r in result.runs)
     lines.append(f"{len(result.runs)} runs ({diverged} diverged, {drifting} with a drifting "

@@ -8,6 +8,7 @@ narrowed by bisection to a resolution stated as a fraction of the axis span
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, replace
 from typing import Any
@@ -172,3 +173,76 @@ def brackets_around(values: list[float], bounded: list[bool], nominal: float) ->
     return out
 
 
+
+
+def verdict_changes(values: list[float], bounded: list[bool]) -> list[Bracket]:
+    """A bracket between every two neighbouring values whose verdicts differ: each is
+    bisected, so no band between two grid points of different verdicts is missed."""
+    pairs = sorted(zip(values, bounded))
+    return [Bracket(a if ok_a else b, b if ok_a else a)
+            for (a, ok_a), (b, ok_b) in itertools.pairwise(pairs) if ok_a != ok_b]
+
+
+def bands(axis: Axis, values: list[float], bounded: list[bool]) -> list[dict[str, Any]]:
+    """Every bounded band of the tested values (grid and bisection points), low to high.
+
+    A band is a maximal run of bounded neighbours; each end is the middle of the bracket to
+    the diverged neighbour (``*_diverged`` its value), or the last tested value when the band
+    reaches the end of the tested range (``*_diverged`` None)."""
+    pairs = sorted(zip(values, bounded))
+    found: list[dict[str, Any]] = []
+    start = None
+    for i, (_, ok) in enumerate(pairs):
+        if ok and start is None:
+            start = i
+        if ok and (i == len(pairs) - 1 or not pairs[i + 1][1]):
+            found.append(_band(axis, pairs, start, i))
+            start = None
+    return found
+
+
+def _band(axis: Axis, pairs: list[tuple[float, bool]], first: int, last: int) -> dict[str, Any]:
+    band: dict[str, Any] = {}
+    for side, index, neighbour in (("lower", first, first - 1), ("upper", last, last + 1)):
+        inside = pairs[index][0]
+        outside = pairs[neighbour][0] if 0 <= neighbour < len(pairs) else None
+        band[f"{side}_bounded"], band[f"{side}_diverged"] = inside, outside
+        band[side] = inside if outside is None else axis.midpoint(inside, outside)
+    return band
+
+
+def band_text(band: dict[str, Any], digits: int = 3) -> str:
+    """[lower, upper], "(end)" after an end bounded up to the end of the tested range."""
+    ends = [f"{band[side]:.{digits}g}" + (" (end)" if band[f"{side}_diverged"] is None else "")
+            for side in ("lower", "upper")]
+    return f"[{ends[0]}, {ends[1]}]"
+
+
+def halton(count: int, dimensions: int) -> list[list[float]]:
+    """The first ``count`` points of the Halton sequence in [0, 1)^dimensions (bases 2, 3, 5,
+    ...): a deterministic space-filling sample (J. H. Halton, Numer. Math. 2, 1960)."""
+    primes: list[int] = []
+    candidate = 2
+    while len(primes) < dimensions:
+        if all(candidate % p for p in primes):
+            primes.append(candidate)
+        candidate += 1
+    points = []
+    for index in range(1, count + 1):
+        point = []
+        for base in primes:
+            f, value, i = 1.0, 0.0, index
+            while i > 0:
+                f /= base
+                value += f * (i % base)
+                i //= base
+            point.append(value)
+        points.append(point)
+    return points
+
+
+def at_position(axis: Axis, position: float) -> float:
+    """The value at a position in [0, 1] along the axis (in log when log-spaced)."""
+    if axis.geometric:
+        return float(axis.low * (axis.high / axis.low) ** position)
+    return float(axis.low + position * (axis.high - axis.low))

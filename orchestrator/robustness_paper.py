@@ -2,9 +2,11 @@
 
 Theorem 1 of the paper claims every closed-loop signal bounded under parametric uncertainty,
 disturbances and unknown input saturation. :func:`robustness_section` maps one example over
-the axes of :data:`PAPER_AXES`, one at a time around the example's nominal point, writes the
-maps (orchestrator.robustness, figures of orchestrator.robustness_plot) into ``out`` and
-returns the rows the claims table gains, each with the measured boundary (docs/robustness.md).
+the axes of :data:`PAPER_AXES`, one at a time around the example's nominal point, and over
+:data:`PAPER_COMBINED` together, under each coupling scheme of :data:`PAPER_ALGORITHMS`; it
+writes the maps (orchestrator.robustness, figures of orchestrator.robustness_plot) into
+``out/<scheme>`` and returns the rows the claims table gains, each with the measured
+boundaries (docs/robustness.md).
 """
 
 from __future__ import annotations
@@ -34,7 +36,14 @@ PAPER_AXES = (
     ("axis", "reference.amplitude=0.1:1.5:5"),
     ("axis", "reference.omega=0.5:4:5"),
     ("axis", "plant.theta0=-3:5:5"),
+    ("axis", "controller.x1_hat0_error=-1:1:5"),
 )
+
+#: The coupling schemes mapped: our master's default and the scheme of every other host.
+PAPER_ALGORITHMS = ("gauss-seidel", "jacobi")
+
+#: The combined mode: these axes together, at their corners and at this many Halton points.
+PAPER_COMBINED = (("plant.m_tip", "actuator", "step"), 12)
 
 #: Archive names of the maps, in the order of the figures' lines.
 PAPER_VARIANTS = ("atsmc", "cf-atsmc", "astsmc", "ladrc", "atsmc-robust", "cf-atsmc-robust")
@@ -54,15 +63,19 @@ def robustness_section(example: int, build: Path, out: Path, executor=None,
                        workers: int | None = None,
                        progress: Callable[[float], None] | None = None,
                        native: bool = False, stop_time: float | None = None,
-                       resolution: float = PAPER_RESOLUTION) -> tuple[list[Path], Any]:
-    """Map example ``example`` for every variant into ``out`` (resumable from its runs.jsonl).
+                       resolution: float = PAPER_RESOLUTION,
+                       algorithms: tuple[str, ...] = PAPER_ALGORITHMS,
+                       combined: int = PAPER_COMBINED[1]) -> tuple[list[Path], Any]:
+    """Map example ``example`` for every variant and scheme into ``out``/<scheme> (resumable
+    from its runs.jsonl), the summary into ``out``/robustness.md.
 
     ``native``: the archives of BUILD/ssp/native (the compiled FMUs, same results);
-    ``stop_time``: default the archives'. Returns (written paths, the
-    orchestrator.paper.RobustnessRows of the claims table: Claim rows for Theorem 1's
-    boundedness, robustness to unknown saturation and to parametric uncertainty, and every
-    law's bounded intervals).
+    ``stop_time``: default the archives'; ``combined``: Halton points of the combined mode
+    (0: off). Returns (written paths, the orchestrator.paper.RobustnessRows of the claims
+    table: Claim rows for Theorem 1's boundedness, robustness to unknown saturation and to
+    parametric uncertainty per scheme, and every law's bounded intervals per scheme).
     """
+    from orchestrator.paper import RobustnessRows
     from orchestrator.robustness_plot import robustness_figures
 
     folder = build / "ssp" / "native" if native else build / "ssp"
@@ -70,16 +83,31 @@ def robustness_section(example: int, build: Path, out: Path, executor=None,
     missing = [str(p) for p in archives if not p.exists()]
     if missing:
         raise FileNotFoundError(f"{missing[0]}: run `flexcosim build` first")
-    from orchestrator.paper import RobustnessRows
+    paths: list[Path] = []
+    results: dict[str, RobustnessResult] = {}
+    for index, algorithm in enumerate(algorithms):
+        def part(fraction: float, index: int = index) -> None:
+            if progress is not None:
+                progress((index + fraction) / len(algorithms))
 
-    config = RobustnessConfig(archives, paper_axes(), stop_time=stop_time, resolution=resolution)
-    result = run_robustness(config, out=out, executor=executor, workers=workers,
-                            progress=progress)
-    claims = robustness_claims(result, example)
-    paths = write_results(result, out) + robustness_figures(result, out)
-    rows = RobustnessRows(claims, [a["name"] for a in result.config["axes"]],
-                          law_intervals(result, example))
-    return [*paths, write_summary(result, claims, example, out / "robustness.md")], rows
+        config = RobustnessConfig(archives, paper_axes(), stop_time=stop_time,
+                                  resolution=resolution, algorithm=algorithm,
+                                  combined=combined,
+                                  combined_axes=list(PAPER_COMBINED[0]) if combined else None)
+        result = run_robustness(config, out=out / algorithm, executor=executor,
+                                workers=workers, progress=part)
+        results[algorithm] = result
+        paths += write_results(result, out / algorithm) + robustness_figures(result, out / algorithm)
+    claims = [claim for algorithm, result in results.items()
+              for claim in robustness_claims(result, example, algorithm)]
+    axes, intervals = [], {}
+    for algorithm, result in results.items():
+        label = "" if algorithm == algorithms[0] else f" ({algorithm})"
+        axes += [a["name"] + label for a in result.config["axes"]]
+        for suffix, cells in law_intervals(result, example).items():
+            intervals.setdefault(suffix, {}).update({k + label: v for k, v in cells.items()})
+    rows = RobustnessRows(claims, axes, intervals)
+    return [*paths, write_summary(results, claims, example, out / "robustness.md")], rows
 
 
 def law_intervals(result: RobustnessResult, example: int) -> dict[str, dict[str, str]]:
@@ -90,26 +118,40 @@ def law_intervals(result: RobustnessResult, example: int) -> dict[str, dict[str,
                                            for axis in result.config["axes"]} for archive in archives}
 
 
-def write_summary(result: RobustnessResult, claims: list, example: int, path: Path) -> Path:
-    """robustness.md: the claims rows and the bounded interval of every archive and axis."""
+def write_summary(results: dict[str, RobustnessResult], claims: list, example: int,
+                  path: Path) -> Path:
+    """robustness.md: per scheme, every archive's bounded bands per axis and the combined
+    shares; then the claims rows."""
     from orchestrator.files import write_atomically
 
+    first = next(iter(results.values()))
     lines = [f"# Example {example}: robustness maps", "",
-             "Bounded interval around the nominal point per archive and axis (docs/robustness.md"
-             "#verdicts; boundaries to "
-             f"{100 * result.config['resolution']:g} % of each axis span).", "",
-             *boundaries_table(result), "", "## The paper's boundedness claims, measured", "",
-             "| claim | holds here | evidence |", "|---|---|---|",
-             *[f"| {c.claim} | {'yes' if c.holds else 'no'} | {c.evidence} |" for c in claims]]
+             "Bounded interval around the nominal point per archive and axis, and every other "
+             "bounded band after `+` (docs/robustness.md#verdicts; boundaries to "
+             f"{100 * first.config['resolution']:g} % of each axis span, of its log span on "
+             "an axis marked (log)).", ""]
+    for algorithm, result in results.items():
+        lines += [f"## {algorithm}", "", *boundaries_table(result), ""]
+        if result.shares:
+            lines += [f"Combined ({result.shares[0]['axes']}: corners and a Halton sample):", "",
+                      "| archive | bounded | points |", "|---|---|---|",
+                      *[f"| {share['archive']} | {share['bounded']} | {share['points']} |"
+                        for share in result.shares], ""]
+    lines += ["## The paper's boundedness claims, measured", "",
+              "| claim | holds here | evidence |", "|---|---|---|",
+              *[f"| {c.claim} | {'yes' if c.holds else 'no'} | {c.evidence} |" for c in claims]]
     return write_atomically(path, ("\n".join(lines) + "\n").encode("utf-8"))
 
 
 def _interval(row: dict[str, Any]) -> str:
+    """The band around the nominal point, then every other bounded band after " + "."""
+    others = [band for band in row["bands"].split("; ") if band != "none"]
     if not row["nominal_bounded"]:
-        return "diverged at nominal"
+        return "diverged at nominal" + "".join(f" + {band}" for band in others)
     ends = [f"{row[side]:.3g}" + ("" if row[f"{side}_diverged"] is not None else " (end)")
             for side in ("lower", "upper")]
-    return f"[{ends[0]}, {ends[1]}]"
+    home = f"[{ends[0]}, {ends[1]}]"
+    return home + "".join(f" + {band}" for band in others if band != home)
 
 
 def _whole(row: dict[str, Any]) -> bool:
@@ -119,6 +161,7 @@ def _whole(row: dict[str, Any]) -> bool:
 
 
 def _evidence(result: RobustnessResult, example: int, axes: list[str]) -> str:
+    """Each paper law's bands on the axes."""
     parts = []
     for law in ("atsmc", "cf-atsmc"):
         archive = f"example{example}-{law}"
@@ -127,8 +170,10 @@ def _evidence(result: RobustnessResult, example: int, axes: list[str]) -> str:
     return " / ".join(parts)
 
 
-def robustness_claims(result: RobustnessResult, example: int) -> list:
-    """The claims table's rows for Theorem 1, measured on the paper variants (laws 1, 2)."""
+def robustness_claims(result: RobustnessResult, example: int,
+                      algorithm: str = "gauss-seidel") -> list:
+    """The claims table's rows for Theorem 1, measured on the paper variants (laws 1, 2)
+    under one coupling scheme."""
     from orchestrator.paper import Claim
 
     def holds(axes: list[str]) -> bool:
@@ -138,21 +183,23 @@ def robustness_claims(result: RobustnessResult, example: int) -> list:
     every = [a["name"] for a in result.config["axes"]]
     saturation = ["actuator"]
     parametric = ["plant.m_tip", "disturbance"]
+    scheme = f" ({algorithm})"
     return [
-        Claim("Theorem 1: all closed-loop signals stay bounded (laws 1 and 2, every axis)",
+        Claim("Theorem 1: all closed-loop signals stay bounded (laws 1 and 2, every axis)" + scheme,
               holds(every), _evidence(result, example, every)),
-        Claim("robust to the unknown input saturation (actuator bounds scaled 0.1-1)",
+        Claim("robust to the unknown input saturation (actuator bounds scaled 0.1-1)" + scheme,
               holds(saturation), _evidence(result, example, saturation)),
-        Claim("robust to parametric uncertainty (tip payload 0-0.2 kg, disturbance 1-300 x)",
-              holds(parametric), _evidence(result, example, parametric)),
+        Claim("robust to parametric uncertainty (tip payload 0-0.2 kg, disturbance 1-300 x)"
+              + scheme, holds(parametric), _evidence(result, example, parametric)),
     ]
 
 
 def boundaries_table(result: RobustnessResult) -> list[str]:
     """Markdown lines: bounded interval of every archive (rows) on every axis (columns)."""
     axes = [a["name"] for a in result.config["axes"]]
+    heads = [a["name"] + (" (log)" if a.get("geometric") else "") for a in result.config["axes"]]
     archives = list(dict.fromkeys(r["archive"] for r in result.boundaries))
-    lines = ["| archive | " + " | ".join(axes) + " |", "|---|" + "---|" * len(axes)]
+    lines = ["| archive | " + " | ".join(heads) + " |", "|---|" + "---|" * len(axes)]
     for archive in archives:
         cells = [_interval(result.boundary(archive, axis)) for axis in axes]
         lines.append(f"| {archive} | " + " | ".join(cells) + " |")

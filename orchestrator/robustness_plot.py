@@ -1,8 +1,8 @@
 """Figures of robustness maps (matplotlib, imported only here).
 
-Per axis: RMS e against the value, one line per archive, the diverged region of each archive
+Per axis: RMS e against the value, one line per archive, everything outside its bounded bands
 shaded in its colour and its diverged runs marked at the top. One chart of every archive's
-bounded interval per axis. See docs/robustness.md.
+bounded bands per axis (log-spaced axes on a log scale). See docs/robustness.md.
 """
 
 from __future__ import annotations
@@ -14,6 +14,15 @@ from typing import Any
 
 def _figure_name(axis: str) -> str:
     return "robustness-" + "".join(c if c.isalnum() else "-" for c in axis) + ".png"
+
+
+def archive_bands(result, archive: str, axis: dict[str, Any]) -> list[dict[str, Any]]:
+    """Every bounded band of an archive on an axis, from its runs (robustness_axes.bands)."""
+    from orchestrator.robustness_axes import Axis, bands
+
+    line = Axis(axis["name"], axis.get("kind", "parameter"), (), axis["low"], axis["high"])
+    rows = [r for r in result.runs if r["archive"] == archive and r["axis"] == axis["name"]]
+    return bands(line, [r["value"] for r in rows], [r["verdict"] == "bounded" for r in rows])
 
 
 def _finite(value: Any) -> bool:
@@ -43,15 +52,15 @@ def axis_figure(result, axis: dict[str, Any], path: Path) -> Path:
         plot.plot([r["value"] for r in rows], shown, "o-", ms=3, color=colour, label=archive)
         bad = [r["value"] for r in rows if r["verdict"] == "diverged"]
         plot.plot(bad, [ceiling] * len(bad), "x", color=colour, ms=6)
-        boundary = result.boundary(archive, axis["name"])
-        _shade(plot, boundary, axis, colour)
+        _shade(plot, archive_bands(result, archive, axis), axis, colour)
     if axis["geometric"]:
         plot.set_xscale("log")
     plot.set_yscale("log")
     plot.set_xlabel(axis["name"] + (" (factor)" if axis["kind"] == "scale" else
                                     " [s]" if axis["kind"] == "step" else ""))
     plot.set_ylabel("RMS e over the final window [rad]")
-    plot.set_title(f"{axis['name']}: x = diverged, shaded = beyond the boundary")
+    plot.set_title(f"{axis['name']}{' (log)' if axis['geometric'] else ''}: x = diverged, "
+                   "shaded = outside the bounded bands", fontsize=9)
     plot.grid(True, which="both", alpha=0.3)
     plot.legend(fontsize=8)
     figure.tight_layout()
@@ -60,15 +69,15 @@ def axis_figure(result, axis: dict[str, Any], path: Path) -> Path:
     return path
 
 
-def _shade(plot, boundary: dict[str, Any], axis: dict[str, Any], colour: str) -> None:
-    """Shade the tested range outside an archive's bounded interval."""
-    if not boundary["nominal_bounded"]:
-        plot.axvspan(axis["low"], axis["high"], color=colour, alpha=0.08)
-        return
-    if boundary["lower_diverged"] is not None:
-        plot.axvspan(axis["low"], boundary["lower"], color=colour, alpha=0.08)
-    if boundary["upper_diverged"] is not None:
-        plot.axvspan(boundary["upper"], axis["high"], color=colour, alpha=0.08)
+def _shade(plot, found: list[dict[str, Any]], axis: dict[str, Any], colour: str) -> None:
+    """Shade the tested range outside an archive's bounded bands."""
+    edges = [axis["low"]]
+    for band in found:
+        edges += [band["lower"], band["upper"]]
+    edges.append(axis["high"])
+    for start, end in zip(edges[::2], edges[1::2]):
+        if end > start:
+            plot.axvspan(start, end, color=colour, alpha=0.08)
 
 
 def interval_figure(result, path: Path) -> Path:
@@ -85,8 +94,8 @@ def interval_figure(result, path: Path) -> Path:
     for plot, axis in zip(plots[:, 0], axes):
         for row_index, archive in enumerate(archives):
             row = result.boundary(archive, axis["name"])
-            if row["nominal_bounded"]:
-                plot.plot([row["lower"], row["upper"]], [row_index, row_index], lw=5,
+            for band in archive_bands(result, archive, axis):
+                plot.plot([band["lower"], band["upper"]], [row_index, row_index], lw=5,
                           color="tab:green", solid_capstyle="butt")
             plot.plot([row["nominal"]], [row_index], "k|", ms=10)
         plot.set_xlim(axis["low"], axis["high"])
@@ -94,7 +103,8 @@ def interval_figure(result, path: Path) -> Path:
             plot.set_xscale("log")
         plot.set_yticks(range(len(archives)), archives, fontsize=7)
         plot.set_ylim(-0.6, len(archives) - 0.4)
-        plot.set_title(f"{axis['name']}: bounded interval (green), nominal (|)", fontsize=8)
+        plot.set_title(f"{axis['name']}{' (log)' if axis['geometric'] else ''}: bounded bands "
+                       "(green), nominal (|)", fontsize=8)
         plot.tick_params(axis="x", which="both", labelsize=7)
     figure.tight_layout()
     figure.savefig(path, dpi=110)

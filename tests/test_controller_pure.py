@@ -237,7 +237,8 @@ def test_state_round_trip_is_bit_exact(law: int, observer: int, discretization: 
     _drive(b, 0, 17)                      # some other history, then restore
     b.set_state(saved)
     assert _drive(b, 300, 600) == expected
-    assert set(saved) == set(laws.OBSERVER_STATE_KEYS) | set(laws.LAWS[law - 1].law_class.STATE_KEYS)
+    assert set(saved) == (set(laws.OBSERVER_STATE_KEYS) | set(laws.LAWS[law - 1].law_class.STATE_KEYS)
+                          | set(laws.SAFEGUARD_STATE_KEYS))
 
 
 def test_output_is_pure() -> None:

@@ -63,12 +63,17 @@ def test_native_archive_gives_the_pythonfmu_results_bit_for_bit(built: Path, nat
 def test_native_safeguards_give_the_pythonfmu_results_bit_for_bit(built: Path, native: Path,
                                                                   tmp_path: Path, name: str) -> None:
     """The robust archives where their safeguards act (a payload and a 0.2 x actuator: the
-    torque saturates, anti-windup and projection engage), 10 s: byte-identical CSVs."""
-    options = ("--stop-time", "10", "--set", "plant.m_tip=0.05", "--set", "plant.tau_max=0.4",
+    torque saturates, anti-windup and projection engage), 5 s under each scheme (Jacobi: the
+    torque paired one step late, the outputs predicted, an initial observer error restarted):
+    byte-identical CSVs."""
+    options = ("--stop-time", "5", "--set", "plant.m_tip=0.05", "--set", "plant.tau_max=0.4",
                "--set", "plant.tau_min=-0.5")
-    python = _run_master(built / "ssp" / name, tmp_path / "python.csv", *options)
-    compiled = _run_master(built / "ssp" / "native" / name, tmp_path / "native.csv", *options)
-    assert compiled == python, f"{name}: the native results differ"
+    for algorithm, more in (("gauss-seidel", ()), ("jacobi", ("--set", "controller.x1_hat0_error=1"))):
+        python = _run_master(built / "ssp" / name, tmp_path / "python.csv", *options,
+                             "--algorithm", algorithm, *more)
+        compiled = _run_master(built / "ssp" / "native" / name, tmp_path / "native.csv", *options,
+                               "--algorithm", algorithm, *more)
+        assert compiled == python, f"{name} ({algorithm}): the native results differ"
 
 
 def test_native_multirate_run_is_bit_identical(built: Path, native: Path, tmp_path: Path) -> None:
@@ -252,6 +257,42 @@ def test_controller_equals_the_pythonfmu_controller_for_every_observer(built: Pa
                                               start_values=values), 200, 2e-3)
                     for folder in (native, built / "fmus")]
             assert runs[0] == runs[1], values
+
+
+def _jacobi_controller_run(driven: DrivenFmu, steps: int, h: float) -> list[list[float]]:
+    """The exchange of a Jacobi host: the outputs read with the last step's inputs still set,
+    then the new inputs, the measured torque the previous command clipped to +-0.3 N.m (a
+    saturating actuator, one step late), then a step; the hub starts 1 rad away from y = 0."""
+    rows = []
+    vr_in = [driven.vr[n] for n in CONTROLLER_INPUTS]
+    command = 0.0
+    for k in range(steps):
+        t = k * h
+        r = np.sin(t)
+        y = 1.0 - t + 0.9 * r + 1e-3 * np.sin(40.0 * t) if k else 0.0
+        outputs = driven.get_many(CONTROLLER_OUTPUTS)
+        rows.append(outputs)
+        tau = max(-0.3, min(0.3, command))
+        driven.fmu.setReal(vr_in, [y, r, np.cos(t), -r, tau])
+        command = outputs[0]
+        driven.step(t, h)
+    return rows
+
+
+@pytest.mark.parametrize("law", [1, 2])
+def test_controller_pairing_and_prediction_equal_the_pythonfmu_ones(built: Path, native: Path,
+                                                                    law: int) -> None:
+    """The measured-torque safeguards under a Jacobi exchange (pairing one step late, the
+    observer's step redone, predicted outputs, anti-windup, a restart after a first y = 0, an
+    initial observer error): bit for bit."""
+    values = {"law": law, "use_measured_torque": True, "anti_windup": True,
+              "predict_held_inputs": True, "restart_innovation": 0.25, "x1_hat0_error": 0.1,
+              "theta_hat_max": 20.0}
+    runs = [_jacobi_controller_run(DrivenFmu(folder / "NesoAtsmcController.fmu",
+                                             start_values=values), 300, 1e-3)
+            for folder in (native, built / "fmus")]
+    assert runs[0] == runs[1]
+    assert len({row[0] for row in runs[0]}) > 100
 
 
 @pytest.mark.parametrize("law", [1, 2, 3, 5])

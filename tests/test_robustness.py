@@ -15,7 +15,11 @@ from orchestrator.robustness import (
     Bracket,
     RobustnessConfig,
     VerdictOptions,
+    band_text,
+    bands,
     brackets_around,
+    combined_points,
+    halton,
     narrow,
     parse_axis,
     parse_scale,
@@ -26,6 +30,7 @@ from orchestrator.robustness import (
     suffix_max,
     trend,
     verdict,
+    verdict_changes,
     write_results,
 )
 from orchestrator.runs import SetupError as StudyError
@@ -74,6 +79,32 @@ def test_brackets_around_the_nominal_point() -> None:
     open_ended = brackets_around(values[:3], [True] * 3, nominal=0.0)
     assert open_ended["lower"] is None and open_ended["upper"] is None
     assert brackets_around(values, [False] * 6, nominal=2.0)["nominal_bounded"] is False
+
+
+def test_every_change_of_verdict_is_bracketed_and_every_band_reported() -> None:
+    """Not only the first change from the nominal point: a bounded band beyond a diverged
+    value is bisected on both sides and reported with its ends (the middles of the brackets)."""
+    axis = Axis("x", "parameter", ("c.x",), 0.0, 5.0)
+    values = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+    bounded = [False, True, True, False, True, False]
+    assert verdict_changes(values, bounded) == [Bracket(1.0, 0.0), Bracket(2.0, 3.0),
+                                                Bracket(4.0, 3.0), Bracket(4.0, 5.0)]
+    found = bands(axis, values, bounded)
+    assert [(b["lower"], b["upper"]) for b in found] == [(0.5, 2.5), (3.5, 4.5)]
+    assert [band_text(b) for b in bands(axis, values[1:3], [True, True])] == ["[1 (end), 2 (end)]"]
+
+
+def test_the_combined_mode_takes_the_corners_and_a_halton_sample() -> None:
+    """Halton's first points in bases 2 and 3 (1/2, 1/3), (1/4, 2/3), (3/4, 1/9); on a
+    log-spaced axis the sample is spread in log."""
+    assert np.allclose(halton(3, 2), [[0.5, 1 / 3], [0.25, 2 / 3], [0.75, 1 / 9]])
+    payload = parse_axis("plant.m_tip=0:0.2")
+    disturbance = parse_scale("disturbance=plant.d_cos,plant.d_sin:1:100")
+    points = combined_points([payload, disturbance], 2)
+    assert [label for label, _ in points] == ["corner 1", "corner 2", "corner 3", "corner 4",
+                                              "sample 1", "sample 2"]
+    assert points[3][1] == (0.2, 100.0)
+    assert points[4][1] == pytest.approx((0.1, 100.0 ** (1 / 3)))
 
 
 def test_bisection_converges_to_a_known_boundary() -> None:
@@ -222,7 +253,8 @@ def _boundary(archive: str, axis: str, upper_diverged: float | None) -> dict:
             "tested_high": 2.0, "nominal_bounded": True, "lower": 0.1, "lower_bounded": 0.1,
             "lower_diverged": None, "upper": 1.5 if upper_diverged else 2.0,
             "upper_bounded": 1.4 if upper_diverged else 2.0, "upper_diverged": upper_diverged,
-            "islands": 0, "resolution": 0.05}
+            "islands": 0, "resolution": 0.05, "log_spaced": False,
+            "bands": "[0.1 (end), 1.5]" if upper_diverged else "[0.1 (end), 2 (end)]"}
 
 
 def test_the_claims_rows_state_the_measured_boundaries(tmp_path: Path) -> None:
@@ -233,12 +265,13 @@ def test_the_claims_rows_state_the_measured_boundaries(tmp_path: Path) -> None:
     rows = [_boundary(f"example1-{law}", axis, 1.6 if (law, axis) == ("atsmc", "plant.m_tip") else None)
             for law in ("atsmc", "cf-atsmc") for axis in axes]
     result = RobustnessResult({"axes": [{"name": a} for a in axes], "resolution": 0.05}, [], rows)
-    boundedness, saturation, parametric = robustness_claims(result, 1)
+    boundedness, saturation, parametric = robustness_claims(result, 1, "gauss-seidel")
     assert not boundedness.holds and saturation.holds and not parametric.holds
     assert "law 1: plant.m_tip [0.1 (end), 1.5]" in parametric.evidence
     assert boundaries_table(result)[2] == ("| example1-atsmc | [0.1 (end), 1.5] | [0.1 (end), 2 (end)] "
                                            "| [0.1 (end), 2 (end)] |")
-    text = write_summary(result, [boundedness, saturation, parametric], 1, tmp_path / "r.md").read_text()
+    text = write_summary({"gauss-seidel": result}, [boundedness, saturation, parametric], 1,
+                         tmp_path / "r.md").read_text()
     assert boundaries_table(result)[2] in text and "| no |" in text and "| yes |" in text
 
 

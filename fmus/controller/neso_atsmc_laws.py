@@ -14,6 +14,7 @@ import math
 import flexcosim_parameters as declared
 import neso_control_laws
 import neso_observer
+import torque_pairing
 from flexcosim_parameters import CrossRule, Parameter, enumeration, nonnegative, positive
 
 LAWS = neso_control_laws.LAWS
@@ -130,6 +131,19 @@ PARAMETERS: tuple[Parameter, ...] = (
                 "l1_relay_eps (0: off, eq. 17) [unit: rad for e1, rad/s for e2]"),
     nonnegative("l1_sign_layer", 0.0, "rad",
                 "Law 1: boundary layer of sgn s: sat(s / l1_sign_layer) (0: off, eq. 17)"),
+    Parameter("restart_innovation", 0.0, "rad",
+              "All laws: when the observer's innovation |y - x1_hat| exceeds this, the observer "
+              "and the law start again from that y, as at the first step (a host that fed the "
+              "first inputs as zeros; 0: off)", minimum=0.0, maximum=1e3),
+    Parameter("predict_held_inputs", False, "",
+              "Laws 1-5: outputs read while the inputs are still those of the last doStep (a "
+              "Jacobi host reads before it sets the new ones) are computed at the new time, "
+              "from the observer's prediction and the reference extrapolated across the step",
+              type="Boolean", rule="predict_held_inputs must be 0 or 1 (false or true)"),
+    Parameter("x1_hat0_error", 0.0, "rad",
+              "Initial observer error: the observer starts at x1_hat = y - x1_hat0_error "
+              "(0: from the measured y; an axis of the robustness maps)",
+              minimum=-1e3, maximum=1e3),
 )
 
 #: Conditions on several parameters.
@@ -145,6 +159,12 @@ DEFAULTS: dict[str, float] = declared.defaults(PARAMETERS)
 #: The observer's part of get_state(); the selected law's STATE_KEYS follow.
 OBSERVER_STATE_KEYS: tuple[str, ...] = ("x1_hat", "x2_hat", "Omega_hat", "obs_h_last")
 
+#: The measured-torque safeguards' part: the pairing (torque_pairing) and the observer's
+#: last step, kept to redo it once its torque is known (docs/robustness.md#pairing-the-measured-torque).
+BACKUP_STATE_KEYS: tuple[str, ...] = (
+    "back_valid", "back_x1", "back_x2", "back_x3", "back_h_last", "back_y", "back_h")
+SAFEGUARD_STATE_KEYS: tuple[str, ...] = torque_pairing.STATE_KEYS + BACKUP_STATE_KEYS
+
 
 def validate_parameters(values: dict) -> list[str]:
     """One message per bad parameter, naming it, its value and what is allowed."""
@@ -157,6 +177,8 @@ class NesoAtsmcModel:
     ``values``: parameters by name (missing ones take the defaults); ValueError lists every
     problem. ``initialize`` sets the state; then at each communication point ``output`` (pure)
     and ``advance`` (across the step). Outputs: (u, e, s, x1_hat, x2_hat, Omega_hat, theta_hat).
+    The measured-torque safeguards pair each received tau_applied with the command it answers
+    (torque_pairing) and, when it arrives a step late, redo the observer's last step with it.
     """
 
     def __init__(self, values: dict) -> None:
@@ -164,31 +186,41 @@ class NesoAtsmcModel:
         p = {name: float(v) for name, v in checked.items()}
         self.parameters: dict[str, float] = p
         self.use_measured_torque = int(p["use_measured_torque"]) == 1
+        self.anti_windup = int(p["anti_windup"]) == 1
+        self.predict_held = int(p["predict_held_inputs"]) == 1
+        self.pairing_on = self.use_measured_torque or self.anti_windup or self.predict_held
+        self.restart_innovation = p["restart_innovation"]
         self.observer = neso_observer.NesoObserver(
             p["g0"], p["delta"], int(p["observer"]),
             (p["fal_a1"], p["fal_a2"], p["fal_a3"]), p["fal_eps"], p["gz_amplitude"],
             int(p["obs_discretization"]),
         )
         self.law = neso_control_laws.LAWS_BY_NUMBER[int(p["law"])].law_class(p)
-        self.state_keys = OBSERVER_STATE_KEYS + self.law.STATE_KEYS
+        self.pairing = torque_pairing.TorquePairing()
+        self.state_keys = OBSERVER_STATE_KEYS + self.law.STATE_KEYS + SAFEGUARD_STATE_KEYS
         self._last_inputs: tuple | None = None  # (y, r, dr, ddr) of the law's last output
         self._last_u = 0.0
         self.initialize(0.0, 0.0)
 
     # -- state -------------------------------------------------------------------------------
-    def initialize(self, t0: float, y0: float) -> None:
-        """The state at t0: x1_hat = y0, x2_hat = x2_hat0, Omega_hat = Omega_hat0, the law's
-        initial state. t0 is not needed: every law is time-invariant."""
+    def initialize(self, t0: float, y0: float, restart: bool = False) -> None:
+        """The state at t0: x1_hat = y0 - x1_hat0_error (a restart: y0), x2_hat = x2_hat0,
+        Omega_hat = Omega_hat0, the law's initial state, no torque pairing yet. t0 is not
+        needed: every law is time-invariant."""
         p = self.parameters
         self._last_inputs = None
-        self.observer.reset(y0, p["x2_hat0"], p["Omega_hat0"], 0.0)
+        x1 = y0 if restart else y0 - p["x1_hat0_error"]
+        self.observer.reset(x1, p["x2_hat0"], p["Omega_hat0"], 0.0)
         self.law.reset(p)
+        self.pairing.reset()
+        self._backup = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     def get_state(self) -> dict[str, float]:
         """The whole internal state as a JSON-serialisable dict of floats (keys state_keys)."""
         obs = self.observer
         return {"x1_hat": obs.x1, "x2_hat": obs.x2, "Omega_hat": obs.x3,
-                "obs_h_last": obs.h_last, **self.law.get_state()}
+                "obs_h_last": obs.h_last, **self.law.get_state(), **self.pairing.get_state(),
+                **dict(zip(BACKUP_STATE_KEYS, self._backup))}
 
     def set_state(self, state: dict[str, float]) -> None:
         """Restore a state of get_state(); stepping on then reproduces results bit for bit."""
@@ -203,6 +235,12 @@ class NesoAtsmcModel:
         self.observer.reset(values["x1_hat"], values["x2_hat"], values["Omega_hat"],
                             values["obs_h_last"])
         self.law.set_state(values)
+        self.pairing.set_state(values)
+        self._backup = tuple(values[k] for k in BACKUP_STATE_KEYS)
+
+    def restart_due(self, y: float) -> bool:
+        """The innovation y - x1_hat exceeds restart_innovation (the safeguard is on)."""
+        return self.restart_innovation > 0.0 and abs(y - self.observer.x1) > self.restart_innovation
 
     # -- the sampled-data interface ------------------------------------------------------------
     def output(
@@ -210,9 +248,18 @@ class NesoAtsmcModel:
     ) -> tuple[float, float, float, float, float, float, float]:
         """(u, e, s, x1_hat, x2_hat, Omega_hat, theta_hat) at the communication point t.
 
-        A function of the inputs and the state only: calling it again gives the same values.
-        tau_measured is used by the observer only (``advance``).
+        A function of the inputs and the state only: calling it again gives the same values
+        (a due restart is computed on a copy of the state). tau_measured is used by
+        ``advance`` only.
         """
+        if self.predict_held and self.pairing.previous_inputs() == (y, r, dr, ddr):
+            return self._predicted_output((y, r, dr, ddr))
+        if self.restart_due(y):
+            saved = self.get_state()
+            self.initialize(t, y, restart=True)
+            values = self.output(t, y, r, dr, ddr, tau_measured)
+            self.set_state(saved)
+            return values
         x1, x2, x3 = self.observer.estimates(y)
         u, s, gain = self.law.output(y, r, dr, ddr, x1, x2, x3)
         # advance() at the same inputs (a Gauss-Seidel master reads u, then steps) reuses this
@@ -220,21 +267,78 @@ class NesoAtsmcModel:
         self._last_u = u
         return (u, y - r, s, x1, x2, x3, gain)
 
+    def _predicted_output(self, inputs: tuple[float, float, float, float]) -> tuple:
+        """The outputs at the end of the last step, its inputs held: the observer's
+        prediction there (not corrected with the old y) and r, r' carried across the step."""
+        _, r, dr, ddr = inputs
+        obs = self.observer
+        h = obs.h_last
+        x1, x2, x3 = obs.x1, obs.x2, obs.x3
+        r_new = r + h * (dr + 0.5 * h * ddr)
+        dr_new = dr + h * ddr
+        u, s, gain = self.law.output(x1, r_new, dr_new, ddr, x1, x2, x3)
+        self._last_inputs = None  # the law's terms are not those of these inputs
+        return (u, x1 - r_new, s, x1, x2, x3, gain)
+
+    def _stale_command(self, inputs: tuple[float, float, float, float]) -> float:
+        """The u a host read with the last step's inputs still set (a Jacobi exchange)."""
+        if self.predict_held:
+            return self._predicted_output(inputs)[0]
+        return self._command(inputs)
+
+    def _command(self, inputs: tuple[float, float, float, float]) -> float:
+        """The law's u at these inputs and the current state (its terms kept for advance)."""
+        y, r, dr, ddr = inputs
+        x1, x2, x3 = self.observer.estimates(y)
+        return self.law.output(y, r, dr, ddr, x1, x2, x3)[0]
+
     def advance(
         self, t: float, h: float, y: float, r: float, dr: float, ddr: float,
         tau_measured: float,
     ) -> None:
         """Advance observer and law across [t, t + h], inputs and the u of ``output`` held.
 
-        The observer is fed that u, or tau_measured when use_measured_torque = 1.
+        The observer is fed that u or, with use_measured_torque = 1, the measured torque
+        paired with its command (docs/robustness.md#pairing-the-measured-torque).
         """
         if h < 0.0:
             raise ValueError(f"controller step h = {h} must be >= 0")
         if h == 0.0:
             return
+        if self.restart_due(y):
+            self.initialize(t, y, restart=True)
+        if self.pairing_on:
+            self._advance_paired(h, (y, r, dr, ddr), tau_measured)
+            return
         if self._last_inputs != (y, r, dr, ddr):
-            x1, x2, x3 = self.observer.estimates(y)
-            self._last_u = self.law.output(y, r, dr, ddr, x1, x2, x3)[0]
+            self._last_u = self._command((y, r, dr, ddr))
         self._last_inputs = None  # the state changes below
-        self.law.advance(h, tau_measured)
-        self.observer.advance(h, y, tau_measured if self.use_measured_torque else self._last_u)
+        self.law.advance(h, 0.0)
+        self.observer.advance(h, y, self._last_u)
+
+    def _advance_paired(self, h: float, inputs: tuple[float, float, float, float],
+                        tau: float) -> None:
+        """advance() with the safeguards that use the measured torque (module docstring)."""
+        pairing, observer = self.pairing, self.observer
+        self._last_inputs = None  # the state changes below
+        previous = pairing.previous_inputs()
+        stale = self._stale_command(previous) if previous is not None else 0.0
+        command = self._command(inputs)
+        if previous is None:
+            stale = command
+        gap = pairing.observe(tau, command, stale)
+        u_obs = command
+        if pairing.pair_delay == 0.0:
+            u_obs = tau
+        elif pairing.pair_delay == 1.0:
+            u_obs = pairing.forward_guess(tau, command, stale)
+            valid, x1, x2, x3, h_last, y_back, h_back = self._backup
+            if valid != 0.0 and self.use_measured_torque:  # redo the last step with its torque
+                observer.reset(x1, x2, x3, h_last)
+                observer.advance(h_back, y_back, tau)
+                self._command(inputs)  # the law's terms from the corrected estimates
+        self.law.advance(h, gap if self.anti_windup else 0.0)
+        pairing.remember(inputs, command, stale)
+        self._backup = (1.0, observer.x1, observer.x2, observer.x3, observer.h_last,
+                        inputs[0], h)
+        observer.advance(h, inputs[0], u_obs if self.use_measured_torque else command)

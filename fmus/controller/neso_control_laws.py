@@ -56,9 +56,10 @@ class ControlLaw:
         """(u, s, adaptive gain) at the point; keeps the terms ``advance`` needs."""
         raise NotImplementedError
 
-    def advance(self, h: float, tau_applied: float) -> None:
+    def advance(self, h: float, shortfall: float) -> None:
         """Integrate the law's state across h with the terms of the last ``output``;
-        ``tau_applied``: the measured torque applied across the step (anti-windup)."""
+        ``shortfall``: u - tau_applied of the command the measured torque answers, 0 when
+        the actuator delivers it or anti-windup is off (neso_atsmc_laws pairs them)."""
 
     def get_state(self) -> dict[str, float]:
         """The law's state as floats, keys STATE_KEYS."""
@@ -73,24 +74,22 @@ class ControlLaw:
 class Safeguards:
     """The safeguards of laws 1 and 2, each off by default (docs/robustness.md#safeguards).
 
-    Anti-windup (``anti_windup``): while the measured applied torque falls short of the
-    command, an integrator is not advanced in the direction that widens the shortfall
-    (conditional integration) and the adaptation is frozen. Projection (``theta_hat_max`` > 0)
-    keeps theta_hat <= theta_hat_max; leakage (``sigma`` > 0) pulls it back to theta_hat0.
+    Anti-windup: while the measured applied torque falls short of the command it answers
+    (``shortfall`` != 0, paired by neso_atsmc_laws), an integrator is not advanced in the
+    direction that widens the shortfall (conditional integration) and the adaptation is
+    frozen. Projection (``theta_hat_max`` > 0) keeps theta_hat <= theta_hat_max; leakage
+    (``sigma`` > 0) pulls it back to theta_hat0.
     """
 
     def __init__(self, p: Mapping[str, float]) -> None:
-        self.anti_windup = p["anti_windup"] == 1.0
         self.theta_hat_max = p["theta_hat_max"]
         self.sigma = p["sigma"]
         self.theta_hat0 = p["theta_hat0"]
         self.shortfall = 0.0
 
-    def measure(self, u: float, tau_applied: float) -> None:
+    def measure(self, shortfall: float) -> None:
         """The step's shortfall u - tau_applied (0 without anti-windup or when they agree)."""
-        gap = u - tau_applied
-        saturated = self.anti_windup and abs(gap) > SATURATION_TOLERANCE * max(1.0, abs(u))
-        self.shortfall = gap if saturated else 0.0
+        self.shortfall = shortfall
 
     def allows(self, effect_on_u: float) -> bool:
         """Whether an integrator whose increment moves u by ``effect_on_u`` may advance."""
@@ -106,10 +105,6 @@ class Safeguards:
         if self.theta_hat_max > 0.0 and theta_hat > self.theta_hat_max:
             theta_hat = self.theta_hat_max
         return theta_hat
-
-
-#: Relative difference between command and measured torque read as saturation.
-SATURATION_TOLERANCE = 1e-9
 
 
 def sat(x: float) -> float:
@@ -155,9 +150,9 @@ class Atsmc(ControlLaw):
         self.s, self.integrand, self.sg, self.u = s, integrand, sg, u
         return u, s, self.theta_hat
 
-    def advance(self, h: float, tau_applied: float) -> None:
+    def advance(self, h: float, shortfall: float) -> None:
         guard = self.guard
-        guard.measure(self.u, tau_applied)
+        guard.measure(shortfall)
         if guard.allows(-self.integrand):  # int_s raises s, which lowers u
             self.int_s += h * self.integrand
         if guard.allows(-self.sg):
@@ -197,9 +192,9 @@ class ChatteringFreeAtsmc(ControlLaw):
         self.f1, self.u_s_held, self.u = f1, u_s, u_eq + u_s
         return self.u, s, self.theta_hat
 
-    def advance(self, h: float, tau_applied: float) -> None:
+    def advance(self, h: float, shortfall: float) -> None:
         guard = self.guard
-        guard.measure(self.u, tau_applied)
+        guard.measure(shortfall)
         u_s = self.u_s_held
         sdot = self.kd_g0 * u_s                       # s'_hat
         self.int_F_e1 += h * self.f1  # in s only: u_eq and u_s do not depend on it
@@ -242,7 +237,7 @@ class SuperTwistingTsmc(ControlLaw):
         self.s, self.a, self.sg = s, a, sg
         return u, s, a
 
-    def advance(self, h: float, tau_applied: float) -> None:
+    def advance(self, h: float, shortfall: float) -> None:
         a = self.a
         self.st_w -= h * self.st_eps * a * self.sg    # w' = -(b/2) sgn s, b = 2 eps a
         a += h * self.st_omega * sgn(abs(self.s) - self.st_mu)
@@ -284,7 +279,7 @@ class Pid(ControlLaw):
         self.u, self.e = u, e
         return u, 0.0, 0.0
 
-    def advance(self, h: float, tau_applied: float) -> None:
+    def advance(self, h: float, shortfall: float) -> None:
         if abs(self.u) >= self.pid_u_limit and self.e * self.u < 0.0:
             return                                    # integrating would wind up further
         self.pid_int += h * self.e

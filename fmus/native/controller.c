@@ -37,7 +37,12 @@ typedef struct {
     double st_c, st_gamma, st_a_min, st_omega, st_mu, st_eps, st_a0;
     double wc, pid_kp, pid_ki, pid_kd, pid_u_limit, x2_hat0, Omega_hat0, theta_hat0;
     int anti_windup; /* safeguards of laws 1 and 2 (docs/robustness.md#safeguards) */
-    double theta_hat_max, sigma, relay_eps, sign_layer, tau_applied, shortfall;
+    double theta_hat_max, sigma, relay_eps, sign_layer, shortfall;
+    int predict_held, pairing_on; /* the measured-torque safeguards: torque_pairing.py */
+    double restart_innovation, x1_hat0_error;
+    double pair_delay, pair_slot, pair_has_prev, pair_prev_command, pair_prev_stale;
+    double pair_prev_y, pair_prev_r, pair_prev_dr, pair_prev_ddr, pair_prev_gap;
+    double back_valid, back_x1, back_x2, back_x3, back_h_last, back_y, back_h;
     Observer observer;
     double theta_hat, int_s, int_sgn_s, int_F_e1, u_s, u_s_started, st_w, st_a, pid_int;
     int awaiting_first_step; /* start from the inputs of the first doStep */
@@ -258,12 +263,6 @@ static void observer_advance(Observer *o, double h, double y, double u_obs) {
 
 /* ---- safeguards of laws 1 and 2, each off by default: Safeguards of neso_control_laws.py ---- */
 
-static void guard_measure(Controller *m, double u) {
-    double gap = u - m->tau_applied;
-    double scale = fabs(u) > 1.0 ? fabs(u) : 1.0;
-    m->shortfall = m->anti_windup && fabs(gap) > 1e-9 * scale ? gap : 0.0;
-}
-
 static int guard_allows(const Controller *m, double effect_on_u) {
     return !(m->shortfall * effect_on_u > 0.0);
 }
@@ -293,7 +292,6 @@ static Terms law1(const Controller *m, double y, double r, double dr, double ddr
 }
 
 static void advance_law1(Controller *m, double h, const Terms *t) {
-    guard_measure(m, t->u);
     if (guard_allows(m, -t->term1)) m->int_s += h * t->term1;
     if (guard_allows(m, -t->term2)) m->int_sgn_s += h * t->term2;
     m->theta_hat = guard_adapt(m, m->theta_hat, h * m->zeta * fabs(t->s), h);
@@ -311,7 +309,6 @@ static Terms law2(const Controller *m, double y, double r, double dr, double ddr
 }
 
 static void advance_law2(Controller *m, double h, const Terms *t) {
-    guard_measure(m, t->u);
     double u_s = t->term2;
     double sdot = m->kd_g0 * u_s;
     m->int_F_e1 += h * t->term1;
@@ -383,10 +380,10 @@ static const LawAdvance LAW_ADVANCE[5] = {advance_law1, advance_law2, advance_la
 
 /* ---- the model (neso_atsmc_laws.NesoAtsmcModel) ---- */
 
-static void initialize(Controller *m, double y0) {
+static void initialize(Controller *m, double y0, int restart) {
     Observer *o = &m->observer;
     m->last_valid = 0;
-    o->x1 = y0;
+    o->x1 = restart ? y0 : y0 - m->x1_hat0_error;
     o->x2 = m->x2_hat0;
     o->x3 = m->Omega_hat0;
     o->h_last = 0.0;
@@ -394,6 +391,12 @@ static void initialize(Controller *m, double y0) {
     m->int_s = m->int_sgn_s = m->int_F_e1 = m->u_s = m->u_s_started = m->st_w = 0.0;
     m->st_a = m->st_a0;
     m->pid_int = 0.0;
+    m->pair_delay = -1.0; /* torque_pairing.TorquePairing.reset */
+    m->pair_slot = m->pair_has_prev = m->pair_prev_command = m->pair_prev_stale = 0.0;
+    m->pair_prev_y = m->pair_prev_r = m->pair_prev_dr = m->pair_prev_ddr = 0.0;
+    m->pair_prev_gap = 0.0;
+    m->back_valid = m->back_x1 = m->back_x2 = m->back_x3 = m->back_h_last = 0.0;
+    m->back_y = m->back_h = 0.0;
 }
 
 void model_start(const Values *v, void *state) {
@@ -407,6 +410,10 @@ void model_start(const Values *v, void *state) {
     m->sigma = p[VR_sigma];
     m->relay_eps = p[VR_l1_relay_eps];
     m->sign_layer = p[VR_l1_sign_layer];
+    m->predict_held = v->integer[VR_predict_held_inputs] == 1;
+    m->pairing_on = m->use_measured_torque || m->anti_windup || m->predict_held;
+    m->restart_innovation = p[VR_restart_innovation];
+    m->x1_hat0_error = p[VR_x1_hat0_error];
     m->g0 = p[VR_g0];
     observer_init(&m->observer, v);
     m->qp = (double)v->integer[VR_q] / (double)v->integer[VR_p];
@@ -444,8 +451,101 @@ void model_start(const Values *v, void *state) {
     m->x2_hat0 = p[VR_x2_hat0];
     m->Omega_hat0 = p[VR_Omega_hat0];
     m->theta_hat0 = p[VR_theta_hat0];
-    initialize(m, v->real[VR_y]);
+    initialize(m, v->real[VR_y], 0);
     m->awaiting_first_step = 1;
+}
+
+/* ---- the measured-torque safeguards (torque_pairing.py, NesoAtsmcModel) ---- */
+
+static int restart_due(const Controller *m, double y) {
+    return m->restart_innovation > 0.0 && fabs(y - m->observer.x1) > m->restart_innovation;
+}
+
+static int torque_matches(double tau, double u) {
+    double scale = fabs(u) > 1.0 ? fabs(u) : 1.0;
+    return fabs(u - tau) <= 1e-9 * scale;
+}
+
+static double pair_candidate(const Controller *m, double delay, double slot, double command,
+                             double stale) {
+    if (delay == 0.0)
+        return slot == 0.0 ? command : stale;
+    return slot == 0.0 ? m->pair_prev_command : m->pair_prev_stale;
+}
+
+/* Pair tau with a candidate, the current pairing first; the gap u - tau of the paired one. */
+static double pair_observe(Controller *m, double tau, double command, double stale) {
+    double order[5][2];
+    int n = 0;
+    if (m->pair_delay != -1.0) {
+        order[n][0] = m->pair_delay;
+        order[n++][1] = m->pair_slot;
+    }
+    order[n][0] = 0.0;
+    order[n++][1] = 0.0;
+    order[n][0] = 0.0;
+    order[n++][1] = 1.0;
+    if (m->pair_has_prev != 0.0) {
+        order[n][0] = 1.0;
+        order[n++][1] = 0.0;
+        order[n][0] = 1.0;
+        order[n++][1] = 1.0;
+    }
+    for (int i = 0; i < n; i++) {
+        if (torque_matches(tau, pair_candidate(m, order[i][0], order[i][1], command, stale))) {
+            m->pair_delay = order[i][0];
+            m->pair_slot = order[i][1];
+            break;
+        }
+    }
+    if (m->pair_delay == -1.0)
+        return 0.0;
+    if (m->pair_delay == 1.0 && m->pair_has_prev == 0.0)
+        return 0.0;
+    double u = pair_candidate(m, m->pair_delay, m->pair_slot, command, stale);
+    double gap = torque_matches(tau, u) ? 0.0 : u - tau;
+    m->pair_prev_gap = gap;
+    return gap;
+}
+
+static double pair_forward_guess(const Controller *m, double tau, double command, double stale) {
+    double guess = m->pair_slot == 0.0 ? command : stale, gap = m->pair_prev_gap;
+    if (gap != 0.0 && (guess - tau) * gap > 0.0)
+        return tau;
+    return guess;
+}
+
+static Terms terms_at(Controller *m, double y, double r, double dr, double ddr, double x[3]) {
+    estimates(&m->observer, y, x);
+    return LAW_TERMS[m->law - 1](m, y, r, dr, ddr, x);
+}
+
+/* The outputs at the end of the last step, its inputs held (NesoAtsmcModel._predicted_output). */
+static Terms predicted_terms(Controller *m, double r, double dr, double ddr, double x[3],
+                             double *r_new) {
+    const Observer *o = &m->observer;
+    double h = o->h_last;
+    x[0] = o->x1;
+    x[1] = o->x2;
+    x[2] = o->x3;
+    *r_new = r + h * (dr + 0.5 * h * ddr);
+    double dr_new = dr + h * ddr;
+    return LAW_TERMS[m->law - 1](m, x[0], *r_new, dr_new, ddr, x);
+}
+
+static int inputs_held(const Controller *m, double y, double r, double dr, double ddr) {
+    return m->predict_held && m->pair_has_prev != 0.0 && m->pair_prev_y == y && m->pair_prev_r == r
+           && m->pair_prev_dr == dr && m->pair_prev_ddr == ddr;
+}
+
+static void write_outputs(double *io, const Terms *t, double e, const double *x) {
+    io[VR_u] = t->u;
+    io[VR_e] = e;
+    io[VR_s] = t->s;
+    io[VR_x1_hat] = x[0];
+    io[VR_x2_hat] = x[1];
+    io[VR_Omega_hat] = x[2];
+    io[VR_theta_hat] = t->gain;
 }
 
 void model_compute_outputs(Values *v, void *state) {
@@ -453,22 +553,86 @@ void model_compute_outputs(Values *v, void *state) {
     double *io = v->real, x[3];
     double y = io[VR_y], r = io[VR_r], dr = io[VR_dr], ddr = io[VR_ddr];
     if (m->awaiting_first_step) /* the start the current inputs would give */
-        initialize(m, y);
-    estimates(&m->observer, y, x);
-    Terms t = LAW_TERMS[m->law - 1](m, y, r, dr, ddr, x);
+        initialize(m, y, 0);
+    if (inputs_held(m, y, r, dr, ddr)) {
+        double r_new;
+        Terms t = predicted_terms(m, r, dr, ddr, x, &r_new);
+        m->last_valid = 0;
+        write_outputs(io, &t, x[0] - r_new, x);
+        return;
+    }
+    if (restart_due(m, y)) { /* computed on a copy of the state */
+        Controller saved = *m;
+        initialize(m, y, 1);
+        Terms t = terms_at(m, y, r, dr, ddr, x);
+        write_outputs(io, &t, y - r, x);
+        *m = saved;
+        m->last_valid = 0;
+        return;
+    }
+    Terms t = terms_at(m, y, r, dr, ddr, x);
     m->last_valid = 1;
     m->last_y = y;
     m->last_r = r;
     m->last_dr = dr;
     m->last_ddr = ddr;
     m->last_terms = t;
-    io[VR_u] = t.u;
-    io[VR_e] = y - r;
-    io[VR_s] = t.s;
-    io[VR_x1_hat] = x[0];
-    io[VR_x2_hat] = x[1];
-    io[VR_Omega_hat] = x[2];
-    io[VR_theta_hat] = t.gain;
+    write_outputs(io, &t, y - r, x);
+}
+
+/* advance with the safeguards that use the measured torque (NesoAtsmcModel._advance_paired) */
+static void advance_paired(Controller *m, double h, double y, double r, double dr, double ddr,
+                           double tau) {
+    Observer *o = &m->observer;
+    double x[3], stale = 0.0;
+    int has_prev = m->pair_has_prev != 0.0;
+    m->last_valid = 0;
+    if (has_prev) {
+        if (m->predict_held) {
+            double r_new;
+            stale = predicted_terms(m, m->pair_prev_r, m->pair_prev_dr, m->pair_prev_ddr, x,
+                                    &r_new).u;
+        } else {
+            stale = terms_at(m, m->pair_prev_y, m->pair_prev_r, m->pair_prev_dr,
+                             m->pair_prev_ddr, x).u;
+        }
+    }
+    Terms t = terms_at(m, y, r, dr, ddr, x);
+    double command = t.u;
+    if (!has_prev)
+        stale = command;
+    double gap = pair_observe(m, tau, command, stale);
+    double u_obs = command;
+    if (m->pair_delay == 0.0) {
+        u_obs = tau;
+    } else if (m->pair_delay == 1.0) {
+        u_obs = pair_forward_guess(m, tau, command, stale);
+        if (m->back_valid != 0.0 && m->use_measured_torque) { /* redo the last step */
+            o->x1 = m->back_x1;
+            o->x2 = m->back_x2;
+            o->x3 = m->back_x3;
+            o->h_last = m->back_h_last;
+            observer_advance(o, m->back_h, m->back_y, tau);
+            t = terms_at(m, y, r, dr, ddr, x);
+        }
+    }
+    m->shortfall = m->anti_windup ? gap : 0.0;
+    LAW_ADVANCE[m->law - 1](m, h, &t);
+    m->pair_prev_y = y;
+    m->pair_prev_r = r;
+    m->pair_prev_dr = dr;
+    m->pair_prev_ddr = ddr;
+    m->pair_prev_command = command;
+    m->pair_prev_stale = stale;
+    m->pair_has_prev = 1.0;
+    m->back_valid = 1.0;
+    m->back_x1 = o->x1;
+    m->back_x2 = o->x2;
+    m->back_x3 = o->x3;
+    m->back_h_last = o->h_last;
+    m->back_y = y;
+    m->back_h = h;
+    observer_advance(o, h, y, m->use_measured_torque ? u_obs : command);
 }
 
 int model_advance(const Values *v, void *state, double time, double step, Message *error) {
@@ -479,8 +643,14 @@ int model_advance(const Values *v, void *state, double time, double step, Messag
     double y = io[VR_y], r = io[VR_r], dr = io[VR_dr], ddr = io[VR_ddr], x[3];
     Terms t;
     if (m->awaiting_first_step) {
-        initialize(m, y);
+        initialize(m, y, 0);
         m->awaiting_first_step = 0;
+    }
+    if (restart_due(m, y))
+        initialize(m, y, 1);
+    if (m->pairing_on) {
+        advance_paired(m, step, y, r, dr, ddr, io[VR_tau_applied]);
+        return 0;
     }
     if (m->last_valid && m->last_y == y && m->last_r == r && m->last_dr == dr && m->last_ddr == ddr) {
         t = m->last_terms;
@@ -489,10 +659,9 @@ int model_advance(const Values *v, void *state, double time, double step, Messag
         t = LAW_TERMS[m->law - 1](m, y, r, dr, ddr, x);
     }
     m->last_valid = 0; /* the state changes below */
-    m->tau_applied = io[VR_tau_applied];
+    m->shortfall = 0.0;
     LAW_ADVANCE[m->law - 1](m, step, &t);
-    double u_obs = m->use_measured_torque ? io[VR_tau_applied] : t.u;
-    observer_advance(&m->observer, step, y, u_obs);
+    observer_advance(&m->observer, step, y, t.u);
     return 0;
 }
 
