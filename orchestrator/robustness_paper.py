@@ -30,7 +30,7 @@ from orchestrator.robustness import (
 #: terms together), macro step, reference amplitude and frequency, initial hub angle.
 PAPER_AXES = (
     ("axis", "plant.m_tip=0:0.2:5"),
-    ("scale", "actuator=plant.tau_min,plant.tau_max:0.1:1:5"),
+    ("scale", "actuator=plant.tau_min,plant.tau_max:0.1:1:11"),  # 0.398 in law 1's diverged 0.397-0.421
     ("scale", "disturbance=plant.d_cos,plant.d_sin:1:300:5"),
     ("steps", "0.001 0.005 0.01 0.02 0.05"),
     ("axis", "reference.amplitude=0.1:1.5:5"),

@@ -213,38 +213,89 @@ def test_a_resumed_map_reruns_only_missing_runs(loop_ssp: Path, tmp_path: Path) 
 
 # -- the robust archives -------------------------------------------------------------------------
 #: (archive, parameter overrides, step): points where the paper variant diverges and its robust
-#: variant must stay bounded, at least one on every axis where the safeguards widen the map
-#: (docs/robustness.md#robust-archives; measured 20 s at 1 ms unless the step says otherwise).
+#: variant must stay bounded under both coupling schemes, at least one on every axis where the
+#: paper variant diverges in the maps (docs/robustness.md#what-the-maps-show; 20 s).
 WIDENED = [
-    ("example1-atsmc", {"plant.m_tip": 0.05}, 1e-3),
+    ("example1-atsmc", {"plant.m_tip": 0.03}, 1e-3),
     ("example1-atsmc", {"plant.tau_min": -2.1, "plant.tau_max": 2.0}, 1e-3),
     ("example1-atsmc", {}, 0.02),
     ("example2-atsmc", {"plant.m_tip": 0.1}, 1e-3),
     ("example1-cf-atsmc", {"plant.tau_min": -2.1, "plant.tau_max": 2.0}, 1e-3),
-    ("example1-cf-atsmc", {"plant.d_cos": 30.0, "plant.d_sin": 90.0}, 1e-3),
-    ("example1-cf-atsmc", {}, 0.05),
+    ("example1-cf-atsmc", {"controller.x1_hat0_error": 1.0}, 1e-3),
     ("example2-cf-atsmc", {"plant.tau_min": -0.5, "plant.tau_max": 0.4}, 1e-3),
     ("example2-cf-atsmc", {}, 0.01),
 ]
 
+#: Tracking the robust archives must keep at a 1 ms step: RMS e over 5-20 s [rad].
+TRACKING = 5e-3
 
-def _verdict_of(ssp: Path, parameters: dict, step: float) -> str:
+
+def _measured(ssp: Path, parameters: dict, step: float, algorithm: str,
+              window_start: float = 15.0) -> tuple[str, float]:
+    """(verdict over [window_start, 20] s, RMS e there) of one 20 s run."""
     from orchestrator.robustness import measure_point
     from orchestrator.runs import RunSpec, content_digest
 
-    spec = RunSpec(str(ssp), content_digest(ssp), "gauss-seidel", step, 20.0, 15.0, 1.0,
+    spec = RunSpec(str(ssp), content_digest(ssp), algorithm, step, 20.0, window_start, 1.0,
                    parameters=tuple(sorted(parameters.items())))
     outcome = measure_point(spec)
-    return verdict(outcome["record"], outcome["signals"], VerdictOptions(), 5.0)["verdict"]
+    judged = verdict(outcome["record"], outcome["signals"], VerdictOptions(), 20.0 - window_start)
+    return judged["verdict"], outcome["record"].get("rms_e", math.nan)
 
 
+def _native(built: Path) -> Path:
+    """The native archives (bit-identical to the pythonfmu ones: tests/test_native_fmus.py)."""
+    folder = built / "ssp" / "native"
+    if not folder.is_dir():
+        pytest.skip("no native FMUs: the build found no C compiler")
+    return folder
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize(("archive", "parameters", "step"), WIDENED,
                          ids=[f"{a}-{'-'.join(p) or 'step'}-{h:g}" for a, p, h in WIDENED])
 def test_robust_archives_hold_where_the_paper_laws_diverge(built: Path, archive: str,
-                                                            parameters: dict, step: float) -> None:
-    ssp = built / "ssp"
-    assert _verdict_of(ssp / f"{archive}.ssp", parameters, step) == "diverged"
-    assert _verdict_of(ssp / f"{archive}-robust.ssp", parameters, step) == "bounded"
+                                                            parameters: dict, step: float,
+                                                            algorithm: str) -> None:
+    """Bounded under both schemes where the paper variant diverges (under Gauss-Seidel, the
+    scheme where the paper laws do best); at 1 ms also tracking, RMS e over 5-20 s < 5e-3 rad."""
+    ssp = _native(built)
+    if algorithm == "gauss-seidel":
+        assert _measured(ssp / f"{archive}.ssp", parameters, step, algorithm)[0] == "diverged"
+    judged, rms = _measured(ssp / f"{archive}-robust.ssp", parameters, step, algorithm, 5.0)
+    assert judged == "bounded"
+    if step == 1e-3:
+        assert rms < TRACKING
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("archive", [f"example{n}-{law}" for n in (1, 2) for law in ("atsmc", "cf-atsmc")])
+def test_robust_archives_track_at_the_nominal_point_in_both_schemes(
+        built: Path, archive: str, algorithm: str) -> None:
+    """At 1 ms, nominal: RMS e over 5-20 s below 5e-3 rad and within 2 x the paper law's under
+    the same scheme (Jacobi: 70 x better for law 1, whose measured-torque observer diverged
+    there before the torque was paired with its command)."""
+    ssp = _native(built)
+    paper = _measured(ssp / f"{archive}.ssp", {}, 1e-3, algorithm, 5.0)[1]
+    judged, rms = _measured(ssp / f"{archive}-robust.ssp", {}, 1e-3, algorithm, 5.0)
+    assert judged == "bounded" and rms < TRACKING and rms <= 2.0 * paper
+
+
+def test_law_1_actuator_axis_has_the_known_bounded_band(built: Path, tmp_path: Path) -> None:
+    """Law 1, Example 1, actuator 0.36-0.46 x (11 points, 20 s, Gauss-Seidel): bounded from
+    0.383 to 0.396 x, diverged from 0.397 to 0.421 x (0.40 x: max |e| 25 rad over the final
+    window), bounded again above: both bands reported, and the one around the nominal point
+    contains no diverged point (docs/robustness.md#what-the-maps-show)."""
+    config = RobustnessConfig([_native(built) / "example1-atsmc.ssp"],
+                              [parse_scale("actuator=plant.tau_min,plant.tau_max:0.36:0.46:11")],
+                              resolution=0.05)
+    result = run_robustness(config, out=tmp_path, workers=2)
+    row = result.boundary("example1-atsmc", "actuator")
+    assert row["islands"] == 1
+    assert row["bands"] == "[0.383, 0.396]; [0.421, 1 (end)]"
+    assert 0.42 < row["lower"] < 0.4225 and row["upper_diverged"] is None
+    diverged = [r["value"] for r in result.runs if r["verdict"] == "diverged"]
+    assert all(v < row["lower"] for v in diverged) and any(0.4 <= v <= 0.42 for v in diverged)
 
 
 # -- the paper's robustness section ---------------------------------------------------------------
