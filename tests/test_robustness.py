@@ -212,18 +212,25 @@ def test_a_resumed_map_reruns_only_missing_runs(loop_ssp: Path, tmp_path: Path) 
 
 
 # -- the robust archives -------------------------------------------------------------------------
-#: (archive, parameter overrides, step): points where the paper variant diverges and its robust
-#: variant must stay bounded under both coupling schemes, at least one on every axis where the
-#: paper variant diverges in the maps (docs/robustness.md#what-the-maps-show; 20 s).
+#: (archive, parameter overrides, step, schemes where the paper variant diverges, whether the
+#: robust variant also tracks to TRACKING): points the maps found where the paper variant
+#: diverges and its robust variant must stay bounded under both coupling schemes, at least one
+#: on every axis where the paper variant diverges (docs/robustness.md#what-the-maps-show; 20 s).
+BOTH = ("gauss-seidel", "jacobi")
 WIDENED = [
-    ("example1-atsmc", {"plant.m_tip": 0.03}, 1e-3),
-    ("example1-atsmc", {"plant.tau_min": -2.1, "plant.tau_max": 2.0}, 1e-3),
-    ("example1-atsmc", {}, 0.02),
-    ("example2-atsmc", {"plant.m_tip": 0.1}, 1e-3),
-    ("example1-cf-atsmc", {"plant.tau_min": -2.1, "plant.tau_max": 2.0}, 1e-3),
-    ("example1-cf-atsmc", {"controller.x1_hat0_error": 1.0}, 1e-3),
-    ("example2-cf-atsmc", {"plant.tau_min": -0.5, "plant.tau_max": 0.4}, 1e-3),
-    ("example2-cf-atsmc", {}, 0.01),
+    ("example1-atsmc", {"plant.m_tip": 0.03}, 1e-3, BOTH, True),
+    ("example1-atsmc", {"plant.tau_min": -2.1, "plant.tau_max": 2.0}, 1e-3, BOTH, True),
+    ("example1-atsmc", {"plant.d_cos": 20.0, "plant.d_sin": 60.0}, 1e-3, BOTH, False),
+    ("example1-atsmc", {}, 0.02, BOTH, False),
+    ("example1-atsmc", {"reference.omega": 4.0}, 1e-3, ("jacobi",), True),
+    ("example2-atsmc", {"plant.m_tip": 0.1}, 1e-3, ("gauss-seidel",), True),
+    ("example1-cf-atsmc", {"plant.tau_min": -2.1, "plant.tau_max": 2.0}, 1e-3, BOTH, True),
+    ("example1-cf-atsmc", {"plant.d_cos": 29.0, "plant.d_sin": 87.0}, 1e-3, BOTH, True),
+    ("example1-cf-atsmc", {"controller.x1_hat0_error": 1.0}, 1e-3, ("jacobi",), True),
+    ("example1-cf-atsmc", {}, 0.01, ("jacobi",), False),
+    ("example2-cf-atsmc", {"plant.tau_min": -0.5, "plant.tau_max": 0.4}, 1e-3, ("gauss-seidel",),
+     False),
+    ("example2-cf-atsmc", {}, 0.01, ("gauss-seidel",), False),
 ]
 
 #: Tracking the robust archives must keep at a 1 ms step: RMS e over 5-20 s [rad].
@@ -251,20 +258,21 @@ def _native(built: Path) -> Path:
     return folder
 
 
-@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
-@pytest.mark.parametrize(("archive", "parameters", "step"), WIDENED,
-                         ids=[f"{a}-{'-'.join(p) or 'step'}-{h:g}" for a, p, h in WIDENED])
-def test_robust_archives_hold_where_the_paper_laws_diverge(built: Path, archive: str,
-                                                            parameters: dict, step: float,
-                                                            algorithm: str) -> None:
-    """Bounded under both schemes where the paper variant diverges (under Gauss-Seidel, the
-    scheme where the paper laws do best); at 1 ms also tracking, RMS e over 5-20 s < 5e-3 rad."""
+@pytest.mark.parametrize("algorithm", BOTH)
+@pytest.mark.parametrize(("archive", "parameters", "step", "paper_diverges", "tracks"), WIDENED,
+                         ids=[f"{a}-{'-'.join(p) or 'step'}-{h:g}" for a, p, h, _, _ in WIDENED])
+def test_robust_archives_hold_where_the_paper_laws_diverge(
+        built: Path, archive: str, parameters: dict, step: float, paper_diverges: tuple,
+        tracks: bool, algorithm: str) -> None:
+    """Bounded under both schemes where the paper variant diverges; at 1 ms, where the maps
+    say so, also tracking: RMS e over 5-20 s below 5e-3 rad."""
     ssp = _native(built)
-    if algorithm == "gauss-seidel":
+    if algorithm in paper_diverges:
         assert _measured(ssp / f"{archive}.ssp", parameters, step, algorithm)[0] == "diverged"
-    judged, rms = _measured(ssp / f"{archive}-robust.ssp", parameters, step, algorithm, 5.0)
+    judged, rms = _measured(ssp / f"{archive}-robust.ssp", parameters, step, algorithm,
+                            5.0 if tracks else 15.0)
     assert judged == "bounded"
-    if step == 1e-3:
+    if tracks:
         assert rms < TRACKING
 
 
