@@ -65,15 +65,17 @@ def robustness_section(example: int, build: Path, out: Path, executor=None,
                        native: bool = False, stop_time: float | None = None,
                        resolution: float = PAPER_RESOLUTION,
                        algorithms: tuple[str, ...] = PAPER_ALGORITHMS,
-                       combined: int = PAPER_COMBINED[1]) -> tuple[list[Path], Any]:
+                       combined: int = PAPER_COMBINED[1],
+                       axes: list | None = None) -> tuple[list[Path], Any]:
     """Map example ``example`` for every variant and scheme into ``out``/<scheme> (resumable
     from its runs.jsonl), the summary into ``out``/robustness.md.
 
     ``native``: the archives of BUILD/ssp/native (the compiled FMUs, same results);
     ``stop_time``: default the archives'; ``combined``: Halton points of the combined mode
-    (0: off). Returns (written paths, the orchestrator.paper.RobustnessRows of the claims
-    table: Claim rows for Theorem 1's boundedness, robustness to unknown saturation and to
-    parametric uncertainty per scheme, and every law's bounded intervals per scheme).
+    (0: off); ``axes``: default paper_axes(). Returns (written paths, the
+    orchestrator.paper.RobustnessRows of the claims table: Claim rows for Theorem 1's
+    boundedness, robustness to unknown saturation and to parametric uncertainty per scheme,
+    and every law's bounded intervals per scheme).
     """
     from orchestrator.paper import RobustnessRows
     from orchestrator.robustness_plot import robustness_figures
@@ -90,7 +92,7 @@ def robustness_section(example: int, build: Path, out: Path, executor=None,
             if progress is not None:
                 progress((index + fraction) / len(algorithms))
 
-        config = RobustnessConfig(archives, paper_axes(), stop_time=stop_time,
+        config = RobustnessConfig(archives, axes or paper_axes(), stop_time=stop_time,
                                   resolution=resolution, algorithm=algorithm,
                                   combined=combined,
                                   combined_axes=list(PAPER_COMBINED[0]) if combined else None)

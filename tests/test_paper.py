@@ -88,27 +88,32 @@ def test_paper_command_rejects_an_unknown_example(built: Path) -> None:
 
 def test_robustness_rows_join_the_claims_table_with_the_measured_boundaries(built: Path,
                                                                            tmp_path: Path) -> None:
-    """With the maps (here short: 2 s runs of the native FMUs, boundaries to 25 % of each
-    axis), metrics.md's claims table gains Theorem 1's three rows as robustness.md states them,
-    and metrics.csv/metrics.md a column per axis: each law's bounded interval, as in the maps'
-    boundaries table."""
+    """With the maps (here short: 2 s runs of the native FMUs, three of the axes, boundaries
+    to 25 % of each axis, under both schemes, no combined mode), metrics.md's claims table gains Theorem 1's
+    three rows per scheme as robustness.md states them, and metrics.csv/metrics.md a column per
+    axis and scheme: each law's bounded bands, as in that scheme's boundaries table."""
     from orchestrator.paper import write_metrics
-    from orchestrator.robustness_paper import robustness_section
+    from orchestrator.robustness_paper import paper_axes, robustness_section
 
     if not (built / "ssp" / "native").is_dir():
         pytest.skip("no native FMUs: the build found no C compiler")
     result = run_example(1, built, stop_time=2.0, native=True)
+    mapped = [a for a in paper_axes() if a.name in ("plant.m_tip", "actuator", "disturbance")]
     _, rows = robustness_section(1, built, tmp_path / "robustness", native=True, stop_time=2.0,
-                                 resolution=0.25)
+                                 resolution=0.25, combined=0, axes=mapped)
     write_metrics(result, tmp_path, rows)
     summary = (tmp_path / "robustness" / "robustness.md").read_text().splitlines()
     metrics = (tmp_path / "metrics.md").read_text().splitlines()
     claims = [line for line in summary if line.startswith(("| Theorem 1", "| robust to"))]
-    assert len(claims) == 3 and all(line in metrics for line in claims), metrics
+    assert len(claims) == 6 and all(line in metrics for line in claims), metrics
     with open(tmp_path / "metrics.csv", newline="") as handle:
         table = list(csv.DictReader(handle))
     suffixes = {"1": "atsmc", "2": "cf-atsmc", "3": "astsmc", "4": "ladrc"}
+    schemes = {"gauss-seidel": [a for a in rows.axes if not a.endswith(" (jacobi)")],
+               "jacobi": [a for a in rows.axes if a.endswith(" (jacobi)")]}
+    assert len(schemes["jacobi"]) == len(schemes["gauss-seidel"]) == 3
     for row in table:
-        line = next(line for line in summary if line.startswith(f"| example1-{suffixes[row['law']]} |"))
-        assert line.strip("| ").split(" | ")[1:] == [row[f"bounded {axis}"] for axis in rows.axes], line
+        lines = [line for line in summary if line.startswith(f"| example1-{suffixes[row['law']]} |")]
+        for line, axes in zip(lines, schemes.values(), strict=True):
+            assert line.strip("| ").split(" | ")[1:] == [row[f"bounded {axis}"] for axis in axes], line
     assert table[0]["bounded actuator"] != "[0.1 (end), 1 (end)]"  # law 1: a measured boundary

@@ -197,6 +197,25 @@ def test_bisection_finds_the_loop_boundary(loop_ssp: Path, tmp_path: Path) -> No
         assert column in header
 
 
+def test_the_combined_mode_gives_the_closed_form_verdicts(loop_ssp: Path, tmp_path: Path) -> None:
+    """k and x0 together: |e| at the start of the final window is x0 |1 - k h|^750, so each
+    corner and Halton point is bounded exactly when that is <= 0.5; the share counts them."""
+    h, bound, n = 1e-3, 0.5, 750
+    config = RobustnessConfig([loop_ssp], [parse_axis("controller.k=1000:3000:2"),
+                                           parse_axis("controller.x0=0.2:1:2")],
+                              resolution=0.5, options=VerdictOptions(bound=bound, window=0.25),
+                              combined=6, **LOOP_ROLES)
+    result = run_robustness(config, out=tmp_path, workers=1)
+    assert len(result.combined) == 4 + 6
+    for row in result.combined:
+        expected = row["controller.x0"] * abs(1.0 - row["controller.k"] * h) ** n <= bound
+        assert (row["verdict"] == "bounded") == expected, row
+    (share,) = result.shares
+    assert share["bounded"] == sum(r["verdict"] == "bounded" for r in result.combined)
+    assert 0 < share["bounded"] < share["points"] == 10
+    assert {p.name for p in write_results(result, tmp_path)} >= {"combined.csv", "combined-shares.csv"}
+
+
 def test_a_resumed_map_reruns_only_missing_runs(loop_ssp: Path, tmp_path: Path) -> None:
     config = RobustnessConfig([loop_ssp], [parse_axis("controller.k=1000:3000:3")],
                               resolution=0.05, options=VerdictOptions(bound=0.5, window=0.25),
@@ -223,14 +242,15 @@ WIDENED = [
     ("example1-atsmc", {"plant.d_cos": 20.0, "plant.d_sin": 60.0}, 1e-3, BOTH, False),
     ("example1-atsmc", {}, 0.02, BOTH, False),
     ("example1-atsmc", {"reference.omega": 4.0}, 1e-3, ("jacobi",), True),
-    ("example2-atsmc", {"plant.m_tip": 0.1}, 1e-3, ("gauss-seidel",), True),
+    ("example2-atsmc", {"plant.m_tip": 0.1}, 1e-3, BOTH, True),
     ("example1-cf-atsmc", {"plant.tau_min": -2.1, "plant.tau_max": 2.0}, 1e-3, BOTH, True),
     ("example1-cf-atsmc", {"plant.d_cos": 29.0, "plant.d_sin": 87.0}, 1e-3, BOTH, True),
     ("example1-cf-atsmc", {"controller.x1_hat0_error": 1.0}, 1e-3, ("jacobi",), True),
     ("example1-cf-atsmc", {}, 0.01, ("jacobi",), False),
     ("example2-cf-atsmc", {"plant.tau_min": -0.5, "plant.tau_max": 0.4}, 1e-3, ("gauss-seidel",),
      False),
-    ("example2-cf-atsmc", {}, 0.01, ("gauss-seidel",), False),
+    ("example2-cf-atsmc", {"controller.x1_hat0_error": 0.6}, 1e-3, BOTH, True),
+    ("example2-cf-atsmc", {}, 0.005, ("jacobi",), False),
 ]
 
 #: Tracking the robust archives must keep at a 1 ms step: RMS e over 5-20 s [rad].
