@@ -450,7 +450,7 @@ def _check(config: RobustnessConfig) -> None:
     combined = _combined_names(config)
     unknown = [name for name in combined if name not in names]
     if unknown:
-        raise SetupError(f"combined axes {', '.join(unknown)}: not axes of the map "
+        raise SetupError(f"--combined-axes {', '.join(unknown)}: not axes of the map "
                          f"(axes: {', '.join(names)})")
     if combined and len(combined) < 2:
         raise SetupError(f"--combined {config.combined}: needs two or more axes to vary together")
