@@ -513,6 +513,24 @@ def test_simulate_ssp_runs_the_shipped_law_1_archive(built: Path, tmp_path: Path
     assert np.max(np.abs(theirs["plant.theta"] - ours["plant.theta"])[after]) <= 2e-2
 
 
+@pytest.mark.parametrize("name", [f"example{n}-{law}-robust.ssp" for n in (1, 2)
+                                  for law in ("atsmc", "cf-atsmc")])
+def test_simulate_ssp_runs_the_robust_archives_as_shipped(built: Path, name: str) -> None:
+    """simulate_ssp couples by Jacobi and feeds every input 0 at its first step (the hub at
+    1 rad, 0.5 rad in Example 2): the robust archives pair the late torque, predict the held
+    inputs and restart after that first y, and track: RMS e over 5-10 s below 5e-3 rad
+    (measured 2e-5 to 1e-4; the paper's law 2 diverges there). The native twins are used
+    when built (bit-identical: tests/test_native_fmus.py)."""
+    from fmpy.ssp.simulation import simulate_ssp
+
+    native = built / "ssp" / "native" / name
+    archive = native if native.exists() else built / "ssp" / name
+    result = simulate_ssp(str(archive), stop_time=10.0, step_size=STEP)
+    after = result["time"] >= 5.0
+    error = (result["plant.theta"] - result["reference.r"])[after]
+    assert float(np.sqrt(np.mean(error ** 2))) < 5e-3
+
+
 def test_archive_fmu_copies_start_from_the_archive_values(built: Path, tmp_path: Path) -> None:
     """In every archive, each FMU copy's modelDescription.xml declares the archive's bound
     values as start values (read back exactly as the glue reads them)."""
