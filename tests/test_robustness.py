@@ -243,6 +243,8 @@ WIDENED = [
     ("example1-atsmc", {}, 0.02, BOTH, False),
     ("example1-atsmc", {"reference.omega": 4.0}, 1e-3, ("jacobi",), True),
     ("example2-atsmc", {"plant.m_tip": 0.1}, 1e-3, BOTH, True),
+    ("example2-atsmc", {"plant.theta0": 4.5}, 1e-3, BOTH, False),
+    ("example2-atsmc", {"reference.omega": 3.3}, 1e-3, BOTH, False),
     ("example1-cf-atsmc", {"plant.tau_min": -2.1, "plant.tau_max": 2.0}, 1e-3, BOTH, True),
     ("example1-cf-atsmc", {"plant.d_cos": 29.0, "plant.d_sin": 87.0}, 1e-3, BOTH, True),
     ("example1-cf-atsmc", {"controller.x1_hat0_error": 1.0}, 1e-3, ("jacobi",), True),
