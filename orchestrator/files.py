@@ -60,3 +60,42 @@ def write_atomically(path: str | os.PathLike[str], data: bytes) -> Path:
     with atomic_file(path) as stream:
         stream.write(data)
     return Path(path)
+
+
+def probe_writable(path: str | os.PathLike[str]) -> str | None:
+    """Whether ``path`` can be written the way :func:`atomic_file` writes it, found by trying:
+    the missing folders are created (and removed again), a sibling is created and removed,
+    and an existing file is opened for appending (nothing is truncated). ``os.access`` is not
+    asked: it says yes to root on read-only mounts and /proc. The reason in a few words, or
+    None when it can be written."""
+    path = Path(path)
+    if path.is_dir():
+        return "is a folder, give a file name"
+    folder, missing = path.parent, []
+    while not folder.exists() and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    if not folder.is_dir():
+        return f"cannot create a file in {folder} (not a folder)"
+    created: list[Path] = []
+    try:
+        for step in reversed(missing):
+            step.mkdir()
+            created.append(step)
+        handle, sibling = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe",
+                                           dir=path.parent)
+        os.close(handle)
+        os.unlink(sibling)
+    except OSError as error:
+        return f"cannot create a file in {path.parent} ({error.strerror or error})"
+    finally:
+        for step in reversed(created):
+            with contextlib.suppress(OSError):
+                step.rmdir()
+    if path.exists():
+        try:
+            with open(path, "ab"):
+                pass
+        except OSError as error:
+            return f"the file exists and cannot be written ({error.strerror or error})"
+    return None
