@@ -93,9 +93,19 @@ def load_system(ssp: Path) -> System:
     from orchestrator.ssp import read_system
 
     path = Path(ssp)
+    check_archive_path(path)
+    return read_system(path)
+
+
+def check_archive_path(path: Path) -> None:
+    """An archive, .ssd or unpacked folder that exists and is a regular file or a folder (a
+    device such as /dev/zero or a FIFO would be read for ever); a SetupError otherwise."""
+    path = Path(path)
     if not path.exists():
         raise SetupError(f"{path}: no such file or folder")
-    return read_system(path)
+    if not (path.is_file() or path.is_dir()):
+        raise SetupError(f"{path}: not a regular file or a folder (give an .ssp archive, an "
+                         ".ssd file or an unpacked SSP folder)")
 
 
 def check_overrides(system: System, values: dict[str, ParameterValue],
@@ -125,3 +135,13 @@ def run_window(system: System, stop_time: float | None, transient: float | None,
         raise SetupError(f"--transient {window:g}: must be shorter than the run "
                          f"({span:g} s from {system.start_time:g} s to {stop:g} s)")
     return float(stop), float(window)
+
+
+def check_verdict_options(options) -> None:
+    """The thresholds of a map's verdict (orchestrator.robustness_verdict.VerdictOptions):
+    --bound and --band finite and > 0, --drift finite and >= 0, --window finite and > 0
+    (a negative or NaN threshold would call every run diverged or every gain drifting)."""
+    check_positive(options.bound, "--bound")
+    check_positive(options.band, "--band")
+    check_positive(options.drift, "--drift", allow_zero=True)
+    check_positive(options.window, "--window")

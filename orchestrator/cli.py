@@ -28,11 +28,11 @@ def _cmd_build(args: argparse.Namespace) -> None:
 def load_system(path: str, assignments: list[str] | None = None):
     """Read an .ssp/.ssd (or unpacked folder) and apply ``component.variable=value`` overrides,
     each checked against the FMU (orchestrator.run_command.apply_settings)."""
+    from orchestrator.checks import check_archive_path
     from orchestrator.run_command import apply_settings
     from orchestrator.ssp import read_system
 
-    if not Path(path).exists():
-        raise CliError(f"{path}: no such file or folder")
+    check_archive_path(Path(path))
     system = read_system(path)
     apply_settings(system, assignments or [])
     return system
@@ -136,6 +136,10 @@ def _execute_and_report(args: argparse.Namespace, kind: str, run, config, write,
     try:
         with interruptible(), make_executor(workers=args.workers,
                                             scheduler=args.scheduler) as executor:
+            if getattr(executor, "capped_from", None):
+                print(f"flexcosim {kind}: --workers {executor.capped_from}: using "
+                      f"{executor.workers}, one per core this process may use (more processes "
+                      "than cores only take turns)", file=sys.stderr)
             result = run(config, out=out, executor=executor, progress=bar, on_record=show_log)
     except Interrupted as interruption:
         bar.close()
@@ -191,7 +195,8 @@ def _cmd_robustness(args: argparse.Namespace) -> None:
                               stop_time=args.stop_time, algorithm=args.algorithm,
                               plant=args.plant, controller=args.controller,
                               reference=args.reference, resolution=args.resolution,
-                              options=options, parameters=_overrides(args.set))
+                              options=options, parameters=_overrides(args.set),
+                              limits=_roles_and_limits(args)["limits"])
     args.out = args.out or str(Path("results") / "robustness")
     _execute_and_report(args, "robustness", run_robustness, config, write_results,
                         robustness_figures, summary_lines)
@@ -226,6 +231,7 @@ def _add_robustness_parser(sub) -> None:
     command.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
     command.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     _add_role_options(command)
+    _add_limit_options(command)
     command.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
                          help="override a parameter in every run (repeatable)")
     command.add_argument("--native", action="store_true",
@@ -250,6 +256,14 @@ def _add_role_options(command: argparse.ArgumentParser) -> None:
                                   f"one whose FMU has the {role}'s signals)")
 
 
+def _add_limit_options(command: argparse.ArgumentParser) -> None:
+    """--max-runs, --max-steps: the size of a batch refused before anything runs."""
+    command.add_argument("--max-runs", type=int, default=MAX_RUNS,
+                         help=f"refuse more runs than this (default {MAX_RUNS})")
+    command.add_argument("--max-steps", type=float, default=MAX_STEPS,
+                         help=f"refuse more macro steps over all runs (default {MAX_STEPS:g})")
+
+
 def _add_execution_options(command: argparse.ArgumentParser) -> None:
     """Options shared by study and sweep: the run's analysis and where it executes."""
     command.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
@@ -260,10 +274,7 @@ def _add_execution_options(command: argparse.ArgumentParser) -> None:
                          help="a run is bounded if max |theta - r| after the transient stays "
                               "below this [rad] (default 1)")
     _add_role_options(command)
-    command.add_argument("--max-runs", type=int, default=MAX_RUNS,
-                         help=f"refuse more runs than this (default {MAX_RUNS})")
-    command.add_argument("--max-steps", type=float, default=MAX_STEPS,
-                         help=f"refuse more macro steps over all runs (default {MAX_STEPS:g})")
+    _add_limit_options(command)
     command.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
                          help="override a parameter in every run (repeatable)")
     command.add_argument("--native", action="store_true",

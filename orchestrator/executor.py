@@ -14,10 +14,14 @@ task at a time; the parent process only submits, collects and stores.
   interpreter state). Workers are reused across tasks unless ``max_tasks_per_worker`` says
   otherwise (1: a fresh process for every task). If a worker dies (a crash inside an FMU's
   binary), the unfinished tasks are run again one by one, each in a fresh process, so that
-  the task that crashes is reported as failed and the others complete. A worker never
+  the task that crashes is reported as failed and the others complete. The pool has at
+  most one process per core this process may use and per task (``capped_from`` keeps a
+  larger number asked for, for the caller to say so). A worker never
   outlives the process that started it, however that process dies (SIGKILL included): it
   asks the kernel for a parent-death signal and polls its parent's pid. Workers ignore
-  SIGINT; the parent stops them (:meth:`Executor.abort`) when it is interrupted.
+  SIGINT; the parent stops them (:meth:`Executor.abort`) when it is interrupted. The parent
+  waits in short slices and looks at the interruption flag between them
+  (orchestrator.interruption), so a signal is never raised inside ``wait``.
 - :class:`DaskExecutor`: the same work on a dask.distributed cluster, through
   ``dask.distributed.Client(address)``. The ``shared`` object given to :meth:`Executor.map`
   (for studies: the bytes of the .ssp archive, FMUs included) is scattered to every worker
@@ -46,6 +50,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any
 
+from orchestrator import interruption
 from orchestrator.messages import one_line
 
 TaskFunction = Callable[[Any, Any], Any]
@@ -62,6 +67,9 @@ _BROKEN = object()  # marks a future whose worker process died
 
 #: How often a worker checks that its parent is still alive [s].
 PARENT_POLL = 0.5
+
+#: How often the Dask map looks for finished tasks (and at the interruption flag) [s].
+DASK_POLL = 0.02
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
@@ -86,6 +94,15 @@ def _worker_started(parent: int) -> None:
         os._exit(1)
 
     threading.Thread(target=watch, name="flexcosim-parent-watch", daemon=True).start()
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the system tells it): more
+    worker processes than that only take turns on them, each with its own FMUs loaded."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
 
 
 class Executor:
@@ -129,10 +146,13 @@ class LocalExecutor(Executor):
         if start_method == "fork":
             raise ValueError("the 'fork' start method is refused: pythonfmu FMUs must not be "
                              "forked mid-use (use 'spawn' or 'forkserver')")
-        count = workers if workers is not None else (os.cpu_count() or 1)
+        cores = available_cores()
+        count = workers if workers is not None else cores
         if count < 1:
             raise ValueError(f"--workers {count}: need at least one worker")
-        self.workers = count
+        #: the number asked for, when it was more than the cores (the pool has one per core)
+        self.capped_from = count if count > cores else None
+        self.workers = min(count, cores)
         self.start_method = start_method
         self.max_tasks_per_worker = max_tasks_per_worker
         self._pool: ProcessPoolExecutor | None = None
@@ -157,7 +177,10 @@ class LocalExecutor(Executor):
         for index in pending:
             pool = self._isolated = self._new_pool(workers=1, isolated=True)
             try:
-                outcome = self._outcome(pool.submit(function, tasks[index], shared))
+                future = pool.submit(function, tasks[index], shared)
+                while not wait([future], timeout=interruption.POLL_INTERVAL).done:
+                    interruption.check()
+                outcome = self._outcome(future)
             finally:
                 self._isolated = None
                 pool.shutdown(wait=True, cancel_futures=True)
@@ -169,13 +192,15 @@ class LocalExecutor(Executor):
     def _run_pooled(self, function: TaskFunction, tasks: Sequence[Any], shared: Any,
                     indices: list[int]):
         """Run ``indices`` on the pool; return the ones left unfinished by a crash."""
-        if self._pool is None:
-            self._pool = self._new_pool(self.workers)
+        if self._pool is None:  # no more processes than tasks either
+            self._pool = self._new_pool(min(self.workers, len(indices)))
         futures = {self._pool.submit(function, tasks[i], shared): i for i in indices}
         unfinished: list[int] = []
         waiting = set(futures)
         while waiting:
-            done, waiting = wait(waiting, return_when=FIRST_COMPLETED)
+            interruption.check()
+            done, waiting = wait(waiting, timeout=interruption.POLL_INTERVAL,
+                                 return_when=FIRST_COMPLETED)
             for future in done:
                 outcome = self._outcome(future)
                 if outcome is _BROKEN:
@@ -250,14 +275,20 @@ class DaskExecutor(Executor):
             future = self.client.submit(function, task, shared_ref, pure=False,
                                         key=f"flexcosim-run-{index}-{os.urandom(4).hex()}")
             futures[future] = index
-        for future in as_completed(list(futures)):
-            index = futures.pop(future)
-            try:
-                outcome = future.result()
-            except BaseException as error:  # raised in the worker, or the worker was lost
-                outcome = TaskFailure(one_line(error, with_type=True))
-            future.release()
-            yield index, outcome
+        completed = as_completed(list(futures))
+        while not completed.is_empty():
+            interruption.check()
+            batch = completed.next_batch(block=False)
+            if not batch:
+                time.sleep(DASK_POLL)
+            for future in batch:
+                index = futures.pop(future)
+                try:
+                    outcome = future.result()
+                except BaseException as error:  # raised in the worker, or the worker was lost
+                    outcome = TaskFailure(one_line(error, with_type=True))
+                future.release()
+                yield index, outcome
 
     def abort(self) -> None:
         """Cancel the tasks not finished yet, then close the connection."""

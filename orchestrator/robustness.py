@@ -27,13 +27,21 @@ from typing import Any
 
 import numpy as np
 
-from orchestrator.checks import check_overrides
+from orchestrator.axis_checks import check_cross_rules, check_real_variables, check_steps
+from orchestrator.checks import (
+    Limits,
+    check_archive_path,
+    check_overrides,
+    check_positive,
+    check_verdict_options,
+)
 from orchestrator.coupling import ALGORITHMS
 from orchestrator.messages import one_line
 from orchestrator.robustness_axes import (  # noqa: F401 (the map's public API)
     Axis,
     Bracket,
     brackets_around,
+    check_resolution,
     narrow,
     parse_axis,
     parse_scale,
@@ -114,6 +122,7 @@ class RobustnessConfig:
     resolution: float = 0.02
     options: VerdictOptions = field(default_factory=VerdictOptions)
     parameters: dict[str, ParameterValue] = field(default_factory=dict)
+    limits: Limits = field(default_factory=Limits)
 
 
 @dataclass
@@ -152,13 +161,22 @@ def _axis_ends(axis: Axis, values: dict[str, float]) -> dict[str, tuple[float, f
     return {ref: (axis.low, axis.high) for ref in axis.references}
 
 
+def _option(axis: Axis) -> str:
+    return f"--{'scale' if axis.kind == 'scale' else 'axis'} {axis.name}={axis.low:g}:{axis.high:g}"
+
+
 def _check_axes(system: System, config: RobustnessConfig, values: dict[str, float]) -> None:
-    """Refuse an axis that leaves a parameter's declared range before anything runs: the FMU
-    would refuse those points at initialisation, and they would count as diverged."""
+    """Refuse an axis that leaves a parameter's declared range, or breaks a rule between
+    parameters, before anything runs: the FMU would refuse those points at initialisation,
+    and they would count as diverged (orchestrator.axis_checks)."""
     for axis in config.axes:
         if axis.kind == "step":
             continue
-        option = f"--{'scale' if axis.kind == 'scale' else 'axis'} {axis.name}={axis.low:g}:{axis.high:g}"
+        option = _option(axis)
+        factor = {ref: (values[ref] if axis.kind == "scale" else 1.0) for ref in axis.references}
+        check_cross_rules(system, option, ((f"{axis.name} = {v:g}",
+                                            {ref: v * factor[ref] for ref in axis.references})
+                                           for v in [axis.low, *axis.grid(), axis.high]))
         for reference, ends in _axis_ends(axis, values).items():
             for value in ends:
                 try:
@@ -171,20 +189,23 @@ def _check_axes(system: System, config: RobustnessConfig, values: dict[str, floa
 def _describe_archive(path: Path, config: RobustnessConfig) -> _Archive:
     from orchestrator.ssp import read_system
 
-    if not path.exists():
-        raise SetupError(f"{path}: no such file or folder")
+    check_archive_path(path)
     system = read_system(path)
     parameters = check_overrides(system, config.parameters, "--set")
     step = config.step if config.step is not None else system.step_size
     stop = config.stop_time if config.stop_time is not None else system.stop_time
     if step is None or not step > 0:
-        raise SetupError(f"{path.name}: no step: give --step or set it in the system")
+        raise SetupError(f"{path.name}: no macro step in the system: give --step")
     if stop is None or not stop > system.start_time:
         raise SetupError(f"{path.name}: no stop time: give --stop-time or set the DefaultExperiment")
     duration = stop - system.start_time
     window = config.options.window_for(duration)
     if not 0.0 < window <= duration:
         raise SetupError(f"--window {window:g}: must be in (0, {duration:g}] s")
+    for axis in config.axes:
+        check_real_variables(system, axis.references, _option(axis))
+        if axis.kind == "step":
+            check_steps(axis.grid(), duration)
     values = {ref: _start_values(system, ref) for axis in config.axes for ref in axis.references}
     _check_axes(system, config, values)
     nominal = {axis.name: (float(step) if axis.kind == "step" else 1.0 if axis.kind == "scale"
@@ -324,7 +345,7 @@ def run_robustness(config: RobustnessConfig, out: Path | None = None, executor=N
 
     ``progress``: called with the done fraction; ``on_record``: with each new run's spec and
     record (as orchestrator.runs.execute does)."""
-    from orchestrator.checks import Limits, check_output_folder
+    from orchestrator.checks import check_output_folder
 
     start = wallclock.perf_counter()
     _check(config)
@@ -332,8 +353,8 @@ def run_robustness(config: RobustnessConfig, out: Path | None = None, executor=N
     archives = [_describe_archive(Path(p), config) for p in config.archives]
     runner = _Runner(config, RunStore(out), executor, workers, progress, on_record)
     points = _grid_points(archives, config.axes)
-    Limits().check_runs(len(points), "the grid of the axes")
-    Limits().check_steps(point_spec(a, axis, v) for a, axis, v, _ in points)
+    config.limits.check_runs(len(points), "the grid of the axes")
+    config.limits.check_steps(point_spec(a, axis, v) for a, axis, v, _ in points)
     runner.expected = len(points) + sum(2 * _rounds_needed(axis, config.resolution)
                                         for axis in config.axes) * len(archives)
     flags = runner.run(points)
@@ -374,9 +395,10 @@ def _check(config: RobustnessConfig) -> None:
         raise SetupError(f"an axis is given twice: {', '.join(twice)}")
     if config.algorithm not in ALGORITHMS:
         raise SetupError(f"unknown algorithm '{config.algorithm}'")
-    if not 0.0 < config.resolution < 1.0:
-        raise SetupError(f"--resolution {config.resolution:g}: must be in (0, 1), a fraction of "
-                         "the axis span")
+    check_resolution(config.axes, config.resolution)
+    check_verdict_options(config.options)
+    check_positive(config.step, "--step")
+    check_positive(config.stop_time, "--stop-time")
     stems = [Path(p).stem for p in config.archives]
     if len(set(stems)) != len(stems):
         raise SetupError("two archives have the same name: give each variant its own file name")

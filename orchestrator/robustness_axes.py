@@ -9,12 +9,14 @@ narrowed by bisection to a resolution stated as a fraction of the axis span
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from orchestrator.runs import SetupError
+from orchestrator.settings import number_text
 
 #: Grid points of an axis when ``:N`` is not given.
 DEFAULT_POINTS = 7
@@ -73,12 +75,17 @@ def _range(text: str, option: str) -> tuple[float, float, int]:
     if len(parts) not in (2, 3):
         raise SetupError(f"{option}: expected LOW:HIGH or LOW:HIGH:N, got '{text}'")
     try:
-        low, high = float(parts[0]), float(parts[1])
-        points = int(parts[2]) if len(parts) == 3 else DEFAULT_POINTS
+        low, high = number_text(parts[0]), number_text(parts[1])
+        points = int(number_text(parts[2])) if len(parts) == 3 else DEFAULT_POINTS
+        if len(parts) == 3 and not parts[2].isdigit():
+            raise ValueError(parts[2])
     except ValueError:
         raise SetupError(f"{option}: LOW and HIGH must be numbers and N an integer") from None
-    if not (math.isfinite(low) and math.isfinite(high)) or high < low or points < 1:
-        raise SetupError(f"{option}: need finite LOW <= HIGH and N >= 1")
+    if not (math.isfinite(low) and math.isfinite(high)) or high <= low:
+        raise SetupError(f"{option}: need finite numbers LOW < HIGH")
+    if points < 2:
+        raise SetupError(f"{option}: N = {points} grid points, need N >= 2 (LOW and HIGH at "
+                         "least)")
     return low, high, points
 
 
@@ -134,8 +141,40 @@ class Bracket:
 
 
 def resolved(bracket: Bracket, axis: Axis, resolution: float) -> bool:
-    """The bracket is narrower than ``resolution`` (a fraction of the axis span)."""
-    return bracket.width(axis) <= resolution
+    """The bracket is narrower than ``resolution`` (a fraction of the axis span), or so narrow
+    that its midpoint is one of its ends (floats cannot split it: bisecting on would run the
+    same point for ever)."""
+    if bracket.width(axis) <= resolution:
+        return True
+    middle = axis.midpoint(bracket.bounded, bracket.diverged)
+    return middle in (bracket.bounded, bracket.diverged)
+
+
+#: The finest resolution allowed, in units of the smallest step floats can make along an axis
+#: (relative to its span): far enough from rounding that every bisection moves the midpoint.
+RESOLUTION_MARGIN = 1e4
+
+
+def finest_resolution(axis: Axis) -> float:
+    """The smallest ``--resolution`` the axis can be bisected to: RESOLUTION_MARGIN times the
+    spacing of doubles near its largest end, as a fraction of its (log) span."""
+    if axis.geometric:
+        return RESOLUTION_MARGIN * sys.float_info.epsilon / math.log(axis.high / axis.low)
+    largest = max(abs(axis.low), abs(axis.high))
+    return RESOLUTION_MARGIN * math.ulp(largest) / (axis.high - axis.low)
+
+
+def check_resolution(axes: list[Axis], resolution: float) -> None:
+    """Refuse a ``--resolution`` outside (0, 1) or finer than floats separate on an axis."""
+    if not 0.0 < resolution < 1.0:  # NaN included
+        raise SetupError(f"--resolution {resolution:g}: must be in (0, 1), a fraction of the "
+                         "axis span")
+    for axis in axes:
+        finest = finest_resolution(axis)
+        if resolution < finest:
+            raise SetupError(f"--resolution {resolution:g}: finer than floats can bisect the "
+                             f"axis {axis.name} [{axis.low:g}, {axis.high:g}]; give at least "
+                             f"{finest:.2g}")
 
 
 def narrow(bracket: Bracket, value: float, bounded: bool) -> Bracket:

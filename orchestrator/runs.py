@@ -12,8 +12,9 @@ and which components play the plant, controller and reference :class:`Roles`). T
 - :class:`RunStore`: finished runs on disk, resumable: ``runs.jsonl`` plus ``runs/<key>.npz``;
 - :func:`execute`: run the specs a store lacks on an orchestrator.executor.Executor,
   storing each as it ends, and return a :class:`Batch` of records by key;
-- :func:`interruptible`, :class:`Interrupted`: SIGINT/SIGTERM as an exception that
-  :func:`execute` answers by stopping the workers (finished runs stay stored);
+- :func:`interruptible`, :class:`Interrupted` (orchestrator.interruption): SIGINT/SIGTERM as
+  a flag the executors' waiting loops check, raised there as an exception that :func:`execute`
+  answers by stopping the workers (finished runs stay stored);
 - :func:`content_digest`, :func:`write_table`, :func:`write_json`, :func:`jsonable`: the
   identity of an archive and the writing of result tables.
 
@@ -33,7 +34,6 @@ import io
 import json
 import math
 import os
-import signal
 import sys
 import tempfile
 import threading
@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from orchestrator.files import atomic_file, write_atomically
+from orchestrator.interruption import Interrupted, interruptible  # noqa: F401 (public API)
 from orchestrator.messages import one_line
 from orchestrator.metrics import METRIC_UNITS, control_metrics
 from orchestrator.system import ParameterValue, System
@@ -61,43 +62,6 @@ STORED_PLANT_SIGNALS = ("theta", "dtheta", "tip_deflection")
 
 class SetupError(ValueError):
     """A study, sweep or map that cannot be set up: the message is one line for the command line."""
-
-
-class Interrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM arrived: finished runs are stored, the rest is dropped."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-    @property
-    def exit_status(self) -> int:
-        """128 + the signal number: 130 for SIGINT, 143 for SIGTERM."""
-        return 128 + self.signum
-
-
-@contextlib.contextmanager
-def interruptible() -> Iterator[None]:
-    """Turn SIGINT and SIGTERM into :class:`Interrupted` inside the block (main thread only);
-    further signals are ignored while the interruption is handled (workers are stopped)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught = (signal.SIGINT, signal.SIGTERM)
-    previous = {signum: signal.getsignal(signum) for signum in caught}
-
-    def handler(signum: int, frame: object) -> None:
-        for other in caught:
-            signal.signal(other, signal.SIG_IGN)
-        raise Interrupted(signum)
-
-    for signum in caught:
-        signal.signal(signum, handler)
-    try:
-        yield
-    finally:
-        for signum, action in previous.items():
-            signal.signal(signum, action)
 
 
 # -- roles -------------------------------------------------------------------------------------

@@ -41,6 +41,15 @@ def _given(value: ParameterValue) -> str:
     return str(value)
 
 
+def number_text(text: str) -> float:
+    """A number as written on a command line: what ``float`` reads, except digits grouped
+    with underscores (``float('0_1')`` is 1.0, not the 0.1 that was surely meant); ValueError
+    otherwise."""
+    if "_" in text:
+        raise ValueError(f"{text!r} is not a number (no underscores in numbers)")
+    return float(text)
+
+
 def _read_text(text: str, variable: Variable) -> ParameterValue:
     """Command-line text read as the variable's type (ValueError saying what is allowed)."""
     if variable.type in ("String", "Enumeration"):
@@ -50,7 +59,7 @@ def _read_text(text: str, variable: Variable) -> ParameterValue:
             return text.lower() in ("true", "1")
         raise ValueError("is Boolean in the FMU, give true or false")
     try:
-        number = float(text)
+        number = number_text(text)
     except ValueError:
         raise ValueError(f"is {variable.type} in the FMU, and {text!r} is not a number") from None
     if math.isinf(number) and "inf" not in text.lower():

@@ -59,6 +59,7 @@ from orchestrator.runs import (
     write_json,
     write_table,
 )
+from orchestrator.settings import number_text
 from orchestrator.system import ParameterValue, System, declared_range, parse_value, range_text
 
 #: The name of the macro step as a sweep axis (``--vary step=1e-3,2e-3``).
@@ -123,7 +124,7 @@ def parse_variation(text: str) -> Variation:
     if ":" in spec:
         low_text, _, high_text = spec.partition(":")
         try:
-            low, high = float(low_text), float(high_text)
+            low, high = number_text(low_text.strip()), number_text(high_text.strip())
         except ValueError:
             raise SetupError(f"--vary {text}: LOW and HIGH must be numbers") from None
         if not (math.isfinite(low) and math.isfinite(high)) or high < low:

@@ -62,8 +62,9 @@ class Connection:
 
 
 def parse_value(text: str) -> ParameterValue:
-    """A parameter value written on a command line: int, float, true/false, or the string."""
-    for convert in (int, float):
+    """A parameter value written on a command line: int, float, true/false, or the string
+    (digits grouped with underscores stay a string: ``float('0_1')`` would read 1.0)."""
+    for convert in (int, float) if "_" not in text else ():
         try:
             return convert(text)
         except ValueError:
