@@ -47,10 +47,11 @@ typedef struct {
 
 typedef struct {
     fc_instance *instances;
-    long long period;
-    const int *stepping;               /* per phase k % period: the instances at a point */
-    const size_t *stepping_start;      /* period + 1 offsets into stepping */
-    const fc_exchange *after;          /* per phase of the next point */
+    long long n_rates;                 /* multi-rate instances: bit i of a pattern is rate i */
+    const long long *rate_multiples;   /* the multiple (> 1) of each */
+    const int *stepping;               /* per pattern of instances at a point: those instances */
+    const size_t *stepping_start;      /* 2^n_rates + 1 offsets into stepping */
+    const fc_exchange *after;          /* per pattern of the next point */
     const fc_exchange *final;
     const fmi2Real *const *columns;    /* the recorded values, in column order */
     size_t n_columns;
@@ -128,11 +129,22 @@ static int sample(const fc_plan *plan, const fc_exchange *x, double time, double
     return 0;
 }
 
+/* The pattern of instances at the point k: bit i set when rate i's multiple divides k
+ * (computed, not tabled: the multiples' least common multiple may be huge). */
+static long long pattern_at(const fc_plan *plan, long long k)
+{
+    long long mask = 0;
+    for (long long i = 0; i < plan->n_rates; i++)
+        if (k % plan->rate_multiples[i] == 0)
+            mask |= 1LL << i;
+    return mask;
+}
+
 /* Steps k_begin .. k_end - 1; rows (room for k_end - k_begin rows) gets the recorded ones. */
 int fc_run(const fc_plan *plan, long long k_begin, long long k_end, double *rows, fc_outcome *out)
 {
     const double t0 = plan->t0, h = plan->h, t_stop = plan->t_stop;
-    const long long n_points = plan->n_points, period = plan->period;
+    const long long n_points = plan->n_points;
     const size_t width = plan->n_columns + 1;
     out->call = FC_OK;
     out->rows = 0;
@@ -142,7 +154,7 @@ int fc_run(const fc_plan *plan, long long k_begin, long long k_end, double *rows
         long long k_next = k + 1;
         int last = k_next == n_points;
         double end = last ? t_stop : t0 + (double)k_next * h;
-        long long phase = k % period;
+        long long phase = pattern_at(plan, k);
         for (size_t j = plan->stepping_start[phase]; j < plan->stepping_start[phase + 1]; j++) {
             fc_instance *in = &plan->instances[plan->stepping[j]];
             long long m = in->multiple;
@@ -157,7 +169,7 @@ int fc_run(const fc_plan *plan, long long k_begin, long long k_end, double *rows
             }
             in->time = own_end;
         }
-        const fc_exchange *x = last ? plan->final : &plan->after[k_next % period];
+        const fc_exchange *x = last ? plan->final : &plan->after[pattern_at(plan, k_next)];
         if (exchange(plan, x, out))
             return 1;
         if (k_next % plan->sample_every == 0 || last) {

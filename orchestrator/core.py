@@ -59,7 +59,8 @@ class _Exchange(ctypes.Structure):
 
 
 class _Plan(ctypes.Structure):
-    _fields_ = [("instances", ctypes.POINTER(_Instance)), ("period", ctypes.c_longlong),
+    _fields_ = [("instances", ctypes.POINTER(_Instance)), ("n_rates", ctypes.c_longlong),
+                ("rate_multiples", ctypes.POINTER(ctypes.c_longlong)),
                 ("stepping", ctypes.POINTER(ctypes.c_int)),
                 ("stepping_start", ctypes.POINTER(ctypes.c_size_t)),
                 ("after", ctypes.POINTER(_Exchange)), ("final", ctypes.POINTER(_Exchange)),
@@ -163,7 +164,10 @@ class CompiledLoop:
             *[_address(array, index) for array, index, _ in plan])
         self.width = len(plan) + 1
         self.sample_every = sample_every
-        self._plan = _Plan(self._instances, schedule.period, self._stepping, self._starts,
+        self._rates = (ctypes.c_longlong * max(1, len(schedule.rates)))(
+            *[multiple for _, multiple in schedule.rates])
+        self._plan = _Plan(self._instances, len(schedule.rates), self._rates,
+                           self._stepping, self._starts,
                            self._after, ctypes.pointer(self._final), self._columns, len(plan),
                            0.0, 0.0, 0.0, 0, sample_every)
 

@@ -10,7 +10,6 @@ compiled stepping core (orchestrator.core). The semantics are in docs/cosimulati
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -190,27 +189,49 @@ def gauss_seidel_exchange(wiring: Wiring, connections: list[Connection],
     return CompiledExchange(exchange, reread, ops)
 
 
+#: The most components with a step of their own (a multiple > 1 of the base step) a system
+#: may have: the exchanges are compiled for every pattern of them at a point, 2**n.
+MAX_MULTI_RATE = 10
+
+
 @dataclass
 class Schedule:
-    """The exchange after each base step: ``after[k % period]`` after step k-1 ends at a
-    point k (multi-rate patterns repeat with the least common multiple of the multiples),
-    ``final`` at the stop time and at the start (every component at a point)."""
+    """The exchange after each base step: ``after[pattern(k)]`` after step k-1 ends at a point
+    k, ``final`` at the stop time and at the start (every component at a point).
 
-    period: int
-    due: list[list[bool]]              # per k % period: is each instance at a point?
-    after: list[CompiledExchange]      # per k % period
+    A pattern is which of the multi-rate components (``rates``: (bit, multiple), a multiple
+    > 1 each) are at a point at k: the bits of those whose multiple divides k. It is computed
+    from k, so nothing grows with the multiples (their least common multiple may be huge).
+    """
+
+    rates: list[tuple[int, int]]       # (bit of the pattern, multiple) of each multi-rate one
+    due: list[list[bool]]              # per pattern: is each instance at a point?
+    after: list[CompiledExchange]      # per pattern
     final: CompiledExchange
+
+    def pattern(self, k: int) -> int:
+        """The pattern of components at the point ``k`` (an index into ``due``, ``after``)."""
+        mask = 0
+        for bit, multiple in self.rates:
+            if k % multiple == 0:
+                mask |= bit
+        return mask
 
 
 def schedule(wiring: Wiring, connections: list[Connection], algorithm: str) -> Schedule:
     """Compile the exchange of every pattern of components at a point, once."""
-    period = math.lcm(*wiring.multiples)
-    patterns = [[k % m == 0 for m in wiring.multiples] for k in range(period)]
-    due_all = [True] * len(wiring.instances)
+    multi = [i for i, m in enumerate(wiring.multiples) if m > 1]
+    if len(multi) > MAX_MULTI_RATE:
+        raise SystemDefinitionError(f"{len(multi)} components have a step of their own; at most "
+                                    f"{MAX_MULTI_RATE} may")
+    rates = [(1 << b, wiring.multiples[i]) for b, i in enumerate(multi)]
+    bit_of = {i: 1 << b for b, i in enumerate(multi)}
+    patterns = [[i not in bit_of or bool(mask & bit_of[i]) for i in range(len(wiring.multiples))]
+                for mask in range(1 << len(multi))]
     compiled: dict[tuple[bool, ...], CompiledExchange] = {}
-    for pattern in [due_all, *patterns]:
+    for pattern in patterns:
         key = tuple(pattern)
         if key not in compiled:
             compiled[key] = (gauss_seidel_exchange(wiring, connections, pattern)
                              if algorithm == "gauss-seidel" else jacobi_exchange(wiring, pattern))
-    return Schedule(period, patterns, [compiled[tuple(p)] for p in patterns], compiled[tuple(due_all)])
+    return Schedule(rates, patterns, [compiled[tuple(p)] for p in patterns], compiled[tuple(patterns[-1])])

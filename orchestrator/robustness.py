@@ -351,7 +351,7 @@ def run_robustness(config: RobustnessConfig, out: Path | None = None, executor=N
     _check(config)
     check_output_folder(out)
     archives = [_describe_archive(Path(p), config) for p in config.archives]
-    runner = _Runner(config, RunStore(out), executor, workers, progress, on_record)
+    runner = _Runner(config, RunStore(out, kind="robustness"), executor, workers, progress, on_record)
     points = _grid_points(archives, config.axes)
     config.limits.check_runs(len(points), "the grid of the axes")
     config.limits.check_steps(point_spec(a, axis, v) for a, axis, v, _ in points)

@@ -74,6 +74,16 @@ def apply_component_steps(system: System, assignments: list[str]) -> None:
         system.components[name].step_multiple = int(multiple)
 
 
+def check_component_steps(system: System, grid: TimeGrid) -> None:
+    """``--component-step COMPONENT=N``: N at most the run's base steps (a component whose
+    step is longer than the run would step once, over the whole run)."""
+    for name, component in system.components.items():
+        if component.step_multiple > grid.n_steps:
+            raise RunOptionError(f"--component-step {name}={component.step_multiple}: more than "
+                                 f"the run's {grid.n_steps} base steps of {grid.step:g} s; give "
+                                 f"N <= {grid.n_steps}")
+
+
 def _time_options(args: argparse.Namespace) -> str:
     given = [f"--{name.replace('_', '-')} {getattr(args, name)!r}" for name in ("step", "stop_time")
              if getattr(args, name) is not None]
@@ -154,7 +164,8 @@ def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
                         output_interval=args.output_interval, core=args.core)
     except SystemDefinitionError as error:
         raise RunOptionError(f"{_time_options(args)}: {error}") from None
-    check_times(master, args)
+    grid = check_times(master, args)
+    check_component_steps(system, grid)
     bar = ProgressBar(f"{Path(args.ssp).name}")  # keeps the real standard error
     fmu_stderr = io.StringIO()  # the FMUs print their errors to stderr too, for hosts without a log
     with stop_on_signals() as stop:

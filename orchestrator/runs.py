@@ -406,11 +406,13 @@ class RunStore:
 
     A run's signals are written atomically and fsynced before its journal line is appended
     (and fsynced), so a line always means a complete run; a line cut short by a kill is
-    ignored on loading. With ``folder=None`` the store lives in memory only.
+    ignored on loading. With ``folder=None`` the store lives in memory only. A folder is held
+    by one process at a time (:func:`lock_store`) and, given ``kind``, holds the runs of one
+    kind of batch (:func:`claim_store_kind`).
     """
 
     def __init__(self, folder: Path | None,
-                 notice: Callable[[str], None] | None = None) -> None:
+                 notice: Callable[[str], None] | None = None, kind: str | None = None) -> None:
         self.folder = Path(folder) if folder is not None else None
         self.notice = notice or _print_notice
         self._records: dict[str, dict[str, Any]] = {}
@@ -418,7 +420,10 @@ class RunStore:
         self._open_line = False  # the journal ends in a line cut short: start a new one
         if self.folder is not None:
             self.folder.mkdir(parents=True, exist_ok=True)
+            lock_store(self.folder)
             self._load()
+            if kind is not None:
+                claim_store_kind(self.folder, kind, self._records.values())
 
     @property
     def journal(self) -> Path | None:
@@ -504,6 +509,56 @@ class RunStore:
             return None
         with np.load(path) as archive:
             return {name.replace("__", "."): archive[name] for name in archive.files}
+
+
+#: The folders whose store this process holds (locked until it exits), by resolved path.
+_LOCKED: dict[Path, int] = {}
+
+
+def lock_store(folder: Path) -> None:
+    """Hold ``folder``'s store for this process (a POSIX lock on ``.lock`` inside, released
+    when the process ends, however it ends): two batches appending to one runs.jsonl at once
+    would run the same runs twice. A SetupError if another process holds it."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - no POSIX locks on this system
+        return
+    path = Path(folder).resolve()
+    if path in _LOCKED:
+        return
+    descriptor = os.open(path / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.lockf(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(descriptor)
+        raise SetupError(f"--out {folder}: another flexcosim is writing its runs there now; "
+                         "wait for it to end or give another --out") from None
+    _LOCKED[path] = descriptor
+
+
+#: The file naming the kind of batch whose runs a store holds.
+KIND_FILE = ".kind"
+
+
+def _inferred_kind(records: Iterable[dict[str, Any]]) -> str | None:
+    """The kind of a store written before it named its kind, from its first record."""
+    for record in records:
+        if "bounded" not in record:
+            return "robustness"
+        return "study" if record.get("has_signals") else "sweep"
+    return None
+
+
+def claim_store_kind(folder: Path, kind: str, records: Iterable[dict[str, Any]]) -> None:
+    """Mark ``folder`` as holding the runs of a ``kind`` batch (study, sweep, robustness);
+    a SetupError if it holds another kind's runs (their records are not of the same form)."""
+    marker = Path(folder) / KIND_FILE
+    held = marker.read_text().strip() if marker.is_file() else _inferred_kind(records)
+    if held is not None and held != kind:
+        raise SetupError(f"--out {folder}: holds the runs of a {held}, not of a {kind}; "
+                         f"give the {kind} its own --out")
+    if not marker.is_file():
+        write_atomically(marker, f"{kind}\n".encode())
 
 
 def _print_notice(line: str) -> None:

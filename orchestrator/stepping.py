@@ -89,13 +89,11 @@ class SteppingLoop:
 
     def __init__(self, instances: list[FmuInstance], multiples: list[int], schedule: Schedule,
                  plan: Sequence[tuple[object, int, FmuInstance]], sample_every: int) -> None:
-        period = schedule.period
-        # per k % period: the instances at a point, with their pre-bound step call
+        # per pattern of components at a point: those instances, with their pre-bound call
         self.stepping = [[(i.do_step_call, i.step_start, i.step_length, m, i)
                           for i, m, due in zip(instances, multiples, pattern) if due]
                          for pattern in schedule.due]
         self.schedule = schedule
-        self.period = period
         self.plan = [(array, index) for array, index, _ in plan]
         self.sample_every = sample_every
 
@@ -111,7 +109,9 @@ class SteppingLoop:
         """Step from the grid's start to its stop; ``done`` gets the steps completed (with
         their exchange and sample), also when an error or a stop request ends the run."""
         t0, h, t_stop, n_points = grid.start, grid.step, grid.stop, grid.n_steps
-        stepping, period, sample_every, plan = self.stepping, self.period, self.sample_every, self.plan
+        stepping, sample_every, plan = self.stepping, self.sample_every, self.plan
+        rates = self.schedule.rates
+        phase = len(stepping) - 1  # the pattern of the start: every component at a point
         after = [(e.run, e.reread) for e in self.schedule.after]
         final = (self.schedule.final.run, self.schedule.final.reread)
         progress_every = max(1, n_points // 100) if progress is not None else n_points + 1
@@ -123,7 +123,7 @@ class SteppingLoop:
                 k_next = k + 1
                 last = k_next == n_points
                 end = t_stop if last else t0 + k_next * h
-                for call, start, length, m, instance in stepping[k % period]:
+                for call, start, length, m, instance in stepping[phase]:
                     own_end = end if m == 1 else t_stop if k + m >= n_points else t0 + (k + m) * h
                     start.value = t
                     length.value = own_end - t
@@ -131,7 +131,11 @@ class SteppingLoop:
                     if status:
                         instance.check("fmi2DoStep", status, t)
                     instance.time = own_end
-                exchange, reread = final if last else after[k_next % period]
+                phase = 0  # the pattern of the next point (Schedule.pattern, inlined)
+                for bit, multiple in rates:
+                    if k_next % multiple == 0:
+                        phase |= bit
+                exchange, reread = final if last else after[phase]
                 exchange()
                 if k_next % sample_every == 0 or last:
                     for instance in reread:

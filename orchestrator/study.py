@@ -170,6 +170,10 @@ def plan_study(config: StudyConfig) -> StudyPlan:
     controller_steps = None
     if config.controller_steps is not None:
         controller_steps = sorted({float(c) for c in config.controller_steps})
+        if controller_steps[-1] > stop_time - system.start_time:
+            raise StudyError(f"--controller-steps {controller_steps[-1]:g}: longer than the run "
+                             f"({stop_time - system.start_time:g} s); the controller would "
+                             "never sample")
     path = Path(config.ssp)
     base = RunSpec(ssp=str(path.resolve()), ssp_digest=content_digest(path, exclude=config.out),
                    algorithm="gauss-seidel", step=steps[0], stop_time=stop_time,
@@ -365,7 +369,7 @@ def run_study(config: StudyConfig, out: Path | None = None, executor=None,
     if out is not None and config.out is None:
         config = replace(config, out=Path(out))
     plan = plan_study(config)
-    store = RunStore(out)
+    store = RunStore(out, kind="study")
     specs = list(plan.references.values()) + [spec for _, spec in plan.grid]
     batch = execute(specs, store, executor=executor, workers=workers, progress=progress,
                     on_record=on_record)

@@ -332,6 +332,9 @@ def _point_spec(base: RunSpec, config: SweepConfig, point: dict[str, ParameterVa
         raise SetupError(f"step {step:g} s: longer than the run ({span:g} s)")
     multiple = None
     if config.controller_step is not None:
+        if config.controller_step > span:
+            raise SetupError(f"--controller-step {config.controller_step:g}: longer than the "
+                             f"run ({span:g} s); the controller would never sample")
         multiple = step_multiple(config.controller_step, step,
                                  f"--controller-step {config.controller_step:g}")
     parameters = dict(config.parameters)
@@ -371,7 +374,7 @@ def run_sweep(config: SweepConfig, out: Path | None = None, executor=None,
     if out is not None and config.out is None:
         config = replace(config, out=Path(out))
     plan = plan_sweep(config)
-    store = RunStore(out)
+    store = RunStore(out, kind="sweep")
     batch = execute(plan.specs, store, executor=executor, workers=workers, progress=progress,
                     keep_signals=False, on_record=on_record)
     rows = [_row(index, point, spec, batch.records[spec.key])

@@ -25,7 +25,13 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 EXIT_WITHIN = 30
 
 
+def _finished(journal: Path) -> int:
+    """Complete lines of a journal being written (the last one may be half written)."""
+    return journal.read_text().count("\n") if journal.is_file() else 0
+
+
 def _records(journal: Path) -> list[dict]:
+    """Every line of a journal no longer written: each must be a whole record."""
     if not journal.is_file():
         return []
     return [json.loads(line) for line in journal.read_text().splitlines() if line.strip()]
@@ -42,7 +48,7 @@ def _interrupt_when_running(process: subprocess.Popen, journal: Path, signum: in
     """Send ``signum`` once ``runs_before`` runs are stored; (exit status, stderr)."""
     deadline = time.monotonic() + 120
     try:
-        while len(_records(journal)) < runs_before:
+        while _finished(journal) < runs_before:
             assert process.poll() is None, "the batch ended before it could be interrupted"
             assert time.monotonic() < deadline, "the batch did not start"
             time.sleep(0.02)
