@@ -406,9 +406,9 @@ class RunStore:
 
     A run's signals are written atomically and fsynced before its journal line is appended
     (and fsynced), so a line always means a complete run; a line cut short by a kill is
-    ignored on loading. With ``folder=None`` the store lives in memory only. A folder is held
-    by one process at a time (:func:`lock_store`) and, given ``kind``, holds the runs of one
-    kind of batch (:func:`claim_store_kind`).
+    ignored on loading. With ``folder=None`` the store lives in memory only. Runs are added
+    to a folder by one process at a time (:func:`hold_store`, in :func:`execute`) and, given
+    ``kind``, a folder holds the runs of one kind of batch (:func:`claim_store_kind`).
     """
 
     def __init__(self, folder: Path | None,
@@ -420,7 +420,6 @@ class RunStore:
         self._open_line = False  # the journal ends in a line cut short: start a new one
         if self.folder is not None:
             self.folder.mkdir(parents=True, exist_ok=True)
-            lock_store(self.folder)
             self._load()
             if kind is not None:
                 claim_store_kind(self.folder, kind, self._records.values())
@@ -511,29 +510,31 @@ class RunStore:
             return {name.replace("__", "."): archive[name] for name in archive.files}
 
 
-#: The folders whose store this process holds (locked until it exits), by resolved path.
-_LOCKED: dict[Path, int] = {}
-
-
-def lock_store(folder: Path) -> None:
-    """Hold ``folder``'s store for this process (a POSIX lock on ``.lock`` inside, released
-    when the process ends, however it ends): two batches appending to one runs.jsonl at once
-    would run the same runs twice. A SetupError if another process holds it."""
+def hold_store(folder: Path | None) -> int | None:
+    """Hold ``folder``'s store for this process while runs are added to it (a POSIX lock on
+    ``.lock`` inside, until :func:`release_store` or the process dies, however it dies): two
+    batches appending to one runs.jsonl at once would run the same runs twice. A SetupError
+    if another process holds it; the descriptor to release otherwise (None: nothing held)."""
     try:
         import fcntl
     except ImportError:  # pragma: no cover - no POSIX locks on this system
-        return
-    path = Path(folder).resolve()
-    if path in _LOCKED:
-        return
-    descriptor = os.open(path / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+        return None
+    if folder is None:
+        return None
+    descriptor = os.open(Path(folder) / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
     try:
         fcntl.lockf(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         os.close(descriptor)
         raise SetupError(f"--out {folder}: another flexcosim is writing its runs there now; "
                          "wait for it to end or give another --out") from None
-    _LOCKED[path] = descriptor
+    return descriptor
+
+
+def release_store(descriptor: int | None) -> None:
+    """Let other processes add runs to the store again (:func:`hold_store`)."""
+    if descriptor is not None:
+        os.close(descriptor)
 
 
 #: The file naming the kind of batch whose runs a store holds.
@@ -649,6 +650,7 @@ def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: i
     if progress is not None:
         progress(done / total)
     if missing:
+        lock = hold_store(store.folder)
         own = executor is None
         if own:
             executor = LocalExecutor(min(workers or os.cpu_count() or 1, len(missing)))
@@ -671,6 +673,7 @@ def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: i
             executor.abort()
             raise
         finally:
+            release_store(lock)
             if own:
                 executor.close()
     return Batch(records, executed=len(missing), reused=reused)

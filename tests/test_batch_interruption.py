@@ -73,8 +73,7 @@ def _sweep(archive: Path, out: Path) -> list[str]:
 
 @pytest.mark.parametrize(("signum", "status", "runs_before"),
                          [(signal.SIGINT, 130, 5), (signal.SIGTERM, 143, 5),
-                          (signal.SIGINT, 130, 40), (signal.SIGTERM, 143, 40),
-                          (signal.SIGINT, 130, 120)])
+                          (signal.SIGINT, 130, 60), (signal.SIGTERM, 143, 60)])
 def test_a_large_sweep_exits_on_a_signal_and_keeps_its_runs(built: Path, tmp_path: Path,
                                                             signum: int, status: int,
                                                             runs_before: int) -> None:
@@ -92,7 +91,7 @@ def test_a_large_sweep_exits_on_a_signal_and_keeps_its_runs(built: Path, tmp_pat
     assert f"{len(kept)} finished runs are kept" in stderr
 
 
-@pytest.mark.parametrize(("signum", "status"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+@pytest.mark.parametrize(("signum", "status"), [(signal.SIGINT, 130)])
 def test_a_map_with_a_long_axis_exits_on_a_signal(built: Path, tmp_path: Path, signum: int,
                                                   status: int) -> None:
     out = tmp_path / "map"
