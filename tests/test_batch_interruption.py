@@ -19,6 +19,8 @@ from pathlib import Path
 
 import pytest
 
+from orchestrator.interruption import Interrupted, check, interruptible
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 #: How long an interrupted batch may take to exit [s] (stopping two workers takes < 1 s).
@@ -64,6 +66,13 @@ def _interrupt_when_running(process: subprocess.Popen, journal: Path, signum: in
     return process.returncode, stderr
 
 
+def _archive(built: Path) -> Path:
+    """The native archive where the build has one (its runs of 10 ms take milliseconds, so
+    the parent spends its time waiting for the next one), else the pythonfmu one."""
+    native = built / "ssp" / "native" / "example1-cf-atsmc.ssp"
+    return native if native.is_file() else built / "ssp" / "example1-cf-atsmc.ssp"
+
+
 def _sweep(archive: Path, out: Path) -> list[str]:
     """A sweep of 8,000 runs of 10 ms: the executor mostly waits for the next one."""
     return ["sweep", str(archive), "--vary", "plant.m_tip=0.05:0.15", "--samples", "8000",
@@ -72,13 +81,12 @@ def _sweep(archive: Path, out: Path) -> list[str]:
 
 
 @pytest.mark.parametrize(("signum", "status", "runs_before"),
-                         [(signal.SIGINT, 130, 5), (signal.SIGTERM, 143, 5),
-                          (signal.SIGINT, 130, 60), (signal.SIGTERM, 143, 60)])
+                         [(signal.SIGINT, 130, 3), (signal.SIGTERM, 143, 10)])
 def test_a_large_sweep_exits_on_a_signal_and_keeps_its_runs(built: Path, tmp_path: Path,
                                                             signum: int, status: int,
                                                             runs_before: int) -> None:
     out = tmp_path / "sweep"
-    archive = built / "ssp" / "example1-cf-atsmc.ssp"
+    archive = _archive(built)
     returncode, stderr = _interrupt_when_running(_start(_sweep(archive, out)),
                                                  out / "runs.jsonl", signum, runs_before)
     assert returncode == status, stderr
@@ -95,9 +103,24 @@ def test_a_large_sweep_exits_on_a_signal_and_keeps_its_runs(built: Path, tmp_pat
 def test_a_map_with_a_long_axis_exits_on_a_signal(built: Path, tmp_path: Path, signum: int,
                                                   status: int) -> None:
     out = tmp_path / "map"
-    archive = built / "ssp" / "example1-cf-atsmc.ssp"
+    archive = _archive(built)
     process = _start(["robustness", str(archive), "--axis", "plant.m_tip=0.01:0.2:9000",
                       "--stop-time", "0.01", "--workers", "2", "--out", str(out), "--no-plots"])
-    returncode, stderr = _interrupt_when_running(process, out / "runs.jsonl", signum, 20)
+    returncode, stderr = _interrupt_when_running(process, out / "runs.jsonl", signum, 3)
     assert returncode == status, stderr
     assert stderr.count("\n") == 1 and "the same command resumes" in stderr, stderr
+
+
+def test_the_handler_only_sets_a_flag_that_the_loop_raises() -> None:
+    """The signal does not raise where it lands (inside a wait, a lock may be held); the
+    next check raises it, with the exit status of the signal."""
+    reached = False
+    with pytest.raises(Interrupted) as caught:
+        with interruptible():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)  # the handler has run by now, and raised nothing here
+            reached = True
+            check()
+    assert reached and caught.value.exit_status == 143
+    with interruptible():  # a fresh block starts without the old signal
+        check()

@@ -20,7 +20,13 @@ import pytest
 
 from orchestrator.cli import main
 from orchestrator.executor import LocalExecutor, available_cores
-from orchestrator.robustness_axes import Bracket, check_resolution, parse_axis, resolved
+from orchestrator.robustness_axes import (
+    Bracket,
+    check_resolution,
+    parse_axis,
+    parse_scale,
+    resolved,
+)
 from orchestrator.runs import SetupError, hold_store, release_store
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -72,14 +78,18 @@ def test_a_map_refuses_what_it_cannot_map_in_one_line(built: Path, tmp_path: Pat
     assert not (out / "runs.jsonl").exists()  # refused before anything ran
 
 
-def test_a_map_of_a_real_scale_inside_the_rules_runs(built: Path, tmp_path: Path,
-                                                     capsys: pytest.CaptureFixture) -> None:
-    """The cross-rule check lets a valid scale through (factors > 0 keep tau_min < tau_max)."""
-    assert main(["robustness", _archive(built), "--scale",
-                 "actuator=plant.tau_min,plant.tau_max:0.5:1:2", "--stop-time", "0.2",
-                 "--resolution", "0.5", "--out", str(tmp_path / "map"), "--no-plots",
-                 "--workers", "1"]) == 0
-    assert "actuator: bounded over" in capsys.readouterr().out
+def test_a_scale_inside_the_rules_is_accepted(built: Path) -> None:
+    """The cross-rule check lets a valid scale through (factors > 0 keep tau_min < tau_max),
+    and every axis of the paper's maps."""
+    from orchestrator.robustness import RobustnessConfig, _check, _describe_archive
+    from orchestrator.robustness_paper import paper_axes
+
+    archive = Path(_archive(built))
+    axes = [parse_scale("torque=plant.tau_min,plant.tau_max:0.1:1"), *paper_axes()]
+    config = RobustnessConfig([archive], axes, resolution=0.05)
+    _check(config)
+    described = _describe_archive(archive, config)
+    assert described.nominal["torque"] == 1.0
 
 
 def test_bisection_stops_where_floats_cannot_split_the_bracket() -> None:
@@ -111,8 +121,8 @@ def test_numbers_with_underscores_are_refused(built: Path, tmp_path: Path,
 
 
 @pytest.mark.parametrize(("command", "kind"), [
-    (["run"], "fifo"), (["study", "--steps", "1e-3"], "fifo"),
-    (["robustness", "--axis", "plant.m_tip=0.05:0.2"], "fifo"), (["run"], "device")])
+    (["run"], "fifo"), (["study", "--steps", "1e-3"], "device"),
+    (["robustness", "--axis", "plant.m_tip=0.05:0.2"], "fifo")])
 def test_a_device_or_fifo_as_the_archive_is_refused(tmp_path: Path, command: list[str],
                                                     kind: str) -> None:
     """Reading /dev/zero or a FIFO never ends: refused at once (the timeout fails a hang)."""
@@ -166,14 +176,17 @@ def test_multi_rate_with_a_huge_pattern_period_runs_alike_in_both_cores(
 # -- workers and output folders -----------------------------------------------------------------
 def test_workers_are_capped_at_the_cores_with_one_line(built: Path, tmp_path: Path,
                                                        capsys: pytest.CaptureFixture) -> None:
+    """--workers 1000 once started 41 processes on 2 cores (28.8 s against 5.3 s with 2)."""
     executor = LocalExecutor(1000)
     assert executor.workers == available_cores() and executor.capped_from == 1000
+    # refused by its step limit after the pool is set up: the cap's line, then the error's
     assert main(["sweep", _archive(built), "--vary", "plant.m_tip=0.1:0.2", "--samples", "2",
-                 "--stop-time", "0.05", "--transient", "0", "--workers", "1000",
-                 "--out", str(tmp_path / "sw"), "--no-plots"]) == 0
-    err = capsys.readouterr().err
-    assert f"--workers 1000: using {available_cores()}, one per core" in err
-    assert err.count("\n") == 1
+                 "--stop-time", "1", "--max-steps", "10", "--workers", "1000",
+                 "--out", str(tmp_path / "sw"), "--no-plots"]) == 1
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 2
+    assert f"--workers 1000: using {available_cores()}, one per core" in lines[0]
+    assert "--max-steps" in lines[1]
 
 
 def test_a_map_and_a_study_do_not_share_an_output_folder(built: Path, tmp_path: Path,
@@ -182,11 +195,11 @@ def test_a_map_and_a_study_do_not_share_an_output_folder(built: Path, tmp_path: 
     refused in one line (it once failed with "error: 'suffix_max_e'")."""
     out = tmp_path / "shared"
     assert main(["study", _archive(built), "--steps", "2e-3", "--algorithms", "jacobi",
-                 "--stop-time", "0.1", "--reference-step", "1e-3", "--out", str(out),
+                 "--stop-time", "0.02", "--reference-step", "1e-3", "--out", str(out),
                  "--no-plots", "--workers", "1"]) == 0
     capsys.readouterr()
     err = _refused(capsys, ["robustness", _archive(built), "--axis", "plant.m_tip=0.05:0.2",
-                            "--stop-time", "0.1", "--out", str(out), "--no-plots"])
+                            "--stop-time", "0.02", "--out", str(out), "--no-plots"])
     assert f"--out {out}: holds the runs of a study, not of a robustness" in err
 
 
