@@ -96,12 +96,11 @@ def load_system(ssp: Path) -> System:
 def check_archive_path(path: Path) -> None:
     """An archive, .ssd or unpacked folder that exists and is a regular file or a folder (a
     device such as /dev/zero or a FIFO would be read for ever); a SetupError otherwise."""
-    path = Path(path)
-    if not path.exists():
-        raise SetupError(f"{path}: no such file or folder")
-    if not (path.is_file() or path.is_dir()):
-        raise SetupError(f"{path}: not a regular file or a folder (give an .ssp archive, an "
-                         ".ssd file or an unpacked SSP folder)")
+    from orchestrator.archive_path import archive_path_problem
+
+    problem = archive_path_problem(path)
+    if problem:
+        raise SetupError(problem)
 
 
 def check_overrides(system: System, values: dict[str, ParameterValue],

@@ -28,11 +28,13 @@ def _cmd_build(args: argparse.Namespace) -> None:
 def load_system(path: str, assignments: list[str] | None = None):
     """Read an .ssp/.ssd (or unpacked folder) and apply ``component.variable=value`` overrides,
     each checked against the FMU (orchestrator.run_command.apply_settings)."""
-    from orchestrator.checks import check_archive_path
+    from orchestrator.archive_path import archive_path_problem
     from orchestrator.run_command import apply_settings
     from orchestrator.ssp import read_system
 
-    check_archive_path(Path(path))
+    problem = archive_path_problem(Path(path))
+    if problem:
+        raise CliError(problem)
     system = read_system(path)
     apply_settings(system, assignments or [])
     return system

@@ -133,7 +133,7 @@ def test_a_device_or_fifo_as_the_archive_is_refused(tmp_path: Path, command: lis
         path = Path("/dev/zero")
     name, *options = command
     done = subprocess.run([sys.executable, "-m", "orchestrator.cli", name, str(path), *options,
-                           "--out" if name != "run" else "--output", str(tmp_path / "out")],
+                           "--out" if name != "run" else "--output", str(tmp_path / "out.csv")],
                           cwd=REPO_ROOT, capture_output=True, text=True, timeout=60)
     assert done.returncode == 1
     assert done.stderr.count("\n") == 1
