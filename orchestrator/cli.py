@@ -104,6 +104,47 @@ def _cmd_study(args: argparse.Namespace) -> None:
                         summary_lines)
 
 
+def _cmd_stability(args: argparse.Namespace) -> None:
+    """Predicted stability limits (orchestrator.stability_command); --measure adds the
+    verdicts of the same steps run through the FMUs, as a study's runs."""
+    from orchestrator import stability_command as sc
+    from orchestrator.runs import Roles
+
+    ssp = _archive(args)
+    system = load_system(str(ssp), args.set)
+    roles = Roles.for_system(system, plant=args.plant, controller=args.controller,
+                             reference=args.reference)
+    config = sc.StabilityConfig(ssp, args.steps, args.algorithms, args.controller_multiples,
+                                args.extrapolation, args.extrapolate_at, args.theta_op,
+                                roles.plant, roles.controller)
+    prediction = sc.predict(config, system)
+    out = Path(args.out) if args.out else Path("results") / f"stability-{Path(args.ssp).stem}"
+    if args.measure:
+        from orchestrator.study import StudyConfig, run_study, write_results
+
+        study = StudyConfig(ssp=ssp, steps=args.steps, algorithms=args.algorithms,
+                            stop_time=args.stop_time, reference_step=min(args.steps),
+                            transient=args.transient, bound=args.bound,
+                            parameters=_overrides(args.set), **_roles_and_limits(args))
+        kept: dict = {}
+
+        def write(result, folder: Path) -> list[Path]:
+            kept["runs"] = result.runs
+            return write_results(result, folder)
+
+        _execute_and_report(args, "stability", run_study, study, write, lambda r, o: [],
+                            lambda r: [])
+        sc.attach_bounded(prediction, kept["runs"])
+        sc.attach_growth(prediction, sc.measure_growth(config, args.growth_time))
+    paths = sc.write_tables(prediction, out)
+    if not args.no_plots:
+        paths += sc.radius_figure(prediction, out)
+    for path in paths:
+        print(path)
+    for line in sc.summary_lines(prediction):
+        print(line)
+
+
 def _roles_and_limits(args: argparse.Namespace) -> dict:
     """The role and limit options shared by study and sweep, as config fields."""
     from orchestrator.checks import Limits
@@ -378,6 +419,38 @@ def _add_sweep_parser(sub: argparse._SubParsersAction) -> None:
     sweep.set_defaults(func=_cmd_sweep)
 
 
+def _add_stability_parser(sub: argparse._SubParsersAction) -> None:
+    """`flexcosim stability`: predicted stability limits of a linear law's loop."""
+    command = sub.add_parser("stability", help="predicted largest stable macro step of a linear "
+                                              "law (4, 5): spectral radius of the one-step map")
+    command.add_argument("ssp", help=".ssp archive (or .ssd file / unpacked SSP folder)")
+    command.add_argument("--steps", type=float, nargs="+", required=True, metavar="H",
+                         help="macro steps [s]: the radius at each; the limit is bisected "
+                              "after the first step found unstable")
+    command.add_argument("--algorithms", nargs="+", choices=ALGORITHMS,
+                         default=list(ALGORITHMS), help="coupling schemes (default: all)")
+    command.add_argument("--controller-multiples", type=int, nargs="+", default=[1], metavar="M",
+                         help="multi-rate: the controller steps every M macro steps (default 1)")
+    command.add_argument("--extrapolation", type=int, nargs="+", default=[0], metavar="K",
+                         help="degree of the polynomial extrapolating the plant's torque from "
+                              "the last K+1 exchanged values (default 0: zero-order hold)")
+    command.add_argument("--extrapolate-at", type=float, default=0.5, metavar="S",
+                         help="where the held torque is evaluated, in steps after the newest "
+                              "value (default 0.5: the step's midpoint)")
+    command.add_argument("--theta-op", type=float, default=0.0,
+                         help="operating point: the hub angle the plant is linearised at "
+                              "[rad] (default 0, the centre of the reference)")
+    command.add_argument("--measure", action="store_true",
+                         help="also run every step and scheme through the FMUs: whether a "
+                              "perturbation of theta0 decays (two runs of --growth-time), and "
+                              "whether the run stays bounded (a study's runs, stored in --out)")
+    command.add_argument("--growth-time", type=float, default=200.0, metavar="T",
+                         help="length of the perturbation runs [s] (default 200: the slowest "
+                              "modes near the limit change by a few percent in 20 s)")
+    _add_execution_options(command)
+    command.set_defaults(func=_cmd_stability)
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     parser = OneLineParser(
@@ -391,6 +464,7 @@ def make_parser() -> argparse.ArgumentParser:
     _add_study_parser(sub)
     _add_sweep_parser(sub)
     _add_robustness_parser(sub)
+    _add_stability_parser(sub)
     return parser
 
 

@@ -31,6 +31,8 @@ from orchestrator.ssp.xmltools import (
     FMU_MIME_TYPE,
     GENERATION_TOOL,
     MULTIRATE_ANNOTATION,
+    OMS_ANNOTATION,
+    OMS_NAMESPACE,
     OSP_ANNOTATION,
     OSP_NAMESPACE,
     SSC_NS,
@@ -91,6 +93,14 @@ def _file_stem(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("._") or "component"
 
 
+def ssd_identifier(name: str) -> str:
+    """``name`` as the identifier OMSimulator requires of model and system names
+    ([a-zA-Z][a-zA-Z0-9_]*): every other character becomes "_", and a name that does not start
+    with a letter gets an "s" in front ("example1-cf-atsmc" -> "example1_cf_atsmc")."""
+    text = re.sub(r"[^A-Za-z0-9_]", "_", name)
+    return text if text[:1].isalpha() and text[:1].isascii() else f"s{text}"
+
+
 def _uri(relative: str) -> str:
     return quote(relative, safe="/")
 
@@ -133,11 +143,12 @@ def _root_element(system: System) -> etree._Element:
     nsmap = dict(_SSD_NSMAP)
     if system.step_size:
         nsmap["osp"] = OSP_NAMESPACE
+        nsmap["oms"] = OMS_NAMESPACE
     if any(c.step_multiple != 1 for c in system.components.values()):
         nsmap["fc"] = FLEXCOSIM_NAMESPACE
     root = etree.Element(_q(SSD_NS, "SystemStructureDescription"), nsmap=nsmap)
     root.set("version", "1.0")
-    root.set("name", system.name)
+    root.set("name", ssd_identifier(system.name))
     root.set("generationTool", GENERATION_TOOL)
     return root
 
@@ -245,6 +256,19 @@ def _connections_element(system_element: etree._Element, system: System) -> None
                              endConnector=connection.end_variable)
 
 
+def _oms_annotation(system_element: etree._Element, step_size: float | None) -> None:
+    """OMSimulator's annotation of the root system, last in ssd:System as the schema orders
+    it: a weakly coupled system (FixedStepMaster "oms-ma") with the base step. OMSimulator
+    takes the system's kind from nothing else (docs/hosting.md#omsimulator)."""
+    if not step_size:
+        return
+    annotations = etree.SubElement(_annotation(system_element, OMS_ANNOTATION),
+                                   _q(OMS_NAMESPACE, "Annotations"))
+    information = etree.SubElement(annotations, _q(OMS_NAMESPACE, "SimulationInformation"))
+    etree.SubElement(information, _q(OMS_NAMESPACE, "FixedStepMaster"), description="oms-ma",
+                     stepSize=_format_double(step_size), relativeTolerance="0.0001")
+
+
 def _default_experiment(root: etree._Element, system: System) -> None:
     """The DefaultExperiment: start/stop time, and the base step as OSP's FixedStepAlgorithm."""
     experiment = etree.SubElement(root, _q(SSD_NS, "DefaultExperiment"))
@@ -267,7 +291,8 @@ def _build_document(system: System, sources: dict[str, str], parameter_sets: Par
     interfaces = _check_against_fmus(checked)
     types = _variable_types(checked, interfaces)
     root = _root_element(checked)
-    system_element = etree.SubElement(root, _q(SSD_NS, "System"), name=checked.name)
+    system_element = etree.SubElement(root, _q(SSD_NS, "System"),
+                                      name=ssd_identifier(checked.name))
     elements = etree.SubElement(system_element, _q(SSD_NS, "Elements"))
     connected = _connected_variables(checked)
     ssv_files: dict[str, etree._Element] = {}
@@ -282,6 +307,7 @@ def _build_document(system: System, sources: dict[str, str], parameter_sets: Par
         if component.step_multiple != 1:
             _step_multiple_annotations(element, component.step_multiple, checked.step_size)
     _connections_element(system_element, checked)
+    _oms_annotation(system_element, checked.step_size)
     _units_element(root, connected, interfaces)
     _default_experiment(root, checked)
     # Our own output must be valid: a failure here is a bug in this module, caught early.

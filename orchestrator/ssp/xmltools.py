@@ -24,11 +24,15 @@ SSM_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterMapping"
 SSB_NS = "http://ssp-standard.org/SSP1/SystemStructureSignalDictionary"
 OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 FLEXCOSIM_NAMESPACE = "http://flexcosim.org/SSP/Annotations"
+#: OpenModelica's annotation namespace, as OMSimulator writes it (it matches the prefix "oms").
+OMS_NAMESPACE = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
 
 #: ssc:Annotation type of the OSP annotations (base step, step-size hints).
 OSP_ANNOTATION = "com.opensimulationplatform"
 #: ssc:Annotation type of flexcosim's per-component step multiple.
 MULTIRATE_ANNOTATION = "org.flexcosim.multirate"
+#: ssc:Annotation type of OMSimulator's annotations (the root system's kind and master).
+OMS_ANNOTATION = "org.openmodelica"
 #: Name given to every component's parameter set unless the caller chooses another.
 DEFAULT_PARAMETER_SET = "default"
 
@@ -38,7 +42,7 @@ SSD_FILE_NAME = "SystemStructure.ssd"
 GENERATION_TOOL = "flexcosim"
 
 _PREFIXES = {SSD_NS: "ssd", SSC_NS: "ssc", SSV_NS: "ssv", SSM_NS: "ssm", SSB_NS: "ssb",
-             OSP_NAMESPACE: "osp", FLEXCOSIM_NAMESPACE: "fc"}
+             OSP_NAMESPACE: "osp", FLEXCOSIM_NAMESPACE: "fc", OMS_NAMESPACE: "oms"}
 _SSD_NSMAP = {"ssd": SSD_NS, "ssc": SSC_NS, "ssv": SSV_NS}
 _VALUE_TYPES = ("Real", "Integer", "Boolean", "String")
 
