@@ -529,3 +529,58 @@ def test_enumeration_values_are_read_as_their_integer(tmp_path: Path, plant_fmu:
         coerce_value("sat", law)
     with pytest.raises(ssp.SspError, match="has no variable 'law'"):  # the real check still runs
         ssp.validate_ssp(tmp_path / "enum")
+
+
+# --------------------------------------------------------------------------------------------
+# What OMSimulator needs (docs/hosting.md#omsimulator): identifier names, its annotation
+# --------------------------------------------------------------------------------------------
+
+IDENTIFIER = re.compile(r"[a-zA-Z][a-zA-Z0-9_]*")
+
+
+def _check_omsimulator_form(root: etree._Element) -> None:
+    """Identifier model and system names; the system's first annotation OMSimulator's, with a
+    fixed-step master at the OSP base step (OMSimulator reads only the first one)."""
+    system = root.find(f"{{{SSD_NS}}}System")
+    for name in (root.get("name"), system.get("name")):
+        assert IDENTIFIER.fullmatch(name), name
+    annotations = system.find(f"{{{SSD_NS}}}Annotations")
+    first = annotations.find(f"{{{ssp.SSC_NS}}}Annotation")
+    assert first.get("type") == "org.openmodelica"
+    oms = f"{{{ssp.xmltools.OMS_NAMESPACE}}}"
+    master = first.find(f"{oms}Annotations/{oms}SimulationInformation/{oms}FixedStepMaster")
+    assert master.get("description") == "oms-ma"
+    osp = f"{{{ssp.OSP_NAMESPACE}}}"
+    base = root.find(f".//{osp}Algorithm/{osp}FixedStepAlgorithm").get("baseStepSize")
+    assert float(master.get("stepSize")) == float(base)
+    assert etree.tostring(root).count(b"xmlns:oms=") == 1 and first.prefix == "ssc"
+    assert master.prefix == "oms"                  # OMSimulator matches "oms:..." literally
+
+
+def test_written_ssd_has_identifier_names_and_the_omsimulator_annotation(
+        tmp_path: Path, plant_fmu: Path) -> None:
+    from fmpy.ssp.ssd import read_ssd
+
+    system = duo(plant_fmu)
+    system.name = "example1-cf-atsmc"
+    archive = ssp.write_ssp(system, tmp_path / "example1-cf-atsmc.ssp")
+    with zipfile.ZipFile(archive) as zf:
+        root = etree.fromstring(zf.read("SystemStructure.ssd"))
+        assert "resources/example1-cf-atsmc-plant_a.ssv" in zf.namelist()  # files keep names
+    _check_omsimulator_form(root)
+    assert root.get("name") == "example1_cf_atsmc"
+    read_ssd(str(archive), validate=True)
+    assert ssp.read_system(archive).name == "example1_cf_atsmc"
+    assert ssp.writing.ssd_identifier("1st system") == "s1st_system"
+    assert ssp.writing.ssd_identifier("closed_loop") == "closed_loop"
+
+
+def test_every_built_archive_is_valid_and_in_the_form_omsimulator_loads(built: Path) -> None:
+    from fmpy.ssp.ssd import read_ssd
+
+    archives = sorted((built / "ssp").glob("*.ssp")) + sorted((built / "ssp").glob("native/*.ssp"))
+    assert len(archives) >= 14
+    for archive in archives:
+        read_ssd(str(archive), validate=True)
+        with zipfile.ZipFile(archive) as zf:
+            _check_omsimulator_form(etree.fromstring(zf.read("SystemStructure.ssd")))

@@ -1,0 +1,98 @@
+"""The archives in OpenModelica's OMSimulator, as they are (docs/hosting.md#omsimulator).
+
+OMSimulator is not installable here from a package: these tests run where it was built from
+its sources and ``FLEXCOSIM_OMSIMULATOR`` names its program (install/bin/OMSimulator), and are
+skipped otherwise. Each kind of archive (pythonfmu FMUs, native FMUs) is run with its .ssv
+bindings changed (theta0 and the reference amplitude, which the FMU copies inside do not start
+from), so a run that ignored the bindings would show it; its theta is compared with our
+Gauss-Seidel run of the same archive.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import re
+import shutil
+import subprocess
+import sysconfig
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator.master import Master
+from orchestrator.ssp import read_system
+
+OMSIMULATOR = os.environ.get("FLEXCOSIM_OMSIMULATOR", "")
+pytestmark = pytest.mark.skipif(
+    not (OMSIMULATOR and os.access(OMSIMULATOR, os.X_OK)),
+    reason="OMSimulator not available: set FLEXCOSIM_OMSIMULATOR to its program, built from its "
+           "sources as docs/hosting.md#omsimulator says")
+
+ARCHIVE = "example1-cf-atsmc.ssp"   # law 2: continuous, so hosts can be compared closely
+STOP = 2.0
+THETA0, AMPLITUDE = 0.5, 0.5        # the changed bindings (the archive's: 1.0 and 1.0)
+
+
+def _libpython() -> str:
+    return os.path.join(sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("LDLIBRARY"))
+
+
+def _rebind(source: Path, target: Path) -> Path:
+    """A copy of the archive whose plant and reference .ssv give theta0 and the amplitude."""
+    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(target, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename.endswith("-plant.ssv"):
+                data = re.sub(rb'(name="theta0"><ssv:Real value=")[^"]*', rb"\g<1>0.5", data)
+            elif info.filename.endswith("-reference.ssv"):
+                data = re.sub(rb'(name="amplitude"><ssv:Real value=")[^"]*', rb"\g<1>0.5", data)
+            zout.writestr(info, data)
+    return target
+
+
+def _omsimulator(archive: Path, folder: Path) -> dict[str, np.ndarray]:
+    result = folder / "oms.csv"
+    env = dict(os.environ, LD_PRELOAD=_libpython())   # pythonfmu FMUs in a C++ host
+    done = subprocess.run([OMSIMULATOR, str(archive), f"--stopTime={STOP}",
+                           f"--resultFile={result.name}", "--stripRoot=true"],
+                          cwd=folder, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout + done.stderr
+    with result.open() as stream:
+        rows = list(csv.reader(stream))
+    header = [name.strip() for name in rows[0]]
+    data = np.array([[float(v) for v in row] for row in rows[1:]])
+    return {name: data[:, i] for i, name in enumerate(header)}
+
+
+def _column(result: dict[str, np.ndarray], variable: str) -> np.ndarray:
+    matches = [name for name in result if name == variable or name.endswith("." + variable)]
+    assert len(matches) == 1, f"{variable}: {matches} in {sorted(result)[:20]}"
+    return result[matches[0]]
+
+
+@pytest.mark.parametrize("kind", ["pythonfmu", "native"])
+def test_omsimulator_runs_the_archive_with_its_bindings_and_tracks(built: Path, tmp_path: Path,
+                                                                    kind: str) -> None:
+    folder = built / "ssp" if kind == "pythonfmu" else built / "ssp" / "native"
+    if not (folder / ARCHIVE).is_file():
+        pytest.skip(f"no {kind} archive in {folder}")
+    archive = _rebind(folder / ARCHIVE, tmp_path / ARCHIVE)
+    oms = _omsimulator(archive, tmp_path)
+    time = _column(oms, "time")
+    theta, r = _column(oms, "plant.theta"), _column(oms, "reference.r")
+    assert time[0] == 0.0 and time[-1] == pytest.approx(STOP)
+    assert theta[0] == THETA0                       # the .ssv binding, not the FMU's start (1.0)
+    assert np.max(np.abs(r)) == pytest.approx(AMPLITUDE * np.max(np.abs(np.sin(time))), rel=1e-9)
+    ours = Master(read_system(archive), algorithm="gauss-seidel",
+                  record=["plant.theta"]).run(stop_time=STOP)
+    assert ours.ok
+    ours_theta = np.interp(time, ours.data["time"], ours.data["plant.theta"])
+    # Tolerance: see docs/hosting.md#omsimulator (what OMSimulator does at each step).
+    assert np.max(np.abs(theta - ours_theta)) <= TOLERANCE
+    shutil.rmtree(tmp_path / "tmp", ignore_errors=True)
+
+
+TOLERANCE = 1e-9  # placeholder until measured
