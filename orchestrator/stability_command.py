@@ -137,10 +137,10 @@ def predict(config: StabilityConfig, system: System) -> dict[str, Any]:
                 plant, ctrl, h, a, m, k, config.extrapolate_at))
         try:
             limit = stability.largest_stable_step(radius, steps)
-        except ValueError as error:
-            limit, note = None, str(error)
+        except ValueError:
+            limit, note = None, f"none: unstable already at {steps[0]:g} s"
         else:
-            note = "" if limit is not None else f"stable at every step up to {steps[-1]:g} s"
+            note = "" if limit is not None else f"beyond {steps[-1]:g} s (stable at every step)"
         variants.append({"algorithm": algorithm, "controller_multiple": multiple,
                          "extrapolation": order, "radius": [radius(h) for h in steps],
                          "predicted_largest_stable_step": limit, "note": note})

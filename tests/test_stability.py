@@ -153,3 +153,20 @@ def test_predicted_adrc_limit_lies_in_the_bracket_measured_through_the_fmus(
     config = StabilityConfig(ladrc, [0.004, unstable_step, 0.2], algorithms=[scheme])
     limit = predict(config, system)["variants"][0]["predicted_largest_stable_step"]
     assert stable_step <= limit <= unstable_step
+
+
+def test_stability_command_writes_table_and_plot_and_refuses_nonlinear_laws(
+        built: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from orchestrator.cli import main
+
+    out = tmp_path / "out"
+    assert main(["stability", str(built / "ssp" / "example1-pid.ssp"), "--steps", "0.001",
+                 "0.002", "0.004", "0.1", "--extrapolation", "0", "1", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "jacobi, controller every 1 step(s), extrapolation 0: predicted largest stable " \
+           "step 2.849 ms" in printed                   # docs/cosimulation.md's table
+    rows = (out / "stability.csv").read_text().splitlines()
+    assert len(rows) == 1 + 2 * 2 * 4 and (out / "stability.png").stat().st_size > 10_000
+    assert main(["stability", str(built / "ssp" / "example1-atsmc.ssp"), "--steps", "0.001",
+                 "--out", str(out)]) == 1
+    assert "controller.law 1: the prediction covers the linear laws" in capsys.readouterr().err
