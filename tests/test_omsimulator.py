@@ -13,7 +13,6 @@ from __future__ import annotations
 import csv
 import os
 import re
-import shutil
 import subprocess
 import sysconfig
 import zipfile
@@ -62,9 +61,11 @@ def _omsimulator(archive: Path, folder: Path) -> dict[str, np.ndarray]:
     assert done.returncode == 0, done.stdout + done.stderr
     with result.open() as stream:
         rows = list(csv.reader(stream))
-    header = [name.strip() for name in rows[0]]
-    data = np.array([[float(v) for v in row] for row in rows[1:]])
-    return {name: data[:, i] for i, name in enumerate(header)}
+    header = [name.strip().strip('"') for name in rows[0]]
+    data = np.array([[float(v) for v in row] for row in rows[1:] if row])
+    # two rows per point (before and after its exchange, --emitEvents): keep the last one
+    last = np.append(np.diff(data[:, header.index("time")]) > 0.0, True)
+    return {name: data[last, i] for i, name in enumerate(header)}
 
 
 def _column(result: dict[str, np.ndarray], variable: str) -> np.ndarray:
@@ -90,9 +91,10 @@ def test_omsimulator_runs_the_archive_with_its_bindings_and_tracks(built: Path, 
                   record=["plant.theta"]).run(stop_time=STOP)
     assert ours.ok
     ours_theta = np.interp(time, ours.data["time"], ours.data["plant.theta"])
-    # Tolerance: see docs/hosting.md#omsimulator (what OMSimulator does at each step).
-    assert np.max(np.abs(theta - ours_theta)) <= TOLERANCE
-    shutil.rmtree(tmp_path / "tmp", ignore_errors=True)
-
-
-TOLERANCE = 1e-9  # placeholder until measured
+    # OMSimulator's oms-ma exchanges as our Gauss-Seidel does (docs/hosting.md#omsimulator);
+    # it passes time as a running sum t += h (off by ~1e-13 s after 2,000 steps), which the
+    # continuous law 2 carries into theta at about that size; its CSV prints 12 significant
+    # digits (%.12g: 5e-13 rad at |theta| <= 1). 1e-9 rad leaves a wide margin over both and
+    # is far below the 1e-3 rad by which a Jacobi exchange (one step late) or unapplied
+    # bindings (theta0 1.0) would differ.
+    assert np.max(np.abs(theta - ours_theta)) <= 1e-9
