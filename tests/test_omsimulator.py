@@ -44,10 +44,11 @@ def _rebind(source: Path, target: Path) -> Path:
     with zipfile.ZipFile(source) as zin, zipfile.ZipFile(target, "w") as zout:
         for info in zin.infolist():
             data = zin.read(info)
-            if info.filename.endswith("-plant.ssv"):
-                data = re.sub(rb'(name="theta0"><ssv:Real value=")[^"]*', rb"\g<1>0.5", data)
-            elif info.filename.endswith("-reference.ssv"):
-                data = re.sub(rb'(name="amplitude"><ssv:Real value=")[^"]*', rb"\g<1>0.5", data)
+            for suffix, name in (("-plant.ssv", b"theta0"), ("-reference.ssv", b"amplitude")):
+                if info.filename.endswith(suffix):
+                    data, count = re.subn(rb'(name="' + name + rb'">\s*<ssv:Real value=")[^"]*',
+                                          rb"\g<1>0.5", data)
+                    assert count == 1, info.filename
             zout.writestr(info, data)
     return target
 
@@ -94,7 +95,8 @@ def test_omsimulator_runs_the_archive_with_its_bindings_and_tracks(built: Path, 
     # OMSimulator's oms-ma exchanges as our Gauss-Seidel does (docs/hosting.md#omsimulator);
     # it passes time as a running sum t += h (off by ~1e-13 s after 2,000 steps), which the
     # continuous law 2 carries into theta at about that size; its CSV prints 12 significant
-    # digits (%.12g: 5e-13 rad at |theta| <= 1). 1e-9 rad leaves a wide margin over both and
+    # digits (%.12g: 5e-13 rad at |theta| <= 1). Measured: 5e-12 rad over 20 s, both kinds.
+    # 1e-9 rad leaves a wide margin over both and
     # is far below the 1e-3 rad by which a Jacobi exchange (one step late) or unapplied
     # bindings (theta0 1.0) would differ.
     assert np.max(np.abs(theta - ours_theta)) <= 1e-9
