@@ -8,13 +8,16 @@ narrowed by bisection to a resolution stated as a fraction of the axis span
 
 from __future__ import annotations
 
+import itertools
 import math
+import sys
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from orchestrator.runs import SetupError
+from orchestrator.settings import number_text
 
 #: Grid points of an axis when ``:N`` is not given.
 DEFAULT_POINTS = 7
@@ -73,12 +76,17 @@ def _range(text: str, option: str) -> tuple[float, float, int]:
     if len(parts) not in (2, 3):
         raise SetupError(f"{option}: expected LOW:HIGH or LOW:HIGH:N, got '{text}'")
     try:
-        low, high = float(parts[0]), float(parts[1])
-        points = int(parts[2]) if len(parts) == 3 else DEFAULT_POINTS
+        low, high = number_text(parts[0]), number_text(parts[1])
+        points = int(number_text(parts[2])) if len(parts) == 3 else DEFAULT_POINTS
+        if len(parts) == 3 and not parts[2].isdigit():
+            raise ValueError(parts[2])
     except ValueError:
         raise SetupError(f"{option}: LOW and HIGH must be numbers and N an integer") from None
-    if not (math.isfinite(low) and math.isfinite(high)) or high < low or points < 1:
-        raise SetupError(f"{option}: need finite LOW <= HIGH and N >= 1")
+    if not (math.isfinite(low) and math.isfinite(high)) or high <= low:
+        raise SetupError(f"{option}: need finite numbers LOW < HIGH")
+    if points < 2:
+        raise SetupError(f"{option}: N = {points} grid points, need N >= 2 (LOW and HIGH at "
+                         "least)")
     return low, high, points
 
 
@@ -134,8 +142,40 @@ class Bracket:
 
 
 def resolved(bracket: Bracket, axis: Axis, resolution: float) -> bool:
-    """The bracket is narrower than ``resolution`` (a fraction of the axis span)."""
-    return bracket.width(axis) <= resolution
+    """The bracket is narrower than ``resolution`` (a fraction of the axis span), or so narrow
+    that its midpoint is one of its ends (floats cannot split it: bisecting on would run the
+    same point for ever)."""
+    if bracket.width(axis) <= resolution:
+        return True
+    middle = axis.midpoint(bracket.bounded, bracket.diverged)
+    return middle in (bracket.bounded, bracket.diverged)
+
+
+#: The finest resolution allowed, in units of the smallest step floats can make along an axis
+#: (relative to its span): far enough from rounding that every bisection moves the midpoint.
+RESOLUTION_MARGIN = 1e4
+
+
+def finest_resolution(axis: Axis) -> float:
+    """The smallest ``--resolution`` the axis can be bisected to: RESOLUTION_MARGIN times the
+    spacing of doubles near its largest end, as a fraction of its (log) span."""
+    if axis.geometric:
+        return RESOLUTION_MARGIN * sys.float_info.epsilon / math.log(axis.high / axis.low)
+    largest = max(abs(axis.low), abs(axis.high))
+    return RESOLUTION_MARGIN * math.ulp(largest) / (axis.high - axis.low)
+
+
+def check_resolution(axes: list[Axis], resolution: float) -> None:
+    """Refuse a ``--resolution`` outside (0, 1) or finer than floats separate on an axis."""
+    if not 0.0 < resolution < 1.0:  # NaN included
+        raise SetupError(f"--resolution {resolution:g}: must be in (0, 1), a fraction of the "
+                         "axis span")
+    for axis in axes:
+        finest = finest_resolution(axis)
+        if resolution < finest:
+            raise SetupError(f"--resolution {resolution:g}: finer than floats can bisect the "
+                             f"axis {axis.name} [{axis.low:g}, {axis.high:g}]; give at least "
+                             f"{finest:.2g}")
 
 
 def narrow(bracket: Bracket, value: float, bounded: bool) -> Bracket:
@@ -172,3 +212,76 @@ def brackets_around(values: list[float], bounded: list[bool], nominal: float) ->
     return out
 
 
+
+
+def verdict_changes(values: list[float], bounded: list[bool]) -> list[Bracket]:
+    """A bracket between every two neighbouring values whose verdicts differ: each is
+    bisected, so no band between two grid points of different verdicts is missed."""
+    pairs = sorted(zip(values, bounded))
+    return [Bracket(a if ok_a else b, b if ok_a else a)
+            for (a, ok_a), (b, ok_b) in itertools.pairwise(pairs) if ok_a != ok_b]
+
+
+def bands(axis: Axis, values: list[float], bounded: list[bool]) -> list[dict[str, Any]]:
+    """Every bounded band of the tested values (grid and bisection points), low to high.
+
+    A band is a maximal run of bounded neighbours; each end is the middle of the bracket to
+    the diverged neighbour (``*_diverged`` its value), or the last tested value when the band
+    reaches the end of the tested range (``*_diverged`` None)."""
+    pairs = sorted(zip(values, bounded))
+    found: list[dict[str, Any]] = []
+    start = None
+    for i, (_, ok) in enumerate(pairs):
+        if ok and start is None:
+            start = i
+        if ok and (i == len(pairs) - 1 or not pairs[i + 1][1]):
+            found.append(_band(axis, pairs, start, i))
+            start = None
+    return found
+
+
+def _band(axis: Axis, pairs: list[tuple[float, bool]], first: int, last: int) -> dict[str, Any]:
+    band: dict[str, Any] = {}
+    for side, index, neighbour in (("lower", first, first - 1), ("upper", last, last + 1)):
+        inside = pairs[index][0]
+        outside = pairs[neighbour][0] if 0 <= neighbour < len(pairs) else None
+        band[f"{side}_bounded"], band[f"{side}_diverged"] = inside, outside
+        band[side] = inside if outside is None else axis.midpoint(inside, outside)
+    return band
+
+
+def band_text(band: dict[str, Any], digits: int = 3) -> str:
+    """[lower, upper], "(end)" after an end bounded up to the end of the tested range."""
+    ends = [f"{band[side]:.{digits}g}" + (" (end)" if band[f"{side}_diverged"] is None else "")
+            for side in ("lower", "upper")]
+    return f"[{ends[0]}, {ends[1]}]"
+
+
+def halton(count: int, dimensions: int) -> list[list[float]]:
+    """The first ``count`` points of the Halton sequence in [0, 1)^dimensions (bases 2, 3, 5,
+    ...): a deterministic space-filling sample (J. H. Halton, Numer. Math. 2, 1960)."""
+    primes: list[int] = []
+    candidate = 2
+    while len(primes) < dimensions:
+        if all(candidate % p for p in primes):
+            primes.append(candidate)
+        candidate += 1
+    points = []
+    for index in range(1, count + 1):
+        point = []
+        for base in primes:
+            f, value, i = 1.0, 0.0, index
+            while i > 0:
+                f /= base
+                value += f * (i % base)
+                i //= base
+            point.append(value)
+        points.append(point)
+    return points
+
+
+def at_position(axis: Axis, position: float) -> float:
+    """The value at a position in [0, 1] along the axis (in log when log-spaced)."""
+    if axis.geometric:
+        return float(axis.low * (axis.high / axis.low) ** position)
+    return float(axis.low + position * (axis.high - axis.low))

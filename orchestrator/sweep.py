@@ -59,6 +59,7 @@ from orchestrator.runs import (
     write_json,
     write_table,
 )
+from orchestrator.settings import number_text
 from orchestrator.system import ParameterValue, System, declared_range, parse_value, range_text
 
 #: The name of the macro step as a sweep axis (``--vary step=1e-3,2e-3``).
@@ -123,7 +124,7 @@ def parse_variation(text: str) -> Variation:
     if ":" in spec:
         low_text, _, high_text = spec.partition(":")
         try:
-            low, high = float(low_text), float(high_text)
+            low, high = number_text(low_text.strip()), number_text(high_text.strip())
         except ValueError:
             raise SetupError(f"--vary {text}: LOW and HIGH must be numbers") from None
         if not (math.isfinite(low) and math.isfinite(high)) or high < low:
@@ -331,6 +332,9 @@ def _point_spec(base: RunSpec, config: SweepConfig, point: dict[str, ParameterVa
         raise SetupError(f"step {step:g} s: longer than the run ({span:g} s)")
     multiple = None
     if config.controller_step is not None:
+        if config.controller_step > span:
+            raise SetupError(f"--controller-step {config.controller_step:g}: longer than the "
+                             f"run ({span:g} s); the controller would never sample")
         multiple = step_multiple(config.controller_step, step,
                                  f"--controller-step {config.controller_step:g}")
     parameters = dict(config.parameters)
@@ -370,7 +374,7 @@ def run_sweep(config: SweepConfig, out: Path | None = None, executor=None,
     if out is not None and config.out is None:
         config = replace(config, out=Path(out))
     plan = plan_sweep(config)
-    store = RunStore(out)
+    store = RunStore(out, kind="sweep")
     batch = execute(plan.specs, store, executor=executor, workers=workers, progress=progress,
                     keep_signals=False, on_record=on_record)
     rows = [_row(index, point, spec, batch.records[spec.key])
