@@ -11,7 +11,12 @@ from pathlib import Path
 
 from orchestrator.checks import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS
 from orchestrator.coupling import ALGORITHMS, CORES
+from orchestrator.extrapolation import EXTRAPOLATION_ORDERS
 from orchestrator.system import ParameterValue
+
+EXTRAPOLATION_HELP = ("order K of the master's input extrapolation: 0 holds the exchanged "
+                      "values (the default), 1 or 2 hold the mean over the step of a polynomial "
+                      "of degree K through the last K + 1 (docs/cosimulation.md)")
 
 
 class CliError(Exception):
@@ -96,6 +101,7 @@ def _cmd_study(args: argparse.Namespace) -> None:
     from orchestrator.study import StudyConfig, run_study, summary_lines, write_results
 
     config = StudyConfig(ssp=_archive(args), steps=args.steps, algorithms=args.algorithms,
+                         extrapolation=args.extrapolation,
                          controller_steps=args.controller_steps, stop_time=args.stop_time,
                          reference_step=args.reference_step, transient=args.transient,
                          bound=args.bound, error_grid=args.error_grid,
@@ -161,6 +167,7 @@ def _cmd_sweep(args: argparse.Namespace) -> None:
     config = SweepConfig(ssp=_archive(args), variations=[parse_variation(v) for v in args.vary],
                          samples=args.samples, seed=args.seed, levels=args.grid,
                          algorithm=args.algorithm, step=args.step, stop_time=args.stop_time,
+                         extrapolation=args.extrapolation,
                          controller_step=args.controller_step, transient=args.transient,
                          bound=args.bound, parameters=_overrides(args.set),
                          **_roles_and_limits(args))
@@ -189,6 +196,7 @@ def _cmd_robustness(args: argparse.Namespace) -> None:
                              drift=args.drift)
     config = RobustnessConfig(archives=[_archive(args, p) for p in args.ssp], axes=axes, step=args.step,
                               stop_time=args.stop_time, algorithm=args.algorithm,
+                              extrapolation=args.extrapolation,
                               plant=args.plant, controller=args.controller,
                               reference=args.reference, resolution=args.resolution,
                               options=options, parameters=_overrides(args.set))
@@ -225,6 +233,8 @@ def _add_robustness_parser(sub) -> None:
     command.add_argument("--step", type=float, help="macro step [s]; default: the archive's")
     command.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
     command.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
+    command.add_argument("--extrapolation", type=int, default=0, choices=EXTRAPOLATION_ORDERS,
+                         metavar="K", help=EXTRAPOLATION_HELP)
     _add_role_options(command)
     command.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
                          help="override a parameter in every run (repeatable)")
@@ -311,6 +321,8 @@ def _add_run_parser(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--core", choices=CORES, default="auto",
                      help="stepping loop: compiled C (built with cc on first use), the Python "
                           "loop, or auto (compiled when a C compiler is there; the default)")
+    run.add_argument("--extrapolation", type=int, default=0, choices=EXTRAPOLATION_ORDERS,
+                     metavar="K", help=EXTRAPOLATION_HELP)
     run.add_argument("--max-steps", type=float, default=MAX_RUN_STEPS,
                      help=f"refuse runs of more base steps than this (default {MAX_RUN_STEPS:g})")
     run.add_argument("--log", metavar="FILE", help="write the FMUs' log messages to FILE")
@@ -348,6 +360,9 @@ def _add_study_parser(sub: argparse._SubParsersAction) -> None:
     study.add_argument("--controller-steps", type=float, nargs="+", metavar="C",
                        help="controller sample times [s], each an integer multiple of every H "
                             "(default: the controller steps with the macro step)")
+    study.add_argument("--extrapolation", type=int, nargs="+", default=[0],
+                       choices=EXTRAPOLATION_ORDERS, metavar="K",
+                       help=EXTRAPOLATION_HELP + "; several make one more axis of the grid")
     study.add_argument("--reference-step", type=float,
                        help="step of the Gauss-Seidel reference run (default: smallest H / 10)")
     study.add_argument("--error-grid", type=float, metavar="DT",
@@ -372,6 +387,8 @@ def _add_sweep_parser(sub: argparse._SubParsersAction) -> None:
     sweep.add_argument("--seed", type=int, default=0, help="Monte Carlo seed (default 0)")
     sweep.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     sweep.add_argument("--step", type=float, help="macro step [s]; default: the archive's")
+    sweep.add_argument("--extrapolation", type=int, default=0, choices=EXTRAPOLATION_ORDERS,
+                       metavar="K", help=EXTRAPOLATION_HELP)
     sweep.add_argument("--controller-step", type=float,
                        help="controller sample time [s], an integer multiple of the step")
     _add_execution_options(sweep)

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from orchestrator.coupling import AlgebraicLoopError, plan_exchange
+from orchestrator.extrapolation import Extrapolator
 from orchestrator.slave import CosimError, FmuInstance
 from orchestrator.system import Connection, SystemDefinitionError
 from orchestrator.wiring import Transfer, Wiring
@@ -72,11 +73,38 @@ def initialise(instances: list[FmuInstance], transfers: list[list[Transfer]], to
                      f"connected values did not settle in {max_iterations} iterations")
 
 
-def jacobi_exchange(wiring: Wiring, due: list[bool]) -> CompiledExchange:
+#: per instance (by id) its input extrapolator; empty for order 0 (orchestrator.extrapolation)
+Extrapolators = dict[int, Extrapolator]
+
+
+def _set_call(instance: FmuInstance, extrapolators: Extrapolators | None) -> Callable[[], int]:
+    """The instance's set call, through its extrapolator when there is one."""
+    extrapolator = (extrapolators or {}).get(id(instance))
+    return instance.set_inputs_call if extrapolator is None else \
+        extrapolator.wrap(instance.set_inputs_call)
+
+
+def _set_inputs(instance: FmuInstance, extrapolators: Extrapolators | None) -> Callable[[], None]:
+    """``instance.set_inputs`` (status checked), through its extrapolator when there is one."""
+    if id(instance) not in (extrapolators or {}) or not instance.n_inputs:
+        return instance.set_inputs
+    call = _set_call(instance, extrapolators)
+
+    def set_inputs() -> None:
+        status = call()
+        if status:
+            instance.check("fmi2SetReal", status, instance.time)
+
+    return set_inputs
+
+
+def jacobi_exchange(wiring: Wiring, due: list[bool],
+                    extrapolators: Extrapolators | None = None) -> CompiledExchange:
     """Jacobi for one pattern: read every component at a point, pass values, write inputs.
 
     Recorded values are the ones exchanged (read before the new inputs are written), so no
-    component is read again for recording: ``reread`` is empty.
+    component is read again for recording: ``reread`` is empty. ``extrapolators``: the
+    instances whose inputs are extrapolated (none by default).
     """
     instances = wiring.instances
     read = [i for i, d in zip(instances, due) if d and i.n_outputs]
@@ -85,7 +113,7 @@ def jacobi_exchange(wiring: Wiring, due: list[bool]) -> CompiledExchange:
     moves = [(source.output_values, out_index, target.input_values, in_index)
              for source, targets, d in zip(instances, wiring.transfers, due) if d
              for out_index, target, in_index in targets]
-    writing = [(i.set_inputs_call, i) for i in written]
+    writing = [(_set_call(i, extrapolators), i) for i in written]
     ops = ([_get(i) for i in read] + [Op("move", None, None, *move) for move in moves]
            + [Op("set", i) for i in written])
 
@@ -140,11 +168,13 @@ def _rereads(wiring: Wiring, active: list[str], actions, links, dependencies) ->
 
 
 def gauss_seidel_exchange(wiring: Wiring, connections: list[Connection],
-                          due: list[bool]) -> CompiledExchange:
+                          due: list[bool],
+                          extrapolators: Extrapolators | None = None) -> CompiledExchange:
     """The Gauss-Seidel exchange for one pattern of components at a point, compiled.
 
     Returns (exchange, reread): the exchange function, and the instances to read once more
     at recorded steps (``_rereads``); orchestrator.coupling plans the order.
+    ``extrapolators``: the instances whose inputs are extrapolated (none by default).
     """
     active = [n for n, d in zip(wiring.names, due) if d]
     links = [(c.start_component, c.start_variable, c.end_component, c.end_variable)
@@ -162,7 +192,7 @@ def gauss_seidel_exchange(wiring: Wiring, connections: list[Connection],
     for i, action in enumerate(actions):
         instance = wiring.by_name[action.component]
         if action.kind == "set":
-            steps.append((instance.set_inputs, None, ()))
+            steps.append((_set_inputs(instance, extrapolators), None, ()))
             ops.append(Op("set", instance))
             continue
         if action.component in merged and i == last_get[action.component]:
@@ -202,15 +232,30 @@ class Schedule:
     final: CompiledExchange
 
 
-def schedule(wiring: Wiring, connections: list[Connection], algorithm: str) -> Schedule:
-    """Compile the exchange of every pattern of components at a point, once."""
+def schedule(wiring: Wiring, connections: list[Connection], algorithm: str,
+             extrapolation: int = 0, step: float = 0.0, stop: float = 0.0) -> Schedule:
+    """Compile the exchange of every pattern of components at a point, once.
+
+    ``extrapolation`` K > 0: every instance with connected inputs gets them extrapolated
+    with a polynomial of degree K over the macro ``step`` (orchestrator.extrapolation; one
+    rate only: multi-rate components are refused).
+    """
     period = math.lcm(*wiring.multiples)
+    extrapolators: Extrapolators = {}
+    if extrapolation:
+        if period != 1:
+            raise SystemDefinitionError(
+                f"--extrapolation {extrapolation} with multi-rate components (step multiples "
+                f"{wiring.multiples}) is not supported: every component must step every macro step")
+        extrapolators = {id(i): Extrapolator(i, extrapolation, step, stop)
+                         for i in wiring.instances if i.n_inputs}
     patterns = [[k % m == 0 for m in wiring.multiples] for k in range(period)]
     due_all = [True] * len(wiring.instances)
     compiled: dict[tuple[bool, ...], CompiledExchange] = {}
     for pattern in [due_all, *patterns]:
         key = tuple(pattern)
         if key not in compiled:
-            compiled[key] = (gauss_seidel_exchange(wiring, connections, pattern)
-                             if algorithm == "gauss-seidel" else jacobi_exchange(wiring, pattern))
+            compiled[key] = (
+                gauss_seidel_exchange(wiring, connections, pattern, extrapolators)
+                if algorithm == "gauss-seidel" else jacobi_exchange(wiring, pattern, extrapolators))
     return Schedule(period, patterns, [compiled[tuple(p)] for p in patterns], compiled[tuple(due_all)])

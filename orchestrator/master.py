@@ -19,6 +19,7 @@ import numpy as np
 
 from orchestrator.coupling import ALGORITHMS, CORES
 from orchestrator.exchange import initialise, schedule
+from orchestrator.extrapolation import check_order
 from orchestrator.recorder import Recorder
 from orchestrator.slave import CosimError, FmuCache, FmuInstance
 from orchestrator.stepping import (
@@ -32,7 +33,12 @@ from orchestrator.stepping import (
 from orchestrator.system import System, SystemDefinitionError, integer_multiple
 from orchestrator.wiring import Wiring, wire
 
-__all__ = ["ALGORITHMS", "CORES", "Master", "RunResult"]
+__all__ = ["ALGORITHMS", "CORES", "ExtrapolationUnsupportedError", "Master", "RunResult"]
+
+
+class ExtrapolationUnsupportedError(SystemDefinitionError):
+    """Input extrapolation asked of a set-up that does not offer it yet (the compiled core,
+    multi-rate components): the message says what to do instead."""
 
 
 @dataclass
@@ -50,6 +56,7 @@ class RunResult:
     steps_done: int = 0           # base steps completed
     last_step: float = 0.0        # length of a shortened last step, 0 if none
     interrupted: RunInterruptedError | None = None
+    extrapolation: int = 0        # order of the input extrapolation (orchestrator.extrapolation)
 
     @property
     def ok(self) -> bool:
@@ -61,13 +68,16 @@ class Master:
 
     ``record``: the recorded 'component.variable' columns (default: every Real output);
     ``output_interval``: seconds between recorded rows, a multiple of the step; ``core``:
-    the stepping loop, one of ``CORES`` (the compiled one gives bit-identical results).
+    the stepping loop, one of ``CORES`` (the compiled one gives bit-identical results);
+    ``extrapolation``: the order K of the input extrapolation (orchestrator.extrapolation;
+    0 = hold the exchanged values; K > 0 runs on the Python loop, the compiled core does not
+    extrapolate).
     """
 
     def __init__(self, system: System, step_size: float | None = None, algorithm: str = "jacobi",
                  record: list[str] | None = None, output_interval: float | None = None,
                  init_tolerance: float = 1e-12, max_init_iterations: int = 50,
-                 core: str = "auto") -> None:
+                 core: str = "auto", extrapolation: int = 0) -> None:
         if algorithm not in ALGORITHMS:
             raise SystemDefinitionError(
                 f"unknown algorithm '{algorithm}': choose {' or '.join(ALGORITHMS)}")
@@ -84,7 +94,18 @@ class Master:
             if not isinstance(multiple, int) or isinstance(multiple, bool) or multiple < 1:
                 raise SystemDefinitionError(
                     f"component '{name}': step_multiple {multiple!r} must be an integer >= 1")
-        self.compiled = _compiled_core(core)
+        self.extrapolation = check_order(extrapolation)
+        multi_rate = {n: c.step_multiple for n, c in system.components.items() if c.step_multiple != 1}
+        if self.extrapolation and multi_rate:
+            raise ExtrapolationUnsupportedError(
+                f"--extrapolation {self.extrapolation} with multi-rate components "
+                f"({', '.join(f'{n} every {m} steps' for n, m in multi_rate.items())}) is not "
+                "supported yet: extrapolation needs every component to step every macro step")
+        if self.extrapolation and core == "compiled":
+            raise ExtrapolationUnsupportedError(
+                f"--extrapolation {self.extrapolation} is not supported by the compiled stepping "
+                "core yet: use --core python or auto (auto runs extrapolation on the Python loop)")
+        self.compiled = _compiled_core("python" if self.extrapolation else core)
         self.system = system
         self.step_size = float(step)
         self.algorithm = algorithm
@@ -134,7 +155,8 @@ class Master:
         wall_start = wallclock.perf_counter()
         try:
             wiring = wire(self.system, cache, self.record_request, instances)
-            exchanges = schedule(wiring, self.system.connections, self.algorithm)
+            exchanges = schedule(wiring, self.system.connections, self.algorithm,
+                                 self.extrapolation, grid.step, grid.stop)
             plan = wiring.record_plan()
             recorder = Recorder([f"{c}.{v}" for c, v in wiring.columns])
             loop = SteppingLoop(wiring.instances, wiring.multiples, exchanges, plan, sample_every)
@@ -163,7 +185,7 @@ class Master:
                          stop_time=grid.stop, n_steps=grid.n_steps,
                          wall_time=wallclock.perf_counter() - wall_start, error=error, log=logs,
                          steps_done=done.steps_done, last_step=grid.last_step,
-                         interrupted=interrupted)
+                         interrupted=interrupted, extrapolation=self.extrapolation)
 
     def _initialise(self, wiring: Wiring, grid: TimeGrid) -> None:
         """Instantiate, set the parameters, settle the connected values, leave init mode."""

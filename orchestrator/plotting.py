@@ -190,8 +190,15 @@ def _group_label(algorithm: str, group: float | None) -> str:
 
 
 def _group_style(result, algorithm: str, group: float | None) -> tuple[str, str, str]:
-    """(color, marker, line style) of one (algorithm, controller step) group."""
-    color, marker = _STUDY_STYLES.get(algorithm, ("tab:gray", "^"))
+    """(color, marker, line style) of one (series, controller step) group: the color is the
+    algorithm's, the line the controller step's, extrapolation K > 0 darker with hollow-free
+    markers of its own."""
+    name, _, order = algorithm.partition(", K=")
+    color, marker = _STUDY_STYLES.get(name, ("tab:gray", "^"))
+    if order:
+        color = {"1": {"tab:blue": "navy", "tab:red": "darkred"},
+                 "2": {"tab:blue": "tab:cyan", "tab:red": "tab:orange"}}[order].get(color, color)
+        marker = {"1": "D", "2": "v"}[order]
     groups = sorted({g for _, g in result.groups() if g is not None})
     styles = ["-", "--", ":", "-."]
     line = styles[groups.index(group) % len(styles)] if group is not None else "-"
@@ -219,7 +226,7 @@ def study_figures(result, out: str | Path) -> list[Path]:
 
 def _group_rows(result, algorithm: str, group: float | None) -> list[dict]:
     """The study's runs of one (algorithm, controller step) group, in their order."""
-    return [r for r in result.runs if r["algorithm"] == algorithm and r["group"] == group]
+    return [r for r in result.runs if r["series"] == algorithm and r["group"] == group]
 
 
 def _bounded_rows(result, algorithm: str, group: float | None) -> list[dict]:
@@ -251,7 +258,7 @@ def _error_curves(axis, result, algorithm: str, group: float | None, name: str) 
     rms = _finite([r[f"error_{name}_rms"] for r in good])
     peak = _finite([r[f"error_{name}_max"] for r in good])
     keep = np.isfinite(rms) & (rms > 0)
-    fit = [o for o in result.orders if o["algorithm"] == algorithm
+    fit = [o for o in result.orders if o["series"] == algorithm
            and o["controller_step"] == group and o["signal"] == name
            and o["measure"] == "rms"]
     order = fit[0]["order"] if fit else float("nan")

@@ -29,6 +29,7 @@ import numpy as np
 
 from orchestrator.checks import check_overrides
 from orchestrator.coupling import ALGORITHMS
+from orchestrator.extrapolation import check_order
 from orchestrator.messages import one_line
 from orchestrator.robustness_axes import (  # noqa: F401 (the map's public API)
     Axis,
@@ -77,7 +78,7 @@ def measure_point(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]
     with guarded_run() as log:
         try:
             master = Master(spec_system(spec, archive), step_size=spec.step,
-                            algorithm=spec.algorithm)
+                            algorithm=spec.algorithm, extrapolation=spec.extrapolation)
             result = master.run(stop_time=spec.stop_time)
         except Exception as error:  # set-up errors: bad parameter, missing FMU, ...
             record.update(failure="setup", message=one_line(error))
@@ -108,6 +109,7 @@ class RobustnessConfig:
     step: float | None = None
     stop_time: float | None = None
     algorithm: str = "gauss-seidel"
+    extrapolation: int = 0
     plant: str | None = None
     controller: str | None = None
     reference: str | None = None
@@ -195,7 +197,8 @@ def _describe_archive(path: Path, config: RobustnessConfig) -> _Archive:
                    roles=Roles.for_system(system, plant=config.plant,
                                           controller=config.controller,
                                           reference=config.reference),
-                   parameters=tuple(sorted(parameters.items())))
+                   parameters=tuple(sorted(parameters.items())),
+                   extrapolation=check_order(config.extrapolation))
     return _Archive(path.stem, base, nominal, values)
 
 

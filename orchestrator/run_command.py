@@ -22,7 +22,7 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
-from orchestrator.master import Master, RunResult
+from orchestrator.master import ExtrapolationUnsupportedError, Master, RunResult
 from orchestrator.stepping import StopRequest, TimeGrid
 from orchestrator.system import System, SystemDefinitionError, integer_multiple
 
@@ -119,10 +119,11 @@ def summary(result: RunResult, output: Path) -> str:
     steps = (f"{result.steps_done} steps" if result.ok
              else f"{result.steps_done} of {result.n_steps} steps")
     shortened = ""
+    extrapolated = f", extrapolation {result.extrapolation}" if result.extrapolation else ""
     if result.last_step and result.steps_done == result.n_steps:
         shortened = f", the last shortened to {result.last_step:.6g} s"
     return (f"{output}: {len(result.data)} rows, {steps} of {result.step_size:g} s{shortened} "
-            f"({result.algorithm}) in {result.wall_time:.2f} s")
+            f"({result.algorithm}{extrapolated}) in {result.wall_time:.2f} s")
 
 
 def _write_fmu_messages(result: RunResult, captured: str, args: argparse.Namespace) -> None:
@@ -151,7 +152,10 @@ def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
                                  f"{core.unavailable_reason()} (use --core python)")
     try:
         master = Master(system, step_size=args.step, algorithm=args.algorithm,
-                        output_interval=args.output_interval, core=args.core)
+                        output_interval=args.output_interval, core=args.core,
+                        extrapolation=args.extrapolation)
+    except ExtrapolationUnsupportedError as error:
+        raise RunOptionError(str(error)) from None
     except SystemDefinitionError as error:
         raise RunOptionError(f"{_time_options(args)}: {error}") from None
     check_times(master, args)

@@ -42,6 +42,7 @@ from orchestrator.checks import (
     run_window,
     step_multiple,
 )
+from orchestrator.extrapolation import check_order
 from orchestrator.master import ALGORITHMS
 from orchestrator.metrics import METRIC_UNITS, time_grid
 from orchestrator.runs import (
@@ -97,6 +98,7 @@ class StudyConfig:
     ssp: Path
     steps: list[float]
     algorithms: list[str] = field(default_factory=lambda: list(ALGORITHMS))
+    extrapolation: list[int] = field(default_factory=lambda: [0])
     controller_steps: list[float] | None = None
     controller: str | None = None
     stop_time: float | None = None
@@ -167,6 +169,9 @@ def plan_study(config: StudyConfig) -> StudyPlan:
     if steps[-1] > stop_time - system.start_time:
         raise StudyError(f"--steps {steps[-1]:g}: longer than the run ({stop_time:g} s)")
     reference_step = _checked_reference_step(config, steps)
+    orders = sorted({check_order(k) for k in config.extrapolation})
+    if not orders:
+        raise StudyError("--extrapolation: give at least one order")
     controller_steps = None
     if config.controller_steps is not None:
         controller_steps = sorted({float(c) for c in config.controller_steps})
@@ -184,12 +189,16 @@ def plan_study(config: StudyConfig) -> StudyPlan:
         ref_multiple = None if group is None else step_multiple(group, reference_step,
                                                                 f"{what} (reference step)")
         references[group] = replace(base, algorithm=config.reference_algorithm,
-                                    step=reference_step, controller_multiple=ref_multiple)
+                                    step=reference_step, controller_multiple=ref_multiple,
+                                    extrapolation=orders[-1])
         for algorithm in config.algorithms:
-            for h in steps:
-                multiple = None if group is None else step_multiple(group, h, f"{what} (macro step)")
-                grid.append((group, replace(base, algorithm=algorithm, step=h,
-                                            controller_multiple=multiple)))
+            for order in orders:
+                for h in steps:
+                    multiple = None if group is None else step_multiple(group, h,
+                                                                        f"{what} (macro step)")
+                    grid.append((group, replace(base, algorithm=algorithm, step=h,
+                                                controller_multiple=multiple,
+                                                extrapolation=order)))
     config.limits.check_steps([*references.values(), *(spec for _, spec in grid)])
     return StudyPlan(config, float(system.start_time), stop_time, transient, reference_step,
                      grid, references)
@@ -280,7 +289,7 @@ def stability_boundary(steps: list[float], bounded: list[bool]) -> dict[str, Any
 
 
 #: Columns of results.csv, in order (metrics follow the error columns).
-RUN_COLUMNS = ["algorithm", "step", "controller_step", "status", "failure", "bounded",
+RUN_COLUMNS = ["algorithm", "extrapolation", "step", "controller_step", "status", "failure", "bounded",
                "max_tracking_error"] + [f"error_{n}_{m}" for n in ERROR_SIGNALS
                                          for m in ("max", "rms")]
 
@@ -308,7 +317,7 @@ class StudyResult:
               controller_step: float | None = None) -> float:
         """The fitted order of one algorithm (and controller step)."""
         for row in self.orders:
-            if (row["algorithm"], row["signal"], row["measure"]) == (algorithm, signal, measure) \
+            if (row["series"], row["signal"], row["measure"]) == (algorithm, signal, measure) \
                     and _same(row["controller_step"], controller_step):
                 return row["order"]
         raise KeyError(f"no order for {algorithm}, {signal} {measure}, controller step "
@@ -317,15 +326,15 @@ class StudyResult:
     def boundary(self, algorithm: str, controller_step: float | None = None) -> dict[str, Any]:
         """The stability boundary of one algorithm (and controller step)."""
         for row in self.boundaries:
-            if row["algorithm"] == algorithm and _same(row["controller_step"], controller_step):
+            if row["series"] == algorithm and _same(row["controller_step"], controller_step):
                 return row
         raise KeyError(f"no boundary for {algorithm}, controller step {controller_step}")
 
     def groups(self) -> list[tuple[str, float | None]]:
-        """(algorithm, controller step group) pairs in grid order."""
+        """(series, controller step group) pairs in grid order (series_name)."""
         seen: list[tuple[str, float | None]] = []
         for row in self.runs:
-            pair = (row["algorithm"], row["group"])
+            pair = (row["series"], row["group"])
             if pair not in seen:
                 seen.append(pair)
         return seen
@@ -344,8 +353,14 @@ def _same(a: float | None, b: float | None) -> bool:
     return abs(a - b) <= 1e-12 * max(abs(a), abs(b))
 
 
+def series_name(algorithm: str, extrapolation: int) -> str:
+    """The name of one series of a study: the algorithm, with its extrapolation order K > 0."""
+    return algorithm if not extrapolation else f"{algorithm}, K={extrapolation}"
+
+
 def _row(spec: RunSpec, record: dict[str, Any], group: float | None) -> dict[str, Any]:
-    row = {"algorithm": spec.algorithm, "step": spec.step,
+    row = {"algorithm": spec.algorithm, "extrapolation": spec.extrapolation,
+           "series": series_name(spec.algorithm, spec.extrapolation), "step": spec.step,
            "controller_step": record.get("controller_step"), "group": group,
            "status": record.get("status"), "failure": record.get("failure"),
            "bounded": bool(record.get("bounded")),
@@ -414,18 +429,21 @@ def _orders_and_boundaries(rows: list[dict[str, Any]]) -> tuple[list[dict], list
     boundaries = []
     pairs = []
     for row in rows:
-        if (row["algorithm"], row["group"]) not in pairs:
-            pairs.append((row["algorithm"], row["group"]))
-    for algorithm, group in pairs:
-        members = [r for r in rows if r["algorithm"] == algorithm and _same(r["group"], group)]
+        if (row["series"], row["group"]) not in pairs:
+            pairs.append((row["series"], row["group"]))
+    for series, group in pairs:
+        members = [r for r in rows if r["series"] == series and _same(r["group"], group)]
         good = [r for r in members if r["status"] == "ok"]
+        which = {"algorithm": members[0]["algorithm"],
+                 "extrapolation": members[0]["extrapolation"], "series": series,
+                 "controller_step": group}
         for name in ERROR_SIGNALS:
             for measure in ("rms", "max"):
-                orders.append({"algorithm": algorithm, "controller_step": group, "signal": name,
-                               "measure": measure, **_fit(good, f"error_{name}_{measure}")})
+                orders.append({**which, "signal": name, "measure": measure,
+                               **_fit(good, f"error_{name}_{measure}")})
         boundary = stability_boundary([r["step"] for r in members],
                                       [r["status"] == "ok" for r in members])
-        boundaries.append({"algorithm": algorithm, "controller_step": group, **boundary})
+        boundaries.append({**which, **boundary})
     return orders, boundaries
 
 
@@ -441,6 +459,7 @@ def _summary(config: StudyConfig, plan: StudyPlan, grid_step: float, exact: bool
     """The study's settings as run (results.json's "config")."""
     return {"ssp": str(config.ssp), "steps": sorted({float(h) for h in config.steps}),
             "algorithms": list(config.algorithms),
+            "extrapolation": sorted(set(config.extrapolation)),
             "controller_steps": (sorted({float(c) for c in config.controller_steps})
                                  if config.controller_steps is not None else None),
             "controller": plan.references[next(iter(plan.references))].roles.controller,
@@ -471,7 +490,7 @@ def summary_lines(result: StudyResult) -> list[str]:
         boundary = result.boundary(algorithm, group)
         stable, unstable = boundary["largest_bounded_step"], boundary["smallest_unbounded_step"]
         if unstable is not None:
-            kind = next(r["failure"] for r in result.runs if r["algorithm"] == algorithm
+            kind = next(r["failure"] for r in result.runs if r["series"] == algorithm
                         and _same(r["group"], group) and _same(r["step"], unstable))
             kind = "unbounded" if kind == "unbounded" else f"failed: {kind} error"
         if unstable is None:

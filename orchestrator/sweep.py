@@ -44,6 +44,7 @@ from orchestrator.checks import (
     run_window,
     step_multiple,
 )
+from orchestrator.extrapolation import check_order
 from orchestrator.master import ALGORITHMS
 from orchestrator.metrics import METRIC_UNITS
 from orchestrator.runs import (
@@ -192,6 +193,7 @@ class SweepConfig:
     algorithm: str = "gauss-seidel"
     step: float | None = None
     stop_time: float | None = None
+    extrapolation: int = 0
     controller: str | None = None
     controller_step: float | None = None
     transient: float | None = None
@@ -306,7 +308,8 @@ def plan_sweep(config: SweepConfig) -> SweepPlan:
     base = RunSpec(ssp=str(path.resolve()), ssp_digest=content_digest(path, exclude=config.out),
                    algorithm=config.algorithm, step=float(step), stop_time=stop_time,
                    transient=transient, bound=float(config.bound),
-                   analysis_dt=float(config.analysis_dt), roles=roles)
+                   analysis_dt=float(config.analysis_dt), roles=roles,
+                   extrapolation=check_order(config.extrapolation))
     specs = [_point_spec(base, config, point, stop_time - system.start_time) for point in points]
     config.limits.check_steps(specs)
     described = {
