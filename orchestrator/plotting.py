@@ -213,8 +213,9 @@ def study_figures(result, out: str | Path) -> list[Path]:
     """Figures of a step-size study (an orchestrator.study.StudyResult) into ``out``.
 
     - study-error-vs-step.png: RMS (filled) and max (open) error against the reference of
-      theta, dtheta and tip deflection against the macro step, log-log, with the fitted
-      slopes (dashed) and failed runs marked with a cross on the axis;
+      theta, dtheta and tip deflection against the macro step, log-log, with the slopes
+      fitted over the asymptotic range (dashed, the range shaded; a series without one says
+      "not in the asymptotic range") and failed runs marked with a cross on the axis;
     - study-control-vs-step.png: control measures against the macro step;
     - study-wall-vs-error.png: wall time against the RMS theta error (the cost of accuracy).
     """
@@ -244,8 +245,8 @@ def _study_error_figure(result, out: Path) -> Path:
                  title=f"{name}: error against the reference")
         axis.grid(alpha=0.3, which="both")
         axis.legend(fontsize=7)
-    fig.suptitle(f"Step-size study: filled RMS, open max, dashed fit, x = failed run "
-                 f"(reference h = {result.config['reference_step']:g} s)")
+    fig.suptitle(f"Step-size study: filled RMS, open max, dashed fit over the asymptotic range "
+                 f"(shaded), x = failed run (reference h = {result.config['reference_step']:g} s)")
     return _save(fig, out / "study-error-vs-step.png")
 
 
@@ -262,8 +263,12 @@ def _error_curves(axis, result, algorithm: str, group: float | None, name: str) 
            and o["controller_step"] == group and o["signal"] == name
            and o["measure"] == "rms"]
     order = fit[0]["order"] if fit else float("nan")
+    verified = bool(fit) and fit[0].get("asymptotic", False)
+    note = "" if verified else ", not in the asymptotic range"
     axis.loglog(h[keep], rms[keep], marker=marker, linestyle=line, color=color,
-                label=f"{_group_label(algorithm, group)} RMS (p = {order:.2f})")
+                label=f"{_group_label(algorithm, group)} RMS (p = {order:.2f}{note})")
+    if verified:  # the asymptotic range, shaded in the series' color
+        axis.axvspan(*fit[0]["asymptotic_range"], color=color, alpha=0.08, linewidth=0)
     axis.loglog(h[keep], peak[keep], marker=marker, linestyle="none", color=color,
                 markerfacecolor="none", alpha=0.7)
     if fit and np.isfinite(order) and fit[0]["step_min"] is not None:

@@ -60,6 +60,7 @@ from orchestrator.runs import (
     write_json,
     write_table,
 )
+from orchestrator.study_verification import verify
 from orchestrator.system import ParameterValue
 
 #: The plant signals compared with the reference: short name used in results.
@@ -79,8 +80,26 @@ DEFINITIONS = {
              "common grid t0 + k error_grid (the least common multiple of the runs' sample "
              "spacings: exact samples, or a given/1 ms grid with linear interpolation); the "
              "reference is Gauss-Seidel at the reference step with the same controller step",
-    "order": "least-squares slope of log10(error) against log10(step) over the bounded runs "
-             "of one (algorithm, controller step) with error > 0",
+    "order": "least-squares slope of log(error) against log(step) over the asymptotic range "
+             "of one series (algorithm, extrapolation K, controller step), bounded runs with "
+             "error > 0; over every such step when there is no asymptotic range "
+             "(asymptotic false); order_all_steps is always the fit over every step",
+    "local_orders": "ln(e[i+1] / e[i]) / ln(h[i+1] / h[i]) between consecutive steps",
+    "asymptotic_range": "[h_min, h_max] of the longest run of consecutive local orders (at "
+                        "least two: three steps), all positive and each within 10 % of their "
+                        "mean; ties go to the smaller steps; null if none",
+    "order_uncertainty": "largest |local order - order| over the asymptotic range",
+    "gci": "Roache's grid convergence index of each pair in the range, on the finer step: "
+           "safety_factor |e_coarse - e_fine| / (r^order - 1); safety factor 1.25 with three or "
+           "more steps in range, 3 otherwise",
+    "richardson_order": "reference-free order from the differences of consecutive solutions "
+                        "d_i = C h_i^p (r_i^p - 1), over the range's steps",
+    "richardson_fine_order": "the same from the three smallest steps of the range (Roache's "
+                             "three-grid order), the p of Richardson's estimate",
+    "richardson_errors": "per step, the distance of each run to Richardson's step-zero estimate "
+                         "f_0 = f_1 + (f_1 - f_2) / (r^p - 1) from the two smallest steps of the "
+                         "range, p = richardson_fine_order (reference-free); nan outside the "
+                         "range",
     "stability boundary": "largest_bounded_step: largest H with every run at a step <= H "
                           "bounded; smallest_unbounded_step: smallest H whose run is not",
 }
@@ -315,12 +334,23 @@ class StudyResult:
 
     def order(self, algorithm: str, signal: str = "theta", measure: str = "rms",
               controller_step: float | None = None) -> float:
-        """The fitted order of one algorithm (and controller step)."""
+        """The fitted order of one series (an algorithm, or series_name(algorithm, K)) and
+        controller step."""
         for row in self.orders:
             if (row["series"], row["signal"], row["measure"]) == (algorithm, signal, measure) \
                     and _same(row["controller_step"], controller_step):
                 return row["order"]
         raise KeyError(f"no order for {algorithm}, {signal} {measure}, controller step "
+                       f"{controller_step}")
+
+    def verification(self, series: str, controller_step: float | None = None,
+                     signal: str = "theta", measure: str = "rms") -> dict[str, Any]:
+        """The whole order row (verification fields included) of one series."""
+        for row in self.orders:
+            if (row["series"], row["signal"], row["measure"]) == (series, signal, measure) \
+                    and _same(row["controller_step"], controller_step):
+                return row
+        raise KeyError(f"no order for {series}, {signal} {measure}, controller step "
                        f"{controller_step}")
 
     def boundary(self, algorithm: str, controller_step: float | None = None) -> dict[str, Any]:
@@ -343,6 +373,8 @@ class StudyResult:
         return jsonable({"config": self.config, "definitions": DEFINITIONS,
                           "runs": self.runs, "references": self.references,
                           "orders": self.orders, "boundaries": self.boundaries,
+                          "verification": [row for row in self.orders if row["signal"] == "theta"
+                                           and row["measure"] == "rms"],
                           "executed": self.executed, "reused": self.reused,
                           "wall_time": self.wall_time})
 
@@ -386,8 +418,9 @@ def run_study(config: StudyConfig, out: Path | None = None, executor=None,
                     on_record=on_record)
     references, reference_signals = _reference_rows(plan, batch.records, store)
     grid_step, exact = error_grid(plan)
-    rows = _grid_rows(plan, batch.records, store, reference_signals, grid_step)
-    orders, boundaries = _orders_and_boundaries(rows)
+    solutions: dict[str, dict[str, np.ndarray]] = {}
+    rows = _grid_rows(plan, batch.records, store, reference_signals, grid_step, solutions)
+    orders, boundaries = _orders_and_boundaries(rows, solutions)
     return StudyResult(_summary(config, plan, grid_step, exact), rows, references, orders,
                        boundaries, batch.executed, batch.reused, wallclock.perf_counter() - start)
 
@@ -404,15 +437,27 @@ def _reference_rows(plan: StudyPlan, records: dict[str, dict[str, Any]],
     return references, signals
 
 
+def on_grid(signals: dict[str, np.ndarray], grid: np.ndarray, plant: str) -> dict[str, np.ndarray]:
+    """The error signals of a run at the times ``grid`` (linear interpolation, which returns
+    the samples themselves where the grid meets them)."""
+    return {name: np.interp(grid, signals["time"], signals[f"{plant}.{name}"])
+            for name in ERROR_SIGNALS}
+
+
 def _grid_rows(plan: StudyPlan, records: dict[str, dict[str, Any]], store: RunStore,
-               reference_signals: dict[float | None, Any], grid_step: float) -> list[dict[str, Any]]:
+               reference_signals: dict[float | None, Any], grid_step: float,
+               solutions: dict[str, dict[str, np.ndarray]]) -> list[dict[str, Any]]:
     """One row per grid run, with its errors against its group's reference, in column order:
-    RUN_COLUMNS, the metrics, the rest."""
+    RUN_COLUMNS, the metrics, the rest. ``solutions`` gets, per key of a bounded run, its
+    error signals on the common grid (for the reference-free Richardson estimate)."""
     rows = []
+    grid = time_grid(plan.start_time, plan.stop_time, grid_step)
     for group, spec in plan.grid:
         record = records[spec.key]
         row = _row(spec, record, group)
         signals = store.signals(spec.key) if record.get("completed") else None
+        if signals is not None and record.get("status") == "ok":
+            solutions[spec.key] = on_grid(signals, grid, spec.roles.plant)
         row.update(compare(signals, reference_signals[group], grid_step, plan.start_time,
                            spec.roles.plant))
         ordered = {c: row[c] for c in RUN_COLUMNS}
@@ -422,9 +467,13 @@ def _grid_rows(plan: StudyPlan, records: dict[str, dict[str, Any]], store: RunSt
     return rows
 
 
-def _orders_and_boundaries(rows: list[dict[str, Any]]) -> tuple[list[dict], list[dict]]:
-    """Per (algorithm, group), in the order of the rows: the fitted orders of every error
-    signal and measure (bounded runs only), and the stability boundary."""
+def _orders_and_boundaries(rows: list[dict[str, Any]],
+                           solutions: dict[str, dict[str, np.ndarray]] | None = None
+                           ) -> tuple[list[dict], list[dict]]:
+    """Per (series, group), in the order of the rows: the verified orders of every error
+    signal and measure (bounded runs only; orchestrator.study_verification), and the
+    stability boundary. Each row gets its Richardson error estimates."""
+    solutions = solutions or {}
     orders = []
     boundaries = []
     pairs = []
@@ -437,22 +486,35 @@ def _orders_and_boundaries(rows: list[dict[str, Any]]) -> tuple[list[dict], list
         which = {"algorithm": members[0]["algorithm"],
                  "extrapolation": members[0]["extrapolation"], "series": series,
                  "controller_step": group}
+        good.sort(key=lambda r: r["step"])
         for name in ERROR_SIGNALS:
             for measure in ("rms", "max"):
-                orders.append({**which, "signal": name, "measure": measure,
-                               **_fit(good, f"error_{name}_{measure}")})
+                column = f"error_{name}_{measure}"
+                found = _fit(good, column, {r["step"]: solutions[r["key"]][name] for r in good
+                                            if r["key"] in solutions}, measure)
+                orders.append({**which, "signal": name, "measure": measure, **found})
+                estimated = dict(zip(found["steps"], found["richardson_errors"]))
+                for row in members:
+                    row[f"richardson_{column}"] = estimated.get(row["step"], math.nan)
         boundary = stability_boundary([r["step"] for r in members],
                                       [r["status"] == "ok" for r in members])
         boundaries.append({**which, **boundary})
     return orders, boundaries
 
 
-def _fit(good: list[dict[str, Any]], column: str) -> dict[str, Any]:
-    """The order fitted to ``column`` against the step, and the step range of the points used."""
-    slope, intercept, n = fit_order([r["step"] for r in good], [r[column] for r in good])
-    used = [r["step"] for r in good if math.isfinite(r[column]) and r[column] > 0]
-    return {"order": slope, "intercept": intercept, "points": n,
-            "step_min": min(used) if used else None, "step_max": max(used) if used else None}
+def _fit(good: list[dict[str, Any]], column: str, solutions: dict[float, np.ndarray],
+         measure: str) -> dict[str, Any]:
+    """The verified order of ``column`` against the step (over the asymptotic range if there
+    is one, else over every step), the line drawn (intercept, step_min, step_max: the
+    range's) and the fields of study_verification.verify."""
+    found = verify([r["step"] for r in good], [r[column] for r in good], solutions, measure)
+    low, high = found["asymptotic_range"] or (None, None)
+    used = [(h, e) for h, e in zip(found["steps"], found["errors"])
+            if low is None or low <= h <= high]
+    _, intercept, n = fit_order([h for h, _ in used], [e for _, e in used])
+    return {"order": found.pop("order"), "intercept": intercept, "points": n,
+            "step_min": used[0][0] if used else None, "step_max": used[-1][0] if used else None,
+            **found}
 
 
 def _summary(config: StudyConfig, plan: StudyPlan, grid_step: float, exact: bool) -> dict[str, Any]:
@@ -481,12 +543,28 @@ def write_results(result: StudyResult, out: Path) -> list[Path]:
     return paths
 
 
+def _order_text(row: dict[str, Any]) -> str:
+    """The order of one series for the terminal: verified over its range, or flagged."""
+    local = ", ".join(f"{p:.2f}" for p in row["local_orders"])
+    if len(row["local_orders"]) < 2:
+        return (f"order {row['order']:.3f} (RMS theta error) is not in the asymptotic range: "
+                f"fewer than three bounded steps with an error to compare")
+    if not row["asymptotic"]:
+        return (f"order {row['order']:.3f} (RMS theta error, fitted over every step) is not in "
+                f"the asymptotic range: the local orders ({local}) do not agree")
+    low, high = row["asymptotic_range"]
+    free = row["richardson_order"]
+    return (f"order {row['order']:.3f} +- {row['order_uncertainty']:.3f} (RMS theta error) over "
+            f"the asymptotic range {low:g}-{high:g} s (local orders {local}; reference-free "
+            f"{free:.3f}; GCI safety factor {row['safety_factor']:g})")
+
+
 def summary_lines(result: StudyResult) -> list[str]:
     """A few lines for the terminal: orders, boundaries, failures, runs executed/reused."""
     lines = []
     for algorithm, group in result.groups():
         label = algorithm + ("" if group is None else f", controller step {group:g} s")
-        order = result.order(algorithm, controller_step=group)
+        order = _order_text(result.verification(algorithm, group))
         boundary = result.boundary(algorithm, group)
         stable, unstable = boundary["largest_bounded_step"], boundary["smallest_unbounded_step"]
         if unstable is not None:
@@ -499,7 +577,7 @@ def summary_lines(result: StudyResult) -> list[str]:
             where = f"not bounded already at {unstable:g} s ({kind})"
         else:
             where = f"bounded up to {stable:g} s, not at {unstable:g} s ({kind})"
-        lines.append(f"{label}: order {order:.3f} (RMS theta error), {where}")
+        lines.append(f"{label}: {order}; {where}")
     failed = [r for r in result.runs if r["status"] != "ok"]
     for reference in result.references:
         if reference["status"] != "ok":
