@@ -326,3 +326,53 @@ def test_validate_message_names_value_and_range() -> None:
     assert msg == "parameter alpha = 1.5 is out of range: alpha must be in (0, 1)"
     (msg,) = laws.validate_parameters({"kd": float("nan")})
     assert "kd = nan is not finite" in msg
+
+
+@pytest.mark.parametrize("law", [4, 5])
+def test_continuous_reading_integrates_the_continuous_law(law: int) -> None:
+    """reading = 2 over 10 ms with the inputs held, against scipy's solve_ivp (DOP853, rtol
+    1e-12) of the same ODE (linear ESO with the commanded torque, and the law, u recomputed
+    continuously): RK4 of order 4. One call of 10 ms takes 6 substeps of delta/3 (1.67 ms),
+    ten calls of 1 ms one substep each: the errors scale as (1.67 / 1)^4 = 7.7 (accepted
+    5-11: the error's next term; measured 9.7 for law 4), and the finer is below 1e-3
+    relative (measured 5e-4 for the observer's transient from x1_hat = 0.1, y = 0.11 rad)."""
+    from scipy.integrate import solve_ivp
+
+    y, r, dr, ddr, h = 0.11, 0.1, 0.0, -0.3, 1e-2   # PID: |u| stays below pid_u_limit
+    start_values = {"x2_hat0": 0.0, "Omega_hat0": 0.0}
+
+    def final_state(calls: int) -> list[float]:
+        model = laws.NesoAtsmcModel({"law": law, "reading": 2, **start_values})
+        model.initialize(0.0, 0.1)
+        for k in range(calls):
+            model.output(k * h / calls, y, r, dr, ddr, 0.0)
+            model.advance(k * h / calls, h / calls, y, r, dr, ddr, 0.0)
+        state = model.get_state()
+        return [state["x1_hat"], state["x2_hat"], state["Omega_hat"]] + (
+            [state["pid_int"]] if law == 5 else [])
+
+    p = laws.NesoAtsmcModel({"law": law}).parameters
+    delta, g0, wc = p["delta"], p["g0"], p["adrc_wc"]
+
+    def rhs(_t: float, x: list[float]) -> list[float]:
+        e = y - x[0]
+        if law == 4:
+            u = (wc * wc * (r - x[0]) + 2.0 * wc * (dr - x[1]) + ddr - x[2]) / g0
+        else:
+            u = -(p["pid_kp"] * (y - r) + p["pid_ki"] * x[3] + p["pid_kd"] * (x[1] - dr))
+        rates = [x[1] + 3.0 * e / delta, x[2] + 3.0 * e / delta ** 2 + g0 * u, e / delta ** 3]
+        assert law == 4 or abs(u) < p["pid_u_limit"]    # no conditional-integration switch
+        return rates + ([y - r] if law == 5 else [])
+
+    start = [0.1, 0.0, 0.0] + ([0.0] if law == 5 else [])
+    exact = solve_ivp(rhs, (0.0, h), start, method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1]
+    coarse, fine = (max(abs(a - b) / max(abs(b), 1e-3) for a, b in zip(final_state(n), exact))
+                    for n in (1, 10))
+    assert fine < 1e-3
+    assert 5.0 < coarse / fine < 11.0
+
+
+def test_continuous_reading_is_refused_for_the_switching_laws() -> None:
+    for law in (1, 2, 3):
+        with pytest.raises(ValueError, match="reading = 2 is out of range"):
+            laws.NesoAtsmcModel({"law": law, "reading": 2})

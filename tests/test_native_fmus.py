@@ -254,9 +254,26 @@ def test_controller_equals_the_pythonfmu_controller_for_every_observer(built: Pa
             assert runs[0] == runs[1], values
 
 
-@pytest.mark.parametrize("law", [1, 2, 3, 5])
-def test_controller_state_restores_and_deserialises_bit_for_bit(native: Path, law: int) -> None:
-    driven = DrivenFmu(native / "NesoAtsmcController.fmu", start_values={"law": law})
+@pytest.mark.parametrize("law", [4, 5])
+def test_continuous_reading_equals_the_pythonfmu_controller(built: Path, native: Path,
+                                                            law: int) -> None:
+    """reading = 2 (the continuous law, RK4 within the step): every observer, commanded and
+    measured torque, a step of 2 ms (several substeps) and of 0.1 ms: bit for bit."""
+    for observer in (1, 2, 3):
+        for h in (2e-3, 1e-4):
+            values = {"law": law, "observer": observer, "reading": 2,
+                      "use_measured_torque": observer == 3}
+            runs = [_controller_run(DrivenFmu(folder / "NesoAtsmcController.fmu",
+                                              start_values=values), 100, h)
+                    for folder in (native, built / "fmus")]
+            assert runs[0] == runs[1], values
+
+
+@pytest.mark.parametrize(("law", "reading"), [(1, 1), (2, 1), (3, 1), (5, 1), (5, 2)])
+def test_controller_state_restores_and_deserialises_bit_for_bit(native: Path, law: int,
+                                                                reading: int) -> None:
+    driven = DrivenFmu(native / "NesoAtsmcController.fmu",
+                       start_values={"law": law, "reading": reading})
     _controller_run(driven, 50, 1e-3)
     state = driven.fmu.getFMUstate()
     serialised = driven.fmu.serializeFMUstate(state)
@@ -315,6 +332,8 @@ BAD_VALUES = [
     ("NesoAtsmcController", "st_q", 1, "parameter"),
     ("NesoAtsmcController", "alpha", 1.0, "parameter"),
     ("NesoAtsmcController", "law", 6, "parameter"),
+    ("NesoAtsmcController", "reading", 2, "parameter"),   # with law 1: a switching law
+    ("NesoAtsmcController", "reading", 3, "parameter"),
     ("NesoAtsmcController", "y", float("nan"), "input"),
     ("ReferenceGenerator", "duration", 0.0, "parameter"),
     ("ReferenceGenerator", "shape", 7, "parameter"),

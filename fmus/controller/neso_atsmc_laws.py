@@ -32,6 +32,21 @@ def _finite(name: str, default: float, unit: str, description: str) -> Parameter
     return Parameter(name, default, unit, description)
 
 
+#: The readings of the controller (parameter ``reading``): 1 = the digital controller sampled
+#: at the communication points (the default; zero-order hold of u is then exact), 2 = the
+#: continuous-time law it discretises, integrated within the step.
+SAMPLED_READING = 1
+CONTINUOUS_READING = 2
+READINGS = (
+    ("sampled", "digital controller sampled at the communication points: observer and law "
+                "discretised, u held across the step (default)"),
+    ("continuous", "the continuous-time law it discretises: the continuous observer and the "
+                   "law's states integrated by RK4 within the step, u recomputed at every "
+                   "stage (laws 4 and 5; obs_discretization is then not used)"),
+)
+_READING_RULE = ("reading = 2 (continuous) is offered for the laws with continuous right-hand "
+                 "sides, 4 (LADRC) and 5 (PID); laws 1-3 switch")
+
 _LAW_ITEMS = tuple((law.suffix, f"{law.name}, {law.description}") for law in LAWS)
 _PQ_RULE = "q and p must be positive odd integers with q < p"
 _ST_PQ_RULE = "st_q and st_p must be positive odd integers with 1 < st_p/st_q < 2"
@@ -130,12 +145,19 @@ PARAMETERS: tuple[Parameter, ...] = (
                 "l1_relay_eps (0: off, eq. 17) [unit: rad for e1, rad/s for e2]"),
     nonnegative("l1_sign_layer", 0.0, "rad",
                 "Law 1: boundary layer of sgn s: sat(s / l1_sign_layer) (0: off, eq. 17)"),
+    # how the controller is read across a macro step (docs/cosimulation.md#controller-reading)
+    enumeration("reading", SAMPLED_READING, "How the controller is read across a macro step",
+                READINGS),
 )
 
 #: Conditions on several parameters.
 RULES: tuple[CrossRule, ...] = (
     CrossRule(("q", "p"), lambda q, p: q < p, _PQ_RULE),
     CrossRule(("st_p", "st_q"), lambda st_p, st_q: 1.0 < st_p / st_q < 2.0, _ST_PQ_RULE),
+    CrossRule(("reading", "law"),
+              lambda reading, law: reading == SAMPLED_READING
+              or neso_control_laws.LAWS_BY_NUMBER[int(law)].law_class.CONTINUOUS,
+              _READING_RULE),
 )
 
 #: name -> parameter, and name -> default.
@@ -164,10 +186,11 @@ class NesoAtsmcModel:
         p = {name: float(v) for name, v in checked.items()}
         self.parameters: dict[str, float] = p
         self.use_measured_torque = int(p["use_measured_torque"]) == 1
+        self.continuous = int(p["reading"]) == CONTINUOUS_READING
         self.observer = neso_observer.NesoObserver(
             p["g0"], p["delta"], int(p["observer"]),
             (p["fal_a1"], p["fal_a2"], p["fal_a3"]), p["fal_eps"], p["gz_amplitude"],
-            int(p["obs_discretization"]),
+            neso_observer.HOLD if self.continuous else int(p["obs_discretization"]),
         )
         self.law = neso_control_laws.LAWS_BY_NUMBER[int(p["law"])].law_class(p)
         self.state_keys = OBSERVER_STATE_KEYS + self.law.STATE_KEYS
@@ -236,5 +259,44 @@ class NesoAtsmcModel:
             x1, x2, x3 = self.observer.estimates(y)
             self._last_u = self.law.output(y, r, dr, ddr, x1, x2, x3)[0]
         self._last_inputs = None  # the state changes below
+        if self.continuous:
+            self.advance_continuous(h, y, r, dr, ddr, tau_measured)
+            return
         self.law.advance(h, tau_measured)
         self.observer.advance(h, y, tau_measured if self.use_measured_torque else self._last_u)
+
+    # -- the continuous reading ----------------------------------------------------------------
+    def rates(self, x: list[float], y: float, r: float, dr: float, ddr: float,
+              tau_measured: float) -> list[float]:
+        """d/dt of (x1_hat, x2_hat, Omega_hat, the law's states) at the state x, inputs held:
+        u is the law's output at x (the law's state is set to x's part first)."""
+        law = self.law
+        for key, value in zip(law.STATE_KEYS, x[3:]):
+            setattr(law, key, value)
+        u = law.output(y, r, dr, ddr, x[0], x[1], x[2])[0]
+        d1, d2, d3 = self.observer.derivatives(
+            x[0], x[1], x[2], y, tau_measured if self.use_measured_torque else u)
+        return [d1, d2, d3, *law.rates(y, r, dr, ddr, u)]
+
+    def advance_continuous(self, h: float, y: float, r: float, dr: float, ddr: float,
+                           tau_measured: float) -> None:
+        """The continuous reading across h: classical RK4 on observer and law together in
+        ceil(h / max_substep) equal substeps (the observer's stability limit), y, r, dr, ddr
+        held (docs/cosimulation.md#controller-reading)."""
+        obs = self.observer
+        n_sub = max(1, math.ceil(h / obs.max_substep - 1e-9))
+        hs = h / n_sub
+        half = 0.5 * hs
+        sixth = hs / 6.0
+        f = self.rates
+        x = [obs.x1, obs.x2, obs.x3, *(getattr(self.law, k) for k in self.law.STATE_KEYS)]
+        for _ in range(n_sub):
+            a = f(x, y, r, dr, ddr, tau_measured)
+            b = f([xi + half * ai for xi, ai in zip(x, a)], y, r, dr, ddr, tau_measured)
+            c = f([xi + half * bi for xi, bi in zip(x, b)], y, r, dr, ddr, tau_measured)
+            d = f([xi + hs * ci for xi, ci in zip(x, c)], y, r, dr, ddr, tau_measured)
+            x = [xi + sixth * (ai + 2.0 * (bi + ci) + di)
+                 for xi, ai, bi, ci, di in zip(x, a, b, c, d)]
+        obs.reset(x[0], x[1], x[2], h)
+        for key, value in zip(self.law.STATE_KEYS, x[3:]):
+            setattr(self.law, key, value)

@@ -60,6 +60,15 @@ class ControlLaw:
         """Integrate the law's state across h with the terms of the last ``output``;
         ``tau_applied``: the measured torque applied across the step (anti-windup)."""
 
+    #: whether the law offers the continuous reading (its states' rates, ``rates``): the
+    #: laws whose right-hand sides are continuous (docs/cosimulation.md#controller-reading)
+    CONTINUOUS = False
+
+    def rates(self, y: float, r: float, dr: float, ddr: float, u: float) -> tuple[float, ...]:
+        """The continuous reading: d/dt of the law's state (STATE_KEYS order) with the terms
+        of the last ``output`` (which gave u)."""
+        return ()
+
     def get_state(self) -> dict[str, float]:
         """The law's state as floats, keys STATE_KEYS."""
         return {key: getattr(self, key) for key in self.STATE_KEYS}
@@ -252,6 +261,8 @@ class SuperTwistingTsmc(ControlLaw):
 class LinearAdrc(ControlLaw):
     """Law 4: linear ADRC, Gao's bandwidth tuning (static: no state of its own)."""
 
+    CONTINUOUS = True
+
     def __init__(self, p: Mapping[str, float]) -> None:
         super().__init__(p)
         self.wc = p["adrc_wc"]
@@ -267,6 +278,7 @@ class Pid(ControlLaw):
     """Law 5: PID on e = y - r with the observer's velocity, conditional-integration anti-windup."""
 
     STATE_KEYS = ("pid_int",)
+    CONTINUOUS = True
 
     def __init__(self, p: Mapping[str, float]) -> None:
         super().__init__(p)
@@ -288,6 +300,11 @@ class Pid(ControlLaw):
         if abs(self.u) >= self.pid_u_limit and self.e * self.u < 0.0:
             return                                    # integrating would wind up further
         self.pid_int += h * self.e
+
+    def rates(self, y: float, r: float, dr: float, ddr: float, u: float) -> tuple[float, ...]:
+        if abs(self.u) >= self.pid_u_limit and self.e * self.u < 0.0:
+            return (0.0,)
+        return (self.e,)
 
 
 class LawEntry:

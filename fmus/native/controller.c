@@ -17,6 +17,7 @@
 
 enum { LINEAR = 1, FAL = 2, GUO_ZHAO = 3 };
 enum { SAMPLED = 1, HOLD = 2 };
+enum { SAMPLED_READING = 1, CONTINUOUS_READING = 2 }; /* the parameter reading */
 
 typedef struct {
     double g0, delta, a1, a2, a3, eps, gz_amplitude;
@@ -31,7 +32,7 @@ typedef struct {
 } Terms;
 
 typedef struct {
-    int law, use_measured_torque;
+    int law, use_measured_torque, continuous;
     double g0, qp, lam, inv_lam_g0, beta1, beta2, K, z, eta, zeta;
     double kp, ki, kd, kd_g0, m1, m2, alpha, inv_ell, b, cf_eps, cf_u0;
     double st_c, st_gamma, st_a_min, st_omega, st_mu, st_eps, st_a0;
@@ -70,6 +71,9 @@ int model_cross_rule_holds(int first_vr, const double *numbers) {
         double ratio = numbers[VR_st_p] / numbers[VR_st_q];
         return 1.0 < ratio && ratio < 2.0;
     }
+    if (first_vr == VR_reading) /* the laws whose CONTINUOUS is true: 4 and 5 */
+        return numbers[VR_reading] == SAMPLED_READING || numbers[VR_law] == 4.0
+               || numbers[VR_law] == 5.0;
     return -1;
 }
 
@@ -381,6 +385,47 @@ static const LawTerms LAW_TERMS[5] = {law1, law2, law3, law4, law5};
 static const LawAdvance LAW_ADVANCE[5] = {advance_law1, advance_law2, advance_law3, advance_law4,
                                           advance_law5};
 
+/* ---- the continuous reading (NesoAtsmcModel.rates, advance_continuous) ---- */
+
+/* n: 3 + the law's states (law 5: pid_int); d/dt of x = (x1, x2, x3, pid_int), inputs held */
+static void continuous_rates(Controller *m, int n, const double *x, double y, double r, double dr,
+                             double ddr, double tau_measured, double *d) {
+    if (n > 3)
+        m->pid_int = x[3];
+    Terms t = LAW_TERMS[m->law - 1](m, y, r, dr, ddr, x);
+    observer_derivatives(&m->observer, x[0], x[1], x[2], y,
+                         m->use_measured_torque ? tau_measured : t.u, d);
+    if (n > 3)
+        d[3] = fabs(t.u) >= m->pid_u_limit && t.term1 * t.u < 0.0 ? 0.0 : t.term1;
+}
+
+/* RK4 on observer and law together in ceil(h / max_substep) equal substeps, inputs held */
+static void advance_continuous(Controller *m, double h, double y, double r, double dr, double ddr,
+                               double tau_measured) {
+    Observer *o = &m->observer;
+    int n = m->law == 5 ? 4 : 3;
+    double quotient = ceil(h / o->max_substep - 1e-9);
+    long n_sub = quotient < 1.0 ? 1 : (long)quotient;
+    double hs = h / (double)n_sub, half = 0.5 * hs, sixth = hs / 6.0;
+    double x[4] = {o->x1, o->x2, o->x3, m->pid_int}, s[4], a[4], b[4], c[4], d[4];
+    for (long k = 0; k < n_sub; k++) {
+        continuous_rates(m, n, x, y, r, dr, ddr, tau_measured, a);
+        for (int i = 0; i < n; i++) s[i] = x[i] + half * a[i];
+        continuous_rates(m, n, s, y, r, dr, ddr, tau_measured, b);
+        for (int i = 0; i < n; i++) s[i] = x[i] + half * b[i];
+        continuous_rates(m, n, s, y, r, dr, ddr, tau_measured, c);
+        for (int i = 0; i < n; i++) s[i] = x[i] + hs * c[i];
+        continuous_rates(m, n, s, y, r, dr, ddr, tau_measured, d);
+        for (int i = 0; i < n; i++) x[i] = x[i] + sixth * (a[i] + 2.0 * (b[i] + c[i]) + d[i]);
+    }
+    o->x1 = x[0];
+    o->x2 = x[1];
+    o->x3 = x[2];
+    o->h_last = h;
+    if (n > 3)
+        m->pid_int = x[3];
+}
+
 /* ---- the model (neso_atsmc_laws.NesoAtsmcModel) ---- */
 
 static void initialize(Controller *m, double y0) {
@@ -409,6 +454,9 @@ void model_start(const Values *v, void *state) {
     m->sign_layer = p[VR_l1_sign_layer];
     m->g0 = p[VR_g0];
     observer_init(&m->observer, v);
+    m->continuous = v->integer[VR_reading] == CONTINUOUS_READING;
+    if (m->continuous)
+        m->observer.discretization = HOLD;
     m->qp = (double)v->integer[VR_q] / (double)v->integer[VR_p];
     m->lam = p[VR_lambda];
     m->inv_lam_g0 = 1.0 / (p[VR_lambda] * p[VR_g0]);
@@ -490,6 +538,10 @@ int model_advance(const Values *v, void *state, double time, double step, Messag
     }
     m->last_valid = 0; /* the state changes below */
     m->tau_applied = io[VR_tau_applied];
+    if (m->continuous) {
+        advance_continuous(m, step, y, r, dr, ddr, io[VR_tau_applied]);
+        return 0;
+    }
     LAW_ADVANCE[m->law - 1](m, step, &t);
     double u_obs = m->use_measured_torque ? io[VR_tau_applied] : t.u;
     observer_advance(&m->observer, step, y, u_obs);
