@@ -115,3 +115,21 @@ def test_a_study_runs_each_extrapolation_order_as_a_series(oscillator: Path) -> 
     assert result.references[0]["series"] == "gauss-seidel, K=1"
     assert result.order("jacobi") == pytest.approx(1.0, abs=0.1)
     assert result.order("jacobi, K=1") == pytest.approx(2.0, abs=0.1)
+
+
+@pytest.mark.parametrize("command", [
+    ["sweep", "--vary", "plant.theta0=0.5:1", "--samples", "1"],
+    ["robustness", "--axis", "plant.theta0=0.5:1:2"]])
+def test_sweep_and_robustness_run_with_the_extrapolation_given(
+        oscillator: Path, tmp_path: Path, command: list[str]) -> None:
+    """The order reaches the runs: it is in every stored spec (and so in the run keys)."""
+    import json
+
+    from orchestrator.cli import main
+
+    kind, *options = command
+    assert main([kind, str(oscillator), *options, "--extrapolation", "1", "--step", "0.01",
+                 "--stop-time", "0.5", "--bound", "10", "--workers", "1", "--no-plots",
+                 "--out", str(tmp_path)]) == 0
+    specs = [json.loads(line)["spec"] for line in (tmp_path / "runs.jsonl").read_text().splitlines()]
+    assert specs and all(spec["extrapolation"] == 1 for spec in specs)
