@@ -100,7 +100,7 @@ def _archive(args: argparse.Namespace, path: str | None = None) -> Path:
     return native_archive(path)
 
 
-def _cmd_study(args: argparse.Namespace) -> None:
+def _cmd_study(args: argparse.Namespace):
     from orchestrator.plotting import study_figures
     from orchestrator.study import StudyConfig, run_study, summary_lines, write_results
 
@@ -110,7 +110,7 @@ def _cmd_study(args: argparse.Namespace) -> None:
                          reference_step=args.reference_step, transient=args.transient,
                          bound=args.bound, error_grid=args.error_grid,
                          parameters=_overrides(args.set), **_roles_and_limits(args))
-    _execute_and_report(args, "study", run_study, config, write_results, study_figures,
+    return _execute_and_report(args, "study", run_study, config, write_results, study_figures,
                         summary_lines)
 
 
@@ -164,7 +164,7 @@ def _roles_and_limits(args: argparse.Namespace) -> dict:
 
 
 def _execute_and_report(args: argparse.Namespace, kind: str, run, config, write, figures,
-                        summary) -> None:
+                        summary):
     """The common tail of study and sweep: execute with a progress bar, write, plot, report.
 
     SIGINT and SIGTERM stop the workers and exit with 130 or 143; the finished runs stay in
@@ -207,9 +207,10 @@ def _execute_and_report(args: argparse.Namespace, kind: str, run, config, write,
         print(path)
     for line in summary(result):
         print(line)
+    return result
 
 
-def _cmd_sweep(args: argparse.Namespace) -> None:
+def _cmd_sweep(args: argparse.Namespace):
     from orchestrator.plotting import sweep_figures
     from orchestrator.sweep import SweepConfig, parse_variation, run_sweep, summary_lines, write_results
 
@@ -220,11 +221,11 @@ def _cmd_sweep(args: argparse.Namespace) -> None:
                          controller_step=args.controller_step, transient=args.transient,
                          bound=args.bound, parameters=_overrides(args.set),
                          **_roles_and_limits(args))
-    _execute_and_report(args, "sweep", run_sweep, config, write_results, sweep_figures,
+    return _execute_and_report(args, "sweep", run_sweep, config, write_results, sweep_figures,
                         summary_lines)
 
 
-def _cmd_robustness(args: argparse.Namespace) -> None:
+def _cmd_robustness(args: argparse.Namespace):
     from orchestrator.robustness import (
         RobustnessConfig,
         VerdictOptions,
@@ -254,7 +255,7 @@ def _cmd_robustness(args: argparse.Namespace) -> None:
                               else None,
                               limits=_roles_and_limits(args)["limits"])
     args.out = args.out or str(Path("results") / "robustness")
-    _execute_and_report(args, "robustness", run_robustness, config, write_results,
+    return _execute_and_report(args, "robustness", run_robustness, config, write_results,
                         robustness_figures, summary_lines)
 
 
@@ -496,9 +497,10 @@ def _add_stability_parser(sub: argparse._SubParsersAction) -> None:
     command.set_defaults(func=_cmd_stability)
 
 
-def make_parser() -> argparse.ArgumentParser:
-    """The argument parser of every subcommand."""
-    parser = OneLineParser(
+def make_parser(parser_class: type[argparse.ArgumentParser] | None = None) -> argparse.ArgumentParser:
+    """The argument parser of every subcommand (``parser_class``: the Python API's, which
+    raises instead of exiting; the subcommands take the class of the parser)."""
+    parser = (parser_class or OneLineParser)(
         prog="flexcosim",
         description="Co-simulation of a flexible-link robot with the NESO-ATSMC controller.",
     )
