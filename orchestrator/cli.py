@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from orchestrator.coupling import ALGORITHMS, CORES
+from orchestrator.coupling import ALGORITHMS, CORES, DEFAULT_ALGORITHM
 from orchestrator.extrapolation import EXTRAPOLATION_ORDERS
 from orchestrator.limits import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS
 from orchestrator.system import ParameterValue
@@ -286,7 +286,7 @@ def _add_robustness_parser(sub) -> None:
                               "this fraction over the final window (default 0.05)")
     command.add_argument("--step", type=float, help="macro step [s]; default: the archive's")
     command.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
-    command.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel",
+    command.add_argument("--algorithm", choices=ALGORITHMS, default=DEFAULT_ALGORITHM,
                          help="coupling scheme of every run (map each scheme in its own --out)")
     command.add_argument("--combined", type=int, metavar="N",
                          help="also vary the axes together: every corner of their ranges and N "
@@ -376,7 +376,7 @@ def _add_run_parser(sub: argparse._SubParsersAction) -> None:
     run.add_argument("ssp", help=".ssp archive, .ssd file or unpacked SSP folder")
     run.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
     run.add_argument("--step", type=float, help="macro step [s]; default: the OSP annotation")
-    run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel",
+    run.add_argument("--algorithm", choices=ALGORITHMS, default=DEFAULT_ALGORITHM,
                      help="coupling (default gauss-seidel: no delay through the controller feedthrough)")
     run.add_argument("--output", help="result file, its format by extension: .csv (FMPy's "
                      "format), .mat (MAT v4, Dymola/OpenModelica layout) or .npz; "
@@ -455,7 +455,7 @@ def _add_sweep_parser(sub: argparse._SubParsersAction) -> None:
     sampling.add_argument("--grid", type=int, metavar="K",
                           help="full grid: K levels per range (value sets: all values)")
     sweep.add_argument("--seed", type=int, default=0, help="Monte Carlo seed (default 0)")
-    sweep.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
+    sweep.add_argument("--algorithm", choices=ALGORITHMS, default=DEFAULT_ALGORITHM)
     sweep.add_argument("--step", type=float, help="macro step [s]; default: the archive's")
     sweep.add_argument("--extrapolation", type=int, default=0, choices=EXTRAPOLATION_ORDERS,
                        metavar="K", help=EXTRAPOLATION_HELP)

@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 
 #: the coupling schemes of the master, the one registry (docs/cosimulation.md)
 ALGORITHMS = ("jacobi", "gauss-seidel")
+#: The scheme of every run that names none: the exact sampled-data loop (docs/cosimulation.md).
+DEFAULT_ALGORITHM = "gauss-seidel"
 #: the master's stepping loops: "auto" (compiled where a C compiler is), the Python loop
 #: (orchestrator.stepping), the compiled core (orchestrator.core)
 CORES = ("auto", "python", "compiled")

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.coupling import ALGORITHMS, CORES
+from orchestrator.coupling import ALGORITHMS, CORES, DEFAULT_ALGORITHM
 from orchestrator.exchange import initialise, schedule
 from orchestrator.extrapolation import check_order
 from orchestrator.recorder import Recorder
@@ -79,7 +79,8 @@ class Master:
     extrapolate).
     """
 
-    def __init__(self, system: System, step_size: float | None = None, algorithm: str = "jacobi",
+    def __init__(self, system: System, step_size: float | None = None,
+                 algorithm: str = DEFAULT_ALGORITHM,
                  record: list[str] | None = None, output_interval: float | None = None,
                  init_tolerance: float = 1e-12, max_init_iterations: int = 50,
                  core: str = "auto", extrapolation: int = 0) -> None:

@@ -37,7 +37,7 @@ from orchestrator.checks import (
     check_positive,
     check_verdict_options,
 )
-from orchestrator.coupling import ALGORITHMS
+from orchestrator.coupling import ALGORITHMS, DEFAULT_ALGORITHM
 from orchestrator.extrapolation import check_order
 from orchestrator.messages import one_line
 from orchestrator.robustness_axes import (  # noqa: F401 (the map's public API)
@@ -123,7 +123,7 @@ class RobustnessConfig:
     axes: list[Axis]
     step: float | None = None
     stop_time: float | None = None
-    algorithm: str = "gauss-seidel"
+    algorithm: str = DEFAULT_ALGORITHM
     extrapolation: int = 0
     plant: str | None = None
     controller: str | None = None

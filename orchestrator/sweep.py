@@ -44,8 +44,8 @@ from orchestrator.checks import (
     run_window,
     step_multiple,
 )
+from orchestrator.coupling import ALGORITHMS, DEFAULT_ALGORITHM
 from orchestrator.extrapolation import check_order
-from orchestrator.master import ALGORITHMS
 from orchestrator.metrics import METRIC_UNITS
 from orchestrator.runs import (
     Roles,
@@ -191,7 +191,7 @@ class SweepConfig:
     samples: int | None = None
     seed: int = 0
     levels: int | None = None
-    algorithm: str = "gauss-seidel"
+    algorithm: str = DEFAULT_ALGORITHM
     step: float | None = None
     stop_time: float | None = None
     extrapolation: int = 0
