@@ -61,6 +61,15 @@ class ControlLaw:
         ``shortfall``: u - tau_applied of the command the measured torque answers, 0 when
         the actuator delivers it or anti-windup is off (neso_atsmc_laws pairs them)."""
 
+    #: whether the law offers the continuous reading (its states' rates, ``rates``): the
+    #: laws whose right-hand sides are continuous (docs/cosimulation.md#controller-reading)
+    CONTINUOUS = False
+
+    def rates(self, y: float, r: float, dr: float, ddr: float, u: float) -> tuple[float, ...]:
+        """The continuous reading: d/dt of the law's state (STATE_KEYS order) with the terms
+        of the last ``output`` (which gave u)."""
+        return ()
+
     def get_state(self) -> dict[str, float]:
         """The law's state as floats, keys STATE_KEYS."""
         return {key: getattr(self, key) for key in self.STATE_KEYS}
@@ -247,6 +256,8 @@ class SuperTwistingTsmc(ControlLaw):
 class LinearAdrc(ControlLaw):
     """Law 4: linear ADRC, Gao's bandwidth tuning (static: no state of its own)."""
 
+    CONTINUOUS = True
+
     def __init__(self, p: Mapping[str, float]) -> None:
         super().__init__(p)
         self.wc = p["adrc_wc"]
@@ -262,6 +273,7 @@ class Pid(ControlLaw):
     """Law 5: PID on e = y - r with the observer's velocity, conditional-integration anti-windup."""
 
     STATE_KEYS = ("pid_int",)
+    CONTINUOUS = True
 
     def __init__(self, p: Mapping[str, float]) -> None:
         super().__init__(p)
@@ -283,6 +295,11 @@ class Pid(ControlLaw):
         if abs(self.u) >= self.pid_u_limit and self.e * self.u < 0.0:
             return                                    # integrating would wind up further
         self.pid_int += h * self.e
+
+    def rates(self, y: float, r: float, dr: float, ddr: float, u: float) -> tuple[float, ...]:
+        if abs(self.u) >= self.pid_u_limit and self.e * self.u < 0.0:
+            return (0.0,)
+        return (self.e,)
 
 
 class LawEntry:
