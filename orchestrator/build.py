@@ -24,6 +24,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from orchestrator.pythonfmu_patch import patch_fmu_entries
+from orchestrator.system import PowerBond, PowerBondPort
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 FMU_SOURCES = REPO_ROOT / "fmus"
@@ -336,6 +337,12 @@ EXAMPLE_PARAMETER_SETS = {
 }
 
 
+#: The hub's torque port as a power bond (docs/cosimulation.md#power-bonds): the plant sees
+#: tau * dtheta; the controller, which measures no velocity, u * x2_hat (its estimate).
+HUB_POWER_BOND = PowerBond("hub_torque", (PowerBondPort("plant", "tau", "dtheta"),
+                                          PowerBondPort("controller", "u", "x2_hat")))
+
+
 def ssp_name(example: int, law: int, robust: bool = False) -> str:
     """The archive name of an example and law, e.g. ``example1-cf-atsmc.ssp`` (with
     ``robust``: ``example1-cf-atsmc-robust.ssp``, docs/robustness.md#robust-archives)."""
@@ -401,6 +408,7 @@ def build_systems(out: Path, fmu_dir: Path) -> list[Path]:
                     system.components["controller"].parameters.update(
                         read_ssv(SSP_SOURCES / f"{system.name}.ssv"))
                 system.components["controller"].parameters["law"] = law
+                system.power_bonds = [HUB_POWER_BOND]
                 copies = stage / system.name
                 for component in system.components.values():
                     component.fmu = with_start_values(component.fmu, copies / component.fmu.name,

@@ -316,7 +316,28 @@ def _add_run_parser(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--log", metavar="FILE", help="write the FMUs' log messages to FILE")
     run.add_argument("-v", "--verbose", action="store_true",
                      help="show the FMUs' log messages on the terminal")
+    _add_adaptive_options(run)
     run.set_defaults(func=_cmd_run)
+
+
+def _add_adaptive_options(run: argparse.ArgumentParser) -> None:
+    """`flexcosim run --adaptive`: error-controlled macro steps (docs/cosimulation.md)."""
+    group = run.add_argument_group("adaptive macro step")
+    group.add_argument("--adaptive", action="store_true",
+                       help="adapt the macro step to an error estimate, with rollback; the step "
+                            "log goes to <output>.steps.csv")
+    group.add_argument("--rtol", type=float, help="relative tolerance (default 1e-4)")
+    group.add_argument("--atol", type=float,
+                       help="absolute tolerance, in each exchanged signal's unit (default 1e-4)")
+    group.add_argument("--min-step", type=float, help="default: the base step / 1000")
+    group.add_argument("--max-step", type=float, help="default: 100 base steps")
+    group.add_argument("--initial-step", type=float, help="default: the base step")
+    group.add_argument("--error-estimate", choices=("doubling", "extrapolation"),
+                       default="doubling",
+                       help="step doubling (default) or the jump of the held inputs")
+    group.add_argument("--no-rollback", action="store_true",
+                       help="never restore FMU states: accept and shrink (what FMUs without "
+                            "canGetAndSetFMUstate get)")
 
 
 def _add_paper_parser(sub: argparse._SubParsersAction) -> None:

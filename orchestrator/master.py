@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from orchestrator.adaptive import AdaptiveLoop, AdaptiveSettings, StepLog
 from orchestrator.coupling import ALGORITHMS, CORES
 from orchestrator.exchange import initialise, schedule
 from orchestrator.recorder import Recorder
@@ -50,6 +51,7 @@ class RunResult:
     steps_done: int = 0           # base steps completed
     last_step: float = 0.0        # length of a shortened last step, 0 if none
     interrupted: RunInterruptedError | None = None
+    steps: StepLog | None = None  # an adaptive run's attempted macro steps and counts
 
     @property
     def ok(self) -> bool:
@@ -61,13 +63,15 @@ class Master:
 
     ``record``: the recorded 'component.variable' columns (default: every Real output);
     ``output_interval``: seconds between recorded rows, a multiple of the step; ``core``:
-    the stepping loop, one of ``CORES`` (the compiled one gives bit-identical results).
+    the stepping loop, one of ``CORES`` (the compiled one gives bit-identical results);
+    ``adaptive``: adaptive macro steps (orchestrator.adaptive; the Python loop, the step
+    size is then the base step that fixed-period components and the defaults derive from).
     """
 
     def __init__(self, system: System, step_size: float | None = None, algorithm: str = "jacobi",
                  record: list[str] | None = None, output_interval: float | None = None,
                  init_tolerance: float = 1e-12, max_init_iterations: int = 50,
-                 core: str = "auto") -> None:
+                 core: str = "auto", adaptive: AdaptiveSettings | None = None) -> None:
         if algorithm not in ALGORITHMS:
             raise SystemDefinitionError(
                 f"unknown algorithm '{algorithm}': choose {' or '.join(ALGORITHMS)}")
@@ -84,7 +88,14 @@ class Master:
             if not isinstance(multiple, int) or isinstance(multiple, bool) or multiple < 1:
                 raise SystemDefinitionError(
                     f"component '{name}': step_multiple {multiple!r} must be an integer >= 1")
-        self.compiled = _compiled_core(core)
+        if adaptive is not None and core == "compiled":
+            raise SystemDefinitionError("the compiled stepping core takes fixed macro steps only: "
+                                        "adaptive runs use the Python loop (core 'auto' or 'python')")
+        if adaptive is not None and output_interval is not None:
+            raise SystemDefinitionError("an adaptive run records every accepted step: it takes no "
+                                        "output interval")
+        self.compiled = _compiled_core(core) if adaptive is None else False
+        self.adaptive = adaptive
         self.system = system
         self.step_size = float(step)
         self.algorithm = algorithm
@@ -117,8 +128,12 @@ class Master:
 
     def run(self, stop_time: float | None = None, start_time: float | None = None,
             progress: Callable[[float], None] | None = None,
-            stop: StopRequest | None = None) -> RunResult:
+            stop: StopRequest | None = None,
+            inspect: Callable[[Wiring], None] | None = None) -> RunResult:
         """Initialise, step to the stop time, and return the recorded result.
+
+        ``inspect`` (tests, diagnostics) sees the wiring, its instances still alive, after
+        the last step of a run that reached the stop time.
 
         An FMU error or a non-finite recorded value ends the run: ``RunResult.error`` says
         which component, call and time, and ``RunResult.data`` holds the rows recorded so far;
@@ -131,6 +146,9 @@ class Master:
         recorder: Recorder | None = None
         done = LoopState(0, grid.start)
         error = interrupted = None
+        settings = (self.adaptive.resolve(self.step_size, grid.stop - grid.start)
+                    if self.adaptive is not None else None)
+        adaptive_loop: AdaptiveLoop | None = None
         wall_start = wallclock.perf_counter()
         try:
             wiring = wire(self.system, cache, self.record_request, instances)
@@ -144,13 +162,19 @@ class Master:
             row = loop.sample(exchanges.final.reread)
             for observe in observers:
                 observe(grid.start, row)
-            if self.compiled:
+            if settings is not None:
+                adaptive_loop = AdaptiveLoop(wiring, self.system.connections, self.algorithm,
+                                             self.step_size, settings, plan)
+                adaptive_loop.run(grid.start, grid.stop, observers, done, progress, stop)
+            elif self.compiled:
                 from orchestrator.core import CompiledLoop
 
                 CompiledLoop(wiring.instances, wiring.multiples, exchanges, plan,
                              sample_every).run(grid, recorder, done, progress, stop)
             else:
                 loop.run(grid, observers, done, progress, stop)
+            if inspect is not None:
+                inspect(wiring)
         except CosimError as failure:
             error = failure
         except RunInterruptedError as request:
@@ -163,7 +187,8 @@ class Master:
                          stop_time=grid.stop, n_steps=grid.n_steps,
                          wall_time=wallclock.perf_counter() - wall_start, error=error, log=logs,
                          steps_done=done.steps_done, last_step=grid.last_step,
-                         interrupted=interrupted)
+                         interrupted=interrupted,
+                         steps=adaptive_loop.log if adaptive_loop is not None else None)
 
     def _initialise(self, wiring: Wiring, grid: TimeGrid) -> None:
         """Instantiate, set the parameters, settle the connected values, leave init mode."""

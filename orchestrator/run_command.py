@@ -114,8 +114,40 @@ def stop_on_signals() -> Iterator[StopRequest]:
             signal.signal(number, handler)
 
 
+def adaptive_settings(args: argparse.Namespace):
+    """The AdaptiveSettings of ``--adaptive`` (None without it); an adaptive option without
+    ``--adaptive`` is refused, since it would do nothing."""
+    from orchestrator.adaptive import AdaptiveSettings
+
+    if not getattr(args, "adaptive", False):
+        for option in ("rtol", "atol", "min_step", "max_step", "initial_step"):
+            if getattr(args, option, None) is not None:
+                raise RunOptionError(f"--{option.replace('_', '-')} {getattr(args, option)!r}: "
+                                     "only with --adaptive")
+        return None
+    defaults = AdaptiveSettings()
+    return AdaptiveSettings(rtol=defaults.rtol if args.rtol is None else args.rtol,
+                            atol=defaults.atol if args.atol is None else args.atol,
+                            min_step=args.min_step,
+                            max_step=args.max_step, initial_step=args.initial_step,
+                            estimate=args.error_estimate, rollback=not args.no_rollback)
+
+
+def adaptive_summary(result: RunResult, output: Path) -> str:
+    """The summary of an adaptive run: accepted and rejected macro steps, doSteps,
+    rollbacks, the range of the accepted steps."""
+    log = result.steps
+    lengths = [h for h, ok in zip(log.length, log.accepted) if ok] or [0.0]
+    return (f"{output}: {len(result.data)} rows, {log.n_accepted} accepted, {log.n_rejected} "
+            f"rejected macro steps, {log.do_steps} doSteps, {log.rollbacks} rollbacks, steps of "
+            f"{min(lengths):.3g} to {max(lengths):.3g} s (adaptive, {log.estimate}, "
+            f"{result.algorithm}) in {result.wall_time:.2f} s")
+
+
 def summary(result: RunResult, output: Path) -> str:
     """What really happened: rows, steps done (of those planned), the shortened last step."""
+    if result.steps is not None:
+        return adaptive_summary(result, output)
     steps = (f"{result.steps_done} steps" if result.ok
              else f"{result.steps_done} of {result.n_steps} steps")
     shortened = ""
@@ -149,12 +181,19 @@ def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
         if not core.available():
             raise RunOptionError(f"--core compiled: the compiled stepping core is not available: "
                                  f"{core.unavailable_reason()} (use --core python)")
+    adaptive = adaptive_settings(args)
     try:
         master = Master(system, step_size=args.step, algorithm=args.algorithm,
-                        output_interval=args.output_interval, core=args.core)
+                        output_interval=args.output_interval, core=args.core, adaptive=adaptive)
     except SystemDefinitionError as error:
-        raise RunOptionError(f"{_time_options(args)}: {error}") from None
-    check_times(master, args)
+        prefix = "--adaptive" if adaptive is not None else _time_options(args)
+        raise RunOptionError(f"{prefix}: {error}") from None
+    grid = check_times(master, args)
+    if adaptive is not None:
+        try:
+            adaptive.resolve(grid.step, grid.stop - grid.start)
+        except SystemDefinitionError as error:
+            raise RunOptionError(str(error)) from None
     bar = ProgressBar(f"{Path(args.ssp).name}")  # keeps the real standard error
     fmu_stderr = io.StringIO()  # the FMUs print their errors to stderr too, for hosts without a log
     with stop_on_signals() as stop:
@@ -163,12 +202,21 @@ def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
         bar.close()
         _write_fmu_messages(result, fmu_stderr.getvalue(), args)
         write_csv(result.data, output)
+        if result.steps is not None:
+            from orchestrator.step_log import step_log_path, write_step_log
+
+            write_step_log(result.steps, step_log_path(output))
     print(summary(result, output))
     if args.plot:
         from orchestrator.plotting import plot_run
 
         print(plot_run(result.data, args.plot, title=f"{Path(args.ssp).name} ({result.algorithm}, "
                                                       f"h = {result.step_size:g} s)"))
+        if result.steps is not None:
+            from orchestrator.step_log import plot_step_sizes
+
+            print(plot_step_sizes(result.steps, result.data, Path(args.plot).with_suffix(".steps.png"),
+                                  title=Path(args.ssp).name))
     recorded = f"the {len(result.data)} rows recorded up to then are in {output}"
     if result.interrupted is not None:
         print(f"flexcosim run: {result.interrupted} ({recorded})", file=sys.stderr)

@@ -295,6 +295,40 @@ class FmuInstance:
             self.check("fmi2DoStep", status, time)
         self.time = time + step
 
+    # -- FMU state (rollback of the adaptive macro step) ----------------------------------
+    @property
+    def can_get_and_set_state(self) -> bool:
+        """Whether the FMU declares canGetAndSetFMUstate (what a rollback needs)."""
+        return bool(self.md.coSimulation.canGetAndSetFMUstate)
+
+    def get_state(self, state: ctypes.c_void_p | None = None) -> ctypes.c_void_p:
+        """fmi2GetFMUstate into ``state`` (a new one if None; an old one is overwritten)."""
+        state = state if state is not None else ctypes.c_void_p()
+        self.check("fmi2GetFMUstate",
+                   self._functions["fmi2GetFMUstate"](self.c, ctypes.byref(state)), self.time)
+        return state
+
+    def set_state(self, state: ctypes.c_void_p) -> None:
+        self.check("fmi2SetFMUstate", self._functions["fmi2SetFMUstate"](self.c, state), self.time)
+
+    def free_state(self, state: ctypes.c_void_p) -> None:
+        if state.value and getattr(self, "c", None) and not self.fatal:
+            self._functions["fmi2FreeFMUstate"](self.c, ctypes.byref(state))
+
+    def serialized_state(self) -> bytes:
+        """The FMU's current state serialised (fmi2SerializeFMUstate): to compare states."""
+        state = self.get_state()
+        try:
+            size = ctypes.c_size_t()
+            self.check("fmi2SerializedFMUstateSize", self._functions["fmi2SerializedFMUstateSize"](
+                self.c, state, ctypes.byref(size)), self.time)
+            buffer = (ctypes.c_char * size.value)()
+            self.check("fmi2SerializeFMUstate", self._functions["fmi2SerializeFMUstate"](
+                self.c, state, buffer, size), self.time)
+            return bytes(buffer)
+        finally:
+            self.free_state(state)
+
     def get_real(self, names: list[str]) -> list[float]:
         """Values by name (set-up and diagnostics, not the hot path)."""
         refs = (ctypes.c_uint * len(names))(*[self.variable(n).valueReference for n in names])

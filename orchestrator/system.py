@@ -81,6 +81,25 @@ def split_reference(reference: str) -> tuple[str, str]:
     return component, variable
 
 
+@dataclass(frozen=True)
+class PowerBondPort:
+    """One side of a power bond: a component's effort (a torque) and flow (a velocity)
+    variables, whose product is the power that side sees."""
+
+    component: str
+    effort: str
+    flow: str
+
+
+@dataclass(frozen=True)
+class PowerBond:
+    """Two ports that exchange one power (libcosim's ecco controls the step on the residual
+    of the two sides' powers; docs/cosimulation.md#power-bonds)."""
+
+    name: str
+    ports: tuple[PowerBondPort, PowerBondPort]
+
+
 @dataclass
 class System:
     """Components, connections and the default experiment of a co-simulation system."""
@@ -92,6 +111,7 @@ class System:
     stop_time: float | None = None
     step_size: float | None = None
     source: Path | None = None  # the .ssp/.ssd it was read from, for messages
+    power_bonds: list[PowerBond] = field(default_factory=list)  # for libcosim's ecco
 
     def add_component(self, name: str, fmu: str | Path,
                       parameters: dict[str, ParameterValue] | None = None,

@@ -31,7 +31,7 @@ from orchestrator.ssp.xmltools import (
     _raise,
     _validate,
 )
-from orchestrator.system import Connection, ParameterValue, System
+from orchestrator.system import Connection, ParameterValue, PowerBond, PowerBondPort, System
 
 
 def _children(element: etree._Element, namespace: str, local: str) -> list[etree._Element]:
@@ -271,6 +271,18 @@ def _read_default_experiment(root: etree._Element, system: System, where: str) -
             system.step_size = _float_attribute(algorithms[0], "baseStepSize", where)
 
 
+def _read_power_bonds(root: etree._Element, system: System, where: str) -> None:
+    """The OSP annotation's power bonds (written by orchestrator.ssp.writing._power_bonds)."""
+    for annotation in _annotations(root, OSP_ANNOTATION):
+        for bond in annotation.iter(_q(OSP_NAMESPACE, "PowerBond")):
+            ports = [PowerBondPort(p.get("element", ""), p.get("effort", ""), p.get("flow", ""))
+                     for p in bond.iter(_q(OSP_NAMESPACE, "Port"))]
+            if len(ports) != 2 or not all(p.component and p.effort and p.flow for p in ports):
+                _raise(where, bond.sourceline, f"osp:PowerBond '{bond.get('name')}': needs two "
+                       "osp:Port elements with element, effort and flow")
+            system.power_bonds.append(PowerBond(bond.get("name", ""), (ports[0], ports[1])))
+
+
 def _load(path: str | os.PathLike[str], validate: bool, check_fmus: bool,
           parameter_set: str | None, cache_dir: str | os.PathLike[str] | None) -> System:
     given = Path(path)
@@ -287,6 +299,7 @@ def _load(path: str | os.PathLike[str], validate: bool, check_fmus: bool,
     system = System(name=system_element.get("name") or root.get("name") or "system",
                     source=given)
     _read_default_experiment(root, system, where)
+    _read_power_bonds(root, system, where)
     origins = _Origins()
     bound = _read_elements(system_element, system, origins, location, where, validate, parameter_set)
     connections = _child(system_element, SSD_NS, "Connections")

@@ -120,7 +120,7 @@ def _checked_copy(system: System, parameter_sets: ParameterStorage, parameter_se
     checked = System(system.name, {n: replace(c, parameters=dict(c.parameters))
                                    for n, c in system.components.items()},
                      list(system.connections), system.start_time, system.stop_time,
-                     system.step_size, system.source)
+                     system.step_size, system.source, list(system.power_bonds))
     for connection in checked.connections:
         for component in (connection.start_component, connection.end_component):
             if component not in checked.components:
@@ -131,7 +131,7 @@ def _checked_copy(system: System, parameter_sets: ParameterStorage, parameter_se
 def _root_element(system: System) -> etree._Element:
     """The SystemStructureDescription, declaring the osp and fc namespaces only where used."""
     nsmap = dict(_SSD_NSMAP)
-    if system.step_size:
+    if system.step_size or system.power_bonds:
         nsmap["osp"] = OSP_NAMESPACE
     if any(c.step_multiple != 1 for c in system.components.values()):
         nsmap["fc"] = FLEXCOSIM_NAMESPACE
@@ -260,6 +260,22 @@ def _default_experiment(root: etree._Element, system: System) -> None:
                          baseStepSize=_format_double(system.step_size), numWorkerThreads="0")
 
 
+def _power_bonds(root: etree._Element, system: System) -> None:
+    """The system's power bonds, in the root's OSP annotation (docs/cosimulation.md#power-bonds):
+    ``<osp:PowerBond name=".."><osp:Port element=".." effort=".." flow=".."/> x 2``."""
+    if not system.power_bonds:
+        return
+    bonds = etree.SubElement(_annotation(root, OSP_ANNOTATION), _q(OSP_NAMESPACE, "PowerBonds"))
+    for bond in system.power_bonds:
+        for port in bond.ports:
+            if port.component not in system.components:
+                raise SspError(f"power bond '{bond.name}': no component '{port.component}'")
+        element = etree.SubElement(bonds, _q(OSP_NAMESPACE, "PowerBond"), name=bond.name)
+        for port in bond.ports:
+            etree.SubElement(element, _q(OSP_NAMESPACE, "Port"), element=port.component,
+                             effort=port.effort, flow=port.flow)
+
+
 def _build_document(system: System, sources: dict[str, str], parameter_sets: ParameterStorage,
                     parameter_set_name: str) -> _Document:
     """The SSD (and .ssv roots) of ``system``; FMU sources are the given relative URIs."""
@@ -284,6 +300,7 @@ def _build_document(system: System, sources: dict[str, str], parameter_sets: Par
     _connections_element(system_element, checked)
     _units_element(root, connected, interfaces)
     _default_experiment(root, checked)
+    _power_bonds(root, checked)
     # Our own output must be valid: a failure here is a bug in this module, caught early.
     _validate(root, "ssd", f"{checked.name} ({SSD_FILE_NAME} being written)")
     for relative, ssv in ssv_files.items():

@@ -1,0 +1,203 @@
+"""Work-precision: RMS error of theta against FMU doSteps and wall time, fixed against adaptive.
+
+Cases: Example 1 with law 2 (``example1-cf-atsmc``), law 4 (``example1-ladrc``), law 1
+(``example1-atsmc``, the switching law) and Example 2 with law 2 (``example2-cf-atsmc``),
+the native archives (the same results as the pythonfmu ones, faster), ``STOP`` seconds.
+Methods: our master at fixed steps (Gauss-Seidel, Jacobi; compiled core), adaptive
+(Gauss-Seidel, each error estimate, rtol = atol over ``TOLERANCES``; the Python loop),
+libcosim's fixed-step algorithm (Jacobi) and libcosim's ecco on the archive's power bond
+(tests/libcosim_runs.py). The error of each run is the RMS of theta - theta_ref over the
+grid t = k * 10 ms (every fixed step here lands on it; adaptive and ecco rows are linearly
+interpolated onto it), against one Gauss-Seidel reference at ``REFERENCE_STEP``.
+doSteps: fmi2DoStep calls over all FMUs, rejected attempts included (fixed: 3 per step).
+
+Usage: python benchmarks/bench_work_precision.py [--build build] [--cases law2 ...]
+(writes benchmarks/results/work_precision.json and work_precision-<case>.png)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path[:0] = [str(HERE.parent), str(HERE.parent / "tests")]
+
+CASES = {"e1-law2": "example1-cf-atsmc", "e1-law4": "example1-ladrc",
+         "e2-law2": "example2-cf-atsmc", "e1-law1": "example1-atsmc"}
+STOP = 5.0
+REFERENCE_STEP = 1e-5
+GRID = 1e-2
+FIXED_STEPS = [1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3]
+LIBCOSIM_STEPS = [5e-4, 1e-3, 2e-3]
+TOLERANCES = {"doubling": [1e-2, 1e-3, 1e-4], "extrapolation": [1e-1, 1e-2, 1e-3]}
+ECCO_TOLERANCES = [1e-2, 1e-3, 1e-4]
+#: a hand-made two-phase schedule: (step until T, T, step after): where the error arises
+SCHEDULES = [(1e-4, 1.0, 2e-3), (2e-4, 1.0, 5e-3), (5e-4, 1.0, 5e-3)]
+
+
+def _ours(archive: Path, algorithm: str, step: float, adaptive=None):
+    from orchestrator.master import Master
+    from orchestrator.ssp import read_system
+
+    master = Master(read_system(archive), step_size=step, algorithm=algorithm,
+                    record=["plant.theta"], core="python" if adaptive else "auto", adaptive=adaptive)
+    start = time.perf_counter()
+    result = master.run(stop_time=STOP)
+    wall = time.perf_counter() - start
+    if not result.ok:
+        return None
+    do_steps = result.steps.do_steps if result.steps else 3 * result.steps_done
+    point = {"wall": wall, "do_steps": do_steps}
+    if result.steps:
+        point.update(accepted=result.steps.n_accepted, rejected=result.steps.n_rejected)
+    return result.data["time"], result.data["plant.theta"], point
+
+
+def _rms(time_, theta, reference) -> float:
+    grid = np.arange(0.0, STOP + GRID / 2, GRID)
+    t_ref, th_ref = reference
+    ref = np.interp(grid, t_ref, th_ref)
+    run = np.interp(grid, time_, theta)
+    return float(np.sqrt(np.mean((run - ref) ** 2)))
+
+
+def _point(label: str, value, outcome, reference) -> dict:
+    if outcome is None:
+        return {"method": label, "setting": value, "bounded": False}
+    time_, theta, point = outcome
+    if not np.all(np.isfinite(theta)) or np.max(np.abs(theta)) > 100:
+        return {"method": label, "setting": value, "bounded": False, **point}
+    return {"method": label, "setting": value, "bounded": True,
+            "rms_theta": _rms(time_, theta, reference), **point}
+
+
+def run_case(archive: Path, progress=print) -> list[dict]:
+    """Every method on one archive: a list of points (method, setting, rms, doSteps, wall)."""
+    import libcosim_runs
+
+    from orchestrator.adaptive import AdaptiveSettings
+
+    ref = _ours(archive, "gauss-seidel", REFERENCE_STEP)
+    reference = (ref[0], ref[1])
+    points = []
+    for algorithm in ("gauss-seidel", "jacobi"):
+        for step in FIXED_STEPS:
+            points.append(_point(f"fixed {algorithm}", step, _ours(archive, algorithm, step), reference))
+    for estimate in ("doubling", "extrapolation"):
+        for tol in TOLERANCES[estimate]:
+            settings = AdaptiveSettings(rtol=tol, atol=tol, estimate=estimate)
+            points.append(_point(f"adaptive {estimate}", tol,
+                                 _ours(archive, "gauss-seidel", 1e-3, settings), reference))
+            progress(f"  {archive.stem}: adaptive {estimate} {tol:g}: {points[-1]}")
+    for fine, switch, coarse in SCHEDULES:
+        points.append(_point("schedule gauss-seidel", fine, _ours(
+            archive, "gauss-seidel", 1e-3, AdaptiveSettings(replay=_schedule(fine, switch, coarse))),
+            reference))
+    for step in LIBCOSIM_STEPS:
+        points.append(_point("libcosim fixed", step, _libcosim(
+            lambda step=step: libcosim_runs.run_fixed(archive, step, STOP, ["plant.theta"])),
+            reference))
+    for tol in ECCO_TOLERANCES:
+        points.append(_point("libcosim ecco", tol, _libcosim(
+            lambda tol=tol: libcosim_runs.run_ecco(archive, STOP, ["plant.theta"], rtol=tol, atol=tol)),
+            reference))
+        progress(f"  {archive.stem}: ecco {tol:g}: {points[-1]}")
+    return points
+
+
+def _schedule(fine: float, switch: float, coarse: float) -> tuple[float, ...]:
+    """Communication points: every ``fine`` up to ``switch``, then every ``coarse``."""
+    n_fine, n_coarse = round(switch / fine), round((STOP - switch) / coarse)
+    return tuple([k * fine for k in range(1, n_fine + 1)]
+                 + [switch + k * coarse for k in range(1, n_coarse + 1)])
+
+
+def _libcosim(call):
+    start = time.perf_counter()
+    try:
+        run = call()
+    except (AssertionError, RuntimeError):
+        return None
+    wall = time.perf_counter() - start
+    return (np.concatenate([[0.0], run.time]), np.concatenate([[np.nan], run.values["plant.theta"]]),
+            {"wall": wall, "do_steps": run.do_steps})
+
+
+def best_fixed_at(points: list[dict], target: float) -> dict | None:
+    """The cheapest fixed Gauss-Seidel or Jacobi run whose error is at most ``target``."""
+    fitting = [p for p in points if p["method"].startswith("fixed") and p.get("bounded")
+               and p["rms_theta"] <= target]
+    return min(fitting, key=lambda p: p["do_steps"]) if fitting else None
+
+
+def plot(case: str, points: list[dict], path: Path) -> Path:
+    from orchestrator.plotting import _pyplot
+
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+    methods = sorted({p["method"] for p in points})
+    for method in methods:
+        mine = [p for p in points if p["method"] == method and p.get("bounded")]
+        if not mine:
+            continue
+        err = [p["rms_theta"] for p in mine]
+        for axis, key in zip(axes, ("do_steps", "wall")):
+            axis.loglog([p[key] for p in mine], err, "o-", markersize=3, label=method)
+    for axis, label in zip(axes, ("FMU doSteps", "wall time [s]")):
+        axis.set_xlabel(label)
+        axis.set_ylabel("RMS error of theta [rad]")
+        axis.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"work-precision, {case}, {STOP:g} s, against Gauss-Seidel at {REFERENCE_STEP:g} s")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def run(build: Path, cases: list[str] | None = None) -> dict:
+    results = {}
+    for case in cases or CASES:
+        archive = build / "ssp" / "native" / f"{CASES[case]}.ssp"
+        results[case] = run_case(archive)
+        plot(case, results[case], HERE / "results" / f"work_precision-{case}.png")
+    return {"stop_time": STOP, "reference_step": REFERENCE_STEP, "cases": results}
+
+
+def report(result: dict) -> str:
+    lines = []
+    for case, points in result["cases"].items():
+        lines += [f"### {case}", "", "| method | setting | RMS theta [rad] | doSteps | rejected | "
+                  "wall [s] | best fixed at that error: doSteps |", "|---|---|---|---|---|---|---|"]
+        for p in points:
+            if not p.get("bounded"):
+                lines.append(f"| {p['method']} | {p['setting']:g} | unbounded | | | | |")
+                continue
+            best = best_fixed_at(points, p["rms_theta"])
+            best_text = f"{best['do_steps']} ({best['method']} {best['setting']:g})" if best else "none"
+            lines.append(f"| {p['method']} | {p['setting']:g} | {p['rms_theta']:.3g} | "
+                         f"{p['do_steps']} | {p.get('rejected', '')} | {p['wall']:.2f} | {best_text} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--build", default="build")
+    parser.add_argument("--cases", nargs="*", choices=sorted(CASES))
+    args = parser.parse_args(argv)
+    (HERE / "results").mkdir(exist_ok=True)
+    result = run(Path(args.build), args.cases)
+    (HERE / "results" / "work_precision.json").write_text(json.dumps(result, indent=2))
+    print(report(result))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
