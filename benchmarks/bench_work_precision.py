@@ -18,6 +18,7 @@ Usage: python benchmarks/bench_work_precision.py [--build build] [--cases law2 .
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 import time
@@ -125,8 +126,32 @@ def _libcosim(call):
     except (AssertionError, RuntimeError):
         return None
     wall = time.perf_counter() - start
-    return (np.concatenate([[0.0], run.time]), np.concatenate([[np.nan], run.values["plant.theta"]]),
-            {"wall": wall, "do_steps": run.do_steps})
+    # libcosim reports nothing at t = 0: its rows start after the first step
+    return run.time, run.values["plant.theta"], {"wall": wall, "do_steps": run.do_steps}
+
+
+def where_error_arises(archive: Path, window: float = 0.5) -> dict:
+    """Per window of ``window`` s: the RMS error of theta of fixed Gauss-Seidel at 1 ms, and
+    the accepted steps adaptive doubling (1e-3) and extrapolation (1e-2) take there."""
+    from orchestrator.adaptive import AdaptiveSettings
+    from orchestrator.master import Master
+    from orchestrator.ssp import read_system
+
+    ref = _ours(archive, "gauss-seidel", REFERENCE_STEP)
+    fixed = _ours(archive, "gauss-seidel", 1e-3)
+    grid = np.arange(0.0, STOP + GRID / 2, GRID)
+    error = np.interp(grid, fixed[0], fixed[1]) - np.interp(grid, ref[0], ref[1])
+    starts = np.arange(0.0, STOP - 1e-12, window)
+    rows = {"window_start": starts.tolist(),
+            "fixed_1ms_rms": [float(np.sqrt(np.mean(error[(grid >= a) & (grid < a + window)] ** 2)))
+                              for a in starts]}
+    for estimate, tol in (("doubling", 1e-3), ("extrapolation", 1e-2)):
+        result = Master(read_system(archive), algorithm="gauss-seidel", record=["plant.theta"],
+                        adaptive=AdaptiveSettings(rtol=tol, atol=tol, estimate=estimate)).run(STOP)
+        start, ok = np.asarray(result.steps.start), np.asarray(result.steps.accepted)
+        rows[f"{estimate}_steps"] = [int(np.sum(ok & (start >= a) & (start < a + window)))
+                                     for a in starts]
+    return rows
 
 
 def best_fixed_at(points: list[dict], target: float) -> dict | None:
@@ -170,6 +195,38 @@ def run(build: Path, cases: list[str] | None = None) -> dict:
     return {"stop_time": STOP, "reference_step": REFERENCE_STEP, "cases": results}
 
 
+def work_at(points: list[dict], method: str, target: float) -> float | None:
+    """doSteps ``method`` needs for an RMS error of ``target``: log-log interpolation between
+    its two bounded points that bracket the target (None when none do)."""
+    mine = sorted((p["rms_theta"], p["do_steps"]) for p in points
+                  if p["method"] == method and p.get("bounded"))
+    for (e1, w1), (e2, w2) in itertools.pairwise(mine):
+        if e1 <= target <= e2 and e1 < e2:
+            f = (np.log(target) - np.log(e1)) / (np.log(e2) - np.log(e1))
+            return float(np.exp(np.log(w1) + f * (np.log(w2) - np.log(w1))))
+    return next((float(w) for e, w in mine if e == target), None)
+
+
+def equal_error_table(result: dict, reference_step: float = 1e-3) -> str:
+    """Per case: the doSteps every method needs at the error of fixed Gauss-Seidel at 1 ms."""
+    methods = ["fixed gauss-seidel", "fixed jacobi", "adaptive doubling", "adaptive extrapolation",
+               "schedule gauss-seidel", "libcosim fixed", "libcosim ecco"]
+    lines = ["| case | RMS theta of fixed GS 1 ms [rad] | " + " | ".join(methods) + " |",
+             "|---" * (len(methods) + 2) + "|"]
+    for case, points in result["cases"].items():
+        anchor = next((p for p in points if p["method"] == "fixed gauss-seidel"
+                       and p["setting"] == reference_step and p.get("bounded")), None)
+        if anchor is None:
+            continue
+        target = anchor["rms_theta"]
+        cells = []
+        for method in methods:
+            work = work_at(points, method, target)
+            cells.append(f"{work:.3g}" if work is not None else "out of range")
+        lines.append(f"| {case} | {target:.3g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def report(result: dict) -> str:
     lines = []
     for case, points in result["cases"].items():
@@ -184,6 +241,7 @@ def report(result: dict) -> str:
             lines.append(f"| {p['method']} | {p['setting']:g} | {p['rms_theta']:.3g} | "
                          f"{p['do_steps']} | {p.get('rejected', '')} | {p['wall']:.2f} | {best_text} |")
         lines.append("")
+    lines += ["### doSteps at the error of fixed Gauss-Seidel at 1 ms", "", equal_error_table(result)]
     return "\n".join(lines)
 
 
@@ -191,8 +249,16 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--build", default="build")
     parser.add_argument("--cases", nargs="*", choices=sorted(CASES))
+    parser.add_argument("--where", choices=sorted(CASES),
+                        help="only: where the error of one case arises, per 0.5 s")
     args = parser.parse_args(argv)
     (HERE / "results").mkdir(exist_ok=True)
+    if args.where:
+        rows = where_error_arises(Path(args.build) / "ssp" / "native" / f"{CASES[args.where]}.ssp")
+        (HERE / "results" / f"work_precision-where-{args.where}.json").write_text(json.dumps(rows))
+        for name, values in rows.items():
+            print(f"{name:20s} " + " ".join(f"{v:.2g}" for v in values))
+        return 0
     result = run(Path(args.build), args.cases)
     (HERE / "results" / "work_precision.json").write_text(json.dumps(result, indent=2))
     print(report(result))

@@ -159,6 +159,7 @@ class AdaptiveLoop:
                 "--error-estimate doubling needs fmi2GetFMUstate/SetFMUstate in every FMU "
                 f"({', '.join(lacking) or 'rollback off'}); use --error-estimate extrapolation")
         self.exchanged = self._exchanged_outputs()
+        self.inputs = self._adaptive_inputs()
         self.log = StepLog(estimate=settings.estimate if settings.replay is None else "replay")
 
     def _exchanged_outputs(self) -> list[tuple[object, int]]:
@@ -166,6 +167,13 @@ class AdaptiveLoop:
         return [(source.output_values, out_index)
                 for source, targets in zip(self.instances, self.wiring.transfers)
                 for out_index, _, _ in targets]
+
+    def _adaptive_inputs(self) -> list[tuple[object, int]]:
+        """(input array, index) of every input fed by a component that steps adaptively: a
+        fixed-period source's outputs jump on its instants by design, whatever the step."""
+        return [(target.input_values, in_index)
+                for targets, period in zip(self.wiring.transfers, self.periods) if not period
+                for _, target, in_index in targets]
 
     def _exchange(self, due: tuple[bool, ...]) -> CompiledExchange:
         if due not in self.exchanges:
@@ -218,7 +226,7 @@ class AdaptiveLoop:
         return [array[index] for array, index in self.exchanged]
 
     def _held_inputs(self) -> list[float]:
-        return [v for i in self.instances for v in i.input_values]
+        return [array[index] for array, index in self.inputs]
 
     def run(self, t0: float, t_stop: float, row_observers: list[RowObserver], done: LoopState,
             progress: Callable[[float], None] | None = None,

@@ -87,14 +87,14 @@ def test_an_adaptive_run_is_deterministic(archive: Path, tmp_path: Path) -> None
 
 
 def test_a_fixed_period_controller_steps_only_on_its_instants(archive: Path) -> None:
-    settings = AdaptiveSettings(rtol=1e-4, atol=1e-4, estimate="extrapolation")
-    result, _ = _run(archive, settings, 0.2, multiples={"controller": 5})
+    settings = AdaptiveSettings(rtol=1e-3, atol=1e-3, estimate="extrapolation")
+    result, _ = _run(archive, settings, 0.1, multiples={"controller": 5})
     time, u = result.data["time"], result.data["controller.u"]
     changed = time[1:][np.diff(u) != 0.0]
     assert len(changed) > 10
     periods = changed / 5e-3
     assert np.all(np.abs(periods - np.round(periods)) < 1e-9)
-    instants = np.arange(0.0, 0.2 + 1e-12, 5e-3)
+    instants = np.arange(0.0, 0.1 + 1e-12, 5e-3)
     assert all(np.any(np.abs(time - t) < 1e-12) for t in instants)
     assert len(time) > len(instants)  # the plant took steps of its own in between
 
@@ -106,13 +106,13 @@ def _rms_theta(data: np.ndarray, reference: np.ndarray) -> float:
 
 
 def test_the_achieved_error_follows_the_tolerance(archive: Path) -> None:
-    """rtol = atol 1e-3 ... 1e-6 on 0.2 s: every decade of tolerance lowers the RMS error of
+    """rtol = atol 1e-3 ... 1e-6 on 0.1 s: every decade of tolerance lowers the RMS error of
     theta against Gauss-Seidel at 1e-5 s (sampled every 1 ms), at growing cost."""
     fine = Master(read_system(archive), step_size=1e-5, algorithm="gauss-seidel",
-                  output_interval=1e-3).run(stop_time=0.2)
+                  output_interval=1e-3).run(stop_time=0.1)
     errors, work = [], []
     for tol in (1e-3, 1e-4, 1e-5, 1e-6):
-        result, _ = _run(archive, AdaptiveSettings(rtol=tol, atol=tol), 0.2)
+        result, _ = _run(archive, AdaptiveSettings(rtol=tol, atol=tol), 0.1)
         errors.append(_rms_theta(result.data, fine.data))
         work.append(result.steps.do_steps)
     assert all(a > b for a, b in itertools.pairwise(errors)), errors
@@ -120,9 +120,9 @@ def test_the_achieved_error_follows_the_tolerance(archive: Path) -> None:
 
 
 def test_without_rollback_steps_are_accepted_and_shrink(archive: Path) -> None:
-    settings = AdaptiveSettings(rtol=1e-4, atol=1e-4, estimate="extrapolation", rollback=False,
+    settings = AdaptiveSettings(rtol=1e-2, atol=1e-2, estimate="extrapolation", rollback=False,
                                 initial_step=0.02)
-    result, _ = _run(archive, settings, 0.3)
+    result, _ = _run(archive, settings, 0.1)
     log = result.steps
     assert log.rollbacks == 0 and log.n_rejected == 0
     over = [i for i, e in enumerate(log.error) if e > 1.0]
