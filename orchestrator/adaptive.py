@@ -288,7 +288,8 @@ class AdaptiveLoop:
             if snapshot is not None:
                 snapshot.take(next_instant)
             err, rows = self._attempt(t, t_end, next_instant, snapshot)
-            forced = length <= settings.min_step * (1 + 1e-9)
+            # at the smallest step (asked for, or a remainder before a fixed instant) it is taken
+            forced = min(h, length) <= settings.min_step * (1 + 1e-9)
             if err <= 1.0 or snapshot is None or forced:
                 self.log.add(t, length, err, True)
                 self.log.points += [time for time, _ in rows]
