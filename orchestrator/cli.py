@@ -10,8 +10,13 @@ import sys
 from pathlib import Path
 
 from orchestrator.coupling import ALGORITHMS, CORES
+from orchestrator.extrapolation import EXTRAPOLATION_ORDERS
 from orchestrator.limits import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS
 from orchestrator.system import ParameterValue
+
+EXTRAPOLATION_HELP = ("order K of the master's input extrapolation: 0 holds the exchanged "
+                      "values (the default), 1 or 2 hold the mean over the step of a polynomial "
+                      "of degree K through the last K + 1 (docs/cosimulation.md)")
 
 
 class CliError(Exception):
@@ -28,11 +33,13 @@ def _cmd_build(args: argparse.Namespace) -> None:
 def load_system(path: str, assignments: list[str] | None = None):
     """Read an .ssp/.ssd (or unpacked folder) and apply ``component.variable=value`` overrides,
     each checked against the FMU (orchestrator.run_command.apply_settings)."""
+    from orchestrator.archive_path import archive_path_problem
     from orchestrator.run_command import apply_settings
     from orchestrator.ssp import read_system
 
-    if not Path(path).exists():
-        raise CliError(f"{path}: no such file or folder")
+    problem = archive_path_problem(Path(path))
+    if problem:
+        raise CliError(problem)
     system = read_system(path)
     apply_settings(system, assignments or [])
     return system
@@ -98,12 +105,54 @@ def _cmd_study(args: argparse.Namespace) -> None:
     from orchestrator.study import StudyConfig, run_study, summary_lines, write_results
 
     config = StudyConfig(ssp=_archive(args), steps=args.steps, algorithms=args.algorithms,
+                         extrapolation=args.extrapolation,
                          controller_steps=args.controller_steps, stop_time=args.stop_time,
                          reference_step=args.reference_step, transient=args.transient,
                          bound=args.bound, error_grid=args.error_grid,
                          parameters=_overrides(args.set), **_roles_and_limits(args))
     _execute_and_report(args, "study", run_study, config, write_results, study_figures,
                         summary_lines)
+
+
+def _cmd_stability(args: argparse.Namespace) -> None:
+    """Predicted stability limits (orchestrator.stability_command); --measure adds the
+    verdicts of the same steps run through the FMUs, as a study's runs."""
+    from orchestrator import stability_command as sc
+    from orchestrator.runs import Roles
+
+    ssp = _archive(args)
+    system = load_system(str(ssp), args.set)
+    roles = Roles.for_system(system, plant=args.plant, controller=args.controller,
+                             reference=args.reference)
+    config = sc.StabilityConfig(ssp, args.steps, args.algorithms, args.controller_multiples,
+                                args.extrapolation, args.extrapolate_at, args.theta_op,
+                                roles.plant, roles.controller)
+    prediction = sc.predict(config, system)
+    out = Path(args.out) if args.out else Path("results") / f"stability-{Path(args.ssp).stem}"
+    if args.measure:
+        from orchestrator.study import StudyConfig, run_study, write_results
+
+        study = StudyConfig(ssp=ssp, steps=args.steps, algorithms=args.algorithms,
+                            stop_time=args.stop_time, reference_step=min(args.steps),
+                            transient=args.transient, bound=args.bound,
+                            parameters=_overrides(args.set), **_roles_and_limits(args))
+        kept: dict = {}
+
+        def write(result, folder: Path) -> list[Path]:
+            kept["runs"] = result.runs
+            return write_results(result, folder)
+
+        _execute_and_report(args, "stability", run_study, study, write, lambda r, o: [],
+                            lambda r: [])
+        sc.attach_bounded(prediction, kept["runs"])
+        sc.attach_growth(prediction, sc.measure_growth(config, args.growth_time))
+    paths = sc.write_tables(prediction, out)
+    if not args.no_plots:
+        paths += sc.radius_figure(prediction, out)
+    for path in paths:
+        print(path)
+    for line in sc.summary_lines(prediction):
+        print(line)
 
 
 def _roles_and_limits(args: argparse.Namespace) -> dict:
@@ -138,6 +187,10 @@ def _execute_and_report(args: argparse.Namespace, kind: str, run, config, write,
     try:
         with interruptible(), make_executor(workers=args.workers,
                                             scheduler=args.scheduler) as executor:
+            if getattr(executor, "capped_from", None):
+                print(f"flexcosim {kind}: --workers {executor.capped_from}: using "
+                      f"{executor.workers}, one per core this process may use (more processes "
+                      "than cores only take turns)", file=sys.stderr)
             result = run(config, out=out, executor=executor, progress=bar, on_record=show_log)
     except Interrupted as interruption:
         bar.close()
@@ -163,6 +216,7 @@ def _cmd_sweep(args: argparse.Namespace) -> None:
     config = SweepConfig(ssp=_archive(args), variations=[parse_variation(v) for v in args.vary],
                          samples=args.samples, seed=args.seed, levels=args.grid,
                          algorithm=args.algorithm, step=args.step, stop_time=args.stop_time,
+                         extrapolation=args.extrapolation,
                          controller_step=args.controller_step, transient=args.transient,
                          bound=args.bound, parameters=_overrides(args.set),
                          **_roles_and_limits(args))
@@ -191,9 +245,14 @@ def _cmd_robustness(args: argparse.Namespace) -> None:
                              drift=args.drift)
     config = RobustnessConfig(archives=[_archive(args, p) for p in args.ssp], axes=axes, step=args.step,
                               stop_time=args.stop_time, algorithm=args.algorithm,
+                              extrapolation=args.extrapolation,
                               plant=args.plant, controller=args.controller,
                               reference=args.reference, resolution=args.resolution,
-                              options=options, parameters=_overrides(args.set))
+                              options=options, parameters=_overrides(args.set),
+                              combined=args.combined or 0,
+                              combined_axes=args.combined_axes.split(",") if args.combined_axes
+                              else None,
+                              limits=_roles_and_limits(args)["limits"])
     args.out = args.out or str(Path("results") / "robustness")
     _execute_and_report(args, "robustness", run_robustness, config, write_results,
                         robustness_figures, summary_lines)
@@ -226,8 +285,18 @@ def _add_robustness_parser(sub) -> None:
                               "this fraction over the final window (default 0.05)")
     command.add_argument("--step", type=float, help="macro step [s]; default: the archive's")
     command.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
-    command.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
+    command.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel",
+                         help="coupling scheme of every run (map each scheme in its own --out)")
+    command.add_argument("--combined", type=int, metavar="N",
+                         help="also vary the axes together: every corner of their ranges and N "
+                              "points of a space-filling (Halton) sample; the share bounded per "
+                              "archive in combined-shares.csv")
+    command.add_argument("--combined-axes", metavar="AXIS,AXIS,...",
+                         help="the axes --combined varies together (default: every axis)")
+    command.add_argument("--extrapolation", type=int, default=0, choices=EXTRAPOLATION_ORDERS,
+                         metavar="K", help=EXTRAPOLATION_HELP)
     _add_role_options(command)
+    _add_limit_options(command)
     command.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
                          help="override a parameter in every run (repeatable)")
     command.add_argument("--native", action="store_true",
@@ -252,6 +321,14 @@ def _add_role_options(command: argparse.ArgumentParser) -> None:
                                   f"one whose FMU has the {role}'s signals)")
 
 
+def _add_limit_options(command: argparse.ArgumentParser) -> None:
+    """--max-runs, --max-steps: the size of a batch refused before anything runs."""
+    command.add_argument("--max-runs", type=int, default=MAX_RUNS,
+                         help=f"refuse more runs than this (default {MAX_RUNS})")
+    command.add_argument("--max-steps", type=float, default=MAX_STEPS,
+                         help=f"refuse more macro steps over all runs (default {MAX_STEPS:g})")
+
+
 def _add_execution_options(command: argparse.ArgumentParser) -> None:
     """Options shared by study and sweep: the run's analysis and where it executes."""
     command.add_argument("--stop-time", type=float, help="default: the DefaultExperiment's stopTime")
@@ -262,10 +339,7 @@ def _add_execution_options(command: argparse.ArgumentParser) -> None:
                          help="a run is bounded if max |theta - r| after the transient stays "
                               "below this [rad] (default 1)")
     _add_role_options(command)
-    command.add_argument("--max-runs", type=int, default=MAX_RUNS,
-                         help=f"refuse more runs than this (default {MAX_RUNS})")
-    command.add_argument("--max-steps", type=float, default=MAX_STEPS,
-                         help=f"refuse more macro steps over all runs (default {MAX_STEPS:g})")
+    _add_limit_options(command)
     command.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
                          help="override a parameter in every run (repeatable)")
     command.add_argument("--native", action="store_true",
@@ -315,6 +389,8 @@ def _add_run_parser(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--core", choices=CORES, default="auto",
                      help="stepping loop: compiled C (built with cc on first use), the Python "
                           "loop, or auto (compiled when a C compiler is there; the default)")
+    run.add_argument("--extrapolation", type=int, default=0, choices=EXTRAPOLATION_ORDERS,
+                     metavar="K", help=EXTRAPOLATION_HELP)
     run.add_argument("--max-steps", type=float, default=MAX_RUN_STEPS,
                      help=f"refuse runs of more base steps than this (default {MAX_RUN_STEPS:g})")
     run.add_argument("--log", metavar="FILE", help="write the FMUs' log messages to FILE")
@@ -356,8 +432,9 @@ def _add_paper_parser(sub: argparse._SubParsersAction) -> None:
                        help="use the native (C) FMUs: the archives of BUILD/ssp/native "
                             "(same results, faster)")
     paper.add_argument("--robustness", action="store_true",
-                       help="also map laws 1-4 and the robust variants (about 300 runs of 20 s, "
-                            "resumable) into OUT/robustness, with the boundedness claims")
+                       help="also map laws 1-4 and the robust variants under Gauss-Seidel and "
+                            "Jacobi (about 1,500 runs of 20 s, resumable) into "
+                            "OUT/robustness/<scheme>, with the boundedness claims")
     paper.set_defaults(func=_cmd_paper)
 
 
@@ -373,6 +450,9 @@ def _add_study_parser(sub: argparse._SubParsersAction) -> None:
     study.add_argument("--controller-steps", type=float, nargs="+", metavar="C",
                        help="controller sample times [s], each an integer multiple of every H "
                             "(default: the controller steps with the macro step)")
+    study.add_argument("--extrapolation", type=int, nargs="+", default=[0],
+                       choices=EXTRAPOLATION_ORDERS, metavar="K",
+                       help=EXTRAPOLATION_HELP + "; several make one more axis of the grid")
     study.add_argument("--reference-step", type=float,
                        help="step of the Gauss-Seidel reference run (default: smallest H / 10)")
     study.add_argument("--error-grid", type=float, metavar="DT",
@@ -397,10 +477,44 @@ def _add_sweep_parser(sub: argparse._SubParsersAction) -> None:
     sweep.add_argument("--seed", type=int, default=0, help="Monte Carlo seed (default 0)")
     sweep.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     sweep.add_argument("--step", type=float, help="macro step [s]; default: the archive's")
+    sweep.add_argument("--extrapolation", type=int, default=0, choices=EXTRAPOLATION_ORDERS,
+                       metavar="K", help=EXTRAPOLATION_HELP)
     sweep.add_argument("--controller-step", type=float,
                        help="controller sample time [s], an integer multiple of the step")
     _add_execution_options(sweep)
     sweep.set_defaults(func=_cmd_sweep)
+
+
+def _add_stability_parser(sub: argparse._SubParsersAction) -> None:
+    """`flexcosim stability`: predicted stability limits of a linear law's loop."""
+    command = sub.add_parser("stability", help="predicted largest stable macro step of a linear "
+                                              "law (4, 5): spectral radius of the one-step map")
+    command.add_argument("ssp", help=".ssp archive (or .ssd file / unpacked SSP folder)")
+    command.add_argument("--steps", type=float, nargs="+", required=True, metavar="H",
+                         help="macro steps [s]: the radius at each; the limit is bisected "
+                              "after the first step found unstable")
+    command.add_argument("--algorithms", nargs="+", choices=ALGORITHMS,
+                         default=list(ALGORITHMS), help="coupling schemes (default: all)")
+    command.add_argument("--controller-multiples", type=int, nargs="+", default=[1], metavar="M",
+                         help="multi-rate: the controller steps every M macro steps (default 1)")
+    command.add_argument("--extrapolation", type=int, nargs="+", default=[0], metavar="K",
+                         help="degree of the polynomial extrapolating the plant's torque from "
+                              "the last K+1 exchanged values (default 0: zero-order hold)")
+    command.add_argument("--extrapolate-at", type=float, default=0.5, metavar="S",
+                         help="where the held torque is evaluated, in steps after the newest "
+                              "value (default 0.5: the step's midpoint)")
+    command.add_argument("--theta-op", type=float, default=0.0,
+                         help="operating point: the hub angle the plant is linearised at "
+                              "[rad] (default 0, the centre of the reference)")
+    command.add_argument("--measure", action="store_true",
+                         help="also run every step and scheme through the FMUs: whether a "
+                              "perturbation of theta0 decays (two runs of --growth-time), and "
+                              "whether the run stays bounded (a study's runs, stored in --out)")
+    command.add_argument("--growth-time", type=float, default=200.0, metavar="T",
+                         help="length of the perturbation runs [s] (default 200: the slowest "
+                              "modes near the limit change by a few percent in 20 s)")
+    _add_execution_options(command)
+    command.set_defaults(func=_cmd_stability)
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -416,6 +530,7 @@ def make_parser() -> argparse.ArgumentParser:
     _add_study_parser(sub)
     _add_sweep_parser(sub)
     _add_robustness_parser(sub)
+    _add_stability_parser(sub)
     return parser
 
 

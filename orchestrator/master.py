@@ -22,6 +22,7 @@ import numpy as np
 from orchestrator.adaptive import AdaptiveLoop, AdaptiveSettings, StepLog
 from orchestrator.coupling import ALGORITHMS, CORES
 from orchestrator.exchange import initialise, schedule
+from orchestrator.extrapolation import check_order
 from orchestrator.recorder import Recorder
 from orchestrator.results import open_writer
 from orchestrator.slave import CosimError, FmuCache, FmuInstance
@@ -36,7 +37,12 @@ from orchestrator.stepping import (
 from orchestrator.system import System, SystemDefinitionError, integer_multiple
 from orchestrator.wiring import Wiring, wire
 
-__all__ = ["ALGORITHMS", "CORES", "Master", "RunResult"]
+__all__ = ["ALGORITHMS", "CORES", "ExtrapolationUnsupportedError", "Master", "RunResult"]
+
+
+class ExtrapolationUnsupportedError(SystemDefinitionError):
+    """Input extrapolation asked of a set-up that does not offer it yet (the compiled core,
+    multi-rate components): the message says what to do instead."""
 
 
 @dataclass
@@ -55,6 +61,7 @@ class RunResult:
     last_step: float = 0.0        # length of a shortened last step, 0 if none
     interrupted: RunInterruptedError | None = None
     steps: StepLog | None = None  # an adaptive run's attempted macro steps and counts
+    extrapolation: int = 0        # order of the input extrapolation (orchestrator.extrapolation)
     n_rows: int = 0               # rows recorded (in ``data``, or in ``output``)
     output: Path | None = None    # the result file the rows went to, if any
 
@@ -70,13 +77,17 @@ class Master:
     ``output_interval``: seconds between recorded rows, a multiple of the step; ``core``:
     the stepping loop, one of ``CORES`` (the compiled one gives bit-identical results);
     ``adaptive``: adaptive macro steps (orchestrator.adaptive; the Python loop, the step
-    size is then the base step that fixed-period components and the defaults derive from).
+    size is then the base step that fixed-period components and the defaults derive from);
+    ``extrapolation``: the order K of the input extrapolation (orchestrator.extrapolation;
+    0 = hold the exchanged values; K > 0 runs on the Python loop, the compiled core does not
+    extrapolate).
     """
 
     def __init__(self, system: System, step_size: float | None = None, algorithm: str = "jacobi",
                  record: list[str] | None = None, output_interval: float | None = None,
                  init_tolerance: float = 1e-12, max_init_iterations: int = 50,
-                 core: str = "auto", adaptive: AdaptiveSettings | None = None) -> None:
+                 core: str = "auto", adaptive: AdaptiveSettings | None = None,
+                 extrapolation: int = 0) -> None:
         if algorithm not in ALGORITHMS:
             raise SystemDefinitionError(
                 f"unknown algorithm '{algorithm}': choose {' or '.join(ALGORITHMS)}")
@@ -99,7 +110,23 @@ class Master:
         if adaptive is not None and output_interval is not None:
             raise SystemDefinitionError("an adaptive run records every accepted step: it takes no "
                                         "output interval")
-        self.compiled = _compiled_core(core) if adaptive is None else False
+        self.extrapolation = check_order(extrapolation)
+        multi_rate = {n: c.step_multiple for n, c in system.components.items() if c.step_multiple != 1}
+        if self.extrapolation and multi_rate:
+            raise ExtrapolationUnsupportedError(
+                f"--extrapolation {self.extrapolation} with multi-rate components "
+                f"({', '.join(f'{n} every {m} steps' for n, m in multi_rate.items())}) is not "
+                "supported yet: extrapolation needs every component to step every macro step")
+        if self.extrapolation and core == "compiled":
+            raise ExtrapolationUnsupportedError(
+                f"--extrapolation {self.extrapolation} is not supported by the compiled stepping "
+                "core yet: use --core python or auto (auto runs extrapolation on the Python loop)")
+        if adaptive is not None and self.extrapolation:
+            raise ExtrapolationUnsupportedError(
+                f"--extrapolation {self.extrapolation} with --adaptive is not supported yet: "
+                "the adaptive step estimates its error from held inputs")
+        python_loop = adaptive is not None or self.extrapolation
+        self.compiled = _compiled_core("python" if python_loop else core)
         self.adaptive = adaptive
         self.system = system
         self.step_size = float(step)
@@ -159,7 +186,8 @@ class Master:
         wall_start = wallclock.perf_counter()
         try:
             wiring = wire(self.system, cache, self.record_request, instances)
-            exchanges = schedule(wiring, self.system.connections, self.algorithm)
+            exchanges = schedule(wiring, self.system.connections, self.algorithm,
+                                 self.extrapolation, grid.step, grid.stop)
             plan = wiring.record_plan()
             columns = [f"{c}.{v}" for c, v in wiring.columns]
             recorder = Recorder(columns, writer=None if output is None else
@@ -203,7 +231,8 @@ class Master:
                          steps_done=done.steps_done, last_step=grid.last_step,
                          interrupted=interrupted, n_rows=recorder.n_rows if recorder else 0,
                          output=output if recorder is not None else None,
-                         steps=adaptive_loop.log if adaptive_loop is not None else None)
+                         steps=adaptive_loop.log if adaptive_loop is not None else None,
+                         extrapolation=self.extrapolation)
 
     def _initialise(self, wiring: Wiring, grid: TimeGrid) -> None:
         """Instantiate, set the parameters, settle the connected values, leave init mode."""

@@ -22,7 +22,7 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
-from orchestrator.master import Master, RunResult
+from orchestrator.master import ExtrapolationUnsupportedError, Master, RunResult
 from orchestrator.stepping import StopRequest, TimeGrid
 from orchestrator.system import System, SystemDefinitionError, integer_multiple
 
@@ -118,6 +118,16 @@ def apply_component_steps(system: System, assignments: list[str]) -> None:
         system.components[name].step_multiple = int(multiple)
 
 
+def check_component_steps(system: System, grid: TimeGrid) -> None:
+    """``--component-step COMPONENT=N``: N at most the run's base steps (a component whose
+    step is longer than the run would step once, over the whole run)."""
+    for name, component in system.components.items():
+        if component.step_multiple > grid.n_steps:
+            raise RunOptionError(f"--component-step {name}={component.step_multiple}: more than "
+                                 f"the run's {grid.n_steps} base steps of {grid.step:g} s; give "
+                                 f"N <= {grid.n_steps}")
+
+
 def _time_options(args: argparse.Namespace) -> str:
     given = [f"--{name.replace('_', '-')} {getattr(args, name)!r}" for name in ("step", "stop_time")
              if getattr(args, name) is not None]
@@ -195,10 +205,11 @@ def summary(result: RunResult, output: Path) -> str:
     steps = (f"{result.steps_done} steps" if result.ok
              else f"{result.steps_done} of {result.n_steps} steps")
     shortened = ""
+    extrapolated = f", extrapolation {result.extrapolation}" if result.extrapolation else ""
     if result.last_step and result.steps_done == result.n_steps:
         shortened = f", the last shortened to {result.last_step:.6g} s"
     return (f"{output}: {result.n_rows} rows, {steps} of {result.step_size:g} s{shortened} "
-            f"({result.algorithm}) in {result.wall_time:.2f} s")
+            f"({result.algorithm}{extrapolated}) in {result.wall_time:.2f} s")
 
 
 def _write_fmu_messages(result: RunResult, captured: str, args: argparse.Namespace) -> str:
@@ -236,11 +247,15 @@ def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
     adaptive = adaptive_settings(args)
     try:
         master = Master(system, step_size=args.step, algorithm=args.algorithm,
-                        output_interval=args.output_interval, core=args.core, adaptive=adaptive)
+                        output_interval=args.output_interval, core=args.core, adaptive=adaptive,
+                        extrapolation=args.extrapolation)
+    except ExtrapolationUnsupportedError as error:
+        raise RunOptionError(str(error)) from None
     except SystemDefinitionError as error:
         prefix = "--adaptive" if adaptive is not None else _time_options(args)
         raise RunOptionError(f"{prefix}: {error}") from None
     grid = check_times(master, args)
+    check_component_steps(system, grid)
     if adaptive is not None:
         try:
             adaptive.resolve(grid.step, grid.stop - grid.start)

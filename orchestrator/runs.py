@@ -12,8 +12,9 @@ and which components play the plant, controller and reference :class:`Roles`). T
 - :class:`RunStore`: finished runs on disk, resumable: ``runs.jsonl`` plus ``runs/<key>.npz``;
 - :func:`execute`: run the specs a store lacks on an orchestrator.executor.Executor,
   storing each as it ends, and return a :class:`Batch` of records by key;
-- :func:`interruptible`, :class:`Interrupted`: SIGINT/SIGTERM as an exception that
-  :func:`execute` answers by stopping the workers (finished runs stay stored);
+- :func:`interruptible`, :class:`Interrupted` (orchestrator.interruption): SIGINT/SIGTERM as
+  a flag the executors' waiting loops check, raised there as an exception that :func:`execute`
+  answers by stopping the workers (finished runs stay stored);
 - :func:`content_digest`, :func:`write_table`, :func:`write_json`, :func:`jsonable`: the
   identity of an archive and the writing of result tables.
 
@@ -33,7 +34,6 @@ import io
 import json
 import math
 import os
-import signal
 import sys
 import tempfile
 import threading
@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from orchestrator.files import atomic_file, write_atomically
+from orchestrator.interruption import Interrupted, interruptible  # noqa: F401 (public API)
 from orchestrator.messages import one_line
 from orchestrator.metrics import METRIC_UNITS, control_metrics
 from orchestrator.system import ParameterValue, System
@@ -61,43 +62,6 @@ STORED_PLANT_SIGNALS = ("theta", "dtheta", "tip_deflection")
 
 class SetupError(ValueError):
     """A study, sweep or map that cannot be set up: the message is one line for the command line."""
-
-
-class Interrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM arrived: finished runs are stored, the rest is dropped."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-    @property
-    def exit_status(self) -> int:
-        """128 + the signal number: 130 for SIGINT, 143 for SIGTERM."""
-        return 128 + self.signum
-
-
-@contextlib.contextmanager
-def interruptible() -> Iterator[None]:
-    """Turn SIGINT and SIGTERM into :class:`Interrupted` inside the block (main thread only);
-    further signals are ignored while the interruption is handled (workers are stopped)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught = (signal.SIGINT, signal.SIGTERM)
-    previous = {signum: signal.getsignal(signum) for signum in caught}
-
-    def handler(signum: int, frame: object) -> None:
-        for other in caught:
-            signal.signal(other, signal.SIG_IGN)
-        raise Interrupted(signum)
-
-    for signum in caught:
-        signal.signal(signum, handler)
-    try:
-        yield
-    finally:
-        for signum, action in previous.items():
-            signal.signal(signum, action)
 
 
 # -- roles -------------------------------------------------------------------------------------
@@ -174,12 +138,16 @@ class RunSpec:
     roles: Roles = Roles()
     controller_multiple: int | None = None
     parameters: tuple[tuple[str, ParameterValue], ...] = ()
+    extrapolation: int = 0
 
     def identity(self) -> dict[str, Any]:
         """The fields that make a run what it is (the key is their hash). Default roles keep
-        the identity of runs stored before roles existed (only the controller was named)."""
+        the identity of runs stored before roles existed (only the controller was named), and
+        extrapolation 0 that of runs stored before extrapolation existed."""
         identity = {f.name: getattr(self, f.name) for f in fields(self)
-                    if f.name not in ("ssp", "roles")}
+                    if f.name not in ("ssp", "roles", "extrapolation")}
+        if self.extrapolation:
+            identity["extrapolation"] = self.extrapolation
         identity["controller"] = self.roles.controller
         if (self.roles.plant, self.roles.reference) != (Roles.plant, Roles.reference):
             identity["roles"] = asdict(self.roles)
@@ -356,7 +324,8 @@ def execute_run(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:
             if controller is not None:
                 record["controller_step"] = controller.step_multiple * spec.step
             master = Master(system, step_size=spec.step, algorithm=spec.algorithm,
-                            record=_recordable(system, roles.recorded()))
+                            record=_recordable(system, roles.recorded()),
+                            extrapolation=spec.extrapolation)
             result = master.run(stop_time=spec.stop_time)
         except Exception as error:  # set-up errors: bad parameter, missing FMU, ...
             record["failure"] = "setup"
@@ -442,11 +411,13 @@ class RunStore:
 
     A run's signals are written atomically and fsynced before its journal line is appended
     (and fsynced), so a line always means a complete run; a line cut short by a kill is
-    ignored on loading. With ``folder=None`` the store lives in memory only.
+    ignored on loading. With ``folder=None`` the store lives in memory only. Runs are added
+    to a folder by one process at a time (:func:`hold_store`, in :func:`execute`) and, given
+    ``kind``, a folder holds the runs of one kind of batch (:func:`claim_store_kind`).
     """
 
     def __init__(self, folder: Path | None,
-                 notice: Callable[[str], None] | None = None) -> None:
+                 notice: Callable[[str], None] | None = None, kind: str | None = None) -> None:
         self.folder = Path(folder) if folder is not None else None
         self.notice = notice or _print_notice
         self._records: dict[str, dict[str, Any]] = {}
@@ -455,6 +426,8 @@ class RunStore:
         if self.folder is not None:
             self.folder.mkdir(parents=True, exist_ok=True)
             self._load()
+            if kind is not None:
+                claim_store_kind(self.folder, kind, self._records.values())
 
     @property
     def journal(self) -> Path | None:
@@ -540,6 +513,58 @@ class RunStore:
             return None
         with np.load(path) as archive:
             return {name.replace("__", "."): archive[name] for name in archive.files}
+
+
+def hold_store(folder: Path | None) -> int | None:
+    """Hold ``folder``'s store for this process while runs are added to it (a POSIX lock on
+    ``.lock`` inside, until :func:`release_store` or the process dies, however it dies): two
+    batches appending to one runs.jsonl at once would run the same runs twice. A SetupError
+    if another process holds it; the descriptor to release otherwise (None: nothing held)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - no POSIX locks on this system
+        return None
+    if folder is None:
+        return None
+    descriptor = os.open(Path(folder) / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.lockf(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(descriptor)
+        raise SetupError(f"--out {folder}: another flexcosim is writing its runs there now; "
+                         "wait for it to end or give another --out") from None
+    return descriptor
+
+
+def release_store(descriptor: int | None) -> None:
+    """Let other processes add runs to the store again (:func:`hold_store`)."""
+    if descriptor is not None:
+        os.close(descriptor)
+
+
+#: The file naming the kind of batch whose runs a store holds.
+KIND_FILE = ".kind"
+
+
+def _inferred_kind(records: Iterable[dict[str, Any]]) -> str | None:
+    """The kind of a store written before it named its kind, from its first record."""
+    for record in records:
+        if "bounded" not in record:
+            return "robustness"
+        return "study" if record.get("has_signals") else "sweep"
+    return None
+
+
+def claim_store_kind(folder: Path, kind: str, records: Iterable[dict[str, Any]]) -> None:
+    """Mark ``folder`` as holding the runs of a ``kind`` batch (study, sweep, robustness);
+    a SetupError if it holds another kind's runs (their records are not of the same form)."""
+    marker = Path(folder) / KIND_FILE
+    held = marker.read_text().strip() if marker.is_file() else _inferred_kind(records)
+    if held is not None and held != kind:
+        raise SetupError(f"--out {folder}: holds the runs of a {held}, not of a {kind}; "
+                         f"give the {kind} its own --out")
+    if not marker.is_file():
+        write_atomically(marker, f"{kind}\n".encode())
 
 
 def _print_notice(line: str) -> None:
@@ -630,6 +655,7 @@ def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: i
     if progress is not None:
         progress(done / total)
     if missing:
+        lock = hold_store(store.folder)
         own = executor is None
         if own:
             executor = LocalExecutor(min(workers or os.cpu_count() or 1, len(missing)))
@@ -652,6 +678,7 @@ def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: i
             executor.abort()
             raise
         finally:
+            release_store(lock)
             if own:
                 executor.close()
     return Batch(records, executed=len(missing), reused=reused)

@@ -44,6 +44,7 @@ from orchestrator.checks import (
     run_window,
     step_multiple,
 )
+from orchestrator.extrapolation import check_order
 from orchestrator.master import ALGORITHMS
 from orchestrator.metrics import METRIC_UNITS
 from orchestrator.runs import (
@@ -59,6 +60,7 @@ from orchestrator.runs import (
     write_json,
     write_table,
 )
+from orchestrator.settings import number_text
 from orchestrator.system import ParameterValue, System, declared_range, parse_value, range_text
 
 #: The name of the macro step as a sweep axis (``--vary step=1e-3,2e-3``).
@@ -123,7 +125,7 @@ def parse_variation(text: str) -> Variation:
     if ":" in spec:
         low_text, _, high_text = spec.partition(":")
         try:
-            low, high = float(low_text), float(high_text)
+            low, high = number_text(low_text.strip()), number_text(high_text.strip())
         except ValueError:
             raise SetupError(f"--vary {text}: LOW and HIGH must be numbers") from None
         if not (math.isfinite(low) and math.isfinite(high)) or high < low:
@@ -192,6 +194,7 @@ class SweepConfig:
     algorithm: str = "gauss-seidel"
     step: float | None = None
     stop_time: float | None = None
+    extrapolation: int = 0
     controller: str | None = None
     controller_step: float | None = None
     transient: float | None = None
@@ -306,7 +309,8 @@ def plan_sweep(config: SweepConfig) -> SweepPlan:
     base = RunSpec(ssp=str(path.resolve()), ssp_digest=content_digest(path, exclude=config.out),
                    algorithm=config.algorithm, step=float(step), stop_time=stop_time,
                    transient=transient, bound=float(config.bound),
-                   analysis_dt=float(config.analysis_dt), roles=roles)
+                   analysis_dt=float(config.analysis_dt), roles=roles,
+                   extrapolation=check_order(config.extrapolation))
     specs = [_point_spec(base, config, point, stop_time - system.start_time) for point in points]
     config.limits.check_steps(specs)
     described = {
@@ -331,6 +335,9 @@ def _point_spec(base: RunSpec, config: SweepConfig, point: dict[str, ParameterVa
         raise SetupError(f"step {step:g} s: longer than the run ({span:g} s)")
     multiple = None
     if config.controller_step is not None:
+        if config.controller_step > span:
+            raise SetupError(f"--controller-step {config.controller_step:g}: longer than the "
+                             f"run ({span:g} s); the controller would never sample")
         multiple = step_multiple(config.controller_step, step,
                                  f"--controller-step {config.controller_step:g}")
     parameters = dict(config.parameters)
@@ -370,7 +377,7 @@ def run_sweep(config: SweepConfig, out: Path | None = None, executor=None,
     if out is not None and config.out is None:
         config = replace(config, out=Path(out))
     plan = plan_sweep(config)
-    store = RunStore(out)
+    store = RunStore(out, kind="sweep")
     batch = execute(plan.specs, store, executor=executor, workers=workers, progress=progress,
                     keep_signals=False, on_record=on_record)
     rows = [_row(index, point, spec, batch.records[spec.key])
