@@ -19,7 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from orchestrator.exchange import CompiledExchange, gauss_seidel_exchange, jacobi_exchange
-from orchestrator.slave import FmuInstance
+from orchestrator.slave import CosimError, FmuInstance
 from orchestrator.step_control import (
     ESTIMATES,
     PIController,
@@ -29,6 +29,16 @@ from orchestrator.step_control import (
 from orchestrator.stepping import LoopState, RowObserver, RunInterruptedError, StopRequest
 from orchestrator.system import SystemDefinitionError
 from orchestrator.wiring import Wiring
+
+
+class MinStepError(CosimError):
+    """The scaled error is still above 1 at the smallest macro step (--min-step): the run
+    cannot progress within the tolerance, so it ends (with the rows recorded so far)."""
+
+    def __init__(self, t: float, length: float, err: float, min_step: float) -> None:
+        super().__init__("adaptive step", "macro step", t,
+                         f"scaled error {err:.3g} > 1 with a step of {length:.3g} s at "
+                         f"--min-step {min_step:g} s: loosen --rtol/--atol or lower --min-step")
 
 
 @dataclass(frozen=True)
@@ -160,6 +170,7 @@ class AdaptiveLoop:
                 f"({', '.join(lacking) or 'rollback off'}); use --error-estimate extrapolation")
         self.exchanged = self._exchanged_outputs()
         self.inputs = self._adaptive_inputs()
+        self.end_readers = self._end_readers()
         self.log = StepLog(estimate=settings.estimate if settings.replay is None else "replay")
 
     def _exchanged_outputs(self) -> list[tuple[object, int]]:
@@ -169,11 +180,25 @@ class AdaptiveLoop:
                 for out_index, _, _ in targets]
 
     def _adaptive_inputs(self) -> list[tuple[object, int]]:
-        """(input array, index) of every input fed by a component that steps adaptively: a
-        fixed-period source's outputs jump on its instants by design, whatever the step."""
-        return [(target.input_values, in_index)
-                for targets, period in zip(self.wiring.transfers, self.periods) if not period
-                for _, target, in_index in targets]
+        """(output array, index) of every connected output of a component that steps
+        adaptively: over a step, the change of the value its targets hold. Read at the source,
+        not in the target's inputs (a fixed-period target updates them only on its instants).
+        A fixed-period source's outputs jump on its instants by design and are left out."""
+        return [(source.output_values, source.output_names.index(name))
+                for source, names in self._adaptive_sources() for name in names]
+
+    def _adaptive_sources(self) -> list[tuple[FmuInstance, list[str]]]:
+        return [(source, list(dict.fromkeys(source.output_names[k] for k, _, _ in targets)))
+                for source, targets, period in zip(self.instances, self.wiring.transfers,
+                                                   self.periods) if not period and targets]
+
+    def _end_readers(self) -> list[tuple[Callable[[], None], object]]:
+        """Readers of the same outputs into arrays of their own, called after the doSteps and
+        before the exchange: the values at the step's end with the inputs still held, so a
+        feedthrough of a fixed-period source's jump on its instant (tau_applied of u) is not
+        taken for an error of the step."""
+        return [reader[:2] for reader in (source.make_subset_reader(names)
+                                          for source, names in self._adaptive_sources())]
 
     def _exchange(self, due: tuple[bool, ...]) -> CompiledExchange:
         if due not in self.exchanges:
@@ -194,7 +219,8 @@ class AdaptiveLoop:
                 limit = min(limit, self._instant(i, next_instant[i]))
         return limit
 
-    def advance(self, t: float, t_end: float, next_instant: list[int]) -> None:
+    def advance(self, t: float, t_end: float, next_instant: list[int],
+                before_exchange: Callable[[], None] | None = None) -> None:
         """One macro step from t to t_end: step the due components, exchange at t_end."""
         for i, (instance, period) in enumerate(zip(self.instances, self.periods)):
             if period == 0.0:
@@ -210,6 +236,8 @@ class AdaptiveLoop:
             if status:
                 instance.check("fmi2DoStep", status, t)
             instance.time = own_end
+        if before_exchange is not None:
+            before_exchange()
         due = []
         for i, period in enumerate(self.periods):
             at_point = period == 0.0 or t_end == self._instant(i, next_instant[i]) \
@@ -224,6 +252,13 @@ class AdaptiveLoop:
 
     def _values(self) -> list[float]:
         return [array[index] for array, index in self.exchanged]
+
+    def _read_ends(self) -> None:
+        for read, _ in self.end_readers:
+            read()
+
+    def _ends(self) -> list[float]:
+        return [value for _, values in self.end_readers for value in values]
 
     def _held_inputs(self) -> list[float]:
         return [array[index] for array, index in self.inputs]
@@ -288,8 +323,11 @@ class AdaptiveLoop:
             if snapshot is not None:
                 snapshot.take(next_instant)
             err, rows = self._attempt(t, t_end, next_instant, snapshot)
-            forced = length <= settings.min_step * (1 + 1e-9)
-            if err <= 1.0 or snapshot is None or forced:
+            # at the smallest step (asked for, or a remainder before a fixed instant) a
+            # rejection cannot shorten the retry: the run ends instead of retrying for ever
+            if err > 1.0 and snapshot is not None and min(h, length) <= settings.min_step * (1 + 1e-9):
+                raise MinStepError(t, length, err, settings.min_step)
+            if err <= 1.0 or snapshot is None:
                 self.log.add(t, length, err, True)
                 self.log.points += [time for time, _ in rows]
                 for time, row in rows:
@@ -311,8 +349,8 @@ class AdaptiveLoop:
         settings = self.settings
         if settings.estimate == "extrapolation":
             held = self._held_inputs()
-            self.advance(t, t_end, next_instant)
-            err = extrapolation_error(held, self._held_inputs(), settings.rtol, settings.atol)
+            self.advance(t, t_end, next_instant, self._read_ends)
+            err = extrapolation_error(held, self._ends(), settings.rtol, settings.atol)
             return err, [(t_end, self._row())]
         self.advance(t, t_end, next_instant)
         whole = self._values()
