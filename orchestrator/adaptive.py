@@ -30,15 +30,17 @@ from orchestrator.stepping import LoopState, RowObserver, RunInterruptedError, S
 from orchestrator.system import SystemDefinitionError
 from orchestrator.wiring import Wiring
 
+MAX_FORCED = 10  # accepted steps in a row at --min-step with the error above 1 before the run ends
+
 
 class MinStepError(CosimError):
-    """The scaled error is still above 1 at the smallest macro step (--min-step): the run
-    cannot progress within the tolerance, so it ends (with the rows recorded so far)."""
+    """The scaled error stays above 1 at the smallest macro step (--min-step), MAX_FORCED
+    steps in a row: the run cannot keep to the tolerance, so it ends (rows recorded so far kept)."""
 
-    def __init__(self, t: float, length: float, err: float, min_step: float) -> None:
+    def __init__(self, t: float, err: float, min_step: float) -> None:
         super().__init__("adaptive step", "macro step", t,
-                         f"scaled error {err:.3g} > 1 with a step of {length:.3g} s at "
-                         f"--min-step {min_step:g} s: loosen --rtol/--atol or lower --min-step")
+                         f"scaled error {err:.3g} > 1 at --min-step {min_step:g} s for {MAX_FORCED} "
+                         "steps in a row: loosen --rtol/--atol or lower --min-step")
 
 
 @dataclass(frozen=True)
@@ -99,6 +101,7 @@ class StepLog:
     points: list[float] = field(default_factory=list)  # communication points reached, halves included
     do_steps: int = 0
     rollbacks: int = 0
+    forced: int = 0  # steps taken at --min-step with the scaled error above 1
     estimate: str = ""
 
     @property
@@ -171,6 +174,7 @@ class AdaptiveLoop:
         self.exchanged = self._exchanged_outputs()
         self.inputs = self._adaptive_inputs()
         self.end_readers = self._end_readers()
+        self.forced_in_a_row = 0
         self.log = StepLog(estimate=settings.estimate if settings.replay is None else "replay")
 
     def _exchanged_outputs(self) -> list[tuple[object, int]]:
@@ -323,11 +327,15 @@ class AdaptiveLoop:
             if snapshot is not None:
                 snapshot.take(next_instant)
             err, rows = self._attempt(t, t_end, next_instant, snapshot)
-            # at the smallest step (asked for, or a remainder before a fixed instant) a
-            # rejection cannot shorten the retry: the run ends instead of retrying for ever
-            if err > 1.0 and snapshot is not None and min(h, length) <= settings.min_step * (1 + 1e-9):
-                raise MinStepError(t, length, err, settings.min_step)
-            if err <= 1.0 or snapshot is None:
+            # at the smallest step (asked for, or a remainder before a fixed instant) a retry
+            # cannot be shorter: the step is taken (the estimate may see the previous step's
+            # change, the held inputs of a sampled law), and a run stuck there ends
+            forced = err > 1.0 and min(h, length) <= settings.min_step * (1 + 1e-9)
+            self.forced_in_a_row = self.forced_in_a_row + 1 if forced else 0
+            if self.forced_in_a_row >= MAX_FORCED and snapshot is not None:
+                raise MinStepError(t, err, settings.min_step)
+            if err <= 1.0 or snapshot is None or forced:
+                self.log.forced += forced
                 self.log.add(t, length, err, True)
                 self.log.points += [time for time, _ in rows]
                 for time, row in rows:

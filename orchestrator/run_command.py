@@ -189,11 +189,13 @@ def adaptive_settings(args: argparse.Namespace):
 
 def adaptive_summary(result: RunResult, output: Path) -> str:
     """The summary of an adaptive run: accepted and rejected macro steps, doSteps,
-    rollbacks, the range of the accepted steps."""
+    rollbacks, those taken at --min-step above the tolerance, the range of the accepted steps."""
     log = result.steps
     lengths = [h for h, ok in zip(log.length, log.accepted) if ok] or [0.0]
     return (f"{output}: {result.n_rows} rows, {log.n_accepted} accepted, {log.n_rejected} "
-            f"rejected macro steps, {log.do_steps} doSteps, {log.rollbacks} rollbacks, steps of "
+            f"rejected macro steps, {log.do_steps} doSteps, {log.rollbacks} rollbacks, "
+            + (f"{log.forced} at --min-step above the tolerance, " if log.forced else "")
+            + f"steps of "
             f"{min(lengths):.3g} to {max(lengths):.3g} s (adaptive, {log.estimate}, "
             f"{result.algorithm}) in {result.wall_time:.2f} s")
 

@@ -150,20 +150,32 @@ def test_the_run_command_reports_the_counts_and_writes_the_step_log(archive: Pat
     refused = _cli(str(archive), "--adaptive", "--core", "compiled", "--output", str(csv))
     assert refused.returncode == 1 and "fixed macro steps only" in refused.stderr
     assert len(refused.stderr.strip().splitlines()) == 1
+    # the error cannot fall below 1 at --min-step: ten steps there, then one line, rows kept
+    stuck = _cli(str(archive), "--adaptive", "--rtol", "1e-8", "--atol", "1e-8", "--min-step",
+                 "1e-3", "--initial-step", "1e-3", "--stop-time", "0.1", "--output", str(csv))
+    assert stuck.returncode == 1, stuck.stderr
+    assert stuck.stderr.strip().splitlines() == [stuck.stderr.strip()]
+    assert "at --min-step 0.001 s for 10 steps in a row" in stuck.stderr
+    assert len(np.genfromtxt(csv, delimiter=",", names=True)) == 19  # t = 0, then 9 x 2 halves
     refused = _cli(str(archive), "--min-step", "1e-5", "--output", str(csv))
     assert refused.returncode == 1 and "--min-step 1e-05: only with --adaptive" in refused.stderr
 
 
 def test_libcosim_ecco_runs_the_archive_on_its_power_bond(archive: Path) -> None:
-    """The power bond comes back from the archive; ecco varies its step and its theta stays
-    within 2e-3 rad RMS of our fixed Gauss-Seidel run at 1 ms (ecco couples as Jacobi does,
-    whose own error at 1 ms is 1.6e-3 rad in tracking, docs/cosimulation.md)."""
+    """The power bond comes back from the archive; ecco varies its step, and its theta
+    approaches our fixed Gauss-Seidel run at 1 ms as its tolerance tightens: within 1e-3 rad
+    RMS at rtol = atol = 1e-4 (measured 7.7e-4; Gauss-Seidel at 1 ms is itself 3.8e-4 rad from
+    a run at 1e-5 s, Jacobi at 1 ms 1.5e-3 rad; at rtol 1e-3 ecco's steps reach 8 ms and
+    its error 2.9e-3 rad)."""
     from libcosim_runs import run_ecco
 
     assert read_system(archive).power_bonds == [HUB_POWER_BOND]
-    ecco = run_ecco(archive, 1.0, ["plant.theta"], rtol=1e-3, atol=1e-3)
-    steps = np.diff(ecco.time)
-    assert steps.max() > 2 * steps.min()
     ours = Master(read_system(archive), algorithm="gauss-seidel").run(stop_time=1.0)
-    theta = np.interp(ecco.time, ours.data["time"], ours.data["plant.theta"])
-    assert np.sqrt(np.mean((ecco.values["plant.theta"] - theta) ** 2)) < 2e-3
+    errors = []
+    for tol in (1e-3, 1e-4):
+        ecco = run_ecco(archive, 1.0, ["plant.theta"], rtol=tol, atol=tol)
+        steps = np.diff(ecco.time)
+        assert steps.max() > 2 * steps.min()
+        theta = np.interp(ecco.time, ours.data["time"], ours.data["plant.theta"])
+        errors.append(float(np.sqrt(np.mean((ecco.values["plant.theta"] - theta) ** 2))))
+    assert errors[1] < errors[0] and errors[1] < 1e-3, errors
