@@ -173,7 +173,6 @@ class AdaptiveLoop:
                 f"({', '.join(lacking) or 'rollback off'}); use --error-estimate extrapolation")
         self.exchanged = self._exchanged_outputs()
         self.inputs = self._adaptive_inputs()
-        self.end_readers = self._end_readers()
         self.forced_in_a_row = 0
         self.log = StepLog(estimate=settings.estimate if settings.replay is None else "replay")
 
@@ -184,25 +183,14 @@ class AdaptiveLoop:
                 for out_index, _, _ in targets]
 
     def _adaptive_inputs(self) -> list[tuple[object, int]]:
-        """(output array, index) of every connected output of a component that steps
-        adaptively: over a step, the change of the value its targets hold. Read at the source,
-        not in the target's inputs (a fixed-period target updates them only on its instants).
-        A fixed-period source's outputs jump on its instants by design and are left out."""
-        return [(source.output_values, source.output_names.index(name))
-                for source, names in self._adaptive_sources() for name in names]
-
-    def _adaptive_sources(self) -> list[tuple[FmuInstance, list[str]]]:
-        return [(source, list(dict.fromkeys(source.output_names[k] for k, _, _ in targets)))
-                for source, targets, period in zip(self.instances, self.wiring.transfers,
-                                                   self.periods) if not period and targets]
-
-    def _end_readers(self) -> list[tuple[Callable[[], None], object]]:
-        """Readers of the same outputs into arrays of their own, called after the doSteps and
-        before the exchange: the values at the step's end with the inputs still held, so a
-        feedthrough of a fixed-period source's jump on its instant (tau_applied of u) is not
-        taken for an error of the step."""
-        return [reader[:2] for reader in (source.make_subset_reader(names)
-                                          for source, names in self._adaptive_sources())]
+        """(input array, index) of every input that both ends step adaptively. A fixed-period
+        source's outputs jump on its instants by design, whatever the step; a fixed-period
+        target takes its inputs only on its instants, which every step lands on exactly (its
+        inputs would otherwise show the change over a whole period as the jump of one step)."""
+        return [(target.input_values, in_index)
+                for targets, period in zip(self.wiring.transfers, self.periods) if not period
+                for _, target, in_index in targets
+                if not self.periods[self.instances.index(target)]]
 
     def _exchange(self, due: tuple[bool, ...]) -> CompiledExchange:
         if due not in self.exchanges:
@@ -223,8 +211,7 @@ class AdaptiveLoop:
                 limit = min(limit, self._instant(i, next_instant[i]))
         return limit
 
-    def advance(self, t: float, t_end: float, next_instant: list[int],
-                before_exchange: Callable[[], None] | None = None) -> None:
+    def advance(self, t: float, t_end: float, next_instant: list[int]) -> None:
         """One macro step from t to t_end: step the due components, exchange at t_end."""
         for i, (instance, period) in enumerate(zip(self.instances, self.periods)):
             if period == 0.0:
@@ -240,8 +227,6 @@ class AdaptiveLoop:
             if status:
                 instance.check("fmi2DoStep", status, t)
             instance.time = own_end
-        if before_exchange is not None:
-            before_exchange()
         due = []
         for i, period in enumerate(self.periods):
             at_point = period == 0.0 or t_end == self._instant(i, next_instant[i]) \
@@ -256,13 +241,6 @@ class AdaptiveLoop:
 
     def _values(self) -> list[float]:
         return [array[index] for array, index in self.exchanged]
-
-    def _read_ends(self) -> None:
-        for read, _ in self.end_readers:
-            read()
-
-    def _ends(self) -> list[float]:
-        return [value for _, values in self.end_readers for value in values]
 
     def _held_inputs(self) -> list[float]:
         return [array[index] for array, index in self.inputs]
@@ -357,8 +335,8 @@ class AdaptiveLoop:
         settings = self.settings
         if settings.estimate == "extrapolation":
             held = self._held_inputs()
-            self.advance(t, t_end, next_instant, self._read_ends)
-            err = extrapolation_error(held, self._ends(), settings.rtol, settings.atol)
+            self.advance(t, t_end, next_instant)
+            err = extrapolation_error(held, self._held_inputs(), settings.rtol, settings.atol)
             return err, [(t_end, self._row())]
         self.advance(t, t_end, next_instant)
         whole = self._values()

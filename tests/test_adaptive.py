@@ -86,8 +86,11 @@ def test_an_adaptive_run_is_deterministic(archive: Path, tmp_path: Path) -> None
     assert outputs[0] == outputs[1]
 
 
-def test_a_fixed_period_controller_steps_only_on_its_instants(archive: Path) -> None:
-    settings = AdaptiveSettings(rtol=1e-3, atol=1e-3, estimate="extrapolation")
+@pytest.mark.parametrize("estimate", ["extrapolation", "doubling"])
+def test_a_fixed_period_controller_steps_only_on_its_instants(archive: Path, estimate: str) -> None:
+    # extrapolation: only the plant's input from the controller varies, held by design between
+    # the instants, so the steps grow to the period; doubling also sees the plant's own steps
+    settings = AdaptiveSettings(rtol=1e-3, atol=1e-3, estimate=estimate)
     result, _ = _run(archive, settings, 0.1, multiples={"controller": 5})
     time, u = result.data["time"], result.data["controller.u"]
     changed = time[1:][np.diff(u) != 0.0]
