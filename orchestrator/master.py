@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from orchestrator.adaptive import AdaptiveLoop, AdaptiveSettings, StepLog
 from orchestrator.coupling import ALGORITHMS, CORES, DEFAULT_ALGORITHM
 from orchestrator.exchange import initialise, schedule
 from orchestrator.extrapolation import check_order
@@ -59,6 +60,7 @@ class RunResult:
     steps_done: int = 0           # base steps completed
     last_step: float = 0.0        # length of a shortened last step, 0 if none
     interrupted: RunInterruptedError | None = None
+    steps: StepLog | None = None  # an adaptive run's attempted macro steps and counts
     extrapolation: int = 0        # order of the input extrapolation (orchestrator.extrapolation)
     n_rows: int = 0               # rows recorded (in ``data``, or in ``output``)
     output: Path | None = None    # the result file the rows went to, if any
@@ -74,6 +76,8 @@ class Master:
     ``record``: the recorded 'component.variable' columns (default: every Real output);
     ``output_interval``: seconds between recorded rows, a multiple of the step; ``core``:
     the stepping loop, one of ``CORES`` (the compiled one gives bit-identical results);
+    ``adaptive``: adaptive macro steps (orchestrator.adaptive; the Python loop, the step
+    size is then the base step that fixed-period components and the defaults derive from);
     ``extrapolation``: the order K of the input extrapolation (orchestrator.extrapolation;
     0 = hold the exchanged values; K > 0 runs on the Python loop, the compiled core does not
     extrapolate).
@@ -83,7 +87,8 @@ class Master:
                  algorithm: str = DEFAULT_ALGORITHM,
                  record: list[str] | None = None, output_interval: float | None = None,
                  init_tolerance: float = 1e-12, max_init_iterations: int = 50,
-                 core: str = "auto", extrapolation: int = 0) -> None:
+                 core: str = "auto", adaptive: AdaptiveSettings | None = None,
+                 extrapolation: int = 0) -> None:
         if algorithm not in ALGORITHMS:
             raise SystemDefinitionError(
                 f"unknown algorithm '{algorithm}': choose {' or '.join(ALGORITHMS)}")
@@ -100,6 +105,12 @@ class Master:
             if not isinstance(multiple, int) or isinstance(multiple, bool) or multiple < 1:
                 raise SystemDefinitionError(
                     f"component '{name}': step_multiple {multiple!r} must be an integer >= 1")
+        if adaptive is not None and core == "compiled":
+            raise SystemDefinitionError("the compiled stepping core takes fixed macro steps only: "
+                                        "adaptive runs use the Python loop (core 'auto' or 'python')")
+        if adaptive is not None and output_interval is not None:
+            raise SystemDefinitionError("an adaptive run records every accepted step: it takes no "
+                                        "output interval")
         self.extrapolation = check_order(extrapolation)
         multi_rate = {n: c.step_multiple for n, c in system.components.items() if c.step_multiple != 1}
         if self.extrapolation and multi_rate:
@@ -111,7 +122,13 @@ class Master:
             raise ExtrapolationUnsupportedError(
                 f"--extrapolation {self.extrapolation} is not supported by the compiled stepping "
                 "core yet: use --core python or auto (auto runs extrapolation on the Python loop)")
-        self.compiled = _compiled_core("python" if self.extrapolation else core)
+        if adaptive is not None and self.extrapolation:
+            raise ExtrapolationUnsupportedError(
+                f"--extrapolation {self.extrapolation} with --adaptive is not supported yet: "
+                "the adaptive step estimates its error from held inputs")
+        python_loop = adaptive is not None or self.extrapolation
+        self.compiled = _compiled_core("python" if python_loop else core)
+        self.adaptive = adaptive
         self.system = system
         self.step_size = float(step)
         self.algorithm = algorithm
@@ -144,8 +161,12 @@ class Master:
 
     def run(self, stop_time: float | None = None, start_time: float | None = None,
             progress: Callable[[float], None] | None = None,
-            stop: StopRequest | None = None, output: Path | None = None) -> RunResult:
+            stop: StopRequest | None = None, output: Path | None = None,
+            inspect: Callable[[Wiring], None] | None = None) -> RunResult:
         """Initialise, step to the stop time, and return the recorded result.
+
+        ``inspect`` (tests, diagnostics) sees the wiring, its instances still alive, after
+        the last step of a run that reached the stop time.
 
         An FMU error or a non-finite recorded value ends the run: ``RunResult.error`` says
         which component, call and time, and ``RunResult.data`` holds the rows recorded so far;
@@ -160,6 +181,9 @@ class Master:
         recorder: Recorder | None = None
         done = LoopState(0, grid.start)
         error = interrupted = None
+        settings = (self.adaptive.resolve(self.step_size, grid.stop - grid.start)
+                    if self.adaptive is not None else None)
+        adaptive_loop: AdaptiveLoop | None = None
         wall_start = wallclock.perf_counter()
         try:
             wiring = wire(self.system, cache, self.record_request, instances)
@@ -176,13 +200,19 @@ class Master:
             row = loop.sample(exchanges.final.reread)
             for observe in observers:
                 observe(grid.start, row)
-            if self.compiled:
+            if settings is not None:
+                adaptive_loop = AdaptiveLoop(wiring, self.system.connections, self.algorithm,
+                                             self.step_size, settings, plan)
+                adaptive_loop.run(grid.start, grid.stop, observers, done, progress, stop)
+            elif self.compiled:
                 from orchestrator.core import CompiledLoop
 
                 CompiledLoop(wiring.instances, wiring.multiples, exchanges, plan,
                              sample_every).run(grid, recorder, done, progress, stop)
             else:
                 loop.run(grid, observers, done, progress, stop)
+            if inspect is not None:
+                inspect(wiring)
         except CosimError as failure:
             error = failure
         except RunInterruptedError as request:
@@ -202,6 +232,7 @@ class Master:
                          steps_done=done.steps_done, last_step=grid.last_step,
                          interrupted=interrupted, n_rows=recorder.n_rows if recorder else 0,
                          output=output if recorder is not None else None,
+                         steps=adaptive_loop.log if adaptive_loop is not None else None,
                          extrapolation=self.extrapolation)
 
     def _initialise(self, wiring: Wiring, grid: TimeGrid) -> None:
