@@ -53,18 +53,16 @@ def plot_run(data: np.ndarray, path: str | Path, title: str = "") -> Path:
     axes[-1, 0].set_xlabel("time [s]")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 _LAW_COLORS = {1: "tab:blue", 2: "tab:orange", 3: "tab:green", 4: "tab:red", 5: "tab:purple"}
 
 
 def _save(fig, path: Path) -> Path:
+    """Lay out, write (its folder created) and close a figure; its path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     import matplotlib.pyplot as plt

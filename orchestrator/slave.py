@@ -157,21 +157,11 @@ class FmuCache:
 def cached_extraction(fmu: Path) -> Path:
     """The folder of ``fmu`` extracted in the cache (extracted now if absent or not intact)."""
     from orchestrator.cache import cache_folder
-    from orchestrator.ssp.archive import _replace_folder, extract_checked
+    from orchestrator.ssp.archive import extract_into_cache
 
     digest = hashlib.sha256(fmu.read_bytes()).hexdigest()[:16]
-    root = cache_folder("fmu")
-    target = root / f"{fmu.stem}-{digest}"
-    if intact(target):
-        return target
-    root.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=".extract-", dir=root))
-    try:
-        extract_checked(fmu, staging, str(fmu), required="modelDescription.xml")
-        _replace_folder(staging, target)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-    return target
+    return extract_into_cache(fmu, cache_folder("fmu") / f"{fmu.stem}-{digest}", str(fmu),
+                              required="modelDescription.xml")
 
 
 _LOADED: dict[tuple[str, str], FMU2Slave] = {}  # this process's, by folder and model

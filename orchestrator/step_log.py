@@ -42,7 +42,7 @@ def read_step_log(path: Path) -> np.ndarray:
 
 def plot_step_sizes(log: StepLog, data: np.ndarray, path: Path, title: str = "") -> Path:
     """Step size over time (accepted and rejected), with s and u below it."""
-    from orchestrator.plotting import _pyplot
+    from orchestrator.plotting import _pyplot, _save
 
     plt = _pyplot()
     start, step = np.asarray(log.start), np.asarray(log.length)
@@ -64,9 +64,4 @@ def plot_step_sizes(log: StepLog, data: np.ndarray, path: Path, title: str = "")
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(f"{title}: {log.n_accepted} accepted, {log.n_rejected} rejected, "
                  f"{log.do_steps} doSteps ({log.estimate})")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)

@@ -62,13 +62,19 @@ def _extract_archive(archive: Path, cache_dir: Path | None) -> Path:
     except OSError as error:
         _raise(where, None, f"cannot read the archive ({error.strerror or error})")
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    target = root / f"{archive.stem}-{digest.hexdigest()[:16]}"
+    return extract_into_cache(archive, root / f"{archive.stem}-{digest.hexdigest()[:16]}", where)
+
+
+def extract_into_cache(source: Path, target: Path, where: str,
+                       required: str = SSD_FILE_NAME) -> Path:
+    """``target``, the zip ``source`` extracted there unless it already is, intact: filled
+    under a temporary name beside it and renamed into place (readers never see half)."""
     if intact(target):
         return target
-    root.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=".extract-", dir=root))
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".extract-", dir=target.parent))
     try:
-        extract_checked(archive, staging, where)
+        extract_checked(source, staging, where, required=required)
         _replace_folder(staging, target)
     finally:
         if staging.exists():
