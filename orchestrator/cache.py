@@ -1,5 +1,6 @@
 """The one cache folder of flexcosim: extracted archives (``ssp/``), extracted FMUs
-(``fmu/``) and the compiled core (``core/``), each named after its content so that processes
+(``fmu/``), FMUs' model descriptions (``description/``), archives' systems as read
+(``system/``) and the compiled core (``core/``), each named after its content so that processes
 share them and a changed input gets a new entry.
 
 ``$FLEXCOSIM_CACHE_DIR`` names the folder, else ``$XDG_CACHE_HOME/flexcosim``, else
@@ -8,8 +9,14 @@ share them and a changed input gets a new entry.
 
 from __future__ import annotations
 
+import json
 import os
+import pickle
+import tempfile
 from pathlib import Path
+
+#: The file listing an extracted folder's files with their sizes and modification times.
+MANIFEST = ".flexcosim-manifest.json"
 
 
 def cache_root() -> Path:
@@ -22,5 +29,45 @@ def cache_root() -> Path:
 
 
 def cache_folder(kind: str) -> Path:
-    """The cache subfolder of one kind of entry: "ssp", "fmu" or "core"."""
+    """The cache subfolder of one kind of entry: "ssp", "fmu", "description", "system" or
+    "core"."""
     return cache_root() / kind
+
+
+def intact(folder: Path) -> bool:
+    """Whether a cached extraction still holds what was extracted: every file of its manifest
+    with the same size and modification time (a stat each: cheap). A folder without a
+    manifest, with a missing or an edited file, is not; it is extracted anew."""
+    try:
+        entries = json.loads((folder / MANIFEST).read_text())
+        for name, (size, mtime) in entries.items():
+            status = (folder / name).stat()
+            if status.st_size != size or status.st_mtime_ns != mtime:
+                return False
+    except (OSError, ValueError, TypeError):
+        return False
+    return True
+
+
+def load_entry(entry: Path) -> object | None:
+    """The value pickled in ``entry`` by ``store_entry``; None if absent or unreadable (a
+    truncated or older entry is read anew by the caller)."""
+    try:
+        with entry.open("rb") as stream:
+            return pickle.load(stream)
+    except (OSError, pickle.PickleError, EOFError, AttributeError, ValueError, TypeError,
+            ImportError, IndexError):
+        return None
+
+
+def store_entry(entry: Path, value: object) -> None:
+    """Pickle ``value`` into ``entry`` atomically (readers never see half); a cache folder
+    that cannot be written is skipped (the next run reads anew)."""
+    try:
+        entry.parent.mkdir(parents=True, exist_ok=True)
+        handle, tmp = tempfile.mkstemp(prefix=".tmp-", dir=entry.parent)
+        with os.fdopen(handle, "wb") as stream:
+            pickle.dump(value, stream, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, entry)
+    except OSError:
+        pass

@@ -35,12 +35,12 @@ def load_system(path: str, assignments: list[str] | None = None):
     each checked against the FMU (orchestrator.run_command.apply_settings)."""
     from orchestrator.archive_path import archive_path_problem
     from orchestrator.run_command import apply_settings
-    from orchestrator.ssp import read_system
+    from orchestrator.system_cache import read_archive
 
     problem = archive_path_problem(Path(path))
     if problem:
         raise CliError(problem)
-    system = read_system(path)
+    system = read_archive(path)  # an archive read before: from the cache
     apply_settings(system, assignments or [])
     return system
 

@@ -15,9 +15,9 @@ import sys
 import time as wallclock
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from orchestrator.adaptive import AdaptiveLoop, AdaptiveSettings, StepLog
 from orchestrator.coupling import ALGORITHMS, CORES, DEFAULT_ALGORITHM
@@ -37,6 +37,9 @@ from orchestrator.stepping import (
 from orchestrator.system import System, SystemDefinitionError, integer_multiple
 from orchestrator.wiring import Wiring, wire
 
+if TYPE_CHECKING:
+    import numpy as np
+
 __all__ = ["ALGORITHMS", "CORES", "ExtrapolationUnsupportedError", "Master", "RunResult"]
 
 
@@ -47,9 +50,12 @@ class ExtrapolationUnsupportedError(SystemDefinitionError):
 
 @dataclass
 class RunResult:
-    """What a run produced: the recorded rows, and what ended it early, if anything."""
+    """What a run produced: the recorded rows, and what ended it early, if anything.
 
-    data: np.ndarray
+    ``data``, the rows as a structured numpy array, is made when first read (a run into a file
+    never imports numpy: docs/cosimulation.md, "Start-up")."""
+
+    rows: Callable[[], np.ndarray] = field(repr=False)
     algorithm: str
     step_size: float
     stop_time: float
@@ -68,6 +74,11 @@ class RunResult:
     @property
     def ok(self) -> bool:
         return self.error is None and self.interrupted is None
+
+    @cached_property
+    def data(self) -> np.ndarray:
+        """The recorded rows held in memory (none when they went to ``output``)."""
+        return self.rows()
 
 
 class Master:
@@ -225,8 +236,8 @@ class Master:
         if recorder is not None and recorder.writer is not None:
             recorder.flush()
             recorder.writer.close()
-        data = recorder.result() if recorder is not None else np.zeros(0, dtype=[("time", float)])
-        return RunResult(data=data, algorithm=self.algorithm, step_size=grid.step,
+        rows = recorder.result if recorder is not None else Recorder([]).result
+        return RunResult(rows=rows, algorithm=self.algorithm, step_size=grid.step,
                          stop_time=grid.stop, n_steps=grid.n_steps,
                          wall_time=wallclock.perf_counter() - wall_start, error=error, log=logs,
                          steps_done=done.steps_done, last_step=grid.last_step,

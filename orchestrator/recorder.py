@@ -13,8 +13,10 @@ from __future__ import annotations
 
 from array import array
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 FLUSH_ROWS = 4096  # rows handed to a writer at a time (about 0.7 MB for 21 columns)
 
@@ -62,6 +64,8 @@ class Recorder:
     def result(self) -> np.ndarray:
         """The recorded rows as a structured array with fields time, component.variable...
         (with a writer: the rows not yet handed to it, none after ``flush``)."""
+        import numpy as np
+
         dtype = np.dtype([("time", np.float64)] + [(name, np.float64) for name in self.columns])
         rows = np.frombuffer(self.buffer, dtype=np.float64).reshape(self._held,
                                                                      len(self.columns) + 1)
@@ -87,6 +91,8 @@ def write_csv(result: np.ndarray, path: str | Path) -> Path:
 
 
 def _write(result: np.ndarray, writer) -> Path:
+    import numpy as np
+
     names = result.dtype.names
     rows = np.zeros((len(result), len(names)), dtype=np.float64)
     for index, name in enumerate(names):
@@ -97,6 +103,8 @@ def _write(result: np.ndarray, writer) -> Path:
 
 def read_csv(path: str | Path) -> np.ndarray:
     """Read a CSV written by ``write_csv`` (or by FMPy) back into a structured array."""
+    import numpy as np
+
     with open(path) as handle:
         header = handle.readline().strip()
     names = [name.strip('"') for name in header.split(",")]

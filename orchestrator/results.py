@@ -16,7 +16,6 @@ from __future__ import annotations
 import os
 import struct
 import tempfile
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -214,6 +213,8 @@ class NpzWriter(ResultWriter):
             part.write(np.ascontiguousarray(block[:, index]).tobytes())
 
     def _finish(self) -> None:
+        import zipfile
+
         import numpy as np
 
         with zipfile.ZipFile(self._file.stream, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:

@@ -20,7 +20,6 @@ heap); see docs/cosimulation.md.
 
 from __future__ import annotations
 
-import copy
 import ctypes
 import functools
 import hashlib
@@ -31,19 +30,17 @@ import weakref
 from pathlib import Path
 from typing import Any
 
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import (
-    FMU2Slave,
+from orchestrator.fmu_binary import (
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
     fmi2StepFinishedTYPE,
-    printLogMessage,
+    load_functions,
+    logger_proxy,
 )
-from fmpy.model_description import ModelDescription
-
-from orchestrator.ssp.archive import intact
+from orchestrator.cache import intact
+from orchestrator.fmu_description import FmuDescription, cached_description
 from orchestrator.system import Component
 
 FMI_STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal",
@@ -68,7 +65,7 @@ _libc.free.argtypes = [ctypes.c_void_p]
 _libc.free.restype = None
 
 
-_EXTRACTED: dict[tuple[str, int, int], tuple[ModelDescription, str]] = {}  # this process's
+_EXTRACTED: dict[tuple[str, int, int], tuple[FmuDescription, str]] = {}  # this process's
 
 
 # -- log messages ------------------------------------------------------------------------------
@@ -92,18 +89,15 @@ def _dispatch_log(environment: int | None, instance: bytes, status: int, categor
         if record[1] > 0:
             record[0] += [message]
             record[1] -= 1
-    else:
+    else:  # not one of ours: FMPy's default printer
+        from fmpy.fmi1 import printLogMessage
+
         printLogMessage(environment, instance, status, category, message)
 
 
 _DISPATCH_LOG = fmi2CallbackLoggerTYPE(_dispatch_log)
 
-try:
-    from fmpy import logging as _fmpy_logging
-
-    _add_logger_proxy = _fmpy_logging.addLoggerProxy
-except (ImportError, OSError, AttributeError):  # no proxy library: messages unformatted
-    _add_logger_proxy = None
+_add_logger_proxy = logger_proxy()  # None without the proxy library: messages unformatted
 
 
 class FmuCache:
@@ -118,10 +112,10 @@ class FmuCache:
     """
 
     def __init__(self) -> None:
-        self._entries: dict[Path, tuple[ModelDescription, str]] = {}
+        self._entries: dict[Path, tuple[FmuDescription, str]] = {}
         self._tmp_dirs: list[str] = []
 
-    def get(self, fmu: Path) -> tuple[ModelDescription, str]:
+    def get(self, fmu: Path) -> tuple[FmuDescription, str]:
         key = fmu.resolve()
         if key not in self._entries:
             if not key.exists():
@@ -136,14 +130,17 @@ class FmuCache:
             self._entries[key] = entry
         return self._entries[key]
 
-    def _extract(self, fmu: Path) -> tuple[ModelDescription, str]:
+    def _extract(self, fmu: Path) -> tuple[FmuDescription, str]:
+        digest = content_digest(fmu)
         try:
-            folder = cached_extraction(fmu)
+            folder = cached_extraction(fmu, digest)
         except OSError:  # no writable cache folder: a temporary one, as FMPy does
+            from orchestrator.ssp.archive import extract_checked
+
             folder = Path(tempfile.mkdtemp(prefix="flexcosim_"))
             self._tmp_dirs.append(str(folder))
-            extract(str(fmu), str(folder))
-        return read_model_description(str(folder / "modelDescription.xml")), str(folder)
+            extract_checked(fmu, folder, str(fmu), required="modelDescription.xml")
+        return cached_description(folder, digest), str(folder)
 
     def cleanup(self) -> None:
         """Remove the temporary folders (the binaries stay mapped; unlinking is safe on POSIX);
@@ -154,34 +151,34 @@ class FmuCache:
         self._entries.clear()
 
 
-def cached_extraction(fmu: Path) -> Path:
+def content_digest(fmu: Path) -> str:
+    """The FMU's content hash, which names its cache entries."""
+    return hashlib.sha256(fmu.read_bytes()).hexdigest()[:16]
+
+
+def cached_extraction(fmu: Path, digest: str | None = None) -> Path:
     """The folder of ``fmu`` extracted in the cache (extracted now if absent or not intact)."""
     from orchestrator.cache import cache_folder
+
+    target = cache_folder("fmu") / f"{fmu.stem}-{digest or content_digest(fmu)}"
+    if intact(target):  # the common case, without importing the extraction (and lxml)
+        return target
     from orchestrator.ssp.archive import extract_into_cache
 
-    digest = hashlib.sha256(fmu.read_bytes()).hexdigest()[:16]
-    return extract_into_cache(fmu, cache_folder("fmu") / f"{fmu.stem}-{digest}", str(fmu),
-                              required="modelDescription.xml")
+    return extract_into_cache(fmu, target, str(fmu), required="modelDescription.xml")
 
 
-_LOADED: dict[tuple[str, str], FMU2Slave] = {}  # this process's, by folder and model
+_LOADED: dict[tuple[str, str], dict[str, object]] = {}  # this process's, by folder and model
 
 
-def loaded_slave(md: ModelDescription, unzip_dir: str, name: str) -> FMU2Slave:
-    """FMPy's FMU2Slave of an extracted FMU for one more instance. The binary is loaded and
-    its functions wrapped once per process (FMPy inspects the signature of every FMI function,
-    about half of a short run's set-up); each instance gets a shallow copy with its own name
-    and component, sharing the loaded functions."""
+def loaded_functions(md: FmuDescription, unzip_dir: str) -> dict[str, object]:
+    """The FMI functions of an extracted FMU for one more instance (orchestrator.fmu_binary).
+    The binary is loaded once per process and never unloaded; each instance gets its own
+    copy of the table (a host may wrap calls), sharing the loaded functions."""
     key = (unzip_dir, md.coSimulation.modelIdentifier)
     if key not in _LOADED:
-        _LOADED[key] = FMU2Slave(guid=md.guid, unzipDirectory=unzip_dir,
-                                 modelIdentifier=md.coSimulation.modelIdentifier,
-                                 instanceName=name)
-    slave = copy.copy(_LOADED[key])
-    slave._functions = dict(slave._functions)  # an instance's own table (a host may wrap calls)
-    slave.instanceName = name
-    slave.component = None
-    return slave
+        _LOADED[key] = load_functions(unzip_dir, md.coSimulation.modelIdentifier)
+    return dict(_LOADED[key])
 
 
 class FmuInstance:
@@ -200,8 +197,10 @@ class FmuInstance:
         self.variables = {v.name: v for v in self.md.modelVariables}
         self._raw_log: list[bytes | None] = []
         self.max_log = max_log
-        self.fmu = loaded_slave(self.md, self.unzip_dir, self.name)
-        self._functions = self.fmu._functions
+        try:
+            self._functions = loaded_functions(self.md, self.unzip_dir)
+        except OSError as error:
+            raise CosimError(self.name, "loading the binary", None, str(error)) from None
         self._callbacks = self._make_callbacks()
         self.time = 0.0
         self.input_refs = (ctypes.c_uint * 0)()
@@ -254,14 +253,12 @@ class FmuInstance:
 
     # -- life cycle --------------------------------------------------------------------------
     def instantiate(self, start_time: float, stop_time: float | None) -> None:
-        self.fmu.callbacks = self._callbacks
-        self.fmu.component = self._functions["fmi2Instantiate"](
+        self.c = self._functions["fmi2Instantiate"](
             self.name.encode("utf-8"), 1, self.md.guid.encode("utf-8"),
             Path(self.unzip_dir, "resources").as_uri().encode("utf-8"),
             ctypes.byref(self._callbacks), 0, 1)
-        if not self.fmu.component:
+        if not self.c:
             raise self.failure("fmi2Instantiate", None, None)
-        self.c = self.fmu.component
         self._instance.value = self.c
         stop_defined = 1 if stop_time is not None else 0
         self.check("fmi2SetupExperiment", self._functions["fmi2SetupExperiment"](

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from urllib.parse import unquote, urlsplit
 
+from orchestrator.cache import MANIFEST, intact
 from orchestrator.ssp.xmltools import SSD_FILE_NAME, _raise
 
 
@@ -102,7 +103,6 @@ def extract_checked(archive: Path, folder: Path, where: str, required: str = SSD
     write_manifest(folder)
 
 
-MANIFEST = ".flexcosim-manifest.json"
 
 
 def write_manifest(folder: Path) -> None:
@@ -113,21 +113,6 @@ def write_manifest(folder: Path) -> None:
             status = path.stat()
             entries[path.relative_to(folder).as_posix()] = [status.st_size, status.st_mtime_ns]
     (folder / MANIFEST).write_text(json.dumps(entries))
-
-
-def intact(folder: Path) -> bool:
-    """Whether a cached extraction still holds what was extracted: every file of its manifest
-    with the same size and modification time (a stat each: cheap). A folder without a
-    manifest, with a missing or an edited file, is not; it is extracted anew."""
-    try:
-        entries = json.loads((folder / MANIFEST).read_text())
-        for name, (size, mtime) in entries.items():
-            status = (folder / name).stat()
-            if status.st_size != size or status.st_mtime_ns != mtime:
-                return False
-    except (OSError, ValueError, TypeError):
-        return False
-    return True
 
 
 def _replace_folder(staging: Path, target: Path) -> None:

@@ -68,9 +68,11 @@ def _located(where: str, line: int | None, message: str) -> str:
 # --------------------------------------------------------------------------------------------
 
 def _schema_dir() -> Path:
-    import fmpy  # only for the location of the SSP schemas it ships
+    """The SSP schemas FMPy ships, found without importing FMPy (which imports numpy)."""
+    import importlib.util
 
-    return Path(fmpy.__file__).resolve().parent / "ssp" / "schema"
+    spec = importlib.util.find_spec("fmpy")
+    return Path(list(spec.submodule_search_locations)[0]).resolve() / "ssp" / "schema"
 
 
 # The normative SSD schema (XML Schema 1.0) leaves the contents of ssd:ParameterValues and

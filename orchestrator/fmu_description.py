@@ -1,0 +1,134 @@
+"""What a run needs of an FMU's modelDescription.xml, read once by FMPy and kept in the cache.
+
+FMPy's reader stays the one reader of model descriptions; this module copies the part the
+master uses (identity, co-simulation capabilities, variables, output dependencies, units) into
+small plain objects with FMPy's attribute names, and stores them pickled in the cache folder
+(orchestrator.cache, ``description/``) under the FMU's content hash. A later process reads
+the copy without importing FMPy, lxml or numpy, which is most of a short run's start
+(docs/cosimulation.md, "Start-up"). A changed FMU has another hash, hence another entry.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+#: Bumped when the objects below change, so that older cache entries are not read.
+FORMAT = 1
+
+
+@dataclass(frozen=True)
+class Variable:
+    """A model variable with FMPy's ScalarVariable attribute names (what the master reads)."""
+
+    name: str
+    valueReference: int
+    type: str
+    causality: str
+    variability: str
+    initial: str | None = None
+    start: str | None = None
+    min: str | None = None
+    max: str | None = None
+    unit: str | None = None
+    description: str | None = None
+    items: tuple[tuple[str, int], ...] = ()  # an Enumeration's (name, value) items
+
+
+@dataclass(frozen=True)
+class Unknown:
+    """An output and the variables it depends on (None: all), as FMPy's Unknown."""
+
+    variable: Variable
+    dependencies: tuple[Variable, ...] | None = None
+
+
+@dataclass(frozen=True)
+class CoSimulation:
+    modelIdentifier: str
+    canGetAndSetFMUstate: bool = False
+    canSerializeFMUstate: bool = False
+    canHandleVariableCommunicationStepSize: bool = False
+
+
+@dataclass(frozen=True)
+class BaseUnit:
+    kg: int = 0
+    m: int = 0
+    s: int = 0
+    A: int = 0
+    K: int = 0
+    mol: int = 0
+    cd: int = 0
+    rad: int = 0
+    factor: float = 1.0
+    offset: float = 0.0
+
+
+@dataclass(frozen=True)
+class Unit:
+    name: str
+    baseUnit: BaseUnit | None = None
+
+
+@dataclass(frozen=True)
+class FmuDescription:
+    """The model description as the master uses it (FMPy's ModelDescription names)."""
+
+    fmiVersion: str
+    modelName: str
+    guid: str
+    coSimulation: CoSimulation | None
+    modelVariables: tuple[Variable, ...] = ()
+    outputs: tuple[Unknown, ...] = ()
+    unitDefinitions: tuple[Unit, ...] = field(default=())
+
+
+def _variable(variable: object) -> Variable:
+    from orchestrator.system import enumeration_items
+
+    def text(name: str) -> str | None:
+        value = getattr(variable, name, None)
+        return None if value is None else str(value)
+
+    return Variable(variable.name, int(variable.valueReference), variable.type,
+                    variable.causality, variable.variability, text("initial"), text("start"),
+                    text("min"), text("max"), text("unit"), text("description"),
+                    enumeration_items(variable))
+
+
+def from_fmpy(md: object) -> FmuDescription:
+    """The copy of FMPy's ModelDescription ``md``."""
+    variables = {id(v): _variable(v) for v in md.modelVariables}
+    outputs = tuple(Unknown(variables[id(u.variable)], None if u.dependencies is None
+                            else tuple(variables[id(d)] for d in u.dependencies))
+                    for u in md.outputs)
+    cs = md.coSimulation
+    co_simulation = None if cs is None else CoSimulation(
+        cs.modelIdentifier, bool(cs.canGetAndSetFMUstate), bool(cs.canSerializeFMUstate),
+        bool(cs.canHandleVariableCommunicationStepSize))
+    units = tuple(Unit(u.name, None if u.baseUnit is None else BaseUnit(**{
+        name: getattr(u.baseUnit, name) for name in BaseUnit.__dataclass_fields__}))
+        for u in md.unitDefinitions)
+    return FmuDescription(md.fmiVersion, md.modelName, md.guid, co_simulation,
+                          tuple(variables.values()), outputs, units)
+
+
+def cached_description(folder: Path, digest: str) -> FmuDescription:
+    """The description of the FMU extracted in ``folder`` whose content hash is ``digest``:
+    from the cache, else read by FMPy (schema-checked, as FMPy reads) and stored."""
+    from orchestrator.cache import cache_folder, load_entry, store_entry
+
+    entry = cache_folder("description") / f"{digest}-v{FORMAT}.pickle"
+    description = load_entry(entry)
+    if not isinstance(description, FmuDescription):
+        description = read_description(folder)
+        store_entry(entry, description)
+    return description
+
+
+def read_description(folder: Path) -> FmuDescription:
+    """The description of an extracted FMU read now by FMPy (no cache)."""
+    from fmpy import read_model_description
+
+    return from_fmpy(read_model_description(str(folder / "modelDescription.xml")))
