@@ -8,7 +8,9 @@ alone; the peak memory (RSS) of runs of 2e5 and 2e6 rows.
     python benchmarks/run_benchmarks.py --build build --only results
 
 Each end-to-end variant is a whole command (interpreter start included), run for 20 s and for
-1 ms, interleaved round by round; 20 s - 1 ms is its stepping and recording. Peak RSS is the
+1 ms, interleaved round by round; 20 s - 1 ms is its stepping and recording, the 1 ms run its
+start (to the first step) and end. Two floors are timed the same way: the interpreter alone,
+and the import of numpy and FMPy that every run needed before the fast start. Peak RSS is the
 child's ru_maxrss.
 """
 
@@ -93,23 +95,36 @@ def _commands(build: Path, folder: Path) -> dict[str, object]:
             sys.executable, "-c", LIBCOSIM, str(native), stop, str(folder / "libcosim")],
         "FMPy simulate_fmu + write_csv, native plant FMU alone": lambda stop: [
             sys.executable, "-c", FMPY, str(plant), stop, str(folder)],
+        "floor: the interpreter alone (python -c pass)": lambda stop: [
+            sys.executable, "-c", "pass"],
+        "floor: importing numpy and FMPy (what a run imported before)": lambda stop: [
+            sys.executable, "-c", "import numpy, fmpy"],
     }
 
 
+def _child_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def _end_to_end(build: Path, folder: Path) -> dict[str, dict[str, float]]:
-    """Median wall seconds of each command for 20 s and for 1 ms, interleaved round by round."""
+    """Median wall seconds of each command for 20 s and for 1 ms, interleaved round by round,
+    and the median CPU seconds (user + system) of its 1 ms run."""
     (folder / "libcosim").mkdir(exist_ok=True)
     variants = _commands(build, folder)
-    samples = {name: {"20": [], "0.001": []} for name in variants}
+    samples = {name: {"20": [], "0.001": [], "cpu": []} for name in variants}
     for argv in variants.values():  # warm the caches
         subprocess.run(argv("0.001"), check=True, cwd=REPO, capture_output=True)
     for _ in range(ROUNDS):
         for name, argv in variants.items():
             for stop in ("20", "0.001"):
-                t0 = time.perf_counter()
+                cpu, t0 = _child_cpu(), time.perf_counter()
                 subprocess.run(argv(stop), check=True, cwd=REPO, capture_output=True)
                 samples[name][stop].append(time.perf_counter() - t0)
-    return {name: {"total": statistics.median(s["20"]), "start": statistics.median(s["0.001"])}
+                if stop == "0.001":
+                    samples[name]["cpu"].append(_child_cpu() - cpu)
+    return {name: {"total": statistics.median(s["20"]), "start": statistics.median(s["0.001"]),
+                   "start_cpu": statistics.median(s["cpu"])}
             for name, s in samples.items()}
 
 
@@ -124,6 +139,10 @@ def _peak_rss(archive: Path, stop: str, output: Path) -> float:
 
 
 def run(build: Path) -> dict:
+    # the bytecode an installed package has (pip compiles it): without it every start compiles
+    # the project's modules anew (as under PYTHONDONTWRITEBYTECODE=1)
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(REPO / "orchestrator")],
+                   check=True, capture_output=True)
     with tempfile.TemporaryDirectory(prefix="bench-results-") as tmp:
         folder = Path(tmp)
         native = build / "ssp" / "native" / "example1-cf-atsmc.ssp"
@@ -146,11 +165,12 @@ def report(result: dict) -> str:
                         ("compiled", "the compiled writer (csv_format.c)")):
         lines.append(f"| {label} | {w[name]:.4f} | {w[name] / w['compiled']:.1f} |")
     lines += ["", "| end to end, 20 s at 1 ms, every step to a file | 20 s run (s) | 1 ms run (s) "
-              "| 20 s - 1 ms (s) | 20 s run / ours |", "|---|---|---|---|---|"]
+              "| 1 ms run, CPU (s) | 20 s - 1 ms (s) | 20 s run / ours |",
+              "|---|---|---|---|---|---|"]
     for name in names:
         value = e[name]
-        lines.append(f"| {name} | {value['total']:.2f} | {value['start']:.2f} | "
-                     f"{value['total'] - value['start']:.2f} | "
+        lines.append(f"| {name} | {value['total']:.3f} | {value['start']:.3f} | "
+                     f"{value['start_cpu']:.3f} | {value['total'] - value['start']:.3f} | "
                      f"{value['total'] / native['total']:.1f} |")
     lines += ["", "| peak RSS of `flexcosim run` (native, CSV) | MB |", "|---|---|"]
     for rows, mb in result["peak_rss_mb"].items():

@@ -307,7 +307,9 @@ def execute_run(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:
     record. ``archive``: the .ssp's bytes when the spec's path is not valid here (Dask).
     """
     from orchestrator.master import Master
+    from orchestrator.slave import reuse_instances
 
+    reuse_instances(True)  # a batch: each instance is reset and kept for the worker's next run
     roles = spec.roles
     record = _new_record(spec)
     signals: dict[str, np.ndarray] = {}

@@ -168,6 +168,18 @@ def cached_extraction(fmu: Path, digest: str | None = None) -> Path:
     return extract_into_cache(fmu, target, str(fmu), required="modelDescription.xml")
 
 
+_PARKED: dict[tuple[str, str, str], list[tuple[int, fmi2CallbackFunctions, int]]] = {}
+_REUSE = [False]
+
+
+def reuse_instances(on: bool = True) -> None:
+    """Batches (a study's, sweep's or map's worker): from now on, an instance whose run ended
+    well is reset by fmi2Reset and kept instead of freed, and the next run of the same
+    component of the same FMU in this process takes it instead of instantiating anew; the
+    results are those of a fresh instance, to the bit (tests/test_instance_reuse.py)."""
+    _REUSE[0] = on
+
+
 _LOADED: dict[tuple[str, str], dict[str, object]] = {}  # this process's, by folder and model
 
 
@@ -218,8 +230,9 @@ class FmuInstance:
     def _make_callbacks(self) -> fmi2CallbackFunctions:
         """The FMU's callbacks: its log messages, formatted, go to ``log``."""
         key = next(_environment_keys)
+        self._log_key = key
         _LOGS[key] = [self._raw_log, self.max_log]
-        weakref.finalize(self, _LOGS.pop, key, None)
+        self._log_finalizer = weakref.finalize(self, _LOGS.pop, key, None)
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = _DISPATCH_LOG
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
@@ -253,17 +266,51 @@ class FmuInstance:
 
     # -- life cycle --------------------------------------------------------------------------
     def instantiate(self, start_time: float, stop_time: float | None) -> None:
+        if not self._adopt_parked():
+            self._instantiate()
+        self._instance.value = self.c
+        stop_defined = 1 if stop_time is not None else 0
+        self.check("fmi2SetupExperiment", self._functions["fmi2SetupExperiment"](
+            self.c, 0, 0.0, start_time, stop_defined, stop_time or 0.0), start_time)
+        self.time = start_time
+
+    def _instantiate(self) -> None:
         self.c = self._functions["fmi2Instantiate"](
             self.name.encode("utf-8"), 1, self.md.guid.encode("utf-8"),
             Path(self.unzip_dir, "resources").as_uri().encode("utf-8"),
             ctypes.byref(self._callbacks), 0, 1)
         if not self.c:
             raise self.failure("fmi2Instantiate", None, None)
-        self._instance.value = self.c
-        stop_defined = 1 if stop_time is not None else 0
-        self.check("fmi2SetupExperiment", self._functions["fmi2SetupExperiment"](
-            self.c, 0, 0.0, start_time, stop_defined, stop_time or 0.0), start_time)
-        self.time = start_time
+
+    # -- reuse in batches (fmi2Reset) ------------------------------------------------------
+    def _park_key(self) -> tuple[str, str, str]:
+        return (self.unzip_dir, self.md.coSimulation.modelIdentifier, self.name)
+
+    def _adopt_parked(self) -> bool:
+        """Take over an instance of the same FMU and name that an earlier run of this process
+        reset and parked (``reuse_instances``): its component, callbacks and log channel."""
+        parked = _PARKED.get(self._park_key())
+        if not parked:
+            return False
+        self.c, self._callbacks, key = parked.pop()
+        self._log_finalizer.detach()
+        _LOGS.pop(self._log_key, None)
+        self._log_key = key
+        _LOGS[key] = [self._raw_log, self.max_log]
+        self._log_finalizer = weakref.finalize(self, _LOGS.pop, key, None)
+        return True
+
+    def _park(self) -> bool:
+        """fmi2Reset a healthy instance and park it for the next run (``reuse_instances``);
+        False where it cannot be (reuse off, a failed instance, no fmi2Reset, a refusal)."""
+        if not _REUSE[0] or self.failed or self.fatal or "fmi2Reset" not in self._functions:
+            return False
+        if self._functions["fmi2Reset"](self.c) != 0:
+            return False
+        self._log_finalizer.detach()
+        _LOGS[self._log_key] = [[], 0]  # until adopted: nothing kept
+        _PARKED.setdefault(self._park_key(), []).append((self.c, self._callbacks, self._log_key))
+        return True
 
     def enter_initialization_mode(self) -> None:
         self.check("fmi2EnterInitializationMode",
@@ -276,7 +323,7 @@ class FmuInstance:
     def terminate(self) -> None:
         """fmi2Terminate and fmi2FreeInstance; after fmi2Error fmi2FreeInstance alone, after
         fmi2Fatal no call at all (FMI 2.0, section 2.1.3)."""
-        if getattr(self, "c", None) and not self.fatal:
+        if getattr(self, "c", None) and not self.fatal and not self._park():
             if not self.failed:
                 self._functions["fmi2Terminate"](self.c)
             self._functions["fmi2FreeInstance"](self.c)
