@@ -108,11 +108,11 @@ def _child_cpu() -> float:
 
 
 def _end_to_end(build: Path, folder: Path) -> dict[str, dict[str, float]]:
-    """Median wall seconds of each command for 20 s and for 1 ms, interleaved round by round,
-    and the median CPU seconds (user + system) of its 1 ms run."""
+    """Median wall and CPU seconds (user + system, the child's own) of each command for 20 s
+    and for 1 ms, interleaved round by round."""
     (folder / "libcosim").mkdir(exist_ok=True)
     variants = _commands(build, folder)
-    samples = {name: {"20": [], "0.001": [], "cpu": []} for name in variants}
+    samples = {name: {"20": [], "0.001": [], "cpu20": [], "cpu0.001": []} for name in variants}
     for argv in variants.values():  # warm the caches
         subprocess.run(argv("0.001"), check=True, cwd=REPO, capture_output=True)
     for _ in range(ROUNDS):
@@ -121,10 +121,10 @@ def _end_to_end(build: Path, folder: Path) -> dict[str, dict[str, float]]:
                 cpu, t0 = _child_cpu(), time.perf_counter()
                 subprocess.run(argv(stop), check=True, cwd=REPO, capture_output=True)
                 samples[name][stop].append(time.perf_counter() - t0)
-                if stop == "0.001":
-                    samples[name]["cpu"].append(_child_cpu() - cpu)
+                samples[name]["cpu" + stop].append(_child_cpu() - cpu)
     return {name: {"total": statistics.median(s["20"]), "start": statistics.median(s["0.001"]),
-                   "start_cpu": statistics.median(s["cpu"])}
+                   "total_cpu": statistics.median(s["cpu20"]),
+                   "start_cpu": statistics.median(s["cpu0.001"])}
             for name, s in samples.items()}
 
 
@@ -164,14 +164,17 @@ def report(result: dict) -> str:
                         ("python", "the Python writer now (Python loop)"),
                         ("compiled", "the compiled writer (csv_format.c)")):
         lines.append(f"| {label} | {w[name]:.4f} | {w[name] / w['compiled']:.1f} |")
-    lines += ["", "| end to end, 20 s at 1 ms, every step to a file | 20 s run (s) | 1 ms run (s) "
-              "| 1 ms run, CPU (s) | 20 s - 1 ms (s) | 20 s run / ours |",
-              "|---|---|---|---|---|---|"]
+    lines += ["", "| end to end, 20 s at 1 ms, every step to a file | 20 s run, wall (s) | "
+              "1 ms run, wall (s) | 20 s - 1 ms, wall (s) | 20 s run / ours, wall | "
+              "20 s run, CPU (s) | 1 ms run, CPU (s) | 20 s run / ours, CPU |",
+              "|---|---|---|---|---|---|---|---|"]
     for name in names:
         value = e[name]
         lines.append(f"| {name} | {value['total']:.3f} | {value['start']:.3f} | "
-                     f"{value['start_cpu']:.3f} | {value['total'] - value['start']:.3f} | "
-                     f"{value['total'] / native['total']:.1f} |")
+                     f"{value['total'] - value['start']:.3f} | "
+                     f"{value['total'] / native['total']:.1f} | {value['total_cpu']:.3f} | "
+                     f"{value['start_cpu']:.3f} | "
+                     f"{value['total_cpu'] / native['total_cpu']:.1f} |")
     lines += ["", "| peak RSS of `flexcosim run` (native, CSV) | MB |", "|---|---|"]
     for rows, mb in result["peak_rss_mb"].items():
         lines.append(f"| {int(rows):,} rows | {mb:.0f} |")

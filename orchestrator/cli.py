@@ -518,27 +518,33 @@ def _add_stability_parser(sub: argparse._SubParsersAction) -> None:
     command.set_defaults(func=_cmd_stability)
 
 
-def make_parser(parser_class: type[argparse.ArgumentParser] | None = None) -> argparse.ArgumentParser:
+def make_parser(parser_class: type[argparse.ArgumentParser] | None = None,
+                only: str | None = None) -> argparse.ArgumentParser:
     """The argument parser of every subcommand (``parser_class``: the Python API's, which
-    raises instead of exiting; the subcommands take the class of the parser)."""
+    raises instead of exiting; the subcommands take the class of the parser); ``only``: of
+    that subcommand alone."""
     parser = (parser_class or OneLineParser)(
         prog="flexcosim",
         description="Co-simulation of a flexible-link robot with the NESO-ATSMC controller.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    _add_build_parser(sub)
-    _add_run_parser(sub)
-    _add_paper_parser(sub)
-    _add_study_parser(sub)
-    _add_sweep_parser(sub)
-    _add_robustness_parser(sub)
-    _add_stability_parser(sub)
+    for name, add in SUBCOMMANDS.items():
+        if only is None or name == only:
+            add(sub)
     return parser
 
 
+SUBCOMMANDS = {"build": _add_build_parser, "run": _add_run_parser, "paper": _add_paper_parser,
+               "study": _add_study_parser, "sweep": _add_sweep_parser,
+               "robustness": _add_robustness_parser, "stability": _add_stability_parser}
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``flexcosim`` console script."""
-    args = make_parser().parse_args(argv)
+    """Entry point of the ``flexcosim`` console script. A command line naming a subcommand
+    builds that subcommand's parser only (the others' options are not needed to parse it)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    only = argv[0] if argv and argv[0] in SUBCOMMANDS else None
+    args = make_parser(only=only).parse_args(argv)
     try:
         args.func(args)
     except (CliError, OSError, ValueError, RuntimeError, KeyError) as error:

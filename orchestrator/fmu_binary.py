@@ -25,7 +25,7 @@ fmi2CallbackFreeMemoryTYPE = ctypes.CFUNCTYPE(None, c_void_p)
 fmi2StepFinishedTYPE = ctypes.CFUNCTYPE(None, c_void_p, c_int)
 
 
-class fmi2CallbackFunctions(ctypes.Structure):
+class fmi2CallbackFunctions(ctypes.Structure):  # noqa: N801 (the C type's name)
     """FMI 2.0's fmi2CallbackFunctions (fmi2FunctionTypes.h)."""
 
     _fields_ = [("logger", fmi2CallbackLoggerTYPE),
@@ -101,7 +101,7 @@ def logger_proxy():
     if spec is None or not spec.submodule_search_locations:
         return None
     folder, suffix = PLATFORM.get(sys.platform, PLATFORM["linux"])
-    path = Path(list(spec.submodule_search_locations)[0], "logging", folder, "logging" + suffix)
+    path = Path(next(iter(spec.submodule_search_locations)), "logging", folder, "logging" + suffix)
     try:
         function = ctypes.CDLL(str(path)).addLoggerProxy
     except (OSError, AttributeError):

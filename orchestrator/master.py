@@ -19,7 +19,6 @@ from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from orchestrator.adaptive import AdaptiveLoop, AdaptiveSettings, StepLog
 from orchestrator.coupling import ALGORITHMS, CORES, DEFAULT_ALGORITHM
 from orchestrator.exchange import initialise, schedule
 from orchestrator.extrapolation import check_order
@@ -39,6 +38,8 @@ from orchestrator.wiring import Wiring, wire
 
 if TYPE_CHECKING:
     import numpy as np
+
+    from orchestrator.adaptive import AdaptiveLoop, AdaptiveSettings, StepLog
 
 __all__ = ["ALGORITHMS", "CORES", "ExtrapolationUnsupportedError", "Master", "RunResult"]
 
@@ -212,6 +213,8 @@ class Master:
             for observe in observers:
                 observe(grid.start, row)
             if settings is not None:
+                from orchestrator.adaptive import AdaptiveLoop
+
                 adaptive_loop = AdaptiveLoop(wiring, self.system.connections, self.algorithm,
                                              self.step_size, settings, plan)
                 adaptive_loop.run(grid.start, grid.stop, observers, done, progress, stop)

@@ -370,7 +370,21 @@ def run_robustness(config: RobustnessConfig, out: Path | None = None, executor=N
     """Run (or resume, from ``out``/runs.jsonl) the maps and locate every boundary.
 
     ``progress``: called with the done fraction; ``on_record``: with each new run's spec and
-    record (as orchestrator.runs.execute does)."""
+    record (as orchestrator.runs.execute does). Without ``executor``, one local pool of
+    ``workers`` serves every round (the grid, each bisection round, the combined points),
+    so that its workers start once and keep their loaded FMUs."""
+    if executor is not None:
+        return _run_robustness(config, out, executor, workers, progress, on_record)
+    from orchestrator.executor import LocalExecutor
+
+    with LocalExecutor(workers) as own:
+        return _run_robustness(config, out, own, workers, progress, on_record)
+
+
+def _run_robustness(config: RobustnessConfig, out: Path | None, executor, workers: int | None,
+                    progress: Callable[[float], None] | None,
+                    on_record: Callable[[RunSpec, dict[str, Any]], None] | None
+                    ) -> RobustnessResult:
     from orchestrator.checks import check_output_folder
 
     start = wallclock.perf_counter()

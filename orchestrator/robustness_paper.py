@@ -77,6 +77,12 @@ def robustness_section(example: int, build: Path, out: Path, executor=None,
     boundedness, robustness to unknown saturation and to parametric uncertainty per scheme,
     and every law's bounded intervals per scheme).
     """
+    if executor is None:  # one pool for both schemes' maps: its workers start once
+        from orchestrator.executor import LocalExecutor
+
+        with LocalExecutor(workers) as own:
+            return robustness_section(example, build, out, own, workers, progress, native,
+                                      stop_time, resolution, algorithms, combined, axes)
     from orchestrator.paper import RobustnessRows
     from orchestrator.robustness_plot import robustness_figures
 

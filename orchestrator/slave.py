@@ -30,6 +30,7 @@ import weakref
 from pathlib import Path
 from typing import Any
 
+from orchestrator.cache import intact
 from orchestrator.fmu_binary import (
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
@@ -39,7 +40,6 @@ from orchestrator.fmu_binary import (
     load_functions,
     logger_proxy,
 )
-from orchestrator.cache import intact
 from orchestrator.fmu_description import FmuDescription, cached_description
 from orchestrator.system import Component
 

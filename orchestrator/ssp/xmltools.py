@@ -72,7 +72,7 @@ def _schema_dir() -> Path:
     import importlib.util
 
     spec = importlib.util.find_spec("fmpy")
-    return Path(list(spec.submodule_search_locations)[0]).resolve() / "ssp" / "schema"
+    return Path(next(iter(spec.submodule_search_locations))).resolve() / "ssp" / "schema"
 
 
 # The normative SSD schema (XML Schema 1.0) leaves the contents of ssd:ParameterValues and
