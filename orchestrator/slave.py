@@ -1,11 +1,12 @@
-"""One FMU instance behind a small, fast interface built on FMPy's low-level functions.
+"""One FMU instance behind a small, fast interface over the FMU's own FMI functions.
 
 ``FmuInstance`` is the master's view of one component: set-up by variable name
 (``set_start_value``, ``prepare``), then a hot-path interface of pre-bound ctypes calls and
 value arrays that the stepping loop uses without any lookup (``do_step_call`` with the
 ``step_start``/``step_length`` cells, ``get_outputs_call`` into ``output_values``,
 ``set_inputs_call`` from ``input_values``, ``check`` on a non-zero status). The calls go
-straight to the ctypes functions FMPy loaded, skipping its per-call Python wrapper.
+straight to the FMU's functions, loaded with ctypes (orchestrator.fmu_binary) and described
+by the cached model description (orchestrator.fmu_description), with no FMPy import.
 
 Any status other than fmi2OK raises ``CosimError`` naming the component, the FMI call, the
 time and the FMU's own log messages (the instance logs and keeps the messages it receives),
@@ -323,6 +324,9 @@ class FmuInstance:
     def terminate(self) -> None:
         """fmi2Terminate and fmi2FreeInstance; after fmi2Error fmi2FreeInstance alone, after
         fmi2Fatal no call at all (FMI 2.0, section 2.1.3)."""
+        if self.fatal:  # nothing more on any instance of this FMU, parked ones included
+            for key in [k for k in _PARKED if k[0] == self.unzip_dir]:
+                del _PARKED[key]
         if getattr(self, "c", None) and not self.fatal and not self._park():
             if not self.failed:
                 self._functions["fmi2Terminate"](self.c)

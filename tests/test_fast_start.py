@@ -17,12 +17,12 @@ from orchestrator.system_cache import read_archive
 
 REPO = Path(__file__).resolve().parents[1]
 HEAVY = ("numpy", "fmpy", "lxml")
-RUN = """
+RUN = f"""
 import sys
 from orchestrator.cli import main
 status = main(["run", sys.argv[1], "--stop-time", "0.05", "--output", sys.argv[2]])
-print({"status": status, "heavy": [m for m in %r if m in sys.modules]})
-""" % (HEAVY,)
+print({{"status": status, "heavy": [m for m in {HEAVY!r} if m in sys.modules]}})
+"""
 
 
 @pytest.fixture
