@@ -19,6 +19,19 @@ from pathlib import Path
 MANIFEST = ".flexcosim-manifest.json"
 
 
+def sha256(data: bytes = b""):
+    """A SHA-256 hash object: CPython's own implementation where it has one (importing
+    hashlib loads OpenSSL, about 15 ms of a 0.1 s start), else hashlib's; same digests."""
+    try:
+        from _sha2 import sha256 as implementation  # CPython 3.12 and later
+    except ImportError:
+        try:
+            from _sha256 import sha256 as implementation  # CPython 3.10, 3.11
+        except ImportError:
+            from hashlib import sha256 as implementation
+    return implementation(data)
+
+
 def cache_root() -> Path:
     """The cache folder (not created here)."""
     explicit = os.environ.get("FLEXCOSIM_CACHE_DIR")

@@ -556,5 +556,23 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def console() -> None:
+    """The ``flexcosim`` console script: ``main``; after ``flexcosim run`` the process ends
+    without the interpreter's teardown of every module (about 30 ms of CPU, a sixth of a short
+    run; docs/cosimulation.md, "Start-up"), its output flushed: the result file is closed and
+    renamed into place by then, and a run starts no thread, pool or atexit handler."""
+    status = main()
+    if sys.argv[1:2] == ["run"]:
+        import os
+
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(status)
+    sys.exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

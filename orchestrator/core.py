@@ -13,10 +13,8 @@ the Python loop (docs/cosimulation.md).
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import os
 import shutil
-import subprocess
 import tempfile
 from collections.abc import Callable, Sequence
 from functools import lru_cache
@@ -111,7 +109,9 @@ def _library() -> ctypes.PyDLL:
     if compiler is None:
         raise CoreUnavailableError(f"no C compiler ('{name}' not found)")
     source = b"".join(path.read_bytes() for path in SOURCES)
-    digest = hashlib.sha256(source + " ".join((compiler, *FLAGS)).encode()).hexdigest()[:16]
+    from orchestrator.cache import sha256  # hashlib's OpenSSL would cost the start 15 ms
+
+    digest = sha256(source + " ".join((compiler, *FLAGS)).encode()).hexdigest()[:16]
     target = cache_dir() / f"flexcosim_core_{digest}.so"
     if not target.exists():
         _build(compiler, target)
@@ -131,6 +131,8 @@ def _build(compiler: str, target: Path) -> None:
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
         built = Path(tmp) / target.name
         Path(tmp, "csv_format_tables.h").write_text(ryu_tables())
+        import subprocess  # only to build: a cached core starts without it
+
         done = subprocess.run([compiler, *FLAGS, f"-I{_headers()}", f"-I{tmp}",
                                *map(str, SOURCES), "-o", str(built)],
                               capture_output=True, text=True)

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import hashlib
 import itertools
 import shutil
 import tempfile
@@ -31,7 +30,7 @@ import weakref
 from pathlib import Path
 from typing import Any
 
-from orchestrator.cache import intact
+from orchestrator.cache import intact, sha256
 from orchestrator.fmu_binary import (
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
@@ -154,7 +153,7 @@ class FmuCache:
 
 def content_digest(fmu: Path) -> str:
     """The FMU's content hash, which names its cache entries."""
-    return hashlib.sha256(fmu.read_bytes()).hexdigest()[:16]
+    return sha256(fmu.read_bytes()).hexdigest()[:16]
 
 
 def cached_extraction(fmu: Path, digest: str | None = None) -> Path:

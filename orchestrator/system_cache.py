@@ -12,11 +12,10 @@ outside itself (``file:`` sources, which its hash does not cover) is never cache
 
 from __future__ import annotations
 
-import hashlib
 from functools import lru_cache
 from pathlib import Path
 
-from orchestrator.cache import MANIFEST, cache_folder, intact, load_entry, store_entry
+from orchestrator.cache import MANIFEST, cache_folder, intact, load_entry, sha256, store_entry
 from orchestrator.system import System
 
 HERE = Path(__file__).resolve().parent
@@ -26,7 +25,7 @@ READER = (*sorted((HERE / "ssp").glob("*.py")), HERE / "system.py", HERE / "syst
 
 @lru_cache(maxsize=1)
 def reader_digest() -> bytes:
-    digest = hashlib.sha256()
+    digest = sha256()
     for path in READER:
         digest.update(path.read_bytes())
     return digest.digest()
@@ -57,7 +56,7 @@ def _entry(path: Path) -> Path | None:
         content = path.read_bytes()
     except OSError:
         return None  # read_system says why
-    digest = hashlib.sha256(content + reader_digest()).hexdigest()[:24]
+    digest = sha256(content + reader_digest()).hexdigest()[:24]
     return cache_folder("system") / f"{path.stem}-{digest}.pickle"
 
 
