@@ -38,7 +38,7 @@ def _run_walls(folder: Path) -> float:
 
 
 def run(build: Path) -> dict:
-    cli = [sys.executable, "-m", "orchestrator.cli"]
+    cli = [sys.executable, "-m", "flexcosim"]
     native = build / "ssp" / "native" / "example1-cf-atsmc.ssp"
     result: dict = {"sweep_runs_per_s": {}, "load": []}
     with tempfile.TemporaryDirectory(prefix="bench-batches-") as tmp:

@@ -5,8 +5,8 @@ that returns at once), what is left of a co-simulation step is the master: the 8
 of a Jacobi step (3 doStep, 3 getReal, 2 setReal) and the value copies. Measured side by side
 in one process, interleaved, medians, 10000 steps of 1 ms:
 
-- ``master``: orchestrator.master.Master, Jacobi, recording one output, Python loop;
-- ``compiled``: the same with the compiled stepping core (orchestrator.core);
+- ``master``: flexcosim.master.execution.Master, Jacobi, recording one output, Python loop;
+- ``compiled``: the same with the compiled stepping core (flexcosim.master.compiled_core);
 - ``floor``: a bare loop doing only those 8 calls through the slaves' pre-bound ctypes
   functions and the 2 copies: the least any Python master on FMPy can spend;
 - ``libcosim``: libcosim on the same system as an .ssp (set-up included).
@@ -36,8 +36,8 @@ STEP = 1e-3
 
 
 def _chain(tmp: Path):
-    from orchestrator.ssp import write_ssp
-    from orchestrator.system import System
+    from flexcosim.system.model import System
+    from flexcosim.system.ssp import write_ssp
 
     fmu = build_null_fmu(tmp)
     system = System("null-chain")
@@ -51,7 +51,7 @@ def _chain(tmp: Path):
 
 
 def _floor(system):
-    from orchestrator.slave import FmuCache, FmuInstance
+    from flexcosim.master.fmu_instance import FmuCache, FmuInstance
 
     cache = FmuCache()
     slaves = [FmuInstance(component, cache) for component in system.components.values()]
@@ -88,11 +88,10 @@ def _floor(system):
 
 def run(build: Path, rounds: int = 5) -> dict:
     """Median microseconds per step of our master, the Python floor and libcosim."""
+    from flexcosim.master import compiled_core as core
+    from flexcosim.master.execution import Master
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-
-    from orchestrator import core
-    from orchestrator.master import Master
 
     log_output_level(CosimLogLevel.WARNING)
     with tempfile.TemporaryDirectory() as tmp:

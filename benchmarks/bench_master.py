@@ -2,12 +2,12 @@
 
 The plant-controller-reference system of Example 1 with the chattering-free law (the
 ``example1-cf-atsmc.ssp`` archive: law 1 diverges under libcosim's Jacobi scheme at 1 ms, see
-orchestrator/master.py), 1 ms over 20 s, measured side by side in one process, interleaved
+orchestrator/master/execution.py), 1 ms over 20 s, measured side by side in one process, interleaved
 round by round, medians:
 
-- ``master_jacobi`` / ``master_gs``: orchestrator.master.Master on the .ssp (recording every
+- ``master_jacobi`` / ``master_gs``: flexcosim.master.execution.Master on the .ssp (recording every
   step, all outputs), Jacobi and Gauss-Seidel, with the Python stepping loop;
-- ``core_jacobi`` / ``core_gs``: the same with the compiled stepping core (orchestrator.core),
+- ``core_jacobi`` / ``core_gs``: the same with the compiled stepping core (flexcosim.master.compiled_core),
   when a C compiler is present;
 - ``fmpy_loop``: a bare FMPy loop doing the Jacobi calls through FMU2Slave's Python methods
   (setReal/getReal/doStep by value-reference lists), what a user would write by hand;
@@ -36,8 +36,8 @@ ARCHIVE = "example1-cf-atsmc.ssp"
 
 
 def _master(archive: Path, algorithm: str, core: str = "python"):
-    from orchestrator.master import Master
-    from orchestrator.ssp import read_system
+    from flexcosim.master.execution import Master
+    from flexcosim.system.ssp import read_system
 
     system = read_system(archive)
 
@@ -51,9 +51,8 @@ def _master(archive: Path, algorithm: str, core: str = "python"):
 
 
 def _fmpy_loop(archive: Path):
+    from flexcosim.system.ssp import read_system
     from fmu_driver import DrivenFmu
-
-    from orchestrator.ssp import read_system
 
     system = read_system(archive)
     parameters = {name: c.parameters for name, c in system.components.items()}
@@ -150,7 +149,7 @@ def _pure():
 def run(build: Path, rounds: int = 7) -> dict:
     """Median wall time per macro step [us] of each variant, and ratios to our master."""
     archive = build / "ssp" / ARCHIVE
-    from orchestrator import core
+    from flexcosim.master import compiled_core as core
 
     variants = {
         "master_jacobi": _master(archive, "jacobi"),

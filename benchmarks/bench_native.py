@@ -5,7 +5,7 @@ Example 1 with the chattering-free law (``example1-cf-atsmc.ssp`` and its native
 ``ssp/native/example1-cf-atsmc.ssp``; law 1 diverges under libcosim's Jacobi scheme at 1 ms),
 1 ms over 20 s, whole runs (set-up included), interleaved round by round, medians:
 
-- ``master_{jacobi,gs}_{python,compiled}_{pythonfmu,native}``: orchestrator.master.Master,
+- ``master_{jacobi,gs}_{python,compiled}_{pythonfmu,native}``: flexcosim.master.execution.Master,
   recording every output at every step, with the Python loop or the compiled core;
 - ``libcosim_{pythonfmu,native}``: libcosim's fixed-step algorithm, recording the outputs;
 - ``floor_{pythonfmu,native}``: only the 8 FMI calls of a Jacobi step (3 doStep, 3 getReal,
@@ -56,8 +56,8 @@ LOOP = (("reference", [], ["r", "dr", "ddr"]),
 
 
 def _floor(archive: Path):
-    from orchestrator.slave import FmuCache, FmuInstance
-    from orchestrator.ssp import read_system
+    from flexcosim.master.fmu_instance import FmuCache, FmuInstance
+    from flexcosim.system.ssp import read_system
 
     system = read_system(archive)
     cache = FmuCache()
@@ -175,9 +175,8 @@ def _c_loop(build: Path, folder: Path):
     """The Jacobi loop of C_LOOP on the native FMUs; None without a C compiler."""
     import subprocess
 
+    from flexcosim.build.native import c_compiler, fmi_headers
     from fmpy import extract, read_model_description
-
-    from orchestrator.native_build import c_compiler, fmi_headers
 
     compiler = c_compiler()
     if compiler is None:
@@ -210,8 +209,8 @@ def _c_loop(build: Path, folder: Path):
 #: A run of an older checkout's master, timed in its own process (the checkout's orchestrator)
 BEFORE_RUN = """
 import sys, time
-from orchestrator.master import Master
-from orchestrator.ssp import read_system
+from flexcosim.master.execution import Master
+from flexcosim.system.ssp import read_system
 system = read_system(sys.argv[1])
 start = time.perf_counter()
 result = Master(system, algorithm=sys.argv[2]).run(stop_time=float(sys.argv[3]))
@@ -257,8 +256,8 @@ def _checked(variant, name: str, ends: dict[str, set]):
 
 def _split(archive: Path, stop: float, record: list[str] | None = None):
     """The compiled core's Jacobi run to ``stop``, recording ``record`` (default: all outputs)."""
-    from orchestrator.master import Master
-    from orchestrator.ssp import read_system
+    from flexcosim.master.execution import Master
+    from flexcosim.system.ssp import read_system
 
     system = read_system(archive)
     return lambda: Master(system, algorithm="jacobi", core="compiled", record=record).run(stop_time=stop)
@@ -266,7 +265,7 @@ def _split(archive: Path, stop: float, record: list[str] | None = None):
 
 def _variants(build: Path, before: Path | None, ends: dict[str, set]) -> tuple[dict, dict]:
     """The timed variants, and those whose time is their own clock's (by name)."""
-    from orchestrator import core
+    from flexcosim.master import compiled_core as core
 
     archives = {"pythonfmu": build / "ssp" / ARCHIVE, "native": build / "ssp" / "native" / ARCHIVE}
     if not archives["native"].exists():
@@ -375,10 +374,9 @@ def _comparable(result) -> list[dict]:
 def _study_and_sweep(archive: Path, out: Path) -> dict[str, tuple[float, list]]:
     from bench_study import STEPS as STUDY_STEPS
     from bench_study import STOP as STUDY_STOP
-
-    from orchestrator.executor import LocalExecutor
-    from orchestrator.study import StudyConfig, run_study
-    from orchestrator.sweep import SweepConfig, parse_variation, run_sweep
+    from flexcosim.runs.executor import LocalExecutor
+    from flexcosim.studies.step_size import StudyConfig, run_study
+    from flexcosim.studies.sweep import SweepConfig, parse_variation, run_sweep
 
     study = StudyConfig(archive, STUDY_STEPS, ["jacobi", "gauss-seidel"], stop_time=STUDY_STOP,
                         reference_step=STUDY_STEPS[0])

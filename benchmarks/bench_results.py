@@ -38,8 +38,8 @@ def _todays_writer(columns: list[np.ndarray]) -> str:
 def _writers() -> dict[str, float]:
     """Seconds to format 20,001 rows of 21 columns of CSV: compiled, the Python writer, and
     release 0.1.0's loop; median of 3."""
-    from orchestrator.core import format_csv_rows
-    from orchestrator.results import python_csv_rows
+    from flexcosim.master.compiled_core import format_csv_rows
+    from flexcosim.master.result_files import python_csv_rows
 
     rows = np.random.default_rng(1).standard_normal((20_001, 21))
     raw = memoryview(rows).cast("B")
@@ -81,7 +81,7 @@ def _commands(build: Path, folder: Path) -> dict[str, object]:
     """The end-to-end variants: argv for a stop time, each writing every step to a file."""
     native = build / "ssp" / "native" / "example1-cf-atsmc.ssp"
     plant = build / "fmus" / "native" / "FlexibleLinkPlant.fmu"
-    ours = [sys.executable, "-m", "orchestrator.cli", "run", "--algorithm", "jacobi",
+    ours = [sys.executable, "-m", "flexcosim", "run", "--algorithm", "jacobi",
             "--output", str(folder / "o.csv")]
     return {
         "flexcosim run, native archive, compiled core": lambda stop: [*ours, str(native),
@@ -117,7 +117,7 @@ def _peak_rss(archive: Path, stop: str, output: Path) -> float:
     """MB of peak RSS of one `flexcosim run` child (ru_maxrss of the children, alone)."""
     code = ("import resource, subprocess, sys; subprocess.run(sys.argv[1:], check=True, "
             "capture_output=True); print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
-    done = subprocess.run([sys.executable, "-c", code, sys.executable, "-m", "orchestrator.cli",
+    done = subprocess.run([sys.executable, "-c", code, sys.executable, "-m", "flexcosim",
                            "run", str(archive), "--stop-time", stop, "--output", str(output)],
                           check=True, cwd=REPO, capture_output=True, text=True)
     return int(done.stdout.strip()) / 1024

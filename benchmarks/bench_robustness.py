@@ -30,8 +30,8 @@ WORKERS = (1, 2)
 
 
 def _map(build: Path, workers: int, out: Path) -> tuple[float, int, str]:
-    from orchestrator.executor import LocalExecutor
-    from orchestrator.robustness import RobustnessConfig, parse_axis, run_robustness, step_axis
+    from flexcosim.runs.executor import LocalExecutor
+    from flexcosim.studies.robustness import RobustnessConfig, parse_axis, run_robustness, step_axis
 
     config = RobustnessConfig([build / "ssp" / name for name in ARCHIVES],
                               [parse_axis(PAYLOAD), step_axis(STEPS)], stop_time=STOP,

@@ -28,8 +28,8 @@ WORKERS = (1, 2)
 
 
 def _study(build: Path, workers: int, out: Path) -> tuple[float, dict]:
-    from orchestrator.executor import LocalExecutor
-    from orchestrator.study import StudyConfig, run_study
+    from flexcosim.runs.executor import LocalExecutor
+    from flexcosim.studies.step_size import StudyConfig, run_study
 
     config = StudyConfig(build / "ssp" / ARCHIVE, STEPS, ["jacobi", "gauss-seidel"],
                          stop_time=STOP, reference_step=STEPS[0])

@@ -43,8 +43,8 @@ SCHEDULES = [(1e-4, 1.0, 2e-3), (2e-4, 1.0, 5e-3), (5e-4, 1.0, 5e-3)]
 
 
 def _ours(archive: Path, algorithm: str, step: float, adaptive=None):
-    from orchestrator.master import Master
-    from orchestrator.ssp import read_system
+    from flexcosim.master.execution import Master
+    from flexcosim.system.ssp import read_system
 
     master = Master(read_system(archive), step_size=step, algorithm=algorithm,
                     record=["plant.theta"], core="python" if adaptive else "auto", adaptive=adaptive)
@@ -81,8 +81,7 @@ def _point(label: str, value, outcome, reference) -> dict:
 def run_case(archive: Path, progress=print) -> list[dict]:
     """Every method on one archive: a list of points (method, setting, rms, doSteps, wall)."""
     import libcosim_runs
-
-    from orchestrator.adaptive import AdaptiveSettings
+    from flexcosim.master.adaptive import AdaptiveSettings
 
     ref = _ours(archive, "gauss-seidel", REFERENCE_STEP)
     reference = (ref[0], ref[1])
@@ -133,9 +132,9 @@ def _libcosim(call):
 def where_error_arises(archive: Path, window: float = 0.5) -> dict:
     """Per window of ``window`` s: the RMS error of theta of fixed Gauss-Seidel at 1 ms, and
     the accepted steps adaptive doubling (1e-3) and extrapolation (1e-2) take there."""
-    from orchestrator.adaptive import AdaptiveSettings
-    from orchestrator.master import Master
-    from orchestrator.ssp import read_system
+    from flexcosim.master.adaptive import AdaptiveSettings
+    from flexcosim.master.execution import Master
+    from flexcosim.system.ssp import read_system
 
     ref = _ours(archive, "gauss-seidel", REFERENCE_STEP)
     fixed = _ours(archive, "gauss-seidel", 1e-3)
@@ -162,7 +161,7 @@ def best_fixed_at(points: list[dict], target: float) -> dict | None:
 
 
 def plot(case: str, points: list[dict], path: Path) -> Path:
-    from orchestrator.plotting import _pyplot
+    from flexcosim.figures.plots import _pyplot
 
     plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))

@@ -43,9 +43,8 @@ def _declare_dependencies(xml: bytes, outputs: dict[str, tuple[str, ...]]) -> by
 
 def build(script: str, folder: Path) -> Path:
     """Build tests/<script>.py into ``folder``, patched, with its dependencies declared."""
+    from flexcosim.build.pythonfmu_patch import patch_fmu_entries
     from pythonfmu.builder import FmuBuilder
-
-    from orchestrator.pythonfmu_patch import patch_fmu_entries
 
     built = Path(FmuBuilder.build_FMU(HERE / f"{script}.py", dest=folder / "raw"))
     fmu = folder / built.name
@@ -61,8 +60,8 @@ def build(script: str, folder: Path) -> Path:
 
 def oscillator_ssp(folder: Path, omega: float = 6.283185307179586, stop_time: float = 1.0) -> Path:
     """The split oscillator as an .ssp archive in ``folder`` (components plant, controller)."""
-    from orchestrator.ssp import write_ssp
-    from orchestrator.system import System
+    from flexcosim.system.model import System
+    from flexcosim.system.ssp import write_ssp
 
     system = System(name="oscillator", stop_time=stop_time, step_size=1e-3)
     system.add_component("plant", build("oscillator_position_fmu", folder),

@@ -35,7 +35,7 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
         return Path(reuse)
     out = tmp_path_factory.mktemp("build")
     subprocess.run(
-        [sys.executable, "-m", "orchestrator.cli", "build", "--out", str(out)],
+        [sys.executable, "-m", "flexcosim", "build", "--out", str(out)],
         check=True, cwd=REPO_ROOT, capture_output=True, text=True,
     )
     return out

@@ -36,7 +36,7 @@ def run_case(build: Path, archive: str, options: tuple[str, ...], out: Path) -> 
     """Run one case; return the SHA-256 of its CSV and its last line."""
     csv = out / (archive + ".csv")
     subprocess.run(
-        [sys.executable, "-m", "orchestrator.cli", "run", str(build / "ssp" / archive),
+        [sys.executable, "-m", "flexcosim", "run", str(build / "ssp" / archive),
          "--stop-time", STOP_TIME, "--output", str(csv), *options],
         check=True, capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1],
     )

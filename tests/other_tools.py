@@ -65,8 +65,8 @@ def libpython() -> str:
 def run_ours(archive: Path, stop_time: float, variables: list[str],
              cache_dir: Path | None = None, algorithm: str = "jacobi") -> Trajectories:
     """Our master on the archive's parameters and base step; Jacobi unless told otherwise."""
-    from orchestrator.master import Master
-    from orchestrator.ssp import read_system
+    from flexcosim.master.execution import Master
+    from flexcosim.system.ssp import read_system
 
     system = read_system(archive, cache_dir=cache_dir)
     result = Master(system, algorithm=algorithm, record=variables).run(stop_time=stop_time)

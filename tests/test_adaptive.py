@@ -1,4 +1,4 @@
-"""The adaptive macro step (orchestrator.adaptive) on the built archives, through FMI.
+"""The adaptive macro step (flexcosim.master.adaptive) on the built archives, through FMI.
 
 - rollbacks are exact: an adaptive run (rejections and, with step doubling, a rollback in
   every step) leaves every FMU's serialised state and every recorded value exactly as a
@@ -22,11 +22,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from orchestrator.adaptive import AdaptiveSettings
-from orchestrator.build import HUB_POWER_BOND
-from orchestrator.master import Master
-from orchestrator.ssp import read_system
+from flexcosim.build.fmus import HUB_POWER_BOND
+from flexcosim.master.adaptive import AdaptiveSettings
+from flexcosim.master.execution import Master
+from flexcosim.system.ssp import read_system
 
 ARCHIVE = "example1-cf-atsmc.ssp"
 REPO = Path(__file__).resolve().parents[1]
@@ -79,7 +78,7 @@ def test_an_adaptive_run_is_deterministic(archive: Path, tmp_path: Path) -> None
     outputs = []
     for attempt in range(2):
         csv = tmp_path / f"run{attempt}.csv"
-        subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(archive), "--adaptive",
+        subprocess.run([sys.executable, "-m", "flexcosim", "run", str(archive), "--adaptive",
                         "--stop-time", "0.2", "--rtol", "1e-4", "--output", str(csv)],
                        check=True, cwd=REPO, capture_output=True, text=True)
         outputs.append((csv.read_bytes(), csv.with_name(csv.stem + ".steps.csv").read_bytes()))
@@ -135,7 +134,7 @@ def test_without_rollback_steps_are_accepted_and_shrink(archive: Path) -> None:
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", *args], cwd=REPO,
+    return subprocess.run([sys.executable, "-m", "flexcosim", "run", *args], cwd=REPO,
                           capture_output=True, text=True)
 
 

@@ -2,7 +2,7 @@
 
 A batch of thousands of short runs spends most of its time in the executor's wait for the
 next finished run; a signal that raised there could leave a futures lock held and the
-process hanging (orchestrator.interruption). Real ``flexcosim`` subprocesses, real worker
+process hanging (flexcosim.runs.interruption). Real ``flexcosim`` subprocesses, real worker
 processes and FMUs, real signals, several times each; a batch that does not exit fails the
 test by its timeout instead of hanging it.
 """
@@ -18,8 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
-
-from orchestrator.interruption import Interrupted, check, interruptible
+from flexcosim.runs.interruption import Interrupted, check, interruptible
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -40,7 +39,7 @@ def _records(journal: Path) -> list[dict]:
 
 
 def _start(args: list[str]) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "orchestrator.cli", *args], cwd=REPO_ROOT,
+    return subprocess.Popen([sys.executable, "-m", "flexcosim", *args], cwd=REPO_ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
 

@@ -17,17 +17,16 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from orchestrator.cli import main
-from orchestrator.executor import LocalExecutor, available_cores
-from orchestrator.robustness_axes import (
+from flexcosim.cli.main import main
+from flexcosim.runs.batch import SetupError, hold_store, release_store
+from flexcosim.runs.executor import LocalExecutor, available_cores
+from flexcosim.studies.robustness_axes import (
     Bracket,
     check_resolution,
     parse_axis,
     parse_scale,
     resolved,
 )
-from orchestrator.runs import SetupError, hold_store, release_store
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -81,8 +80,8 @@ def test_a_map_refuses_what_it_cannot_map_in_one_line(built: Path, tmp_path: Pat
 def test_a_scale_inside_the_rules_is_accepted(built: Path) -> None:
     """The cross-rule check lets a valid scale through (factors > 0 keep tau_min < tau_max),
     and every axis of the paper's maps."""
-    from orchestrator.robustness import RobustnessConfig, _check, _describe_archive
-    from orchestrator.robustness_paper import paper_axes
+    from flexcosim.paper.robustness import paper_axes
+    from flexcosim.studies.robustness import RobustnessConfig, _check, _describe_archive
 
     archive = Path(_archive(built))
     axes = [parse_scale("torque=plant.tau_min,plant.tau_max:0.1:1"), *paper_axes()]
@@ -132,7 +131,7 @@ def test_a_device_or_fifo_as_the_archive_is_refused(tmp_path: Path, command: lis
     else:
         path = Path("/dev/zero")
     name, *options = command
-    done = subprocess.run([sys.executable, "-m", "orchestrator.cli", name, str(path), *options,
+    done = subprocess.run([sys.executable, "-m", "flexcosim", name, str(path), *options,
                            "--out" if name != "run" else "--output", str(tmp_path / "out.csv")],
                           cwd=REPO_ROOT, capture_output=True, text=True, timeout=60)
     assert done.returncode == 1
@@ -208,7 +207,7 @@ def test_an_output_folder_is_held_by_one_batch_at_a_time(tmp_path: Path) -> None
     folder = tmp_path / "out"
     folder.mkdir()
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys; from orchestrator.runs import hold_store; "
+        [sys.executable, "-c", "import sys; from flexcosim.runs.batch import hold_store; "
          f"hold_store({str(folder)!r}); print('held', flush=True); sys.stdin.read()"],
         cwd=REPO_ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
@@ -225,7 +224,7 @@ def test_a_second_study_into_a_busy_folder_is_refused_in_one_line(
     out = tmp_path / "study"
     out.mkdir()
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys; from orchestrator.runs import hold_store; "
+        [sys.executable, "-c", "import sys; from flexcosim.runs.batch import hold_store; "
          f"hold_store({str(out)!r}); print('held', flush=True); sys.stdin.read()"],
         cwd=REPO_ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:

@@ -8,7 +8,7 @@ The FMUs are used as they are: their defaults are the paper's Example 1 (plant: 
 0.1 cos t + 0.3 sin theta, saturation [-10.5, 10] N m, theta(0) = theta'(0) = 1; controller:
 Table 1 with lambda = 2, see neso_atsmc_laws), r = sin t, one communication step h = 1 ms.
 
-Initialisation, as every FMI master does it (orchestrator/master.py, libcosim): the connected
+Initialisation, as every FMI master does it (orchestrator/master/execution.py, libcosim): the connected
 inputs of the controller are set in initialisation mode from the plant's outputs at t0, so
 that the controller starts its observer at x1_hat(0) = y(0) = theta(0). (A host that skips it
 leaves y at its start value 0 while theta(0) = 1: measured, law 1 then commands |u| up to
@@ -468,7 +468,7 @@ def _simulate_ssp_and_ours(archive: Path, tmp_path: Path, stop: float = 5.0) -> 
 def _ours_jacobi(archive: Path, tmp_path: Path, stop: float) -> np.ndarray:
     """Our master's Jacobi run of ``archive`` at 1 ms (``flexcosim run``), rows t_k = k h."""
     csv_path = tmp_path / f"{archive.stem}-ours.csv"
-    subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(archive), "--stop-time",
+    subprocess.run([sys.executable, "-m", "flexcosim", "run", str(archive), "--stop-time",
                     str(stop), "--step", str(STEP), "--algorithm", "jacobi", "--output",
                     str(csv_path)], check=True, capture_output=True, cwd=Path(__file__).parents[1])
     return np.genfromtxt(csv_path, delimiter=",", names=True, deletechars="")
@@ -477,8 +477,8 @@ def _ours_jacobi(archive: Path, tmp_path: Path, stop: float) -> np.ndarray:
 def _zero_start_variant(built: Path, name: str, tmp_path: Path) -> Path:
     """The archive with the plant at rest at 0 and the observer's initial estimates 0: the
     zeros simulate_ssp feeds every input at its first step are then the true values."""
-    from orchestrator.build import with_start_values
-    from orchestrator.ssp import read_system, write_ssp
+    from flexcosim.build.fmus import with_start_values
+    from flexcosim.system.ssp import read_system, write_ssp
 
     system = read_system(built / "ssp" / name)
     system.components["plant"].parameters.update(theta0=0.0, dtheta0=0.0)
@@ -535,9 +535,8 @@ def test_simulate_ssp_runs_the_robust_archives_as_shipped(built: Path, name: str
 def test_archive_fmu_copies_start_from_the_archive_values(built: Path, tmp_path: Path) -> None:
     """In every archive, each FMU copy's modelDescription.xml declares the archive's bound
     values as start values (read back exactly as the glue reads them)."""
+    from flexcosim.system.ssp import read_system
     from fmpy import read_model_description
-
-    from orchestrator.ssp import read_system
 
     for archive in sorted((built / "ssp").glob("*.ssp")):
         system = read_system(archive)

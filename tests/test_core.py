@@ -1,4 +1,4 @@
-"""The compiled stepping core (orchestrator/core.c) against the Python loop, on the real FMUs.
+"""The compiled stepping core (orchestrator/master/compiled_core.c) against the Python loop, on the real FMUs.
 
 Both loops must give bit-identical results: every golden case is run with each core and its
 CSV hash compared with tests/golden.json (test_golden runs the default, which is the
@@ -16,11 +16,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from flexcosim.master import compiled_core as core
+from flexcosim.master.execution import Master
+from flexcosim.system.model import System, SystemDefinitionError
 from golden_cases import CASES, GOLDEN_FILE, run_case
-
-from orchestrator import core
-from orchestrator.master import Master
-from orchestrator.system import System, SystemDefinitionError
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 GOLDEN = json.loads(GOLDEN_FILE.read_text())
@@ -92,7 +91,7 @@ def test_without_a_compiler_the_python_loop_runs(built: Path, tmp_path: Path) ->
     """CC names no compiler and the cache is empty: auto falls back, compiled says why."""
     env = dict(os.environ, CC=str(tmp_path / "no-cc"), XDG_CACHE_HOME=str(tmp_path / "cache"))
     archive = str(built / "ssp" / "example1-cf-atsmc.ssp")
-    base = [sys.executable, "-m", "orchestrator.cli", "run", archive, "--stop-time", "0.1"]
+    base = [sys.executable, "-m", "flexcosim", "run", archive, "--stop-time", "0.1"]
     auto = subprocess.run([*base, "--output", str(tmp_path / "a.csv")], cwd=REPO_ROOT, env=env,
                           capture_output=True, text=True, timeout=120)
     assert auto.returncode == 0, auto.stderr

@@ -1,4 +1,4 @@
-"""The Gauss-Seidel exchange plan (orchestrator.coupling.plan_exchange): pure, no FMI.
+"""The Gauss-Seidel exchange plan (flexcosim.master.coupling.plan_exchange): pure, no FMI.
 
 A plan is a sequence of reads ("get" some outputs of a component) and writes ("set" all its
 connected inputs from the values last read of their sources). What makes a plan right is
@@ -19,8 +19,7 @@ import itertools
 import random
 
 import pytest
-
-from orchestrator.coupling import Action, AlgebraicLoopError, plan_exchange
+from flexcosim.master.coupling import Action, AlgebraicLoopError, plan_exchange
 
 # Example 1: reference -> controller <-> plant, with the dependencies the FMUs declare in
 # ModelStructure (controller: u on y, r, dr, ddr; plant: theta on nothing, tau_applied on tau).

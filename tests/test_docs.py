@@ -6,16 +6,16 @@ from __future__ import annotations
 import inspect
 from pathlib import Path
 
-from orchestrator import cli_reference
-from orchestrator.cli import make_parser
-from orchestrator.coupling import DEFAULT_ALGORITHM
-from orchestrator.master import Master
+from flexcosim.cli import reference as cli_reference
+from flexcosim.cli.main import make_parser
+from flexcosim.master.coupling import DEFAULT_ALGORITHM
+from flexcosim.master.execution import Master
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
 def test_the_option_tables_of_docs_commands_are_current() -> None:
-    """Renew with: python -m orchestrator.cli_reference --write docs/commands.md"""
+    """Renew with: python -m flexcosim.cli.reference --write docs/commands.md"""
     page = (DOCS / "commands.md").read_text()
     block = cli_reference.render(make_parser())
     assert cli_reference.replace_block(page, block) == page

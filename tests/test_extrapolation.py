@@ -1,4 +1,4 @@
-"""The master's input extrapolation (orchestrator.extrapolation): the pure weights, and the
+"""The master's input extrapolation (flexcosim.master.extrapolation): the pure weights, and the
 orders it gives on real FMUs whose co-simulation is a known method (tests/analytic_fmus.py:
 the split oscillator is explicit Euler under a zero-order hold, Adams-Bashforth with
 extrapolation)."""
@@ -11,10 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from analytic_fmus import oscillator_ssp
-
-from orchestrator.checks import load_system
-from orchestrator.extrapolation import check_order, mean_weights
-from orchestrator.master import ExtrapolationUnsupportedError, Master
+from flexcosim.master.execution import ExtrapolationUnsupportedError, Master
+from flexcosim.master.extrapolation import check_order, mean_weights
+from flexcosim.runs.checks import load_system
 
 
 @pytest.mark.parametrize(("order", "expected"), [
@@ -90,7 +89,7 @@ def test_order_0_is_the_hold_and_the_compiled_core_and_multi_rate_are_refused(
 
 def test_the_run_command_extrapolates_and_refuses_in_one_line(
         oscillator: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from orchestrator.cli import main
+    from flexcosim.cli.main import main
 
     out = tmp_path / "run.csv"
     assert main(["run", str(oscillator), "--step", "0.01", "--extrapolation", "1",
@@ -105,7 +104,7 @@ def test_the_run_command_extrapolates_and_refuses_in_one_line(
 def test_a_study_runs_each_extrapolation_order_as_a_series(oscillator: Path) -> None:
     """Two series (Jacobi with K = 0 and 1) against a K = 1 reference at 0.1 ms; their
     orders over 2.5-10 ms are those of explicit Euler and AB2 (tolerance 0.1, as above)."""
-    from orchestrator.study import StudyConfig, run_study
+    from flexcosim.studies.step_size import StudyConfig, run_study
 
     result = run_study(StudyConfig(oscillator, [2.5e-3, 5e-3, 1e-2], ["jacobi"],
                                    extrapolation=[1, 0], stop_time=1.0, reference_step=1e-4),
@@ -125,7 +124,7 @@ def test_sweep_and_robustness_run_with_the_extrapolation_given(
     """The order reaches the runs: it is in every stored spec (and so in the run keys)."""
     import json
 
-    from orchestrator.cli import main
+    from flexcosim.cli.main import main
 
     kind, *options = command
     assert main([kind, str(oscillator), *options, "--extrapolation", "1", "--step", "0.01",

@@ -2,7 +2,7 @@
 
 FMI 2.0 (2.1.5) makes a logger's message a printf format with variadic arguments: the native
 FMUs pass "%s" and the line, the pythonfmu ones the line itself with a '%' written "%%". Our
-master formats them through FMPy's logger proxy (orchestrator/slave.py), so the error line,
+master formats them through FMPy's logger proxy (orchestrator/master/fmu_instance.py), so the error line,
 the --log file and the records of a map carry the message, never "%s"
 (docs/hosting.md#misuse-and-errors).
 """
@@ -36,7 +36,7 @@ def _failed_run(built: Path, build: str, folder: Path) -> tuple[str, str]:
     """(the error line, the --log file) of a run the plant refuses at initialisation."""
     folder.mkdir()
     done = subprocess.run(
-        [sys.executable, "-m", "orchestrator.cli", "run",
+        [sys.executable, "-m", "flexcosim", "run",
          str(_archive(built, build, "example1-atsmc.ssp")), "--stop-time", "0.5",
          "--set", "plant.tau_min=11", "--output", str(folder / "out.csv"),
          "--log", str(folder / "log.txt")],
@@ -61,8 +61,8 @@ def test_both_builds_report_the_fmu_message_in_the_error_line_and_the_log(
 _PERCENT_SCRIPT = textwrap.dedent("""
     import sys
     from pathlib import Path
-    from orchestrator.slave import CosimError, FmuCache, FmuInstance
-    from orchestrator.system import Component
+    from flexcosim.master.fmu_instance import CosimError, FmuCache, FmuInstance
+    from flexcosim.system.model import Component
 
     instance = FmuInstance(Component(sys.argv[2], Path(sys.argv[1])), FmuCache())
     instance.instantiate(0.0, None)

@@ -1,4 +1,4 @@
-"""The master algorithms (orchestrator.master) on the real FMUs, through FMI, no mocks.
+"""The master algorithms (flexcosim.master.execution) on the real FMUs, through FMI, no mocks.
 
 Example 1's closed loop throughout: reference -> controller <-> plant with the connections
 r, dr, ddr -> controller; plant.theta -> controller.y; plant.tau_applied ->
@@ -9,7 +9,7 @@ promised.
 
 What each test checks, and where its number comes from:
 
-- libcosim (OSP's C++ master) runs our .ssp (orchestrator.ssp.write_ssp) with its fixed-step
+- libcosim (OSP's C++ master) runs our .ssp (flexcosim.system.ssp.write_ssp) with its fixed-step
   algorithm; our Jacobi gives the same rows to 1e-9 of each signal's largest value
   (measured over 5 s, law 2: 2e-15 on theta, 5e-13 on u, 7e-13 on Omega_hat; law 1 at
   0.5 ms, whose switching amplifies more: 2e-13 on theta, 2.8e-10 on u). libcosim's time is
@@ -45,11 +45,10 @@ import neso_atsmc_laws as laws
 import numpy as np
 import pytest
 import reference_trajectories as traj
-
-from orchestrator import ssp
-from orchestrator.master import Master
-from orchestrator.recorder import read_csv
-from orchestrator.system import System, SystemDefinitionError
+from flexcosim.master.execution import Master
+from flexcosim.master.recorder import read_csv
+from flexcosim.system import ssp
+from flexcosim.system.model import System, SystemDefinitionError
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE1_CONNECTIONS = (
@@ -350,7 +349,7 @@ def test_multirate_controller_equals_a_substepping_plant(fmus: dict[str, Path],
 
 def flexcosim_run(args: list[str], cache: Path) -> subprocess.CompletedProcess:
     env = dict(os.environ, FLEXCOSIM_CACHE_DIR=str(cache))
-    return subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", *args], cwd=REPO_ROOT,
+    return subprocess.run([sys.executable, "-m", "flexcosim", "run", *args], cwd=REPO_ROOT,
                           env=env, capture_output=True, text=True, timeout=300)
 
 
@@ -509,8 +508,8 @@ def test_failure_mid_way_through_the_cli_keeps_the_csv(cli_inputs: dict[str, Pat
 
 FAILED_RUNS_THEN_GC = f"CONNECTIONS = {EXAMPLE1_CONNECTIONS!r}\n" + """
 import gc, sys
-from orchestrator.master import Master
-from orchestrator.system import System
+from flexcosim.master.execution import Master
+from flexcosim.system.model import System
 fmus = dict(arg.split("=", 1) for arg in sys.argv[1:])
 system = System("failing")
 system.add_component("reference", fmus["reference"], {"shape": 2, "t_start": 1.0})
@@ -535,7 +534,7 @@ def test_failed_instances_are_freed_without_harm(fmus: dict[str, Path]) -> None:
     shipped released an instance's Python objects when a call failed (fmi2Fatal) and again in
     fmi2FreeInstance: this script then crashed in gc.collect() 7 times out of 8 (measured,
     SIGSEGV) unless the master called nothing after the failure. The build's patch
-    (orchestrator.pythonfmu_patch) makes the failure an fmi2Error with the objects intact, and
+    (flexcosim.build.pythonfmu_patch) makes the failure an fmi2Error with the objects intact, and
     the master frees the failed instance (fmi2FreeInstance only). In a subprocess, so that a
     regression cannot take the test session down."""
     completed = subprocess.run(
@@ -557,8 +556,8 @@ def _recorded_teardown(instance) -> list[str]:
 def test_after_fmi2error_the_instance_is_only_freed(fmus: dict[str, Path]) -> None:
     """FMI 2.0 (2.1.3): after fmi2Error only fmi2FreeInstance (or fmi2Reset) may follow; the
     master once called fmi2Terminate first. A healthy instance is terminated, then freed."""
-    from orchestrator.slave import CosimError, FmuCache, FmuInstance
-    from orchestrator.system import Component
+    from flexcosim.master.fmu_instance import CosimError, FmuCache, FmuInstance
+    from flexcosim.system.model import Component
 
     cache = FmuCache()
     healthy = FmuInstance(Component("ok", fmus["plant"]), cache)

@@ -18,11 +18,10 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import other_tools as tools
 import pytest
+from flexcosim.build.native_me import MODEL_EXCHANGE_MODELS, added_locals
 from fmpy import extract, read_model_description
 from fmpy.validation import validate_fmu
 from fmu_driver import DrivenFmu, run_failing_in_subprocess
-
-from orchestrator.native_me import MODEL_EXCHANGE_MODELS, added_locals
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator")
@@ -40,7 +39,7 @@ def native(built: Path) -> Path:
 
 
 def _run_master(archive: Path, csv: Path, *options: str) -> bytes:
-    subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(archive), "--output",
+    subprocess.run([sys.executable, "-m", "flexcosim", "run", str(archive), "--output",
                     str(csv), *options], check=True, capture_output=True, text=True, cwd=REPO_ROOT)
     return csv.read_bytes()
 
@@ -175,7 +174,7 @@ def test_binary_holds_no_python_symbol(native: Path, tmp_path: Path, model: str)
 def test_shipped_sources_compile_alone(native: Path, tmp_path: Path, model: str) -> None:
     """sources/ and the FMI headers are all a user needs to build the binary elsewhere; the
     sources compile without a warning."""
-    from orchestrator.native_build import c_compiler, fmi_headers
+    from flexcosim.build.native import c_compiler, fmi_headers
 
     fmu = native / f"{model}.fmu"
     folder = Path(extract(str(fmu), str(tmp_path / "unzipped")))
@@ -503,7 +502,7 @@ int main(int argc, char **argv) {
 
 def test_a_c_host_runs_the_native_plant_like_fmpy_runs_the_pythonfmu_one(
         built: Path, native: Path, tmp_path: Path) -> None:
-    from orchestrator.native_build import c_compiler, fmi_headers
+    from flexcosim.build.native import c_compiler, fmi_headers
 
     source = tmp_path / "host.c"
     source.write_text(C_HOST)
@@ -571,7 +570,7 @@ def test_ecos_runs_the_native_archive_without_ld_preload(built: Path, native: Pa
 
 def test_without_a_c_compiler_the_build_says_so_in_one_line(tmp_path: Path, capsys,
                                                             monkeypatch: pytest.MonkeyPatch) -> None:
-    from orchestrator.native_build import build_native
+    from flexcosim.build.native import build_native
 
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     assert build_native(tmp_path) == []
@@ -601,7 +600,7 @@ def test_study_and_sweep_with_native_give_the_pythonfmu_results(built: Path, nat
                                                                 tmp_path: Path, command: list[str]) -> None:
     archive = built / "ssp" / "example1-atsmc.ssp"
     for option, out in (([], tmp_path / "python"), (["--native"], tmp_path / "native")):
-        subprocess.run([sys.executable, "-m", "orchestrator.cli", command[0], str(archive), *command[1:],
+        subprocess.run([sys.executable, "-m", "flexcosim", command[0], str(archive), *command[1:],
                         "--stop-time", "2", "--workers", "1", "--no-plots", "--out", str(out), *option],
                        check=True, capture_output=True, text=True, cwd=REPO_ROOT)
     python, compiled = (_results_without_timing(tmp_path / kind) for kind in ("python", "native"))
@@ -613,7 +612,7 @@ def test_robustness_map_with_native_gives_the_pythonfmu_map(built: Path, native:
                                                             tmp_path: Path) -> None:
     archive = built / "ssp" / "example1-atsmc.ssp"
     for option, out in (([], tmp_path / "python"), (["--native"], tmp_path / "native")):
-        subprocess.run([sys.executable, "-m", "orchestrator.cli", "robustness", str(archive),
+        subprocess.run([sys.executable, "-m", "flexcosim", "robustness", str(archive),
                         "--axis", "plant.m_tip=0:0.05:2", "--resolution", "0.5", "--stop-time", "2",
                         "--workers", "1", "--no-plots", "--out", str(out), *option],
                        check=True, capture_output=True, text=True, cwd=REPO_ROOT)
@@ -627,7 +626,7 @@ def test_robustness_map_with_native_gives_the_pythonfmu_map(built: Path, native:
 def test_native_without_a_twin_is_one_line_naming_the_missing_archive(built: Path, tmp_path: Path) -> None:
     lonely = tmp_path / "example1-atsmc.ssp"
     shutil.copy(built / "ssp" / "example1-atsmc.ssp", lonely)
-    done = subprocess.run([sys.executable, "-m", "orchestrator.cli", "study", str(lonely), "--steps", "1e-3",
+    done = subprocess.run([sys.executable, "-m", "flexcosim", "study", str(lonely), "--steps", "1e-3",
                            "--native", "--out", str(tmp_path / "out")],
                           capture_output=True, text=True, cwd=REPO_ROOT)
     assert done.returncode == 1
@@ -637,7 +636,7 @@ def test_native_without_a_twin_is_one_line_naming_the_missing_archive(built: Pat
 
 
 def test_paper_example_with_native_gives_the_pythonfmu_data(built: Path, native: Path) -> None:
-    from orchestrator.paper import run_example
+    from flexcosim.paper.examples import run_example
 
     python, compiled = (run_example(1, built, laws=(1, 4), stop_time=2.0, native=flag)
                         for flag in (False, True))

@@ -20,9 +20,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from orchestrator.master import Master
-from orchestrator.ssp import read_system
+from flexcosim.master.execution import Master
+from flexcosim.system.ssp import read_system
 
 OMSIMULATOR = os.environ.get("FLEXCOSIM_OMSIMULATOR", "")
 pytestmark = pytest.mark.skipif(

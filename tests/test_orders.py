@@ -1,4 +1,4 @@
-"""Verification-grade orders (orchestrator.orders, pure): local orders, the asymptotic range,
+"""Verification-grade orders (flexcosim.analysis.orders, pure): local orders, the asymptotic range,
 the fitted order and its GCI, the reference-free order and Richardson's estimate, on error
 series built from known laws; then a study of real FMUs with a known order
 (tests/analytic_fmus.py) that says where it is asymptotic and agrees with Richardson."""
@@ -11,8 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from analytic_fmus import oscillator_ssp
-
-from orchestrator.orders import (
+from flexcosim.analysis.orders import (
     SAFETY_FACTOR_UNVERIFIED,
     SAFETY_FACTOR_VERIFIED,
     analyse,
@@ -91,7 +90,7 @@ def test_a_study_of_a_known_order_is_verified_and_says_where_it_is_not(
     Richardson's errors agree with the reference run's where it is asymptotic. Over two steps
     only there is no range, and the summary says so. Tolerances: the measured drift of the
     local orders at these steps (K = 0: 1.05 to 1.15)."""
-    from orchestrator.study import StudyConfig, run_study, summary_lines, write_results
+    from flexcosim.studies.step_size import StudyConfig, run_study, summary_lines, write_results
 
     steps = [5e-3, 1e-2, 2e-2, 4e-2, 8e-2]
     config = StudyConfig(oscillator, steps, ["jacobi"], extrapolation=[0, 1], stop_time=1.0,

@@ -48,9 +48,8 @@ from pathlib import Path
 import numpy as np
 import other_tools as tools
 import pytest
+from flexcosim.build.fmus import LAW_SUFFIXES, archive_variants, ssp_name
 from lxml import etree
-
-from orchestrator.build import LAW_SUFFIXES, archive_variants, ssp_name
 
 THETA_TOL = 1e-11  # rad
 U_TOL = 1e-9       # N.m
@@ -115,7 +114,7 @@ def ours(built: Path, cache_dir: Path):
 def measured_torque_archives(built: Path, cache_dir: Path,
                              tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """Each archive of ARCHIVES with controller.use_measured_torque = 1, nothing else changed."""
-    from orchestrator.ssp import read_system, write_ssp
+    from flexcosim.system.ssp import read_system, write_ssp
 
     folder = tmp_path_factory.mktemp("measured-torque")
     archives = {}

@@ -14,8 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from orchestrator.paper import check_claims, run_example
+from flexcosim.paper.examples import check_claims, run_example
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +64,7 @@ def test_claims_as_reported_in_the_readme(examples: dict, example: int) -> None:
 def test_paper_command_writes_figures_and_tables(built: Path, tmp_path: Path) -> None:
     out = tmp_path / "example1"
     result = subprocess.run(
-        [sys.executable, "-m", "orchestrator.cli", "paper", "--example", "1", "--build", str(built),
+        [sys.executable, "-m", "flexcosim", "paper", "--example", "1", "--build", str(built),
          "--out", str(out), "--stop-time", "2"], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     names = {p.name for p in out.iterdir()}
@@ -80,7 +79,7 @@ def test_paper_command_writes_figures_and_tables(built: Path, tmp_path: Path) ->
 
 
 def test_paper_command_rejects_an_unknown_example(built: Path) -> None:
-    result = subprocess.run([sys.executable, "-m", "orchestrator.cli", "paper", "--example", "3",
+    result = subprocess.run([sys.executable, "-m", "flexcosim", "paper", "--example", "3",
                              "--build", str(built)], capture_output=True, text=True)
     assert result.returncode != 0
     assert len(result.stderr.strip().splitlines()) == 1
@@ -92,8 +91,8 @@ def test_robustness_rows_join_the_claims_table_with_the_measured_boundaries(buil
     to 25 % of each axis, under both schemes, no combined mode), metrics.md's claims table gains Theorem 1's
     three rows per scheme as robustness.md states them, and metrics.csv/metrics.md a column per
     axis and scheme: each law's bounded bands, as in that scheme's boundaries table."""
-    from orchestrator.paper import write_metrics
-    from orchestrator.robustness_paper import paper_axes, robustness_section
+    from flexcosim.paper.examples import write_metrics
+    from flexcosim.paper.robustness import paper_axes, robustness_section
 
     if not (built / "ssp" / "native").is_dir():
         pytest.skip("no native FMUs: the build found no C compiler")

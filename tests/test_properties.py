@@ -18,10 +18,9 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from flexcosim.system.ssp import fmu_variables, read_system
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from orchestrator.ssp import fmu_variables, read_system
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = int(os.environ.get("FLEXCOSIM_PROPERTY_EXAMPLES", "0")) or None
@@ -68,7 +67,7 @@ def _run_cli(args: list[str]) -> tuple[subprocess.CompletedProcess, bool]:
     (the CSV of ``run``, results.json of a study or sweep)."""
     folder = Path(tempfile.mkdtemp(prefix="flexcosim-property-"))
     try:
-        done = subprocess.run([sys.executable, "-m", "orchestrator.cli", *args,
+        done = subprocess.run([sys.executable, "-m", "flexcosim", *args,
                                *(["--output", str(folder / "run.csv")] if args[0] == "run"
                                  else ["--out", str(folder / "out"), "--no-plots",
                                        "--workers", "1"])],
@@ -166,7 +165,7 @@ def _parameter_settings(archive: Path, data: st.DataObject) -> list[str]:
 def test_fmu_parameters_through_run_give_a_result_or_one_line(archive: Path,
                                                              data: st.DataObject) -> None:
     if not (REPO_ROOT / "orchestrator" / "run_command.py").is_file():
-        pytest.skip("run's upfront checks of --set values (orchestrator/run_command.py) are not "
+        pytest.skip("run's upfront checks of --set values (orchestrator/cli/main/run_command.py) are not "
                     "in this tree")
     done, wrote = _run_cli(["run", str(archive), "--stop-time", "0.05",
                             *_parameter_settings(archive, data)])

@@ -1,4 +1,4 @@
-"""The Python API (orchestrator.api, installed as ``flexcosim``): the examples of
+"""The Python API (flexcosim.api, installed as ``flexcosim``): the examples of
 docs/python-api.md run as they are written, and the API refuses what the command line
 refuses, with the same one-line message."""
 
@@ -37,7 +37,7 @@ def test_the_examples_of_docs_python_api_run(built: Path, tmp_path: Path,
 
 
 def _cli_run(archive: Path, *options: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(archive),
+    return subprocess.run([sys.executable, "-m", "flexcosim", "run", str(archive),
                            "--output", "/dev/null.csv", *options], capture_output=True, text=True)
 
 
@@ -54,7 +54,7 @@ def test_a_failed_run_returns_its_rows_and_the_command_lines_message(built: Path
                                                                       tmp_path: Path) -> None:
     """tau_min = 11 > tau_max passes --set's range check and fails in the FMU."""
     archive = built / "ssp" / "native" / "example1-cf-atsmc.ssp"
-    cli = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(archive),
+    cli = subprocess.run([sys.executable, "-m", "flexcosim", "run", str(archive),
                           "--stop-time", "0.5", "--set", "plant.tau_min=11",
                           "--output", str(tmp_path / "cli.csv")], capture_output=True, text=True)
     result = flexcosim.run(archive, stop_time=0.5, set={"plant.tau_min": 11})
@@ -74,7 +74,7 @@ def test_unknown_keywords_and_wrong_values_are_refused(built: Path) -> None:
 def test_output_keeps_the_rows_in_the_format_of_its_extension(built: Path, tmp_path: Path) -> None:
     archive = built / "ssp" / "native" / "example1-cf-atsmc.ssp"
     result = flexcosim.run(archive, stop_time=0.2, output=tmp_path / "run.csv")
-    from orchestrator.results import read_result
+    from flexcosim.master.result_files import read_result
 
     kept = read_result(tmp_path / "run.csv")
     assert result.output == tmp_path / "run.csv"
@@ -83,7 +83,7 @@ def test_output_keeps_the_rows_in_the_format_of_its_extension(built: Path, tmp_p
 
 
 def test_version() -> None:
-    import orchestrator
+    import flexcosim
 
-    assert flexcosim.__version__ == orchestrator.__version__
+    assert flexcosim.__version__ == flexcosim.__version__
     assert re.fullmatch(r"\d+\.\d+\.\d+", flexcosim.__version__)

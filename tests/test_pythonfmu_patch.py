@@ -1,4 +1,4 @@
-"""What the build changes in pythonfmu's FMUs (orchestrator.pythonfmu_patch), checked on the
+"""What the build changes in pythonfmu's FMUs (flexcosim.build.pythonfmu_patch), checked on the
 built FMUs: the shipped binary is pythonfmu's with exactly the verified patches, which
 disassemble as intended; failing calls return fmi2Error, never crash the host and leave the
 instance usable; two builds of one FMU in one process each run their own code; sys.path is
@@ -22,8 +22,7 @@ from importlib.metadata import distribution
 from pathlib import Path
 
 import pytest
-
-from orchestrator.pythonfmu_patch import (
+from flexcosim.build.pythonfmu_patch import (
     LINUX64_FILE_PATCHES,
     LINUX64_PATCHES,
     RESOURCES_CHECK,
@@ -139,7 +138,7 @@ def test_log_filter_disassembles_as_intended(built: Path, tmp_path: Path) -> Non
 
 
 def test_resources_check_is_its_assembly_source_and_is_reached(built: Path, tmp_path: Path) -> None:
-    """RESOURCES_CHECK is orchestrator/pythonfmu_resources_check.S assembled (when binutils'
+    """RESOURCES_CHECK is orchestrator/build/pythonfmu_resources_check.S assembled (when binutils'
     assembler is here), in the padding of the executable segment, which now covers it, and
     fmi2Instantiate jumps to it first."""
     for tool in ("as", "objcopy", "objdump", "readelf"):
@@ -394,7 +393,7 @@ def test_two_builds_in_one_process_each_run_their_own_code(built: Path, tmp_path
     build = subprocess.run(
         [sys.executable, "-c", textwrap.dedent(f"""
             from pathlib import Path
-            import orchestrator.build as build
+            import flexcosim.build.fmus as build
             build.FMU_SOURCES = Path({str(sources)!r})
             spec = next(s for s in build.FMU_SPECS if s.model_name == "ReferenceGenerator")
             build.build_fmu(spec, Path({str(tmp_path / 'shifted')!r}))

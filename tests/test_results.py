@@ -1,4 +1,4 @@
-"""Result files (orchestrator.results) and what ``flexcosim run`` checks and keeps around them.
+"""Result files (flexcosim.master.result_files) and what ``flexcosim run`` checks and keeps around them.
 
 The compiled CSV text is held to Python's ``repr`` (the reference: the shortest round-trip
 text) on random bit patterns and the edge cases of the format; MAT files are read with
@@ -20,9 +20,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from orchestrator import core
-from orchestrator.results import open_writer, python_csv_rows, read_result
+from flexcosim.master import compiled_core as core
+from flexcosim.master.result_files import open_writer, python_csv_rows, read_result
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 needs_compiler = pytest.mark.skipif(not core.available(), reason=core.unavailable_reason())
@@ -118,7 +117,7 @@ def flexcosim(*args: str, cache: Path, limit: int | None = None) -> subprocess.C
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
-    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *args], cwd=REPO_ROOT,
+    return subprocess.run([sys.executable, "-m", "flexcosim", *args], cwd=REPO_ROOT,
                           env=dict(os.environ, FLEXCOSIM_CACHE_DIR=str(cache)),
                           capture_output=True, text=True, timeout=300,
                           preexec_fn=limited if limit else None)
@@ -193,7 +192,7 @@ def test_a_damaged_cached_extraction_is_extracted_anew(native_archive: Path,
                                                       tmp_path: Path) -> None:
     """A file removed from the cached folder, an edited .ssv: found by the manifest, and the
     archive's own content is used (theta0 stays the archive's)."""
-    from orchestrator.ssp import read_system
+    from flexcosim.system.ssp import read_system
 
     cache = tmp_path / "ssp"
     system = read_system(native_archive, cache_dir=cache)
@@ -214,9 +213,9 @@ def test_each_fmu_is_extracted_once_per_process_and_runs_alike(native_archive: P
                                                               ) -> None:
     """Two runs in one process share the cached extraction (one folder per FMU, under the
     cache folder) and give the same rows to the bit; a removed cached file is extracted anew."""
-    from orchestrator import slave
-    from orchestrator.master import Master
-    from orchestrator.ssp import read_system
+    from flexcosim.master import fmu_instance as slave
+    from flexcosim.master.execution import Master
+    from flexcosim.system.ssp import read_system
 
     monkeypatch.setenv("FLEXCOSIM_CACHE_DIR", str(tmp_path))
     system = read_system(native_archive)

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from orchestrator.robustness import (
+from flexcosim.runs.batch import SetupError as StudyError
+from flexcosim.studies.robustness import (
     Axis,
     Bracket,
     RobustnessConfig,
@@ -33,7 +33,6 @@ from orchestrator.robustness import (
     verdict_changes,
     write_results,
 )
-from orchestrator.runs import SetupError as StudyError
 
 HERE = Path(__file__).resolve().parent
 
@@ -157,11 +156,10 @@ def test_a_drifting_gain_and_divergence() -> None:
 @pytest.fixture(scope="module")
 def loop_ssp(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """tests/loop_fmu.py built with pythonfmu (patched as the build patches ours) in an .ssp."""
+    from flexcosim.build.pythonfmu_patch import patch_fmu_entries
+    from flexcosim.system.model import System
+    from flexcosim.system.ssp import write_ssp
     from pythonfmu.builder import FmuBuilder
-
-    from orchestrator.pythonfmu_patch import patch_fmu_entries
-    from orchestrator.ssp import write_ssp
-    from orchestrator.system import System
 
     folder = tmp_path_factory.mktemp("loop")
     built = Path(FmuBuilder.build_FMU(HERE / "loop_fmu.py", dest=folder / "raw"))
@@ -262,8 +260,8 @@ TRACKING = 5e-3
 def _measured(ssp: Path, parameters: dict, step: float, algorithm: str,
               window_start: float = 15.0) -> tuple[str, float]:
     """(verdict over [window_start, 20] s, RMS e there) of one 20 s run."""
-    from orchestrator.robustness import measure_point
-    from orchestrator.runs import RunSpec, content_digest
+    from flexcosim.runs.batch import RunSpec, content_digest
+    from flexcosim.studies.robustness import measure_point
 
     spec = RunSpec(str(ssp), content_digest(ssp), algorithm, step, 20.0, window_start, 1.0,
                    parameters=tuple(sorted(parameters.items())))
@@ -339,8 +337,8 @@ def _boundary(archive: str, axis: str, upper_diverged: float | None) -> dict:
 
 
 def test_the_claims_rows_state_the_measured_boundaries(tmp_path: Path) -> None:
-    from orchestrator.robustness import RobustnessResult
-    from orchestrator.robustness_paper import boundaries_table, robustness_claims, write_summary
+    from flexcosim.paper.robustness import boundaries_table, robustness_claims, write_summary
+    from flexcosim.studies.robustness import RobustnessResult
 
     axes = ["plant.m_tip", "actuator", "disturbance"]
     rows = [_boundary(f"example1-{law}", axis, 1.6 if (law, axis) == ("atsmc", "plant.m_tip") else None)

@@ -15,9 +15,8 @@ import time
 from pathlib import Path
 
 import pytest
-
-from orchestrator.core import available, unavailable_reason
-from orchestrator.recorder import read_csv
+from flexcosim.master.compiled_core import available, unavailable_reason
+from flexcosim.master.recorder import read_csv
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 ARCHIVE = "example1-cf-atsmc.ssp"
@@ -29,7 +28,7 @@ def archive(built: Path) -> Path:
 
 
 def command(archive: Path, *options: str) -> list[str]:
-    return [sys.executable, "-m", "orchestrator.cli", "run", str(archive), *options]
+    return [sys.executable, "-m", "flexcosim", "run", str(archive), *options]
 
 
 def run(archive: Path, *options: str, timeout: float = 300) -> subprocess.CompletedProcess:

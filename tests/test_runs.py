@@ -1,4 +1,4 @@
-"""Studies and sweeps under interruption, absurd options and damaged files (orchestrator.runs).
+"""Studies and sweeps under interruption, absurd options and damaged files (flexcosim.runs.batch).
 
 Real signals on real ``flexcosim`` subprocesses with real worker processes; real FMUs. Each
 finding is one test: an interrupted study keeps its finished runs and resumes, workers never
@@ -20,12 +20,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from orchestrator.checks import Limits
-from orchestrator.cli import main
-from orchestrator.files import atomic_file
-from orchestrator.runs import RunSpec, SetupError
-from orchestrator.sweep import SweepConfig, parse_variation, plan_sweep
+from flexcosim.cli.main import main
+from flexcosim.files import atomic_file
+from flexcosim.runs.batch import RunSpec, SetupError
+from flexcosim.runs.checks import Limits
+from flexcosim.studies.sweep import SweepConfig, parse_variation, plan_sweep
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -40,7 +39,7 @@ def _archive(built: Path) -> Path:
 
 
 def _cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *args], cwd=REPO_ROOT,
+    return subprocess.run([sys.executable, "-m", "flexcosim", *args], cwd=REPO_ROOT,
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -80,7 +79,7 @@ def _alive(pid: int) -> bool:
 
 def _start_study(built: Path, out: Path, workers: int) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "orchestrator.cli", "study", str(_archive(built)), *SMALL_STUDY,
+        [sys.executable, "-m", "flexcosim", "study", str(_archive(built)), *SMALL_STUDY,
          "--workers", str(workers), "--out", str(out)],
         cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True)
@@ -322,8 +321,8 @@ def test_atomic_file_keeps_the_old_content_on_failure(tmp_path: Path) -> None:
 
 def _renamed(built: Path, folder: Path) -> Path:
     """Example 1 (law 2) with its components named robot, ctrl and ref: an .ssp archive."""
-    from orchestrator.ssp import read_system, write_ssp
-    from orchestrator.system import System
+    from flexcosim.system.model import System
+    from flexcosim.system.ssp import read_system, write_ssp
 
     source = read_system(_archive(built))
     names = {"plant": "robot", "controller": "ctrl", "reference": "ref"}
@@ -342,9 +341,9 @@ def _renamed(built: Path, folder: Path) -> Path:
 def test_roles_are_found_in_the_archive_and_the_runs_use_them(built: Path, tmp_path: Path) -> None:
     """Renamed components: the roles come from the FMUs' signals, and a sweep measures the
     same run as on the original names (the same RMS error to the last digit)."""
-    from orchestrator.runs import Roles
-    from orchestrator.ssp import read_system
-    from orchestrator.sweep import run_sweep
+    from flexcosim.runs.batch import Roles
+    from flexcosim.studies.sweep import run_sweep
+    from flexcosim.system.ssp import read_system
 
     archive = _renamed(built, tmp_path)
     assert Roles.for_system(read_system(archive)) == Roles("robot", "ctrl", "ref")
@@ -378,7 +377,7 @@ def test_default_roles_keep_the_keys_of_stores_written_before_roles() -> None:
 def test_run_measures_of_a_known_signal() -> None:
     """theta_hat = 5 + 0.01 t + a transient that dies out: drift 0.01 1/s over the final
     quarter (the least-squares slope of a line is the line's slope), max 5.2; |tau| max 3."""
-    from orchestrator.runs import Roles, run_measures
+    from flexcosim.runs.batch import Roles, run_measures
 
     t = np.linspace(0.0, 20.0, 2001)
     data = np.zeros(len(t), dtype=[("time", float), ("controller.theta_hat", float),

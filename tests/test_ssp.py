@@ -1,4 +1,4 @@
-"""SSP 1.0 reading, writing and validation (orchestrator.ssp).
+"""SSP 1.0 reading, writing and validation (flexcosim.system.ssp).
 
 The systems here use the plant FMU only (two instances, plant_a.theta -> plant_b.tau), so the
 tests run before the controller and reference FMUs exist. The written archives are checked by
@@ -15,10 +15,9 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from flexcosim.system import ssp
+from flexcosim.system.model import System, SystemDefinitionError
 from lxml import etree
-
-from orchestrator import ssp
-from orchestrator.system import System, SystemDefinitionError
 
 SSD_NS = ssp.SSD_NS
 SSV_NS = ssp.SSV_NS
@@ -519,7 +518,7 @@ def test_enumeration_values_are_read_as_their_integer(tmp_path: Path, plant_fmu:
     system = ssp.read_system(unpacked(tmp_path / "enum", plant_fmu, text), check_fmus=False)
     assert system.components["plant_a"].parameters["law"] == "cf_atsmc"
     assert system.components["plant_a"].parameters["flag"] is True
-    from orchestrator.system import coerce_value
+    from flexcosim.system.model import coerce_value
 
     law = ssp.FmuVariable("law", "Enumeration", "parameter", "fixed",
                           (("atsmc", 1), ("cf_atsmc", 2), ("astsmc", 3)))

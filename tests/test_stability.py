@@ -1,4 +1,4 @@
-"""Predicted stability limits (orchestrator.stability) against the pure modules and the FMUs.
+"""Predicted stability limits (flexcosim.analysis.stability) against the pure modules and the FMUs.
 
 The one-step map is checked against the loop stepped by the pure modules the FMUs ship (plant
 RK4, controller observer and law) on a small perturbation, and the predicted largest stable
@@ -15,16 +15,15 @@ import flexlink_dynamics as dynamics
 import neso_atsmc_laws as laws
 import numpy as np
 import pytest
-
-from orchestrator import stability
-from orchestrator.ssp import read_system
-from orchestrator.stability_command import (
+from flexcosim.analysis import stability
+from flexcosim.studies.stability import (
     StabilityConfig,
     linear_controller,
     linear_plant,
     predict,
 )
-from orchestrator.stability_measure import perturbation_growth
+from flexcosim.studies.stability_measure import perturbation_growth
+from flexcosim.system.ssp import read_system
 
 PLANT = {"d_cos": 0.0, "d_sin": 0.3}        # x = 0 is then an equilibrium of the plant
 EPS = 1e-6                                  # perturbation of theta [rad]
@@ -157,7 +156,7 @@ def test_predicted_adrc_limit_lies_in_the_bracket_measured_through_the_fmus(
 
 def test_stability_command_writes_table_and_plot_and_refuses_nonlinear_laws(
         built: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from orchestrator.cli import main
+    from flexcosim.cli.main import main
 
     out = tmp_path / "out"
     assert main(["stability", str(built / "ssp" / "example1-pid.ssp"), "--steps", "0.001",

@@ -1,4 +1,4 @@
-"""The pure step-size control of the adaptive macro step (orchestrator.step_control).
+"""The pure step-size control of the adaptive macro step (flexcosim.master.step_control).
 
 References: the PI law written out by hand from its definition (docs/cosimulation.md,
 "Adaptive macro step"; Hairer and Wanner, Solving ODE II, IV.2) and Richardson's estimate of
@@ -10,8 +10,7 @@ from __future__ import annotations
 import math
 
 import pytest
-
-from orchestrator.step_control import (
+from flexcosim.master.step_control import (
     ESTIMATES,
     PIController,
     doubling_error,

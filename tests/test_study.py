@@ -1,4 +1,4 @@
-"""Step-size studies, sweeps and their executors, on the real FMUs (orchestrator.study, .sweep,
+"""Step-size studies, sweeps and their executors, on the real FMUs (flexcosim.studies.step_size, .sweep,
 .executor).
 
 Short stop times keep the file near a minute on two cores. The numbers asserted were measured
@@ -19,13 +19,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from orchestrator.executor import LocalExecutor, TaskFailure
-from orchestrator.master import Master
-from orchestrator.runs import boundedness
-from orchestrator.ssp import read_system
-from orchestrator.study import StudyConfig, StudyError, plan_study, run_study
-from orchestrator.sweep import SweepConfig, parse_variation, run_sweep, sample_points
+from flexcosim.master.execution import Master
+from flexcosim.runs.batch import boundedness
+from flexcosim.runs.executor import LocalExecutor, TaskFailure
+from flexcosim.studies.step_size import StudyConfig, StudyError, plan_study, run_study
+from flexcosim.studies.sweep import SweepConfig, parse_variation, run_sweep, sample_points
+from flexcosim.system.ssp import read_system
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,7 +34,7 @@ def _archive(built: Path, suffix: str) -> Path:
 
 
 def _cli(*args: str, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *args], cwd=REPO_ROOT,
+    return subprocess.run([sys.executable, "-m", "flexcosim", *args], cwd=REPO_ROOT,
                           capture_output=True, text=True, **kwargs)
 
 
@@ -126,7 +125,7 @@ def test_killed_study_resumes_with_only_the_missing_runs(built: Path, tmp_path: 
             "--out", str(out), "--no-plots"]
     total = 2 * 4 + 1
     journal = out / "runs.jsonl"
-    process = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", *args], cwd=REPO_ROOT,
+    process = subprocess.Popen([sys.executable, "-m", "flexcosim", *args], cwd=REPO_ROOT,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                start_new_session=True)
     try:
@@ -158,7 +157,7 @@ def test_killed_study_resumes_with_only_the_missing_runs(built: Path, tmp_path: 
 
 def test_dask_local_cluster_gives_the_local_pool_results_to_the_last_digit(built: Path) -> None:
     distributed = pytest.importorskip("dask.distributed")
-    from orchestrator.executor import DaskExecutor
+    from flexcosim.runs.executor import DaskExecutor
 
     config = StudyConfig(_archive(built, "cf-atsmc"), [2e-3, 5e-3, 1e-2], stop_time=1.0,
                          reference_step=1e-3)

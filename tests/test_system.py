@@ -1,4 +1,4 @@
-"""The system check shared by the SSP reader and the master (orchestrator.system), against the
+"""The system check shared by the SSP reader and the master (flexcosim.system.model), against the
 real FMUs' model descriptions (read by FMPy from the built FMUs), and ``integer_multiple``.
 """
 
@@ -8,15 +8,14 @@ import math
 from pathlib import Path
 
 import pytest
-from fmpy import read_model_description
-from fmpy.model_description import ScalarVariable
-
-from orchestrator.system import (
+from flexcosim.system.model import (
     System,
     SystemDefinitionError,
     check_system,
     integer_multiple,
 )
+from fmpy import read_model_description
+from fmpy.model_description import ScalarVariable
 
 NAMES = {"plant": "FlexibleLinkPlant", "controller": "NesoAtsmcController",
          "reference": "ReferenceGenerator"}

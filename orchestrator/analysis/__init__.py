@@ -1,0 +1,1 @@
+"""Measures computed from recorded arrays (pure numpy, no FMI)."""

@@ -1,0 +1,1 @@
+"""Building the FMUs (pythonfmu and native C) and the .ssp archives."""

@@ -1,0 +1,1 @@
+"""The flexcosim command line."""

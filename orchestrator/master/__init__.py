@@ -1,0 +1,1 @@
+"""The master: one co-simulation run (instances, wiring, exchange, stepping, recording)."""

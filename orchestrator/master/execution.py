@@ -1,0 +1,276 @@
+"""The master: runs a ``System`` with a fixed base step and a coupling scheme.
+
+Like libcosim's execution, it puts together parts with one job each: the wiring
+(flexcosim.master.wiring: instances, the shared system check, value transfers), the coupling
+algorithm (flexcosim.master.exchange, ordered by flexcosim.master.coupling), initialisation, and the
+stepping loop that notifies observers (flexcosim.master.stepping: finiteness check, recorder,
+progress). Jacobi and Gauss-Seidel, multi-rate components, exact communication times and
+the shortened last step are described in docs/cosimulation.md.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time as wallclock
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from flexcosim.master.adaptive import AdaptiveLoop, AdaptiveSettings, StepLog
+from flexcosim.master.coupling import ALGORITHMS, CORES, DEFAULT_ALGORITHM
+from flexcosim.master.exchange import initialise, schedule
+from flexcosim.master.extrapolation import check_order
+from flexcosim.master.fmu_instance import CosimError, FmuCache, FmuInstance
+from flexcosim.master.recorder import Recorder
+from flexcosim.master.result_files import open_writer
+from flexcosim.master.stepping import (
+    LoopState,
+    RunInterruptedError,
+    SteppingLoop,
+    StopRequest,
+    TimeGrid,
+    finite_check,
+)
+from flexcosim.master.wiring import Wiring, wire
+from flexcosim.system.model import System, SystemDefinitionError, integer_multiple
+
+__all__ = ["ALGORITHMS", "CORES", "ExtrapolationUnsupportedError", "Master", "RunResult"]
+
+
+class ExtrapolationUnsupportedError(SystemDefinitionError):
+    """Input extrapolation asked of a set-up that does not offer it yet (the compiled core,
+    multi-rate components): the message says what to do instead."""
+
+
+@dataclass
+class RunResult:
+    """What a run produced: the recorded rows, and what ended it early, if anything."""
+
+    data: np.ndarray
+    algorithm: str
+    step_size: float
+    stop_time: float
+    n_steps: int                  # base steps planned (the shortened last one included)
+    wall_time: float
+    error: CosimError | None = None
+    log: dict[str, list[str]] = field(default_factory=dict)
+    steps_done: int = 0           # base steps completed
+    last_step: float = 0.0        # length of a shortened last step, 0 if none
+    interrupted: RunInterruptedError | None = None
+    steps: StepLog | None = None  # an adaptive run's attempted macro steps and counts
+    extrapolation: int = 0        # order of the input extrapolation (flexcosim.master.extrapolation)
+    n_rows: int = 0               # rows recorded (in ``data``, or in ``output``)
+    output: Path | None = None    # the result file the rows went to, if any
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None and self.interrupted is None
+
+
+class Master:
+    """Runs a ``System`` with a fixed base step and a coupling algorithm.
+
+    ``record``: the recorded 'component.variable' columns (default: every Real output);
+    ``output_interval``: seconds between recorded rows, a multiple of the step; ``core``:
+    the stepping loop, one of ``CORES`` (the compiled one gives bit-identical results);
+    ``adaptive``: adaptive macro steps (flexcosim.master.adaptive; the Python loop, the step
+    size is then the base step that fixed-period components and the defaults derive from);
+    ``extrapolation``: the order K of the input extrapolation (flexcosim.master.extrapolation;
+    0 = hold the exchanged values; K > 0 runs on the Python loop, the compiled core does not
+    extrapolate).
+    """
+
+    def __init__(self, system: System, step_size: float | None = None,
+                 algorithm: str = DEFAULT_ALGORITHM,
+                 record: list[str] | None = None, output_interval: float | None = None,
+                 init_tolerance: float = 1e-12, max_init_iterations: int = 50,
+                 core: str = "auto", adaptive: AdaptiveSettings | None = None,
+                 extrapolation: int = 0) -> None:
+        if algorithm not in ALGORITHMS:
+            raise SystemDefinitionError(
+                f"unknown algorithm '{algorithm}': choose {' or '.join(ALGORITHMS)}")
+        step = step_size if step_size is not None else system.step_size
+        if step is None:
+            raise SystemDefinitionError("no step size: give one or set it in the system "
+                                        "(DefaultExperiment OSP annotation)")
+        if not (step > 0.0 and math.isfinite(step)):
+            raise SystemDefinitionError(f"step size {step} must be a positive number")
+        if not system.components:
+            raise SystemDefinitionError("the system has no components")
+        for name, component in system.components.items():
+            multiple = component.step_multiple
+            if not isinstance(multiple, int) or isinstance(multiple, bool) or multiple < 1:
+                raise SystemDefinitionError(
+                    f"component '{name}': step_multiple {multiple!r} must be an integer >= 1")
+        if adaptive is not None and core == "compiled":
+            raise SystemDefinitionError("the compiled stepping core takes fixed macro steps only: "
+                                        "adaptive runs use the Python loop (core 'auto' or 'python')")
+        if adaptive is not None and output_interval is not None:
+            raise SystemDefinitionError("an adaptive run records every accepted step: it takes no "
+                                        "output interval")
+        self.extrapolation = check_order(extrapolation)
+        multi_rate = {n: c.step_multiple for n, c in system.components.items() if c.step_multiple != 1}
+        if self.extrapolation and multi_rate:
+            raise ExtrapolationUnsupportedError(
+                f"--extrapolation {self.extrapolation} with multi-rate components "
+                f"({', '.join(f'{n} every {m} steps' for n, m in multi_rate.items())}) is not "
+                "supported yet: extrapolation needs every component to step every macro step")
+        if self.extrapolation and core == "compiled":
+            raise ExtrapolationUnsupportedError(
+                f"--extrapolation {self.extrapolation} is not supported by the compiled stepping "
+                "core yet: use --core python or auto (auto runs extrapolation on the Python loop)")
+        if adaptive is not None and self.extrapolation:
+            raise ExtrapolationUnsupportedError(
+                f"--extrapolation {self.extrapolation} with --adaptive is not supported yet: "
+                "the adaptive step estimates its error from held inputs")
+        python_loop = adaptive is not None or self.extrapolation
+        self.compiled = _compiled_core("python" if python_loop else core)
+        self.adaptive = adaptive
+        self.system = system
+        self.step_size = float(step)
+        self.algorithm = algorithm
+        self.record_request = record
+        self.output_interval = output_interval
+        self.init_tolerance = init_tolerance
+        self.max_init_iterations = max_init_iterations
+
+    def time_grid(self, stop_time: float | None = None, start_time: float | None = None) -> TimeGrid:
+        """The communication points of a run, checked: a finite stop after the start, a step
+        not longer than the run."""
+        t0 = self.system.start_time if start_time is None else start_time
+        t_stop = stop_time if stop_time is not None else self.system.stop_time
+        if t_stop is None:
+            raise SystemDefinitionError("no stop time: give one or set the DefaultExperiment")
+        if not (t_stop > t0 and math.isfinite(t_stop) and math.isfinite(t0)):
+            raise SystemDefinitionError(
+                f"stop time {t_stop} must be a finite time after the start time {t0}")
+        h = self.step_size
+        if h > t_stop - t0 + 1e-12 * abs(t_stop):
+            raise SystemDefinitionError(f"step size {h} is larger than the simulated time {t_stop - t0}")
+        return TimeGrid.between(t0, t_stop, h)
+
+    def sample_every(self) -> int:
+        """Base steps between recorded rows (the output interval over the step)."""
+        if self.output_interval is None:
+            return 1
+        return integer_multiple(self.output_interval, self.step_size,
+                                f"output interval {self.output_interval!r} s")
+
+    def run(self, stop_time: float | None = None, start_time: float | None = None,
+            progress: Callable[[float], None] | None = None,
+            stop: StopRequest | None = None, output: Path | None = None,
+            inspect: Callable[[Wiring], None] | None = None) -> RunResult:
+        """Initialise, step to the stop time, and return the recorded result.
+
+        ``inspect`` (tests, diagnostics) sees the wiring, its instances still alive, after
+        the last step of a run that reached the stop time.
+
+        An FMU error or a non-finite recorded value ends the run: ``RunResult.error`` says
+        which component, call and time, and ``RunResult.data`` holds the rows recorded so far;
+        a ``stop`` request (a signal) ends it with ``RunResult.interrupted`` likewise.
+        ``output``: a result file (.csv, .mat, .npz) the rows go to as the run goes instead of
+        ``data`` (flexcosim.master.result_files; written also when the run ends early).
+        """
+        grid = self.time_grid(stop_time, start_time)
+        sample_every = self.sample_every()
+        cache = FmuCache()
+        instances: dict[str, FmuInstance] = {}
+        recorder: Recorder | None = None
+        done = LoopState(0, grid.start)
+        error = interrupted = None
+        settings = (self.adaptive.resolve(self.step_size, grid.stop - grid.start)
+                    if self.adaptive is not None else None)
+        adaptive_loop: AdaptiveLoop | None = None
+        wall_start = wallclock.perf_counter()
+        try:
+            wiring = wire(self.system, cache, self.record_request, instances)
+            exchanges = schedule(wiring, self.system.connections, self.algorithm,
+                                 self.extrapolation, grid.step, grid.stop)
+            plan = wiring.record_plan()
+            columns = [f"{c}.{v}" for c, v in wiring.columns]
+            recorder = Recorder(columns, writer=None if output is None else
+                                open_writer(output, columns, compiled=self.compiled))
+            loop = SteppingLoop(wiring.instances, wiring.multiples, exchanges, plan, sample_every)
+            observers = [finite_check(plan), recorder.record]
+            self._initialise(wiring, grid)
+            exchanges.final.run()
+            row = loop.sample(exchanges.final.reread)
+            for observe in observers:
+                observe(grid.start, row)
+            if settings is not None:
+                adaptive_loop = AdaptiveLoop(wiring, self.system.connections, self.algorithm,
+                                             self.step_size, settings, plan)
+                adaptive_loop.run(grid.start, grid.stop, observers, done, progress, stop)
+            elif self.compiled:
+                from flexcosim.master.compiled_core import CompiledLoop
+
+                CompiledLoop(wiring.instances, wiring.multiples, exchanges, plan,
+                             sample_every).run(grid, recorder, done, progress, stop)
+            else:
+                loop.run(grid, observers, done, progress, stop)
+            if inspect is not None:
+                inspect(wiring)
+        except CosimError as failure:
+            error = failure
+        except RunInterruptedError as request:
+            interrupted = request
+        finally:
+            logs = {name: list(instance.log) for name, instance in instances.items()}
+            _release(instances.values(), cache)
+            if recorder is not None and recorder.writer is not None and sys.exc_info()[0]:
+                recorder.writer.discard()  # an unexpected error (a write failure): no file
+        if recorder is not None and recorder.writer is not None:
+            recorder.flush()
+            recorder.writer.close()
+        data = recorder.result() if recorder is not None else np.zeros(0, dtype=[("time", float)])
+        return RunResult(data=data, algorithm=self.algorithm, step_size=grid.step,
+                         stop_time=grid.stop, n_steps=grid.n_steps,
+                         wall_time=wallclock.perf_counter() - wall_start, error=error, log=logs,
+                         steps_done=done.steps_done, last_step=grid.last_step,
+                         interrupted=interrupted, n_rows=recorder.n_rows if recorder else 0,
+                         output=output if recorder is not None else None,
+                         steps=adaptive_loop.log if adaptive_loop is not None else None,
+                         extrapolation=self.extrapolation)
+
+    def _initialise(self, wiring: Wiring, grid: TimeGrid) -> None:
+        """Instantiate, set the parameters, settle the connected values, leave init mode."""
+        for instance in wiring.instances:
+            instance.instantiate(grid.start, grid.stop)
+        for name, instance in zip(wiring.names, wiring.instances):
+            instance.enter_initialization_mode()
+            for parameter, value in wiring.parameters[name].items():
+                instance.set_start_value(parameter, value)
+        initialise(wiring.instances, wiring.transfers, self.init_tolerance, self.max_init_iterations)
+        for instance in wiring.instances:
+            instance.exit_initialization_mode()
+
+
+def _compiled_core(core: str) -> bool:
+    """Whether to step with the compiled core: "compiled" (an error without a C compiler),
+    "python", or "auto" (compiled when a C compiler is there)."""
+    if core not in CORES:
+        raise SystemDefinitionError(f"unknown stepping core '{core}': choose {', '.join(CORES)}")
+    if core == "python":
+        return False
+    from flexcosim.master import compiled_core as compiled
+
+    if core == "compiled" and not compiled.available():
+        raise SystemDefinitionError(f"the compiled stepping core is not available: "
+                                    f"{compiled.unavailable_reason()} (core='python' runs the Python loop)")
+    return compiled.available()
+
+
+def _release(instances, cache: FmuCache) -> None:
+    """Terminate and free every instance (FmuInstance.terminate: after fmi2Error only freed),
+    none of an FMU one of whose instances returned fmi2Fatal; remove the extracted files."""
+    instances = list(instances)
+    fatal_fmus = {instance.unzip_dir for instance in instances if instance.fatal}
+    for instance in instances:
+        instance.fatal = instance.fatal or instance.unzip_dir in fatal_fmus
+        try:
+            instance.terminate()
+        except Exception:
+            pass
+    cache.cleanup()

@@ -1,0 +1,107 @@
+"""Input extrapolation of the master: a polynomial of order 0, 1 or 2 through past outputs.
+
+A co-simulation FMU holds its inputs across a macro step (zero-order hold). When the signal
+behind an input is smooth (a continuous-time controller's torque, a plant's angle), holding
+the last exchanged value costs one order: the coupling is first order whatever the FMUs'
+integrators do. Extrapolating from the last K + 1 exchanged values with a polynomial of
+degree K and giving the FMU the polynomial's *mean* over the coming step restores order
+K + 1 for K = 1 (the integral of the input over the step, which is what a held input enters
+a linear ODE through, is then exact to O(h^3)); K = 2 improves the constant further but a
+held input cannot give order 3 (docs/cosimulation.md#input-extrapolation). On a uniform grid
+the weights are those of Adams-Bashforth: (1), (3/2, -1/2), (23/12, -16/12, 5/12).
+
+``mean_weights`` is the pure maths; ``Extrapolator`` applies it to one instance's connected
+inputs at each set of the exchange (flexcosim.master.exchange). Order 0 is today's hold: the
+exchange is then compiled without any extrapolator, so default runs stay bit-identical.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable, Sequence
+
+#: the extrapolation orders the master offers (0 = hold the last value, the default)
+EXTRAPOLATION_ORDERS = (0, 1, 2)
+
+
+def check_order(order: int) -> int:
+    """``order`` if it is one of EXTRAPOLATION_ORDERS, else ValueError naming the option."""
+    if isinstance(order, bool) or order not in EXTRAPOLATION_ORDERS:
+        raise ValueError(f"--extrapolation {order!r}: choose one of "
+                         f"{', '.join(map(str, EXTRAPOLATION_ORDERS))}")
+    return int(order)
+
+
+def mean_weights(times: Sequence[float], start: float, end: float) -> list[float]:
+    """Weights w_i such that sum(w_i y_i) is the mean over [start, end] of the polynomial
+    of degree len(times) - 1 through the points (times[i], y_i).
+
+    The Lagrange basis polynomials are integrated exactly (Gauss-Legendre with two points is
+    exact up to degree 3, enough for degree 2). ``start == end`` gives the value at start.
+    """
+    n = len(times)
+    if end <= start:
+        nodes, node_weights = [start], [1.0]
+    else:
+        mid, half = 0.5 * (start + end), 0.5 * (end - start)
+        offset = half / 3.0 ** 0.5
+        nodes, node_weights = [mid - offset, mid + offset], [0.5, 0.5]
+    weights = []
+    for i in range(n):
+        total = 0.0
+        for x, a in zip(nodes, node_weights):
+            basis = 1.0
+            for j in range(n):
+                if j != i:
+                    basis *= (x - times[j]) / (times[i] - times[j])
+            total += a * basis
+        weights.append(total)
+    return weights
+
+
+class Extrapolator:
+    """Extrapolates one instance's connected inputs: ``wrap(set_call)`` gives a set call that
+    records the exchanged (raw) values at the instance's time, writes the extrapolated ones,
+    calls ``set_call`` and puts the raw values back (so later moves and recorded rows see the
+    exchanged values). ``step`` is the macro step, ``stop`` the run's end (a shortened last
+    step is averaged over its own length). Until K + 1 points exist the order is lower.
+    """
+
+    def __init__(self, instance, order: int, step: float, stop: float) -> None:
+        self.instance = instance
+        self.order = check_order(order)
+        self.step = step
+        self.stop = stop
+        self.history: deque[tuple[float, list[float]]] = deque(maxlen=self.order + 1)
+
+    def record(self, time: float, values: Sequence[float]) -> None:
+        """Keep the raw values of the point at ``time`` (a second set at the same point
+        replaces the first)."""
+        if self.history and self.history[-1][0] == time:
+            self.history.pop()
+        self.history.append((time, list(values)))
+
+    def extrapolated(self, time: float) -> list[float]:
+        """The values to hold across [time, time + step] (newest point first in the fit)."""
+        points = list(reversed(self.history))
+        weights = mean_weights([t for t, _ in points], time, min(time + self.step, self.stop))
+        n = len(points[0][1])
+        return [sum(w * values[i] for w, (_, values) in zip(weights, points)) for i in range(n)]
+
+    def wrap(self, set_call: Callable[[], int]) -> Callable[[], int]:
+        """The set call with extrapolation around it (status returned as set_call's)."""
+        instance = self.instance
+
+        def call() -> int:
+            values = instance.input_values
+            raw = list(values)
+            self.record(instance.time, raw)
+            for i, value in enumerate(self.extrapolated(instance.time)):
+                values[i] = value
+            try:
+                return set_call()
+            finally:
+                for i, value in enumerate(raw):
+                    values[i] = value
+
+        return call

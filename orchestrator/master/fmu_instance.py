@@ -1,0 +1,436 @@
+"""One FMU instance behind a small, fast interface built on FMPy's low-level functions.
+
+``FmuInstance`` is the master's view of one component: set-up by variable name
+(``set_start_value``, ``prepare``), then a hot-path interface of pre-bound ctypes calls and
+value arrays that the stepping loop uses without any lookup (``do_step_call`` with the
+``step_start``/``step_length`` cells, ``get_outputs_call`` into ``output_values``,
+``set_inputs_call`` from ``input_values``, ``check`` on a non-zero status). The calls go
+straight to the ctypes functions FMPy loaded, skipping its per-call Python wrapper.
+
+Any status other than fmi2OK raises ``CosimError`` naming the component, the FMI call, the
+time and the FMU's own log messages (the instance logs and keeps the messages it receives),
+and ends the run. What the master calls afterwards follows FMI 2.0 (section 2.1.3): after
+fmi2Error only fmi2FreeInstance (no fmi2Terminate); after fmi2Fatal nothing at all, on no
+instance of that FMU. pythonfmu's binary, as ``flexcosim build`` patches it
+(flexcosim.build.pythonfmu_patch), reports a Python exception as fmi2Error and keeps the
+instance's objects until fmi2FreeInstance, so freeing a failed instance is safe. The FMU's
+binary is never unloaded (a pythonfmu binary unloaded from a Python process corrupts the
+heap); see docs/cosimulation.md.
+"""
+
+from __future__ import annotations
+
+import copy
+import ctypes
+import functools
+import hashlib
+import itertools
+import shutil
+import tempfile
+import weakref
+from pathlib import Path
+from typing import Any
+
+from flexcosim.system.model import Component
+from flexcosim.system.ssp.archive import intact
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2StepFinishedTYPE,
+    printLogMessage,
+)
+from fmpy.model_description import ModelDescription
+
+FMI_STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal",
+              5: "fmi2Pending"}
+
+
+class CosimError(RuntimeError):
+    """A failed FMI call or a bad value during a co-simulation, in one line."""
+
+    def __init__(self, component: str, call: str, time: float | None, detail: str) -> None:
+        where = f" at t = {time:.9g} s" if time is not None else ""
+        super().__init__(f"{component}: {call} failed{where}: {detail}")
+        self.component = component
+        self.call = call
+        self.time = time
+
+
+_libc = ctypes.CDLL(None)
+_libc.calloc.restype = ctypes.c_void_p
+_libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+_libc.free.argtypes = [ctypes.c_void_p]
+_libc.free.restype = None
+
+
+_EXTRACTED: dict[tuple[str, int, int], tuple[ModelDescription, str]] = {}  # this process's
+
+
+# -- log messages ------------------------------------------------------------------------------
+# An FMU's logger message is a printf format with variadic arguments (FMI 2.0, 2.1.5; the
+# native FMUs pass "%s" and the line), which a ctypes callback cannot receive. FMPy's native
+# proxy (fmpy.logging.addLoggerProxy) formats them and calls one Python logger, the same for the
+# whole process: the last one installed. Every instance installs this dispatcher, which hands
+# the text to the instance its componentEnvironment names, and anything else to FMPy's default
+# printer (FMPy's own default callbacks go through the same proxy). docs/hosting.md#misuse-and-errors
+_LOGS: dict[int, list] = {}  # componentEnvironment -> [raw messages, how many more to keep]
+_environment_keys = itertools.count(1)
+
+
+def _dispatch_log(environment: int | None, instance: bytes, status: int, category: bytes,
+                  message: bytes) -> None:
+    # pythonfmu calls the logger with a Python exception still set (it flushes its log queue
+    # before clearing it), and Python 3.13 fails any call made then ("SystemError: ...
+    # returned a result with an exception set"): operators only for our instances, no call.
+    if environment in _LOGS:
+        record = _LOGS[environment]
+        if record[1] > 0:
+            record[0] += [message]
+            record[1] -= 1
+    else:
+        printLogMessage(environment, instance, status, category, message)
+
+
+_DISPATCH_LOG = fmi2CallbackLoggerTYPE(_dispatch_log)
+
+try:
+    from fmpy import logging as _fmpy_logging
+
+    _add_logger_proxy = _fmpy_logging.addLoggerProxy
+except (ImportError, OSError, AttributeError):  # no proxy library: messages unformatted
+    _add_logger_proxy = None
+
+
+class FmuCache:
+    """Model descriptions and extracted folders, shared by all instances of the same FMU.
+
+    An FMU is extracted once into the cache folder (flexcosim.cache, ``fmu/``), in a folder
+    named after its content hash and checked against its manifest at each use (a missing or
+    edited file: extracted anew); a process keeps what it read (the model description)
+    for its later runs, so the runs of a study's worker extract and parse each FMU once.
+    Where the cache folder cannot be written, the FMU goes to a temporary folder removed by
+    ``cleanup``.
+    """
+
+    def __init__(self) -> None:
+        self._entries: dict[Path, tuple[ModelDescription, str]] = {}
+        self._tmp_dirs: list[str] = []
+
+    def get(self, fmu: Path) -> tuple[ModelDescription, str]:
+        key = fmu.resolve()
+        if key not in self._entries:
+            if not key.exists():
+                raise FileNotFoundError(f"FMU not found: {fmu}")
+            status = key.stat()
+            ident = (str(key), status.st_size, status.st_mtime_ns)
+            entry = _EXTRACTED.get(ident)
+            if entry is None or not intact(Path(entry[1])):
+                entry = self._extract(key)
+                if entry[1] not in self._tmp_dirs:
+                    _EXTRACTED[ident] = entry
+            self._entries[key] = entry
+        return self._entries[key]
+
+    def _extract(self, fmu: Path) -> tuple[ModelDescription, str]:
+        try:
+            folder = cached_extraction(fmu)
+        except OSError:  # no writable cache folder: a temporary one, as FMPy does
+            folder = Path(tempfile.mkdtemp(prefix="flexcosim_"))
+            self._tmp_dirs.append(str(folder))
+            extract(str(fmu), str(folder))
+        return read_model_description(str(folder / "modelDescription.xml")), str(folder)
+
+    def cleanup(self) -> None:
+        """Remove the temporary folders (the binaries stay mapped; unlinking is safe on POSIX);
+        the cached extractions stay for the next run."""
+        for folder in self._tmp_dirs:
+            shutil.rmtree(folder, ignore_errors=True)
+        self._tmp_dirs.clear()
+        self._entries.clear()
+
+
+def cached_extraction(fmu: Path) -> Path:
+    """The folder of ``fmu`` extracted in the cache (extracted now if absent or not intact)."""
+    from flexcosim.cache import cache_folder
+    from flexcosim.system.ssp.archive import extract_into_cache
+
+    digest = hashlib.sha256(fmu.read_bytes()).hexdigest()[:16]
+    return extract_into_cache(fmu, cache_folder("fmu") / f"{fmu.stem}-{digest}", str(fmu),
+                              required="modelDescription.xml")
+
+
+_LOADED: dict[tuple[str, str], FMU2Slave] = {}  # this process's, by folder and model
+
+
+def loaded_slave(md: ModelDescription, unzip_dir: str, name: str) -> FMU2Slave:
+    """FMPy's FMU2Slave of an extracted FMU for one more instance. The binary is loaded and
+    its functions wrapped once per process (FMPy inspects the signature of every FMI function,
+    about half of a short run's set-up); each instance gets a shallow copy with its own name
+    and component, sharing the loaded functions."""
+    key = (unzip_dir, md.coSimulation.modelIdentifier)
+    if key not in _LOADED:
+        _LOADED[key] = FMU2Slave(guid=md.guid, unzipDirectory=unzip_dir,
+                                 modelIdentifier=md.coSimulation.modelIdentifier,
+                                 instanceName=name)
+    slave = copy.copy(_LOADED[key])
+    slave._functions = dict(slave._functions)  # an instance's own table (a host may wrap calls)
+    slave.instanceName = name
+    slave.component = None
+    return slave
+
+
+class FmuInstance:
+    """One instantiated FMU of a system, addressed by variable names at set-up only.
+
+    The hot-path interface (built by ``prepare``): ``input_values``/``output_values`` (ctypes
+    double arrays in the order of ``input_names``/``output_names``), ``set_inputs_call``,
+    ``get_outputs_call`` and ``do_step_call`` (no arguments, return the FMI status; the step
+    call reads ``step_start`` and ``step_length``), ``check(call, status, time)`` and ``time``.
+    """
+
+    def __init__(self, component: Component, cache: FmuCache, max_log: int = 50) -> None:
+        self.name = component.name
+        self.component = component
+        self.md, self.unzip_dir = cache.get(component.fmu)
+        self.variables = {v.name: v for v in self.md.modelVariables}
+        self._raw_log: list[bytes | None] = []
+        self.max_log = max_log
+        self.fmu = loaded_slave(self.md, self.unzip_dir, self.name)
+        self._functions = self.fmu._functions
+        self._callbacks = self._make_callbacks()
+        self.time = 0.0
+        self.input_refs = (ctypes.c_uint * 0)()
+        self.input_values = (ctypes.c_double * 0)()
+        self.output_refs = (ctypes.c_uint * 0)()
+        self.output_values = (ctypes.c_double * 0)()
+        self.n_inputs = 0
+        self.n_outputs = 0
+        # the instance pointer as one ctypes object, shared by the pre-bound per-step calls
+        self._instance = ctypes.c_void_p()
+        self.failed = False  # the instance returned fmi2Error: only fmi2FreeInstance is left
+        self.fatal = False   # it returned fmi2Fatal: call nothing on it (or its FMU) any more
+
+    # -- logging ---------------------------------------------------------------------------
+    def _make_callbacks(self) -> fmi2CallbackFunctions:
+        """The FMU's callbacks: its log messages, formatted, go to ``log``."""
+        key = next(_environment_keys)
+        _LOGS[key] = [self._raw_log, self.max_log]
+        weakref.finalize(self, _LOGS.pop, key, None)
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = _DISPATCH_LOG
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
+        callbacks.stepFinished = fmi2StepFinishedTYPE()
+        callbacks.componentEnvironment = key
+        if _add_logger_proxy is not None:
+            _add_logger_proxy(ctypes.byref(callbacks))
+        return callbacks
+
+    @property
+    def log(self) -> list[str]:
+        """The FMU's log messages, formatted (up to ``max_log``)."""
+        return [m.decode("utf-8", "replace") if m else "" for m in self._raw_log]
+
+    def failure(self, call: str, status: int | None, time: float | None) -> CosimError:
+        """The error for a failed call: status and the most telling log message."""
+        messages = [m for m in self.log if m and "Fatal py exception" not in m
+                    and m.strip() != "unknown error"]
+        detail = messages[-1] if messages else "no message from the FMU"
+        if status is not None:
+            detail = f"{FMI_STATUS.get(status, status)}: {detail}"
+        return CosimError(self.name, call, time, detail)
+
+    def check(self, call: str, status: int, time: float | None = None) -> None:
+        """Raise the CosimError of ``call`` unless ``status`` is fmi2OK (0)."""
+        if status != 0:  # any status other than fmi2OK ends the run, fmi2Warning included
+            self.failed = self.failed or status == 3
+            self.fatal = self.fatal or status == 4
+            raise self.failure(call, status, time)
+
+    # -- life cycle --------------------------------------------------------------------------
+    def instantiate(self, start_time: float, stop_time: float | None) -> None:
+        self.fmu.callbacks = self._callbacks
+        self.fmu.component = self._functions["fmi2Instantiate"](
+            self.name.encode("utf-8"), 1, self.md.guid.encode("utf-8"),
+            Path(self.unzip_dir, "resources").as_uri().encode("utf-8"),
+            ctypes.byref(self._callbacks), 0, 1)
+        if not self.fmu.component:
+            raise self.failure("fmi2Instantiate", None, None)
+        self.c = self.fmu.component
+        self._instance.value = self.c
+        stop_defined = 1 if stop_time is not None else 0
+        self.check("fmi2SetupExperiment", self._functions["fmi2SetupExperiment"](
+            self.c, 0, 0.0, start_time, stop_defined, stop_time or 0.0), start_time)
+        self.time = start_time
+
+    def enter_initialization_mode(self) -> None:
+        self.check("fmi2EnterInitializationMode",
+                    self._functions["fmi2EnterInitializationMode"](self.c), self.time)
+
+    def exit_initialization_mode(self) -> None:
+        self.check("fmi2ExitInitializationMode",
+                    self._functions["fmi2ExitInitializationMode"](self.c), self.time)
+
+    def terminate(self) -> None:
+        """fmi2Terminate and fmi2FreeInstance; after fmi2Error fmi2FreeInstance alone, after
+        fmi2Fatal no call at all (FMI 2.0, section 2.1.3)."""
+        if getattr(self, "c", None) and not self.fatal:
+            if not self.failed:
+                self._functions["fmi2Terminate"](self.c)
+            self._functions["fmi2FreeInstance"](self.c)
+        self.c = None
+        self._instance.value = None
+
+    # -- values by name (set-up) -------------------------------------------------------------
+    def variable(self, name: str):
+        if name not in self.variables:
+            raise CosimError(self.name, "variable lookup", None,
+                             f"'{name}' is not a variable of {self.md.modelName}")
+        return self.variables[name]
+
+    def set_start_value(self, name: str, value: Any) -> None:
+        """Set a parameter or start value by name, converted to the variable's type."""
+        var = self.variable(name)
+        vr = (ctypes.c_uint * 1)(var.valueReference)
+        call = f"fmi2Set{var.type} of {name}"
+        if var.type == "Real":
+            status = self._functions["fmi2SetReal"](self.c, vr, 1, (ctypes.c_double * 1)(float(value)))
+        elif var.type in ("Integer", "Enumeration"):
+            if float(value) != int(float(value)):
+                raise CosimError(self.name, call, None, f"{name} = {value} is not an integer")
+            status = self._functions["fmi2SetInteger"](self.c, vr, 1, (ctypes.c_int * 1)(int(float(value))))
+        elif var.type == "Boolean":
+            flag = value if isinstance(value, bool) else str(value).lower() in ("1", "true")
+            status = self._functions["fmi2SetBoolean"](self.c, vr, 1, (ctypes.c_int * 1)(int(flag)))
+        else:
+            status = self._functions["fmi2SetString"](
+                self.c, vr, 1, (ctypes.c_char_p * 1)(str(value).encode("utf-8")))
+        self.check(call, status, self.time)
+
+    # -- the fast path -----------------------------------------------------------------------
+    def prepare(self, inputs: list[str], outputs: list[str]) -> None:
+        """Build the value-reference and value arrays of the per-step calls once."""
+        for name in inputs + outputs:
+            if self.variable(name).type != "Real":
+                raise CosimError(self.name, "connection", None,
+                                 f"'{name}' is {self.variable(name).type}: only Real signals connect")
+        self.input_names = list(inputs)
+        self.output_names = list(outputs)
+        self.n_inputs = len(inputs)
+        self.n_outputs = len(outputs)
+        self.input_refs = (ctypes.c_uint * self.n_inputs)(
+            *[self.variables[n].valueReference for n in inputs])
+        self.input_values = (ctypes.c_double * self.n_inputs)()
+        self.output_refs = (ctypes.c_uint * self.n_outputs)(
+            *[self.variables[n].valueReference for n in outputs])
+        self.output_values = (ctypes.c_double * self.n_outputs)()
+        self._get_real = self._raw("fmi2GetReal")
+        self.set_inputs_call = functools.partial(
+            self._raw("fmi2SetReal"), self._instance, self.input_refs,
+            ctypes.c_size_t(self.n_inputs), self.input_values)
+        self.get_outputs_call = functools.partial(
+            self._get_real, self._instance, self.output_refs, ctypes.c_size_t(self.n_outputs),
+            self.output_values)
+        self.step_start = ctypes.c_double()
+        self.step_length = ctypes.c_double()
+        self.do_step_call = functools.partial(
+            self._raw("fmi2DoStep"), self._instance, self.step_start, self.step_length,
+            ctypes.c_int(1))
+
+    def _raw(self, name: str):
+        """The FMI function ``name`` as a bare ctypes prototype: the per-step calls pass
+        ctypes objects built once (no argument conversion) and keep the GIL (PYFUNCTYPE), which
+        pythonfmu's binary takes anyway; about 0.6 us less per call than FMPy's function."""
+        return ctypes.PYFUNCTYPE(ctypes.c_int)(self.function_address(name))
+
+    def set_inputs(self) -> None:
+        """fmi2SetReal of every connected input from ``input_values``."""
+        if self.n_inputs:
+            status = self.set_inputs_call()
+            if status:
+                self.check("fmi2SetReal", status, self.time)
+
+    def get_outputs(self) -> None:
+        """fmi2GetReal of every needed output into ``output_values``."""
+        if self.n_outputs:
+            status = self.get_outputs_call()
+            if status:
+                self.check("fmi2GetReal", status, self.time)
+
+    def make_subset_reader(self, names: list[str]):
+        """(read, values, refs): a function doing one fmi2GetReal of ``names`` into
+        ``values``, and the value references it reads."""
+        refs = (ctypes.c_uint * len(names))(*[self.variable(n).valueReference for n in names])
+        values = (ctypes.c_double * len(names))()
+        call = functools.partial(self._get_real, self._instance, refs, ctypes.c_size_t(len(names)),
+                                 values)
+
+        def read() -> None:
+            status = call()
+            if status:
+                self.check("fmi2GetReal", status, self.time)
+
+        return read, values, refs
+
+    def function_address(self, name: str) -> int:
+        """The address of the FMU's FMI function ``name`` (for the compiled stepping core)."""
+        return ctypes.cast(self._functions[name], ctypes.c_void_p).value
+
+    @property
+    def component_address(self) -> int | None:
+        """The fmi2Component of the instance (None before instantiation)."""
+        return self._instance.value
+
+    def do_step(self, time: float, step: float) -> None:
+        self.step_start.value = time
+        self.step_length.value = step
+        status = self.do_step_call()
+        if status:
+            self.check("fmi2DoStep", status, time)
+        self.time = time + step
+
+    # -- FMU state (rollback of the adaptive macro step) ----------------------------------
+    @property
+    def can_get_and_set_state(self) -> bool:
+        """Whether the FMU declares canGetAndSetFMUstate (what a rollback needs)."""
+        return bool(self.md.coSimulation.canGetAndSetFMUstate)
+
+    def get_state(self, state: ctypes.c_void_p | None = None) -> ctypes.c_void_p:
+        """fmi2GetFMUstate into ``state`` (a new one if None; an old one is overwritten)."""
+        state = state if state is not None else ctypes.c_void_p()
+        self.check("fmi2GetFMUstate",
+                   self._functions["fmi2GetFMUstate"](self.c, ctypes.byref(state)), self.time)
+        return state
+
+    def set_state(self, state: ctypes.c_void_p) -> None:
+        self.check("fmi2SetFMUstate", self._functions["fmi2SetFMUstate"](self.c, state), self.time)
+
+    def free_state(self, state: ctypes.c_void_p) -> None:
+        if state.value and getattr(self, "c", None) and not self.fatal:
+            self._functions["fmi2FreeFMUstate"](self.c, ctypes.byref(state))
+
+    def serialized_state(self) -> bytes:
+        """The FMU's current state serialised (fmi2SerializeFMUstate): to compare states."""
+        state = self.get_state()
+        try:
+            size = ctypes.c_size_t()
+            self.check("fmi2SerializedFMUstateSize", self._functions["fmi2SerializedFMUstateSize"](
+                self.c, state, ctypes.byref(size)), self.time)
+            buffer = (ctypes.c_char * size.value)()
+            self.check("fmi2SerializeFMUstate", self._functions["fmi2SerializeFMUstate"](
+                self.c, state, buffer, size), self.time)
+            return bytes(buffer)
+        finally:
+            self.free_state(state)
+
+    def get_real(self, names: list[str]) -> list[float]:
+        """Values by name (set-up and diagnostics, not the hot path)."""
+        refs = (ctypes.c_uint * len(names))(*[self.variable(n).valueReference for n in names])
+        values = (ctypes.c_double * len(names))()
+        self.check("fmi2GetReal", self._functions["fmi2GetReal"](self.c, refs, len(names), values),
+                    self.time)
+        return list(values)

@@ -1,0 +1,1 @@
+"""Runs as data: specs, execution in workers, the run store, batches."""

@@ -1,0 +1,1 @@
+"""Experiments built on runs: step-size studies, sweeps, robustness maps."""

@@ -1,0 +1,108 @@
+"""The points of a robustness map's axes checked against the FMUs before anything runs.
+
+A map bisects real values between its grid points, so every value it may run must be one
+the FMU accepts: otherwise the FMU refuses the point at initialisation, the map counts it as
+diverged and reports a boundary that is only the edge of what can be set. Refused here, in
+one line naming the option, the value and what is allowed:
+
+- an axis over an Integer, Enumeration or Boolean variable (bisection makes non-integers);
+- a point where the parameters break a rule between several of them (``tau_min <
+  tau_max``, ...): the rules are the models' own declarations (fmus/common/
+  flexcosim_parameters.py, read from the FMU sources, as the native build reads them);
+- a macro step longer than the run.
+
+See docs/robustness.md#maps.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Iterable
+from typing import Any
+
+from flexcosim.runs.batch import SetupError
+from flexcosim.system.model import System
+
+
+@functools.cache
+def model_declarations(model: str) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+    """(parameter declarations, cross-parameter rules) of a flexcosim model; empty for a
+    model this project does not declare (its FMU checks its own parameters)."""
+    from flexcosim.build.fmus import source_module
+    from flexcosim.build.native import DECLARATIONS
+
+    if model not in DECLARATIONS:
+        return (), ()
+    folder, name, parameter_tuples, rule_tuples = DECLARATIONS[model]
+    module = source_module(folder, name)
+    return (tuple(p for t in parameter_tuples for p in getattr(module, t)),
+            tuple(r for t in rule_tuples for r in getattr(module, t)))
+
+
+@functools.cache
+def _model_name(fmu: str) -> str:
+    from fmpy import read_model_description
+
+    return read_model_description(fmu).modelName
+
+
+def cross_rule_problem(system: System, component: str, values: dict[str, float]) -> str | None:
+    """The first rule between parameters of ``component`` that ``values`` (name -> value,
+    over the system's bindings and the declared defaults) break, as a sentence; else None."""
+    parameters, rules = model_declarations(_model_name(str(system.components[component].fmu)))
+    if not rules:
+        return None
+    bound = system.components[component].parameters
+    numbers = {}
+    for parameter in parameters:
+        value = values.get(parameter.name, bound.get(parameter.name, parameter.default))
+        try:
+            numbers[parameter.name] = float(value)
+        except (TypeError, ValueError):
+            continue  # an individual problem, reported by the range check
+    for rule in rules:
+        problem = rule.problem(numbers)
+        if problem:
+            return problem.removeprefix("parameter ")
+    return None
+
+
+def check_real_variables(system: System, references: Iterable[str], option: str) -> None:
+    """Refuse an axis over a variable that is not Real: a map bisects between real values."""
+    from flexcosim.system.settings import SettingError, settable_variable
+
+    for reference in references:
+        try:
+            variable = settable_variable(system, reference, option)
+        except SettingError as error:
+            raise SetupError(str(error)) from None
+        if variable.type != "Real":
+            raise SetupError(f"{option}: {reference} is {variable.type} in the FMU, and a map "
+                             "bisects between real values, so its axes are Real parameters "
+                             f"(map it point by point with flexcosim sweep --vary "
+                             f"{reference}=V1,V2,...)")
+
+
+def check_cross_rules(system: System, option: str,
+                      points: Iterable[tuple[str, dict[str, float]]]) -> None:
+    """Refuse the first point (where it lies on the axis, {reference: value}) that breaks a
+    rule between parameters."""
+    for where, point in points:
+        by_component: dict[str, dict[str, float]] = {}
+        for reference, value in point.items():
+            component, _, variable = reference.partition(".")
+            by_component.setdefault(component, {})[variable] = value
+        for component, values in by_component.items():
+            problem = cross_rule_problem(system, component, values)
+            if problem:
+                values = ", ".join(f"{r} = {v:g}" for r, v in point.items())
+                raise SetupError(f"{option}: at {where} ({values}) {problem}; the FMU refuses "
+                                 "such points, keep the axis inside the rule")
+
+
+def check_steps(steps: Iterable[float], duration: float) -> None:
+    """Refuse macro steps longer than the run (it would end before its first step ends)."""
+    longer = sorted(h for h in steps if h > duration)
+    if longer:
+        raise SetupError(f"--steps {' '.join(f'{h:g}' for h in longer)}: longer than the run "
+                         f"({duration:g} s); give steps <= {duration:g} s")

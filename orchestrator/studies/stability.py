@@ -1,0 +1,288 @@
+"""`flexcosim stability`: predicted stability limits of an archive's loop, and measured verdicts.
+
+Builds the linear loop of flexcosim.analysis.stability from the archive's own parameters and the
+pure modules of fmus/ (the plant's right-hand side linearised by central differences, the
+controller's observer gains from its own code), computes the spectral radius of the one-step
+map per scheme, extrapolation order and controller step, bisects rho = 1 for the largest
+stable step, and with ``--measure`` runs the same steps through the FMUs (a step-size study's
+runs, stored and resumed as a study's) to put the measured verdicts next to the prediction.
+docs/cosimulation.md, "Predicted stability".
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from flexcosim.analysis import stability
+from flexcosim.runs.checks import SetupError, check_positive
+from flexcosim.system.model import System
+
+#: Laws whose loop is linear once the plant is linearised (neso_control_laws.LAWS numbers).
+LINEAR_LAWS = {4: "linear ADRC", 5: "PID"}
+LINEAR_OBSERVER = 1          # neso_observer.LINEAR
+SAMPLED, HOLD = 1, 2         # neso_observer discretisations
+RK4 = 1                      # the plant's integrator enumeration
+
+
+@dataclass
+class StabilityConfig:
+    """What to predict (and measure): the archive, the steps, the schemes and variants."""
+
+    ssp: Path
+    steps: list[float]
+    algorithms: list[str] = field(default_factory=lambda: list(stability.SCHEMES))
+    multiples: list[int] = field(default_factory=lambda: [1])
+    extrapolations: list[int] = field(default_factory=lambda: [0])
+    extrapolate_at: float = 0.5
+    theta_op: float = 0.0
+    plant: str = "plant"
+    controller: str = "controller"
+
+
+def _model_values(system: System, name: str, role: str) -> dict[str, Any]:
+    component = system.components.get(name)
+    if component is None:
+        raise SetupError(f"--{role} {name}: the archive has no component of that name "
+                         f"(it has {', '.join(system.components)})")
+    return dict(component.parameters)
+
+
+def linear_plant(values: dict[str, Any], theta_op: float) -> stability.LinearPlant:
+    """The plant linearised at rest at theta = theta_op, torque 0 (saturation inactive), from
+    fmus/plant/flexlink_dynamics.py; refused for the adaptive integrator."""
+    from flexcosim.build.fmus import source_module
+
+    dynamics = source_module("plant", "flexlink_dynamics")
+    integration = {p.name: values.get(p.name, p.default) for p in dynamics.INTEGRATOR_PARAMETERS}
+    if int(integration["integrator"]) != RK4:
+        raise SetupError("plant.integrator: the prediction models the RK4 integrator (1); this "
+                         f"archive's plant uses {integration['integrator']}")
+    model_values = {k: v for k, v in values.items() if k in dynamics.DEFAULT_PARAMETERS}
+    model = dynamics.FlexibleLinkModel(model_values)
+    x_op = np.zeros(2 + 2 * model.n)
+    x_op[0] = theta_op
+
+    def derivatives(x: np.ndarray, tau: float) -> np.ndarray:
+        return np.array(model.derivatives_applied(0.0, list(x), tau, 0.0))
+
+    a, b = stability.jacobian(derivatives, x_op, 0.0)
+    c = np.zeros(len(x_op))
+    c[0] = 1.0
+    return stability.LinearPlant(a, b, c, float(integration["max_internal_step"]))
+
+
+def linear_controller(values: dict[str, Any]) -> tuple[stability.LinearController, int]:
+    """The controller FMU's law and observer as a LinearController (laws 4 and 5 with the
+    linear observer), from fmus/controller; (controller, law)."""
+    from flexcosim.build.fmus import source_module
+
+    laws = source_module("controller", "neso_atsmc_laws")
+    observer = source_module("controller", "neso_observer")
+    model = laws.NesoAtsmcModel(values)
+    p = model.parameters
+    law = int(p["law"])
+    if law not in LINEAR_LAWS:
+        raise SetupError(f"controller.law {law}: the prediction covers the linear laws "
+                         f"{', '.join(f'{k} ({v})' for k, v in LINEAR_LAWS.items())}")
+    if int(p["observer"]) != LINEAR_OBSERVER:
+        raise SetupError(f"controller.observer {int(p['observer'])}: the prediction needs the "
+                         "linear observer (1)")
+    g0, delta = p["g0"], p["delta"]
+    if int(p["obs_discretization"]) == SAMPLED:
+        def maps(h: float) -> tuple[np.ndarray, ...]:
+            return stability.sampled_observer_maps(g0, observer.sampled_gains(delta, h), h)
+    else:
+        def maps(h: float) -> tuple[np.ndarray, ...]:
+            return stability.held_observer_maps(g0, observer.zoh_transition(1.0 / delta, h))
+    measured = int(p["use_measured_torque"]) == 1
+    if law == 4:
+        wc = p["adrc_wc"]
+        ctrl = stability.LinearController(0.0, -np.array([wc * wc, 2.0 * wc, 1.0]) / g0, 0.0,
+                                          False, maps, measured)
+    else:
+        ctrl = stability.LinearController(-p["pid_kp"], np.array([0.0, -p["pid_kd"], 0.0]),
+                                          -p["pid_ki"], True, maps, measured)
+    return ctrl, law
+
+
+def _variants(config: StabilityConfig) -> list[tuple[str, int, int]]:
+    return [(a, m, k) for a in config.algorithms for m in config.multiples
+            for k in config.extrapolations]
+
+
+def predict(config: StabilityConfig, system: System) -> dict[str, Any]:
+    """Spectral radius per variant and step, and each variant's predicted largest stable step
+    (bisection on rho = 1 after the first given step where rho >= 1)."""
+    for h in config.steps:
+        check_positive(h, "--steps")
+    for k in config.extrapolations:
+        if k not in (0, 1, 2):
+            raise SetupError(f"--extrapolation {k}: choose 0, 1 or 2")
+    for m in config.multiples:
+        if m < 1:
+            raise SetupError(f"--controller-multiples {m}: must be an integer >= 1")
+    plant = linear_plant(_model_values(system, config.plant, "plant"), config.theta_op)
+    ctrl, law = linear_controller(_model_values(system, config.controller, "controller"))
+    steps = sorted(set(config.steps))
+    variants = []
+    for algorithm, multiple, order in _variants(config):
+        def radius(h: float, a=algorithm, m=multiple, k=order) -> float:
+            return stability.spectral_radius(stability.step_map(
+                plant, ctrl, h, a, m, k, config.extrapolate_at))
+        try:
+            limit = stability.largest_stable_step(radius, steps)
+        except ValueError:
+            limit, note = None, f"none: unstable already at {steps[0]:g} s"
+        else:
+            note = "" if limit is not None else f"beyond {steps[-1]:g} s (stable at every step)"
+        variants.append({"algorithm": algorithm, "controller_multiple": multiple,
+                         "extrapolation": order, "radius": [radius(h) for h in steps],
+                         "predicted_largest_stable_step": limit, "note": note})
+    return {"law": law, "law_name": LINEAR_LAWS[law], "theta_op": config.theta_op,
+            "extrapolate_at": config.extrapolate_at, "steps": steps, "variants": variants,
+            "plant_states": len(plant.A)}
+
+
+def _bracket(verdicts: list[tuple[float, bool]]) -> list[float | None]:
+    """[largest step with every smaller one good, smallest step that is not]."""
+    from flexcosim.studies.step_size import stability_boundary
+
+    boundary = stability_boundary([h for h, _ in verdicts], [ok for _, ok in verdicts])
+    return [boundary["largest_bounded_step"], boundary["smallest_unbounded_step"]]
+
+
+def _zero_order_hold_variant(prediction: dict[str, Any], algorithm: str) -> dict[str, Any] | None:
+    """The variant measured runs compare with: the scheme at the base rate, no extrapolation."""
+    for variant in prediction["variants"]:
+        if (variant["algorithm"], variant["controller_multiple"], variant["extrapolation"]) \
+                == (algorithm, 1, 0):
+            return variant
+    return None
+
+
+def attach_bounded(prediction: dict[str, Any], runs: list[dict[str, Any]]) -> None:
+    """The study's verdicts (bounded over the run, flexcosim.studies.step_size) and their bracket."""
+    for algorithm in {r["algorithm"] for r in runs}:
+        variant = _zero_order_hold_variant(prediction, algorithm)
+        mine = sorted((r["step"], bool(r["bounded"])) for r in runs
+                      if r["algorithm"] == algorithm and r.get("group") is None)
+        if variant is not None and mine:
+            variant["bounded"] = [{"step": h, "bounded": ok} for h, ok in mine]
+            variant["bounded_bracket"] = _bracket(mine)
+
+
+def attach_growth(prediction: dict[str, Any], growth: list[dict[str, Any]]) -> None:
+    """The perturbation verdicts (flexcosim.studies.stability_measure) and their bracket."""
+    for algorithm in {g["algorithm"] for g in growth}:
+        variant = _zero_order_hold_variant(prediction, algorithm)
+        mine = sorted((g for g in growth if g["algorithm"] == algorithm), key=lambda g: g["step"])
+        if variant is not None and mine:
+            variant["measured"] = mine
+            variant["measured_bracket"] = _bracket([(g["step"], g["stable"]) for g in mine])
+
+
+def write_tables(prediction: dict[str, Any], out: Path) -> list[Path]:
+    """stability.json (everything) and stability.csv (one row per variant and step)."""
+    from flexcosim.files import write_atomically
+    from flexcosim.runs.batch import jsonable
+
+    out.mkdir(parents=True, exist_ok=True)
+    json_path, csv_path = out / "stability.json", out / "stability.csv"
+    write_atomically(json_path, json.dumps(jsonable(prediction), indent=1).encode())
+    lines: list[list[Any]] = [["algorithm", "controller_multiple", "extrapolation", "step",
+                               "spectral_radius", "predicted_stable", "measured_stable",
+                               "measured_growth_per_step", "bounded"]]
+    for v in prediction["variants"]:
+        measured = {m["step"]: m for m in v.get("measured", [])}
+        bounded = {m["step"]: m["bounded"] for m in v.get("bounded", [])}
+        for h, rho in zip(prediction["steps"], v["radius"]):
+            m = measured.get(h, {})
+            growth = m.get("measured_growth_per_step")
+            lines.append([v["algorithm"], v["controller_multiple"], v["extrapolation"], h,
+                          f"{rho:.9g}", rho < 1.0, m.get("stable", ""),
+                          "" if growth is None else f"{growth:.9g}", bounded.get(h, "")])
+    from io import StringIO
+
+    text = StringIO()
+    csv.writer(text, lineterminator="\n").writerows(lines)
+    write_atomically(csv_path, text.getvalue().encode())
+    return [json_path, csv_path]
+
+
+def summary_lines(prediction: dict[str, Any]) -> list[str]:
+    """One line per variant: predicted largest stable step, and the measured bracket."""
+    lines = [f"law {prediction['law']} ({prediction['law_name']}), plant linearised at theta = "
+             f"{prediction['theta_op']:g} rad, saturation inactive"]
+    for v in prediction["variants"]:
+        limit = v["predicted_largest_stable_step"]
+        text = f"{limit * 1e3:.4g} ms" if limit is not None else v["note"]
+        what = f"{v['algorithm']}, controller every {v['controller_multiple']} step(s), " \
+               f"extrapolation {v['extrapolation']}"
+        line = f"{what}: predicted largest stable step {text}"
+        for key, what in (("measured_bracket", "a perturbation decays"),
+                          ("bounded_bracket", "bounded")):
+            if key in v:
+                low, high = (f"{h * 1e3:.4g} ms" if h is not None else "none" for h in v[key])
+                line += f"; measured {what} up to {low}, not at {high}"
+        lines.append(line)
+    return lines
+
+
+def radius_figure(prediction: dict[str, Any], out: Path) -> list[Path]:
+    """stability.png: spectral radius against step per variant, rho = 1, the predicted limits
+    (dotted) and the measured verdicts on the curve of their scheme."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    steps = np.array(prediction["steps"])
+    for v in prediction["variants"]:
+        label = f"{v['algorithm']}, m={v['controller_multiple']}, k={v['extrapolation']}"
+        (line,) = ax.semilogx(steps * 1e3, v["radius"], label=label)
+        rho_at = dict(zip(prediction["steps"], v["radius"]))
+        for m in v.get("measured", []):
+            marker = "o" if m["stable"] else "x"
+            ax.plot(m["step"] * 1e3, rho_at.get(m["step"], 1.0), marker, color=line.get_color(),
+                    markersize=7)
+        if v["predicted_largest_stable_step"] is not None:
+            ax.axvline(v["predicted_largest_stable_step"] * 1e3, color=line.get_color(),
+                       linestyle=":", linewidth=0.8)
+    ax.axhline(1.0, color="black", linewidth=0.8)
+    ax.set_xlabel("macro step h [ms]")
+    ax.set_ylabel("spectral radius of the one-step map")
+    ax.set_title(f"law {prediction['law']} ({prediction['law_name']}): predicted stability "
+                 "(measured through the FMUs: o a perturbation decays, x it does not)", fontsize=9)
+    top = max(1.05, min(2.0, max(max(v["radius"]) for v in prediction["variants"])))
+    ax.set_ylim(min(0.95, min(min(v["radius"]) for v in prediction["variants"])), top)
+    ax.legend(fontsize=8)
+    ax.grid(True, which="both", alpha=0.3)
+    path = out / "stability.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]
+
+
+def measure_growth(config: StabilityConfig, stop_time: float) -> list[dict[str, Any]]:
+    """The perturbation verdict of every scheme and step (flexcosim.studies.stability_measure),
+    with the zero-order hold at the base rate: what the master runs today."""
+    from flexcosim.cli.progress import ProgressBar
+    from flexcosim.studies.stability_measure import perturbation_growth
+
+    check_positive(stop_time, "--growth-time")
+    pairs = [(a, h) for a in config.algorithms for h in sorted(set(config.steps))]
+    bar = ProgressBar("perturbation runs")
+    verdicts = []
+    for i, (algorithm, h) in enumerate(pairs):
+        verdicts.append(perturbation_growth(config.ssp, algorithm, h, stop_time, config.plant,
+                                            config.controller))
+        bar((i + 1) / len(pairs))
+    bar.close()
+    return verdicts

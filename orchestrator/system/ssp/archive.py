@@ -1,0 +1,189 @@
+"""Where an SSP system is on disk: an .ssp archive (extracted once into a content-addressed
+cache), an unpacked folder or an .ssd file, and how its relative URIs resolve.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+from urllib.parse import unquote, urlsplit
+
+from flexcosim.system.ssp.xmltools import SSD_FILE_NAME, _raise
+
+
+@dataclass(frozen=True)
+class _Location:
+    """Where the SSD is on disk and how files are named in messages."""
+
+    ssd: Path                  # the SystemStructure.ssd (or other .ssd) on disk
+    base: Path                 # the folder relative URIs are resolved against
+    label: str                 # how the base folder is named in messages
+    separator: str             # "!/" inside an archive, "/" on disk
+    archive_root: Path | None  # extraction folder of an archive: sources must stay inside
+
+    def name(self, path: Path) -> str:
+        """The message name of a file under ``base`` (else its own path)."""
+        try:
+            relative = path.resolve().relative_to(self.base.resolve())
+        except ValueError:
+            return str(path)
+        if self.label in ("", "."):
+            return relative.as_posix()
+        return f"{self.label}{self.separator}{relative.as_posix()}"
+
+
+def default_cache_dir() -> Path:
+    """Where archives are extracted: the ``ssp`` folder of the one cache folder
+    (flexcosim.cache: $FLEXCOSIM_CACHE_DIR, else $XDG_CACHE_HOME/flexcosim, else
+    ~/.cache/flexcosim)."""
+    from flexcosim.cache import cache_folder
+
+    return cache_folder("ssp")
+
+
+def _extract_archive(archive: Path, cache_dir: Path | None) -> Path:
+    """Extract ``archive`` once into a folder named after its content hash; return the folder.
+
+    Content addressing makes the extraction reusable across reads, runs and processes (a
+    study's workers read the same archive), and a changed archive gets a new folder. The
+    folder is filled under a temporary name and renamed into place, so concurrent readers
+    never see a half-extracted archive.
+    """
+    where = str(archive)
+    digest = hashlib.sha256()
+    try:
+        with archive.open("rb") as stream:
+            for chunk in iter(lambda: stream.read(1 << 20), b""):
+                digest.update(chunk)
+    except OSError as error:
+        _raise(where, None, f"cannot read the archive ({error.strerror or error})")
+    root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    return extract_into_cache(archive, root / f"{archive.stem}-{digest.hexdigest()[:16]}", where)
+
+
+def extract_into_cache(source: Path, target: Path, where: str,
+                       required: str = SSD_FILE_NAME) -> Path:
+    """``target``, the zip ``source`` extracted there unless it already is, intact: filled
+    under a temporary name beside it and renamed into place (readers never see half)."""
+    if intact(target):
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".extract-", dir=target.parent))
+    try:
+        extract_checked(source, staging, where, required=required)
+        _replace_folder(staging, target)
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging, ignore_errors=True)
+    return target
+
+
+def extract_checked(archive: Path, folder: Path, where: str, required: str = SSD_FILE_NAME
+                    ) -> None:
+    """Extract a zip into ``folder`` (no member outside it) and write its manifest."""
+    import zipfile  # only when extracting: a cached archive starts without it
+
+    try:
+        with zipfile.ZipFile(archive) as zf:
+            names = zf.namelist()
+            if required not in names:
+                _raise(where, None, f"no {required} at the root of the archive")
+            for name in names:
+                member = PurePosixPath(name)
+                if member.is_absolute() or ".." in member.parts or ":" in name:
+                    _raise(where, None, f"archive member '{name}' points outside the archive")
+            zf.extractall(folder)
+    except zipfile.BadZipFile as error:
+        _raise(where, None, f"not an SSP archive (zip): {error}")
+    write_manifest(folder)
+
+
+MANIFEST = ".flexcosim-manifest.json"
+
+
+def write_manifest(folder: Path) -> None:
+    """Record every extracted file's size and modification time (``intact`` compares them)."""
+    entries = {}
+    for path in sorted(folder.rglob("*")):
+        if path.is_file():
+            status = path.stat()
+            entries[path.relative_to(folder).as_posix()] = [status.st_size, status.st_mtime_ns]
+    (folder / MANIFEST).write_text(json.dumps(entries))
+
+
+def intact(folder: Path) -> bool:
+    """Whether a cached extraction still holds what was extracted: every file of its manifest
+    with the same size and modification time (a stat each: cheap). A folder without a
+    manifest, with a missing or an edited file, is not; it is extracted anew."""
+    try:
+        entries = json.loads((folder / MANIFEST).read_text())
+        for name, (size, mtime) in entries.items():
+            status = (folder / name).stat()
+            if status.st_size != size or status.st_mtime_ns != mtime:
+                return False
+    except (OSError, ValueError, TypeError):
+        return False
+    return True
+
+
+def _replace_folder(staging: Path, target: Path) -> None:
+    """Rename ``staging`` to ``target``; a stale ``target`` is moved aside and removed first,
+    a concurrent reader's intact one is kept."""
+    try:
+        staging.rename(target)
+        return
+    except OSError:
+        if intact(target):
+            return
+    stale = Path(tempfile.mkdtemp(prefix=".stale-", dir=target.parent))
+    try:
+        target.rename(stale / target.name)
+    except OSError:
+        pass
+    try:
+        staging.rename(target)
+    except OSError:
+        if not intact(target):
+            raise
+    finally:
+        shutil.rmtree(stale, ignore_errors=True)
+
+
+def _locate(path: Path, cache_dir: Path | None) -> _Location:
+    where = str(path)
+    if path.is_dir():
+        ssd = path / SSD_FILE_NAME
+        if not ssd.is_file():
+            _raise(where, None, f"folder has no {SSD_FILE_NAME}")
+        return _Location(ssd, path, where.rstrip("/"), "/", None)
+    if not path.exists():
+        _raise(where, None, "no such file or folder")
+    if path.suffix.lower() == ".ssd":
+        return _Location(path, path.parent, str(path.parent), "/", None)
+    folder = _extract_archive(path, cache_dir)
+    return _Location(folder / SSD_FILE_NAME, folder, where, "!/", folder)
+
+
+def _resolve_uri(uri: str, location: _Location, where: str, line: int | None, what: str) -> Path:
+    """Resolve a component or parameter source URI relative to the SSD's folder."""
+    parts = urlsplit(uri)
+    if parts.fragment:
+        _raise(where, line, f"{what}: source '{uri}' selects a fragment, which is not supported")
+    if parts.scheme == "file":
+        from urllib.request import url2pathname  # lazily: urllib.request costs 20-100 ms
+
+        return Path(url2pathname(unquote(parts.path)))
+    if parts.scheme or parts.netloc:
+        _raise(where, line, f"{what}: source '{uri}' is not a relative or file: URI")
+    resolved = (location.base / unquote(parts.path)).resolve()
+    if location.archive_root is not None:
+        try:
+            resolved.relative_to(location.archive_root.resolve())
+        except ValueError:
+            _raise(where, line, f"{what}: source '{uri}' points outside the archive")
+    return resolved
+
