@@ -88,10 +88,11 @@ def _floor(system):
 
 def run(build: Path, rounds: int = 5) -> dict:
     """Median microseconds per step of our master, the Python floor and libcosim."""
-    from flexcosim.master import compiled_core as core
-    from flexcosim.master.execution import Master
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    from flexcosim.master import compiled_core as core
+    from flexcosim.master.execution import Master
 
     log_output_level(CosimLogLevel.WARNING)
     with tempfile.TemporaryDirectory() as tmp:

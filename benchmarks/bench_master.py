@@ -51,8 +51,9 @@ def _master(archive: Path, algorithm: str, core: str = "python"):
 
 
 def _fmpy_loop(archive: Path):
-    from flexcosim.system.ssp import read_system
     from fmu_driver import DrivenFmu
+
+    from flexcosim.system.ssp import read_system
 
     system = read_system(archive)
     parameters = {name: c.parameters for name, c in system.components.items()}

@@ -175,8 +175,9 @@ def _c_loop(build: Path, folder: Path):
     """The Jacobi loop of C_LOOP on the native FMUs; None without a C compiler."""
     import subprocess
 
-    from flexcosim.build.native import c_compiler, fmi_headers
     from fmpy import extract, read_model_description
+
+    from flexcosim.build.native import c_compiler, fmi_headers
 
     compiler = c_compiler()
     if compiler is None:
@@ -374,6 +375,7 @@ def _comparable(result) -> list[dict]:
 def _study_and_sweep(archive: Path, out: Path) -> dict[str, tuple[float, list]]:
     from bench_study import STEPS as STUDY_STEPS
     from bench_study import STOP as STUDY_STOP
+
     from flexcosim.runs.executor import LocalExecutor
     from flexcosim.studies.step_size import StudyConfig, run_study
     from flexcosim.studies.sweep import SweepConfig, parse_variation, run_sweep

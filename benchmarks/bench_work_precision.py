@@ -81,6 +81,7 @@ def _point(label: str, value, outcome, reference) -> dict:
 def run_case(archive: Path, progress=print) -> list[dict]:
     """Every method on one archive: a list of points (method, setting, rms, doSteps, wall)."""
     import libcosim_runs
+
     from flexcosim.master.adaptive import AdaptiveSettings
 
     ref = _ours(archive, "gauss-seidel", REFERENCE_STEP)

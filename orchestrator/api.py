@@ -21,6 +21,12 @@ from typing import Any
 
 import numpy as np
 
+from flexcosim.build.project import build_all
+from flexcosim.cli import main as cli
+from flexcosim.cli.main import CliError, _cmd_run, load_system, make_parser
+from flexcosim.cli.run_command import RunFailedError
+from flexcosim.master.result_files import read_result
+
 
 class FlexcosimError(Exception):
     """A refused option or a failed command, with the command line's one-line message."""
@@ -40,7 +46,6 @@ def _value_text(value: Any) -> str:
 
 
 def _command(name: str) -> argparse.ArgumentParser:
-    from flexcosim.cli.main import make_parser
 
     parser = make_parser(parser_class=_RaisingParser)
     actions = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
@@ -83,7 +88,6 @@ def parse(command: str, positional: list[str], options: Mapping[str, Any]) -> ar
 @contextlib.contextmanager
 def _quiet(command: str) -> Iterator[io.StringIO]:
     """The command's own code with its printing captured and its errors as FlexcosimError."""
-    from flexcosim.cli.main import CliError
 
     printed = io.StringIO()
     try:
@@ -123,7 +127,6 @@ class RunResult:
 
 def build(out: str | Path = "build") -> list[Path]:
     """Build the FMUs and .ssp archives into ``out`` (``flexcosim build``); the paths."""
-    from flexcosim.build.fmus import build_all
 
     with _quiet("build"):
         return build_all(Path(out))
@@ -132,7 +135,6 @@ def build(out: str | Path = "build") -> list[Path]:
 def load(archive: str | Path, set: Mapping[str, Any] | None = None):
     """An .ssp archive, .ssd file or unpacked folder as a System, with ``set`` overrides
     checked against the FMUs as ``--set`` is."""
-    from flexcosim.cli.main import load_system
 
     args = parse("run", [str(archive)], {"set": set})
     with _quiet("run"):
@@ -143,9 +145,6 @@ def run(archive: str | Path, **options: Any) -> RunResult:
     """One co-simulation (``flexcosim run``): ``stop_time``, ``step``, ``algorithm``,
     ``set``, ``component_step``, ``output`` (a .csv, .mat or .npz to keep), ... . A run
     that fails midway returns the rows it recorded, with ``error`` set."""
-    from flexcosim.cli.main import _cmd_run
-    from flexcosim.cli.run_command import RunFailedError
-    from flexcosim.master.result_files import read_result
 
     kept = options.get("output")
     with tempfile.TemporaryDirectory(prefix="flexcosim-run-") as scratch:
@@ -166,7 +165,6 @@ def run(archive: str | Path, **options: Any) -> RunResult:
 def _batch(command: str, positional: list[str], options: Mapping[str, Any]):
     """A study, sweep or map run by its command's code; its result object. Without ``out``
     it works in a temporary folder (no resume, no files kept) and draws no figures."""
-    from flexcosim.cli import main as cli
 
     options = dict(options)
     with tempfile.TemporaryDirectory(prefix=f"flexcosim-{command}-") as scratch:

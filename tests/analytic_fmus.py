@@ -43,8 +43,9 @@ def _declare_dependencies(xml: bytes, outputs: dict[str, tuple[str, ...]]) -> by
 
 def build(script: str, folder: Path) -> Path:
     """Build tests/<script>.py into ``folder``, patched, with its dependencies declared."""
-    from flexcosim.build.pythonfmu_patch import patch_fmu_entries
     from pythonfmu.builder import FmuBuilder
+
+    from flexcosim.build.pythonfmu_patch import patch_fmu_entries
 
     built = Path(FmuBuilder.build_FMU(HERE / f"{script}.py", dest=folder / "raw"))
     fmu = folder / built.name

@@ -31,9 +31,10 @@ class LibcosimRun:
 
 
 def _execution_from_archive(archive: Path, algorithm, folder: Path):
-    from flexcosim.system.ssp import read_system
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimSlave import CosimLocalSlave
+
+    from flexcosim.system.ssp import read_system
 
     with zipfile.ZipFile(archive) as zf:
         zf.extractall(folder)

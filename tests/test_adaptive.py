@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from flexcosim.build.fmus import HUB_POWER_BOND
 from flexcosim.master.adaptive import AdaptiveSettings
 from flexcosim.master.execution import Master

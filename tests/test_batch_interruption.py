@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
+
 from flexcosim.runs.interruption import Interrupted, check, interruptible
 
 REPO_ROOT = Path(__file__).resolve().parents[1]

@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 import pytest
+
 from flexcosim.cli.main import main
 from flexcosim.runs.batch import SetupError, hold_store, release_store
 from flexcosim.runs.executor import LocalExecutor, available_cores

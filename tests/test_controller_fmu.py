@@ -535,8 +535,9 @@ def test_simulate_ssp_runs_the_robust_archives_as_shipped(built: Path, name: str
 def test_archive_fmu_copies_start_from_the_archive_values(built: Path, tmp_path: Path) -> None:
     """In every archive, each FMU copy's modelDescription.xml declares the archive's bound
     values as start values (read back exactly as the glue reads them)."""
-    from flexcosim.system.ssp import read_system
     from fmpy import read_model_description
+
+    from flexcosim.system.ssp import read_system
 
     for archive in sorted((built / "ssp").glob("*.ssp")):
         system = read_system(archive)

@@ -16,10 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from golden_cases import CASES, GOLDEN_FILE, run_case
+
 from flexcosim.master import compiled_core as core
 from flexcosim.master.execution import Master
 from flexcosim.system.model import System, SystemDefinitionError
-from golden_cases import CASES, GOLDEN_FILE, run_case
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 GOLDEN = json.loads(GOLDEN_FILE.read_text())

@@ -19,6 +19,7 @@ import itertools
 import random
 
 import pytest
+
 from flexcosim.master.coupling import Action, AlgebraicLoopError, plan_exchange
 
 # Example 1: reference -> controller <-> plant, with the dependencies the FMUs declare in

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from analytic_fmus import oscillator_ssp
+
 from flexcosim.master.execution import ExtrapolationUnsupportedError, Master
 from flexcosim.master.extrapolation import check_order, mean_weights
 from flexcosim.runs.checks import load_system

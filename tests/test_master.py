@@ -45,8 +45,9 @@ import neso_atsmc_laws as laws
 import numpy as np
 import pytest
 import reference_trajectories as traj
+
 from flexcosim.master.execution import Master
-from flexcosim.master.recorder import read_csv
+from flexcosim.master.result_files import read_csv
 from flexcosim.system import ssp
 from flexcosim.system.model import System, SystemDefinitionError
 

@@ -18,10 +18,11 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import other_tools as tools
 import pytest
-from flexcosim.build.native_me import MODEL_EXCHANGE_MODELS, added_locals
 from fmpy import extract, read_model_description
 from fmpy.validation import validate_fmu
 from fmu_driver import DrivenFmu, run_failing_in_subprocess
+
+from flexcosim.build.native_me import MODEL_EXCHANGE_MODELS, added_locals
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator")

@@ -14,12 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from flexcosim.build.native_me import max_modes, states
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Model, FMU2Slave
 from fmpy.validation import validate_fmu
 from fmu_driver import DrivenFmu
+
+from flexcosim.build.native_me import max_modes, states
 
 PLANT = "FlexibleLinkPlant.fmu"
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from flexcosim.master.execution import Master
 from flexcosim.system.ssp import read_system
 

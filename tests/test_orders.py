@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from analytic_fmus import oscillator_ssp
+
 from flexcosim.analysis.orders import (
     SAFETY_FACTOR_UNVERIFIED,
     SAFETY_FACTOR_VERIFIED,

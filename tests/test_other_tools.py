@@ -48,8 +48,9 @@ from pathlib import Path
 import numpy as np
 import other_tools as tools
 import pytest
-from flexcosim.build.fmus import LAW_SUFFIXES, archive_variants, ssp_name
 from lxml import etree
+
+from flexcosim.build.fmus import LAW_SUFFIXES, archive_variants, ssp_name
 
 THETA_TOL = 1e-11  # rad
 U_TOL = 1e-9       # N.m

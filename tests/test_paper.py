@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from flexcosim.paper.examples import check_claims, run_example
 
 

@@ -18,9 +18,10 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from flexcosim.system.ssp import fmu_variables, read_system
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
+from flexcosim.system.ssp import fmu_variables, read_system
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = int(os.environ.get("FLEXCOSIM_PROPERTY_EXAMPLES", "0")) or None

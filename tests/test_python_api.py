@@ -9,8 +9,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-import flexcosim
 import pytest
+
+import flexcosim
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PAGE = REPO_ROOT / "docs" / "python-api.md"

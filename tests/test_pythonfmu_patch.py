@@ -22,6 +22,7 @@ from importlib.metadata import distribution
 from pathlib import Path
 
 import pytest
+
 from flexcosim.build.pythonfmu_patch import (
     LINUX64_FILE_PATCHES,
     LINUX64_PATCHES,

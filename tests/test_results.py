@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from flexcosim.master import compiled_core as core
 from flexcosim.master.result_files import open_writer, python_csv_rows, read_result
 
@@ -64,7 +65,7 @@ def _rows() -> np.ndarray:
 
 
 def _write(path: Path, rows: np.ndarray, compiled: bool = False) -> Path:
-    writer = open_writer(path, COLUMNS, compiled=compiled)
+    writer = open_writer(path, COLUMNS, core.format_csv_rows if compiled else None)
     for block in np.array_split(rows, 3):  # written in blocks, as the recorder does
         writer.write_rows(_raw(block), len(block))
     return writer.close()

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from flexcosim.runs.batch import SetupError as StudyError
 from flexcosim.studies.robustness import (
     Axis,
@@ -156,10 +157,11 @@ def test_a_drifting_gain_and_divergence() -> None:
 @pytest.fixture(scope="module")
 def loop_ssp(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """tests/loop_fmu.py built with pythonfmu (patched as the build patches ours) in an .ssp."""
+    from pythonfmu.builder import FmuBuilder
+
     from flexcosim.build.pythonfmu_patch import patch_fmu_entries
     from flexcosim.system.model import System
     from flexcosim.system.ssp import write_ssp
-    from pythonfmu.builder import FmuBuilder
 
     folder = tmp_path_factory.mktemp("loop")
     built = Path(FmuBuilder.build_FMU(HERE / "loop_fmu.py", dest=folder / "raw"))

@@ -15,8 +15,9 @@ import time
 from pathlib import Path
 
 import pytest
+
 from flexcosim.master.compiled_core import available, unavailable_reason
-from flexcosim.master.recorder import read_csv
+from flexcosim.master.result_files import read_csv
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 ARCHIVE = "example1-cf-atsmc.ssp"

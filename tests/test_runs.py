@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from flexcosim.cli.main import main
 from flexcosim.files import atomic_file
 from flexcosim.runs.batch import RunSpec, SetupError

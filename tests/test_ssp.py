@@ -15,9 +15,10 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from lxml import etree
+
 from flexcosim.system import ssp
 from flexcosim.system.model import System, SystemDefinitionError
-from lxml import etree
 
 SSD_NS = ssp.SSD_NS
 SSV_NS = ssp.SSV_NS

@@ -15,6 +15,7 @@ import flexlink_dynamics as dynamics
 import neso_atsmc_laws as laws
 import numpy as np
 import pytest
+
 from flexcosim.analysis import stability
 from flexcosim.studies.stability import (
     StabilityConfig,

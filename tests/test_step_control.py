@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import pytest
+
 from flexcosim.master.step_control import (
     ESTIMATES,
     PIController,

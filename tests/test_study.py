@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from flexcosim.master.execution import Master
 from flexcosim.runs.batch import boundedness
 from flexcosim.runs.executor import LocalExecutor, TaskFailure

@@ -8,14 +8,15 @@ import math
 from pathlib import Path
 
 import pytest
+from fmpy import read_model_description
+from fmpy.model_description import ScalarVariable
+
 from flexcosim.system.model import (
     System,
     SystemDefinitionError,
     check_system,
     integer_multiple,
 )
-from fmpy import read_model_description
-from fmpy.model_description import ScalarVariable
 
 NAMES = {"plant": "FlexibleLinkPlant", "controller": "NesoAtsmcController",
          "reference": "ReferenceGenerator"}

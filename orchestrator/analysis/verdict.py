@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
 from flexcosim.runs.batch import Roles
 
 #: Spacing of the stored signals [s] (suffix maximum of |e| and theta_hat): settling times are

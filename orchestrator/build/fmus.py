@@ -25,6 +25,8 @@ from xml.etree import ElementTree as ET
 
 from flexcosim.build.pythonfmu_patch import patch_fmu_entries
 from flexcosim.system.model import PowerBond, PowerBondPort
+from flexcosim.build.documentation import index_html, model_png
+from flexcosim.system.ssp import read_ssv, read_system, write_ssp
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 FMU_SOURCES = REPO_ROOT / "fmus"
@@ -291,7 +293,6 @@ def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
 
 def _documentation(adapter_class: type, spec: FmuSpec) -> dict[str, bytes]:
     """documentation/index.html and model.png of an FMU, from its adapter's tables."""
-    from flexcosim.build.documentation import index_html, model_png
 
     modules = (spec.adapter, *spec.pure_modules)
     summary = "\n\n".join(ast.get_docstring(ast.parse((FMU_SOURCES / spec.folder / m).read_text())) or ""
@@ -411,7 +412,6 @@ def build_systems(out: Path, fmu_dir: Path) -> list[Path]:
     from the archive's parameter values (``with_start_values``), for the hosts that ignore
     the bindings.
     """
-    from flexcosim.system.ssp import read_ssv, read_system, write_ssp
 
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -449,11 +449,3 @@ ROBUST_LAWS = (1, 2)
 def archive_variants() -> list[tuple[int, bool]]:
     """(law, robust) of every archive of an example: each law, then the robust variants."""
     return [(law, False) for law in LAW_SUFFIXES] + [(law, True) for law in ROBUST_LAWS]
-
-
-def build_all(out: Path) -> list[Path]:
-    """Build every FMU into ``out/fmus`` and the paper's .ssp archives into ``out/ssp``."""
-    from flexcosim.build.native import build_native
-
-    fmus = [build_fmu(spec, out / "fmus") for spec in FMU_SPECS]
-    return fmus + build_systems(out / "ssp", out / "fmus") + build_native(out)

@@ -24,7 +24,8 @@ class CliError(Exception):
 
 
 def _cmd_build(args: argparse.Namespace) -> None:
-    from flexcosim.build.fmus import build_all
+    # deferred: a command imports only the machinery it runs (start-up time)
+    from flexcosim.build.project import build_all
 
     for path in build_all(Path(args.out)):
         print(path)
@@ -33,6 +34,7 @@ def _cmd_build(args: argparse.Namespace) -> None:
 def load_system(path: str, assignments: list[str] | None = None):
     """Read an .ssp/.ssd (or unpacked folder) and apply ``component.variable=value`` overrides,
     each checked against the FMU (flexcosim.cli.run_command.apply_settings)."""
+    # deferred: a command imports only the machinery it runs (start-up time)
     from flexcosim.cli.run_command import apply_settings
     from flexcosim.system.archive_path import archive_path_problem
     from flexcosim.system.ssp import read_system
@@ -46,6 +48,7 @@ def load_system(path: str, assignments: list[str] | None = None):
 
 
 def _cmd_run(args: argparse.Namespace) -> None:
+    # deferred: a command imports only the machinery it runs (start-up time)
     from flexcosim.cli.run_command import check_outputs, run_command
 
     output = Path(args.output) if args.output else Path(Path(args.ssp).stem + ".csv")
@@ -54,6 +57,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
 
 
 def _cmd_paper(args: argparse.Namespace) -> None:
+    # deferred: a command imports only the machinery it runs (start-up time)
     from flexcosim.cli.progress import ProgressBar
     from flexcosim.paper.examples import run_example, write_metrics, write_outputs
     from flexcosim.runs.checks import check_output_folder
@@ -67,6 +71,7 @@ def _cmd_paper(args: argparse.Namespace) -> None:
     for path in write_outputs(result, out):
         print(path)
     if args.robustness:  # docs/robustness.md#what-the-maps-show
+        # deferred: a command imports only the machinery it runs (start-up time)
         from flexcosim.paper.robustness import robustness_section
 
         bar = ProgressBar(f"example {args.example} robustness")
@@ -84,6 +89,7 @@ def _cmd_paper(args: argparse.Namespace) -> None:
 def _overrides(assignments: list[str] | None) -> dict[str, ParameterValue]:
     """``--set component.variable=value`` options as {reference: value text}; the study, sweep
     or map reads each text as its variable's type when it checks it (flexcosim.system.settings)."""
+    # deferred: a command imports only the machinery it runs (start-up time)
     from flexcosim.system.settings import parse_assignment
 
     return dict(parse_assignment(text) for text in assignments or [])
@@ -95,12 +101,14 @@ def _archive(args: argparse.Namespace, path: str | None = None) -> Path:
     path = args.ssp if path is None else path
     if not args.native:
         return Path(path)
+    # deferred: a command imports only the machinery it runs (start-up time)
     from flexcosim.build.native import native_archive
 
     return native_archive(path)
 
 
 def _cmd_study(args: argparse.Namespace):
+    # deferred: a command imports only the machinery it runs (start-up time)
     from flexcosim.figures.plots import study_figures
     from flexcosim.studies.step_size import StudyConfig, run_study, summary_lines, write_results
 
@@ -117,6 +125,7 @@ def _cmd_study(args: argparse.Namespace):
 def _cmd_stability(args: argparse.Namespace) -> None:
     """Predicted stability limits (flexcosim.studies.stability); --measure adds the
     verdicts of the same steps run through the FMUs, as a study's runs."""
+    # deferred: a command imports only the machinery it runs (start-up time)
     from flexcosim.runs.batch import Roles
     from flexcosim.studies import stability as sc
 
@@ -130,6 +139,7 @@ def _cmd_stability(args: argparse.Namespace) -> None:
     prediction = sc.predict(config, system)
     out = Path(args.out) if args.out else Path("results") / f"stability-{Path(args.ssp).stem}"
     if args.measure:
+        # deferred: a command imports only the machinery it runs (start-up time)
         from flexcosim.studies.step_size import StudyConfig, run_study, write_results
 
         study = StudyConfig(ssp=ssp, steps=args.steps, algorithms=args.algorithms,
@@ -157,6 +167,7 @@ def _cmd_stability(args: argparse.Namespace) -> None:
 
 def _roles_and_limits(args: argparse.Namespace) -> dict:
     """The role and limit options shared by study and sweep, as config fields."""
+    # deferred: a command imports only the machinery it runs (start-up time)
     from flexcosim.runs.checks import Limits
 
     return {"plant": args.plant, "controller": args.controller, "reference": args.reference,
@@ -171,6 +182,7 @@ def _execute_and_report(args: argparse.Namespace, kind: str, run, config, write,
     OUT/runs.jsonl and the same command resumes. The FMUs' messages of each run are in its
     record (runs.jsonl), and on the terminal with --verbose.
     """
+    # deferred: a command imports only the machinery it runs (start-up time)
     from flexcosim.cli.progress import ProgressBar
     from flexcosim.runs.batch import Interrupted, interruptible
     from flexcosim.runs.executor import make_executor
@@ -211,6 +223,7 @@ def _execute_and_report(args: argparse.Namespace, kind: str, run, config, write,
 
 
 def _cmd_sweep(args: argparse.Namespace):
+    # deferred: a command imports only the machinery it runs (start-up time)
     from flexcosim.figures.plots import sweep_figures
     from flexcosim.studies.sweep import SweepConfig, parse_variation, run_sweep, summary_lines, write_results
 
@@ -226,6 +239,7 @@ def _cmd_sweep(args: argparse.Namespace):
 
 
 def _cmd_robustness(args: argparse.Namespace):
+    # deferred: a command imports only the machinery it runs (start-up time)
     from flexcosim.figures.robustness import robustness_figures
     from flexcosim.studies.robustness import (
         RobustnessConfig,

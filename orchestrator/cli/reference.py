@@ -11,6 +11,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from flexcosim.cli.main import make_parser
+
 BEGIN = "<!-- options: generated from the parser; do not edit by hand -->"
 END = "<!-- options: end -->"
 
@@ -75,7 +77,6 @@ def replace_block(page: str, block: str) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """``--write PAGE``: renew the page's block; without it, print the block."""
-    from flexcosim.cli.main import make_parser
 
     args = argv if argv is not None else sys.argv[1:]
     block = render(make_parser())

@@ -38,6 +38,7 @@ class RunFailedError(RuntimeError):
 def check_output(path: Path, option: str = "--output") -> None:
     """An output file that can be created or overwritten, found by trying (the folders and a
     sibling are created and removed again; flexcosim.files.probe_writable)."""
+    # deferred: needed only on this branch of a run (start-up time)
     from flexcosim.files import probe_writable
 
     problem = probe_writable(path)
@@ -52,6 +53,7 @@ def check_outputs(args: argparse.Namespace, output: Path) -> None:
     """Every file ``flexcosim run`` writes, checked before anything runs: ``--output`` of a
     known format (by extension), ``--log``, ``--plot`` (a .png, .pdf or .svg), each one that
     can be written, none of them the archive the run reads or another of them."""
+    # deferred: needed only on this branch of a run (start-up time)
     from flexcosim.master.result_files import result_format
 
     try:
@@ -98,6 +100,7 @@ def check_not_inputs(files: dict[str, Path], inputs: list[Path]) -> None:
 def apply_settings(system: System, assignments: list[str]) -> None:
     """Apply ``--set component.variable=value`` options, each checked against the FMU
     (flexcosim.system.settings: the one checker of every command's ``--set``)."""
+    # deferred: needed only on this branch of a run (start-up time)
     from flexcosim.system.settings import SettingError, checked_setting, parse_assignment
 
     try:
@@ -171,6 +174,7 @@ def stop_on_signals() -> Iterator[StopRequest]:
 def adaptive_settings(args: argparse.Namespace):
     """The AdaptiveSettings of ``--adaptive`` (None without it); an adaptive option without
     ``--adaptive`` is refused, since it would do nothing."""
+    # deferred: needed only on this branch of a run (start-up time)
     from flexcosim.master.adaptive import AdaptiveSettings
 
     if not getattr(args, "adaptive", False):
@@ -220,6 +224,7 @@ def _write_fmu_messages(result: RunResult, captured: str, args: argparse.Namespa
     lines = [f"{name}: {message}" for name, messages in result.log.items() for message in messages]
     text = "".join(line + "\n" for line in lines) + captured
     if args.log:
+        # deferred: needed only on this branch of a run (start-up time)
         from flexcosim.files import write_atomically
 
         try:
@@ -234,6 +239,7 @@ def _write_fmu_messages(result: RunResult, captured: str, args: argparse.Namespa
 def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
     """Run ``system`` with the options of ``flexcosim run``; raise on refusal or failure,
     exit with 130/143 on SIGINT/SIGTERM after writing the rows recorded so far."""
+    # deferred: needed only on this branch of a run (start-up time)
     from flexcosim.cli.progress import ProgressBar
     from flexcosim.master.result_files import ResultWriteError
 
@@ -241,6 +247,7 @@ def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
                      [component.fmu for component in system.components.values()])
     apply_component_steps(system, args.component_step or [])
     if args.core == "compiled":
+        # deferred: needed only on this branch of a run (start-up time)
         from flexcosim.master import compiled_core as core
 
         if not core.available():
@@ -276,6 +283,7 @@ def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
         bar.close()
         log_problem = _write_fmu_messages(result, fmu_stderr.getvalue(), args)
         if result.steps is not None:
+            # deferred: needed only on this branch of a run (start-up time)
             from flexcosim.master.step_log import step_log_path, write_step_log
 
             write_step_log(result.steps, step_log_path(output))
@@ -294,6 +302,7 @@ def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
 
 def _plot(args: argparse.Namespace, result: RunResult, output: Path) -> None:
     """``--plot``: the main signals, read back from the result file."""
+    # deferred: needed only on this branch of a run (start-up time)
     from flexcosim.figures.plots import plot_run
     from flexcosim.master.result_files import read_result
 
@@ -301,6 +310,7 @@ def _plot(args: argparse.Namespace, result: RunResult, output: Path) -> None:
     print(plot_run(data, args.plot, title=f"{Path(args.ssp).name} "
                    f"({result.algorithm}, h = {result.step_size:g} s)"))
     if result.steps is not None:
+        # deferred: needed only on this branch of a run (start-up time)
         from flexcosim.master.step_log import plot_step_sizes
 
         print(plot_step_sizes(result.steps, data, Path(args.plot).with_suffix(".steps.png"),

@@ -71,15 +71,13 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def paper_figures(result, out: Path) -> list[Path]:
+def paper_figures(result, numbers: dict[str, int], out: Path) -> list[Path]:
     """The paper's Figs. 3-7 (Example 1) or 8-12 (Example 2), and a tip-deflection figure.
 
-    ``result`` is an flexcosim.paper.examples.ExampleResult. One file per figure, named
+    ``result`` is an flexcosim.paper.examples.ExampleResult, ``numbers`` the paper's figure
+    number of each panel (flexcosim.paper.examples.FIGURES). One file per figure, named
     ``example<N>-fig<K>-<what>.png`` after the paper's numbering.
     """
-    from flexcosim.paper.examples import FIGURES
-
-    numbers = FIGURES[result.example]
     figures = (_hub_angle_figure, _tracking_error_figure, _control_figure, _sliding_figure,
                _observer_error_figure, _tip_deflection_figure)
     return [figure(result, numbers, Path(out)) for figure in figures]
@@ -179,7 +177,7 @@ def _tip_deflection_figure(result, numbers: dict[str, int], out: Path) -> Path:
     return _save(fig, out / f"example{n}-tip-deflection.png")
 
 
-# -- step-size studies and parameter sweeps (flexcosim.studies.step_size, flexcosim.studies.sweep) ------------
+# -- step-size studies and parameter sweeps (flexcosim.studies.step_size, .sweep) ---------------
 _STUDY_STYLES = {"gauss-seidel": ("tab:blue", "o"), "jacobi": ("tab:red", "s")}
 
 

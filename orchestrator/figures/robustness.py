@@ -11,6 +11,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+from flexcosim.studies.robustness_axes import Axis, bands
+
 
 def _figure_name(axis: str) -> str:
     return "robustness-" + "".join(c if c.isalnum() else "-" for c in axis) + ".png"
@@ -18,7 +20,6 @@ def _figure_name(axis: str) -> str:
 
 def archive_bands(result, archive: str, axis: dict[str, Any]) -> list[dict[str, Any]]:
     """Every bounded band of an archive on an axis, from its runs (robustness_axes.bands)."""
-    from flexcosim.studies.robustness_axes import Axis, bands
 
     line = Axis(axis["name"], axis.get("kind", "parameter"), (), axis["low"], axis["high"])
     rows = [r for r in result.runs if r["archive"] == archive and r["axis"] == axis["name"]]

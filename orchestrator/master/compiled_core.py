@@ -22,6 +22,7 @@ from collections.abc import Callable, Sequence
 from functools import lru_cache
 from pathlib import Path
 
+from flexcosim.cache import cache_folder
 from flexcosim.master.exchange import CompiledExchange, Schedule
 from flexcosim.master.fmu_instance import CosimError, FmuInstance
 from flexcosim.master.recorder import Recorder
@@ -84,7 +85,6 @@ def _headers() -> Path:
 
 def cache_dir() -> Path:
     """Where the compiled core is kept (flexcosim.cache: the one cache folder)."""
-    from flexcosim.cache import cache_folder
 
     return cache_folder("core")
 

@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from flexcosim.master import compiled_core as compiled
 from flexcosim.master.adaptive import AdaptiveLoop, AdaptiveSettings, StepLog
 from flexcosim.master.coupling import ALGORITHMS, CORES, DEFAULT_ALGORITHM
 from flexcosim.master.exchange import initialise, schedule
@@ -190,8 +192,9 @@ class Master:
                                  self.extrapolation, grid.step, grid.stop)
             plan = wiring.record_plan()
             columns = [f"{c}.{v}" for c, v in wiring.columns]
+            format_rows = compiled.format_csv_rows if self.compiled else None
             recorder = Recorder(columns, writer=None if output is None else
-                                open_writer(output, columns, compiled=self.compiled))
+                                open_writer(output, columns, format_rows))
             loop = SteppingLoop(wiring.instances, wiring.multiples, exchanges, plan, sample_every)
             observers = [finite_check(plan), recorder.record]
             self._initialise(wiring, grid)
@@ -204,9 +207,7 @@ class Master:
                                              self.step_size, settings, plan)
                 adaptive_loop.run(grid.start, grid.stop, observers, done, progress, stop)
             elif self.compiled:
-                from flexcosim.master.compiled_core import CompiledLoop
-
-                CompiledLoop(wiring.instances, wiring.multiples, exchanges, plan,
+                compiled.CompiledLoop(wiring.instances, wiring.multiples, exchanges, plan,
                              sample_every).run(grid, recorder, done, progress, stop)
             else:
                 loop.run(grid, observers, done, progress, stop)
@@ -254,7 +255,6 @@ def _compiled_core(core: str) -> bool:
         raise SystemDefinitionError(f"unknown stepping core '{core}': choose {', '.join(CORES)}")
     if core == "python":
         return False
-    from flexcosim.master import compiled_core as compiled
 
     if core == "compiled" and not compiled.available():
         raise SystemDefinitionError(f"the compiled stepping core is not available: "

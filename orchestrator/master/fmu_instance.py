@@ -31,8 +31,6 @@ import weakref
 from pathlib import Path
 from typing import Any
 
-from flexcosim.system.model import Component
-from flexcosim.system.ssp.archive import intact
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -44,6 +42,10 @@ from fmpy.fmi2 import (
     printLogMessage,
 )
 from fmpy.model_description import ModelDescription
+
+from flexcosim.cache import cache_folder
+from flexcosim.system.model import Component
+from flexcosim.system.ssp.archive import extract_into_cache, intact
 
 FMI_STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal",
               5: "fmi2Pending"}
@@ -155,8 +157,6 @@ class FmuCache:
 
 def cached_extraction(fmu: Path) -> Path:
     """The folder of ``fmu`` extracted in the cache (extracted now if absent or not intact)."""
-    from flexcosim.cache import cache_folder
-    from flexcosim.system.ssp.archive import extract_into_cache
 
     digest = hashlib.sha256(fmu.read_bytes()).hexdigest()[:16]
     return extract_into_cache(fmu, cache_folder("fmu") / f"{fmu.stem}-{digest}", str(fmu),

@@ -12,7 +12,6 @@ with the run. If a run fails, the rows recorded so far are in ``result()`` or in
 from __future__ import annotations
 
 from array import array
-from pathlib import Path
 
 import numpy as np
 
@@ -69,39 +68,3 @@ class Recorder:
         for index, name in enumerate(dtype.names):
             out[name] = rows[:, index]
         return out
-
-
-def write_result(result: np.ndarray, path: str | Path, compiled: bool = False) -> Path:
-    """Write a structured array (``time`` first) as a result file of ``path``'s format
-    (flexcosim.master.result_files), atomically; ``compiled``: CSV text formatted by the core."""
-    from flexcosim.master.result_files import open_writer
-
-    return _write(result, open_writer(Path(path), list(result.dtype.names[1:]), compiled))
-
-
-def write_csv(result: np.ndarray, path: str | Path) -> Path:
-    """Write a structured array as CSV in FMPy's format (quoted header, full precision)."""
-    from flexcosim.master.result_files import CsvWriter
-
-    return _write(result, CsvWriter(Path(path), list(result.dtype.names[1:])))
-
-
-def _write(result: np.ndarray, writer) -> Path:
-    names = result.dtype.names
-    rows = np.zeros((len(result), len(names)), dtype=np.float64)
-    for index, name in enumerate(names):
-        rows[:, index] = result[name]
-    writer.write_rows(memoryview(rows).cast("B"), len(result))
-    return writer.close()
-
-
-def read_csv(path: str | Path) -> np.ndarray:
-    """Read a CSV written by ``write_csv`` (or by FMPy) back into a structured array."""
-    with open(path) as handle:
-        header = handle.readline().strip()
-    names = [name.strip('"') for name in header.split(",")]
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    out = np.empty(data.shape[0], dtype=[(name, np.float64) for name in names])
-    for index, name in enumerate(names):
-        out[name] = data[:, index]
-    return out

@@ -20,6 +20,10 @@ import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
+from flexcosim.files import fsync_folder
+
 FORMATS = (".csv", ".mat", ".npz")
 
 
@@ -55,7 +59,6 @@ class _TemporarySibling:
         self.stream = os.fdopen(handle, "w+b", buffering=1 << 20)
 
     def commit(self) -> None:
-        from flexcosim.files import fsync_folder
 
         self.stream.flush()
         os.fsync(self.stream.fileno())
@@ -207,15 +210,11 @@ class NpzWriter(ResultWriter):
         self._parts = [tempfile.TemporaryFile(dir=self.path.parent) for _ in self.columns]
 
     def _rows(self, rows: memoryview, n_rows: int) -> None:
-        import numpy as np
-
         block = np.frombuffer(rows, dtype=np.float64).reshape(n_rows, self.width)
         for index, part in enumerate(self._parts):
             part.write(np.ascontiguousarray(block[:, index]).tobytes())
 
     def _finish(self) -> None:
-        import numpy as np
-
         with zipfile.ZipFile(self._file.stream, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
             for name, part in zip(self.columns, self._parts):
                 with zf.open(f"{name}.npy", "w", force_zip64=True) as member:
@@ -235,27 +234,20 @@ class NpzWriter(ResultWriter):
 WRITERS = {".csv": CsvWriter, ".mat": MatWriter, ".npz": NpzWriter}
 
 
-def open_writer(path: Path, columns: list[str], compiled: bool = False) -> ResultWriter:
-    """The writer of ``path``'s format for ``columns`` (``time`` is added first); ``compiled``:
-    the CSV text is formatted by the compiled core."""
+def open_writer(path: Path, columns: list[str],
+                format_rows: Callable[[memoryview, int, int], bytes] | None = None) -> ResultWriter:
+    """The writer of ``path``'s format for ``columns`` (``time`` is added first);
+    ``format_rows``: the CSV text formatter (the compiled core's, else Python's)."""
     kind = result_format(path)
     if kind == ".csv":
-        if compiled:
-            from flexcosim.master.compiled_core import format_csv_rows
-
-            return CsvWriter(path, columns, format_rows=format_csv_rows)
-        return CsvWriter(path, columns)
+        return CsvWriter(path, columns, format_rows=format_rows) if format_rows else CsvWriter(path, columns)
     return WRITERS[kind](path, columns)
 
 
 def read_result(path: Path):
     """A result file of any of the formats back as a structured array (time, columns...)."""
-    import numpy as np
-
     kind = result_format(path)
     if kind == ".csv":
-        from flexcosim.master.recorder import read_csv
-
         return read_csv(path)
     if kind == ".npz":
         with np.load(path) as archive:
@@ -271,4 +263,31 @@ def read_result(path: Path):
     out = np.empty(len(columns[names[0]]), dtype=[(name, np.float64) for name in names])
     for name in names:
         out[name] = columns[name]
+    return out
+
+
+def write_csv(result: np.ndarray, path: str | Path) -> Path:
+    """Write a structured array as CSV in FMPy's format (quoted header, full precision)."""
+
+    return _write(result, CsvWriter(Path(path), list(result.dtype.names[1:])))
+
+
+def _write(result: np.ndarray, writer) -> Path:
+    names = result.dtype.names
+    rows = np.zeros((len(result), len(names)), dtype=np.float64)
+    for index, name in enumerate(names):
+        rows[:, index] = result[name]
+    writer.write_rows(memoryview(rows).cast("B"), len(result))
+    return writer.close()
+
+
+def read_csv(path: str | Path) -> np.ndarray:
+    """Read a CSV written by ``write_csv`` (or by FMPy) back into a structured array."""
+    with open(path) as handle:
+        header = handle.readline().strip()
+    names = [name.strip('"') for name in header.split(",")]
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    out = np.empty(data.shape[0], dtype=[(name, np.float64) for name in names])
+    for index, name in enumerate(names):
+        out[name] = data[:, index]
     return out

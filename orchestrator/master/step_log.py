@@ -13,6 +13,8 @@ import csv
 from pathlib import Path
 
 import numpy as np
+
+from flexcosim.figures.plots import _pyplot, _save
 from flexcosim.master.adaptive import StepLog
 
 COLUMNS = ("start", "step", "error", "accepted")
@@ -41,7 +43,6 @@ def read_step_log(path: Path) -> np.ndarray:
 
 def plot_step_sizes(log: StepLog, data: np.ndarray, path: Path, title: str = "") -> Path:
     """Step size over time (accepted and rejected), with s and u below it."""
-    from flexcosim.figures.plots import _pyplot, _save
 
     plt = _pyplot()
     start, step = np.asarray(log.start), np.asarray(log.length)

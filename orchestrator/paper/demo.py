@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from flexcosim.cli.main import main as cli_main
+
 
 def plant_open_loop(build: Path, out: Path) -> list[Path]:
     """Simulate FlexibleLinkPlant.fmu for 5 s under a 0.5 s torque pulse; return the files."""
@@ -56,7 +58,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--build", default="build")
     parser.add_argument("--out", default="results")
     args = parser.parse_args(argv)
-    from flexcosim.cli.main import main as cli_main
 
     for example in (1, 2):
         status = cli_main(["paper", "--example", str(example), "--build", args.build,

@@ -20,11 +20,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from flexcosim.analysis.metrics import METRIC_UNITS, ControlMetrics, control_metrics
 from flexcosim.build.fmus import LAW_SUFFIXES, ssp_name
 from flexcosim.build.native import native_archive
+from flexcosim.figures import plots
 from flexcosim.master.execution import Master
-from flexcosim.master.recorder import write_csv
+from flexcosim.master.result_files import write_csv
 from flexcosim.system.ssp import read_system
 
 #: The laws of ``flexcosim paper``: the paper's three and the ADRC baseline.
@@ -179,14 +181,12 @@ def metrics_table(result: ExampleResult, robustness: RobustnessRows | None = Non
 
 def write_outputs(result: ExampleResult, out: Path) -> list[Path]:
     """Figures, metrics.md/metrics.csv and per-law CSVs of one example into ``out``."""
-    from flexcosim.figures import plots as plotting
-
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for run in result.runs:
         written.append(write_csv(run.data, out / f"example{result.example}-"
                                  f"{LAW_SUFFIXES[run.law]}.csv"))
-    written += plotting.paper_figures(result, out)
+    written += plots.paper_figures(result, FIGURES[result.example], out)
     return written + write_metrics(result, out)
 
 

@@ -16,6 +16,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from flexcosim.figures.robustness import robustness_figures
+from flexcosim.files import write_atomically
+from flexcosim.paper.examples import Claim, RobustnessRows
 from flexcosim.studies.robustness import (
     RobustnessConfig,
     RobustnessResult,
@@ -77,8 +80,6 @@ def robustness_section(example: int, build: Path, out: Path, executor=None,
     boundedness, robustness to unknown saturation and to parametric uncertainty per scheme,
     and every law's bounded intervals per scheme).
     """
-    from flexcosim.figures.robustness import robustness_figures
-    from flexcosim.paper.examples import RobustnessRows
 
     folder = build / "ssp" / "native" if native else build / "ssp"
     archives = [folder / f"example{example}-{name}.ssp" for name in PAPER_VARIANTS]
@@ -124,7 +125,6 @@ def write_summary(results: dict[str, RobustnessResult], claims: list, example: i
                   path: Path) -> Path:
     """robustness.md: per scheme, every archive's bounded bands per axis and the combined
     shares; then the claims rows."""
-    from flexcosim.files import write_atomically
 
     first = next(iter(results.values()))
     lines = [f"# Example {example}: robustness maps", "",
@@ -176,7 +176,6 @@ def robustness_claims(result: RobustnessResult, example: int,
                       algorithm: str = "gauss-seidel") -> list:
     """The claims table's rows for Theorem 1, measured on the paper variants (laws 1, 2)
     under one coupling scheme."""
-    from flexcosim.paper.examples import Claim
 
     def holds(axes: list[str]) -> bool:
         return all(_whole(result.boundary(f"example{example}-{law}", axis))

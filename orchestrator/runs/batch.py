@@ -43,11 +43,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from flexcosim.analysis.metrics import METRIC_UNITS, control_metrics
 from flexcosim.files import atomic_file, write_atomically
+from flexcosim.master.execution import Master
 from flexcosim.messages import one_line
+from flexcosim.runs.executor import LocalExecutor, TaskFailure
 from flexcosim.runs.interruption import Interrupted, interruptible  # noqa: F401 (public API)
 from flexcosim.system.model import ParameterValue, System
+from flexcosim.system.ssp import fmu_variables, read_system
 
 #: Stored signals keep about one sample per STORE_DT (runs with longer steps keep every point).
 STORE_DT = 1e-3
@@ -81,7 +85,6 @@ class Roles:
     def for_system(cls, system: System, **given: str | None) -> Roles:
         """The roles in ``system``: each given name (which must exist), else the component of
         the role's name, else the one component whose FMU has the role's outputs."""
-        from flexcosim.system.ssp import fmu_variables
 
         names = {}
         for role, signature in ROLE_SIGNATURES.items():
@@ -229,7 +232,6 @@ def guarded_run() -> Iterator[list[str]]:
 def spec_system(spec: RunSpec, archive: bytes | None = None) -> System:
     """The system of a run: the spec's archive read (from ``archive``'s bytes on a worker
     that cannot see the path) with the spec's parameters set."""
-    from flexcosim.system.ssp import read_system
 
     system = read_system(_materialize(spec, archive))
     for reference, value in spec.parameters:
@@ -277,7 +279,6 @@ def run_measures(data: np.ndarray, roles: Roles) -> dict[str, float]:
 
 def _recordable(system: System, columns: list[str]) -> list[str]:
     """The columns whose component exists and whose FMU has a Real variable of that name."""
-    from flexcosim.system.ssp import fmu_variables
 
     kept = []
     for column in columns:
@@ -305,7 +306,6 @@ def execute_run(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:
     STORE_DT, up to where the run got. Never raises for a failing run: the failure is in the
     record. ``archive``: the .ssp's bytes when the spec's path is not valid here (Dask).
     """
-    from flexcosim.master.execution import Master
 
     roles = spec.roles
     record = _new_record(spec)
@@ -634,7 +634,6 @@ def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: i
     module-level function returning ``{"record": ..., "signals": ...}``, e.g. a robustness
     map's).
     """
-    from flexcosim.runs.executor import LocalExecutor, TaskFailure
 
     unique: dict[str, RunSpec] = {}
     for spec in specs:

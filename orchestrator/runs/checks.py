@@ -15,12 +15,15 @@ from pathlib import Path
 from flexcosim.messages import one_line
 from flexcosim.runs.batch import RunSpec, SetupError
 from flexcosim.runs.limits import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS  # noqa: F401 (re-exported)
+from flexcosim.system.archive_path import archive_path_problem
 from flexcosim.system.model import (
     ParameterValue,
     System,
     SystemDefinitionError,
     integer_multiple,
 )
+from flexcosim.system.settings import SettingError, apply_settings
+from flexcosim.system.ssp import read_system
 
 
 def step_multiple(value: float, base: float, what: str) -> int:
@@ -86,7 +89,6 @@ def check_positive(value: float | None, option: str, allow_zero: bool = False) -
 
 def load_system(ssp: Path) -> System:
     """Read the archive for planning (one line if it does not exist or is invalid)."""
-    from flexcosim.system.ssp import read_system
 
     path = Path(ssp)
     check_archive_path(path)
@@ -96,7 +98,6 @@ def load_system(ssp: Path) -> System:
 def check_archive_path(path: Path) -> None:
     """An archive, .ssd or unpacked folder that exists and is a regular file or a folder (a
     device such as /dev/zero or a FIFO would be read for ever); a SetupError otherwise."""
-    from flexcosim.system.archive_path import archive_path_problem
 
     problem = archive_path_problem(path)
     if problem:
@@ -107,7 +108,6 @@ def check_overrides(system: System, values: dict[str, ParameterValue],
                     option: str = "--set") -> dict[str, ParameterValue]:
     """Check ``values`` against the FMUs as every command does (flexcosim.system.settings) and set
     them on ``system``; the values as set, of the FMUs' types."""
-    from flexcosim.system.settings import SettingError, apply_settings
 
     try:
         return apply_settings(system, values, option)

@@ -20,16 +20,17 @@ import functools
 from collections.abc import Iterable
 from typing import Any
 
+from flexcosim.build.fmus import source_module
+from flexcosim.build.native import DECLARATIONS
 from flexcosim.runs.batch import SetupError
 from flexcosim.system.model import System
+from flexcosim.system.settings import SettingError, settable_variable
 
 
 @functools.cache
 def model_declarations(model: str) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
     """(parameter declarations, cross-parameter rules) of a flexcosim model; empty for a
     model this project does not declare (its FMU checks its own parameters)."""
-    from flexcosim.build.fmus import source_module
-    from flexcosim.build.native import DECLARATIONS
 
     if model not in DECLARATIONS:
         return (), ()
@@ -69,7 +70,6 @@ def cross_rule_problem(system: System, component: str, values: dict[str, float])
 
 def check_real_variables(system: System, references: Iterable[str], option: str) -> None:
     """Refuse an axis over a variable that is not Real: a map bisects between real values."""
-    from flexcosim.system.settings import SettingError, settable_variable
 
     for reference in references:
         try:

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from flexcosim.analysis.verdict import (  # noqa: F401 (the map's public API)
     VerdictOptions,
     measures,
@@ -37,22 +38,27 @@ from flexcosim.analysis.verdict import (  # noqa: F401 (the map's public API)
     verdict,
 )
 from flexcosim.master.coupling import ALGORITHMS, DEFAULT_ALGORITHM
+from flexcosim.master.execution import Master
 from flexcosim.master.extrapolation import check_order
 from flexcosim.messages import one_line
 from flexcosim.runs.batch import (
+    LOG_LINES,
     Roles,
     RunSpec,
     RunStore,
     SetupError,
     content_digest,
     execute,
+    guarded_run,
     jsonable,
+    spec_system,
     write_json,
     write_table,
 )
 from flexcosim.runs.checks import (
     Limits,
     check_archive_path,
+    check_output_folder,
     check_overrides,
     check_positive,
     check_verdict_options,
@@ -75,6 +81,7 @@ from flexcosim.studies.robustness_axes import (  # noqa: F401 (the map's public 
     verdict_changes,
 )
 from flexcosim.system.model import ParameterValue, System
+from flexcosim.system.ssp import read_system
 
 
 def measure_point(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:
@@ -83,8 +90,6 @@ def measure_point(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]
     ``spec.transient`` is the start of the final window. Never raises for a failing run: the
     failure is in the record, and the measures cover the rows recorded up to it.
     """
-    from flexcosim.master.execution import Master
-    from flexcosim.runs.batch import LOG_LINES, guarded_run, spec_system
 
     record: dict[str, Any] = {"key": spec.key, "status": "failed", "failure": None,
                               "message": "", "completed": False, "t_end": math.nan}
@@ -197,7 +202,6 @@ def _check_axes(system: System, config: RobustnessConfig, values: dict[str, floa
 
 
 def _describe_archive(path: Path, config: RobustnessConfig) -> _Archive:
-    from flexcosim.system.ssp import read_system
 
     check_archive_path(path)
     system = read_system(path)
@@ -370,7 +374,6 @@ def run_robustness(config: RobustnessConfig, out: Path | None = None, executor=N
 
     ``progress``: called with the done fraction; ``on_record``: with each new run's spec and
     record (as flexcosim.runs.batch.execute does)."""
-    from flexcosim.runs.checks import check_output_folder
 
     start = wallclock.perf_counter()
     _check(config)

@@ -15,6 +15,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+
 from flexcosim.runs.batch import SetupError
 from flexcosim.system.settings import number_text
 

@@ -18,8 +18,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from flexcosim.analysis import stability
+from flexcosim.build.fmus import source_module
+from flexcosim.cli.progress import ProgressBar
+from flexcosim.files import write_atomically
+from flexcosim.runs.batch import jsonable
 from flexcosim.runs.checks import SetupError, check_positive
+from flexcosim.studies.stability_measure import perturbation_growth
+from flexcosim.studies.step_size import stability_boundary
 from flexcosim.system.model import System
 
 #: Laws whose loop is linear once the plant is linearised (neso_control_laws.LAWS numbers).
@@ -55,7 +62,6 @@ def _model_values(system: System, name: str, role: str) -> dict[str, Any]:
 def linear_plant(values: dict[str, Any], theta_op: float) -> stability.LinearPlant:
     """The plant linearised at rest at theta = theta_op, torque 0 (saturation inactive), from
     fmus/plant/flexlink_dynamics.py; refused for the adaptive integrator."""
-    from flexcosim.build.fmus import source_module
 
     dynamics = source_module("plant", "flexlink_dynamics")
     integration = {p.name: values.get(p.name, p.default) for p in dynamics.INTEGRATOR_PARAMETERS}
@@ -79,7 +85,6 @@ def linear_plant(values: dict[str, Any], theta_op: float) -> stability.LinearPla
 def linear_controller(values: dict[str, Any]) -> tuple[stability.LinearController, int]:
     """The controller FMU's law and observer as a LinearController (laws 4 and 5 with the
     linear observer), from fmus/controller; (controller, law)."""
-    from flexcosim.build.fmus import source_module
 
     laws = source_module("controller", "neso_atsmc_laws")
     observer = source_module("controller", "neso_observer")
@@ -150,7 +155,6 @@ def predict(config: StabilityConfig, system: System) -> dict[str, Any]:
 
 def _bracket(verdicts: list[tuple[float, bool]]) -> list[float | None]:
     """[largest step with every smaller one good, smallest step that is not]."""
-    from flexcosim.studies.step_size import stability_boundary
 
     boundary = stability_boundary([h for h, _ in verdicts], [ok for _, ok in verdicts])
     return [boundary["largest_bounded_step"], boundary["smallest_unbounded_step"]]
@@ -188,8 +192,6 @@ def attach_growth(prediction: dict[str, Any], growth: list[dict[str, Any]]) -> N
 
 def write_tables(prediction: dict[str, Any], out: Path) -> list[Path]:
     """stability.json (everything) and stability.csv (one row per variant and step)."""
-    from flexcosim.files import write_atomically
-    from flexcosim.runs.batch import jsonable
 
     out.mkdir(parents=True, exist_ok=True)
     json_path, csv_path = out / "stability.json", out / "stability.csv"
@@ -273,8 +275,6 @@ def radius_figure(prediction: dict[str, Any], out: Path) -> list[Path]:
 def measure_growth(config: StabilityConfig, stop_time: float) -> list[dict[str, Any]]:
     """The perturbation verdict of every scheme and step (flexcosim.studies.stability_measure),
     with the zero-order hold at the base rate: what the master runs today."""
-    from flexcosim.cli.progress import ProgressBar
-    from flexcosim.studies.stability_measure import perturbation_growth
 
     check_positive(stop_time, "--growth-time")
     pairs = [(a, h) for a in config.algorithms for h in sorted(set(config.steps))]

@@ -20,6 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from flexcosim.master.execution import Master
+from flexcosim.system.ssp import read_system
+
 #: Perturbation of the plant's theta0 [rad]: far above rounding, far below the nonlinearities.
 PERTURBATION = 1e-6
 #: Decay of the perturbation's envelope (last tenth over second tenth) that counts as stable.
@@ -33,8 +36,6 @@ BOUND = 1.0
 def _theta(ssp: Path, plant: str, controller: str, theta0: float, algorithm: str, step: float,
            stop_time: float) -> tuple[np.ndarray, np.ndarray]:
     """(theta, e) of one run with the plant's theta0 set."""
-    from flexcosim.master.execution import Master
-    from flexcosim.system.ssp import read_system
 
     system = read_system(ssp)
     system.components[plant].parameters["theta0"] = theta0
@@ -51,7 +52,6 @@ def perturbation_growth(ssp: Path, algorithm: str, step: float, stop_time: float
                         theta0: float | None = None) -> dict[str, Any]:
     """The two runs' difference: its envelope per tenth of the run, the measured growth per
     step, and the verdict (stable, or not: growing, or a run that failed)."""
-    from flexcosim.system.ssp import read_system
 
     if theta0 is None:
         theta0 = float(read_system(ssp).components[plant].parameters.get("theta0", 1.0))

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from flexcosim.analysis.metrics import METRIC_UNITS, time_grid
 from flexcosim.master.execution import ALGORITHMS
 from flexcosim.master.extrapolation import check_order

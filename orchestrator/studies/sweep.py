@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from flexcosim.analysis.metrics import METRIC_UNITS
 from flexcosim.master.coupling import ALGORITHMS, DEFAULT_ALGORITHM
 from flexcosim.master.extrapolation import check_order
@@ -60,7 +61,8 @@ from flexcosim.runs.checks import (
     step_multiple,
 )
 from flexcosim.system.model import ParameterValue, System, declared_range, parse_value, range_text
-from flexcosim.system.settings import number_text
+from flexcosim.system.settings import SettingError, number_text, settable_variable
+from flexcosim.system.ssp import fmu_variables
 
 #: The name of the macro step as a sweep axis (``--vary step=1e-3,2e-3``).
 STEP_AXIS = "step"
@@ -141,7 +143,6 @@ def typed_variation(variation: Variation, system: System) -> Variation:
     Integer and Enumeration ranges draw integers; Boolean and String take value sets only."""
     if variation.values is not None or variation.reference == STEP_AXIS:
         return variation
-    from flexcosim.system.settings import SettingError, settable_variable
 
     try:
         declared = settable_variable(system, variation.reference, f"--vary {variation.reference}="
@@ -171,7 +172,6 @@ def check_variation(variation: Variation, system: System) -> None:
     assert variation.low is not None and variation.high is not None
     ends = (math.ceil(variation.low), math.floor(variation.high)) if variation.integer \
         else (variation.low, variation.high)
-    from flexcosim.system.ssp import fmu_variables
 
     component, _, name = variation.reference.partition(".")
     low, high = declared_range(fmu_variables(system.components[component].fmu)[name])

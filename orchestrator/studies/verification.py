@@ -15,6 +15,7 @@ import math
 from typing import Any
 
 import numpy as np
+
 from flexcosim.analysis import orders as verification
 
 #: the measures of a difference of two solutions on the common grid

@@ -20,6 +20,7 @@ from flexcosim.system.model import (
     coerce_value,
     out_of_range,
 )
+from flexcosim.system.ssp import fmu_variables
 
 
 class SettingError(ValueError):
@@ -72,7 +73,6 @@ def _read_text(text: str, variable: Variable) -> ParameterValue:
 def settable_variable(system: System, reference: str, prefix: str) -> Variable:
     """The FMU variable ``reference`` names, if a value may be set on it; else a SettingError
     starting with ``prefix`` (the option and the value as given)."""
-    from flexcosim.system.ssp import fmu_variables
 
     component_name, _, variable_name = reference.partition(".")
     component = system.components.get(component_name)

@@ -20,8 +20,8 @@ validation (checks against the FMUs), reading, writing.
 """
 
 from flexcosim.system.ssp.archive import default_cache_dir
-from flexcosim.system.ssp.reading import read_ssv, read_system
-from flexcosim.system.ssp.validation import FmuVariable, check_system, fmu_variables, validate_ssp
+from flexcosim.system.ssp.reading import read_ssv, read_system, validate_ssp
+from flexcosim.system.ssp.validation import FmuVariable, check_system, fmu_variables
 from flexcosim.system.ssp.writing import write_ssd, write_ssp, write_ssv
 from flexcosim.system.ssp.xmltools import (
     DEFAULT_PARAMETER_SET,

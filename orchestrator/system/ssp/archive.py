@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from urllib.parse import unquote, urlsplit
 
+from flexcosim.cache import cache_folder
 from flexcosim.system.ssp.xmltools import SSD_FILE_NAME, _raise
 
 
@@ -40,7 +41,6 @@ def default_cache_dir() -> Path:
     """Where archives are extracted: the ``ssp`` folder of the one cache folder
     (flexcosim.cache: $FLEXCOSIM_CACHE_DIR, else $XDG_CACHE_HOME/flexcosim, else
     ~/.cache/flexcosim)."""
-    from flexcosim.cache import cache_folder
 
     return cache_folder("ssp")
 

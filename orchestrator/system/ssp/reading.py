@@ -10,6 +10,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from lxml import etree
+
 from flexcosim.system.model import Connection, ParameterValue, PowerBond, PowerBondPort, System
 from flexcosim.system.ssp.archive import _locate, _Location, _resolve_uri
 from flexcosim.system.ssp.validation import _check_against_fmus, _Origin, _Origins
@@ -30,7 +32,6 @@ from flexcosim.system.ssp.xmltools import (
     _raise,
     _validate,
 )
-from lxml import etree
 
 
 def _children(element: etree._Element, namespace: str, local: str) -> list[etree._Element]:
@@ -385,3 +386,11 @@ def read_ssv(path: str | os.PathLike[str], *, validate: bool = True) -> dict[str
         _raise(str(path), root.sourceline, "the root element is not ssv:ParameterSet")
     return {v.name: v.value for v in _parameter_set_values(root, "", str(path))}
 
+
+def validate_ssp(path: str | os.PathLike[str], *, check_fmus: bool = True,
+                 cache_dir: str | os.PathLike[str] | None = None) -> None:
+    """Check an .ssp / folder / .ssd: the schemas, the structure and (``check_fmus``) the FMUs.
+
+    Raises SspError on the first problem; returns None when the system is usable.
+    """
+    _load(path, True, check_fmus, None, cache_dir)

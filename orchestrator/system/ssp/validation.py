@@ -170,14 +170,3 @@ def check_system(system: System) -> None:
     """Check a System against its FMUs (variables exist, causalities and types fit) and convert
     its parameter values in place to the variables' types; SspError naming the component."""
     _check_against_fmus(system)
-
-
-def validate_ssp(path: str | os.PathLike[str], *, check_fmus: bool = True,
-                 cache_dir: str | os.PathLike[str] | None = None) -> None:
-    """Check an .ssp / folder / .ssd: the schemas, the structure and (``check_fmus``) the FMUs.
-
-    Raises SspError on the first problem; returns None when the system is usable.
-    """
-    from flexcosim.system.ssp.reading import _load
-
-    _load(path, True, check_fmus, None, cache_dir)

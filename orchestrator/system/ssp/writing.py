@@ -14,6 +14,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from urllib.parse import quote
 
+from lxml import etree
+
 from flexcosim.files import atomic_file, write_atomically
 from flexcosim.system.model import ParameterValue, System, coerce_value, value_type_name
 from flexcosim.system.ssp.validation import (
@@ -43,7 +45,6 @@ from flexcosim.system.ssp.xmltools import (
     _q,
     _validate,
 )
-from lxml import etree
 
 
 def _format_double(value: float) -> str:

@@ -12,9 +12,10 @@ from functools import cache
 from pathlib import Path
 from typing import Literal, NoReturn
 
+from lxml import etree
+
 from flexcosim.messages import one_line
 from flexcosim.system.model import SystemDefinitionError
-from lxml import etree
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
