@@ -8,7 +8,7 @@ from pathlib import Path
 
 from flexcosim.cli import reference as cli_reference
 from flexcosim.cli.main import make_parser
-from flexcosim.master.coupling import DEFAULT_ALGORITHM
+from flexcosim.master.choices import DEFAULT_ALGORITHM
 from flexcosim.master.execution import Master
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"

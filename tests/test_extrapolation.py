@@ -14,7 +14,7 @@ from analytic_fmus import oscillator_ssp
 
 from flexcosim.master.execution import ExtrapolationUnsupportedError, Master
 from flexcosim.master.extrapolation import check_order, mean_weights
-from flexcosim.runs.checks import load_system
+from flexcosim.runs.checks import read_archive
 
 
 @pytest.mark.parametrize(("order", "expected"), [
@@ -49,7 +49,7 @@ def oscillator(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _final_error(ssp: Path, step: float, algorithm: str, order: int) -> float:
-    result = Master(load_system(ssp), step_size=step, algorithm=algorithm,
+    result = Master(read_archive(ssp), step_size=step, algorithm=algorithm,
                     extrapolation=order).run()
     assert result.ok, result.error
     return abs(float(result.data["plant.theta"][-1] - result.data["plant.r"][-1]))
@@ -76,13 +76,13 @@ def test_extrapolation_raises_the_order_of_a_smooth_coupling(oscillator: Path,
 
 def test_order_0_is_the_hold_and_the_compiled_core_and_multi_rate_are_refused(
         oscillator: Path) -> None:
-    held = Master(load_system(oscillator), step_size=1e-2, algorithm="jacobi", core="python").run()
-    zero = Master(load_system(oscillator), step_size=1e-2, algorithm="jacobi",
+    held = Master(read_archive(oscillator), step_size=1e-2, algorithm="jacobi", core="python").run()
+    zero = Master(read_archive(oscillator), step_size=1e-2, algorithm="jacobi",
                   extrapolation=0).run()
     assert np.array_equal(held.data, zero.data)
     with pytest.raises(ExtrapolationUnsupportedError, match="compiled stepping core"):
-        Master(load_system(oscillator), step_size=1e-2, extrapolation=1, core="compiled")
-    system = load_system(oscillator)
+        Master(read_archive(oscillator), step_size=1e-2, extrapolation=1, core="compiled")
+    system = read_archive(oscillator)
     system.components["controller"].step_multiple = 2
     with pytest.raises(ExtrapolationUnsupportedError, match="controller every 2 steps"):
         Master(system, step_size=1e-2, extrapolation=2)

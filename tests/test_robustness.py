@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexcosim.runs.batch import SetupError as StudyError
+from flexcosim.runs.batch import SetupError
 from flexcosim.studies.robustness import (
     Axis,
     Bracket,
@@ -57,14 +57,14 @@ def test_wide_positive_ranges_are_log_spaced() -> None:
 @pytest.mark.parametrize("text", ["plant.m_tip", "m_tip=0:1", "plant.m_tip=1:0", "plant.m_tip=a:1",
                                   "plant.m_tip=0:1:2:3"])
 def test_bad_axes_are_refused_in_one_line(text: str) -> None:
-    with pytest.raises(StudyError, match="--axis"):
+    with pytest.raises(SetupError, match="--axis"):
         parse_axis(text)
 
 
 def test_steps_are_an_axis() -> None:
     axis = step_axis([0.05, 0.001, 0.01])
     assert (axis.kind, axis.grid()) == ("step", [0.001, 0.01, 0.05])
-    with pytest.raises(StudyError, match="--steps"):
+    with pytest.raises(SetupError, match="--steps"):
         step_axis([0.001, -0.01])
 
 
@@ -365,7 +365,7 @@ def test_an_axis_leaving_the_declared_range_is_refused_before_any_run(
     """The FMU would refuse those points at initialisation: counted as diverged, they would
     draw the declared range as a boundary of the controller."""
     config = RobustnessConfig([built / "ssp" / "example1-atsmc.ssp"], [axis], stop_time=1.0)
-    with pytest.raises(StudyError, match="outside the range its FMU declares") as refused:
+    with pytest.raises(SetupError, match="outside the range its FMU declares") as refused:
         run_robustness(config, out=tmp_path / "map", workers=1)
     assert words in str(refused.value)
     assert not (tmp_path / "map" / "runs.jsonl").exists()

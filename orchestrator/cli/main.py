@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from flexcosim.master.coupling import ALGORITHMS, CORES, DEFAULT_ALGORITHM
+from flexcosim.master.choices import ALGORITHMS, CORES, DEFAULT_ALGORITHM
 from flexcosim.master.extrapolation import EXTRAPOLATION_ORDERS
 from flexcosim.runs.limits import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS
 from flexcosim.system.model import ParameterValue
@@ -33,9 +33,9 @@ def _cmd_build(args: argparse.Namespace) -> None:
 
 def load_system(path: str, assignments: list[str] | None = None):
     """Read an .ssp/.ssd (or unpacked folder) and apply ``component.variable=value`` overrides,
-    each checked against the FMU (flexcosim.cli.run_command.apply_settings)."""
+    each checked against the FMU (flexcosim.cli.run_command.apply_assignments)."""
     # deferred: a command imports only the machinery it runs (start-up time)
-    from flexcosim.cli.run_command import apply_settings
+    from flexcosim.cli.run_command import apply_assignments
     from flexcosim.system.archive_path import archive_path_problem
     from flexcosim.system.ssp import read_system
 
@@ -43,7 +43,7 @@ def load_system(path: str, assignments: list[str] | None = None):
     if problem:
         raise CliError(problem)
     system = read_system(path)
-    apply_settings(system, assignments or [])
+    apply_assignments(system, assignments or [])
     return system
 
 

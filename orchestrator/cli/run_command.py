@@ -97,7 +97,7 @@ def check_not_inputs(files: dict[str, Path], inputs: list[Path]) -> None:
         seen.append((option, path))
 
 
-def apply_settings(system: System, assignments: list[str]) -> None:
+def apply_assignments(system: System, assignments: list[str]) -> None:
     """Apply ``--set component.variable=value`` options, each checked against the FMU
     (flexcosim.system.settings: the one checker of every command's ``--set``)."""
     # deferred: needed only on this branch of a run (start-up time)

@@ -20,14 +20,6 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
-#: the coupling schemes of the master, the one registry (docs/cosimulation.md)
-ALGORITHMS = ("jacobi", "gauss-seidel")
-#: The scheme of every run that names none: the exact sampled-data loop (docs/cosimulation.md).
-DEFAULT_ALGORITHM = "gauss-seidel"
-#: the master's stepping loops: "auto" (compiled where a C compiler is), the Python loop
-#: (flexcosim.master.stepping), the compiled core (flexcosim.master.compiled_core)
-CORES = ("auto", "python", "compiled")
-
 Port = tuple[str, str]  # (component, variable)
 
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from flexcosim.master import compiled_core as compiled
 from flexcosim.master.adaptive import AdaptiveLoop, AdaptiveSettings, StepLog
-from flexcosim.master.coupling import ALGORITHMS, CORES, DEFAULT_ALGORITHM
+from flexcosim.master.choices import ALGORITHMS, CORES, DEFAULT_ALGORITHM
 from flexcosim.master.exchange import initialise, schedule
 from flexcosim.master.extrapolation import check_order
 from flexcosim.master.fmu_instance import CosimError, FmuCache, FmuInstance

@@ -87,7 +87,7 @@ def check_positive(value: float | None, option: str, allow_zero: bool = False) -
         raise SetupError(f"{option} {value:g}: must be {wanted}")
 
 
-def load_system(ssp: Path) -> System:
+def read_archive(ssp: Path) -> System:
     """Read the archive for planning (one line if it does not exist or is invalid)."""
 
     path = Path(ssp)

@@ -37,7 +37,7 @@ from flexcosim.analysis.verdict import (  # noqa: F401 (the map's public API)
     trend,
     verdict,
 )
-from flexcosim.master.coupling import ALGORITHMS, DEFAULT_ALGORITHM
+from flexcosim.master.choices import ALGORITHMS, DEFAULT_ALGORITHM
 from flexcosim.master.execution import Master
 from flexcosim.master.extrapolation import check_order
 from flexcosim.messages import one_line

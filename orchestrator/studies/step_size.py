@@ -56,7 +56,7 @@ from flexcosim.runs.checks import (
     check_output_folder,
     check_overrides,
     check_positive,
-    load_system,
+    read_archive,
     run_window,
     step_multiple,
 )
@@ -71,7 +71,6 @@ ERROR_UNITS = {"theta": "rad", "dtheta": "rad/s", "tip_deflection": "m"}
 #: The least-common-multiple grid is used only if it leaves at least this many points.
 MIN_GRID_POINTS = 50
 
-StudyError = SetupError
 
 DEFINITIONS = {
     "bounded": "the run reaches the stop time with no FMU error and finite values, and "
@@ -151,7 +150,7 @@ class StudyPlan:
 
 def _checked_steps(config: StudyConfig) -> list[float]:
     if not config.steps:
-        raise StudyError("no steps: give --steps H1 H2 ...")
+        raise SetupError("no steps: give --steps H1 H2 ...")
     for h in config.steps:
         check_positive(h, "--steps")
     for h in config.controller_steps or []:
@@ -161,7 +160,7 @@ def _checked_steps(config: StudyConfig) -> list[float]:
     check_positive(config.analysis_dt, "the analysis grid step")
     for algorithm in [*config.algorithms, config.reference_algorithm]:
         if algorithm not in ALGORITHMS:
-            raise StudyError(f"--algorithms {algorithm}: unknown, choose {' or '.join(ALGORITHMS)}")
+            raise SetupError(f"--algorithms {algorithm}: unknown, choose {' or '.join(ALGORITHMS)}")
     config.limits.check_runs(len(config.algorithms) * len(config.steps)
                              * len(config.controller_steps or [None]), "the study")
     return sorted({float(h) for h in config.steps})
@@ -171,31 +170,31 @@ def _checked_reference_step(config: StudyConfig, steps: list[float]) -> float:
     reference_step = config.reference_step if config.reference_step is not None \
         else steps[0] / 10.0
     if reference_step > steps[0] * (1 + 1e-12):
-        raise StudyError(f"--reference-step {reference_step:g}: must not be coarser than the "
+        raise SetupError(f"--reference-step {reference_step:g}: must not be coarser than the "
                          f"smallest studied step {steps[0]:g} s")
     return float(reference_step)
 
 
 def plan_study(config: StudyConfig) -> StudyPlan:
-    """Check the configuration and lay out every run; raises StudyError (one line)."""
+    """Check the configuration and lay out every run; raises SetupError (one line)."""
     steps = _checked_steps(config)
     check_output_folder(config.out)
-    system = load_system(config.ssp)
+    system = read_archive(config.ssp)
     parameters = check_overrides(system, config.parameters, "--set")
     roles = Roles.for_system(system, plant=config.plant, controller=config.controller,
                              reference=config.reference)
     stop_time, transient = run_window(system, config.stop_time, config.transient, config.bound)
     if steps[-1] > stop_time - system.start_time:
-        raise StudyError(f"--steps {steps[-1]:g}: longer than the run ({stop_time:g} s)")
+        raise SetupError(f"--steps {steps[-1]:g}: longer than the run ({stop_time:g} s)")
     reference_step = _checked_reference_step(config, steps)
     orders = sorted({check_order(k) for k in config.extrapolation})
     if not orders:
-        raise StudyError("--extrapolation: give at least one order")
+        raise SetupError("--extrapolation: give at least one order")
     controller_steps = None
     if config.controller_steps is not None:
         controller_steps = sorted({float(c) for c in config.controller_steps})
         if controller_steps[-1] > stop_time - system.start_time:
-            raise StudyError(f"--controller-steps {controller_steps[-1]:g}: longer than the run "
+            raise SetupError(f"--controller-steps {controller_steps[-1]:g}: longer than the run "
                              f"({stop_time - system.start_time:g} s); the controller would "
                              "never sample")
     path = Path(config.ssp)

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from flexcosim.analysis.metrics import METRIC_UNITS
-from flexcosim.master.coupling import ALGORITHMS, DEFAULT_ALGORITHM
+from flexcosim.master.choices import ALGORITHMS, DEFAULT_ALGORITHM
 from flexcosim.master.extrapolation import check_order
 from flexcosim.runs.batch import (
     Roles,
@@ -56,7 +56,7 @@ from flexcosim.runs.checks import (
     check_output_folder,
     check_overrides,
     check_positive,
-    load_system,
+    read_archive,
     run_window,
     step_multiple,
 )
@@ -291,7 +291,7 @@ def plan_sweep(config: SweepConfig) -> SweepPlan:
     check_positive(config.controller_step, "--controller-step")
     check_positive(config.analysis_dt, "the analysis grid step")
     check_output_folder(config.out)
-    system = load_system(config.ssp)
+    system = read_archive(config.ssp)
     parameters = check_overrides(system, config.parameters, "--set")
     variations = [typed_variation(v, system) for v in config.variations]
     config = replace(config, variations=variations, parameters=parameters)

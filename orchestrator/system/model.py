@@ -157,7 +157,7 @@ def integer_multiple(value: float, base: float, what: str) -> int:
     return multiple
 
 
-class Variable(Protocol):
+class ModelVariable(Protocol):
     """What the system check needs of an FMU variable (FMPy's ScalarVariable has it)."""
 
     name: str
@@ -182,7 +182,7 @@ def _default_error(key: ProblemKey, message: str) -> Exception:
 FMI_INTEGER_MIN, FMI_INTEGER_MAX = -(2 ** 31), 2 ** 31 - 1
 
 
-def coerce_value(value: ParameterValue, variable: Variable) -> ParameterValue:
+def coerce_value(value: ParameterValue, variable: ModelVariable) -> ParameterValue:
     """``value`` converted to the FMU variable's type, or ValueError if it does not fit.
 
     An int is accepted for a Real when a double holds it; a float for an Integer only when
@@ -223,7 +223,7 @@ def enumeration_items(variable: object) -> tuple[tuple[str, int], ...]:
     return tuple((item.name, int(item.value)) for item in getattr(declared, "items", None) or ())
 
 
-def _enumeration_value(text: str, variable: Variable) -> int:
+def _enumeration_value(text: str, variable: ModelVariable) -> int:
     """An enumeration item given by name (or by its integer value written as text)."""
     items = dict(enumeration_items(variable))
     if text.strip() in items:
@@ -255,7 +255,7 @@ def range_text(low: float, high: float) -> str:
     return f"{low_text} and <= {high:g}" if low == 5e-324 else f"{low:g} to {high:g}"
 
 
-def out_of_range(value: ParameterValue, variable: Variable) -> str | None:
+def out_of_range(value: ParameterValue, variable: ModelVariable) -> str | None:
     """None when ``value`` lies within the variable's declared [min, max] (or is not a
     number), else the reason in words, naming the variable, the value and the range."""
     if isinstance(value, bool) or not isinstance(value, int | float):
@@ -275,7 +275,7 @@ def value_type_name(value: object) -> str:
     return type(value).__name__
 
 
-def check_connections(system: System, variables: Mapping[str, Mapping[str, Variable]],
+def check_connections(system: System, variables: Mapping[str, Mapping[str, ModelVariable]],
                       error: Callable[[ProblemKey, str], Exception] = _default_error) -> None:
     """Every connection joins an existing output to an existing input of the same type, and
     no input is driven twice. ``variables[component][name]``: the FMU's variables."""
@@ -303,7 +303,7 @@ def check_connections(system: System, variables: Mapping[str, Mapping[str, Varia
         driven[target] = connection
 
 
-def checked_parameters(system: System, variables: Mapping[str, Mapping[str, Variable]],
+def checked_parameters(system: System, variables: Mapping[str, Mapping[str, ModelVariable]],
                        error: Callable[[ProblemKey, str], Exception] = _default_error
                        ) -> dict[str, dict[str, ParameterValue]]:
     """Every parameter value names a settable variable (causality parameter or input, not
@@ -332,7 +332,7 @@ def checked_parameters(system: System, variables: Mapping[str, Mapping[str, Vari
     return converted
 
 
-def check_system(system: System, variables: Mapping[str, Mapping[str, Variable]],
+def check_system(system: System, variables: Mapping[str, Mapping[str, ModelVariable]],
                  error: Callable[[ProblemKey, str], Exception] = _default_error
                  ) -> dict[str, dict[str, ParameterValue]]:
     """The check of a system against its FMUs shared by the SSP reader and the master:

@@ -14,9 +14,9 @@ import math
 
 from flexcosim.system.model import (
     SETTABLE_CAUSALITIES,
+    ModelVariable,
     ParameterValue,
     System,
-    Variable,
     coerce_value,
     out_of_range,
 )
@@ -51,7 +51,7 @@ def number_text(text: str) -> float:
     return float(text)
 
 
-def _read_text(text: str, variable: Variable) -> ParameterValue:
+def _read_text(text: str, variable: ModelVariable) -> ParameterValue:
     """Command-line text read as the variable's type (ValueError saying what is allowed)."""
     if variable.type in ("String", "Enumeration"):
         return text  # coerce_value reads an Enumeration's item name or integer
@@ -70,7 +70,7 @@ def _read_text(text: str, variable: Variable) -> ParameterValue:
     return int(number) if variable.type == "Integer" and math.isfinite(number) else number
 
 
-def settable_variable(system: System, reference: str, prefix: str) -> Variable:
+def settable_variable(system: System, reference: str, prefix: str) -> ModelVariable:
     """The FMU variable ``reference`` names, if a value may be set on it; else a SettingError
     starting with ``prefix`` (the option and the value as given)."""
 

@@ -12,7 +12,7 @@ Every problem is an :class:`SspError` whose message is one line naming the file
   self-contained ``.ssp`` archive (FMUs copied into ``resources/``);
 - :func:`validate_ssp`: check a file without building a System for the caller;
 - :func:`read_ssv` / :func:`write_ssv`: a single parameter set (``.ssv``);
-- :func:`check_system`: a System (for instance after overrides) against its FMUs;
+- :func:`check_against_fmus`: a System (for instance after overrides) against its FMUs;
 - :func:`fmu_variables`: what an FMU's modelDescription.xml declares, by variable name.
 
 Modules: xmltools (namespaces, parsing, schemas), archive (locating and extracting),
@@ -21,7 +21,7 @@ validation (checks against the FMUs), reading, writing.
 
 from flexcosim.system.ssp.archive import default_cache_dir
 from flexcosim.system.ssp.reading import read_ssv, read_system, validate_ssp
-from flexcosim.system.ssp.validation import FmuVariable, check_system, fmu_variables
+from flexcosim.system.ssp.validation import FmuVariable, check_against_fmus, fmu_variables
 from flexcosim.system.ssp.writing import write_ssd, write_ssp, write_ssv
 from flexcosim.system.ssp.xmltools import (
     DEFAULT_PARAMETER_SET,
@@ -46,7 +46,7 @@ __all__ = [
     "SSV_NS",
     "FmuVariable",
     "SspError",
-    "check_system",
+    "check_against_fmus",
     "default_cache_dir",
     "fmu_variables",
     "read_ssv",

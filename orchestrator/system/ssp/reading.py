@@ -14,7 +14,7 @@ from lxml import etree
 
 from flexcosim.system.model import Connection, ParameterValue, PowerBond, PowerBondPort, System
 from flexcosim.system.ssp.archive import _locate, _Location, _resolve_uri
-from flexcosim.system.ssp.validation import _check_against_fmus, _Origin, _Origins
+from flexcosim.system.ssp.validation import _Origin, _Origins, check_against_fmus
 from flexcosim.system.ssp.xmltools import (
     _VALUE_TYPES,
     FLEXCOSIM_NAMESPACE,
@@ -310,7 +310,7 @@ def _load(path: str | os.PathLike[str], validate: bool, check_fmus: bool,
         system.components[component].parameters[value.name] = value.value
         origins.parameters[(component, value.name)] = value.origin
     if check_fmus:
-        _check_against_fmus(system, origins)
+        check_against_fmus(system, origins)
     return system
 
 

@@ -112,7 +112,7 @@ class _Origins:
     connectors: dict[tuple[str, str], tuple[str, str | None, _Origin]] = field(default_factory=dict)
 
 
-def _check_against_fmus(system: System, origins: _Origins | None = None) -> dict[str, _FmuInterface]:
+def check_against_fmus(system: System, origins: _Origins | None = None) -> dict[str, _FmuInterface]:
     """Check components, connectors, connections and parameters against the FMUs'
     modelDescription (connections and parameters by flexcosim.system.model.check_system).
 
@@ -164,9 +164,3 @@ def _check_against_fmus(system: System, origins: _Origins | None = None) -> dict
 def fmu_variables(fmu: str | os.PathLike[str]) -> dict[str, FmuVariable]:
     """The variables an FMU declares, by name (cached per file version); SspError if unreadable."""
     return dict(_fmu_interface(Path(fmu), f"FMU '{fmu}'").variables)
-
-
-def check_system(system: System) -> None:
-    """Check a System against its FMUs (variables exist, causalities and types fit) and convert
-    its parameter values in place to the variables' types; SspError naming the component."""
-    _check_against_fmus(system)

@@ -20,9 +20,9 @@ from flexcosim.files import atomic_file, write_atomically
 from flexcosim.system.model import ParameterValue, System, coerce_value, value_type_name
 from flexcosim.system.ssp.validation import (
     _KIND_OF_CAUSALITY,
-    _check_against_fmus,
     _fmu_interface,
     _FmuInterface,
+    check_against_fmus,
 )
 from flexcosim.system.ssp.xmltools import (
     _SSD_NSMAP,
@@ -304,7 +304,7 @@ def _build_document(system: System, sources: dict[str, str], parameter_sets: Par
                     parameter_set_name: str) -> _Document:
     """The SSD (and .ssv roots) of ``system``; FMU sources are the given relative URIs."""
     checked = _checked_copy(system, parameter_sets, parameter_set_name)
-    interfaces = _check_against_fmus(checked)
+    interfaces = check_against_fmus(checked)
     types = _variable_types(checked, interfaces)
     root = _root_element(checked)
     system_element = etree.SubElement(root, _q(SSD_NS, "System"),
