@@ -48,7 +48,7 @@ $(BUILD)/.built: $(STAMP) $(SOURCES)
 build: $(BUILD)/.built
 
 demo: build
-	$(PY) -m flexcosim.paper.demo --build $(BUILD) --out $(OUT)
+	$(PY) -m flexcosim.cli.demo --build $(BUILD) --out $(OUT)
 
 test: build
 	FLEXCOSIM_BUILD_DIR= $(PY) -m pytest -q -ra

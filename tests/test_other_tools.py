@@ -50,7 +50,7 @@ import other_tools as tools
 import pytest
 from lxml import etree
 
-from flexcosim.build.fmus import LAW_SUFFIXES, archive_variants, ssp_name
+from flexcosim.build.fmus import archive_variants, law_suffixes, ssp_name
 
 THETA_TOL = 1e-11  # rad
 U_TOL = 1e-9       # N.m
@@ -65,7 +65,7 @@ ARCHIVES = {
     "example1-ladrc.ssp": 3.0,
     "example2-pid.ssp": 2.0,
 }
-LAW_OF = {f"example{x}-{suffix}.ssp": law for x in (1, 2) for law, suffix in LAW_SUFFIXES.items()}
+LAW_OF = {f"example{x}-{suffix}.ssp": law for x in (1, 2) for law, suffix in law_suffixes().items()}
 #: Example 2's plant parameters (ssp/example2-plant.ssv), each unlike the FMU's default.
 EXAMPLE2_PLANT = {"plant.theta0": 0.5, "plant.dtheta0": 0.5, "plant.tau_max": 2.0,
                   "plant.tau_min": -2.5, "plant.d_cos": 1.0, "plant.d_sin": 3.0}

@@ -6,11 +6,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
-from flexcosim.runs.batch import Roles
+
+class RoleNames(Protocol):
+    """The component names of a run's plant, controller and reference (flexcosim.runs.batch.Roles)."""
+
+    plant: str
+    controller: str
+    reference: str
+
 
 #: Spacing of the stored signals [s] (suffix maximum of |e| and theta_hat): settling times are
 #: resolved to it.
@@ -102,7 +109,7 @@ def _finite_max(values: np.ndarray | None) -> float:
     return float(np.max(magnitude)) if np.all(np.isfinite(magnitude)) else math.inf
 
 
-def measures(data: np.ndarray, window_start: float, roles: Roles) -> tuple[dict, dict]:
+def measures(data: np.ndarray, window_start: float, roles: RoleNames) -> tuple[dict, dict]:
     """(record measures, stored signals) of a run's rows: RMS and max |e| over the final
     window, max |tau_applied|, |u| and theta_hat over the run; |e|'s suffix maximum and
     theta_hat every SIGNAL_DT."""

@@ -11,6 +11,7 @@ descriptions are declared once.
 from __future__ import annotations
 
 import ast
+import functools
 import importlib
 import importlib.util
 import math
@@ -23,13 +24,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from flexcosim.build.pythonfmu_patch import patch_fmu_entries
-from flexcosim.system.model import PowerBond, PowerBondPort
 from flexcosim.build.documentation import index_html, model_png
+from flexcosim.build.pythonfmu_patch import patch_fmu_entries
+from flexcosim.models import FMU_SOURCES, REPO_ROOT, source_module
+from flexcosim.system.model import PowerBond, PowerBondPort
 from flexcosim.system.ssp import read_ssv, read_system, write_ssp
-
-REPO_ROOT = Path(__file__).resolve().parents[2]
-FMU_SOURCES = REPO_ROOT / "fmus"
 
 
 @dataclass(frozen=True)
@@ -100,22 +99,6 @@ UNIT_DEFINITIONS: dict[str, dict[str, int] | None] = {
 
 class BuildError(RuntimeError):
     """A build step failed; the message says which FMU and why."""
-
-
-def source_module(folder: str, name: str) -> object:
-    """Import a pure module of fmus/<folder> without leaving it (or its imports) in sys.modules.
-
-    The FMUs loaded later in this process import their own copies of these modules.
-    """
-    before = set(sys.modules)
-    paths = [str(FMU_SOURCES / folder), str(FMU_SOURCES / "common")]
-    sys.path[:0] = paths
-    try:
-        return importlib.import_module(name)
-    finally:
-        del sys.path[:len(paths)]
-        for added in set(sys.modules) - before:
-            del sys.modules[added]
 
 
 def _start_text(value: object, fmi_type: str) -> str:
@@ -319,20 +302,23 @@ def _rewrite_model_description(fmu_path: Path, variables: tuple, spec: FmuSpec) 
         for info, payload in entries:
             if info.filename == "modelDescription.xml":
                 payload = complete_model_description(payload, variables, spec)
-                archive.writestr(zipfile.ZipInfo(START_VALUES_ENTRY, info.date_time),
+                archive.writestr(zipfile.ZipInfo(start_values_entry(), info.date_time),
                                  start_values_json(payload), zipfile.ZIP_DEFLATED)
             archive.writestr(info.filename, payload)
     tmp_path.replace(fmu_path)
 
 
-#: Where a pythonfmu FMU's glue reads its parameters' start values (fmus/common/fmu_glue.py):
+# Where a pythonfmu FMU's glue reads its parameters' start values (fmus/common/fmu_glue.py):
 #: in resources/, which every host extracts (FMPy's simulate_fmu extracts only binaries/ and
 #: resources/), from the one modelDescription.xml they are declared in.
-START_VALUES_ENTRY = "resources/" + source_module("common", "flexcosim_parameters").START_VALUES_FILE
+@functools.cache
+def start_values_entry() -> str:
+    """The archive entry of the start values, ``resources/<START_VALUES_FILE>``."""
+    return "resources/" + source_module("common", "flexcosim_parameters").START_VALUES_FILE
 
 
 def start_values_json(xml_text: bytes) -> bytes:
-    """The START_VALUES_ENTRY of an FMU: the start attribute of every parameter of its
+    """The start-values entry of an FMU: the start attribute of every parameter of its
     modelDescription.xml ``xml_text``, by name."""
     starts = {element.get("name"): element[0].get("start")
               for element in ET.fromstring(xml_text).iter("ScalarVariable")
@@ -343,10 +329,12 @@ def start_values_json(xml_text: bytes) -> bytes:
 SSP_SOURCES = REPO_ROOT / "ssp"
 
 
-#: law number -> archive suffix (example1-atsmc.ssp, example1-cf-atsmc.ssp, ...), from the
+# law number -> archive suffix (example1-atsmc.ssp, example1-cf-atsmc.ssp, ...), from the
 #: controller's law registry.
-LAW_SUFFIXES: dict[int, str] = {law.number: law.suffix
-                                for law in source_module("controller", "neso_control_laws").LAWS}
+@functools.cache
+def law_suffixes() -> dict[int, str]:
+    """Law number -> archive suffix, read from the controller's law registry on first use."""
+    return {law.number: law.suffix for law in source_module("controller", "neso_control_laws").LAWS}
 
 #: example -> the parameter sets of ssp/ bound to each component
 EXAMPLE_PARAMETER_SETS = {
@@ -366,24 +354,24 @@ HUB_POWER_BOND = PowerBond("hub_torque", (PowerBondPort("plant", "tau", "dtheta"
 def ssp_name(example: int, law: int, robust: bool = False) -> str:
     """The archive name of an example and law, e.g. ``example1-cf-atsmc.ssp`` (with
     ``robust``: ``example1-cf-atsmc-robust.ssp``, docs/robustness.md#robust-archives)."""
-    return f"example{example}-{LAW_SUFFIXES[law]}{'-robust' if robust else ''}.ssp"
+    return f"example{example}-{law_suffixes()[law]}{'-robust' if robust else ''}.ssp"
 
 
 def with_start_values(fmu: Path, target: Path, values: dict) -> Path:
     """A copy of ``fmu`` at ``target`` whose parameters start from ``values``.
 
-    Only the start attributes of modelDescription.xml change, and START_VALUES_ENTRY with
+    Only the start attributes of modelDescription.xml change, and the start-values entry with
     them: the FMU's glue takes its parameters' values from there, so a host that applies no
     parameter bindings (FMPy's simulate_ssp, say) runs with ``values`` too.
     """
     with zipfile.ZipFile(fmu) as archive:
         entries = {info.filename: (info, archive.read(info.filename)) for info in archive.infolist()}
-    if START_VALUES_ENTRY not in entries:
-        raise BuildError(f"{fmu.name}: no {START_VALUES_ENTRY} (not an FMU flexcosim build made)")
+    if start_values_entry() not in entries:
+        raise BuildError(f"{fmu.name}: no {start_values_entry()} (not an FMU flexcosim build made)")
     info, xml_text = entries["modelDescription.xml"]
     xml_text = _replace_starts(xml_text, values, fmu.name)
     entries["modelDescription.xml"] = info, xml_text
-    entries[START_VALUES_ENTRY] = entries[START_VALUES_ENTRY][0], start_values_json(xml_text)
+    entries[start_values_entry()] = entries[start_values_entry()][0], start_values_json(xml_text)
     target.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as archive:
         for info, payload in entries.values():
@@ -448,4 +436,4 @@ ROBUST_LAWS = (1, 2)
 
 def archive_variants() -> list[tuple[int, bool]]:
     """(law, robust) of every archive of an example: each law, then the robust variants."""
-    return [(law, False) for law in LAW_SUFFIXES] + [(law, True) for law in ROBUST_LAWS]
+    return [(law, False) for law in law_suffixes()] + [(law, True) for law in ROBUST_LAWS]

@@ -34,8 +34,9 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from flexcosim.build.fmus import FMU_SPECS, BuildError, source_module
+from flexcosim.build.fmus import FMU_SPECS, BuildError
 from flexcosim.build.native_me import add_model_exchange, header_lines
+from flexcosim.models import DECLARATIONS, parameter_declarations, source_module
 
 NATIVE_SOURCES = Path(__file__).resolve().parents[2] / "fmus" / "native"
 
@@ -175,14 +176,6 @@ def _c_string(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-#: model -> (folder of fmus/, pure module, its tuples of parameter declarations and then its
-#: tuples of cross-parameter rules, each in the order of the FMU adapter)
-DECLARATIONS = {
-    "FlexibleLinkPlant": ("plant", "flexlink_dynamics", ("PARAMETERS", "INTEGRATOR_PARAMETERS"),
-                          ("RULES", "INTEGRATOR_RULES")),
-    "NesoAtsmcController": ("controller", "neso_atsmc_laws", ("PARAMETERS",), ("RULES",)),
-    "ReferenceGenerator": ("reference", "reference_trajectories", ("PARAMETERS",), ("RULES",)),
-}
 
 
 #: model -> {C macro: constant of its pure module}: numbers the C model shares with Python
@@ -203,15 +196,6 @@ def model_constants(model: str) -> list[str]:
         numbers = value if isinstance(value, tuple) else (value,)
         lines.append(f"#define {macro} {', '.join(_c_double(x) for x in numbers)}")
     return [*lines, ""] if lines else []
-
-
-def parameter_declarations(model: str) -> tuple[list, list]:
-    """(parameter declarations, [(names, text)] of the cross rules) of the Python model."""
-    folder, name, parameter_tuples, rules = DECLARATIONS[model]
-    module = source_module(folder, name)
-    parameters = [p for t in parameter_tuples for p in getattr(module, t)]
-    crosses = [(rule.names, rule.text) for t in rules for rule in getattr(module, t)]
-    return parameters, crosses
 
 
 def parameter_rules(model: str) -> list[str]:

@@ -58,9 +58,9 @@ def _cmd_run(args: argparse.Namespace) -> None:
 
 def _cmd_paper(args: argparse.Namespace) -> None:
     # deferred: a command imports only the machinery it runs (start-up time)
-    from flexcosim.cli.progress import ProgressBar
     from flexcosim.paper.examples import run_example, write_metrics, write_outputs
     from flexcosim.runs.checks import check_output_folder
+    from flexcosim.runs.progress import ProgressBar
 
     out = Path(args.out) if args.out else Path("results") / f"example{args.example}"
     check_output_folder(out)  # before any law runs
@@ -183,9 +183,9 @@ def _execute_and_report(args: argparse.Namespace, kind: str, run, config, write,
     record (runs.jsonl), and on the terminal with --verbose.
     """
     # deferred: a command imports only the machinery it runs (start-up time)
-    from flexcosim.cli.progress import ProgressBar
     from flexcosim.runs.batch import Interrupted, interruptible
     from flexcosim.runs.executor import make_executor
+    from flexcosim.runs.progress import ProgressBar
 
     out = Path(args.out) if args.out else Path("results") / f"{kind}-{Path(args.ssp).stem}"
     bar = ProgressBar(kind)

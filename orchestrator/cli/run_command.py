@@ -240,8 +240,8 @@ def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
     """Run ``system`` with the options of ``flexcosim run``; raise on refusal or failure,
     exit with 130/143 on SIGINT/SIGTERM after writing the rows recorded so far."""
     # deferred: needed only on this branch of a run (start-up time)
-    from flexcosim.cli.progress import ProgressBar
     from flexcosim.master.result_files import ResultWriteError
+    from flexcosim.runs.progress import ProgressBar
 
     check_not_inputs({"--output": output, **({"--log": Path(args.log)} if args.log else {})},
                      [component.fmu for component in system.components.values()])
@@ -311,7 +311,7 @@ def _plot(args: argparse.Namespace, result: RunResult, output: Path) -> None:
                    f"({result.algorithm}, h = {result.step_size:g} s)"))
     if result.steps is not None:
         # deferred: needed only on this branch of a run (start-up time)
-        from flexcosim.master.step_log import plot_step_sizes
+        from flexcosim.figures.plots import plot_step_sizes
 
         print(plot_step_sizes(result.steps, data, Path(args.plot).with_suffix(".steps.png"),
                               title=Path(args.ssp).name))

@@ -6,8 +6,12 @@ Imported only when plotting, so runs and studies do not pay for matplotlib.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from flexcosim.master.adaptive import StepLog
 
 
 def _pyplot():
@@ -390,3 +394,32 @@ def _converged_share_panel(axis, result, name: str, bins: int) -> None:
                           xytext=(0, 2), textcoords="offset points")
     axis.set(xlabel=name, ylabel="share converged", ylim=(0, 1.1))
     axis.grid(alpha=0.3)
+
+
+# -- adaptive runs (flexcosim.master.step_log) ------------------------------------------------
+def plot_step_sizes(log: StepLog, data: np.ndarray, path: Path, title: str = "") -> Path:
+    """Step size over time of an adaptive run (accepted and rejected attempts marked), above
+    the controller's sliding variable ``s`` and torque ``u``, so that the law's switching can be
+    seen where the steps shrink (docs/cosimulation.md, "Adaptive macro step")."""
+
+    plt = _pyplot()
+    start, step = np.asarray(log.start), np.asarray(log.length)
+    ok = np.asarray(log.accepted, dtype=bool)
+    signals = [c for c in ("controller.s", "controller.u") if c in (data.dtype.names or ())]
+    fig, axes = plt.subplots(1 + len(signals), 1, figsize=(9, 2.4 * (1 + len(signals)) + 0.6),
+                             sharex=True, squeeze=False)
+    top = axes[0, 0]
+    top.semilogy(start[ok], step[ok], ".", markersize=2, label="accepted")
+    if (~ok).any():
+        top.semilogy(start[~ok], step[~ok], "x", color="tab:red", markersize=3, label="rejected")
+    top.set_ylabel("macro step [s]", fontsize=8)
+    top.legend(fontsize=7, loc="upper right")
+    top.grid(alpha=0.3, which="both")
+    for axis, column in zip(axes[1:, 0], signals):
+        axis.plot(data["time"], data[column], linewidth=0.8)
+        axis.set_ylabel(column, fontsize=8)
+        axis.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(f"{title}: {log.n_accepted} accepted, {log.n_rejected} rejected, "
+                 f"{log.do_steps} doSteps ({log.estimate})")
+    return _save(fig, path)

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from flexcosim.analysis.metrics import METRIC_UNITS, ControlMetrics, control_metrics
-from flexcosim.build.fmus import LAW_SUFFIXES, ssp_name
+from flexcosim.build.fmus import law_suffixes, ssp_name
 from flexcosim.build.native import native_archive
 from flexcosim.figures import plots
 from flexcosim.master.execution import Master
@@ -173,7 +173,7 @@ def metrics_table(result: ExampleResult, robustness: RobustnessRows | None = Non
     rows = []
     for run in result.runs:
         values = run.metrics.as_dict()
-        intervals = robustness.intervals.get(LAW_SUFFIXES[run.law], {}) if robustness else {}
+        intervals = robustness.intervals.get(law_suffixes()[run.law], {}) if robustness else {}
         rows.append([str(run.law), run.name] + [f"{values[f]:.4g}" for f in fields]
                     + [intervals.get(axis, "not mapped") for axis in axes])
     return header, rows
@@ -185,7 +185,7 @@ def write_outputs(result: ExampleResult, out: Path) -> list[Path]:
     written = []
     for run in result.runs:
         written.append(write_csv(run.data, out / f"example{result.example}-"
-                                 f"{LAW_SUFFIXES[run.law]}.csv"))
+                                 f"{law_suffixes()[run.law]}.csv"))
     written += plots.paper_figures(result, FIGURES[result.example], out)
     return written + write_metrics(result, out)
 

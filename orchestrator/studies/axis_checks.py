@@ -20,8 +20,7 @@ import functools
 from collections.abc import Iterable
 from typing import Any
 
-from flexcosim.build.fmus import source_module
-from flexcosim.build.native import DECLARATIONS
+from flexcosim.models import DECLARATIONS, source_module
 from flexcosim.runs.batch import SetupError
 from flexcosim.system.model import System
 from flexcosim.system.settings import SettingError, settable_variable
