@@ -19,8 +19,9 @@ from pathlib import Path
 import pytest
 
 from flexcosim.cli.main import main
-from flexcosim.runs.batch import SetupError, hold_store, release_store
 from flexcosim.runs.executor import LocalExecutor, available_cores
+from flexcosim.runs.setup import SetupError
+from flexcosim.runs.store import hold_store, release_store
 from flexcosim.studies.robustness_axes import (
     Bracket,
     check_resolution,

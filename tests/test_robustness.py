@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexcosim.runs.batch import SetupError
+from flexcosim.runs.setup import SetupError
 from flexcosim.studies.robustness import (
     Axis,
     Bracket,
@@ -262,7 +262,8 @@ TRACKING = 5e-3
 def _measured(ssp: Path, parameters: dict, step: float, algorithm: str,
               window_start: float = 15.0) -> tuple[str, float]:
     """(verdict over [window_start, 20] s, RMS e there) of one 20 s run."""
-    from flexcosim.runs.batch import RunSpec, content_digest
+    from flexcosim.runs.run import RunSpec
+    from flexcosim.runs.store import content_digest
     from flexcosim.studies.robustness import measure_point
 
     spec = RunSpec(str(ssp), content_digest(ssp), algorithm, step, 20.0, window_start, 1.0,

@@ -1,4 +1,4 @@
-"""Studies and sweeps under interruption, absurd options and damaged files (flexcosim.runs.batch).
+"""Studies and sweeps under interruption, absurd options and damaged files (flexcosim.runs).
 
 Real signals on real ``flexcosim`` subprocesses with real worker processes; real FMUs. Each
 finding is one test: an interrupted study keeps its finished runs and resumes, workers never
@@ -23,8 +23,9 @@ import pytest
 
 from flexcosim.cli.main import main
 from flexcosim.files import atomic_file
-from flexcosim.runs.batch import RunSpec, SetupError
 from flexcosim.runs.checks import Limits
+from flexcosim.runs.run import RunSpec
+from flexcosim.runs.setup import SetupError
 from flexcosim.studies.sweep import SweepConfig, parse_variation, plan_sweep
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -342,7 +343,7 @@ def _renamed(built: Path, folder: Path) -> Path:
 def test_roles_are_found_in_the_archive_and_the_runs_use_them(built: Path, tmp_path: Path) -> None:
     """Renamed components: the roles come from the FMUs' signals, and a sweep measures the
     same run as on the original names (the same RMS error to the last digit)."""
-    from flexcosim.runs.batch import Roles
+    from flexcosim.runs.setup import Roles
     from flexcosim.studies.sweep import run_sweep
     from flexcosim.system.ssp import read_system
 
@@ -378,7 +379,8 @@ def test_default_roles_keep_the_keys_of_stores_written_before_roles() -> None:
 def test_run_measures_of_a_known_signal() -> None:
     """theta_hat = 5 + 0.01 t + a transient that dies out: drift 0.01 1/s over the final
     quarter (the least-squares slope of a line is the line's slope), max 5.2; |tau| max 3."""
-    from flexcosim.runs.batch import Roles, run_measures
+    from flexcosim.runs.run import run_measures
+    from flexcosim.runs.setup import Roles
 
     t = np.linspace(0.0, 20.0, 2001)
     data = np.zeros(len(t), dtype=[("time", float), ("controller.theta_hat", float),

@@ -21,9 +21,10 @@ import numpy as np
 import pytest
 
 from flexcosim.master.execution import Master
-from flexcosim.runs.batch import boundedness
 from flexcosim.runs.executor import LocalExecutor, TaskFailure
-from flexcosim.studies.step_size import StudyConfig, StudyError, plan_study, run_study
+from flexcosim.runs.run import boundedness
+from flexcosim.runs.setup import SetupError
+from flexcosim.studies.step_size import StudyConfig, plan_study, run_study
 from flexcosim.studies.sweep import SweepConfig, parse_variation, run_sweep, sample_points
 from flexcosim.system.ssp import read_system
 
@@ -111,7 +112,7 @@ def test_fixed_controller_step_exposes_the_plant_integrator_order(built: Path) -
 
 
 def test_controller_step_must_be_a_multiple_of_the_macro_step(built: Path) -> None:
-    with pytest.raises(StudyError, match="not an integer multiple"):
+    with pytest.raises(SetupError, match="not an integer multiple"):
         plan_study(StudyConfig(_archive(built, "cf-atsmc"), [1e-3, 2e-3], controller_steps=[3e-3]))
     done = _cli("study", str(_archive(built, "cf-atsmc")), "--steps", "1e-3", "2e-3",
                 "--controller-steps", "3e-3", "--stop-time", "1", "--no-plots")

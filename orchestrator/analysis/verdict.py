@@ -12,7 +12,7 @@ import numpy as np
 
 
 class RoleNames(Protocol):
-    """The component names of a run's plant, controller and reference (flexcosim.runs.batch.Roles)."""
+    """The component names of a run's plant, controller and reference (flexcosim.runs.setup.Roles)."""
 
     plant: str
     controller: str

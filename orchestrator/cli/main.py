@@ -126,7 +126,7 @@ def _cmd_stability(args: argparse.Namespace) -> None:
     """Predicted stability limits (flexcosim.studies.stability); --measure adds the
     verdicts of the same steps run through the FMUs, as a study's runs."""
     # deferred: a command imports only the machinery it runs (start-up time)
-    from flexcosim.runs.batch import Roles
+    from flexcosim.runs.setup import Roles
     from flexcosim.studies import stability as sc
 
     ssp = _archive(args)

@@ -1,7 +1,7 @@
 """Checks of a study, sweep or map before anything runs: every option in range and consistent
 with the others and with the archive, the output folder writable, and the number of runs and
 of macro steps within limits that explicit options raise. Each problem is one line naming the
-option, the value and what is allowed (a :class:`flexcosim.runs.batch.SetupError`).
+option, the value and what is allowed (a :class:`flexcosim.runs.setup.SetupError`).
 """
 
 from __future__ import annotations
@@ -13,8 +13,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from flexcosim.messages import one_line
-from flexcosim.runs.batch import RunSpec, SetupError
 from flexcosim.runs.limits import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS  # noqa: F401 (re-exported)
+from flexcosim.runs.run import RunSpec
+from flexcosim.runs.setup import SetupError
 from flexcosim.system.archive_path import archive_path_problem
 from flexcosim.system.model import (
     ParameterValue,

@@ -21,7 +21,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from flexcosim.models import DECLARATIONS, source_module
-from flexcosim.runs.batch import SetupError
+from flexcosim.runs.setup import SetupError
 from flexcosim.system.model import System
 from flexcosim.system.settings import SettingError, settable_variable
 

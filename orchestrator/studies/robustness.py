@@ -41,20 +41,7 @@ from flexcosim.master.choices import ALGORITHMS, DEFAULT_ALGORITHM
 from flexcosim.master.execution import Master
 from flexcosim.master.extrapolation import check_order
 from flexcosim.messages import one_line
-from flexcosim.runs.batch import (
-    LOG_LINES,
-    Roles,
-    RunSpec,
-    RunStore,
-    SetupError,
-    content_digest,
-    execute,
-    guarded_run,
-    jsonable,
-    spec_system,
-    write_json,
-    write_table,
-)
+from flexcosim.runs.batch import execute
 from flexcosim.runs.checks import (
     Limits,
     check_archive_path,
@@ -63,6 +50,10 @@ from flexcosim.runs.checks import (
     check_positive,
     check_verdict_options,
 )
+from flexcosim.runs.run import LOG_LINES, RunSpec, guarded_run, spec_system
+from flexcosim.runs.setup import Roles, SetupError
+from flexcosim.runs.store import RunStore, content_digest, jsonable
+from flexcosim.runs.tables import write_json, write_table
 from flexcosim.studies.axis_checks import check_cross_rules, check_real_variables, check_steps
 from flexcosim.studies.robustness_axes import (  # noqa: F401 (the map's public API)
     Axis,

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from flexcosim.runs.batch import SetupError
+from flexcosim.runs.setup import SetupError
 from flexcosim.system.settings import number_text
 
 #: Grid points of an axis when ``:N`` is not given.

@@ -22,9 +22,9 @@ import numpy as np
 from flexcosim.analysis import stability
 from flexcosim.files import write_atomically
 from flexcosim.models import source_module
-from flexcosim.runs.batch import jsonable
 from flexcosim.runs.checks import SetupError, check_positive
 from flexcosim.runs.progress import ProgressBar
+from flexcosim.runs.store import jsonable
 from flexcosim.studies.stability_measure import perturbation_growth
 from flexcosim.studies.step_size import stability_boundary
 from flexcosim.system.model import System

@@ -10,7 +10,7 @@ flexcosim.runs.batch (stored, resumable, in worker processes). For every run it 
   sample spacings where that leaves at least ``MIN_GRID_POINTS`` points (exact samples, no
   interpolation error in the measured order), else ``error_grid`` with linear interpolation;
 - the control measures of flexcosim.analysis.metrics after the transient window (default a quarter
-  of the stop time), the wall time, and whether the run stayed bounded (flexcosim.runs.batch:
+  of the stop time), the wall time, and whether the run stayed bounded (flexcosim.runs:
   every FMU call returned fmi2OK, every value finite, and max |theta - r| after the transient
   below ``bound``).
 
@@ -36,21 +36,7 @@ import numpy as np
 from flexcosim.analysis.metrics import METRIC_UNITS, time_grid
 from flexcosim.master.execution import ALGORITHMS
 from flexcosim.master.extrapolation import check_order
-from flexcosim.runs.batch import (
-    STORE_DT,
-    STORED_PLANT_SIGNALS,
-    Roles,
-    RunSpec,
-    RunStore,
-    SetupError,
-    content_digest,
-    execute,
-    jsonable,
-    metric_columns,
-    nan_if_none,
-    write_json,
-    write_table,
-)
+from flexcosim.runs.batch import execute
 from flexcosim.runs.checks import (
     Limits,
     check_output_folder,
@@ -60,6 +46,10 @@ from flexcosim.runs.checks import (
     run_window,
     step_multiple,
 )
+from flexcosim.runs.run import STORE_DT, RunSpec
+from flexcosim.runs.setup import STORED_PLANT_SIGNALS, Roles, SetupError
+from flexcosim.runs.store import RunStore, content_digest, jsonable, metric_columns, nan_if_none
+from flexcosim.runs.tables import write_json, write_table
 from flexcosim.studies.verification import verify
 from flexcosim.system.model import ParameterValue
 

@@ -3,7 +3,7 @@
 ``flexcosim sweep SSP --vary plant.m_tip=0:0.1 --vary plant.EI=1.5:2.5 --samples 50 --seed 1``
 runs the system once per sample of the varied parameters (what the controller does not know:
 payload mass, stiffness, disturbance amplitude, saturation bounds) and measures every run as
-a study does (flexcosim.runs.batch): the control measures, boundedness, the largest adaptive gain
+a study does (flexcosim.runs): the control measures, boundedness, the largest adaptive gain
 and applied torque, and the wall time.
 
 Variations (``--vary NAME=SPEC``, NAME a ``component.variable`` or ``step``, the macro step):
@@ -38,19 +38,7 @@ import numpy as np
 from flexcosim.analysis.metrics import METRIC_UNITS
 from flexcosim.master.choices import ALGORITHMS, DEFAULT_ALGORITHM
 from flexcosim.master.extrapolation import check_order
-from flexcosim.runs.batch import (
-    Roles,
-    RunSpec,
-    RunStore,
-    SetupError,
-    content_digest,
-    execute,
-    jsonable,
-    metric_columns,
-    nan_if_none,
-    write_json,
-    write_table,
-)
+from flexcosim.runs.batch import execute
 from flexcosim.runs.checks import (
     Limits,
     check_output_folder,
@@ -60,6 +48,10 @@ from flexcosim.runs.checks import (
     run_window,
     step_multiple,
 )
+from flexcosim.runs.run import RunSpec
+from flexcosim.runs.setup import Roles, SetupError
+from flexcosim.runs.store import RunStore, content_digest, jsonable, metric_columns, nan_if_none
+from flexcosim.runs.tables import write_json, write_table
 from flexcosim.system.model import ParameterValue, System, declared_range, parse_value, range_text
 from flexcosim.system.settings import SettingError, number_text, settable_variable
 from flexcosim.system.ssp import fmu_variables
@@ -67,7 +59,7 @@ from flexcosim.system.ssp import fmu_variables
 #: The name of the macro step as a sweep axis (``--vary step=1e-3,2e-3``).
 STEP_AXIS = "step"
 
-#: Measures of every run besides the control metrics (flexcosim.runs.batch.run_measures).
+#: Measures of every run besides the control metrics (flexcosim.runs.run.run_measures).
 EXTRA_MEASURES = ("max_theta_hat", "theta_hat_trend", "max_abs_tau_applied")
 
 
