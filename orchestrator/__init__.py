@@ -26,6 +26,7 @@ if TYPE_CHECKING:
 def __getattr__(name: str) -> object:
     """The API's names, imported from flexcosim.api when first asked for."""
     if name in __all__:
+        # deferred: the API loads the commands' machinery, which flexcosim.cli does not need
         from flexcosim import api
 
         return getattr(api, name)

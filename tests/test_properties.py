@@ -165,9 +165,6 @@ def _parameter_settings(archive: Path, data: st.DataObject) -> list[str]:
 @given(data=st.data())
 def test_fmu_parameters_through_run_give_a_result_or_one_line(archive: Path,
                                                              data: st.DataObject) -> None:
-    if not (REPO_ROOT / "orchestrator" / "run_command.py").is_file():
-        pytest.skip("run's upfront checks of --set values (orchestrator/cli/main/run_command.py) are not "
-                    "in this tree")
     done, wrote = _run_cli(["run", str(archive), "--stop-time", "0.05",
                             *_parameter_settings(archive, data)])
     _check_outcome(done, wrote)

@@ -145,7 +145,7 @@ def test_resources_check_is_its_assembly_source_and_is_reached(built: Path, tmp_
     for tool in ("as", "objcopy", "objdump", "readelf"):
         if shutil.which(tool) is None:
             pytest.skip(f"binutils ({tool}) not installed")
-    source = Path(__file__).parents[1] / "orchestrator" / "pythonfmu_resources_check.S"
+    source = Path(__file__).parents[1] / "orchestrator" / "build" / "pythonfmu_resources_check.S"
     subprocess.run(["as", "--64", str(source), "-o", str(tmp_path / "check.o")], check=True)
     subprocess.run(["objcopy", "-O", "binary", "-j", ".text", str(tmp_path / "check.o"),
                     str(tmp_path / "check.bin")], check=True)

@@ -339,7 +339,7 @@ def rename_imports(source: str, renamed: dict[str, str]) -> str:
 _ENTRY_MODULE = '''"""pythonfmu's entry module for this FMU, executed again at every fmi2Instantiate.
 
 It only imports the adapter class, so that the re-execution defines no new class (see
-orchestrator/build/fmus/pythonfmu_patch.py, entry_module).
+orchestrator/build/pythonfmu_patch.py, entry_module).
 """
 
 from {adapter} import {model_name}  # noqa: F401

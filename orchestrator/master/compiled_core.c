@@ -1,5 +1,5 @@
 /* The compiled stepping core of the flexcosim master: the hot loop of
- * orchestrator/master/execution/stepping.py (doStep calls, the exchange's value moves and FMI reads and
+ * orchestrator/master/stepping.py (doStep calls, the exchange's value moves and FMI reads and
  * writes, the recorded rows and their finiteness check) over a chunk of base steps, with
  * the same operations in the same order, so that results are bit-identical to the Python
  * loop. Compile with -ffp-contract=off (no fused multiply-add: t0 + k h must round as in
