@@ -13,13 +13,13 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.system_cache import read_archive
+from flexcosim.system.system_cache import read_archive
 
 REPO = Path(__file__).resolve().parents[1]
 HEAVY = ("numpy", "fmpy", "lxml")
 RUN = f"""
 import sys
-from orchestrator.cli import main
+from flexcosim.cli.main import main
 status = main(["run", sys.argv[1], "--stop-time", "0.05", "--output", sys.argv[2]])
 print({{"status": status, "heavy": [m for m in {HEAVY!r} if m in sys.modules]}})
 """
@@ -55,7 +55,7 @@ def _shape(system) -> tuple:
 
 
 def test_the_cached_system_is_the_one_read(archive: Path, tmp_path: Path, monkeypatch) -> None:
-    from orchestrator.ssp import read_system
+    from flexcosim.system.ssp import read_system
 
     monkeypatch.setenv("FLEXCOSIM_CACHE_DIR", str(tmp_path))
     read = read_archive(archive)
@@ -67,11 +67,11 @@ def test_the_cached_system_is_the_one_read(archive: Path, tmp_path: Path, monkey
 
 def test_an_edited_extraction_or_another_cache_reads_anew(archive: Path, tmp_path: Path,
                                                          monkeypatch) -> None:
-    import orchestrator.ssp
+    import flexcosim.system.ssp
 
     reads = []
-    real = orchestrator.ssp.read_system
-    monkeypatch.setattr(orchestrator.ssp, "read_system", lambda path: reads.append(path) or
+    real = flexcosim.system.ssp.read_system
+    monkeypatch.setattr(flexcosim.system.ssp, "read_system", lambda path: reads.append(path) or
                         real(path))
     monkeypatch.setenv("FLEXCOSIM_CACHE_DIR", str(tmp_path / "a"))
     read_archive(archive)
@@ -90,7 +90,7 @@ def test_an_edited_extraction_or_another_cache_reads_anew(archive: Path, tmp_pat
 def test_the_cached_description_is_fmpys(archive: Path, tmp_path: Path, monkeypatch) -> None:
     from fmpy import read_model_description
 
-    from orchestrator.slave import FmuCache
+    from flexcosim.master.fmu_instance import FmuCache
 
     monkeypatch.setenv("FLEXCOSIM_CACHE_DIR", str(tmp_path))
     system = read_archive(archive)

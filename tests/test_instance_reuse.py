@@ -1,4 +1,4 @@
-"""Instances reused through fmi2Reset (orchestrator.slave.reuse_instances, what batch workers
+"""Instances reused through fmi2Reset (flexcosim.master.fmu_instance.reuse_instances, what batch workers
 turn on) give the rows of fresh instances to the bit, on the native and the pythonfmu FMUs,
 also after a run with other parameter values; and the reuse really happens (the component
 handed to the next run is the one the last run reset)."""
@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator import slave
-from orchestrator.master import Master
-from orchestrator.system_cache import read_archive
+from flexcosim.master import fmu_instance as slave
+from flexcosim.master.execution import Master
+from flexcosim.system.system_cache import read_archive
 
 STOP = 0.3  # s: 300 steps at 1 ms, past the first transient of the controller
 
