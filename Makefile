@@ -1,6 +1,7 @@
 # flexcosim: every target creates what it needs on a fresh machine.
 #   make demo   environment + FMUs + .ssp archives, then the paper's examples (plots, CSV)
 #   make test   environment + FMUs, then the whole test suite, then test-interpreters
+#   make test-fast  the suite without the tests marked slow
 #   make test-interpreters  the golden, native-identity and FMU tests on every other Python
 #               3.10-3.13 this machine has (a venv each, .venv-3.X)
 #   make test-properties  the property-based tests, long profile
@@ -16,7 +17,7 @@ BUILD ?= build
 OUT ?= results
 SOURCES := $(shell find fmus orchestrator ssp -name '*.py' -o -name '*.ssd' -o -name '*.ssv' -o -name '*.c' -o -name '*.h' 2>/dev/null)
 
-.PHONY: all env build demo test test-interpreters test-properties bench lint clean
+.PHONY: all env build demo test test-fast test-interpreters test-properties bench lint clean
 
 all: build
 
@@ -50,8 +51,10 @@ build: $(BUILD)/.built
 demo: build
 	$(PY) -m flexcosim.cli.demo --build $(BUILD) --out $(OUT)
 
+# The suite runs over the build this target just made (a test that changed it fails the
+# session: tests/conftest.py); `make test-fast` leaves out the tests marked slow.
 test: build
-	FLEXCOSIM_BUILD_DIR= $(PY) -m pytest -q -ra
+	FLEXCOSIM_BUILD_DIR=$(abspath $(BUILD)) $(PY) -m pytest -q -ra
 	$(MAKE) --no-print-directory test-interpreters
 
 # The tests whose results are promised bit for bit (goldens, native twins) and the FMUs' own,
@@ -60,9 +63,9 @@ test: build
 # compiled Python (the pythonfmu FMUs run in the host's interpreter). A missing interpreter is
 # skipped in one line (docs/README.md, "Testing").
 INTERPRETERS ?= 3.10 3.11 3.12 3.13
-INTERPRETER_TESTS ?= tests/test_golden.py tests/test_native_fmus.py tests/test_plant_fmu.py \
-	tests/test_controller_fmu.py tests/test_reference.py tests/test_fmu_conformance.py \
-	tests/test_start_values.py tests/test_fmu_messages.py tests/test_order_of_operations.py
+INTERPRETER_TESTS ?= tests/fmus/test_golden.py tests/fmus/test_native_fmus.py tests/fmus/test_plant_fmu.py \
+	tests/fmus/test_controller_fmu.py tests/fmus/test_reference.py tests/fmus/test_fmu_conformance.py \
+	tests/fmus/test_start_values.py tests/fmus/test_fmu_messages.py tests/fmus/test_order_of_operations.py
 
 test-interpreters: build
 	@default=$$($(PY) -c 'import sys; print("%d.%d" % sys.version_info[:2])'); \
@@ -82,9 +85,12 @@ test-interpreters: build
 	  echo "test-interpreters: Python $$version passed in $$(( $$(date +%s) - start )) s"; \
 	done
 
+test-fast: build
+	FLEXCOSIM_BUILD_DIR=$(abspath $(BUILD)) $(PY) -m pytest -q -ra -m "not slow"
+
 # The property-based tests with many more examples than the suite's bounded profile.
 test-properties: build
-	FLEXCOSIM_BUILD_DIR= FLEXCOSIM_PROPERTY_EXAMPLES=200 $(PY) -m pytest -q tests/test_properties.py
+	FLEXCOSIM_BUILD_DIR= FLEXCOSIM_PROPERTY_EXAMPLES=200 $(PY) -m pytest -q tests/fmus/test_properties.py
 
 bench: build
 	$(PY) benchmarks/run_benchmarks.py --build $(BUILD)

@@ -33,7 +33,7 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path.insert(0, str(REPO / "fmus" / "controller"))
 sys.path.insert(0, str(REPO / "fmus" / "common"))
-sys.path.insert(0, str(REPO / "tests"))
+sys.path.insert(0, str(REPO / "tests" / "helpers"))
 
 STEP = 1e-3
 LAWS = (1, 2, 3, 4, 5)

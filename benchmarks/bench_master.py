@@ -25,7 +25,7 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 for folder in ("common", "plant", "controller", "reference"):
     sys.path.insert(0, str(REPO / "fmus" / folder))
-sys.path.insert(0, str(REPO / "tests"))
+sys.path.insert(0, str(REPO / "tests" / "helpers"))
 sys.path.insert(0, str(HERE))
 
 from timing import interleaved  # noqa: E402

@@ -6,7 +6,7 @@ the native archives (the same results as the pythonfmu ones, faster), ``STOP`` s
 Methods: our master at fixed steps (Gauss-Seidel, Jacobi; compiled core), adaptive
 (Gauss-Seidel, each error estimate, rtol = atol over ``TOLERANCES``; the Python loop),
 libcosim's fixed-step algorithm (Jacobi) and libcosim's ecco on the archive's power bond
-(tests/libcosim_runs.py). The error of each run is the RMS of theta - theta_ref over the
+(tests/helpers/libcosim_runs.py). The error of each run is the RMS of theta - theta_ref over the
 grid t = k * 10 ms (every fixed step here lands on it; adaptive and ecco rows are linearly
 interpolated onto it), against one Gauss-Seidel reference at ``REFERENCE_STEP``.
 doSteps: fmi2DoStep calls over all FMUs, rejected attempts included (fixed: 3 per step).
@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-sys.path[:0] = [str(HERE.parent), str(HERE.parent / "tests")]
+sys.path[:0] = [str(HERE.parent), str(HERE.parent / "tests" / "helpers")]
 
 CASES = {"e1-law2": "example1-cf-atsmc", "e1-law4": "example1-ladrc",
          "e2-law2": "example2-cf-atsmc", "e1-law1": "example1-atsmc"}

@@ -53,7 +53,7 @@ GLUE_FILES = ("fmi2_glue.c", "fmi2_model_exchange.c", "model.h")
 NATIVE_FOLDER = "native"
 
 #: How the binaries are compiled: the order of the operations kept (no fused multiply-add, no
-#: -ffast-math). tests/test_native_fmus.py also compiles the sources with -Werror.
+#: -ffast-math). tests/fmus/test_native_fmus.py also compiles the sources with -Werror.
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fPIC", "-shared", "-fvisibility=hidden",
           "-Wall", "-Wextra")
 

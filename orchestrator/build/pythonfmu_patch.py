@@ -228,7 +228,7 @@ WIN64_SHA256 = "24de3fd7a3a18eae5e9106f42924a146eeed7ae7234a6d34f6f5fdae62e65a6e
 
 #: The same faults fixed the same way, found without symbols (the DLL has none) from the
 #: references to the message string, the imports and the RTTI, and checked with objdump
-#: (tests/test_pythonfmu_patch.py); there is no Windows here, so they were never executed.
+#: (tests/build/test_pythonfmu_patch.py); there is no Windows here, so they were never executed.
 #: The double release at exit has no counterpart: DllMain's finalizePythonInterpreter runs
 #: before the C runtime's static destructors, which then find the pointer already null.
 WIN64_PATCHES: tuple[ImagePatch, ...] = (
