@@ -176,7 +176,7 @@ def reuse_instances(on: bool = True) -> None:
     """Batches (a study's, sweep's or map's worker): from now on, an instance whose run ended
     well is reset by fmi2Reset and kept instead of freed, and the next run of the same
     component of the same FMU in this process takes it instead of instantiating anew; the
-    results are those of a fresh instance, to the bit (tests/test_instance_reuse.py)."""
+    results are those of a fresh instance, to the bit (tests/master/test_instance_reuse.py)."""
     _REUSE[0] = on
 
 

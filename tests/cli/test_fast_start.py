@@ -15,7 +15,7 @@ import pytest
 
 from flexcosim.system.system_cache import read_archive
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 HEAVY = ("numpy", "fmpy", "lxml")
 RUN = f"""
 import sys
