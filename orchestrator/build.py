@@ -55,7 +55,8 @@ class FmuSpec:
 FMU_SPECS: tuple[FmuSpec, ...] = (
     FmuSpec("FlexibleLinkPlant", "plant", "flexlink_plant_fmu.py", ("flexlink_dynamics.py",)),
     FmuSpec("NesoAtsmcController", "controller", "neso_atsmc_controller_fmu.py",
-            ("neso_observer.py", "neso_control_laws.py", "torque_pairing.py", "neso_atsmc_laws.py")),
+            ("neso_observer.py", "neso_control_laws.py", "torque_pairing.py", "transient_profile.py",
+             "neso_atsmc_laws.py")),
     FmuSpec("ReferenceGenerator", "reference", "reference_generator_fmu.py",
             ("reference_trajectories.py",)),
 )

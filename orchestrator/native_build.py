@@ -7,10 +7,10 @@ modelDescription.xml of the pythonfmu FMU the build has just made: the native on
 file with a GUID of its own and the capability flags of the C code, and the C header of value
 references and start values (``model_config.h``) is generated from it, so nothing is declared
 twice. The parameter rules (ranges, open ends, integrality, the sentences of the error
-messages, the cross-parameter rules) are generated from the Python models' declarations; only
-the cross rules' predicates are written in C. The archives in ``ssp/native/`` are the
-pythonfmu archives with the FMU files replaced. The plant also declares Model Exchange
-(orchestrator/native_me.py).
+messages, the cross-parameter rules and their conditions, orchestrator/c_rules.py) and the
+controller's law tables are generated from the Python models' declarations. The archives
+in ``ssp/native/`` are the pythonfmu archives with the FMU files replaced. The plant also
+declares Model Exchange (orchestrator/native_me.py).
 
 The system C compiler (``$CC``, else ``cc``) compiles with ``-std=c99 -O2 -ffp-contract=off``
 (no -ffast-math, no fused multiply-add): with the same operations in the same order as the
@@ -35,6 +35,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from orchestrator.build import FMU_SPECS, BuildError, source_module
+from orchestrator.c_rules import RuleTranslationError, cross_rule_function
 from orchestrator.native_me import add_model_exchange, header_lines
 
 NATIVE_SOURCES = Path(__file__).resolve().parents[1] / "fmus" / "native"
@@ -142,6 +143,7 @@ def config_header(xml_text: bytes, guid: str) -> str:
              f"#define N_VARIABLES {len(variables)}", "", "enum {"]
     lines += [f"    VR_{v.get('name')} = {v.get('valueReference')}," for v in variables]
     lines += ["};", "", *header_lines(root), *parameter_rules(model), *model_constants(model),
+              *law_tables(model),
               "#define MODEL_VARIABLE_TABLE \\", _variable_table(model, variables), "", "#endif", ""]
     return "\n".join(lines)
 
@@ -187,9 +189,7 @@ DECLARATIONS = {
 
 #: model -> {C macro: constant of its pure module}: numbers the C model shares with Python
 CONSTANTS = {
-    "FlexibleLinkPlant": {"PLANT_MODE_ROOTS": "MODE_ROOTS",
-                          "RK4_STABILITY_LIMIT": "RK4_STABILITY_LIMIT"},
-    "ReferenceGenerator": {"SINE_LIMIT": "SINE_LIMIT"},
+    "FlexibleLinkPlant": {"PLANT_MODE_ROOTS": "MODE_ROOTS"},
 }
 
 
@@ -205,17 +205,41 @@ def model_constants(model: str) -> list[str]:
     return [*lines, ""] if lines else []
 
 
+def cross_rules(model: str) -> list:
+    """The CrossRule declarations of the Python model, in the order of its FMU adapter."""
+    folder, name, _, rules = DECLARATIONS[model]
+    module = source_module(folder, name)
+    return [rule for t in rules for rule in getattr(module, t)]
+
+
+def law_tables(model: str) -> list[str]:
+    """model_config.h lines of the controller's law tables, from the Python registry
+    (neso_control_laws.LAWS): N_LAWS and the C functions of law N, ``lawN`` and
+    ``advance_lawN``, in the order of the ``law`` parameter. A law added in Python without
+    its C functions stops the build at compile time (an undeclared lawN), never an index out
+    of bounds."""
+    if model != "NesoAtsmcController":
+        return []
+    laws = source_module("controller", "neso_control_laws").LAWS
+    numbers = [entry.number for entry in laws]
+    if numbers != list(range(1, len(laws) + 1)):
+        raise BuildError(f"{model}: the laws are numbered {numbers}, not 1..{len(laws)}")
+    return [f"#define N_LAWS {len(laws)}",
+            "#define LAW_TERMS_FUNCTIONS " + ", ".join(f"law{n}" for n in numbers),
+            "#define LAW_ADVANCE_FUNCTIONS " + ", ".join(f"advance_law{n}" for n in numbers), ""]
+
+
 def parameter_declarations(model: str) -> tuple[list, list]:
     """(parameter declarations, [(names, text)] of the cross rules) of the Python model."""
-    folder, name, parameter_tuples, rules = DECLARATIONS[model]
+    folder, name, parameter_tuples, _ = DECLARATIONS[model]
     module = source_module(folder, name)
     parameters = [p for t in parameter_tuples for p in getattr(module, t)]
-    crosses = [(rule.names, rule.text) for t in rules for rule in getattr(module, t)]
-    return parameters, crosses
+    return parameters, [(rule.names, rule.text) for rule in cross_rules(model)]
 
 
 def parameter_rules(model: str) -> list[str]:
-    """model_config.h lines of the parameter rules (PARAMETER_RULES, CROSS_RULES)."""
+    """model_config.h lines of the parameter rules (PARAMETER_RULES, CROSS_RULES) and of the
+    cross rules' conditions, translated from their Python expressions (orchestrator.c_rules)."""
     parameters, crosses = parameter_declarations(model)
     rows = []
     for p in parameters:
@@ -227,7 +251,10 @@ def parameter_rules(model: str) -> list[str]:
         refs = ", ".join([f"VR_{n}" for n in names] + ["-1"])
         lines.append(f"    {{{{{refs}}}, {_c_string(text)}}}, \\")
     lines.append("")
-    return lines
+    try:
+        return [*lines, *cross_rule_function(cross_rules(model))]
+    except RuleTranslationError as error:
+        raise BuildError(f"{model}: {error}") from None
 
 
 def compile_binary(compiler: str, model_file: str, header: str, out: Path) -> None:

@@ -113,14 +113,31 @@ class Parameter:
 
 
 class CrossRule:
-    """A condition on several parameters, reported on the first name of ``names``."""
+    """A condition on several parameters, reported on the first name of ``names``.
 
-    __slots__ = ("check", "names", "text")
+    ``expression`` is the condition written once, in the small subset of Python that
+    ``rule_functions`` and the native build's C translation (orchestrator/c_rules.py) both
+    read: the parameters by name, the numbers and tuples of ``constants``, arithmetic,
+    comparisons, ``and``/``or``/``not``, ``in`` a tuple, a tuple indexed by ``int(...)``, and
+    ``abs``, ``max``, ``sqrt``, ``int``. ``check`` is derived from it, so the Python and the
+    C builds of an FMU test the same condition (tests/test_native_fmus.py holds them equal).
+    """
 
-    def __init__(self, names: tuple[str, ...], check: Callable[..., bool], text: str) -> None:
+    __slots__ = ("check", "constants", "expression", "names", "text")
+
+    def __init__(self, names: tuple[str, ...], expression: str, text: str,
+                 constants: Mapping[str, Any] | None = None) -> None:
         self.names = names
-        self.check = check
+        self.expression = expression
+        self.constants = dict(constants or {})
         self.text = text
+        code = compile(expression, f"<rule on {names[0]}>", "eval")
+        scope = {"__builtins__": {}, **rule_functions(), **self.constants}
+
+        def check(*numbers: float) -> bool:
+            return bool(eval(code, scope, dict(zip(names, numbers))))  # the declaration's text
+
+        self.check: Callable[..., bool] = check
 
     def problem(self, numbers: Mapping[str, float]) -> str | None:
         """The message if the rule fails for valid individual values, else None."""
@@ -132,6 +149,11 @@ class CrossRule:
         context = ", ".join(f"{name} = {format_number(numbers[name])}" for name in others)
         return (f"parameter {first} = {format_number(numbers[first])} is out of range: "
                 f"{self.text} ({context})")
+
+
+def rule_functions() -> dict[str, Callable[..., float]]:
+    """The functions a rule's expression may call (each has a C twin in c_rules)."""
+    return {"abs": abs, "max": max, "sqrt": math.sqrt, "int": int}
 
 
 def enumeration(name: str, default: int, what: str,

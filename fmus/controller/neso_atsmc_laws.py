@@ -15,6 +15,7 @@ import flexcosim_parameters as declared
 import neso_control_laws
 import neso_observer
 import torque_pairing
+import transient_profile
 from flexcosim_parameters import CrossRule, Parameter, enumeration, nonnegative, positive
 
 LAWS = neso_control_laws.LAWS
@@ -46,8 +47,8 @@ READINGS = (
                    "stage (laws 4 and 5; obs_discretization is then not used)"),
 )
 _READING_RULE = ("reading = 2 (continuous) is offered for the laws with continuous right-hand "
-                 "sides, 4 (LADRC) and 5 (PID), without anti_windup and predict_held_inputs "
-                 "(safeguards of the sampled exchange); laws 1-3 switch")
+                 "sides, 4 (LADRC) and 5 (PID), without anti_windup, predict_held_inputs and "
+                 "transient_time (safeguards of the sampled exchange); laws 1-3 switch")
 
 _LAW_ITEMS = tuple((law.suffix, f"{law.name}, {law.description}") for law in LAWS)
 _PQ_RULE = "q and p must be positive odd integers with q < p"
@@ -160,6 +161,11 @@ PARAMETERS: tuple[Parameter, ...] = (
               "Initial observer error: the observer starts at x1_hat = y - x1_hat0_error "
               "(0: from the measured y; an axis of the robustness maps)",
               minimum=-1e3, maximum=1e3),
+    Parameter("transient_time", 0.0, "s",
+              "All laws: duration D of a prescribed transient from the start: the law "
+              "tracks r + p(t), p a quintic from the initial errors (y - r, x2_hat - r') "
+              "to 0 at t0 + D (0: off, the initial error is the law's to remove)",
+              minimum=0.0, maximum=1e3),
     # how the controller is read across a macro step (docs/cosimulation.md#controller-reading)
     enumeration("reading", SAMPLED_READING, "How the controller is read across a macro step",
                 READINGS),
@@ -167,13 +173,13 @@ PARAMETERS: tuple[Parameter, ...] = (
 
 #: Conditions on several parameters.
 RULES: tuple[CrossRule, ...] = (
-    CrossRule(("q", "p"), lambda q, p: q < p, _PQ_RULE),
-    CrossRule(("st_p", "st_q"), lambda st_p, st_q: 1.0 < st_p / st_q < 2.0, _ST_PQ_RULE),
-    CrossRule(("reading", "law", "anti_windup", "predict_held_inputs"),
-              lambda reading, law, anti_windup, predict: reading == SAMPLED_READING
-              or (neso_control_laws.LAWS_BY_NUMBER[int(law)].law_class.CONTINUOUS
-                  and not (anti_windup or predict)),
-              _READING_RULE),
+    CrossRule(("q", "p"), "q < p", _PQ_RULE),
+    CrossRule(("st_p", "st_q"), "1.0 < st_p / st_q < 2.0", _ST_PQ_RULE),
+    CrossRule(("reading", "law", "anti_windup", "predict_held_inputs", "transient_time"),
+              "reading == SAMPLED_READING or (law in CONTINUOUS_LAWS and not (anti_windup or "
+              "predict_held_inputs or transient_time > 0.0))", _READING_RULE,
+              {"SAMPLED_READING": SAMPLED_READING,
+               "CONTINUOUS_LAWS": neso_control_laws.CONTINUOUS_LAWS}),
 )
 
 #: name -> parameter, and name -> default.
@@ -187,7 +193,8 @@ OBSERVER_STATE_KEYS: tuple[str, ...] = ("x1_hat", "x2_hat", "Omega_hat", "obs_h_
 #: last step, kept to redo it once its torque is known (docs/robustness.md#pairing-the-measured-torque).
 BACKUP_STATE_KEYS: tuple[str, ...] = (
     "back_valid", "back_x1", "back_x2", "back_x3", "back_h_last", "back_y", "back_h")
-SAFEGUARD_STATE_KEYS: tuple[str, ...] = torque_pairing.STATE_KEYS + BACKUP_STATE_KEYS
+SAFEGUARD_STATE_KEYS: tuple[str, ...] = (
+    torque_pairing.STATE_KEYS + BACKUP_STATE_KEYS + transient_profile.STATE_KEYS)
 
 
 def validate_parameters(values: dict) -> list[str]:
@@ -222,6 +229,7 @@ class NesoAtsmcModel:
         )
         self.law = neso_control_laws.LAWS_BY_NUMBER[int(p["law"])].law_class(p)
         self.pairing = torque_pairing.TorquePairing()
+        self.profile = transient_profile.TransientProfile(p["transient_time"])
         self.state_keys = OBSERVER_STATE_KEYS + self.law.STATE_KEYS + SAFEGUARD_STATE_KEYS
         self._last_inputs: tuple | None = None  # (y, r, dr, ddr) of the law's last output
         self._last_u = 0.0
@@ -238,6 +246,7 @@ class NesoAtsmcModel:
         self.observer.reset(x1, p["x2_hat0"], p["Omega_hat0"], 0.0)
         self.law.reset(p)
         self.pairing.reset()
+        self.profile.reset()
         self._backup = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     def get_state(self) -> dict[str, float]:
@@ -245,7 +254,7 @@ class NesoAtsmcModel:
         obs = self.observer
         return {"x1_hat": obs.x1, "x2_hat": obs.x2, "Omega_hat": obs.x3,
                 "obs_h_last": obs.h_last, **self.law.get_state(), **self.pairing.get_state(),
-                **dict(zip(BACKUP_STATE_KEYS, self._backup))}
+                **dict(zip(BACKUP_STATE_KEYS, self._backup)), **self.profile.get_state()}
 
     def set_state(self, state: dict[str, float]) -> None:
         """Restore a state of get_state(); stepping on then reproduces results bit for bit."""
@@ -261,6 +270,7 @@ class NesoAtsmcModel:
                             values["obs_h_last"])
         self.law.set_state(values)
         self.pairing.set_state(values)
+        self.profile.set_state(values)
         self._backup = tuple(values[k] for k in BACKUP_STATE_KEYS)
 
     def restart_due(self, y: float) -> bool:
@@ -278,7 +288,7 @@ class NesoAtsmcModel:
         ``advance`` only.
         """
         if self.predict_held and self.pairing.previous_inputs() == (y, r, dr, ddr):
-            return self._predicted_output((y, r, dr, ddr))
+            return self._predicted_output(t, (y, r, dr, ddr))
         if self.restart_due(y):
             saved = self.get_state()
             self.initialize(t, y, restart=True)
@@ -286,13 +296,19 @@ class NesoAtsmcModel:
             self.set_state(saved)
             return values
         x1, x2, x3 = self.observer.estimates(y)
-        u, s, gain = self.law.output(y, r, dr, ddr, x1, x2, x3)
+        u, s, gain = self.law.output(y, *self._shaped(t, y, r, dr, ddr), x1, x2, x3)
         # advance() at the same inputs (a Gauss-Seidel master reads u, then steps) reuses this
         self._last_inputs = (y, r, dr, ddr)
         self._last_u = u
         return (u, y - r, s, x1, x2, x3, gain)
 
-    def _predicted_output(self, inputs: tuple[float, float, float, float]) -> tuple:
+    def _shaped(self, t: float, y: float, r: float, dr: float,
+                ddr: float) -> tuple[float, float, float]:
+        """The reference the law tracks: (r, r', r'') plus the transient profile, which
+        starts from the errors y - r and x2_hat - r' (transient_profile)."""
+        return self.profile.shaped(t, y - r, self.observer.x2 - dr, r, dr, ddr)
+
+    def _predicted_output(self, t: float, inputs: tuple[float, float, float, float]) -> tuple:
         """The outputs at the end of the last step, its inputs held: the observer's
         prediction there (not corrected with the old y) and r, r' carried across the step."""
         _, r, dr, ddr = inputs
@@ -301,21 +317,21 @@ class NesoAtsmcModel:
         x1, x2, x3 = obs.x1, obs.x2, obs.x3
         r_new = r + h * (dr + 0.5 * h * ddr)
         dr_new = dr + h * ddr
-        u, s, gain = self.law.output(x1, r_new, dr_new, ddr, x1, x2, x3)
+        u, s, gain = self.law.output(x1, *self._shaped(t, x1, r_new, dr_new, ddr), x1, x2, x3)
         self._last_inputs = None  # the law's terms are not those of these inputs
         return (u, x1 - r_new, s, x1, x2, x3, gain)
 
-    def _stale_command(self, inputs: tuple[float, float, float, float]) -> float:
-        """The u a host read with the last step's inputs still set (a Jacobi exchange)."""
+    def _stale_command(self, t: float, inputs: tuple[float, float, float, float]) -> float:
+        """The u a host read at t with the last step's inputs still set (a Jacobi exchange)."""
         if self.predict_held:
-            return self._predicted_output(inputs)[0]
-        return self._command(inputs)
+            return self._predicted_output(t, inputs)[0]
+        return self._command(t, inputs)
 
-    def _command(self, inputs: tuple[float, float, float, float]) -> float:
-        """The law's u at these inputs and the current state (its terms kept for advance)."""
+    def _command(self, t: float, inputs: tuple[float, float, float, float]) -> float:
+        """The law's u at t, these inputs and the current state (its terms kept for advance)."""
         y, r, dr, ddr = inputs
         x1, x2, x3 = self.observer.estimates(y)
-        return self.law.output(y, r, dr, ddr, x1, x2, x3)[0]
+        return self.law.output(y, *self._shaped(t, y, r, dr, ddr), x1, x2, x3)[0]
 
     def advance(
         self, t: float, h: float, y: float, r: float, dr: float, ddr: float,
@@ -332,11 +348,12 @@ class NesoAtsmcModel:
             return
         if self.restart_due(y):
             self.initialize(t, y, restart=True)
+        self.profile.start(t, y - r, self.observer.x2 - dr)
         if self.pairing_on and not self.continuous:
-            self._advance_paired(h, (y, r, dr, ddr), tau_measured)
+            self._advance_paired(t, h, (y, r, dr, ddr), tau_measured)
             return
         if self._last_inputs != (y, r, dr, ddr):
-            self._last_u = self._command((y, r, dr, ddr))
+            self._last_u = self._command(t, (y, r, dr, ddr))
         self._last_inputs = None  # the state changes below
         if self.continuous:
             self.advance_continuous(h, y, r, dr, ddr, tau_measured)
@@ -344,14 +361,14 @@ class NesoAtsmcModel:
         self.law.advance(h, 0.0)
         self.observer.advance(h, y, self._last_u)
 
-    def _advance_paired(self, h: float, inputs: tuple[float, float, float, float],
+    def _advance_paired(self, t: float, h: float, inputs: tuple[float, float, float, float],
                         tau: float) -> None:
         """advance() with the safeguards that use the measured torque (module docstring)."""
         pairing, observer = self.pairing, self.observer
         self._last_inputs = None  # the state changes below
         previous = pairing.previous_inputs()
-        stale = self._stale_command(previous) if previous is not None else 0.0
-        command = self._command(inputs)
+        stale = self._stale_command(t, previous) if previous is not None else 0.0
+        command = self._command(t, inputs)
         if previous is None:
             stale = command
         gap = pairing.observe(tau, command, stale)
@@ -364,7 +381,7 @@ class NesoAtsmcModel:
             if valid != 0.0 and self.use_measured_torque:  # redo the last step with its torque
                 observer.reset(x1, x2, x3, h_last)
                 observer.advance(h_back, y_back, tau)
-                self._command(inputs)  # the law's terms from the corrected estimates
+                self._command(t, inputs)  # the law's terms from the corrected estimates
         self.law.advance(h, gap if self.anti_windup else 0.0)
         pairing.remember(inputs, command, stale)
         self._backup = (1.0, observer.x1, observer.x2, observer.x3, observer.h_last,

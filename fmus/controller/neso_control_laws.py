@@ -330,3 +330,6 @@ LAWS: tuple[LawEntry, ...] = (
 )
 
 LAWS_BY_NUMBER: dict[int, LawEntry] = {entry.number: entry for entry in LAWS}
+
+#: The numbers of the laws that offer the continuous reading (their CONTINUOUS).
+CONTINUOUS_LAWS: tuple[int, ...] = tuple(e.number for e in LAWS if e.law_class.CONTINUOUS)

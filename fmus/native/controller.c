@@ -44,6 +44,8 @@ typedef struct {
     double pair_delay, pair_slot, pair_has_prev, pair_prev_command, pair_prev_stale;
     double pair_prev_y, pair_prev_r, pair_prev_dr, pair_prev_ddr, pair_prev_gap;
     double back_valid, back_x1, back_x2, back_x3, back_h_last, back_y, back_h;
+    double transient_time; /* the prescribed transient: transient_profile.py */
+    double prof_started, prof_t0, prof_e0, prof_de0;
     Observer observer;
     double theta_hat, int_s, int_sgn_s, int_F_e1, u_s, u_s_started, st_w, st_a, pid_int;
     int awaiting_first_step; /* start from the inputs of the first doStep */
@@ -67,20 +69,10 @@ static double spow(double x, double a) {
     return 0.0;
 }
 
-/* ---- parameters: the cross rules (the others are generated) ---- */
+/* ---- parameters: the cross rules, translated from their Python expressions ---- */
 
 int model_cross_rule_holds(int first_vr, const double *numbers) {
-    if (first_vr == VR_q)
-        return numbers[VR_q] < numbers[VR_p];
-    if (first_vr == VR_st_p) {
-        double ratio = numbers[VR_st_p] / numbers[VR_st_q];
-        return 1.0 < ratio && ratio < 2.0;
-    }
-    if (first_vr == VR_reading) /* the laws whose CONTINUOUS is true, 4 and 5, no safeguard */
-        return numbers[VR_reading] == SAMPLED_READING
-               || ((numbers[VR_law] == 4.0 || numbers[VR_law] == 5.0)
-                   && numbers[VR_anti_windup] == 0.0 && numbers[VR_predict_held_inputs] == 0.0);
-    return -1;
+    return generated_cross_rule_holds(first_vr, numbers);
 }
 
 /* ---- the observer (neso_observer.NesoObserver) ---- */
@@ -379,9 +371,9 @@ static void advance_law5(Controller *m, double h, const Terms *t) {
 typedef Terms (*LawTerms)(const Controller *, double, double, double, double, const double *);
 typedef void (*LawAdvance)(Controller *, double, const Terms *);
 
-static const LawTerms LAW_TERMS[5] = {law1, law2, law3, law4, law5};
-static const LawAdvance LAW_ADVANCE[5] = {advance_law1, advance_law2, advance_law3, advance_law4,
-                                          advance_law5};
+/* generated from neso_control_laws.LAWS: law N is LAW_TERMS[N - 1] */
+static const LawTerms LAW_TERMS[N_LAWS] = {LAW_TERMS_FUNCTIONS};
+static const LawAdvance LAW_ADVANCE[N_LAWS] = {LAW_ADVANCE_FUNCTIONS};
 
 /* ---- the continuous reading (NesoAtsmcModel.rates, advance_continuous) ---- */
 
@@ -443,6 +435,7 @@ static void initialize(Controller *m, double y0, int restart) {
     m->pair_prev_gap = 0.0;
     m->back_valid = m->back_x1 = m->back_x2 = m->back_x3 = m->back_h_last = 0.0;
     m->back_y = m->back_h = 0.0;
+    m->prof_started = m->prof_t0 = m->prof_e0 = m->prof_de0 = 0.0;
 }
 
 void model_start(const Values *v, void *state) {
@@ -460,6 +453,7 @@ void model_start(const Values *v, void *state) {
     m->pairing_on = m->use_measured_torque || m->anti_windup || m->predict_held;
     m->restart_innovation = p[VR_restart_innovation];
     m->x1_hat0_error = p[VR_x1_hat0_error];
+    m->transient_time = p[VR_transient_time];
     m->g0 = p[VR_g0];
     observer_init(&m->observer, v);
     m->continuous = v->integer[VR_reading] == CONTINUOUS_READING;
@@ -564,22 +558,66 @@ static double pair_forward_guess(const Controller *m, double tau, double command
     return guess;
 }
 
-static Terms terms_at(Controller *m, double y, double r, double dr, double ddr, double x[3]) {
+/* ---- the prescribed transient (transient_profile.TransientProfile) ---- */
+
+static void profile_start(Controller *m, double t, double e0, double de0) {
+    if (m->transient_time > 0.0 && m->prof_started == 0.0) {
+        m->prof_started = 1.0;
+        m->prof_t0 = t;
+        m->prof_e0 = e0;
+        m->prof_de0 = de0;
+    }
+}
+
+/* (r, r', r'') plus the profile at t, which starts from y - r and x2_hat - r' (_shaped) */
+static void shaped(const Controller *m, double t, double y, double *r, double *dr, double *ddr) {
+    double duration = m->transient_time;
+    if (duration <= 0.0)
+        return;
+    double e0 = y - *r, de0 = m->observer.x2 - *dr, t0 = t;
+    if (m->prof_started != 0.0) {
+        t0 = m->prof_t0;
+        e0 = m->prof_e0;
+        de0 = m->prof_de0;
+    }
+    double s = (t - t0) / duration;
+    if (s >= 1.0)
+        return;
+    if (s < 0.0)
+        s = 0.0;
+    double h0 = 1.0 + s * s * s * (-10.0 + s * (15.0 - 6.0 * s));
+    double h0_d = s * s * (-30.0 + s * (60.0 - 30.0 * s));
+    double h0_dd = s * (-60.0 + s * (180.0 - 120.0 * s));
+    double h1 = s + s * s * s * (-6.0 + s * (8.0 - 3.0 * s));
+    double h1_d = 1.0 + s * s * (-18.0 + s * (32.0 - 15.0 * s));
+    double h1_dd = s * (-36.0 + s * (96.0 - 60.0 * s));
+    double p = e0 * h0 + de0 * duration * h1;
+    double dp = e0 * h0_d / duration + de0 * h1_d;
+    double ddp = (e0 * h0_dd / duration + de0 * h1_dd) / duration;
+    *r = *r + p;
+    *dr = *dr + dp;
+    *ddr = *ddr + ddp;
+}
+
+static Terms terms_at(Controller *m, double time, double y, double r, double dr, double ddr,
+                      double x[3]) {
     estimates(&m->observer, y, x);
+    shaped(m, time, y, &r, &dr, &ddr);
     return LAW_TERMS[m->law - 1](m, y, r, dr, ddr, x);
 }
 
 /* The outputs at the end of the last step, its inputs held (NesoAtsmcModel._predicted_output). */
-static Terms predicted_terms(Controller *m, double r, double dr, double ddr, double x[3],
-                             double *r_new) {
+static Terms predicted_terms(Controller *m, double time, double r, double dr, double ddr,
+                             double x[3], double *r_new) {
     const Observer *o = &m->observer;
     double h = o->h_last;
     x[0] = o->x1;
     x[1] = o->x2;
     x[2] = o->x3;
     *r_new = r + h * (dr + 0.5 * h * ddr);
-    double dr_new = dr + h * ddr;
-    return LAW_TERMS[m->law - 1](m, x[0], *r_new, dr_new, ddr, x);
+    double dr_new = dr + h * ddr, r_law = *r_new, ddr_law = ddr;
+    shaped(m, time, x[0], &r_law, &dr_new, &ddr_law);
+    return LAW_TERMS[m->law - 1](m, x[0], r_law, dr_new, ddr_law, x);
 }
 
 static int inputs_held(const Controller *m, double y, double r, double dr, double ddr) {
@@ -605,7 +643,7 @@ void model_compute_outputs(Values *v, void *state) {
         initialize(m, y, 0);
     if (inputs_held(m, y, r, dr, ddr)) {
         double r_new;
-        Terms t = predicted_terms(m, r, dr, ddr, x, &r_new);
+        Terms t = predicted_terms(m, v->time, r, dr, ddr, x, &r_new);
         m->last_valid = 0;
         write_outputs(io, &t, x[0] - r_new, x);
         return;
@@ -613,13 +651,13 @@ void model_compute_outputs(Values *v, void *state) {
     if (restart_due(m, y)) { /* computed on a copy of the state */
         Controller saved = *m;
         initialize(m, y, 1);
-        Terms t = terms_at(m, y, r, dr, ddr, x);
+        Terms t = terms_at(m, v->time, y, r, dr, ddr, x);
         write_outputs(io, &t, y - r, x);
         *m = saved;
         m->last_valid = 0;
         return;
     }
-    Terms t = terms_at(m, y, r, dr, ddr, x);
+    Terms t = terms_at(m, v->time, y, r, dr, ddr, x);
     m->last_valid = 1;
     m->last_y = y;
     m->last_r = r;
@@ -630,7 +668,7 @@ void model_compute_outputs(Values *v, void *state) {
 }
 
 /* advance with the safeguards that use the measured torque (NesoAtsmcModel._advance_paired) */
-static void advance_paired(Controller *m, double h, double y, double r, double dr, double ddr,
+static void advance_paired(Controller *m, double time, double h, double y, double r, double dr, double ddr,
                            double tau) {
     Observer *o = &m->observer;
     double x[3], stale = 0.0;
@@ -639,14 +677,14 @@ static void advance_paired(Controller *m, double h, double y, double r, double d
     if (has_prev) {
         if (m->predict_held) {
             double r_new;
-            stale = predicted_terms(m, m->pair_prev_r, m->pair_prev_dr, m->pair_prev_ddr, x,
-                                    &r_new).u;
+            stale = predicted_terms(m, time, m->pair_prev_r, m->pair_prev_dr, m->pair_prev_ddr,
+                                    x, &r_new).u;
         } else {
-            stale = terms_at(m, m->pair_prev_y, m->pair_prev_r, m->pair_prev_dr,
+            stale = terms_at(m, time, m->pair_prev_y, m->pair_prev_r, m->pair_prev_dr,
                              m->pair_prev_ddr, x).u;
         }
     }
-    Terms t = terms_at(m, y, r, dr, ddr, x);
+    Terms t = terms_at(m, time, y, r, dr, ddr, x);
     double command = t.u;
     if (!has_prev)
         stale = command;
@@ -662,7 +700,7 @@ static void advance_paired(Controller *m, double h, double y, double r, double d
             o->x3 = m->back_x3;
             o->h_last = m->back_h_last;
             observer_advance(o, m->back_h, m->back_y, tau);
-            t = terms_at(m, y, r, dr, ddr, x);
+            t = terms_at(m, time, y, r, dr, ddr, x);
         }
     }
     m->shortfall = m->anti_windup ? gap : 0.0;
@@ -685,7 +723,6 @@ static void advance_paired(Controller *m, double h, double y, double r, double d
 }
 
 int model_advance(const Values *v, void *state, double time, double step, Message *error) {
-    (void)time;
     (void)error;
     Controller *m = state;
     const double *io = v->real;
@@ -697,15 +734,15 @@ int model_advance(const Values *v, void *state, double time, double step, Messag
     }
     if (restart_due(m, y))
         initialize(m, y, 1);
+    profile_start(m, time, y - r, m->observer.x2 - dr);
     if (m->pairing_on && !m->continuous) {
-        advance_paired(m, step, y, r, dr, ddr, io[VR_tau_applied]);
+        advance_paired(m, time, step, y, r, dr, ddr, io[VR_tau_applied]);
         return 0;
     }
     if (m->last_valid && m->last_y == y && m->last_r == r && m->last_dr == dr && m->last_ddr == ddr) {
         t = m->last_terms;
     } else {
-        estimates(&m->observer, y, x);
-        t = LAW_TERMS[m->law - 1](m, y, r, dr, ddr, x);
+        t = terms_at(m, time, y, r, dr, ddr, x);
     }
     m->last_valid = 0; /* the state changes below */
     m->shortfall = 0.0;

@@ -35,20 +35,9 @@ const size_t MODEL_STATE_SIZE = sizeof(Plant);
 
 static double py_max(double a, double b) { return b > a ? b : a; }
 
-/* An upper bound [1/s] of the plant's fastest eigenvalue at rest (fastest_rate). */
-static double fastest_rate(const double *numbers) {
-    double mode = pow(MODE_ROOTS[(int)numbers[VR_n_modes] - 1] / numbers[VR_L], 2.0)
-                  * sqrt(numbers[VR_EI] / numbers[VR_rho]);
-    return py_max(mode, numbers[VR_b_hub] / numbers[VR_J_hub]);
-}
-
+/* The cross rules, translated from their Python expressions (flexlink_dynamics.RULES). */
 int model_cross_rule_holds(int first_vr, const double *numbers) {
-    if (first_vr == VR_tau_min)
-        return numbers[VR_tau_min] < numbers[VR_tau_max];
-    if (first_vr == VR_max_internal_step)
-        return numbers[VR_integrator] != 1
-               || numbers[VR_max_internal_step] * fastest_rate(numbers) <= RK4_STABILITY_LIMIT;
-    return -1;
+    return generated_cross_rule_holds(first_vr, numbers);
 }
 
 /* M^-1 v for M = a I + m_tip u u' (Sherman-Morrison). */

@@ -10,15 +10,10 @@ typedef struct {
 
 const size_t MODEL_STATE_SIZE = sizeof(ReferenceState);
 
-/* The cross rule of reference_trajectories.RULES: a sine keeps r'' finite. */
+/* The cross rule of reference_trajectories.RULES (a sine keeps r'' finite), translated from
+   its Python expression. */
 int model_cross_rule_holds(int first_vr, const double *numbers) {
-    if (first_vr == VR_amplitude) {
-        double omega = numbers[VR_omega];
-        double square = omega * omega;
-        return numbers[VR_shape] != 1.0
-               || fabs(numbers[VR_amplitude]) * (square > 1.0 ? square : 1.0) <= SINE_LIMIT;
-    }
-    return -1;
+    return generated_cross_rule_holds(first_vr, numbers);
 }
 
 void model_start(const Values *v, void *state) {

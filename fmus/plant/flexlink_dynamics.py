@@ -50,7 +50,7 @@ PARAMETERS: tuple[Parameter, ...] = (
 
 #: Conditions on several parameters.
 RULES: tuple[CrossRule, ...] = (
-    CrossRule(("tau_min", "tau_max"), lambda lo, hi: lo < hi, "tau_min < tau_max"),
+    CrossRule(("tau_min", "tau_max"), "tau_min < tau_max", "tau_min < tau_max"),
 )
 
 #: Default internal step of the RK4 integrator [s]; its accuracy: docs/model.md, "Integration".
@@ -72,20 +72,18 @@ INTEGRATOR_PARAMETERS: tuple[Parameter, ...] = (
 RK4_STABILITY_LIMIT = 2.0
 
 
-def fastest_rate(ei: float, rho: float, length: float, n_modes: float, b_hub: float,
-                 j_hub: float) -> float:
-    """An upper bound [1/s] of the plant's fastest eigenvalue at rest (zeta <= 1)."""
-    mode = (MODE_ROOTS[int(n_modes) - 1] / length) ** 2 * math.sqrt(ei / rho)
-    return max(mode, b_hub / j_hub)
+#: An upper bound [1/s] of the plant's fastest eigenvalue at rest (zeta <= 1): the clamped
+#: mode's frequency or b_hub / J_hub, as a rule expression (flexcosim_parameters.CrossRule).
+FASTEST_RATE = "max((MODE_ROOTS[int(n_modes) - 1] / L) ** 2 * sqrt(EI / rho), b_hub / J_hub)"
 
 
 #: Conditions between the integration and the model.
 INTEGRATOR_RULES: tuple[CrossRule, ...] = (
     CrossRule(("max_internal_step", "integrator", "EI", "rho", "L", "n_modes", "b_hub", "J_hub"),
-              lambda h, method, *plant: method != 1
-              or h * fastest_rate(*plant) <= RK4_STABILITY_LIMIT,
+              f"integrator != 1 or max_internal_step * {FASTEST_RATE} <= RK4_STABILITY_LIMIT",
               f"RK4 (integrator 1) needs max_internal_step * (the plant's fastest rate: mode "
-              f"frequency or b_hub / J_hub) <= {RK4_STABILITY_LIMIT}"),
+              f"frequency or b_hub / J_hub) <= {RK4_STABILITY_LIMIT}",
+              {"MODE_ROOTS": MODE_ROOTS, "RK4_STABILITY_LIMIT": RK4_STABILITY_LIMIT}),
 )
 
 DEFAULT_PARAMETERS: dict[str, float] = declared.defaults(PARAMETERS)

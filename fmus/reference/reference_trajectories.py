@@ -39,10 +39,9 @@ SINE_LIMIT = 1e300
 
 RULES: tuple[CrossRule, ...] = (
     CrossRule(("amplitude", "shape", "omega"),
-              lambda amplitude, shape, omega: shape != 1
-              or abs(amplitude) * max(1.0, omega * omega) <= SINE_LIMIT,
+              "shape != 1 or abs(amplitude) * max(1.0, omega * omega) <= SINE_LIMIT",
               f"a sine (shape 1) needs |amplitude| max(1, omega^2) <= {SINE_LIMIT:.0e} (r'' finite)"
-              .replace("e+", "e")),
+              .replace("e+", "e"), {"SINE_LIMIT": SINE_LIMIT}),
 )
 
 DEFAULT_PARAMETERS: dict[str, float] = declared.defaults(PARAMETERS)
