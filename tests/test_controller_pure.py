@@ -377,3 +377,55 @@ def test_continuous_reading_is_refused_for_the_switching_laws() -> None:
     for law in (1, 2, 3):
         with pytest.raises(ValueError, match="reading = 2 is out of range"):
             laws.NesoAtsmcModel({"law": law, "reading": 2})
+
+
+# -- the prescribed transient (transient_profile) ---------------------------------------------
+
+def test_transient_profile_meets_its_ends_and_its_derivatives_are_exact() -> None:
+    """p starts at (e0, de0, 0) and ends at (0, 0, 0) after D; p' and p'' equal central
+    differences of p and p' (step 1e-5 s: truncation ~1e-10 of the values, tolerance 1e-7);
+    from t0 + D on the reference passes unchanged, bit for bit."""
+    import transient_profile
+
+    profile = transient_profile.TransientProfile(2.0)
+    e0, de0, t0 = 0.8, -0.3, 0.5
+    profile.start(t0, e0, de0)
+    profile.start(t0 + 1.0, 5.0, 5.0)  # started once: a second start changes nothing
+    r, dr, ddr = math.sin, math.cos, lambda t: -math.sin(t)
+
+    def p(t: float) -> tuple[float, float, float]:
+        got = profile.shaped(t, 9.0, 9.0, r(t), dr(t), ddr(t))
+        return got[0] - r(t), got[1] - dr(t), got[2] - ddr(t)
+
+    assert p(t0) == pytest.approx((e0, de0, 0.0), abs=1e-15)
+    assert p(t0 + 2.0 - 1e-9) == pytest.approx((0.0, 0.0, 0.0), abs=1e-7)
+    assert profile.shaped(t0 + 2.0, 9.0, 9.0, 0.1, 0.2, 0.3) == (0.1, 0.2, 0.3)
+    h = 1e-5
+    for t in (0.7, 1.2, 1.9, 2.4):
+        assert p(t)[1] == pytest.approx((p(t + h)[0] - p(t - h)[0]) / (2 * h), abs=1e-7)
+        assert p(t)[2] == pytest.approx((p(t + h)[1] - p(t - h)[1]) / (2 * h), abs=1e-7)
+
+
+@pytest.mark.parametrize("law", [1, 2])
+def test_transient_profile_starts_the_law_on_its_surface(law: int) -> None:
+    """With transient_time the law's errors are zero at the start, so its surface s is
+    (no reaching phase; law 1's u is then the cancellation -Omega_hat / g0 alone); the output
+    e stays y - r. Off (0, the default) the profile changes nothing."""
+    values = {"law": law, "x2_hat0": 0.0, "Omega_hat0": 1.0}
+    shaped = laws.NesoAtsmcModel({**values, "transient_time": 2.0})
+    plain = laws.NesoAtsmcModel(values)
+    for model in (shaped, plain):
+        model.initialize(0.0, 1.0)
+    inputs = (0.0, 1.0, 0.0, 1.0, 0.0, 0.0)  # t, y = 1, r = 0, r' = 1, r'' = 0, tau
+    u, e, s = shaped.output(*inputs)[:3]
+    assert e == 1.0 and abs(s) < 1e-12 and abs(plain.output(*inputs)[2]) > 0.1
+    if law == 1:
+        assert u == pytest.approx(-1.0 / G0, rel=1e-12)
+    assert laws.NesoAtsmcModel({**values, "transient_time": 0.0}).profile.shaped(
+        0.3, 1.0, 1.0, 0.1, 0.2, 0.3) == (0.1, 0.2, 0.3)
+
+
+def test_transient_time_is_refused_with_the_continuous_reading() -> None:
+    """The continuous reading integrates the law with the inputs held: no profile there."""
+    problems = laws.validate_parameters({"law": 4, "reading": 2, "transient_time": 1.0})
+    assert len(problems) == 1 and "transient_time" in problems[0]

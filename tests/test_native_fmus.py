@@ -294,10 +294,10 @@ def test_controller_pairing_and_prediction_equal_the_pythonfmu_ones(built: Path,
                                                                     law: int) -> None:
     """The measured-torque safeguards under a Jacobi exchange (pairing one step late, the
     observer's step redone, predicted outputs, anti-windup, a restart after a first y = 0, an
-    initial observer error): bit for bit."""
+    initial observer error, the prescribed transient and its end): bit for bit."""
     values = {"law": law, "use_measured_torque": True, "anti_windup": True,
               "predict_held_inputs": True, "restart_innovation": 0.25, "x1_hat0_error": 0.1,
-              "theta_hat_max": 20.0}
+              "theta_hat_max": 20.0, "transient_time": 0.2}
     runs = [_jacobi_controller_run(DrivenFmu(folder / "NesoAtsmcController.fmu",
                                              start_values=values), 300, 1e-3)
             for folder in (native, built / "fmus")]
@@ -644,3 +644,96 @@ def test_paper_example_with_native_gives_the_pythonfmu_data(built: Path, native:
     for p, c in zip(python.runs, compiled.runs):
         assert c.error is None and len(c.data) == 2001
         assert c.data.tobytes() == p.data.tobytes()
+
+
+# -- the C rules and tables generated from the Python declarations ---------------------------
+
+def _rule_points(parameters: dict, rule, count: int, seed: int) -> list[dict[str, float]]:
+    """``count`` points of the rule's parameters, each value valid on its own (the rules are
+    only asked of those): the default scaled by factors around 1, a few fixed values, the
+    ends of the range and numbers near overflow, or every allowed integer, so that the points
+    straddle every rule's boundary."""
+    rng = np.random.default_rng(seed)
+    candidates = {}
+    for name in rule.names:
+        p = parameters[name]
+        if p.integral:
+            low = max(p.minimum, -3.0)
+            values = [float(v) for v in range(int(low), int(min(p.maximum, 9.0)) + 1)]
+        else:
+            values = [p.default * f for f in (-2.0, -1.0, 0.0, 0.3, 0.5, 1.0, 1.5, 2.0, 5.0, 1e3)]
+            values += [1e-4, 0.02, 0.5, 1.0, 3.0, 1e299, -1e301, p.minimum, p.maximum]
+        candidates[name] = [v for v in values if p.problem(v) is None]
+    return [{name: float(rng.choice(candidates[name])) for name in rule.names}
+            for _ in range(count)]
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_c_cross_rules_are_the_python_ones(built: Path, native: Path, tmp_path: Path,
+                                           model: str) -> None:
+    """Every cross-parameter rule, compiled from the header the build generates, gives the
+    Python declaration's verdict at 300 points per rule straddling its boundary: a rule
+    written in one build only, or translated wrongly, fails here."""
+    from orchestrator.native_build import (
+        MODEL_FILES,
+        _description,
+        c_compiler,
+        config_header,
+        cross_rules,
+        native_model_description,
+        parameter_declarations,
+    )
+
+    xml, guid = native_model_description(_description(built / "fmus" / f"{model}.fmu")[0],
+                                         MODEL_FILES[model])
+    (tmp_path / "model_config.h").write_text(config_header(xml, guid))
+    parameters = {p.name: p for p in parameter_declarations(model)[0]}
+    rules = cross_rules(model)
+    cases = [(rule, point) for seed, rule in enumerate(rules)
+             for point in _rule_points(parameters, rule, 300, seed)]
+    rows = [f"    {{{', '.join(f'[VR_{n}] = {v.hex()}' for n, v in point.items())}}}"
+            for _, point in cases]
+    firsts = ", ".join(f"VR_{rule.names[0]}" for rule, _ in cases)
+    (tmp_path / "rules.c").write_text(
+        '#include <stdio.h>\n#include "model_config.h"\n'
+        f"static const double POINTS[][N_VARIABLES] = {{\n{', '.join(rows)}}};\n"
+        f"static const int FIRST[] = {{{firsts}}};\n"
+        "int main(void) {\n    for (size_t i = 0; i < sizeof FIRST / sizeof FIRST[0]; i++)\n"
+        '        printf("%d\\n", generated_cross_rule_holds(FIRST[i], POINTS[i]));\n'
+        "    return 0;\n}\n")
+    binary = tmp_path / "rules"
+    subprocess.run([c_compiler(), "-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Werror",
+                    f"-I{tmp_path}", str(tmp_path / "rules.c"), "-o", str(binary), "-lm"],
+                   check=True, capture_output=True, text=True)
+    answers = subprocess.run([str(binary)], check=True, capture_output=True,
+                             text=True).stdout.split()
+    expected = [str(int(rule.check(*point.values()))) for rule, point in cases]
+    assert answers == expected
+    for rule in rules:  # the points reach both sides of every rule
+        verdicts = {e for (r, _), e in zip(cases, expected) if r is rule}
+        assert verdicts == {"0", "1"}, rule.expression
+
+
+def test_the_law_tables_follow_the_python_registry(built: Path, native: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """N_LAWS and the law functions come from neso_control_laws.LAWS, as the ``law``
+    parameter's range does; a law added in Python without its C functions stops the native
+    build at compile time instead of indexing past the C tables."""
+    from types import SimpleNamespace
+
+    from orchestrator import native_build
+    from orchestrator.build import BuildError
+
+    laws = native_build.source_module("controller", "neso_control_laws").LAWS
+    law = {p.name: p for p in native_build.parameter_declarations("NesoAtsmcController")[0]}["law"]
+    tables = native_build.law_tables("NesoAtsmcController")
+    assert tables[0] == f"#define N_LAWS {len(laws)}" and law.maximum == len(laws)
+    real = native_build.source_module
+    sixth = SimpleNamespace(number=len(laws) + 1)
+    monkeypatch.setattr(native_build, "source_module", lambda folder, name: SimpleNamespace(
+        LAWS=(*laws, sixth)) if name == "neso_control_laws" else real(folder, name))
+    assert native_build.law_tables("NesoAtsmcController")[0] == f"#define N_LAWS {len(laws) + 1}"
+    description = native_build._description(built / "fmus" / "NesoAtsmcController.fmu")
+    with pytest.raises(BuildError, match=f"law{len(laws) + 1}"):
+        native_build.native_fmu.__wrapped__(native_build.c_compiler(), "NesoAtsmcController",
+                                            *description)

@@ -238,12 +238,14 @@ def test_a_resumed_map_reruns_only_missing_runs(loop_ssp: Path, tmp_path: Path) 
 BOTH = ("gauss-seidel", "jacobi")
 WIDENED = [
     ("example1-atsmc", {"plant.m_tip": 0.03}, 1e-3, BOTH, True),
+    ("example1-atsmc", {"plant.m_tip": 0.1}, 1e-3, BOTH, True),
     ("example1-atsmc", {"plant.tau_min": -2.1, "plant.tau_max": 2.0}, 1e-3, BOTH, True),
-    ("example1-atsmc", {"plant.d_cos": 20.0, "plant.d_sin": 60.0}, 1e-3, BOTH, False),
+    ("example1-atsmc", {"plant.d_cos": 20.0, "plant.d_sin": 60.0}, 1e-3, BOTH, True),
     ("example1-atsmc", {}, 0.02, BOTH, False),
     ("example1-atsmc", {"reference.omega": 4.0}, 1e-3, ("jacobi",), True),
     ("example2-atsmc", {"plant.m_tip": 0.1}, 1e-3, BOTH, True),
-    ("example2-atsmc", {"plant.theta0": 4.5}, 1e-3, BOTH, False),
+    ("example2-atsmc", {"plant.theta0": 4.5}, 1e-3, BOTH, True),
+    # beyond the actuator: tracking sin(3.3 t) needs 2.08 N.m, the actuator gives 2
     ("example2-atsmc", {"reference.omega": 3.3}, 1e-3, BOTH, False),
     ("example1-cf-atsmc", {"plant.tau_min": -2.1, "plant.tau_max": 2.0}, 1e-3, BOTH, True),
     ("example1-cf-atsmc", {"plant.d_cos": 29.0, "plant.d_sin": 87.0}, 1e-3, BOTH, True),
