@@ -371,3 +371,26 @@ def test_an_axis_leaving_the_declared_range_is_refused_before_any_run(
         run_robustness(config, out=tmp_path / "map", workers=1)
     assert words in str(refused.value)
     assert not (tmp_path / "map" / "runs.jsonl").exists()
+
+
+def test_example_2_limits_are_the_actuator_s() -> None:
+    """Where the robust archives do not track in Example 2, the actuator cannot: the hub torque
+    that makes theta follow r = sin(omega t) exactly, on the linearised link of the dense
+    reference model (tests/plant_reference.py, independent of the FMU's equations) plus
+    Example 2's disturbance torque (1/g0) (cos t + 3 sin r), over 60 s. At 3.3 rad/s it peaks
+    above the 2 N.m bound (2.09), at 2.9 rad/s it stays below (1.62); at 1 rad/s it takes 96 %
+    of the 0.2 x actuator's 0.4 N.m (docs/robustness.md#the-transient-profile)."""
+    from plant_reference import ReferencePlant
+
+    plant = ReferencePlant(d_cos=1.0, d_sin=3.0, tau_min=-2.5, tau_max=2.0)
+    t = np.linspace(0.0, 60.0, 600001)
+
+    def peak_torque(omega: float) -> float:
+        modes = np.linalg.solve(plant.K + 1j * omega * plant.D - omega**2 * plant.M,
+                                omega**2 * plant.h)
+        torque = -omega**2 * (plant.J_t + plant.h @ modes)  # per rad of theta
+        disturbance = (np.cos(t) + 3.0 * np.sin(np.sin(omega * t))) / plant.g0
+        return float(np.abs(np.real(torque * np.exp(1j * omega * t)) - disturbance).max())
+
+    assert peak_torque(3.3) > 2.0 * 1.04 and peak_torque(2.9) < 2.0 * 0.82
+    assert 0.95 * 0.4 < peak_torque(1.0) < 0.4
