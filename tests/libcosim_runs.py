@@ -34,7 +34,7 @@ def _execution_from_archive(archive: Path, algorithm, folder: Path):
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimSlave import CosimLocalSlave
 
-    from orchestrator.ssp import read_system
+    from flexcosim.system.ssp import read_system
 
     with zipfile.ZipFile(archive) as zf:
         zf.extractall(folder)
