@@ -40,10 +40,16 @@ def source_module(folder: str, name: str) -> object:
             del sys.modules[added]
 
 
+def cross_rules(model: str) -> list:
+    """The CrossRule declarations of the Python model, in the order of its FMU adapter."""
+    folder, name, _, rules = DECLARATIONS[model]
+    module = source_module(folder, name)
+    return [rule for t in rules for rule in getattr(module, t)]
+
+
 def parameter_declarations(model: str) -> tuple[list, list]:
     """(parameter declarations, [(names, text)] of the cross rules) of the Python model."""
-    folder, name, parameter_tuples, rules = DECLARATIONS[model]
+    folder, name, parameter_tuples, _ = DECLARATIONS[model]
     module = source_module(folder, name)
     parameters = [p for t in parameter_tuples for p in getattr(module, t)]
-    crosses = [(rule.names, rule.text) for t in rules for rule in getattr(module, t)]
-    return parameters, crosses
+    return parameters, [(rule.names, rule.text) for rule in cross_rules(model)]

@@ -240,12 +240,14 @@ def test_a_resumed_map_reruns_only_missing_runs(loop_ssp: Path, tmp_path: Path) 
 BOTH = ("gauss-seidel", "jacobi")
 WIDENED = [
     ("example1-atsmc", {"plant.m_tip": 0.03}, 1e-3, BOTH, True),
+    ("example1-atsmc", {"plant.m_tip": 0.1}, 1e-3, BOTH, True),
     ("example1-atsmc", {"plant.tau_min": -2.1, "plant.tau_max": 2.0}, 1e-3, BOTH, True),
-    ("example1-atsmc", {"plant.d_cos": 20.0, "plant.d_sin": 60.0}, 1e-3, BOTH, False),
+    ("example1-atsmc", {"plant.d_cos": 20.0, "plant.d_sin": 60.0}, 1e-3, BOTH, True),
     ("example1-atsmc", {}, 0.02, BOTH, False),
     ("example1-atsmc", {"reference.omega": 4.0}, 1e-3, ("jacobi",), True),
     ("example2-atsmc", {"plant.m_tip": 0.1}, 1e-3, BOTH, True),
-    ("example2-atsmc", {"plant.theta0": 4.5}, 1e-3, BOTH, False),
+    ("example2-atsmc", {"plant.theta0": 4.5}, 1e-3, BOTH, True),
+    # beyond the actuator: tracking sin(3.3 t) needs 2.08 N.m, the actuator gives 2
     ("example2-atsmc", {"reference.omega": 3.3}, 1e-3, BOTH, False),
     ("example1-cf-atsmc", {"plant.tau_min": -2.1, "plant.tau_max": 2.0}, 1e-3, BOTH, True),
     ("example1-cf-atsmc", {"plant.d_cos": 29.0, "plant.d_sin": 87.0}, 1e-3, BOTH, True),
@@ -372,3 +374,26 @@ def test_an_axis_leaving_the_declared_range_is_refused_before_any_run(
         run_robustness(config, out=tmp_path / "map", workers=1)
     assert words in str(refused.value)
     assert not (tmp_path / "map" / "runs.jsonl").exists()
+
+
+def test_example_2_limits_are_the_actuator_s() -> None:
+    """Where the robust archives do not track in Example 2, the actuator cannot: the hub torque
+    that makes theta follow r = sin(omega t) exactly, on the linearised link of the dense
+    reference model (tests/plant_reference.py, independent of the FMU's equations) plus
+    Example 2's disturbance torque (1/g0) (cos t + 3 sin r), over 60 s. At 3.3 rad/s it peaks
+    above the 2 N.m bound (2.09), at 2.9 rad/s it stays below (1.62); at 1 rad/s it takes 96 %
+    of the 0.2 x actuator's 0.4 N.m (docs/robustness.md#the-transient-profile)."""
+    from plant_reference import ReferencePlant
+
+    plant = ReferencePlant(d_cos=1.0, d_sin=3.0, tau_min=-2.5, tau_max=2.0)
+    t = np.linspace(0.0, 60.0, 600001)
+
+    def peak_torque(omega: float) -> float:
+        modes = np.linalg.solve(plant.K + 1j * omega * plant.D - omega**2 * plant.M,
+                                omega**2 * plant.h)
+        torque = -omega**2 * (plant.J_t + plant.h @ modes)  # per rad of theta
+        disturbance = (np.cos(t) + 3.0 * np.sin(np.sin(omega * t))) / plant.g0
+        return float(np.abs(np.real(torque * np.exp(1j * omega * t)) - disturbance).max())
+
+    assert peak_torque(3.3) > 2.0 * 1.04 and peak_torque(2.9) < 2.0 * 0.82
+    assert 0.95 * 0.4 < peak_torque(1.0) < 0.4
