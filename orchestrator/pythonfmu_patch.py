@@ -25,6 +25,7 @@ import ast
 import hashlib
 import re
 import struct
+import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass
 
@@ -103,11 +104,23 @@ LINUX64_PATCHES: tuple[CodePatch, ...] = (
     # mov -0x8(%rax,%rcx),%rax (the last 8 bytes); movabs $"wn error",%rcx; cmp %rcx,%rax;
     # je +4; cmpb $0x0,0x8(%rdi); mov $0,%eax; ret. ZF set (that ending, or logging off)
     # makes the caller's je skip the message; rcx is free there.
-    # fmi2Instantiate first runs the check of fmuResourceLocation (RESOURCES_CHECK, below):
-    # push %r15; push %r14; push %r13 after its endbr64 become jmp to the check and a nop;
-    # the check does the three pushes before it jumps back (+0xa), or returns NULL.
+    # fmi2Instantiate first runs the checks of INSTANCE_CHECKS (fmuType, GUID), which then
+    # call the check of fmuResourceLocation (RESOURCES_CHECK, below): push %r15; push %r14;
+    # push %r13 after its endbr64 become jmp to the checks and a nop; the resources check does
+    # the three pushes before it jumps back (+0xa), or returns NULL.
     CodePatch(b"fmi2Instantiate", 4, bytes.fromhex("415741564155"),
-              bytes.fromhex("e9") + struct.pack("<i", 0x38B20 - 0x1A869) + bytes.fromhex("90")),
+              bytes.fromhex("e9") + struct.pack("<i", 0x38CC0 - 0x1A869) + bytes.fromhex("90")),
+    # fmi2FreeInstance first runs INSTANCE_CHECKS' free_instance (NULL, a freed instance or
+    # another FMU's told and ignored): test %rdi,%rdi; je +0xf0 become jmp there and 4 nops.
+    CodePatch(b"fmi2FreeInstance", 4, bytes.fromhex("4885ff0f84e3000000"),
+              bytes.fromhex("e9") + struct.pack("<i", 0x38E2A - 0x17AF9) + bytes.fromhex("0f1f4000")),
+    # handle_py_exception flushed the log messages (to the host's logger) with the Python
+    # exception still set, then fetched it: the call of clearLogBuffer at +0x69 now calls
+    # INSTANCE_CHECKS' flush (PyErr_Fetch into the same three slots, then clearLogBuffer),
+    # and the PyErr_Fetch at +0x101 becomes a 5-byte nop.
+    CodePatch(_HANDLE_PY_EXCEPTION, 0x69, bytes.fromhex("e83206feff"),
+              bytes.fromhex("e8") + struct.pack("<i", 0x38E8B - 0x3408E)),
+    CodePatch(_HANDLE_PY_EXCEPTION, 0x101, bytes.fromhex("e8ba0afeff"), bytes.fromhex("0f1f440000")),
     CodePatch(b"finalizePythonInterpreter", 8,
               bytes.fromhex("c0534883ec08488b2d736401000f2905646401004885ed741a488b1d0856010080"
                             "3b0074538b45088d50ff"),
@@ -149,18 +162,89 @@ _JUMP_BACK = _RESOURCES_CHECK_CODE.index(bytes.fromhex("e900000000"))
 RESOURCES_CHECK = (_RESOURCES_CHECK_CODE[:_JUMP_BACK + 1]
                    + struct.pack("<i", 0x1A86A - (RESOURCES_CHECK_AT + _JUMP_BACK + 5))
                    + _RESOURCES_CHECK_CODE[_JUMP_BACK + 5:])
-_NEW_SEGMENT_END = RESOURCES_CHECK_AT + len(RESOURCES_CHECK) - 0x13000
 
-#: The check and the segment grown over it (p_filesz and p_memsz of the second program
-#: header, at 64 + 56 + 32 and + 40), so that the loader maps it as code it declares.
-LINUX64_FILE_PATCHES: tuple[FilePatch, ...] = (
-    FilePatch(152, struct.pack("<Q", _SEGMENT_END), struct.pack("<Q", _NEW_SEGMENT_END),
-              "p_filesz of the executable segment"),
-    FilePatch(160, struct.pack("<Q", _SEGMENT_END), struct.pack("<Q", _NEW_SEGMENT_END),
-              "p_memsz of the executable segment"),
-    FilePatch(RESOURCES_CHECK_AT, bytes(len(RESOURCES_CHECK)), RESOURCES_CHECK,
-              "the resources check"),
-)
+#: The checks at fmi2Instantiate and fmi2FreeInstance and the flush of handle_py_exception
+#: (orchestrator/pythonfmu_instance_checks.S: its .text linked at INSTANCE_CHECKS_AT, right
+#: after the resources check; the calls and jumps into pythonfmu's code are resolved there).
+INSTANCE_CHECKS = bytes.fromhex(
+    "488d05c99a000083fe01754c4885d2741d4c8d15b49b00004989d3410fb603413802752d49ffc249ffc385c0"
+    "75ed538b4424104883ec0850e823feffff4883c4104885c074098b1d7c9b000089580c5bc3488d05a99a0000"
+    "5355415441554881ec080c00004889c5488d1d109b00004885ff480f45df4d89c4448bac24300c00004889e7"
+    "488d9424f003000031c9488d35779b0000e8ab000000488d35a99a0000e89f0000004889dee897000000488d"
+    "35989a0000e88b0000004889eee883000000c6070a4889fd488d57014829e24889e6bf02000000b801000000"
+    "0f05c64500004585ed744e4d85e4744949833c24007442488dbc2400040000488d9424f00b0000b901000000"
+    "4889e6e835000000c60700498b7c24204889deba03000000488d0d2a9a00004c8d84240004000031c041ff14"
+    "244881c4080c0000415d415c5d5b31c0c30fb60685c0741d4839d7731885c9740a83f8257505880748ffc788"
+    "0748ffc748ffc6ebdcc3488d350f9a00004885ff741e488d35179a00008b05459a000039470c750cc7470c00"
+    "000000e9a9ecfdff56488d35709a0000e80d000000488d35b8990000e8010000005e4889f2803a00740548ff"
+    "c2ebf64829f2bf02000000b8010000000f05c3534889fb488d7c2438488d742440488d542448e83dbdfdff48"
+    "89dfe815b8fdff488b4424384885c07447488b401848b9466d6943616c6c45483908753481780872726f7275"
+    "2b80780c007525488b7c244048c7442440000000004885ff74128b0785c0780c83e80189077505e824b6fdff"
+    "5bc3")
+INSTANCE_CHECKS_AT = 0x38CC0
+_NEW_SEGMENT_END = INSTANCE_CHECKS_AT + len(INSTANCE_CHECKS) - 0x13000
+
+#: Their messages (the .rodata of that file, linked at INSTANCE_DATA_AT: the padding after the
+#: read-only segment, which ends at 0x42787 in the page that ends at 0x43000), followed by the
+#: FMU's own data, ``instance_data``: a tag (4 bytes), its GUID (64 bytes), its model name.
+INSTANCE_MESSAGES = (
+    b"fmi2Instantiate: only co-simulation is supported\0"
+    b"fmi2Instantiate: the GUID does not match this FMU's modelDescription.xml\0"
+    b" '\0': \0logStatusError\0: fmi2FreeInstance called with \0"
+    b"no instance (NULL)\n\0an instance that is freed or not one of this FMU\n\0\0\0")
+INSTANCE_DATA_AT = 0x42790
+_GUID_SPACE = 64
+_READ_ONLY_END = 0x42787 - 0x39000  # p_filesz = p_memsz of the R segment after .text, as shipped
+_READ_ONLY_PAGE_END = 0x43000
+
+
+def instance_tag(guid: str) -> bytes:
+    """The 4 bytes marking a live instance of the FMU with ``guid`` (never 0: a freed one)."""
+    tag = hashlib.sha256(guid.encode("utf-8")).digest()[:4]
+    return tag if tag != bytes(4) else b"\1\0\0\0"
+
+
+def instance_data(model_name: str, guid: str) -> bytes:
+    """INSTANCE_MESSAGES and the FMU's tag, GUID and model name (NUL-terminated), as the code
+    of INSTANCE_CHECKS reads them."""
+    guid_bytes, name = guid.encode("utf-8"), model_name.encode("utf-8")
+    if len(guid_bytes) >= _GUID_SPACE or b"\0" in guid_bytes + name:
+        raise PatchError(f"GUID {guid!r}: at most {_GUID_SPACE - 1} bytes, no NUL")
+    data = (INSTANCE_MESSAGES + instance_tag(guid) + guid_bytes.ljust(_GUID_SPACE, b"\0")
+            + name + b"\0")
+    if INSTANCE_DATA_AT + len(data) > _READ_ONLY_PAGE_END:
+        raise PatchError(f"model name {model_name!r} too long for the padding it goes into")
+    return data
+
+
+def _segment_patches(data_size: int) -> tuple[FilePatch, ...]:
+    """The executable segment grown over the checks (p_filesz and p_memsz of the second program
+    header, at 64 + 56 + 32 and + 40) and the read-only one over their data (third header,
+    64 + 2 x 56 + 32 and + 40), so that the loader maps them as what they are. Both stay in
+    the pages they were mapped in: nothing else moves."""
+    new_read_only_end = INSTANCE_DATA_AT + data_size - 0x39000
+    return (
+        FilePatch(152, struct.pack("<Q", _SEGMENT_END), struct.pack("<Q", _NEW_SEGMENT_END),
+                  "p_filesz of the executable segment"),
+        FilePatch(160, struct.pack("<Q", _SEGMENT_END), struct.pack("<Q", _NEW_SEGMENT_END),
+                  "p_memsz of the executable segment"),
+        FilePatch(208, struct.pack("<Q", _READ_ONLY_END), struct.pack("<Q", new_read_only_end),
+                  "p_filesz of the read-only segment"),
+        FilePatch(216, struct.pack("<Q", _READ_ONLY_END), struct.pack("<Q", new_read_only_end),
+                  "p_memsz of the read-only segment"),
+    )
+
+
+def linux64_file_patches(model_name: str, guid: str) -> tuple[FilePatch, ...]:
+    """The patches without a symbol for the FMU ``model_name`` with ``guid``: the segments
+    grown, the resources check, INSTANCE_CHECKS and ``instance_data``."""
+    data = instance_data(model_name, guid)
+    return (*_segment_patches(len(data)),
+            FilePatch(RESOURCES_CHECK_AT, bytes(len(RESOURCES_CHECK)), RESOURCES_CHECK,
+                      "the resources check"),
+            FilePatch(INSTANCE_CHECKS_AT, bytes(len(INSTANCE_CHECKS)), INSTANCE_CHECKS,
+                      "the instance checks"),
+            FilePatch(INSTANCE_DATA_AT, bytes(len(data)), data, "the instance checks' data"))
 
 
 def elf_symbol_offset(image: bytes, name: bytes) -> int:
@@ -201,8 +285,10 @@ def _patched(image: bytes, platform: str, verified_digest: str,
     return bytes(patched)
 
 
-def patch_pythonfmu_binary(image: bytes) -> bytes:
-    """pythonfmu 0.7.0's Linux binary with ``LINUX64_PATCHES`` applied (see their comments).
+def patch_pythonfmu_binary(image: bytes, model_name: str, guid: str) -> bytes:
+    """pythonfmu 0.7.0's Linux binary with ``LINUX64_PATCHES`` and ``linux64_file_patches``
+    applied (see their comments), for the FMU ``model_name`` whose modelDescription.xml
+    declares ``guid``.
 
     Refuses any other binary: the patches are byte-exact and were verified, with objdump and
     by running the FMUs, on this one only.
@@ -210,7 +296,8 @@ def patch_pythonfmu_binary(image: bytes) -> bytes:
     return _patched(image, "linux64", LINUX64_SHA256, [
         *[(elf_symbol_offset(image, p.symbol) + p.offset, p.original, p.replacement,
            f"{p.symbol.decode()}+{p.offset:#x}") for p in LINUX64_PATCHES],
-        *[(p.offset, p.original, p.replacement, p.what) for p in LINUX64_FILE_PATCHES]])
+        *[(p.offset, p.original, p.replacement, p.what)
+          for p in linux64_file_patches(model_name, guid)]])
 
 
 # -- win64 ---------------------------------------------------------------------------------
@@ -414,7 +501,8 @@ def patch_fmu_entries(entries: list[tuple[zipfile.ZipInfo, bytes]], model_name: 
     """The entries of a pythonfmu-built FMU as the build ships them (see the module's doc)."""
     kept = {info.filename: payload for info, payload in entries}
     linux, windows = f"binaries/linux64/{model_name}.so", f"binaries/win64/{model_name}.dll"
-    kept[linux] = patch_pythonfmu_binary(kept[linux])
+    guid = ET.fromstring(kept["modelDescription.xml"]).get("guid")
+    kept[linux] = patch_pythonfmu_binary(kept[linux], model_name, guid)
     kept[windows] = patch_pythonfmu_win64_binary(kept[windows])
     versioned, moved = version_module_names(without_build_tools(kept), model_name)
     result = []

@@ -16,13 +16,15 @@
  * (k + 1) * STEP - k * STEP, as in flexcosim's master, so both hosts pass the same doubles.
  * Any FMI status other than fmi2OK ends the run with exit status 2.
  *
- *   fmi_c_host probe SO GUID URI [once]
+ *   fmi_c_host probe SO GUID URI [once|twice]
  *
  * Misuse of one FMU, for tests/test_fmu_twins.py (run in a child process, so that a crash
  * is an exit status): fmi2Instantiate with the resources URI given ("NULL" for NULL), one
  * step if an instance came back, fmi2FreeInstance twice and a call on the freed instance;
  * prints one line per call ("instantiate: instance" or "NULL", "doStep: <status>", ...).
- * With "once", fmi2FreeInstance is called once only (pythonfmu's binary aborts on the second).
+ * With "once", fmi2FreeInstance is called once only; with "twice", twice and no call after
+ * (pythonfmu's binary tells and ignores a second free, but a call on a freed instance is
+ * undefined there).
  */
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -121,7 +123,7 @@ static void exchange(Fmu *ref, Fmu *ctrl, Fmu *plant, const References *vr, doub
     *theta = values[0];
 }
 
-static int probe(const char *so, const char *guid, const char *uri, int free_once) {
+static int probe(const char *so, const char *guid, const char *uri, int frees) {
     static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
     Fmu fmu;
     fmu.library = dlopen(so, RTLD_NOW | RTLD_LOCAL);
@@ -151,18 +153,21 @@ static int probe(const char *so, const char *guid, const char *uri, int free_onc
     fmu.freeInstance(fmu.instance);
     printf("freeInstance: done\n");
     fflush(stdout);
-    if (free_once)
+    if (frees == 1)
         return 0;
     fmu.freeInstance(fmu.instance);
     printf("freeInstance again: done\n");
     fflush(stdout);
+    if (frees == 2)
+        return 0;
     printf("doStep on the freed instance: %d\n", (int)fmu.doStep(fmu.instance, 1e-3, 1e-3, fmi2True));
     return 0;
 }
 
 int main(int argc, char **argv) {
     if ((argc == 5 || argc == 6) && strcmp(argv[1], "probe") == 0)
-        return probe(argv[2], argv[3], argv[4], argc == 6 && strcmp(argv[5], "once") == 0);
+        return probe(argv[2], argv[3], argv[4],
+                     argc < 6 ? 3 : strcmp(argv[5], "once") == 0 ? 1 : strcmp(argv[5], "twice") == 0 ? 2 : 3);
     if (argc != 25) {
         fprintf(stderr, "usage: see the comment at the top of fmi_c_host.c (%d args)\n", argc);
         return 1;

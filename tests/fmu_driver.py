@@ -12,19 +12,8 @@ import sys
 import textwrap
 from pathlib import Path
 
-import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
-
-#: pythonfmu 0.7.0's binary hands a failed call's messages to the host's logger while the
-#: Python exception of that call is still set; from Python 3.13 the interpreter refuses to run
-#: Python code then, so FMPy's own logger (a Python callback) loses the message and prints a
-#: SystemError instead (docs/hosting.md#platforms-and-python-versions). The FMU still answers
-#: fmi2Error and writes the line to standard error; the master's logger is written for it.
-#: Tests that read the message from FMPy's logger are expected to fail there, and only there.
-FMPY_LOGGER_LOSES_PYTHONFMU_MESSAGES = pytest.mark.xfail(
-    sys.version_info >= (3, 13), strict=False,
-    reason="Python >= 3.13: pythonfmu 0.7.0 calls the host's logger with an exception set")
 
 
 class DrivenFmu:

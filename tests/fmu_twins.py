@@ -108,10 +108,28 @@ call("setFMUstate", fmu.setFMUstate, state)
 call("doStep after restoring", fmu.doStep, 1e-3, 1e-3)
 read(fmu, "restored")
 """,
+    # fmi2Instantiate with a GUID that is not the modelDescription's (NULL and one line), a
+    # second fmi2FreeInstance of an instance, and fmi2FreeInstance(NULL), as a host calls it
+    # after a failed fmi2Instantiate: each told on standard error and ignored.
+    "GUID and free": """
+call("instantiate with another GUID", instantiated, b"{not-this-fmu}")
+c = call("instantiate with no GUID", instantiated, None)
+call("freeInstance of that one", fmu.fmi2FreeInstance, c)
+c = call("instantiate with the GUID", instantiated, md.guid.encode())
+call("freeInstance", fmu.fmi2FreeInstance, c)
+call("freeInstance again", fmu.fmi2FreeInstance, c)
+call("freeInstance of NULL", fmu.fmi2FreeInstance, None)
+""",
+    # fmi2Instantiate as Model Exchange, of an FMU that has co-simulation only.
+    "co-simulation only": """
+c = call("instantiate as model exchange", instantiated, md.guid.encode(), 0)
+call("freeInstance of NULL", fmu.fmi2FreeInstance, c)
+""",
 }
 
 _CHILD = """
 import json, sys
+from pathlib import Path
 from ctypes import byref, c_size_t, c_void_p, create_string_buffer
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
@@ -147,8 +165,16 @@ def call(label, function, *args):
     shown = list(result) if isinstance(result, list) else result
     if label.startswith(("getFMUstate", "serializeFMUstate")):
         shown = None  # addresses and bytes differ between the builds
+    if label.startswith("instantiate"):
+        shown = "instance" if result else "NULL"
     report.append([label, status, shown, list(lines)])
     return result
+
+def instantiated(guid, kind=1):  # fmi2Instantiate (1 co-simulation, 0 model exchange), logging on
+    component = fmu.fmi2Instantiate(b"probe", kind, guid,
+                                    Path(fmu.unzipDirectory, "resources").as_uri().encode(),
+                                    byref(callbacks), 0, 1)
+    return component
 
 def start(slave):
     slave.setupExperiment(startTime=0.0)

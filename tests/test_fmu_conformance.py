@@ -23,7 +23,6 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 from fmu_driver import (
-    FMPY_LOGGER_LOSES_PYTHONFMU_MESSAGES,
     DrivenFmu,
     run_failing_in_subprocess,
     run_misuse_in_subprocess,
@@ -221,7 +220,6 @@ _DAMAGED_STATE = """
 """
 
 
-@FMPY_LOGGER_LOSES_PYTHONFMU_MESSAGES
 @pytest.mark.parametrize("native", [False, True], ids=["pythonfmu", "native"])
 @pytest.mark.parametrize("name", sorted(FMUS))
 def test_a_damaged_state_is_refused_with_a_message_and_changes_nothing(built: Path, name: str,
@@ -249,7 +247,6 @@ NON_FINITE_CASES = [(name, input_name, value) for name, (inputs, _, _) in sorted
                     for input_name in inputs for value in (float("nan"), float("inf"))]
 
 
-@FMPY_LOGGER_LOSES_PYTHONFMU_MESSAGES
 @pytest.mark.parametrize(("name", "input_name", "value"), NON_FINITE_CASES)
 def test_non_finite_input_fails_the_step(built: Path, name: str, input_name: str, value: float) -> None:
     result = run_failing_in_subprocess(fmu_path(built, name), input_name, value, "input", True)
@@ -262,7 +259,6 @@ def test_non_finite_input_fails_the_step(built: Path, name: str, input_name: str
 BAD_PARAMETER_CASES = [(name, *case) for name, (_, _, cases) in sorted(FMUS.items()) for case in cases]
 
 
-@FMPY_LOGGER_LOSES_PYTHONFMU_MESSAGES
 @pytest.mark.parametrize(("name", "parameter", "value", "words"), BAD_PARAMETER_CASES)
 def test_bad_parameter_fails_initialisation(built: Path, name: str, parameter: str, value: float,
                                             words: str) -> None:
@@ -285,7 +281,6 @@ FIXED_CASES = [(name, parameter, default) for name, pairs in sorted(FIXED_PARAME
                for parameter, default in pairs]
 
 
-@FMPY_LOGGER_LOSES_PYTHONFMU_MESSAGES
 @pytest.mark.parametrize(("name", "parameter", "default"), FIXED_CASES)
 def test_fixed_parameter_set_after_initialisation_is_refused(built: Path, name: str,
                                                              parameter: str, default: float) -> None:
@@ -301,7 +296,6 @@ WRONG_POINTS = {"jump forward": "driven.step(0.5, 0.001)", "step back": "driven.
                 "NaN": "driven.step(float('nan'), 0.001)"}
 
 
-@FMPY_LOGGER_LOSES_PYTHONFMU_MESSAGES
 @pytest.mark.parametrize("name", sorted(FMUS))
 @pytest.mark.parametrize("case", sorted(WRONG_POINTS))
 def test_step_at_another_communication_point_is_refused(built: Path, name: str, case: str) -> None:
@@ -309,7 +303,6 @@ def test_step_at_another_communication_point_is_refused(built: Path, name: str, 
     _assert_refused(result, "fmi2DoStep", "the communication point must be the FMU's current time")
 
 
-@FMPY_LOGGER_LOSES_PYTHONFMU_MESSAGES
 @pytest.mark.parametrize("name", sorted(FMUS))
 def test_step_too_small_to_advance_time_is_refused(built: Path, name: str) -> None:
     """At t = 1e6 s a step of 1e-12 s leaves t + h == t (the spacing of doubles is 1.2e-10)."""

@@ -23,16 +23,22 @@ OTHER = {"FlexibleLinkPlant": "ReferenceGenerator", "NesoAtsmcController": "Flex
          "ReferenceGenerator": "NesoAtsmcController"}
 
 
+def _applies(scenario: str, name: str) -> bool:
+    """The failed step needs the plant's tau_ext; the native plant has Model Exchange too."""
+    return {"a failed step": name == "FlexibleLinkPlant",
+            "co-simulation only": name != "FlexibleLinkPlant"}.get(scenario, True)
+
+
 @pytest.fixture(scope="module")
 def twin_reports(built: Path) -> tuple[dict, dict]:
     """The reports of both builds (pythonfmu, native), one child process each, over every
-    scenario that applies to a model (the failed step needs the plant's tau_ext)."""
+    scenario that applies to a model."""
     native = built / "fmus" / "native"
     if not native.is_dir():
         pytest.skip("no native FMUs: the build found no C compiler")
     return tuple(run_scenarios([
         (folder / f"{name}.fmu", folder / f"{OTHER[name]}.fmu",
-         [n for n in SCENARIOS if n != "a failed step" or name == "FlexibleLinkPlant"])
+         [n for n in SCENARIOS if _applies(n, name)])
         for name in MODELS]) for folder in (built / "fmus", native))
 
 
@@ -91,6 +97,34 @@ def test_a_step_failed_half_way_is_refused_alike_until_a_state_is_restored(
     assert calls["doStep that overflows"][0] == calls["doStep after the failure"][0] == 3
     assert "doStep refused until fmi2SetFMUstate" in calls["doStep after the failure"][2][0][2]
     assert calls["doStep after restoring"][0] == 0 and calls["outputs of restored"][0] == 0
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_a_wrong_guid_and_a_second_free_are_answered_alike(twin_reports: tuple[dict, dict],
+                                                          name: str) -> None:
+    """fmi2Instantiate with another GUID: NULL and one line (logger and standard error), in
+    both builds (pythonfmu's binary accepted any); a NULL GUID is taken, as the native glue
+    takes it. A second fmi2FreeInstance, and fmi2FreeInstance(NULL) as a host calls it after a
+    failed fmi2Instantiate: one line on standard error each, nothing freed (pythonfmu's binary
+    aborted the host on the second free). An FMU with co-simulation only refuses Model
+    Exchange alike."""
+    for scenario in ("GUID and free", "co-simulation only"):
+        if not _applies(scenario, name):
+            continue
+        python, native = _reports(twin_reports, name, scenario)
+        assert python["exit"] == native["exit"] == 0, (python["stderr"], native["stderr"])
+        assert python["calls"] == native["calls"] and python["calls"], scenario
+    calls = {label: (status, shown, lines)
+             for label, status, shown, lines in _reports(twin_reports, name, "GUID and free")[0]["calls"]}
+    assert calls["instantiate with another GUID"] == (0, "NULL", [[
+        3, "logStatusError", f"{name} 'probe': fmi2Instantiate: the GUID does not match this "
+        "FMU's modelDescription.xml"]])
+    assert calls["instantiate with no GUID"][1] == calls["instantiate with the GUID"][1] == "instance"
+    freed = f"{name}: fmi2FreeInstance called with an instance that is freed or not one of this FMU"
+    told = [[line for line in report["stderr"].splitlines() if line.startswith(f"{name}: ")]
+            for report in twin_reports]
+    assert told[0] == told[1] and told[0].count(freed) == 1
+    assert f"{name}: fmi2FreeInstance called with no instance (NULL)" in told[0]
 
 
 def _prefix(line: str) -> str:
@@ -174,7 +208,8 @@ def test_pythonfmu_fmus_refuse_a_bad_resources_uri_with_one_line(c_host: Path,  
     """The pythonfmu binary cannot run without its resources folder: NULL, "", an http URI, the
     unzip root, a missing folder or a relative path give NULL and one line (standard error,
     and the host's logger, which the C host prints there too) instead of a crash; the
-    resources folder, as a file: URI or a bare path, gives an instance."""
+    resources folder, as a file: URI or a bare path, gives an instance, which a second
+    fmi2FreeInstance leaves alone with one line; a wrong GUID gives NULL and one line."""
     from fmpy import extract, read_model_description
 
     fmu = built / "fmus" / "ReferenceGenerator.fmu"
@@ -188,6 +223,17 @@ def test_pythonfmu_fmus_refuse_a_bad_resources_uri_with_one_line(c_host: Path,  
         assert done.returncode == 0 and done.stdout == "instantiate: NULL\n", (uri, done.stderr)
         assert done.stderr.splitlines() == [line, f"[probe] logStatusError: {line}"], uri
     for uri in ((folder / "resources").as_uri(), str(folder / "resources")):
-        done = _probe(c_host, library, md.guid, uri, tools.libpython(), "once")
+        done = _probe(c_host, library, md.guid, uri, tools.libpython(), "twice")
         assert done.returncode == 0, (uri, done.stderr)
-        assert done.stdout == "instantiate: instance\ndoStep: 0\nfreeInstance: done\n", uri
+        assert done.stdout == ("instantiate: instance\ndoStep: 0\nfreeInstance: done\n"
+                               "freeInstance again: done\n"), uri
+        assert done.stderr.splitlines() == ["ReferenceGenerator: fmi2FreeInstance called with an "
+                                            "instance that is freed or not one of this FMU"], uri
+    # A C host's logger, too, gets the GUID's line once (and standard error), as the native FMUs
+    # answer it (test_native_fmus_take_any_resources_uri_and_survive_a_second_free).
+    done = _probe(c_host, library, "{not-this-fmu}", (folder / "resources").as_uri(),
+                  tools.libpython())
+    assert done.returncode == 0 and done.stdout == "instantiate: NULL\n", done.stderr
+    guid_line = ("ReferenceGenerator 'probe': fmi2Instantiate: the GUID does not match this FMU's "
+                 "modelDescription.xml")
+    assert done.stderr.splitlines() == [guid_line, f"[probe] logStatusError: {guid_line}"]

@@ -17,7 +17,7 @@ from pathlib import Path
 import flexlink_dynamics as dyn
 import numpy as np
 import pytest
-from fmu_driver import FMPY_LOGGER_LOSES_PYTHONFMU_MESSAGES, DrivenFmu, run_failing_in_subprocess
+from fmu_driver import DrivenFmu, run_failing_in_subprocess
 from plant_reference import ReferencePlant
 
 STEP = 1e-3
@@ -302,7 +302,6 @@ BAD_PARAMETERS = [
     ("max_internal_step", 0.0, "max_internal_step"),
 ]
 
-@FMPY_LOGGER_LOSES_PYTHONFMU_MESSAGES
 @pytest.mark.parametrize(("name", "value", "allowed"), BAD_PARAMETERS)
 def test_bad_parameter_fails_initialisation_with_a_clear_message(
         plant_fmu: Path, name: str, value: float, allowed: str) -> None:

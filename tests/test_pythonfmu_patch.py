@@ -22,15 +22,22 @@ from importlib.metadata import distribution
 from pathlib import Path
 
 import pytest
+from fmpy import read_model_description
 
 from orchestrator.pythonfmu_patch import (
-    LINUX64_FILE_PATCHES,
+    INSTANCE_CHECKS,
+    INSTANCE_CHECKS_AT,
+    INSTANCE_DATA_AT,
+    INSTANCE_MESSAGES,
     LINUX64_PATCHES,
     RESOURCES_CHECK,
     RESOURCES_CHECK_AT,
     WIN64_PATCHES,
     PatchError,
     elf_symbol_offset,
+    instance_data,
+    instance_tag,
+    linux64_file_patches,
     patch_pythonfmu_binary,
     patch_pythonfmu_win64_binary,
     pe_rva_offset,
@@ -70,14 +77,15 @@ def test_shipped_binary_is_pythonfmus_with_the_patches_only(built: Path, name: s
     assert not [n for n in names if n.endswith("/builder.py")]
     assert [n for n in names if re.fullmatch(r"resources/pythonfmu_b[0-9a-f]{10}/fmi2slave\.py", n)]
     original = pythonfmu_binary()
-    assert shipped == patch_pythonfmu_binary(original)
+    guid = read_model_description(str(fmu_path(built, name))).guid
+    assert shipped == patch_pythonfmu_binary(original, name, guid)
     changed = {i for i, (a, b) in enumerate(zip(original, shipped, strict=True)) if a != b}
     patched = set()
     for patch in LINUX64_PATCHES:
         at = elf_symbol_offset(original, patch.symbol) + patch.offset
         assert original[at:at + len(patch.original)] == patch.original
         patched |= set(range(at, at + len(patch.replacement)))
-    for file_patch in LINUX64_FILE_PATCHES:
+    for file_patch in linux64_file_patches(name, guid):
         at = file_patch.offset
         assert original[at:at + len(file_patch.original)] == file_patch.original
         patched |= set(range(at, at + len(file_patch.replacement)))
@@ -157,7 +165,7 @@ def test_resources_check_is_its_assembly_source_and_is_reached(built: Path, tmp_
         shipped = tmp_path / "shipped.so"
         shipped.write_bytes(archive.read("binaries/linux64/FlexibleLinkPlant.so"))
     entry = _disassemble(shipped, b"fmi2Instantiate", 4, 6)
-    assert f"jmp    {RESOURCES_CHECK_AT:x}" in entry
+    assert f"jmp    {INSTANCE_CHECKS_AT:x}" in entry  # which calls the resources check
     image = shipped.read_bytes()
     (back,) = struct.unpack_from("<i", image, RESOURCES_CHECK_AT + jump + 1)
     assert image[RESOURCES_CHECK_AT:RESOURCES_CHECK_AT + len(RESOURCES_CHECK)] == RESOURCES_CHECK
@@ -168,12 +176,76 @@ def test_resources_check_is_its_assembly_source_and_is_reached(built: Path, tmp_
     assert int(code[1], 16) + int(code[4], 16) >= RESOURCES_CHECK_AT + len(RESOURCES_CHECK)
 
 
+def _assembled_instance_checks(tmp_path: Path) -> tuple[bytes, bytes, dict[str, int]]:
+    """orchestrator/pythonfmu_instance_checks.S assembled and linked where the build puts it:
+    its .text, its .rodata and its symbols' addresses."""
+    source = Path(__file__).parents[1] / "orchestrator" / "pythonfmu_instance_checks.S"
+    linked = tmp_path / "checks.elf"
+    subprocess.run(["as", "--64", str(source), "-o", str(tmp_path / "checks.o")], check=True)
+    subprocess.run(["ld", f"-Ttext={INSTANCE_CHECKS_AT:#x}",
+                    f"--section-start=.rodata={INSTANCE_DATA_AT:#x}", "-e", "0", "-o", str(linked),
+                    str(tmp_path / "checks.o")], check=True)
+    parts = []
+    for section in (".text", ".rodata"):
+        subprocess.run(["objcopy", "-O", "binary", "-j", section, str(linked),
+                        str(tmp_path / f"checks{section}")], check=True)
+        parts.append((tmp_path / f"checks{section}").read_bytes())
+    listing = subprocess.run(["nm", str(linked)], capture_output=True, text=True, check=True).stdout
+    symbols = {fields[2]: int(fields[0], 16) for fields in map(str.split, listing.splitlines())}
+    return parts[0], parts[1], symbols
+
+
+def test_instance_checks_are_their_assembly_source_and_are_reached(built: Path,
+                                                                   tmp_path: Path) -> None:
+    """INSTANCE_CHECKS and INSTANCE_MESSAGES are orchestrator/pythonfmu_instance_checks.S as
+    binutils assembles and links it at their addresses; the FMU's data (tag, GUID, model) sits
+    where that code reads it; fmi2FreeInstance and handle_py_exception reach the code, the
+    PyErr_Fetch it moved is gone, and both segments declare what was added to them."""
+    for tool in ("as", "ld", "objcopy", "objdump", "readelf", "nm"):
+        if shutil.which(tool) is None:
+            pytest.skip(f"binutils ({tool}) not installed")
+    text, rodata, symbols = _assembled_instance_checks(tmp_path)
+    assert text == INSTANCE_CHECKS
+    assert rodata[:len(INSTANCE_MESSAGES)] == INSTANCE_MESSAGES
+    assert symbols["tag"] == INSTANCE_DATA_AT + len(INSTANCE_MESSAGES)
+    assert symbols["guid"] == symbols["tag"] + 4 and symbols["model"] == symbols["guid"] + 64
+    with zipfile.ZipFile(fmu_path(built, "NesoAtsmcController")) as archive:
+        shipped = tmp_path / "shipped.so"
+        shipped.write_bytes(archive.read("binaries/linux64/NesoAtsmcController.so"))
+    image = shipped.read_bytes()
+    guid = read_model_description(str(fmu_path(built, "NesoAtsmcController"))).guid
+    data = instance_data("NesoAtsmcController", guid)
+    assert image[INSTANCE_DATA_AT:INSTANCE_DATA_AT + len(data)] == data
+    assert image[symbols["tag"]:symbols["tag"] + 4] == instance_tag(guid)
+    assert image[symbols["guid"]:symbols["guid"] + 64].rstrip(b"\0") == guid.encode()
+    assert image[symbols["model"]:symbols["model"] + 20] == b"NesoAtsmcController\0"
+    assert f"jmp    {symbols['free_instance']:x}" in _disassemble(shipped, b"fmi2FreeInstance", 4, 5)
+    handle = LINUX64_PATCHES[1].symbol
+    assert f"call   {symbols['flush']:x}" in _disassemble(shipped, handle, 0x69, 5)
+    assert "nopl" in _disassemble(shipped, handle, 0x101, 5)
+    segments = subprocess.run(["readelf", "-lW", str(shipped)], capture_output=True, text=True,
+                              check=True).stdout
+    loads = [line.split() for line in segments.splitlines() if line.strip().startswith("LOAD")]
+    code, read_only = loads[1], loads[2]
+    assert code[-3:-1] == ["R", "E"] and read_only[-2] == "R"
+    assert int(code[2], 16) + int(code[4], 16) == INSTANCE_CHECKS_AT + len(INSTANCE_CHECKS)
+    assert int(read_only[2], 16) + int(read_only[4], 16) == INSTANCE_DATA_AT + len(data) <= 0x43000
+
+
 def test_another_binary_is_refused() -> None:
-    for platform, patch in (("linux64", patch_pythonfmu_binary), ("win64", patch_pythonfmu_win64_binary)):
+    for platform, patch in (("linux64", lambda image: patch_pythonfmu_binary(image, "M", "g")),
+                            ("win64", patch_pythonfmu_win64_binary)):
         image = bytearray(pythonfmu_binary(platform))
         image[-1] ^= 0xFF
         with pytest.raises(PatchError, match="SHA-256"):
             patch(bytes(image))
+
+
+def test_a_guid_or_model_name_that_does_not_fit_is_refused() -> None:
+    with pytest.raises(PatchError, match="at most 63 bytes"):
+        instance_data("M", "g" * 64)
+    with pytest.raises(PatchError, match="too long"):
+        instance_data("M" * 2000, "g")
 
 
 _IMAGE_BASE = 0x180000000  # of pythonfmu's DLL
