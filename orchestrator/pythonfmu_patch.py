@@ -8,8 +8,11 @@ build fixes them in the built archive:
   (its SHA-256): one release of the interpreter at exit instead of two, no release of the
   instance's Python objects when a call fails, fmi2Error instead of fmi2Fatal for a Python
   exception, no release of a borrowed reference at instantiate, no second log line
-  ("Fatal py exception encountered: ...") after the glue's own (``LINUX64_PATCHES``), and a
-  check of the resources URI at fmi2Instantiate (``LINUX64_FILE_PATCHES``);
+  ("Fatal py exception encountered: ...") after the glue's own, the log messages of a failed
+  call flushed with no exception set (``LINUX64_PATCHES``); checks at fmi2Instantiate of the
+  fmuType, the GUID and the resources URI, and at fmi2FreeInstance of the instance
+  (``linux64_file_patches``: the GUID and model name are the FMU's own, so the patched
+  binary is per FMU);
 - the same fixes in the win64 binary (``WIN64_PATCHES``), checked by disassembly only;
 - pythonfmu's build tools are left out (its builder needs Python 3.10; without it the FMUs
   run on Python 3.7 and later);

@@ -84,13 +84,10 @@ _environment_keys = itertools.count(1)
 
 def _dispatch_log(environment: int | None, instance: bytes, status: int, category: bytes,
                   message: bytes) -> None:
-    # pythonfmu calls the logger with a Python exception still set (it flushes its log queue
-    # before clearing it), and Python 3.13 fails any call made then ("SystemError: ...
-    # returned a result with an exception set"): operators only for our instances, no call.
     if environment in _LOGS:
         record = _LOGS[environment]
         if record[1] > 0:
-            record[0] += [message]
+            record[0].append(message)
             record[1] -= 1
     else:
         printLogMessage(environment, instance, status, category, message)
