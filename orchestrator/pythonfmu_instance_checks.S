@@ -22,9 +22,10 @@
      first (PyErr_Fetch into handle_py_exception's own three slots, whose later PyErr_Fetch
      the build removes), so that the host's logger is called with no exception set (Python
      3.13 refuses to run a Python logger otherwise), then flushes the log messages. An
-     exception the glue raised after reporting it (its FmiCallError) is dropped: the binary's
-     message then ends in "unknown error", which its log filter skips; any other exception
-     stays for the binary's message (with its repr). */
+     exception the glue raised after logging its line (its FmiCallError, and a message was
+     flushed) is dropped: the binary's message then ends in "unknown error", which its log
+     filter skips; any other exception stays for the binary's message (with its repr), as
+     does the glue's when nothing was flushed (at fmi2Instantiate there is no queue yet). */
     .set FMI2_INSTANTIATE_BODY, 0x1a86a   /* fmi2Instantiate after its three pushes */
     .set FMI2_FREE_INSTANCE_BODY, 0x17afd /* fmi2FreeInstance after its test of NULL */
     .set RESOURCES_CHECK, 0x38b20         /* orchestrator/pythonfmu_resources_check.S */
@@ -173,6 +174,9 @@ flush:
     call PYERR_FETCH
     mov %rbx,%rdi
     call CLEAR_LOG_BUFFER
+    mov 0x98(%rbx),%rax       /* logStrBuffer: a string per message flushed */
+    cmp 0xa0(%rbx),%rax
+    je 11f
     mov 0x38(%rsp),%rax
     test %rax,%rax
     jz 11f
