@@ -1,0 +1,111 @@
+"""Batches of runs: execute the specs a store lacks and collect their records.
+
+:func:`execute` runs them on an flexcosim.runs.executor.Executor, storing each as it ends
+(flexcosim.runs.store), and returns a :class:`Batch` of records by key; an interruption
+(:func:`interruptible`, :class:`Interrupted`, flexcosim.runs.interruption) stops the workers
+and keeps the finished runs stored.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from flexcosim.runs.executor import LocalExecutor, TaskFailure
+from flexcosim.runs.interruption import Interrupted, interruptible  # noqa: F401 (public API)
+from flexcosim.runs.run import RunSpec, execute_run, new_record
+from flexcosim.runs.setup import SetupError
+from flexcosim.runs.store import RunStore, hold_store, release_store
+
+
+@dataclass
+class Batch:
+    """What :func:`execute` did: records by key, and how many ran now or came from the store."""
+
+    records: dict[str, dict[str, Any]]
+    executed: int
+    reused: int
+
+
+def _worker_failure(spec: RunSpec, message: str) -> dict[str, Any]:
+    record = new_record(spec)
+    record.update(failure="worker", message=message)
+    return {"record": record, "signals": {}}
+
+
+def _shared_archive(specs: list[RunSpec]) -> bytes:
+    """The bytes of the one .ssp archive a remote executor ships to its workers."""
+    archives = {s.ssp for s in specs}
+    path = Path(next(iter(archives)))
+    if len(archives) != 1 or path.is_dir() or path.suffix.lower() == ".ssd":
+        raise SetupError("a Dask study ships the system to the workers: give one .ssp archive")
+    return path.read_bytes()
+
+
+def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: int | None = None,
+            progress: Callable[[float], None] | None = None, keep_signals: bool = True,
+            on_record: Callable[[RunSpec, dict[str, Any]], None] | None = None,
+            task: Callable[[RunSpec, bytes | None], dict[str, Any]] | None = None) -> Batch:
+    """Run the specs the store lacks (longest first), storing each as it ends.
+
+    ``executor``: an flexcosim.runs.executor.Executor; by default a local pool of ``workers``
+    processes is started for the missing runs and closed afterwards. ``progress`` is called
+    with the done fraction of the estimated cost; ``on_record`` with each new run's spec and
+    record. ``keep_signals=False`` stores records only. On an interruption (any exception,
+    :class:`Interrupted` included) the executor's workers are stopped at once; every run
+    stored so far stays, and the next call with the same store runs only the rest. ``task``:
+    the function that runs one spec in a worker (default :func:`execute_run`; an importable
+    module-level function returning ``{"record": ..., "signals": ...}``, e.g. a robustness
+    map's).
+    """
+
+    unique: dict[str, RunSpec] = {}
+    for spec in specs:
+        unique.setdefault(spec.key, spec)
+    records = {}
+    missing = []
+    for key, spec in unique.items():
+        stored = store.get(key)
+        if stored is not None:
+            records[key] = stored
+        else:
+            missing.append(spec)
+    reused = len(records)
+    missing.sort(key=lambda s: -s.cost)
+    total = sum(s.cost for s in unique.values()) or 1.0
+    done = sum(unique[k].cost for k in records)
+    if progress is not None:
+        progress(done / total)
+    if missing:
+        lock = hold_store(store.folder)
+        own = executor is None
+        if own:
+            executor = LocalExecutor(min(workers or os.cpu_count() or 1, len(missing)))
+        try:
+            shared = _shared_archive(missing) if executor.ships_shared else None
+            for index, outcome in executor.map(task or execute_run, missing, shared):
+                spec = missing[index]
+                if isinstance(outcome, TaskFailure):
+                    outcome = _worker_failure(spec, outcome.message)
+                record = outcome["record"]
+                record["spec"] = spec.identity()
+                store.save(record, outcome["signals"] if keep_signals else None)
+                records[spec.key] = record
+                done += spec.cost
+                if on_record is not None:
+                    on_record(spec, record)
+                if progress is not None:
+                    progress(done / total)
+        except BaseException:
+            executor.abort()
+            raise
+        finally:
+            release_store(lock)
+            if own:
+                executor.close()
+    return Batch(records, executed=len(missing), reused=reused)
+
+
