@@ -62,7 +62,7 @@ def test_fmu_matches_solve_ivp_under_a_chirp(plant_fmu: Path, chirp_reference: n
     plant = DrivenFmu(plant_fmu)
     theta = np.empty(10_001)
     tip = np.empty(10_001)
-    theta[0] = plant.get("theta")
+    theta[0], tip[0] = plant.get_many(["theta", "tip_deflection"])
     for k in range(10_000):
         t = k * STEP
         plant.set("tau", chirp(t))
