@@ -17,7 +17,7 @@ from pathlib import Path
 import flexlink_dynamics as dyn
 import numpy as np
 import pytest
-from fmu_driver import FMPY_LOGGER_LOSES_PYTHONFMU_MESSAGES, DrivenFmu, run_failing_in_subprocess
+from fmu_driver import DrivenFmu, run_failing_in_subprocess
 from plant_reference import ReferencePlant
 
 STEP = 1e-3
@@ -63,7 +63,7 @@ def test_fmu_matches_solve_ivp_under_a_chirp(plant_fmu: Path, chirp_reference: n
     plant = DrivenFmu(plant_fmu)
     theta = np.empty(10_001)
     tip = np.empty(10_001)
-    theta[0] = plant.get("theta")
+    theta[0], tip[0] = plant.get_many(["theta", "tip_deflection"])
     for k in range(10_000):
         t = k * STEP
         plant.set("tau", chirp(t))
@@ -304,7 +304,6 @@ BAD_PARAMETERS = [
     ("max_internal_step", 0.0, "max_internal_step"),
 ]
 
-@FMPY_LOGGER_LOSES_PYTHONFMU_MESSAGES
 @pytest.mark.parametrize(("name", "value", "allowed"), BAD_PARAMETERS)
 def test_bad_parameter_fails_initialisation_with_a_clear_message(
         plant_fmu: Path, name: str, value: float, allowed: str) -> None:
