@@ -19,6 +19,11 @@ EXTRAPOLATION_HELP = ("order K of the master's input extrapolation: 0 holds the 
                       "of degree K through the last K + 1 (docs/cosimulation.md)")
 
 
+INPUT_DERIVATIVES_HELP = ("pass the time derivatives of the exchanged values to the inputs of "
+                          "FMUs that declare canInterpolateInputs (the native build; FMI 2.0 "
+                          "input derivatives, docs/cosimulation.md#input-derivatives)")
+
+
 class CliError(Exception):
     """An error to report to the user in one line."""
 
@@ -106,6 +111,7 @@ def _cmd_study(args: argparse.Namespace):
 
     config = StudyConfig(ssp=_archive(args), steps=args.steps, algorithms=args.algorithms,
                          extrapolation=args.extrapolation,
+                         input_derivatives=args.input_derivatives,
                          controller_steps=args.controller_steps, stop_time=args.stop_time,
                          reference_step=args.reference_step, transient=args.transient,
                          bound=args.bound, error_grid=args.error_grid,
@@ -392,6 +398,7 @@ def _add_run_parser(sub: argparse._SubParsersAction) -> None:
                           "loop, or auto (compiled when a C compiler is there; the default)")
     run.add_argument("--extrapolation", type=int, default=0, choices=EXTRAPOLATION_ORDERS,
                      metavar="K", help=EXTRAPOLATION_HELP)
+    run.add_argument("--input-derivatives", action="store_true", help=INPUT_DERIVATIVES_HELP)
     run.add_argument("--max-steps", type=float, default=MAX_RUN_STEPS,
                      help=f"refuse runs of more base steps than this (default {MAX_RUN_STEPS:g})")
     run.add_argument("--log", metavar="FILE", help="write the FMUs' log messages to FILE")
@@ -454,6 +461,8 @@ def _add_study_parser(sub: argparse._SubParsersAction) -> None:
     study.add_argument("--extrapolation", type=int, nargs="+", default=[0],
                        choices=EXTRAPOLATION_ORDERS, metavar="K",
                        help=EXTRAPOLATION_HELP + "; several make one more axis of the grid")
+    study.add_argument("--input-derivatives", action="store_true",
+                       help=INPUT_DERIVATIVES_HELP + "; every series and the reference run")
     study.add_argument("--reference-step", type=float,
                        help="step of the Gauss-Seidel reference run (default: smallest H / 10)")
     study.add_argument("--error-grid", type=float, metavar="DT",

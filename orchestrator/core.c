@@ -7,8 +7,22 @@
  * the plan below from the master's wiring and schedule and calls fc_run once per chunk.
  * See docs/cosimulation.md.
  */
+#include <math.h>
 #include <stddef.h>
 #include "fmi2FunctionTypes.h"
+
+/* The master's input extrapolation of one instance (orchestrator/extrapolation.py, the same
+   operations in the same order): the last order + 1 exchanged input vectors, newest first,
+   and the mean over the coming step of the polynomial through them. */
+#define FC_MAX_POINTS 3
+typedef struct {
+    int order;                 /* K = 1 or 2 */
+    int count;                 /* points held, at most order + 1 */
+    double step, stop;         /* the macro step and the run's end */
+    double times[FC_MAX_POINTS];
+    double *values;            /* FC_MAX_POINTS rows of n_inputs: the raw exchanged values */
+    double *scratch;           /* n_inputs: the extrapolated values, set instead of the raw */
+} fc_extrapolator;
 
 typedef struct {
     fmi2Component component;
@@ -23,6 +37,7 @@ typedef struct {
     fmi2Real *output_values;
     long long multiple;
     double time;               /* the end of the instance's last step */
+    fc_extrapolator *extrapolator; /* NULL: the inputs are held as exchanged */
 } fc_instance;
 
 enum { FC_GET = 0, FC_SET = 1, FC_MOVE = 2 };
@@ -70,6 +85,66 @@ typedef struct {
     long long rows;         /* rows written into the row buffer */
 } fc_outcome;
 
+/* mean_weights: the weights of the points' values in the mean over [start, end] of the
+   polynomial through them (two-point Gauss-Legendre, exact to degree 3). */
+static void mean_weights(const double *times, int n, double start, double end, double *weights)
+{
+    double nodes[2], node_weights[2];
+    int n_nodes = 2;
+    if (end <= start) {
+        nodes[0] = start;
+        node_weights[0] = 1.0;
+        n_nodes = 1;
+    } else {
+        double mid = 0.5 * (start + end), half = 0.5 * (end - start);
+        double offset = half / pow(3.0, 0.5);
+        nodes[0] = mid - offset;
+        nodes[1] = mid + offset;
+        node_weights[0] = node_weights[1] = 0.5;
+    }
+    for (int i = 0; i < n; i++) {
+        double total = 0.0;
+        for (int q = 0; q < n_nodes; q++) {
+            double basis = 1.0;
+            for (int j = 0; j < n; j++)
+                if (j != i)
+                    basis *= (nodes[q] - times[j]) / (times[i] - times[j]);
+            total += node_weights[q] * basis;
+        }
+        weights[i] = total;
+    }
+}
+
+/* Extrapolator.record and .extrapolated: keep the raw inputs at the instance's time (a second
+   set at the same point replaces the first), the values to set into x->scratch. */
+static const double *extrapolate(fc_instance *in)
+{
+    fc_extrapolator *x = in->extrapolator;
+    size_t n = in->n_inputs;
+    if (!(x->count && x->times[0] == in->time)) {
+        int keep = x->count < x->order + 1 ? x->count : x->order;
+        for (int p = keep; p > 0; p--) {
+            x->times[p] = x->times[p - 1];
+            for (size_t i = 0; i < n; i++)
+                x->values[(size_t)p * n + i] = x->values[(size_t)(p - 1) * n + i];
+        }
+        x->count = keep + 1;
+    }
+    x->times[0] = in->time;
+    for (size_t i = 0; i < n; i++)
+        x->values[i] = in->input_values[i];
+    double weights[FC_MAX_POINTS];
+    double end = in->time + x->step < x->stop ? in->time + x->step : x->stop;
+    mean_weights(x->times, x->count, in->time, end, weights);
+    for (size_t i = 0; i < n; i++) {
+        double total = 0.0;
+        for (int p = 0; p < x->count; p++)
+            total += weights[p] * x->values[(size_t)p * n + i];
+        x->scratch[i] = total;
+    }
+    return x->scratch;
+}
+
 static int get_real(fc_instance *in, const fmi2ValueReference *refs, size_t n, fmi2Real *values)
 {
     return n ? in->get_real(in->component, refs, n, values) : fmi2OK;
@@ -87,8 +162,9 @@ static int exchange(const fc_plan *plan, const fc_exchange *x, fc_outcome *out)
             if ((status = get_real(in, op->refs, op->n, op->values)) != fmi2OK)
                 out->call = FC_GET_REAL;
         } else if (in->n_inputs) {
+            const double *values = in->extrapolator ? extrapolate(in) : in->input_values;
             if ((status = in->set_real(in->component, in->input_refs, in->n_inputs,
-                                       in->input_values)) != fmi2OK)
+                                       values)) != fmi2OK)
                 out->call = FC_SET_REAL;
         }
         if (status != fmi2OK) {
@@ -138,6 +214,17 @@ static long long pattern_at(const fc_plan *plan, long long k)
         if (k % plan->rate_multiples[i] == 0)
             mask |= 1LL << i;
     return mask;
+}
+
+/* The sizes of the structures core.py mirrors with ctypes, checked when it loads the core. */
+void fc_struct_sizes(size_t *sizes)
+{
+    sizes[0] = sizeof(fc_instance);
+    sizes[1] = sizeof(fc_op);
+    sizes[2] = sizeof(fc_exchange);
+    sizes[3] = sizeof(fc_plan);
+    sizes[4] = sizeof(fc_outcome);
+    sizes[5] = sizeof(fc_extrapolator);
 }
 
 /* Steps k_begin .. k_end - 1; rows (room for k_end - k_begin rows) gets the recorded ones. */

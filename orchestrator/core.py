@@ -23,6 +23,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from orchestrator.exchange import CompiledExchange, Schedule
+from orchestrator.extrapolation import Extrapolator
 from orchestrator.recorder import Recorder
 from orchestrator.slave import CosimError, FmuInstance
 from orchestrator.stepping import LoopState, RunInterruptedError, StopRequest, TimeGrid
@@ -39,13 +40,20 @@ class CoreUnavailableError(RuntimeError):
     """No C compiler, or the core did not compile: the Python loop is the fallback."""
 
 
+class _Extrapolator(ctypes.Structure):
+    _fields_ = [("order", ctypes.c_int), ("count", ctypes.c_int), ("step", ctypes.c_double),
+                ("stop", ctypes.c_double), ("times", ctypes.c_double * 3),
+                ("values", ctypes.c_void_p), ("scratch", ctypes.c_void_p)]
+
+
 class _Instance(ctypes.Structure):
     _fields_ = [("component", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
                 ("get_real", ctypes.c_void_p), ("set_real", ctypes.c_void_p),
                 ("input_refs", ctypes.c_void_p), ("n_inputs", ctypes.c_size_t),
                 ("input_values", ctypes.c_void_p), ("output_refs", ctypes.c_void_p),
                 ("n_outputs", ctypes.c_size_t), ("output_values", ctypes.c_void_p),
-                ("multiple", ctypes.c_longlong), ("time", ctypes.c_double)]
+                ("multiple", ctypes.c_longlong), ("time", ctypes.c_double),
+                ("extrapolator", ctypes.POINTER(_Extrapolator))]
 
 
 class _Op(ctypes.Structure):
@@ -122,7 +130,28 @@ def _library() -> ctypes.PyDLL:
     library.fc_format_csv.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_size_t,
                                       ctypes.c_void_p]
     library.fc_format_csv.restype = ctypes.c_size_t
+    library.fc_struct_sizes.argtypes = [ctypes.c_void_p]
+    library.fc_struct_sizes.restype = None
+    _check_layout(library, target)
     return library
+
+
+#: the structures of core.c and their ctypes mirrors, in the order fc_struct_sizes reports them
+MIRRORED = {"fc_instance": _Instance, "fc_op": _Op, "fc_exchange": _Exchange, "fc_plan": _Plan,
+            "fc_outcome": _Outcome, "fc_extrapolator": _Extrapolator}
+
+
+def _check_layout(library: ctypes.PyDLL, target: Path) -> None:
+    """CoreUnavailableError in one line if a ctypes structure here and its C structure differ
+    in size (an edit of one side without the other)."""
+    sizes = (ctypes.c_size_t * len(MIRRORED))()
+    library.fc_struct_sizes(sizes)
+    wrong = [f"{name} {size} bytes in C, {ctypes.sizeof(mirror)} in core.py"
+             for (name, mirror), size in zip(MIRRORED.items(), sizes)
+             if size != ctypes.sizeof(mirror)]
+    if wrong:
+        raise CoreUnavailableError(f"the compiled core {target.name} does not match "
+                                   f"orchestrator/core.py: {'; '.join(wrong)}")
 
 
 def _build(compiler: str, target: Path) -> None:
@@ -191,17 +220,21 @@ class CompiledLoop:
     """The stepping loop in C for one wiring and schedule (instances already initialised)."""
 
     def __init__(self, instances: list[FmuInstance], multiples: list[int], schedule: Schedule,
-                 plan: Sequence[tuple[object, int, FmuInstance]], sample_every: int) -> None:
+                 plan: Sequence[tuple[object, int, FmuInstance]], sample_every: int,
+                 extrapolators: dict[int, Extrapolator] | None = None) -> None:
         self.library = _library()
+        extrapolators = extrapolators or {}
         self.instances = instances
         self.record_plan = plan
         position = {id(instance): i for i, instance in enumerate(instances)}
+        self._keep: list[object] = []
         self._instances = (_Instance * len(instances))(*[
             _Instance(i.component_address, i.function_address("fmi2DoStep"),
                       i.function_address("fmi2GetReal"), i.function_address("fmi2SetReal"),
                       ctypes.addressof(i.input_refs), i.n_inputs, ctypes.addressof(i.input_values),
                       ctypes.addressof(i.output_refs), i.n_outputs,
-                      ctypes.addressof(i.output_values), m, i.time)
+                      ctypes.addressof(i.output_values), m, i.time,
+                      self._extrapolator(extrapolators.get(id(i))))
             for i, m in zip(instances, multiples)])
         stepping, starts = [], [0]
         for pattern in schedule.due:
@@ -209,7 +242,6 @@ class CompiledLoop:
             starts.append(len(stepping))
         self._stepping = (ctypes.c_int * max(1, len(stepping)))(*stepping)
         self._starts = (ctypes.c_size_t * len(starts))(*starts)
-        self._keep: list[object] = []
         self._after = (_Exchange * len(schedule.after))(
             *[self._exchange(x, position) for x in schedule.after])
         self._final = self._exchange(schedule.final, position)
@@ -223,6 +255,23 @@ class CompiledLoop:
                            self._stepping, self._starts,
                            self._after, ctypes.pointer(self._final), self._columns, len(plan),
                            0.0, 0.0, 0.0, 0, sample_every)
+
+    def _extrapolator(self, python: Extrapolator | None):
+        """The C twin of an instance's Extrapolator (None: held inputs), holding the points
+        the Python one has recorded so far (the initial exchange runs in Python)."""
+        if python is None:
+            return None
+        n = python.instance.n_inputs
+        values = (ctypes.c_double * (3 * max(1, n)))()
+        scratch = (ctypes.c_double * max(1, n))()
+        points = list(reversed(python.history))  # newest first
+        for p, (_, raw) in enumerate(points):
+            values[p * n:(p + 1) * n] = raw
+        times = (ctypes.c_double * 3)(*[t for t, _ in points])
+        twin = _Extrapolator(python.order, len(points), python.step, python.stop, times,
+                             ctypes.addressof(values), ctypes.addressof(scratch))
+        self._keep += [values, scratch, twin]
+        return ctypes.pointer(twin)
 
     def _exchange(self, exchange: CompiledExchange, position: dict[int, int]) -> _Exchange:
         ops = (_Op * max(1, len(exchange.ops)))()

@@ -11,7 +11,7 @@ compiled stepping core (orchestrator.core). The semantics are in docs/cosimulati
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from orchestrator.coupling import AlgebraicLoopError, plan_exchange
 from orchestrator.extrapolation import Extrapolator
@@ -72,7 +72,8 @@ def initialise(instances: list[FmuInstance], transfers: list[list[Transfer]], to
                      f"connected values did not settle in {max_iterations} iterations")
 
 
-#: per instance (by id) its input extrapolator; empty for order 0 (orchestrator.extrapolation)
+#: per instance (by id) what wraps its set call: its input extrapolator (empty for order 0,
+#: orchestrator.extrapolation) or its input derivatives (orchestrator.input_derivatives)
 Extrapolators = dict[int, Extrapolator]
 
 
@@ -238,6 +239,8 @@ class Schedule:
     due: list[list[bool]]              # per pattern: is each instance at a point?
     after: list[CompiledExchange]      # per pattern
     final: CompiledExchange
+    #: per instance (by id) its input extrapolator (the compiled core keeps their twins)
+    extrapolators: dict[int, Extrapolator] = field(default_factory=dict)
 
     def pattern(self, k: int) -> int:
         """The pattern of components at the point ``k`` (an index into ``due``, ``after``)."""
@@ -249,12 +252,15 @@ class Schedule:
 
 
 def schedule(wiring: Wiring, connections: list[Connection], algorithm: str,
-             extrapolation: int = 0, step: float = 0.0, stop: float = 0.0) -> Schedule:
+             extrapolation: int = 0, step: float = 0.0, stop: float = 0.0,
+             input_derivatives: bool = False) -> Schedule:
     """Compile the exchange of every pattern of components at a point, once.
 
     ``extrapolation`` K > 0: every instance with connected inputs gets them extrapolated
     with a polynomial of degree K over the macro ``step`` (orchestrator.extrapolation; one
-    rate only: multi-rate components are refused).
+    rate only: multi-rate components are refused). ``input_derivatives``: the instances that
+    declare canInterpolateInputs get their inputs' derivatives after each set
+    (orchestrator.input_derivatives; one rate only, not with extrapolation).
     """
     multi = [i for i, m in enumerate(wiring.multiples) if m > 1]
     if len(multi) > MAX_MULTI_RATE:
@@ -268,6 +274,14 @@ def schedule(wiring: Wiring, connections: list[Connection], algorithm: str,
                 f"{wiring.multiples}) is not supported: every component must step every macro step")
         extrapolators = {id(i): Extrapolator(i, extrapolation, step, stop)
                          for i in wiring.instances if i.n_inputs}
+    if input_derivatives:
+        if multi or extrapolation:
+            raise SystemDefinitionError(
+                "--input-derivatives needs every component to step every macro step and no "
+                f"--extrapolation (step multiples {wiring.multiples}, extrapolation {extrapolation})")
+        from orchestrator.input_derivatives import input_derivatives as derivative_setters
+
+        extrapolators = derivative_setters(wiring.instances, wiring.transfers)
     rates = [(1 << b, wiring.multiples[i]) for b, i in enumerate(multi)]
     bit_of = {i: 1 << b for b, i in enumerate(multi)}
     patterns = [[i not in bit_of or bool(mask & bit_of[i]) for i in range(len(wiring.multiples))]
@@ -279,4 +293,6 @@ def schedule(wiring: Wiring, connections: list[Connection], algorithm: str,
             compiled[key] = (
                 gauss_seidel_exchange(wiring, connections, pattern, extrapolators)
                 if algorithm == "gauss-seidel" else jacobi_exchange(wiring, pattern, extrapolators))
-    return Schedule(rates, patterns, [compiled[tuple(p)] for p in patterns], compiled[tuple(patterns[-1])])
+    return Schedule(rates, patterns, [compiled[tuple(p)] for p in patterns],
+                    compiled[tuple(patterns[-1])],
+                    {} if input_derivatives else extrapolators)

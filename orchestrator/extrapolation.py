@@ -85,8 +85,13 @@ class Extrapolator:
         """The values to hold across [time, time + step] (newest point first in the fit)."""
         points = list(reversed(self.history))
         weights = mean_weights([t for t, _ in points], time, min(time + self.step, self.stop))
-        n = len(points[0][1])
-        return [sum(w * values[i] for w, (_, values) in zip(weights, points)) for i in range(n)]
+        result = []
+        for i in range(len(points[0][1])):
+            total = 0.0  # left to right, as the compiled core adds (sum() compensates from 3.12)
+            for w, (_, values) in zip(weights, points):
+                total += w * values[i]
+            result.append(total)
+        return result
 
     def wrap(self, set_call: Callable[[], int]) -> Callable[[], int]:
         """The set call with extrapolation around it (status returned as set_call's)."""

@@ -62,6 +62,7 @@ class RunResult:
     interrupted: RunInterruptedError | None = None
     steps: StepLog | None = None  # an adaptive run's attempted macro steps and counts
     extrapolation: int = 0        # order of the input extrapolation (orchestrator.extrapolation)
+    input_derivatives: bool = False  # FMI input derivatives passed (orchestrator.input_derivatives)
     n_rows: int = 0               # rows recorded (in ``data``, or in ``output``)
     output: Path | None = None    # the result file the rows went to, if any
 
@@ -88,7 +89,7 @@ class Master:
                  record: list[str] | None = None, output_interval: float | None = None,
                  init_tolerance: float = 1e-12, max_init_iterations: int = 50,
                  core: str = "auto", adaptive: AdaptiveSettings | None = None,
-                 extrapolation: int = 0) -> None:
+                 extrapolation: int = 0, input_derivatives: bool = False) -> None:
         if algorithm not in ALGORITHMS:
             raise SystemDefinitionError(
                 f"unknown algorithm '{algorithm}': choose {' or '.join(ALGORITHMS)}")
@@ -118,15 +119,14 @@ class Master:
                 f"--extrapolation {self.extrapolation} with multi-rate components "
                 f"({', '.join(f'{n} every {m} steps' for n, m in multi_rate.items())}) is not "
                 "supported yet: extrapolation needs every component to step every macro step")
-        if self.extrapolation and core == "compiled":
-            raise ExtrapolationUnsupportedError(
-                f"--extrapolation {self.extrapolation} is not supported by the compiled stepping "
-                "core yet: use --core python or auto (auto runs extrapolation on the Python loop)")
         if adaptive is not None and self.extrapolation:
             raise ExtrapolationUnsupportedError(
                 f"--extrapolation {self.extrapolation} with --adaptive is not supported yet: "
                 "the adaptive step estimates its error from held inputs")
-        python_loop = adaptive is not None or self.extrapolation
+        self.input_derivatives = bool(input_derivatives)
+        _check_input_derivatives(self.input_derivatives, self.extrapolation, multi_rate, core,
+                                 adaptive is not None)
+        python_loop = adaptive is not None or self.input_derivatives
         self.compiled = _compiled_core("python" if python_loop else core)
         self.adaptive = adaptive
         self.system = system
@@ -188,7 +188,8 @@ class Master:
         try:
             wiring = wire(self.system, cache, self.record_request, instances)
             exchanges = schedule(wiring, self.system.connections, self.algorithm,
-                                 self.extrapolation, grid.step, grid.stop)
+                                 self.extrapolation, grid.step, grid.stop,
+                                 self.input_derivatives)
             plan = wiring.record_plan()
             columns = [f"{c}.{v}" for c, v in wiring.columns]
             recorder = Recorder(columns, writer=None if output is None else
@@ -207,8 +208,8 @@ class Master:
             elif self.compiled:
                 from orchestrator.core import CompiledLoop
 
-                CompiledLoop(wiring.instances, wiring.multiples, exchanges, plan,
-                             sample_every).run(grid, recorder, done, progress, stop)
+                CompiledLoop(wiring.instances, wiring.multiples, exchanges, plan, sample_every,
+                             exchanges.extrapolators).run(grid, recorder, done, progress, stop)
             else:
                 loop.run(grid, observers, done, progress, stop)
             if inspect is not None:
@@ -233,7 +234,8 @@ class Master:
                          interrupted=interrupted, n_rows=recorder.n_rows if recorder else 0,
                          output=output if recorder is not None else None,
                          steps=adaptive_loop.log if adaptive_loop is not None else None,
-                         extrapolation=self.extrapolation)
+                         extrapolation=self.extrapolation,
+                         input_derivatives=self.input_derivatives)
 
     def _initialise(self, wiring: Wiring, grid: TimeGrid) -> None:
         """Instantiate, set the parameters, settle the connected values, leave init mode."""
@@ -246,6 +248,21 @@ class Master:
         initialise(wiring.instances, wiring.transfers, self.init_tolerance, self.max_init_iterations)
         for instance in wiring.instances:
             instance.exit_initialization_mode()
+
+
+def _check_input_derivatives(asked: bool, extrapolation: int, multi_rate: dict[str, int],
+                             core: str, adaptive: bool) -> None:
+    """One line for a set-up that cannot take --input-derivatives (they pass the derivatives
+    at each macro step of a single-rate, fixed-step Python loop; docs/cosimulation.md)."""
+    if not asked:
+        return
+    why = ("--extrapolation (the derivatives replace it: give one of the two)" if extrapolation
+           else "multi-rate components (every component must step every macro step)" if multi_rate
+           else "--adaptive (its error estimates assume held inputs)" if adaptive
+           else "the compiled stepping core (use --core python or auto)" if core == "compiled"
+           else None)
+    if why:
+        raise ExtrapolationUnsupportedError(f"--input-derivatives is not supported with {why}")
 
 
 def _compiled_core(core: str) -> bool:

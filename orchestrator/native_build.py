@@ -60,12 +60,23 @@ CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fPIC", "-shared", "-fvisibil
 CAPABILITIES = {
     "needsExecutionTool": "false",
     "canHandleVariableCommunicationStepSize": "true",
-    "canInterpolateInputs": "false",
     "canBeInstantiatedOnlyOncePerProcess": "false",
     "canGetAndSetFMUstate": "true",
     "canSerializeFMUstate": "true",
     "canNotUseMemoryManagementFunctions": "true",
     "providesDirectionalDerivative": "false",
+}
+
+#: Per model: (canInterpolateInputs, maxOutputDerivativeOrder) of its C code, written into the
+#: modelDescription and into model_config.h (CAN_INTERPOLATE_INPUTS, MAX_OUTPUT_DERIVATIVE_ORDER)
+#: so the glue answers as declared. The plant integrates its torque inputs as polynomials and
+#: knows the derivatives of theta and tau_applied; the controller uses input derivatives in its
+#: continuous reading and knows none of u; the reference has no inputs and knows all of its
+#: outputs' (docs/cosimulation.md#input-derivatives).
+DERIVATIVE_CAPABILITIES = {
+    "FlexibleLinkPlant": (True, 2),
+    "NesoAtsmcController": (True, 0),
+    "ReferenceGenerator": (False, 2),
 }
 
 _TYPES = {"Real": "TYPE_REAL", "Integer": "TYPE_INTEGER", "Boolean": "TYPE_BOOLEAN",
@@ -107,6 +118,9 @@ def native_model_description(xml_text: bytes, model_file: str) -> tuple[bytes, s
         raise BuildError(f"{root.get('modelName')}: modelDescription.xml has no CoSimulation")
     for name, value in CAPABILITIES.items():
         co_simulation.set(name, value)
+    interpolates, output_order = DERIVATIVE_CAPABILITIES[root.get("modelName")]
+    co_simulation.set("canInterpolateInputs", "true" if interpolates else "false")
+    co_simulation.set("maxOutputDerivativeOrder", str(output_order))
     for old in co_simulation.findall("SourceFiles"):
         co_simulation.remove(old)
     source_files = ET.SubElement(co_simulation, "SourceFiles")  # shipped in sources/
@@ -139,11 +153,19 @@ def config_header(xml_text: bytes, guid: str) -> str:
              "   do not edit. */",
              "#ifndef FLEXCOSIM_MODEL_CONFIG_H", "#define FLEXCOSIM_MODEL_CONFIG_H", "",
              f'#define MODEL_IDENTIFIER_STRING "{model}"', f'#define MODEL_GUID "{guid}"',
-             f"#define N_VARIABLES {len(variables)}", "", "enum {"]
+             f"#define N_VARIABLES {len(variables)}",
+             *_derivative_lines(model), "", "enum {"]
     lines += [f"    VR_{v.get('name')} = {v.get('valueReference')}," for v in variables]
     lines += ["};", "", *header_lines(root), *parameter_rules(model), *model_constants(model),
               "#define MODEL_VARIABLE_TABLE \\", _variable_table(model, variables), "", "#endif", ""]
     return "\n".join(lines)
+
+
+def _derivative_lines(model: str) -> list[str]:
+    """The #defines of the model's declared derivative capabilities (DERIVATIVE_CAPABILITIES)."""
+    interpolates, output_order = DERIVATIVE_CAPABILITIES[model]
+    return [f"#define CAN_INTERPOLATE_INPUTS {int(interpolates)}",
+            f"#define MAX_OUTPUT_DERIVATIVE_ORDER {output_order}"]
 
 
 def _variable_table(model: str, variables: list[ET.Element]) -> str:

@@ -208,6 +208,7 @@ def summary(result: RunResult, output: Path) -> str:
              else f"{result.steps_done} of {result.n_steps} steps")
     shortened = ""
     extrapolated = f", extrapolation {result.extrapolation}" if result.extrapolation else ""
+    extrapolated += ", input derivatives" if result.input_derivatives else ""
     if result.last_step and result.steps_done == result.n_steps:
         shortened = f", the last shortened to {result.last_step:.6g} s"
     return (f"{output}: {result.n_rows} rows, {steps} of {result.step_size:g} s{shortened} "
@@ -250,7 +251,8 @@ def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
     try:
         master = Master(system, step_size=args.step, algorithm=args.algorithm,
                         output_interval=args.output_interval, core=args.core, adaptive=adaptive,
-                        extrapolation=args.extrapolation)
+                        extrapolation=args.extrapolation,
+                        input_derivatives=getattr(args, "input_derivatives", False))
     except ExtrapolationUnsupportedError as error:
         raise RunOptionError(str(error)) from None
     except SystemDefinitionError as error:

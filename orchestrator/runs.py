@@ -139,15 +139,18 @@ class RunSpec:
     controller_multiple: int | None = None
     parameters: tuple[tuple[str, ParameterValue], ...] = ()
     extrapolation: int = 0
+    input_derivatives: bool = False
 
     def identity(self) -> dict[str, Any]:
         """The fields that make a run what it is (the key is their hash). Default roles keep
         the identity of runs stored before roles existed (only the controller was named), and
         extrapolation 0 that of runs stored before extrapolation existed."""
         identity = {f.name: getattr(self, f.name) for f in fields(self)
-                    if f.name not in ("ssp", "roles", "extrapolation")}
+                    if f.name not in ("ssp", "roles", "extrapolation", "input_derivatives")}
         if self.extrapolation:
             identity["extrapolation"] = self.extrapolation
+        if self.input_derivatives:
+            identity["input_derivatives"] = True
         identity["controller"] = self.roles.controller
         if (self.roles.plant, self.roles.reference) != (Roles.plant, Roles.reference):
             identity["roles"] = asdict(self.roles)
@@ -325,7 +328,8 @@ def execute_run(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:
                 record["controller_step"] = controller.step_multiple * spec.step
             master = Master(system, step_size=spec.step, algorithm=spec.algorithm,
                             record=_recordable(system, roles.recorded()),
-                            extrapolation=spec.extrapolation)
+                            extrapolation=spec.extrapolation,
+                            input_derivatives=spec.input_derivatives)
             result = master.run(stop_time=spec.stop_time)
         except Exception as error:  # set-up errors: bad parameter, missing FMU, ...
             record["failure"] = "setup"

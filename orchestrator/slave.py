@@ -381,6 +381,16 @@ class FmuInstance:
         """The address of the FMU's FMI function ``name`` (for the compiled stepping core)."""
         return ctypes.cast(self._functions[name], ctypes.c_void_p).value
 
+    def raw_function(self, name: str):
+        """The FMI function ``name`` as a bare ctypes prototype (``_raw``), to be called with
+        ``handle`` first (orchestrator.input_derivatives)."""
+        return self._raw(name)
+
+    @property
+    def handle(self) -> ctypes.c_void_p:
+        """The instance's fmi2Component cell (its value is set at instantiation)."""
+        return self._instance
+
     @property
     def component_address(self) -> int | None:
         """The fmi2Component of the instance (None before instantiation)."""

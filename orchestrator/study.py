@@ -118,6 +118,7 @@ class StudyConfig:
     steps: list[float]
     algorithms: list[str] = field(default_factory=lambda: list(ALGORITHMS))
     extrapolation: list[int] = field(default_factory=lambda: [0])
+    input_derivatives: bool = False
     controller_steps: list[float] | None = None
     controller: str | None = None
     stop_time: float | None = None
@@ -203,7 +204,8 @@ def plan_study(config: StudyConfig) -> StudyPlan:
                    algorithm="gauss-seidel", step=steps[0], stop_time=stop_time,
                    transient=transient, bound=float(config.bound),
                    analysis_dt=float(config.analysis_dt), roles=roles,
-                   parameters=tuple(sorted(parameters.items())))
+                   parameters=tuple(sorted(parameters.items())),
+                   input_derivatives=bool(config.input_derivatives))
     grid: list[tuple[float | None, RunSpec]] = []
     references: dict[float | None, RunSpec] = {}
     groups: list[float | None] = controller_steps if controller_steps is not None else [None]
@@ -526,6 +528,7 @@ def _summary(config: StudyConfig, plan: StudyPlan, grid_step: float, exact: bool
     return {"ssp": str(config.ssp), "steps": sorted({float(h) for h in config.steps}),
             "algorithms": list(config.algorithms),
             "extrapolation": sorted(set(config.extrapolation)),
+            "input_derivatives": bool(config.input_derivatives),
             "controller_steps": (sorted({float(c) for c in config.controller_steps})
                                  if config.controller_steps is not None else None),
             "controller": plan.references[next(iter(plan.references))].roles.controller,

@@ -107,3 +107,44 @@ def test_without_a_compiler_the_python_loop_runs(built: Path, tmp_path: Path) ->
 def test_unknown_core_is_refused(built: Path) -> None:
     with pytest.raises(SystemDefinitionError, match="unknown stepping core 'fortran'"):
         Master(loop(built), core="fortran")
+
+
+@needs_compiler
+def test_the_structures_mirrored_by_ctypes_match_core_c() -> None:
+    """Every ctypes structure has its C structure's size (fc_struct_sizes), and a mirror that
+    differs is refused in one line naming the structure and both sizes."""
+    import ctypes
+
+    library = core._library()
+    core._check_layout(library, Path("core.so"))  # the real mirrors pass
+
+    class Shorter(ctypes.Structure):
+        _fields_ = [("kind", ctypes.c_int)]
+
+    wrong = dict(core.MIRRORED, fc_op=Shorter)
+    original = core.MIRRORED
+    try:
+        core.MIRRORED = wrong
+        with pytest.raises(core.CoreUnavailableError) as refused:
+            core._check_layout(library, Path("core.so"))
+    finally:
+        core.MIRRORED = original
+    message = str(refused.value)
+    assert "\n" not in message
+    assert f"fc_op {ctypes.sizeof(core._Op)} bytes in C, {ctypes.sizeof(Shorter)} in core.py" \
+        in message
+
+
+@needs_compiler
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+@pytest.mark.parametrize("order", [1, 2])
+def test_extrapolation_in_the_compiled_core_equals_the_python_loop(built: Path, algorithm: str,
+                                                                  order: int) -> None:
+    """The compiled core extrapolates as orchestrator/extrapolation.py, bit for bit, up to a
+    shortened last step (stop 0.3005 s at 1 ms: the mean over the half step)."""
+    runs = [Master(loop(built), algorithm=algorithm, core=name, extrapolation=order)
+            .run(stop_time=0.3005) for name in ("python", "compiled")]
+    assert runs[0].ok and runs[1].ok and runs[0].last_step
+    assert runs[0].data.tobytes() == runs[1].data.tobytes()
+    held = Master(loop(built), algorithm=algorithm, core="compiled").run(stop_time=0.3005)
+    assert held.data.tobytes() != runs[1].data.tobytes()

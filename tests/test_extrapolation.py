@@ -74,14 +74,11 @@ def test_extrapolation_raises_the_order_of_a_smooth_coupling(oscillator: Path,
                                                                           algorithm, 0) / 100
 
 
-def test_order_0_is_the_hold_and_the_compiled_core_and_multi_rate_are_refused(
-        oscillator: Path) -> None:
+def test_order_0_is_the_hold_and_multi_rate_is_refused(oscillator: Path) -> None:
     held = Master(load_system(oscillator), step_size=1e-2, algorithm="jacobi", core="python").run()
     zero = Master(load_system(oscillator), step_size=1e-2, algorithm="jacobi",
                   extrapolation=0).run()
     assert np.array_equal(held.data, zero.data)
-    with pytest.raises(ExtrapolationUnsupportedError, match="compiled stepping core"):
-        Master(load_system(oscillator), step_size=1e-2, extrapolation=1, core="compiled")
     system = load_system(oscillator)
     system.components["controller"].step_multiple = 2
     with pytest.raises(ExtrapolationUnsupportedError, match="controller every 2 steps"):
@@ -97,9 +94,9 @@ def test_the_run_command_extrapolates_and_refuses_in_one_line(
                  "--output", str(out)]) == 0
     assert "(gauss-seidel, extrapolation 1)" in capsys.readouterr().out
     assert main(["run", str(oscillator), "--step", "0.01", "--extrapolation", "1",
-                 "--core", "compiled", "--output", str(out)]) == 1
+                 "--input-derivatives", "--output", str(out)]) == 1
     error = capsys.readouterr().err.strip()
-    assert error.count("\n") == 0 and "--extrapolation 1 is not supported by the compiled" in error
+    assert error.count("\n") == 0 and "--input-derivatives is not supported with --extrap" in error
 
 
 def test_a_study_runs_each_extrapolation_order_as_a_series(oscillator: Path) -> None:

@@ -397,9 +397,26 @@ static void continuous_rates(Controller *m, int n, const double *x, double y, do
         d[3] = fabs(t.u) >= m->pid_u_limit && t.term1 * t.u < 0.0 ? 0.0 : t.term1;
 }
 
-/* RK4 on observer and law together in ceil(h / max_substep) equal substeps, inputs held */
-static void advance_continuous(Controller *m, double h, double y, double r, double dr, double ddr,
-                               double tau_measured) {
+/* The inputs y, r, dr, ddr, tau_applied at s seconds into the step: held, or their Taylor
+   polynomials when the host set input derivatives (input_at). */
+typedef struct {
+    double y, r, dr, ddr, tau_measured;
+} Inputs;
+
+static Inputs inputs_at(const Values *v, double s) {
+    Inputs in = {input_at(v, VR_y, s), input_at(v, VR_r, s), input_at(v, VR_dr, s),
+                 input_at(v, VR_ddr, s), input_at(v, VR_tau_applied, s)};
+    return in;
+}
+
+static void rates_at(Controller *m, int n, const double *x, const Values *v, double s, double *d) {
+    Inputs in = inputs_at(v, s);
+    continuous_rates(m, n, x, in.y, in.r, in.dr, in.ddr, in.tau_measured, d);
+}
+
+/* RK4 on observer and law together in ceil(h / max_substep) equal substeps, the inputs held
+   (or, with input derivatives, their polynomials at each stage's time) */
+static void advance_continuous(Controller *m, double h, const Values *v) {
     Observer *o = &m->observer;
     int n = m->law == 5 ? 4 : 3;
     double quotient = ceil(h / o->max_substep - 1e-9);
@@ -407,13 +424,14 @@ static void advance_continuous(Controller *m, double h, double y, double r, doub
     double hs = h / (double)n_sub, half = 0.5 * hs, sixth = hs / 6.0;
     double x[4] = {o->x1, o->x2, o->x3, m->pid_int}, s[4], a[4], b[4], c[4], d[4];
     for (long k = 0; k < n_sub; k++) {
-        continuous_rates(m, n, x, y, r, dr, ddr, tau_measured, a);
+        double tk = (double)k * hs;
+        rates_at(m, n, x, v, tk, a);
         for (int i = 0; i < n; i++) s[i] = x[i] + half * a[i];
-        continuous_rates(m, n, s, y, r, dr, ddr, tau_measured, b);
+        rates_at(m, n, s, v, tk + half, b);
         for (int i = 0; i < n; i++) s[i] = x[i] + half * b[i];
-        continuous_rates(m, n, s, y, r, dr, ddr, tau_measured, c);
+        rates_at(m, n, s, v, tk + half, c);
         for (int i = 0; i < n; i++) s[i] = x[i] + hs * c[i];
-        continuous_rates(m, n, s, y, r, dr, ddr, tau_measured, d);
+        rates_at(m, n, s, v, tk + hs, d);
         for (int i = 0; i < n; i++) x[i] = x[i] + sixth * (a[i] + 2.0 * (b[i] + c[i]) + d[i]);
     }
     o->x1 = x[0];
@@ -710,12 +728,24 @@ int model_advance(const Values *v, void *state, double time, double step, Messag
     m->last_valid = 0; /* the state changes below */
     m->shortfall = 0.0;
     if (m->continuous) {
-        advance_continuous(m, step, y, r, dr, ddr, io[VR_tau_applied]);
+        advance_continuous(m, step, v);
         return 0;
     }
     LAW_ADVANCE[m->law - 1](m, step, &t);
     observer_advance(&m->observer, step, y, t.u);
     return 0;
+}
+
+/* No output derivative is known (MAX_OUTPUT_DERIVATIVE_ORDER 0: the glue never asks). */
+int model_output_derivative(const Values *v, void *state, int vr, int order, double *value,
+                            Message *error) {
+    (void)v;
+    (void)state;
+    (void)vr;
+    (void)order;
+    (void)value;
+    message_append(error, "the controller knows no output derivative");
+    return -1;
 }
 
 void model_state_restored(void *state) { ((Controller *)state)->last_valid = 0; }

@@ -596,8 +596,11 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         if (status != fmi2OK)
             return status;
     }
-    for (size_t i = 0; i < nvr; i++)
+    for (size_t i = 0; i < nvr; i++) {
         inst->saved.values.real[vr[i]] = value[i];
+        for (int k = 0; k < MAX_INPUT_DERIVATIVE_ORDER; k++) /* a new value: its derivatives go */
+            inst->saved.values.input_derivative[k][vr[i]] = 0.0;
+    }
     inst->saved.outputs_stale = 1;
     return fmi2OK;
 }
@@ -637,6 +640,18 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* ---- FMI functions: the step ------------------------------------------------------------ */
 
+/* After a step of h with input derivatives: each input takes its polynomial's value at the
+   step's end and its first derivative the polynomial's slope there, so that the outputs at the
+   new point (tau_applied) and a following step without a new set continue the same curve. */
+static void advance_inputs(Values *v, double h) {
+    for (int vr = 0; vr < N_VARIABLES; vr++) {
+        if (VARIABLES[vr].causality != CAUSALITY_INPUT || VARIABLES[vr].type != TYPE_REAL)
+            continue;
+        v->real[vr] = input_at(v, vr, h);
+        v->input_derivative[0][vr] += h * v->input_derivative[1][vr];
+    }
+}
+
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     LIVE_INSTANCE(inst, c, "fmi2DoStep");
@@ -674,6 +689,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         return fail(inst, inst->failure.text);
     }
     v->time = t + h;
+    if (v->input_derivatives_set) /* the inputs move on along their polynomials */
+        advance_inputs(v, h);
     inst->saved.outputs_stale = 1;
     return fmi2OK;
 }
@@ -683,24 +700,69 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
     return fail(inst, "fmi2CancelStep: doStep never returns fmi2Pending");
 }
 
+/* Input derivatives (docs/cosimulation.md#input-derivatives): the n-th time derivative of a
+   continuous Real input at the communication point, used by the next doStep (the model
+   integrates the input as its Taylor polynomial across the step, and the input ends the step
+   at the polynomial's value); setting an input's value clears that input's derivatives. All
+   or nothing, as the setters. */
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[]) {
     LIVE_INSTANCE(inst, c, "fmi2SetRealInputDerivatives");
-    (void)vr;
-    (void)nvr;
-    (void)order;
-    (void)value;
-    return fail(inst, "fmi2SetRealInputDerivatives: canInterpolateInputs is false");
+    char text[32];
+    Values *v = &inst->saved.values;
+    if (!CAN_INTERPOLATE_INPUTS)
+        return fail(inst, "fmi2SetRealInputDerivatives: canInterpolateInputs is false");
+    if (inst->phase != PHASE_INITIALIZATION && inst->phase != PHASE_STEP)
+        return fail(inst, "fmi2SetRealInputDerivatives called outside initialisation and steps");
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= N_VARIABLES || VARIABLES[vr[i]].type != TYPE_REAL
+            || VARIABLES[vr[i]].causality != CAUSALITY_INPUT)
+            return failf(inst, "fmi2SetRealInputDerivatives: valueReference=%u is not a Real input",
+                         (unsigned)vr[i]);
+        if (order[i] < 1 || order[i] > MAX_INPUT_DERIVATIVE_ORDER)
+            return failf(inst, "fmi2SetRealInputDerivatives: order %d of %s: allowed 1 to %d",
+                         (int)order[i], VARIABLES[vr[i]].name, MAX_INPUT_DERIVATIVE_ORDER);
+        if (value[i] - value[i] != 0.0)
+            return failf(inst, "fmi2SetRealInputDerivatives: derivative %d of %s = %s is not finite",
+                         (int)order[i], VARIABLES[vr[i]].name, python_repr(value[i], text));
+    }
+    for (size_t i = 0; i < nvr; i++) {
+        v->input_derivative[order[i] - 1][vr[i]] = value[i];
+        v->input_derivatives_set = 1;
+    }
+    return fmi2OK;
 }
 
+/* The derivatives of outputs the model knows (model_output_derivative), at the current point. */
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[]) {
     LIVE_INSTANCE(inst, c, "fmi2GetRealOutputDerivatives");
-    (void)vr;
-    (void)nvr;
-    (void)order;
-    (void)value;
-    return fail(inst, "fmi2GetRealOutputDerivatives: maxOutputDerivativeOrder is 0");
+    if (MAX_OUTPUT_DERIVATIVE_ORDER < 1)
+        return fail(inst, "fmi2GetRealOutputDerivatives: maxOutputDerivativeOrder is 0");
+    if (inst->phase != PHASE_INITIALIZATION && inst->phase != PHASE_STEP)
+        return fail(inst, "fmi2GetRealOutputDerivatives called outside initialisation and steps");
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= N_VARIABLES || VARIABLES[vr[i]].type != TYPE_REAL
+            || VARIABLES[vr[i]].causality != CAUSALITY_OUTPUT)
+            return failf(inst, "fmi2GetRealOutputDerivatives: valueReference=%u is not a Real output",
+                         (unsigned)vr[i]);
+        if (order[i] < 1 || order[i] > MAX_OUTPUT_DERIVATIVE_ORDER)
+            return failf(inst, "fmi2GetRealOutputDerivatives: order %d of %s: allowed 1 to %d",
+                         (int)order[i], VARIABLES[vr[i]].name, MAX_OUTPUT_DERIVATIVE_ORDER);
+    }
+    if (inst->saved.outputs_stale) {
+        fmi2Status status = refresh_outputs(inst);
+        if (status != fmi2OK)
+            return status;
+    }
+    for (size_t i = 0; i < nvr; i++) {
+        Message error = {{0}, 0};
+        if (model_output_derivative(&inst->saved.values, inst->model, (int)vr[i], (int)order[i],
+                                    &value[i], &error) != 0)
+            return failf(inst, "fmi2GetRealOutputDerivatives: derivative %d of %s is not known (%s)",
+                         (int)order[i], VARIABLES[vr[i]].name, error.text);
+    }
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],

@@ -15,11 +15,28 @@
 
 #include "model_config.h"
 
+/* The highest order of input derivative fmi2SetRealInputDerivatives takes (docs/cosimulation.md). */
+#define MAX_INPUT_DERIVATIVE_ORDER 2
+
 typedef struct {
     double real[N_VARIABLES];
     int integer[N_VARIABLES];
     double time; /* the instance's time: setupExperiment's start, then t + h after each step */
+    /* The inputs' time derivatives of order 1 and 2 at the communication point, for the next
+       step (fmi2SetRealInputDerivatives; only if CAN_INTERPOLATE_INPUTS). A doStep moves the
+       inputs along them; setting an input's value clears its own. input_derivatives_set is 0
+       until a host sets one, so a model keeps its held-input operations (bit for bit). */
+    double input_derivative[MAX_INPUT_DERIVATIVE_ORDER][N_VARIABLES];
+    int input_derivatives_set;
 } Values;
+
+/* The input vr at time + s within a step: its value plus the Taylor polynomial of the
+   derivatives the host set (the value itself when none are set). */
+static inline double input_at(const Values *v, int vr, double s) {
+    if (!v->input_derivatives_set)
+        return v->real[vr];
+    return v->real[vr] + s * (v->input_derivative[0][vr] + 0.5 * s * v->input_derivative[1][vr]);
+}
 
 /* A "; "-joined line of problems, or the message of a failed step. */
 typedef struct {
@@ -43,6 +60,12 @@ void model_compute_outputs(Values *v, void *state);
 
 /* Advance the state from time to time + step; 0 on success, else the reason in *error. */
 int model_advance(const Values *v, void *state, double time, double step, Message *error);
+
+/* The order-th time derivative (1 or 2) of output vr at the current communication point, after
+   model_compute_outputs; 0 on success, else -1 with what is known in *error (the glue answers
+   fmi2GetRealOutputDerivatives with it; only called if MAX_OUTPUT_DERIVATIVE_ORDER > 0). */
+int model_output_derivative(const Values *v, void *state, int vr, int order, double *value,
+                            Message *error);
 
 /* Called after the glue restored a saved state (drops what depends on object identity). */
 void model_state_restored(void *state);

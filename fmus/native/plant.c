@@ -238,28 +238,40 @@ void model_compute_outputs(Values *v, void *state) {
 
 /* ---- integration across one communication step ---- */
 
-static void rk4_advance(const Plant *m, double t, double *x, double step, double tau,
-                        double tau_ext, double max_internal_step, const double *first_stage) {
+/* The saturated torque and tau_ext at time t of the step that starts at t0: the held inputs,
+   or their polynomials in time when the host set input derivatives (input_at). */
+static void torques_at(const Plant *m, const Values *v, double t0, double t, double *tau_applied,
+                       double *tau_ext) {
+    double s = t - t0;
+    *tau_applied = saturate(m, input_at(v, VR_tau, s));
+    *tau_ext = input_at(v, VR_tau_ext, s);
+}
+
+static void rk4_advance(const Plant *m, const Values *v, double t, double *x, double step,
+                        double max_internal_step, const double *first_stage) {
     int dim = 2 + 2 * m->n;
-    double tau_applied = saturate(m, tau);
+    double tau_applied, tau_ext;
     double quotient = ceil(step / max_internal_step - 1e-12);
     long n_sub = quotient < 1.0 ? 1 : (long)quotient;
     double hs = step / (double)n_sub, half = 0.5 * hs, h6 = hs / 6.0;
     double k1[MAX_DIM], k2[MAX_DIM], k3[MAX_DIM], k4[MAX_DIM], y[MAX_DIM];
     for (long k = 0; k < n_sub; k++) {
         double tk = t + (double)k * hs;
+        torques_at(m, v, t, tk, &tau_applied, &tau_ext);
         if (first_stage && k == 0)
             memcpy(k1, first_stage, sizeof k1);
         else
             derivatives(m, tk, x, tau_applied, tau_ext, k1);
         for (int i = 0; i < dim; i++)
             y[i] = x[i] + half * k1[i];
+        torques_at(m, v, t, tk + half, &tau_applied, &tau_ext);
         derivatives(m, tk + half, y, tau_applied, tau_ext, k2);
         for (int i = 0; i < dim; i++)
             y[i] = x[i] + half * k2[i];
         derivatives(m, tk + half, y, tau_applied, tau_ext, k3);
         for (int i = 0; i < dim; i++)
             y[i] = x[i] + hs * k3[i];
+        torques_at(m, v, t, tk + hs, &tau_applied, &tau_ext);
         derivatives(m, tk + hs, y, tau_applied, tau_ext, k4);
         for (int i = 0; i < dim; i++)
             x[i] = x[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
@@ -296,32 +308,40 @@ static void rk4_advance(const Plant *m, double t, double *x, double step, double
 
 static double py_min(double a, double b) { return b < a ? b : a; }
 
+/* dx/dt at time t of the step from t0, with the torques at t (torques_at). */
+static void stage(const Plant *m, const Values *v, double t0, double t, const double *x,
+                  double *out) {
+    double tau_applied, tau_ext;
+    torques_at(m, v, t0, t, &tau_applied, &tau_ext);
+    derivatives(m, t, x, tau_applied, tau_ext, out);
+}
+
 /* One Dormand-Prince trial step of length hh from (tc, x): xn and the error ratio. */
-static double dopri5_trial(const Plant *m, double tc, const double *x, double hh, double tau_applied,
-                           double tau_ext, double rtol, double atol, double k[7][MAX_DIM],
+static double dopri5_trial(const Plant *m, const Values *v, double t0, double tc, const double *x,
+                           double hh, double rtol, double atol, double k[7][MAX_DIM],
                            double *xn) {
     int dim = 2 + 2 * m->n;
     double y[MAX_DIM];
     for (int i = 0; i < dim; i++)
         y[i] = x[i] + hh * A21 * k[0][i];
-    derivatives(m, tc + hh / 5.0, y, tau_applied, tau_ext, k[1]);
+    stage(m, v, t0, tc + hh / 5.0, y, k[1]);
     for (int i = 0; i < dim; i++)
         y[i] = x[i] + hh * (A31 * k[0][i] + A32 * k[1][i]);
-    derivatives(m, tc + 3.0 * hh / 10.0, y, tau_applied, tau_ext, k[2]);
+    stage(m, v, t0, tc + 3.0 * hh / 10.0, y, k[2]);
     for (int i = 0; i < dim; i++)
         y[i] = x[i] + hh * (A41 * k[0][i] + A42 * k[1][i] + A43 * k[2][i]);
-    derivatives(m, tc + 4.0 * hh / 5.0, y, tau_applied, tau_ext, k[3]);
+    stage(m, v, t0, tc + 4.0 * hh / 5.0, y, k[3]);
     for (int i = 0; i < dim; i++)
         y[i] = x[i] + hh * (A51 * k[0][i] + A52 * k[1][i] + A53 * k[2][i] + A54 * k[3][i]);
-    derivatives(m, tc + 8.0 * hh / 9.0, y, tau_applied, tau_ext, k[4]);
+    stage(m, v, t0, tc + 8.0 * hh / 9.0, y, k[4]);
     for (int i = 0; i < dim; i++)
         y[i] = x[i] + hh * (A61 * k[0][i] + A62 * k[1][i] + A63 * k[2][i] + A64 * k[3][i]
                             + A65 * k[4][i]);
-    derivatives(m, tc + hh, y, tau_applied, tau_ext, k[5]);
+    stage(m, v, t0, tc + hh, y, k[5]);
     for (int i = 0; i < dim; i++)
         xn[i] = x[i] + hh * (B1 * k[0][i] + B3 * k[2][i] + B4 * k[3][i] + B5 * k[4][i]
                              + B6 * k[5][i]);
-    derivatives(m, tc + hh, xn, tau_applied, tau_ext, k[6]);
+    stage(m, v, t0, tc + hh, xn, k[6]);
     double err = 0.0;
     for (int i = 0; i < dim; i++) {
         double ei = hh * (E1 * k[0][i] + E3 * k[2][i] + E4 * k[3][i] + E5 * k[4][i]
@@ -335,16 +355,15 @@ static double dopri5_trial(const Plant *m, double tc, const double *x, double hh
 }
 
 /* Adaptive Dormand-Prince 5(4) from t to t + step (dopri5_advance); 0 or -1 with *error. */
-static int dopri5_advance(const Plant *m, double t, double *x, double step, double tau,
-                          double tau_ext, double rtol, double atol, double h_try,
+static int dopri5_advance(const Plant *m, const Values *v, double t, double *x, double step,
+                          double rtol, double atol, double h_try,
                           double max_internal_step, double *h_next_out, Message *error) {
     int dim = 2 + 2 * m->n;
     char text[32];
-    double tau_applied = saturate(m, tau);
-    double t_end = t + step;
+    double t0 = t, t_end = t + step;
     double h = py_min(py_min(h_try > 0.0 ? h_try : step, max_internal_step), step);
     double tc = t, k[7][MAX_DIM], xn[MAX_DIM];
-    derivatives(m, tc, x, tau_applied, tau_ext, k[0]);
+    stage(m, v, t0, tc, x, k[0]);
     double h_next = h;
     for (long iteration = 0; iteration < 1000000; iteration++) {
         double remaining = t_end - tc;
@@ -352,7 +371,7 @@ static int dopri5_advance(const Plant *m, double t, double *x, double step, doub
             break;
         int last = h >= remaining;
         double hh = last ? remaining : h;
-        double err = dopri5_trial(m, tc, x, hh, tau_applied, tau_ext, rtol, atol, k, xn);
+        double err = dopri5_trial(m, v, t0, tc, x, hh, rtol, atol, k, xn);
         if (err != err) {
             message_append(error, "non-finite state in the adaptive integrator at t = %s",
                            python_repr(tc, text));
@@ -409,18 +428,37 @@ int model_advance(const Values *v, void *state, double time, double step, Messag
         if (reuse)
             memcpy(first_stage, m->stage_derivative, sizeof first_stage);
         m->stage_valid = 0;
-        rk4_advance(m, time, m->x, step, tau, tau_ext, m->max_internal_step,
-                    reuse ? first_stage : NULL);
+        rk4_advance(m, v, time, m->x, step, m->max_internal_step, reuse ? first_stage : NULL);
     } else {
         double x[MAX_DIM]; /* the state changes only if the whole step succeeds */
         memcpy(x, m->x, sizeof x);
         m->stage_valid = 0;
-        if (dopri5_advance(m, time, x, step, tau, tau_ext, m->rtol, m->atol, m->h_adaptive,
+        if (dopri5_advance(m, v, time, x, step, m->rtol, m->atol, m->h_adaptive,
                            m->max_internal_step, &m->h_adaptive, error) != 0)
             return -1;
         memcpy(m->x, x, sizeof x);
     }
     return state_is_finite(m, error) ? 0 : -1;
+}
+
+/* theta' = dtheta, theta'' = ddtheta, dtheta' = ddtheta (the state equation at the point);
+   tau_applied follows tau's derivatives inside the torque limits and is flat at a limit. */
+int model_output_derivative(const Values *v, void *state, int vr, int order, double *value,
+                            Message *error) {
+    const Plant *m = state;
+    double tau = v->real[VR_tau];
+    if (vr == VR_theta) {
+        *value = order == 1 ? v->real[VR_dtheta] : v->real[VR_ddtheta];
+    } else if (vr == VR_dtheta && order == 1) {
+        *value = v->real[VR_ddtheta];
+    } else if (vr == VR_tau_applied) {
+        int inside = m->tau_min < tau && tau < m->tau_max;
+        *value = inside ? v->input_derivative[order - 1][VR_tau] : 0.0;
+    } else {
+        message_append(error, "known: theta to order 2, dtheta to order 1, tau_applied to order 2");
+        return -1;
+    }
+    return 0;
 }
 
 void model_state_restored(void *state) { ((Plant *)state)->stage_valid = 0; }

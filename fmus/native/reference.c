@@ -59,6 +59,40 @@ void model_compute_outputs(Values *v, void *state) {
     x[VR_ddr] = ddr;
 }
 
+/* The k-th derivative of r (k = 3, 4) at the instance's time, as model_compute_outputs
+   differentiates the shape once more (the sine's and the quintic smoothstep's closed forms). */
+static double higher_derivative(const Values *v, int k) {
+    const double *x = v->real;
+    double amplitude = x[VR_amplitude];
+    if (v->integer[VR_shape] == 1) {
+        double omega = x[VR_omega], angle = omega * v->time + x[VR_phase];
+        double power = pow(omega, (double)k);
+        return k == 3 ? -amplitude * power * cos(angle) : amplitude * power * sin(angle);
+    }
+    if (v->integer[VR_shape] == 2) {
+        double duration = x[VR_duration], tau = (v->time - x[VR_t_start]) / duration;
+        if (tau <= 0.0 || tau >= 1.0)
+            return 0.0;
+        double ds = k == 3 ? 60.0 - 360.0 * tau + 360.0 * tau * tau : -360.0 + 720.0 * tau;
+        return amplitude * ds / pow(duration, (double)k);
+    }
+    return 0.0;
+}
+
+/* r, dr and ddr are the 0th, 1st and 2nd derivatives of r: order n of each is known. */
+int model_output_derivative(const Values *v, void *state, int vr, int order, double *value,
+                            Message *error) {
+    (void)state;
+    int base = vr == VR_r ? 0 : vr == VR_dr ? 1 : vr == VR_ddr ? 2 : -1;
+    if (base < 0) {
+        message_append(error, "known: r, dr and ddr");
+        return -1;
+    }
+    int k = base + order;
+    *value = k == 1 ? v->real[VR_dr] : k == 2 ? v->real[VR_ddr] : higher_derivative(v, k);
+    return 0;
+}
+
 int model_advance(const Values *v, void *state, double time, double step, Message *error) {
     (void)v;
     (void)state;
