@@ -8,7 +8,10 @@ FMU's state taken at t (fmi2SetFMUstate, with the master's own value arrays) and
 shorter step. Without canGetAndSetFMUstate in every FMU there is no rollback: the step is
 accepted and the next one shrinks. A component with a step multiple m > 1 keeps the fixed
 period m * base step (a digital controller's sampling) and steps only on its instants.
-Every attempt is logged (``StepLog``). docs/cosimulation.md#adaptive-macro-step.
+With input extrapolation (orchestrator.extrapolation, Lagrange polynomials through the past
+communication points, which are unequal here) the inputs are set again at the start of every
+attempt over its own length. Every attempt is logged (``StepLog``).
+docs/cosimulation.md#adaptive-macro-step.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from orchestrator.exchange import CompiledExchange, gauss_seidel_exchange, jacobi_exchange
+from orchestrator.extrapolation import Extrapolator
 from orchestrator.slave import CosimError, FmuInstance
 from orchestrator.step_control import (
     ESTIMATES,
@@ -123,12 +127,15 @@ class _Snapshot:
     """The state of the whole system at a communication point: every FMU's state and the
     master's own values (inputs, outputs, times, the fixed-period counters)."""
 
-    def __init__(self, instances: list[FmuInstance]) -> None:
+    def __init__(self, instances: list[FmuInstance],
+                 extrapolators: list[Extrapolator] | None = None) -> None:
         self.instances = instances
+        self.extrapolators = extrapolators or []
         self.states = [ctypes.c_void_p() for _ in instances]
         self.values: list[tuple[bytes, bytes]] = []
         self.times: list[float] = []
         self.next_instant: list[int] = []
+        self.histories: list[list] = []
 
     def take(self, next_instant: list[int]) -> None:
         for instance, state in zip(self.instances, self.states):
@@ -136,6 +143,7 @@ class _Snapshot:
         self.values = [(bytes(i.input_values), bytes(i.output_values)) for i in self.instances]
         self.times = [i.time for i in self.instances]
         self.next_instant = list(next_instant)
+        self.histories = [list(e.history) for e in self.extrapolators]
 
     def restore(self, next_instant: list[int]) -> None:
         for instance, state, (inputs, outputs), time in zip(self.instances, self.states,
@@ -145,6 +153,9 @@ class _Snapshot:
             ctypes.memmove(instance.output_values, outputs, len(outputs))
             instance.time = time
         next_instant[:] = self.next_instant
+        for extrapolator, history in zip(self.extrapolators, self.histories):
+            extrapolator.history.clear()
+            extrapolator.history.extend(history)
 
     def free(self) -> None:
         for instance, state in zip(self.instances, self.states):
@@ -155,8 +166,15 @@ class AdaptiveLoop:
     """Steps a wired, initialised system from t0 to t_stop with adaptive macro steps."""
 
     def __init__(self, wiring: Wiring, connections, algorithm: str, base_step: float,
-                 settings: AdaptiveSettings, plan) -> None:
+                 settings: AdaptiveSettings, plan,
+                 extrapolators: dict[int, Extrapolator] | None = None) -> None:
         self.wiring = wiring
+        self.extrapolators = extrapolators or {}
+        if self.extrapolators and any(m > 1 for m in wiring.multiples):
+            raise SystemDefinitionError("--extrapolation with --adaptive needs every component to "
+                                        f"step every macro step (step multiples {wiring.multiples})")
+        self.resets = [(e.wrap(e.instance.set_inputs_call), e)
+                       for e in self.extrapolators.values()]
         self.instances = wiring.instances
         self.connections = connections
         self.algorithm = algorithm
@@ -195,8 +213,9 @@ class AdaptiveLoop:
     def _exchange(self, due: tuple[bool, ...]) -> CompiledExchange:
         if due not in self.exchanges:
             self.exchanges[due] = (
-                gauss_seidel_exchange(self.wiring, self.connections, list(due))
-                if self.algorithm == "gauss-seidel" else jacobi_exchange(self.wiring, list(due)))
+                gauss_seidel_exchange(self.wiring, self.connections, list(due), self.extrapolators)
+                if self.algorithm == "gauss-seidel"
+                else jacobi_exchange(self.wiring, list(due), self.extrapolators))
         return self.exchanges[due]
 
     def _instant(self, i: int, j: int) -> float:
@@ -211,8 +230,19 @@ class AdaptiveLoop:
                 limit = min(limit, self._instant(i, next_instant[i]))
         return limit
 
+    def _extrapolate_over(self, t: float, t_end: float) -> None:
+        """Set the extrapolated inputs again over [t, t_end], the attempt's own length (the
+        exchange at t set them over the step that ended there, the only length it knew)."""
+        for call, extrapolator in self.resets:
+            extrapolator.step, extrapolator.stop = t_end - t, t_end
+            status = call()
+            if status:
+                extrapolator.instance.check("fmi2SetReal", status, t)
+            extrapolator.stop = self.t_stop  # the exchange at t_end: over the same length
+
     def advance(self, t: float, t_end: float, next_instant: list[int]) -> None:
         """One macro step from t to t_end: step the due components, exchange at t_end."""
+        self._extrapolate_over(t, t_end)
         for i, (instance, period) in enumerate(zip(self.instances, self.periods)):
             if period == 0.0:
                 own_end = t_end
@@ -252,7 +282,8 @@ class AdaptiveLoop:
         self.t0, self.t_stop = t0, t_stop
         stop = stop or StopRequest()
         next_instant = [1] * len(self.instances)
-        snapshot = _Snapshot(self.instances) if self.rollback else None
+        snapshot = (_Snapshot(self.instances, list(self.extrapolators.values()))
+                    if self.rollback else None)
         points = iter(self.settings.replay) if self.settings.replay is not None else None
         t, h, err_prev, grow = t0, self.settings.initial_step, None, True
         next_report = 0.01

@@ -80,8 +80,8 @@ class Master:
     ``adaptive``: adaptive macro steps (orchestrator.adaptive; the Python loop, the step
     size is then the base step that fixed-period components and the defaults derive from);
     ``extrapolation``: the order K of the input extrapolation (orchestrator.extrapolation;
-    0 = hold the exchanged values; K > 0 runs on the Python loop, the compiled core does not
-    extrapolate).
+    0 = hold the exchanged values; both loops extrapolate, and so do adaptive steps);
+    ``input_derivatives``: FMI input derivatives (orchestrator.input_derivatives; Python loop).
     """
 
     def __init__(self, system: System, step_size: float | None = None,
@@ -119,10 +119,6 @@ class Master:
                 f"--extrapolation {self.extrapolation} with multi-rate components "
                 f"({', '.join(f'{n} every {m} steps' for n, m in multi_rate.items())}) is not "
                 "supported yet: extrapolation needs every component to step every macro step")
-        if adaptive is not None and self.extrapolation:
-            raise ExtrapolationUnsupportedError(
-                f"--extrapolation {self.extrapolation} with --adaptive is not supported yet: "
-                "the adaptive step estimates its error from held inputs")
         self.input_derivatives = bool(input_derivatives)
         _check_input_derivatives(self.input_derivatives, self.extrapolation, multi_rate, core,
                                  adaptive is not None)
@@ -203,7 +199,8 @@ class Master:
                 observe(grid.start, row)
             if settings is not None:
                 adaptive_loop = AdaptiveLoop(wiring, self.system.connections, self.algorithm,
-                                             self.step_size, settings, plan)
+                                             self.step_size, settings, plan,
+                                             exchanges.extrapolators)
                 adaptive_loop.run(grid.start, grid.stop, observers, done, progress, stop)
             elif self.compiled:
                 from orchestrator.core import CompiledLoop

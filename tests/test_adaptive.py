@@ -41,35 +41,40 @@ def archive(built: Path) -> Path:
 
 
 def _run(archive: Path, settings: AdaptiveSettings, stop: float, algorithm: str = "gauss-seidel",
-         multiples: dict[str, int] | None = None):
+         multiples: dict[str, int] | None = None, extrapolation: int = 0):
     """(result, the serialised states of every FMU after the last step)."""
     system = read_system(archive)
     for name, multiple in (multiples or {}).items():
         system.components[name].step_multiple = multiple
     states: list[bytes] = []
-    master = Master(system, algorithm=algorithm, adaptive=settings)
+    master = Master(system, algorithm=algorithm, adaptive=settings, extrapolation=extrapolation)
     result = master.run(stop_time=stop, inspect=lambda wiring: states.extend(
         i.serialized_state() for i in wiring.instances))
     assert result.ok, result.error
     return result, states
 
 
-@pytest.mark.parametrize("algorithm, estimate, multiples, tolerance", [
-    ("gauss-seidel", "doubling", None, 1e-4),
-    ("jacobi", "extrapolation", None, 1e-2),
-    ("gauss-seidel", "doubling", {"controller": 5}, 1e-4),
+@pytest.mark.parametrize("algorithm, estimate, multiples, tolerance, extrapolation", [
+    ("gauss-seidel", "doubling", None, 1e-4, 0),
+    ("jacobi", "extrapolation", None, 1e-2, 0),
+    ("gauss-seidel", "doubling", {"controller": 5}, 1e-4, 0),
+    ("gauss-seidel", "doubling", None, 1e-2, 1),
+    ("jacobi", "extrapolation", None, 1e-2, 2),
 ])
 def test_rollbacks_leave_the_states_of_a_run_of_the_accepted_steps(archive, algorithm, estimate,
-                                                                     multiples, tolerance) -> None:
-    # initial step 20 ms: the first attempts are far too long and are rejected
+                                                                     multiples, tolerance,
+                                                                     extrapolation) -> None:
+    # initial step 20 ms: the first attempts are far too long and are rejected; with
+    # extrapolation the rollback restores the extrapolators' past points too
     settings = AdaptiveSettings(rtol=tolerance, atol=tolerance, estimate=estimate,
                                 initial_step=0.02)
-    adaptive, states = _run(archive, settings, 0.3, algorithm, multiples)
+    adaptive, states = _run(archive, settings, 0.3, algorithm, multiples, extrapolation)
     assert adaptive.steps.rollbacks > 0
     # with a fixed-period controller the plant's steps are cut to 5 ms and none is rejected
     assert adaptive.steps.n_rejected > 0 or multiples
     replay_settings = AdaptiveSettings(replay=tuple(adaptive.steps.points), estimate=estimate)
-    replay, replay_states = _run(archive, replay_settings, 0.3, algorithm, multiples)
+    replay, replay_states = _run(archive, replay_settings, 0.3, algorithm, multiples,
+                                 extrapolation)
     assert replay.steps.rollbacks == 0
     assert adaptive.data.tobytes() == replay.data.tobytes()
     assert states == replay_states
@@ -182,3 +187,27 @@ def test_libcosim_ecco_runs_the_archive_on_its_power_bond(archive: Path) -> None
         theta = np.interp(ecco.time, ours.data["time"], ours.data["plant.theta"])
         errors.append(float(np.sqrt(np.mean((ecco.values["plant.theta"] - theta) ** 2))))
     assert errors[1] < errors[0] and errors[1] < 1e-3, errors
+
+
+def test_extrapolation_over_unequal_steps_lowers_the_adaptive_error(archive: Path) -> None:
+    """LADRC read as the continuous law, 0.1 s, rtol = atol = 1e-4, step doubling: with
+    --extrapolation 1 (Lagrange through the unequal past points, the mean over each attempt)
+    the RMS error of theta against Gauss-Seidel at 1e-5 s with K = 1 falls more than ten times
+    below that of the held inputs at the same tolerance (measured 3.9e-6 -> 3.1e-8, 127 x, for
+    1.43 x the doSteps: the estimate still assumes the hold's first order, so it is cautious)."""
+    ladrc = archive.with_name("example1-ladrc.ssp")
+
+    def system():
+        loaded = read_system(ladrc)
+        loaded.components["controller"].parameters["reading"] = 2
+        return loaded
+
+    fine = Master(system(), step_size=1e-5, algorithm="gauss-seidel", output_interval=1e-3,
+                  extrapolation=1).run(stop_time=0.1)
+    errors = []
+    for order in (0, 1):
+        result = Master(system(), algorithm="gauss-seidel", extrapolation=order,
+                        adaptive=AdaptiveSettings(rtol=1e-4, atol=1e-4)).run(stop_time=0.1)
+        assert result.ok, result.error
+        errors.append(_rms_theta(result.data, fine.data))
+    assert errors[1] < errors[0] / 10, errors

@@ -37,6 +37,30 @@ def test_weights_average_the_interpolating_polynomial_exactly() -> None:
     assert mean_weights(times, start, start) == pytest.approx([1.0, 0.0, 0.0], abs=1e-15)
 
 
+@pytest.mark.parametrize("order", [1, 2])
+def test_the_extrapolator_averages_a_polynomial_exactly_over_unequal_steps(order: int) -> None:
+    """Past communication points at unequal spacings (an adaptive run's) and a coming step of
+    yet another length: the Extrapolator's values are the exact mean over the coming step of a
+    polynomial of degree K sampled at those points (the antiderivative, by hand), to rounding."""
+    from orchestrator.extrapolation import Extrapolator
+
+    coefficients = [0.4, -2.0, 3.0][:order + 1]  # p(t) = 0.4 - 2 t + 3 t^2, up to degree K
+
+    def p(t: float) -> float:
+        return sum(c * t ** k for k, c in enumerate(coefficients))
+
+    def antiderivative(t: float) -> float:
+        return sum(c * t ** (k + 1) / (k + 1) for k, c in enumerate(coefficients))
+
+    extrapolator = Extrapolator(None, order, step=0.0, stop=10.0)
+    for time in (0.0, 0.013, 0.0171, 0.029):  # spacings 13, 4.1 and 11.9 ms
+        extrapolator.record(time, [p(time), 2.0 * p(time)])
+    extrapolator.step = 0.0063
+    start, end = 0.029, 0.029 + 0.0063
+    mean = (antiderivative(end) - antiderivative(start)) / (end - start)
+    assert extrapolator.extrapolated(start) == pytest.approx([mean, 2.0 * mean], rel=1e-13)
+
+
 def test_orders_outside_0_1_2_are_refused() -> None:
     for bad in (3, -1, True):
         with pytest.raises(ValueError, match="--extrapolation"):
