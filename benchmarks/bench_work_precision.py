@@ -3,8 +3,9 @@
 Cases: Example 1 with law 2 (``example1-cf-atsmc``), law 4 (``example1-ladrc``), law 1
 (``example1-atsmc``, the switching law) and Example 2 with law 2 (``example2-cf-atsmc``),
 the native archives (the same results as the pythonfmu ones, faster), ``STOP`` seconds.
-Methods: our master at fixed steps (Gauss-Seidel, Jacobi; compiled core), adaptive
-(Gauss-Seidel, each error estimate, rtol = atol over ``TOLERANCES``; the Python loop),
+Methods: our master at fixed steps (Gauss-Seidel, Jacobi, Gauss-Seidel with input extrapolation
+K = 1; compiled core), adaptive (Gauss-Seidel, each error estimate, rtol = atol over
+``TOLERANCES``, and doubling with K = 1; the Python loop),
 libcosim's fixed-step algorithm (Jacobi) and libcosim's ecco on the archive's power bond
 (tests/libcosim_runs.py). The error of each run is the RMS of theta - theta_ref over the
 grid t = k * 10 ms (every fixed step here lands on it; adaptive and ecco rows are linearly
@@ -37,17 +38,21 @@ GRID = 1e-2
 FIXED_STEPS = [1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3]
 LIBCOSIM_STEPS = [5e-4, 1e-3, 2e-3]
 TOLERANCES = {"doubling": [1e-2, 1e-3, 1e-4], "extrapolation": [1e-1, 1e-2, 1e-3]}
+#: adaptive doubling with K = 1: its estimate assumes the hold's first order, so the steps are
+#: cautious and small tolerances cost minutes (1e-2 took 381,303 doSteps on e1-law2)
+TOLERANCES_K1 = [1e-1, 1e-2]
 ECCO_TOLERANCES = [1e-2, 1e-3, 1e-4]
 #: a hand-made two-phase schedule: (step until T, T, step after): where the error arises
 SCHEDULES = [(1e-4, 1.0, 2e-3), (2e-4, 1.0, 5e-3), (5e-4, 1.0, 5e-3)]
 
 
-def _ours(archive: Path, algorithm: str, step: float, adaptive=None):
+def _ours(archive: Path, algorithm: str, step: float, adaptive=None, extrapolation: int = 0):
     from orchestrator.master import Master
     from orchestrator.ssp import read_system
 
     master = Master(read_system(archive), step_size=step, algorithm=algorithm,
-                    record=["plant.theta"], core="python" if adaptive else "auto", adaptive=adaptive)
+                    record=["plant.theta"], core="python" if adaptive else "auto", adaptive=adaptive,
+                    extrapolation=extrapolation)
     start = time.perf_counter()
     result = master.run(stop_time=STOP)
     wall = time.perf_counter() - start
@@ -90,12 +95,20 @@ def run_case(archive: Path, progress=print) -> list[dict]:
     for algorithm in ("gauss-seidel", "jacobi"):
         for step in FIXED_STEPS:
             points.append(_point(f"fixed {algorithm}", step, _ours(archive, algorithm, step), reference))
+    for step in FIXED_STEPS:
+        points.append(_point("fixed gauss-seidel K=1", step,
+                             _ours(archive, "gauss-seidel", step, extrapolation=1), reference))
     for estimate in ("doubling", "extrapolation"):
         for tol in TOLERANCES[estimate]:
             settings = AdaptiveSettings(rtol=tol, atol=tol, estimate=estimate)
             points.append(_point(f"adaptive {estimate}", tol,
                                  _ours(archive, "gauss-seidel", 1e-3, settings), reference))
             progress(f"  {archive.stem}: adaptive {estimate} {tol:g}: {points[-1]}")
+    for tol in TOLERANCES_K1:
+        settings = AdaptiveSettings(rtol=tol, atol=tol, estimate="doubling")
+        points.append(_point("adaptive doubling K=1", tol,
+                             _ours(archive, "gauss-seidel", 1e-3, settings, extrapolation=1), reference))
+        progress(f"  {archive.stem}: adaptive doubling K=1 {tol:g}: {points[-1]}")
     for fine, switch, coarse in SCHEDULES:
         points.append(_point("schedule gauss-seidel", fine, _ours(
             archive, "gauss-seidel", 1e-3, AdaptiveSettings(replay=_schedule(fine, switch, coarse))),
@@ -209,8 +222,9 @@ def work_at(points: list[dict], method: str, target: float) -> float | None:
 
 def equal_error_table(result: dict, reference_step: float = 1e-3) -> str:
     """Per case: the doSteps every method needs at the error of fixed Gauss-Seidel at 1 ms."""
-    methods = ["fixed gauss-seidel", "fixed jacobi", "adaptive doubling", "adaptive extrapolation",
-               "schedule gauss-seidel", "libcosim fixed", "libcosim ecco"]
+    methods = ["fixed gauss-seidel", "fixed jacobi", "fixed gauss-seidel K=1", "adaptive doubling",
+               "adaptive extrapolation", "adaptive doubling K=1", "schedule gauss-seidel",
+               "libcosim fixed", "libcosim ecco"]
     lines = ["| case | RMS theta of fixed GS 1 ms [rad] | " + " | ".join(methods) + " |",
              "|---" * (len(methods) + 2) + "|"]
     for case, points in result["cases"].items():

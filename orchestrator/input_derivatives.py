@@ -19,7 +19,8 @@ from __future__ import annotations
 import ctypes
 from collections.abc import Callable
 
-from orchestrator.slave import CosimError, FmuInstance
+from orchestrator.slave import FmuInstance
+from orchestrator.system import SystemDefinitionError
 
 #: the highest derivative order the master passes (the native FMUs take 1 and 2)
 MAX_ORDER = 2
@@ -43,10 +44,10 @@ def check_system(instances: list[FmuInstance]) -> None:
     takers = [i for i in instances if i.n_inputs and can_interpolate(i)]
     if not takers:
         names = ", ".join(i.name for i in instances if i.n_inputs) or "none"
-        raise CosimError("system", "input derivatives", None,
-                         f"--input-derivatives: no component with inputs declares "
-                         f"canInterpolateInputs (components with inputs: {names}); the pythonfmu "
-                         "FMUs do not (their binary answers fmi2Error): use the native build")
+        raise SystemDefinitionError(
+            f"--input-derivatives: no component with inputs declares canInterpolateInputs "
+            f"(components with inputs: {names}); the pythonfmu FMUs do not (their binary "
+            "answers fmi2Error): use the native build")
 
 
 class _Source:
@@ -91,25 +92,25 @@ class InputDerivatives:
         self.refs = (ctypes.c_uint * (MAX_ORDER * n))(*list(instance.input_refs) * MAX_ORDER)
         self.orders = (ctypes.c_int * (MAX_ORDER * n))(*[k for k in (1, 2) for _ in range(n)])
         self.values = (ctypes.c_double * (MAX_ORDER * n))()
-        self.previous: tuple[float, list[float]] | None = None
+        self.history: list[tuple[float, list[float]]] = []  # the last two points
         self.call = instance.raw_function("fmi2SetRealInputDerivatives")
 
     def derivatives(self) -> None:
         """Fill ``values`` (order 1 for every input, then order 2) at the instance's time."""
         n, time = self.instance.n_inputs, self.instance.time
         current = list(self.instance.input_values)
+        if self.history and self.history[-1][0] == time:  # a second set at the same point
+            self.history.pop()
+        self.history = [*self.history[-1:], (time, current)]
         for i, source in enumerate(self.sources):
             first = second = 0.0
             if source is not None and source.read():
                 first = source.values[0]
                 second = source.values[1] if source.order > 1 else 0.0
-            elif self.previous is not None and self.previous[0] < time:
-                first = (current[i] - self.previous[1][i]) / (time - self.previous[0])
+            elif len(self.history) == 2:
+                (t_prev, previous), _ = self.history
+                first = (current[i] - previous[i]) / (time - t_prev)
             self.values[i], self.values[n + i] = first, second
-        if self.previous is None or self.previous[0] < time:
-            self.previous = (time, current)
-        elif self.previous[0] == time:  # a second set at the same point replaces the first
-            self.previous = (time, current)
 
     def wrap(self, set_call: Callable[[], int]) -> Callable[[], int]:
         """The set call followed by fmi2SetRealInputDerivatives (the first failing status)."""

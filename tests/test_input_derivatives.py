@@ -183,3 +183,19 @@ def test_input_derivatives_raise_the_order_of_the_continuous_loop(built: Path, n
     coarse, fine = rms(5e-4, input_derivatives=True), rms(2.5e-4, input_derivatives=True)
     assert 1.8 < np.log2(coarse / fine) < 2.2
     assert coarse < rms(5e-4, extrapolation=1) / 100
+
+
+def test_a_study_passes_the_derivatives_to_every_run(built: Path, native: Path) -> None:
+    """study --input-derivatives: every grid run and the reference take them (the runs' error
+    is then far below the held study's at the same step, as in the order test above)."""
+    from orchestrator.study import StudyConfig, run_study
+
+    archive = built / "ssp" / "native" / "example1-ladrc.ssp"
+    errors = {}
+    for flag in (False, True):
+        result = run_study(StudyConfig(archive, [5e-4, 1e-3], ["gauss-seidel"], stop_time=0.2,
+                                       reference_step=1e-4, input_derivatives=flag,
+                                       parameters={"controller.reading": 2}), workers=1)
+        assert all(run["status"] == "ok" for run in result.runs)
+        errors[flag] = max(run["error_theta_rms"] for run in result.runs)
+    assert errors[True] < errors[False] / 100
