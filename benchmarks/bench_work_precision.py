@@ -7,7 +7,7 @@ Methods: our master at fixed steps (Gauss-Seidel, Jacobi, Gauss-Seidel with inpu
 K = 1; compiled core), adaptive (Gauss-Seidel, each error estimate, rtol = atol over
 ``TOLERANCES``, and doubling with K = 1; the Python loop),
 libcosim's fixed-step algorithm (Jacobi) and libcosim's ecco on the archive's power bond
-(tests/libcosim_runs.py). The error of each run is the RMS of theta - theta_ref over the
+(tests/helpers/libcosim_runs.py). The error of each run is the RMS of theta - theta_ref over the
 grid t = k * 10 ms (every fixed step here lands on it; adaptive and ecco rows are linearly
 interpolated onto it), against one Gauss-Seidel reference at ``REFERENCE_STEP``.
 doSteps: fmi2DoStep calls over all FMUs, rejected attempts included (fixed: 3 per step).
@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-sys.path[:0] = [str(HERE.parent), str(HERE.parent / "tests")]
+sys.path[:0] = [str(HERE.parent), str(HERE.parent / "tests" / "helpers")]
 
 CASES = {"e1-law2": "example1-cf-atsmc", "e1-law4": "example1-ladrc",
          "e2-law2": "example2-cf-atsmc", "e1-law1": "example1-atsmc"}
@@ -47,8 +47,8 @@ SCHEDULES = [(1e-4, 1.0, 2e-3), (2e-4, 1.0, 5e-3), (5e-4, 1.0, 5e-3)]
 
 
 def _ours(archive: Path, algorithm: str, step: float, adaptive=None, extrapolation: int = 0):
-    from orchestrator.master import Master
-    from orchestrator.ssp import read_system
+    from flexcosim.master.execution import Master
+    from flexcosim.system.ssp import read_system
 
     master = Master(read_system(archive), step_size=step, algorithm=algorithm,
                     record=["plant.theta"], core="python" if adaptive else "auto", adaptive=adaptive,
@@ -87,7 +87,7 @@ def run_case(archive: Path, progress=print) -> list[dict]:
     """Every method on one archive: a list of points (method, setting, rms, doSteps, wall)."""
     import libcosim_runs
 
-    from orchestrator.adaptive import AdaptiveSettings
+    from flexcosim.master.adaptive import AdaptiveSettings
 
     ref = _ours(archive, "gauss-seidel", REFERENCE_STEP)
     reference = (ref[0], ref[1])
@@ -146,9 +146,9 @@ def _libcosim(call):
 def where_error_arises(archive: Path, window: float = 0.5) -> dict:
     """Per window of ``window`` s: the RMS error of theta of fixed Gauss-Seidel at 1 ms, and
     the accepted steps adaptive doubling (1e-3) and extrapolation (1e-2) take there."""
-    from orchestrator.adaptive import AdaptiveSettings
-    from orchestrator.master import Master
-    from orchestrator.ssp import read_system
+    from flexcosim.master.adaptive import AdaptiveSettings
+    from flexcosim.master.execution import Master
+    from flexcosim.system.ssp import read_system
 
     ref = _ours(archive, "gauss-seidel", REFERENCE_STEP)
     fixed = _ours(archive, "gauss-seidel", 1e-3)
@@ -175,7 +175,7 @@ def best_fixed_at(points: list[dict], target: float) -> dict | None:
 
 
 def plot(case: str, points: list[dict], path: Path) -> Path:
-    from orchestrator.plotting import _pyplot
+    from flexcosim.figures.plots import _pyplot
 
     plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
