@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from flexcosim.master.coupling import AlgebraicLoopError, plan_exchange
 from flexcosim.master.extrapolation import Extrapolator
 from flexcosim.master.fmu_instance import CosimError, FmuInstance
+from flexcosim.master.input_derivatives import input_derivatives as derivative_setters
 from flexcosim.master.wiring import Transfer, Wiring
 from flexcosim.system.model import Connection, SystemDefinitionError
 
@@ -279,8 +280,6 @@ def schedule(wiring: Wiring, connections: list[Connection], algorithm: str,
             raise SystemDefinitionError(
                 "--input-derivatives needs every component to step every macro step and no "
                 f"--extrapolation (step multiples {wiring.multiples}, extrapolation {extrapolation})")
-        from flexcosim.master.input_derivatives import input_derivatives as derivative_setters
-
         extrapolators = derivative_setters(wiring.instances, wiring.transfers)
     rates = [(1 << b, wiring.multiples[i]) for b, i in enumerate(multi)]
     bit_of = {i: 1 << b for b, i in enumerate(multi)}
