@@ -12,11 +12,10 @@ import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from flexcosim.runs.executor import LocalExecutor, TaskFailure
 from flexcosim.runs.interruption import Interrupted, interruptible  # noqa: F401 (public API)
-from flexcosim.runs.run import RunSpec, execute_run, new_record
+from flexcosim.runs.run import RunOutcome, RunRecord, RunSpec, execute_run, new_record
 from flexcosim.runs.setup import SetupError
 from flexcosim.runs.store import RunStore, hold_store, release_store
 
@@ -25,12 +24,12 @@ from flexcosim.runs.store import RunStore, hold_store, release_store
 class Batch:
     """What :func:`execute` did: records by key, and how many ran now or came from the store."""
 
-    records: dict[str, dict[str, Any]]
+    records: dict[str, RunRecord]
     executed: int
     reused: int
 
 
-def _worker_failure(spec: RunSpec, message: str) -> dict[str, Any]:
+def _worker_failure(spec: RunSpec, message: str) -> RunOutcome:
     record = new_record(spec)
     record.update(failure="worker", message=message)
     return {"record": record, "signals": {}}
@@ -47,8 +46,8 @@ def _shared_archive(specs: list[RunSpec]) -> bytes:
 
 def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: int | None = None,
             progress: Callable[[float], None] | None = None, keep_signals: bool = True,
-            on_record: Callable[[RunSpec, dict[str, Any]], None] | None = None,
-            task: Callable[[RunSpec, bytes | None], dict[str, Any]] | None = None) -> Batch:
+            on_record: Callable[[RunSpec, RunRecord], None] | None = None,
+            task: Callable[[RunSpec, bytes | None], RunOutcome] | None = None) -> Batch:
     """Run the specs the store lacks (longest first), storing each as it ends.
 
     ``executor``: an flexcosim.runs.executor.Executor; by default a local pool of ``workers``

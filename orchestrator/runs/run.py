@@ -13,7 +13,7 @@ import threading
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -32,6 +32,41 @@ STORE_DT = 1e-3
 
 
 # -- one run -----------------------------------------------------------------------------------
+class RunRecord(TypedDict, total=False):
+    """A finished run as the store keeps it (one JSON line of ``runs.jsonl``; its signals are in
+    ``runs/<key>.npz``). docs/cosimulation.md#runs-of-studies-and-sweeps says what each means."""
+
+    key: str
+    status: str                    # "ok" or "failed"
+    failure: str | None            # None, "setup", "fmu", "unbounded" or "worker"
+    message: str                   # one line: why it failed
+    completed: bool                # reached the stop time
+    t_end: float
+    bounded: bool
+    max_tracking_error: float
+    wall_time: float
+    n_steps: int
+    controller_step: float | None  # the controller's period where it is multi-rate
+    metrics: dict[str, float]      # flexcosim.analysis.metrics.ControlMetrics
+    measures: dict[str, float]     # run_measures
+    log: list[str]                 # the FMUs' last log lines
+    spec: dict[str, Any]           # RunSpec.identity()
+    has_signals: bool
+    # a robustness map's run (flexcosim.analysis.verdict.measures)
+    rms_e: float
+    max_abs_e_window: float
+    max_abs_tau_applied: float
+    max_abs_u: float
+    max_theta_hat: float
+
+
+class RunOutcome(TypedDict):
+    """What a run's task returns to the batch: its record and its stored signals."""
+
+    record: RunRecord
+    signals: dict[str, np.ndarray]
+
+
 @dataclass(frozen=True)
 class RunSpec:
     """Everything that defines one run; its :attr:`key` identifies it in the store.
@@ -207,14 +242,14 @@ def _recordable(system: System, columns: list[str]) -> list[str]:
     return kept
 
 
-def new_record(spec: RunSpec) -> dict[str, Any]:
+def new_record(spec: RunSpec) -> RunRecord:
     return {"key": spec.key, "status": "failed", "failure": None, "message": "",
             "completed": False, "t_end": math.nan, "bounded": False,
             "max_tracking_error": math.nan, "wall_time": math.nan, "n_steps": 0,
             "controller_step": None, "metrics": {}}
 
 
-def execute_run(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:
+def execute_run(spec: RunSpec, archive: bytes | None = None) -> RunOutcome:
     """Run one co-simulation (in a worker process) and measure it.
 
     Returns ``{"record": dict, "signals": {name: array}}``: the record is JSON-serialisable
@@ -253,7 +288,7 @@ def execute_run(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:
     return {"record": record, "signals": signals}
 
 
-def _measure(spec: RunSpec, system: System, result: Any, record: dict[str, Any],
+def _measure(spec: RunSpec, system: System, result: Any, record: RunRecord,
              signals: dict[str, np.ndarray]) -> None:
     """Fill ``record`` and ``signals`` from a finished (or failed) Master run."""
     roles = spec.roles

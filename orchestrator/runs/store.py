@@ -9,7 +9,7 @@ import os
 import sys
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -17,6 +17,9 @@ from flexcosim.analysis.metrics import METRIC_UNITS
 from flexcosim.files import atomic_file, write_atomically
 from flexcosim.messages import one_line
 from flexcosim.runs.setup import SetupError
+
+if TYPE_CHECKING:
+    from flexcosim.runs.run import RunRecord
 
 #: Bump when the meaning of a stored run changes, so that old runs.jsonl lines are not reused.
 STORE_VERSION = 1
@@ -40,7 +43,7 @@ def nan_if_none(value: Any) -> Any:
     return math.nan if value is None else value
 
 
-def metric_columns(record: dict[str, Any], measures: tuple[str, ...] = ()) -> dict[str, Any]:
+def metric_columns(record: RunRecord, measures: tuple[str, ...] = ()) -> dict[str, Any]:
     """A run's control metrics (every METRIC_UNITS name) and the chosen ``measures`` as table
     columns, NaN where the run has none."""
     metrics = record.get("metrics") or {}
@@ -63,7 +66,7 @@ class RunStore:
                  notice: Callable[[str], None] | None = None, kind: str | None = None) -> None:
         self.folder = Path(folder) if folder is not None else None
         self.notice = notice or _print_notice
-        self._records: dict[str, dict[str, Any]] = {}
+        self._records: dict[str, RunRecord] = {}
         self._signals: dict[str, dict[str, np.ndarray]] = {}
         self._open_line = False  # the journal ends in a line cut short: start a new one
         if self.folder is not None:
@@ -94,7 +97,7 @@ class RunStore:
                 continue
             self._records[record["key"]] = record
 
-    def get(self, key: str) -> dict[str, Any] | None:
+    def get(self, key: str) -> RunRecord | None:
         """The stored record of a run, if it need not run again: not a worker's death, and its
         signals readable (a damaged or missing file is reported in one line, and the run is
         redone)."""
@@ -122,7 +125,7 @@ class RunStore:
             return f"damaged ({one_line(error, with_type=True)})"
         return None
 
-    def save(self, record: dict[str, Any], signals: dict[str, np.ndarray] | None) -> None:
+    def save(self, record: RunRecord, signals: dict[str, np.ndarray] | None) -> None:
         """Store a finished run: signals first (atomically, on disk), then its journal line."""
         record = dict(record)
         record["has_signals"] = bool(signals)
@@ -189,7 +192,7 @@ def release_store(descriptor: int | None) -> None:
 KIND_FILE = ".kind"
 
 
-def _inferred_kind(records: Iterable[dict[str, Any]]) -> str | None:
+def _inferred_kind(records: Iterable[RunRecord]) -> str | None:
     """The kind of a store written before it named its kind, from its first record."""
     for record in records:
         if "bounded" not in record:
@@ -198,7 +201,7 @@ def _inferred_kind(records: Iterable[dict[str, Any]]) -> str | None:
     return None
 
 
-def claim_store_kind(folder: Path, kind: str, records: Iterable[dict[str, Any]]) -> None:
+def claim_store_kind(folder: Path, kind: str, records: Iterable[RunRecord]) -> None:
     """Mark ``folder`` as holding the runs of a ``kind`` batch (study, sweep, robustness);
     a SetupError if it holds another kind's runs (their records are not of the same form)."""
     marker = Path(folder) / KIND_FILE

@@ -51,7 +51,7 @@ from flexcosim.runs.checks import (
     check_verdict_options,
 )
 from flexcosim.runs.executor import LocalExecutor
-from flexcosim.runs.run import LOG_LINES, RunSpec, guarded_run, spec_system
+from flexcosim.runs.run import LOG_LINES, RunOutcome, RunRecord, RunSpec, guarded_run, spec_system
 from flexcosim.runs.setup import Roles, SetupError
 from flexcosim.runs.store import RunStore, content_digest, jsonable
 from flexcosim.runs.tables import write_json, write_table
@@ -76,15 +76,15 @@ from flexcosim.system.model import ParameterValue, System
 from flexcosim.system.ssp import read_system
 
 
-def measure_point(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:
+def measure_point(spec: RunSpec, archive: bytes | None = None) -> RunOutcome:
     """Run one point of a map and measure it (the task of the run machinery's executors).
 
     ``spec.transient`` is the start of the final window. Never raises for a failing run: the
     failure is in the record, and the measures cover the rows recorded up to it.
     """
 
-    record: dict[str, Any] = {"key": spec.key, "status": "failed", "failure": None,
-                              "message": "", "completed": False, "t_end": math.nan}
+    record: RunRecord = {"key": spec.key, "status": "failed", "failure": None,
+                         "message": "", "completed": False, "t_end": math.nan}
     result = None
     with guarded_run() as log:
         try:
