@@ -177,7 +177,7 @@ def _c_loop(build: Path, folder: Path):
 
     from fmpy import extract, read_model_description
 
-    from orchestrator.native_build import c_compiler, fmi_headers
+    from orchestrator.c_toolchain import c_compiler, fmi_headers
 
     compiler = c_compiler()
     if compiler is None:

@@ -15,13 +15,13 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import shutil
 import subprocess
 import tempfile
 from collections.abc import Callable, Sequence
 from functools import lru_cache
 from pathlib import Path
 
+from orchestrator.c_toolchain import c_compiler, compiler_name, fmi_headers
 from orchestrator.exchange import CompiledExchange, Schedule
 from orchestrator.recorder import Recorder
 from orchestrator.slave import CosimError, FmuInstance
@@ -76,12 +76,6 @@ class _Outcome(ctypes.Structure):
                 ("rows", ctypes.c_longlong)]
 
 
-def _headers() -> Path:
-    import fmpy
-
-    return Path(fmpy.__file__).parent / "c-code"
-
-
 def cache_dir() -> Path:
     """Where the compiled core is kept (orchestrator.cache: the one cache folder)."""
     from orchestrator.cache import cache_folder
@@ -106,10 +100,9 @@ def ryu_tables() -> str:
 @lru_cache(maxsize=1)
 def _library() -> ctypes.PyDLL:
     """The compiled core, built once per source version and compiler into the cache."""
-    name = os.environ.get("CC", "cc")
-    compiler = shutil.which(name)
+    compiler = c_compiler()
     if compiler is None:
-        raise CoreUnavailableError(f"no C compiler ('{name}' not found)")
+        raise CoreUnavailableError(f"no C compiler ('{compiler_name()}' not found)")
     source = b"".join(path.read_bytes() for path in SOURCES)
     digest = hashlib.sha256(source + " ".join((compiler, *FLAGS)).encode()).hexdigest()[:16]
     target = cache_dir() / f"flexcosim_core_{digest}.so"
@@ -131,7 +124,7 @@ def _build(compiler: str, target: Path) -> None:
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
         built = Path(tmp) / target.name
         Path(tmp, "csv_format_tables.h").write_text(ryu_tables())
-        done = subprocess.run([compiler, *FLAGS, f"-I{_headers()}", f"-I{tmp}",
+        done = subprocess.run([compiler, *FLAGS, f"-I{fmi_headers()}", f"-I{tmp}",
                                *map(str, SOURCES), "-o", str(built)],
                               capture_output=True, text=True)
         if done.returncode != 0:

@@ -9,13 +9,14 @@ references and start values (``model_config.h``) is generated from it, so nothin
 twice. The parameter rules (ranges, open ends, integrality, the sentences of the error
 messages, the cross-parameter rules) are generated from the Python models' declarations; only
 the cross rules' predicates are written in C. The archives in ``ssp/native/`` are the
-pythonfmu archives with the FMU files replaced. The plant also declares Model Exchange
+pythonfmu archives with the FMU files replaced; the FMI 3.0 builds of the same FMUs and
+archives (orchestrator/native_fmi3.py) go to ``native/fmi3/``. The plant also declares Model Exchange
 (orchestrator/native_me.py).
 
-The system C compiler (``$CC``, else ``cc``) compiles with ``-std=c99 -O2 -ffp-contract=off``
-(no -ffast-math, no fused multiply-add): with the same operations in the same order as the
-Python modules, the results are bit-identical. Without a C compiler the build says so in one
-line and goes on without the native FMUs.
+The system C compiler (``$CC``, else ``cc``; orchestrator.c_toolchain) compiles with
+``-std=c99 -O2 -ffp-contract=off`` (no -ffast-math, no fused multiply-add): with the same
+operations in the same order as the Python modules, the results are bit-identical. Without a
+C compiler the build says so in one line and goes on without the native FMUs.
 """
 
 from __future__ import annotations
@@ -24,8 +25,6 @@ import functools
 import hashlib
 import io
 import math
-import os
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -35,6 +34,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from orchestrator.build import FMU_SPECS, BuildError, source_module
+from orchestrator.c_toolchain import c_compiler, compiler_name, fmi_headers
 from orchestrator.native_me import add_model_exchange, header_lines
 
 NATIVE_SOURCES = Path(__file__).resolve().parents[1] / "fmus" / "native"
@@ -46,10 +46,12 @@ MODEL_FILES = {
     "ReferenceGenerator": "reference.c",
 }
 
-GLUE_FILES = ("fmi2_glue.c", "fmi2_model_exchange.c", "model.h")
+GLUE_FILES = ("glue_common.c", "fmi2_glue.c", "fmi2_model_exchange.c", "model.h")
 
-#: The native FMUs and archives go to <build>/fmus/native and <build>/ssp/native.
+#: The native FMUs and archives go to <build>/fmus/native and <build>/ssp/native, their FMI 3.0
+#: builds to <build>/fmus/native/fmi3 and <build>/ssp/native/fmi3.
 NATIVE_FOLDER = "native"
+FMI3_FOLDER = "native/fmi3"
 
 #: How the binaries are compiled: the order of the operations kept (no fused multiply-add, no
 #: -ffast-math). tests/test_native_fmus.py also compiles the sources with -Werror.
@@ -70,18 +72,6 @@ CAPABILITIES = {
 
 _TYPES = {"Real": "TYPE_REAL", "Integer": "TYPE_INTEGER", "Boolean": "TYPE_BOOLEAN",
           "Enumeration": "TYPE_ENUMERATION"}
-
-
-def c_compiler() -> str | None:
-    """The C compiler to use ($CC, else cc), or None if there is none."""
-    return shutil.which(os.environ.get("CC", "cc"))
-
-
-def fmi_headers() -> Path:
-    """FMPy's copy of the FMI 2.0 headers (fmi2Functions.h and the types it includes)."""
-    import fmpy
-
-    return Path(fmpy.__file__).parent / "c-code"
 
 
 def _source_digest(model_file: str, xml_text: bytes) -> str:
@@ -230,12 +220,14 @@ def parameter_rules(model: str) -> list[str]:
     return lines
 
 
-def compile_binary(compiler: str, model_file: str, header: str, out: Path) -> None:
-    """Compile the glue and one model file with the generated header into ``out`` (.so)."""
+def compile_binary(compiler: str, model_file: str, header: str, out: Path,
+                   glue: str = "fmi2_glue.c") -> None:
+    """Compile the glue (FMI 2.0's, or ``fmi3_glue.c``) and one model file with the generated
+    header into ``out`` (.so)."""
     with tempfile.TemporaryDirectory(prefix="flexcosim_native_") as tmp:
         (Path(tmp) / "model_config.h").write_text(header)
         command = [compiler, *CFLAGS, f"-I{tmp}", f"-I{NATIVE_SOURCES}", f"-I{fmi_headers()}",
-                   str(NATIVE_SOURCES / "fmi2_glue.c"), str(NATIVE_SOURCES / model_file),
+                   str(NATIVE_SOURCES / glue), str(NATIVE_SOURCES / model_file),
                    "-o", str(out), "-lm"]
         done = subprocess.run(command, capture_output=True, text=True)
         if done.returncode != 0:
@@ -276,17 +268,19 @@ def _description(fmu: bytes | Path) -> tuple[bytes, tuple[tuple[str, bytes], ...
         return archive.read("modelDescription.xml"), documentation
 
 
-def build_native_fmu(compiler: str, python_fmu: Path, out_dir: Path) -> Path:
-    """The native twin of ``python_fmu`` (a pythonfmu FMU the build made), in ``out_dir``."""
+def build_native_fmu(compiler: str, python_fmu: Path, out_dir: Path, make=native_fmu) -> Path:
+    """The native twin of ``python_fmu`` (a pythonfmu FMU the build made), in ``out_dir``;
+    ``make``: native_fmu (FMI 2.0) or native_fmi3.native_fmi3_fmu (FMI 3.0)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu_path = out_dir / python_fmu.name
-    fmu_path.write_bytes(native_fmu(compiler, python_fmu.stem, *_description(python_fmu)))
+    fmu_path.write_bytes(make(compiler, python_fmu.stem, *_description(python_fmu)))
     return fmu_path
 
 
-def build_native_archive(compiler: str, archive: Path, out_dir: Path) -> Path:
+def build_native_archive(compiler: str, archive: Path, out_dir: Path, make=native_fmu) -> Path:
     """A copy of the .ssp ``archive`` whose FMUs are the native twins of its own FMUs (each
-    from the modelDescription.xml of the archive's copy, start values included)."""
+    from the modelDescription.xml of the archive's copy, start values included); ``make`` as
+    for build_native_fmu."""
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / archive.name
     with zipfile.ZipFile(archive) as source, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as copy:
@@ -294,7 +288,7 @@ def build_native_archive(compiler: str, archive: Path, out_dir: Path) -> Path:
             payload = source.read(info.filename)
             model = Path(info.filename).stem
             if info.filename.endswith(".fmu") and model in MODEL_FILES:
-                payload = native_fmu(compiler, model, *_description(payload))
+                payload = make(compiler, model, *_description(payload))
             copy.writestr(info, payload, compress_type=zipfile.ZIP_DEFLATED)
     return target
 
@@ -312,15 +306,18 @@ def build_native(out: Path) -> list[Path]:
         return []
     compiler = c_compiler()
     if compiler is None:
-        print(f"flexcosim build: no C compiler ({os.environ.get('CC', 'cc')}) found: the native "
+        print(f"flexcosim build: no C compiler ({compiler_name()}) found: the native "
               "FMUs and archives are not built", file=sys.stderr)
         return []
-    fmus = [build_native_fmu(compiler, out / "fmus" / f"{spec.model_name}.fmu",
-                             out / "fmus" / NATIVE_FOLDER)
-            for spec in FMU_SPECS]
-    archives = [build_native_archive(compiler, path, out / "ssp" / NATIVE_FOLDER)
-                for path in sorted((out / "ssp").glob("*.ssp"))]
-    return [*fmus, *archives]
+    from orchestrator.native_fmi3 import native_fmi3_fmu
+
+    built = []
+    for folder, make in ((NATIVE_FOLDER, native_fmu), (FMI3_FOLDER, native_fmi3_fmu)):
+        built += [build_native_fmu(compiler, out / "fmus" / f"{spec.model_name}.fmu",
+                                   out / "fmus" / folder, make) for spec in FMU_SPECS]
+        built += [build_native_archive(compiler, path, out / "ssp" / folder, make)
+                  for path in sorted((out / "ssp").glob("*.ssp"))]
+    return built
 
 
 def native_archive(archive: Path | str) -> Path:

@@ -327,12 +327,12 @@ C_HOST_SOURCE = Path(__file__).with_name("fmi_c_host.c")
 
 @pytest.fixture(scope="module")
 def c_host(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    import fmpy
+    from orchestrator.c_toolchain import c_compiler, fmi_headers
 
-    compiler = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    compiler = c_compiler()
     if compiler is None:
         pytest.skip("no C compiler (cc) on PATH")
-    headers = Path(fmpy.__file__).parent / "c-code"
+    headers = fmi_headers()
     program = tmp_path_factory.mktemp("c-host") / "fmi_c_host"
     subprocess.run([compiler, "-std=c99", "-Wall", "-Wextra", "-Werror", "-O1",
                     f"-I{headers}", "-o", str(program), str(C_HOST_SOURCE), "-ldl"],

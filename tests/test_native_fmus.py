@@ -175,7 +175,7 @@ def test_binary_holds_no_python_symbol(native: Path, tmp_path: Path, model: str)
 def test_shipped_sources_compile_alone(native: Path, tmp_path: Path, model: str) -> None:
     """sources/ and the FMI headers are all a user needs to build the binary elsewhere; the
     sources compile without a warning."""
-    from orchestrator.native_build import c_compiler, fmi_headers
+    from orchestrator.c_toolchain import c_compiler, fmi_headers
 
     fmu = native / f"{model}.fmu"
     folder = Path(extract(str(fmu), str(tmp_path / "unzipped")))
@@ -503,7 +503,7 @@ int main(int argc, char **argv) {
 
 def test_a_c_host_runs_the_native_plant_like_fmpy_runs_the_pythonfmu_one(
         built: Path, native: Path, tmp_path: Path) -> None:
-    from orchestrator.native_build import c_compiler, fmi_headers
+    from orchestrator.c_toolchain import c_compiler, fmi_headers
 
     source = tmp_path / "host.c"
     source.write_text(C_HOST)
