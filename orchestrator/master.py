@@ -128,6 +128,7 @@ class Master:
                 "the adaptive step estimates its error from held inputs")
         python_loop = adaptive is not None or self.extrapolation
         self.compiled = _compiled_core("python" if python_loop else core)
+        self.core_request = core
         self.adaptive = adaptive
         self.system = system
         self.step_size = float(step)
@@ -204,7 +205,7 @@ class Master:
                 adaptive_loop = AdaptiveLoop(wiring, self.system.connections, self.algorithm,
                                              self.step_size, settings, plan)
                 adaptive_loop.run(grid.start, grid.stop, observers, done, progress, stop)
-            elif self.compiled:
+            elif self.compiled and _core_runs(wiring.instances, self.core_request):
                 from orchestrator.core import CompiledLoop
 
                 CompiledLoop(wiring.instances, wiring.multiples, exchanges, plan,
@@ -246,6 +247,18 @@ class Master:
         initialise(wiring.instances, wiring.transfers, self.init_tolerance, self.max_init_iterations)
         for instance in wiring.instances:
             instance.exit_initialization_mode()
+
+
+def _core_runs(instances: list[FmuInstance], core: str) -> bool:
+    """Whether the compiled core can step these instances: it calls FMI 2.0 functions, so FMI
+    3.0 FMUs step on the Python loop (the same results, bit for bit), and an explicit
+    "compiled" with one is refused in one line (docs/hosting.md, "FMI 3.0")."""
+    fmi3 = [i.name for i in instances if i.calls.version != "2.0"]
+    if fmi3 and core == "compiled":
+        raise SystemDefinitionError(f"the compiled stepping core runs FMI 2.0 FMUs only; "
+                                    f"{', '.join(fmi3)} {'is' if len(fmi3) == 1 else 'are'} FMI "
+                                    "3.0 (core 'auto' or 'python' runs them on the Python loop)")
+    return not fmi3
 
 
 def _compiled_core(core: str) -> bool:

@@ -169,6 +169,18 @@ def _ensure_unit(units: ET.Element, name: str) -> None:
         units[:] = sorted(units, key=lambda u: u.get("name"))
 
 
+def _enumerations_typed(fmi2_xml: bytes, model: str) -> bytes:
+    """The FMI 2.0 description with the declaration's Enumeration parameters typed
+    Enumeration (FMI 2.0 writes them Integer), for the C table of the FMI 3.0 glue, which
+    reads and writes them with fmi3Get/SetInt64."""
+    root = ET.fromstring(fmi2_xml)
+    enumerations = _enumerations(model)
+    for scalar in root.find("ModelVariables"):
+        if scalar.get("name") in enumerations and scalar[0].tag == "Integer":
+            scalar[0].tag = "Enumeration"
+    return ET.tostring(root, encoding="utf-8")
+
+
 @functools.cache
 def native_fmi3_fmu(compiler: str, model: str, python_xml: bytes,
                     documentation: tuple[tuple[str, bytes], ...] = ()) -> bytes:
@@ -179,7 +191,7 @@ def native_fmi3_fmu(compiler: str, model: str, python_xml: bytes,
     model_file = nb.MODEL_FILES[model]
     fmi2_xml, _ = nb.native_model_description(python_xml, model_file)
     token = instantiation_token(fmi2_xml, (nb.NATIVE_SOURCES / "fmi3_glue.c").read_bytes())
-    header = nb.config_header(fmi2_xml, token)
+    header = nb.config_header(_enumerations_typed(fmi2_xml, model), token)
     with tempfile.TemporaryDirectory(prefix="flexcosim_native3_") as tmp:
         binary = Path(tmp) / f"{model}.so"
         nb.compile_binary(compiler, model_file, header, binary, glue="fmi3_glue.c")

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import copy
 import ctypes
-import functools
 import hashlib
 import itertools
 import shutil
@@ -31,7 +30,7 @@ import weakref
 from pathlib import Path
 from typing import Any
 
-from fmpy import extract, read_model_description
+from fmpy import extract
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -43,11 +42,17 @@ from fmpy.fmi2 import (
 )
 from fmpy.model_description import ModelDescription
 
+from orchestrator.fmi_versions import (
+    FMI3,
+    FMI3_LOGGER,
+    NO_INTERMEDIATE_UPDATE,
+    calls_for,
+    do_step_call,
+    read_description,
+    values_call,
+)
 from orchestrator.ssp.archive import intact
 from orchestrator.system import Component
-
-FMI_STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal",
-              5: "fmi2Pending"}
 
 
 class CosimError(RuntimeError):
@@ -98,6 +103,18 @@ def _dispatch_log(environment: int | None, instance: bytes, status: int, categor
 
 _DISPATCH_LOG = fmi2CallbackLoggerTYPE(_dispatch_log)
 
+
+def _dispatch_log3(environment: int | None, status: int, category: bytes, message: bytes) -> None:
+    """The FMI 3.0 logger: its message is text (no varargs, no proxy needed)."""
+    if environment in _LOGS:
+        record = _LOGS[environment]
+        if record[1] > 0:
+            record[0] += [message]
+            record[1] -= 1
+
+
+_DISPATCH_LOG3 = FMI3_LOGGER(_dispatch_log3)
+
 try:
     from fmpy import logging as _fmpy_logging
 
@@ -143,7 +160,7 @@ class FmuCache:
             folder = Path(tempfile.mkdtemp(prefix="flexcosim_"))
             self._tmp_dirs.append(str(folder))
             extract(str(fmu), str(folder))
-        return read_model_description(str(folder / "modelDescription.xml")), str(folder)
+        return read_description(folder / "modelDescription.xml"), str(folder)
 
     def cleanup(self) -> None:
         """Remove the temporary folders (the binaries stay mapped; unlinking is safe on POSIX);
@@ -168,13 +185,13 @@ _LOADED: dict[tuple[str, str], FMU2Slave] = {}  # this process's, by folder and 
 
 
 def loaded_slave(md: ModelDescription, unzip_dir: str, name: str) -> FMU2Slave:
-    """FMPy's FMU2Slave of an extracted FMU for one more instance. The binary is loaded and
-    its functions wrapped once per process (FMPy inspects the signature of every FMI function,
-    about half of a short run's set-up); each instance gets a shallow copy with its own name
-    and component, sharing the loaded functions."""
+    """FMPy's FMU2Slave (FMU3Slave for FMI 3.0) of an extracted FMU for one more instance.
+    The binary is loaded and its functions wrapped once per process (FMPy inspects the
+    signature of every FMI function, about half of a short run's set-up); each instance gets a
+    shallow copy with its own name and component, sharing the loaded functions."""
     key = (unzip_dir, md.coSimulation.modelIdentifier)
     if key not in _LOADED:
-        _LOADED[key] = FMU2Slave(guid=md.guid, unzipDirectory=unzip_dir,
+        _LOADED[key] = calls_for(md).slave_class(guid=md.guid, unzipDirectory=unzip_dir,
                                  modelIdentifier=md.coSimulation.modelIdentifier,
                                  instanceName=name)
     slave = copy.copy(_LOADED[key])
@@ -198,6 +215,7 @@ class FmuInstance:
         self.component = component
         self.md, self.unzip_dir = cache.get(component.fmu)
         self.variables = {v.name: v for v in self.md.modelVariables}
+        self.calls = calls_for(self.md)  # the FMI version's function names and call shapes
         self._raw_log: list[bytes | None] = []
         self.max_log = max_log
         self.fmu = loaded_slave(self.md, self.unzip_dir, self.name)
@@ -216,11 +234,14 @@ class FmuInstance:
         self.fatal = False   # it returned fmi2Fatal: call nothing on it (or its FMU) any more
 
     # -- logging ---------------------------------------------------------------------------
-    def _make_callbacks(self) -> fmi2CallbackFunctions:
-        """The FMU's callbacks: its log messages, formatted, go to ``log``."""
+    def _make_callbacks(self) -> fmi2CallbackFunctions | int:
+        """The FMU's callbacks: its log messages, formatted, go to ``log`` (for FMI 3.0 the
+        instance environment key: its logger is one function for all)."""
         key = next(_environment_keys)
         _LOGS[key] = [self._raw_log, self.max_log]
         weakref.finalize(self, _LOGS.pop, key, None)
+        if self.calls is FMI3:
+            return key
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = _DISPATCH_LOG
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
@@ -242,7 +263,7 @@ class FmuInstance:
                     and m.strip() != "unknown error"]
         detail = messages[-1] if messages else "no message from the FMU"
         if status is not None:
-            detail = f"{FMI_STATUS.get(status, status)}: {detail}"
+            detail = f"{self.calls.status(status)}: {detail}"
         return CosimError(self.name, call, time, detail)
 
     def check(self, call: str, status: int, time: float | None = None) -> None:
@@ -254,35 +275,61 @@ class FmuInstance:
 
     # -- life cycle --------------------------------------------------------------------------
     def instantiate(self, start_time: float, stop_time: float | None) -> None:
+        if self.calls is FMI3:
+            self._instantiate_fmi3()
+        else:
+            self._instantiate_fmi2()
+        if not self.fmu.component:
+            raise self.failure(self.instantiate_call, None, None)
+        self.c = self.fmu.component
+        self._instance.value = self.c
+        self.stop_time = stop_time
+        if self.calls is not FMI3:  # FMI 3.0: the experiment goes to EnterInitializationMode
+            stop_defined = 1 if stop_time is not None else 0
+            self.check("fmi2SetupExperiment", self._functions["fmi2SetupExperiment"](
+                self.c, 0, 0.0, start_time, stop_defined, stop_time or 0.0), start_time)
+        self.time = start_time
+
+    def _instantiate_fmi2(self) -> None:
+        self.instantiate_call = "fmi2Instantiate"
         self.fmu.callbacks = self._callbacks
         self.fmu.component = self._functions["fmi2Instantiate"](
             self.name.encode("utf-8"), 1, self.md.guid.encode("utf-8"),
             Path(self.unzip_dir, "resources").as_uri().encode("utf-8"),
             ctypes.byref(self._callbacks), 0, 1)
-        if not self.fmu.component:
-            raise self.failure("fmi2Instantiate", None, None)
-        self.c = self.fmu.component
-        self._instance.value = self.c
-        stop_defined = 1 if stop_time is not None else 0
-        self.check("fmi2SetupExperiment", self._functions["fmi2SetupExperiment"](
-            self.c, 0, 0.0, start_time, stop_defined, stop_time or 0.0), start_time)
-        self.time = start_time
+
+    def _instantiate_fmi3(self) -> None:
+        """fmi3InstantiateCoSimulation: no event mode, no early return, no intermediate
+        update (the FMUs declare none), logging on, the logger of this module."""
+        self.instantiate_call = "fmi3InstantiateCoSimulation"
+        self.fmu.logMessage = _DISPATCH_LOG3
+        self.fmu.component = self._functions["fmi3InstantiateCoSimulation"](
+            self.name.encode("utf-8"), self.md.guid.encode("utf-8"),
+            str(Path(self.unzip_dir, "resources")).encode("utf-8") + b"/", False, True, False,
+            False, None, 0, ctypes.c_void_p(self._callbacks), _DISPATCH_LOG3,
+            NO_INTERMEDIATE_UPDATE)
 
     def enter_initialization_mode(self) -> None:
-        self.check("fmi2EnterInitializationMode",
-                    self._functions["fmi2EnterInitializationMode"](self.c), self.time)
+        name = self.calls.name("EnterInitializationMode")
+        if self.calls is FMI3:
+            stop = self.stop_time
+            status = self._functions[name](self.c, False, 0.0, self.time, stop is not None,
+                                           stop or 0.0)
+        else:
+            status = self._functions[name](self.c)
+        self.check(name, status, self.time)
 
     def exit_initialization_mode(self) -> None:
-        self.check("fmi2ExitInitializationMode",
-                    self._functions["fmi2ExitInitializationMode"](self.c), self.time)
+        name = self.calls.name("ExitInitializationMode")
+        self.check(name, self._functions[name](self.c), self.time)
 
     def terminate(self) -> None:
         """fmi2Terminate and fmi2FreeInstance; after fmi2Error fmi2FreeInstance alone, after
         fmi2Fatal no call at all (FMI 2.0, section 2.1.3)."""
         if getattr(self, "c", None) and not self.fatal:
             if not self.failed:
-                self._functions["fmi2Terminate"](self.c)
-            self._functions["fmi2FreeInstance"](self.c)
+                self._functions[self.calls.name("Terminate")](self.c)
+            self._functions[self.calls.name("FreeInstance")](self.c)
         self.c = None
         self._instance.value = None
 
@@ -297,19 +344,21 @@ class FmuInstance:
         """Set a parameter or start value by name, converted to the variable's type."""
         var = self.variable(name)
         vr = (ctypes.c_uint * 1)(var.valueReference)
-        call = f"fmi2Set{var.type} of {name}"
+        function, value_type = self.calls.setters.get(var.type, self.calls.setters["String"])
+        call = f"{function} of {name}"
         if var.type == "Real":
-            status = self._functions["fmi2SetReal"](self.c, vr, 1, (ctypes.c_double * 1)(float(value)))
+            converted = float(value)
         elif var.type in ("Integer", "Enumeration"):
             if float(value) != int(float(value)):
                 raise CosimError(self.name, call, None, f"{name} = {value} is not an integer")
-            status = self._functions["fmi2SetInteger"](self.c, vr, 1, (ctypes.c_int * 1)(int(float(value))))
+            converted = int(float(value))
         elif var.type == "Boolean":
             flag = value if isinstance(value, bool) else str(value).lower() in ("1", "true")
-            status = self._functions["fmi2SetBoolean"](self.c, vr, 1, (ctypes.c_int * 1)(int(flag)))
+            converted = int(flag)
         else:
-            status = self._functions["fmi2SetString"](
-                self.c, vr, 1, (ctypes.c_char_p * 1)(str(value).encode("utf-8")))
+            converted = str(value).encode("utf-8")
+        status = values_call(self.calls, self._functions[function], self.c, vr, 1,
+                             (value_type * 1)(converted))()
         self.check(call, status, self.time)
 
     # -- the fast path -----------------------------------------------------------------------
@@ -329,18 +378,16 @@ class FmuInstance:
         self.output_refs = (ctypes.c_uint * self.n_outputs)(
             *[self.variables[n].valueReference for n in outputs])
         self.output_values = (ctypes.c_double * self.n_outputs)()
-        self._get_real = self._raw("fmi2GetReal")
-        self.set_inputs_call = functools.partial(
-            self._raw("fmi2SetReal"), self._instance, self.input_refs,
-            ctypes.c_size_t(self.n_inputs), self.input_values)
-        self.get_outputs_call = functools.partial(
-            self._get_real, self._instance, self.output_refs, ctypes.c_size_t(self.n_outputs),
-            self.output_values)
+        self._get_real = self._raw(self.calls.name("GetReal"))
+        self.set_inputs_call = values_call(self.calls, self._raw(self.calls.name("SetReal")),
+                                           self._instance, self.input_refs, self.n_inputs,
+                                           self.input_values)
+        self.get_outputs_call = values_call(self.calls, self._get_real, self._instance,
+                                            self.output_refs, self.n_outputs, self.output_values)
         self.step_start = ctypes.c_double()
         self.step_length = ctypes.c_double()
-        self.do_step_call = functools.partial(
-            self._raw("fmi2DoStep"), self._instance, self.step_start, self.step_length,
-            ctypes.c_int(1))
+        self.do_step_call = do_step_call(self.calls, self._raw(self.calls.name("DoStep")),
+                                         self._instance, self.step_start, self.step_length)
 
     def _raw(self, name: str):
         """The FMI function ``name`` as a bare ctypes prototype: the per-step calls pass
@@ -349,31 +396,30 @@ class FmuInstance:
         return ctypes.PYFUNCTYPE(ctypes.c_int)(self.function_address(name))
 
     def set_inputs(self) -> None:
-        """fmi2SetReal of every connected input from ``input_values``."""
+        """fmi2SetReal (fmi3SetFloat64) of every connected input from ``input_values``."""
         if self.n_inputs:
             status = self.set_inputs_call()
             if status:
-                self.check("fmi2SetReal", status, self.time)
+                self.check(self.calls.name("SetReal"), status, self.time)
 
     def get_outputs(self) -> None:
-        """fmi2GetReal of every needed output into ``output_values``."""
+        """fmi2GetReal (fmi3GetFloat64) of every needed output into ``output_values``."""
         if self.n_outputs:
             status = self.get_outputs_call()
             if status:
-                self.check("fmi2GetReal", status, self.time)
+                self.check(self.calls.name("GetReal"), status, self.time)
 
     def make_subset_reader(self, names: list[str]):
         """(read, values, refs): a function doing one fmi2GetReal of ``names`` into
         ``values``, and the value references it reads."""
         refs = (ctypes.c_uint * len(names))(*[self.variable(n).valueReference for n in names])
         values = (ctypes.c_double * len(names))()
-        call = functools.partial(self._get_real, self._instance, refs, ctypes.c_size_t(len(names)),
-                                 values)
+        call = values_call(self.calls, self._get_real, self._instance, refs, len(names), values)
 
         def read() -> None:
             status = call()
             if status:
-                self.check("fmi2GetReal", status, self.time)
+                self.check(self.calls.name("GetReal"), status, self.time)
 
         return read, values, refs
 
@@ -391,7 +437,7 @@ class FmuInstance:
         self.step_length.value = step
         status = self.do_step_call()
         if status:
-            self.check("fmi2DoStep", status, time)
+            self.check(self.calls.name("DoStep"), status, time)
         self.time = time + step
 
     # -- FMU state (rollback of the adaptive macro step) ----------------------------------
@@ -403,27 +449,28 @@ class FmuInstance:
     def get_state(self, state: ctypes.c_void_p | None = None) -> ctypes.c_void_p:
         """fmi2GetFMUstate into ``state`` (a new one if None; an old one is overwritten)."""
         state = state if state is not None else ctypes.c_void_p()
-        self.check("fmi2GetFMUstate",
-                   self._functions["fmi2GetFMUstate"](self.c, ctypes.byref(state)), self.time)
+        name = self.calls.name("GetFMUstate")
+        self.check(name, self._functions[name](self.c, ctypes.byref(state)), self.time)
         return state
 
     def set_state(self, state: ctypes.c_void_p) -> None:
-        self.check("fmi2SetFMUstate", self._functions["fmi2SetFMUstate"](self.c, state), self.time)
+        name = self.calls.name("SetFMUstate")
+        self.check(name, self._functions[name](self.c, state), self.time)
 
     def free_state(self, state: ctypes.c_void_p) -> None:
         if state.value and getattr(self, "c", None) and not self.fatal:
-            self._functions["fmi2FreeFMUstate"](self.c, ctypes.byref(state))
+            self._functions[self.calls.name("FreeFMUstate")](self.c, ctypes.byref(state))
 
     def serialized_state(self) -> bytes:
         """The FMU's current state serialised (fmi2SerializeFMUstate): to compare states."""
         state = self.get_state()
         try:
             size = ctypes.c_size_t()
-            self.check("fmi2SerializedFMUstateSize", self._functions["fmi2SerializedFMUstateSize"](
-                self.c, state, ctypes.byref(size)), self.time)
+            name = self.calls.name("SerializedFMUstateSize")
+            self.check(name, self._functions[name](self.c, state, ctypes.byref(size)), self.time)
             buffer = (ctypes.c_char * size.value)()
-            self.check("fmi2SerializeFMUstate", self._functions["fmi2SerializeFMUstate"](
-                self.c, state, buffer, size), self.time)
+            name = self.calls.name("SerializeFMUstate")
+            self.check(name, self._functions[name](self.c, state, buffer, size), self.time)
             return bytes(buffer)
         finally:
             self.free_state(state)
@@ -432,6 +479,7 @@ class FmuInstance:
         """Values by name (set-up and diagnostics, not the hot path)."""
         refs = (ctypes.c_uint * len(names))(*[self.variable(n).valueReference for n in names])
         values = (ctypes.c_double * len(names))()
-        self.check("fmi2GetReal", self._functions["fmi2GetReal"](self.c, refs, len(names), values),
-                    self.time)
+        name = self.calls.name("GetReal")
+        self.check(name, values_call(self.calls, self._functions[name], self.c, refs, len(names),
+                                     values)(), self.time)
         return list(values)

@@ -628,10 +628,26 @@ static int is_damaged(const char *problem) {
     return problem && strncmp(problem, "it is damaged", 13) == 0;
 }
 
+/* Whether the host passed a state itself where the address of its state variable belongs (a
+   host bug: fmusim 0.0.39 frees states so): the first bytes are then a state's tag, not a
+   pointer, and reading them as one would crash. Only the tag is read (a pointer's room). */
+static int passed_state_itself(void *const *fmu_state) {
+    uint32_t tag;
+    memcpy(&tag, fmu_state, sizeof tag);
+    return tag == STATE_TAG || tag == FREED_STATE_TAG;
+}
+
+static int refuse_state_itself(Instance *inst, const char *call) {
+    return failf(inst, "%s: given an FMU state where the address of the host's state variable "
+                 "belongs (nothing freed or written)", call);
+}
+
 static int glue_get_state(Instance *inst, const char *call, void **fmu_state) {
     const char *problem;
     if (!fmu_state)
         return failf(inst, "%s: no place for the state given (NULL)", call);
+    if (passed_state_itself(fmu_state))
+        return refuse_state_itself(inst, call);
     if (*fmu_state && (problem = state_problem(*fmu_state)) != NULL && !is_damaged(problem))
         return refuse_state(inst, call, problem); /* not overwritten */
     unsigned char *copy = *fmu_state ? *fmu_state : malloc(STATE_SIZE);
@@ -653,8 +669,12 @@ static int glue_set_state(Instance *inst, const char *call, const void *fmu_stat
 
 static int glue_free_state(Instance *inst, const char *call, void **fmu_state) {
     const char *problem;
-    if (!fmu_state || !*fmu_state)
+    if (!fmu_state)
         return GLUE_OK; /* nothing to free */
+    if (passed_state_itself(fmu_state))
+        return refuse_state_itself(inst, call);
+    if (!*fmu_state)
+        return GLUE_OK;
     problem = state_problem(*fmu_state);
     if (problem && !is_damaged(problem))
         return refuse_state(inst, call, problem);
@@ -695,6 +715,8 @@ static int glue_deserialize(Instance *inst, const char *call, const unsigned cha
         return failf(inst, "%s: the data is not a state of this FMU (%s)", call, problem);
     if (!fmu_state)
         return failf(inst, "%s: no place for the state given (NULL)", call);
+    if (passed_state_itself(fmu_state))
+        return refuse_state_itself(inst, call);
     if (*fmu_state && (problem = state_problem(*fmu_state)) != NULL)
         return refuse_state(inst, call, problem); /* not overwritten */
     unsigned char *copy = *fmu_state ? *fmu_state : malloc(STATE_SIZE);

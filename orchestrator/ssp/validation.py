@@ -54,9 +54,9 @@ def _fmu_variable(variable: object) -> FmuVariable:
 
 @lru_cache(maxsize=64)
 def _read_interface(path: str, _mtime_ns: int, _size: int) -> _FmuInterface:
-    from fmpy import read_model_description
+    from orchestrator.fmi_versions import read_description
 
-    description = read_model_description(path, validate=False)
+    description = read_description(path)  # FMI 3.0's Float64/Int32 read as Real/Integer
     variables = {v.name: _fmu_variable(v) for v in description.modelVariables}
     units = {unit.name: _base_unit(unit.baseUnit) for unit in description.unitDefinitions}
     return _FmuInterface(description.modelName, description.coSimulation is not None, variables, units)
