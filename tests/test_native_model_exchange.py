@@ -129,7 +129,15 @@ def _relative_errors(me: np.ndarray, cs: np.ndarray) -> list[float]:
     return [np.abs(me[name] - cs[name]).max() / np.abs(cs[name]).max() for name in SIGNALS]
 
 
-def test_cvode_on_the_me_plant_agrees_with_the_cs_plant_on_a_saturated_chirp(plant: Path) -> None:
+@pytest.fixture(scope="module", params=["native", "native/fmi3"], ids=["fmi2", "fmi3"])
+def plant_of_each_version(plant: Path, request: pytest.FixtureRequest) -> Path:
+    """The native plant of FMI 2.0 and that of FMI 3.0 (the same model and glue)."""
+    return plant.parents[1] / request.param / PLANT
+
+
+def test_cvode_on_the_me_plant_agrees_with_the_cs_plant_on_a_saturated_chirp(
+        plant_of_each_version: Path) -> None:
+    plant = plant_of_each_version
     h, stop = 0.01, 3.0
     grid = np.arange(0, round(stop / h) + 1) * h
     tau = _chirp(grid)
