@@ -181,6 +181,17 @@ def _enumerations_typed(fmi2_xml: bytes, model: str) -> bytes:
     return ET.tostring(root, encoding="utf-8")
 
 
+def build_description(model: str, model_file: str) -> bytes:
+    """sources/buildDescription.xml: the two files to compile (FMI 3.0's SourceFiles)."""
+    root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
+    configuration = ET.SubElement(root, "BuildConfiguration", modelIdentifier=model)
+    files = ET.SubElement(configuration, "SourceFileSet", language="C99")
+    for name in ("fmi3_glue.c", model_file):
+        ET.SubElement(files, "SourceFile", name=name)
+    ET.indent(root)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
+
+
 @functools.cache
 def native_fmi3_fmu(compiler: str, model: str, python_xml: bytes,
                     documentation: tuple[tuple[str, bytes], ...] = ()) -> bytes:
@@ -202,6 +213,7 @@ def native_fmi3_fmu(compiler: str, model: str, python_xml: bytes,
             for name in ("glue_common.c", "fmi3_glue.c", "model.h", model_file):
                 archive.write(nb.NATIVE_SOURCES / name, f"sources/{name}")
             archive.writestr("sources/model_config.h", header)
+            archive.writestr("sources/buildDescription.xml", build_description(model, model_file))
             for name, payload in documentation:
                 archive.writestr(name, payload)
         return fmu_path.read_bytes()

@@ -6,6 +6,8 @@ value arrays that the stepping loop uses without any lookup (``do_step_call`` wi
 ``step_start``/``step_length`` cells, ``get_outputs_call`` into ``output_values``,
 ``set_inputs_call`` from ``input_values``, ``check`` on a non-zero status). The calls go
 straight to the ctypes functions FMPy loaded, skipping its per-call Python wrapper.
+FMI 3.0 co-simulation FMUs take the same path through FMPy's fmi3 module: what differs
+(function names, argument lists, instantiation, the logger) is orchestrator.fmi_versions.
 
 Any status other than fmi2OK raises ``CosimError`` naming the component, the FMI call, the
 time and the FMU's own log messages (the instance logs and keeps the messages it receives),

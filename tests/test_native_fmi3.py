@@ -55,6 +55,24 @@ def test_fmi3_fmus_validate_and_declare_the_fmi2_variables(built: Path, fmi3_bui
     assert types["shape"] == "Enumeration"  # the reference's shape is declared one
 
 
+def test_fmi3_sources_compile_alone(fmi3_build: Path, tmp_path: Path) -> None:
+    """Every .c file of the plant's sources/ and FMPy's FMI 3.0 headers build its binary
+    without a warning (glue_common.c alone is empty), exporting the FMI 3.0 functions."""
+    from orchestrator.c_toolchain import c_compiler, fmi_headers
+
+    folder = Path(extract(str(fmi3_build / "FlexibleLinkPlant.fmu"), str(tmp_path / "unzipped")))
+    binary = tmp_path / "plant.so"
+    done = subprocess.run([c_compiler(), "-std=c99", "-O2", "-ffp-contract=off", "-shared", "-fPIC",
+                           "-Wall", "-Wextra", "-Werror", f"-I{folder / 'sources'}",
+                           f"-I{fmi_headers()}", *map(str, (folder / "sources").glob("*.c")),
+                           "-o", str(binary), "-lm"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    symbols = set(subprocess.run(["nm", "-D", "--defined-only", str(binary)], check=True,
+                                 capture_output=True, text=True).stdout.split())
+    assert {"fmi3InstantiateCoSimulation", "fmi3DoStep", "fmi3SerializeFMUState",
+            "fmi3GetContinuousStateDerivatives", "fmi3Reset"} <= symbols
+
+
 ARCHIVES = tuple(f"example{n}-{law}{variant}.ssp" for n in (1, 2)
                  for law in ("atsmc", "cf-atsmc", "astsmc", "ladrc", "pid")
                  for variant in ("", "-robust") if variant == "" or law in ("atsmc", "cf-atsmc"))

@@ -29,6 +29,7 @@ static void host_log(GlueLogger logger, void *environment, const char *instance_
 #define NAME_RESET "fmi2Reset"
 #define NAME_TERMINATE "fmi2Terminate"
 #define NAME_SERIALIZED_SIZE "fmi2SerializedFMUstateSize"
+#define FLEXCOSIM_GLUE
 #include "glue_common.c"
 
 /* FMI 2.0 reads and writes Boolean and Enumeration variables with the Integer functions. */

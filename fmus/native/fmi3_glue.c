@@ -37,6 +37,7 @@ static void host_log(GlueLogger logger, void *environment, const char *instance_
 #define NAME_TERMINATE "fmi3Terminate"
 #define NAME_SERIALIZED_SIZE "fmi3SerializedFMUStateSize"
 #define GLUE_ME_CHECKS /* the ME functions exist in every FMI 3.0 FMU (refusing CS instances) */
+#define FLEXCOSIM_GLUE
 #include "glue_common.c"
 
 #define VR_INDEPENDENT_TIME ((fmi3ValueReference)N_VARIABLES)

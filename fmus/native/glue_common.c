@@ -24,6 +24,7 @@
    Messages go to the host's logger when logging is on and the category logStatusError is
    enabled, and always to standard error. Statuses are the values FMI 2.0 and 3.0 share
    (OK 0, Error 3). */
+#ifdef FLEXCOSIM_GLUE /* compiled on its own (a build of every file of sources/) it is empty */
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -815,3 +816,4 @@ static int me_nominals(Instance *inst, const char *call, double x_nominal[], siz
     return status;
 }
 #endif
+#endif /* FLEXCOSIM_GLUE */
