@@ -97,6 +97,16 @@ def test_every_fmi3_archive_gives_the_fmi2_results_bit_for_bit(built: Path, fmi3
             assert fmi3 == fmi2, f"{name} ({algorithm}): the FMI 3.0 results differ"
 
 
+def test_adaptive_rollback_through_fmi3_states_gives_the_fmi2_run(built: Path, fmi3_build: Path,
+                                                                  tmp_path: Path) -> None:
+    """Step doubling rolls every FMU back through fmi3Get/SetFMUState: the same steps."""
+    native = built / "ssp" / "native"
+    runs = [api.run(folder / "example1-ladrc.ssp", output=str(tmp_path / f"{k}.csv"),
+                    stop_time=0.2, adaptive=True) for k, folder in enumerate((native, native / "fmi3"))]
+    assert "rollbacks" in runs[0].summary
+    assert (tmp_path / "1.csv").read_bytes() == (tmp_path / "0.csv").read_bytes()
+
+
 def test_the_compiled_core_refuses_fmi3_fmus_in_one_line(built: Path, fmi3_build: Path,
                                                          tmp_path: Path) -> None:
     archive = built / "ssp" / "native" / "fmi3" / "example1-atsmc.ssp"
