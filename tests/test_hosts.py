@@ -327,7 +327,7 @@ C_HOST_SOURCE = Path(__file__).with_name("fmi_c_host.c")
 
 @pytest.fixture(scope="module")
 def c_host(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from orchestrator.c_toolchain import c_compiler, fmi_headers
+    from flexcosim.c_toolchain import c_compiler, fmi_headers
 
     compiler = c_compiler()
     if compiler is None:

@@ -21,7 +21,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
-from orchestrator import api
+from flexcosim import api
 
 MODELS = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator")
 
@@ -58,7 +58,7 @@ def test_fmi3_fmus_validate_and_declare_the_fmi2_variables(built: Path, fmi3_bui
 def test_fmi3_sources_compile_alone(fmi3_build: Path, tmp_path: Path) -> None:
     """Every .c file of the plant's sources/ and FMPy's FMI 3.0 headers build its binary
     without a warning (glue_common.c alone is empty), exporting the FMI 3.0 functions."""
-    from orchestrator.c_toolchain import c_compiler, fmi_headers
+    from flexcosim.c_toolchain import c_compiler, fmi_headers
 
     folder = Path(extract(str(fmi3_build / "FlexibleLinkPlant.fmu"), str(tmp_path / "unzipped")))
     binary = tmp_path / "plant.so"

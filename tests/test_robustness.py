@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.robustness import (
+from flexcosim.runs.setup import SetupError
+from flexcosim.studies.robustness import (
     Axis,
     Bracket,
     RobustnessConfig,
@@ -33,7 +34,6 @@ from orchestrator.robustness import (
     verdict_changes,
     write_results,
 )
-from orchestrator.runs import SetupError as StudyError
 
 HERE = Path(__file__).resolve().parent
 
@@ -57,14 +57,14 @@ def test_wide_positive_ranges_are_log_spaced() -> None:
 @pytest.mark.parametrize("text", ["plant.m_tip", "m_tip=0:1", "plant.m_tip=1:0", "plant.m_tip=a:1",
                                   "plant.m_tip=0:1:2:3"])
 def test_bad_axes_are_refused_in_one_line(text: str) -> None:
-    with pytest.raises(StudyError, match="--axis"):
+    with pytest.raises(SetupError, match="--axis"):
         parse_axis(text)
 
 
 def test_steps_are_an_axis() -> None:
     axis = step_axis([0.05, 0.001, 0.01])
     assert (axis.kind, axis.grid()) == ("step", [0.001, 0.01, 0.05])
-    with pytest.raises(StudyError, match="--steps"):
+    with pytest.raises(SetupError, match="--steps"):
         step_axis([0.001, -0.01])
 
 
@@ -159,9 +159,9 @@ def loop_ssp(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """tests/loop_fmu.py built with pythonfmu (patched as the build patches ours) in an .ssp."""
     from pythonfmu.builder import FmuBuilder
 
-    from orchestrator.pythonfmu_patch import patch_fmu_entries
-    from orchestrator.ssp import write_ssp
-    from orchestrator.system import System
+    from flexcosim.build.pythonfmu_patch import patch_fmu_entries
+    from flexcosim.system.model import System
+    from flexcosim.system.ssp import write_ssp
 
     folder = tmp_path_factory.mktemp("loop")
     built = Path(FmuBuilder.build_FMU(HERE / "loop_fmu.py", dest=folder / "raw"))
@@ -262,8 +262,9 @@ TRACKING = 5e-3
 def _measured(ssp: Path, parameters: dict, step: float, algorithm: str,
               window_start: float = 15.0) -> tuple[str, float]:
     """(verdict over [window_start, 20] s, RMS e there) of one 20 s run."""
-    from orchestrator.robustness import measure_point
-    from orchestrator.runs import RunSpec, content_digest
+    from flexcosim.runs.run import RunSpec
+    from flexcosim.runs.store import content_digest
+    from flexcosim.studies.robustness import measure_point
 
     spec = RunSpec(str(ssp), content_digest(ssp), algorithm, step, 20.0, window_start, 1.0,
                    parameters=tuple(sorted(parameters.items())))
@@ -339,8 +340,8 @@ def _boundary(archive: str, axis: str, upper_diverged: float | None) -> dict:
 
 
 def test_the_claims_rows_state_the_measured_boundaries(tmp_path: Path) -> None:
-    from orchestrator.robustness import RobustnessResult
-    from orchestrator.robustness_paper import boundaries_table, robustness_claims, write_summary
+    from flexcosim.paper.robustness import boundaries_table, robustness_claims, write_summary
+    from flexcosim.studies.robustness import RobustnessResult
 
     axes = ["plant.m_tip", "actuator", "disturbance"]
     rows = [_boundary(f"example1-{law}", axis, 1.6 if (law, axis) == ("atsmc", "plant.m_tip") else None)
@@ -365,7 +366,7 @@ def test_an_axis_leaving_the_declared_range_is_refused_before_any_run(
     """The FMU would refuse those points at initialisation: counted as diverged, they would
     draw the declared range as a boundary of the controller."""
     config = RobustnessConfig([built / "ssp" / "example1-atsmc.ssp"], [axis], stop_time=1.0)
-    with pytest.raises(StudyError, match="outside the range its FMU declares") as refused:
+    with pytest.raises(SetupError, match="outside the range its FMU declares") as refused:
         run_robustness(config, out=tmp_path / "map", workers=1)
     assert words in str(refused.value)
     assert not (tmp_path / "map" / "runs.jsonl").exists()
