@@ -14,7 +14,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "orchestrator"
 #: below it. "base" is the package's own small modules, "api" its public face.
 LAYERS = ("base", "system", "master", "analysis", "build", "runs", "studies", "figures", "paper",
           "cli", "api")
-BASE_MODULES = ("files", "messages", "cache", "models")
+BASE_MODULES = ("files", "messages", "cache", "models", "c_toolchain", "fmi_versions")
 API_MODULES = ("__init__", "__main__", "api")
 #: How a deferred project import inside a function is marked, on the line above its block.
 DEFERRED = "# deferred:"
