@@ -20,7 +20,6 @@ for path in [str(folder) for folder in FOLDERS] + [str(REPO_ROOT / "tests" / "he
 
 import hashlib  # noqa: E402
 import os  # noqa: E402
-import shutil  # noqa: E402
 import subprocess  # noqa: E402
 
 import pytest  # noqa: E402
@@ -50,12 +49,12 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def c_host(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """tests/helpers/fmi_c_host.c compiled against FMPy's FMI headers: a host in plain C."""
-    import fmpy
+    from flexcosim.c_toolchain import c_compiler, fmi_headers
 
-    compiler = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    compiler = c_compiler()
     if compiler is None:
         pytest.skip("no C compiler (cc) on PATH")
-    headers = Path(fmpy.__file__).parent / "c-code"
+    headers = fmi_headers()
     program = tmp_path_factory.mktemp("c-host") / "fmi_c_host"
     subprocess.run([compiler, "-std=c99", "-Wall", "-Wextra", "-Werror", "-O1",
                     f"-I{headers}", "-o", str(program), str(REPO_ROOT / "tests" / "helpers" / "fmi_c_host.c"),
