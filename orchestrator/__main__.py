@@ -1,7 +1,5 @@
 """``python -m flexcosim``: the flexcosim command (docs/commands.md)."""
 
-import sys
+from flexcosim.cli.main import console
 
-from flexcosim.cli.main import main
-
-sys.exit(main())
+console()

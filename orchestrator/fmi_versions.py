@@ -17,21 +17,24 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from fmpy import fmi2, fmi3, read_model_description
-from fmpy.model_description import ModelDescription
-
 #: FMI 3.0 variable types under the FMI 2.0 names the master uses
 FMI3_AS_FMI2_TYPES = {"Float64": "Real", "Int32": "Integer"}
 
 
-def read_description(path: str | Path) -> ModelDescription:
+def master_type(fmi_type: str) -> str:
+    """The master's (FMI 2.0's) name of a variable type: Float64 is Real, Int32 Integer."""
+    return FMI3_AS_FMI2_TYPES.get(fmi_type, fmi_type)
+
+
+def read_description(path: str | Path) -> Any:
     """FMPy's model description of an FMU (file or extracted folder's modelDescription.xml),
     with FMI 3.0's Float64 and Int32 variables typed Real and Integer, as the master reads
     FMI 2.0's (an FMI 3.0 Enumeration stays an Enumeration)."""
+    from fmpy import read_model_description  # FMPy only where a description is read
+
     md = read_model_description(str(path), validate=False)
-    if md.fmiVersion.startswith("3."):
-        for variable in md.modelVariables:
-            variable.type = FMI3_AS_FMI2_TYPES.get(variable.type, variable.type)
+    for variable in md.modelVariables:
+        variable.type = master_type(variable.type)
     return md
 
 
@@ -40,7 +43,6 @@ class FmiCalls:
     """The function names and call shapes of one FMI version."""
 
     version: str
-    slave_class: type
     names: dict[str, str]  # the master's name of a call -> the FMI function
     setters: dict[str, tuple[str, Any]]  # variable type -> (function, ctypes value type)
     status_names: tuple[str, ...]
@@ -55,35 +57,35 @@ class FmiCalls:
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
 FMI2 = FmiCalls(
-    "2.0", fmi2.FMU2Slave,
+    "2.0",
     {"GetReal": "fmi2GetReal", "SetReal": "fmi2SetReal", "DoStep": "fmi2DoStep",
      "EnterInitializationMode": "fmi2EnterInitializationMode",
      "ExitInitializationMode": "fmi2ExitInitializationMode", "Terminate": "fmi2Terminate",
      "FreeInstance": "fmi2FreeInstance", "GetFMUstate": "fmi2GetFMUstate",
      "SetFMUstate": "fmi2SetFMUstate", "FreeFMUstate": "fmi2FreeFMUstate",
      "SerializedFMUstateSize": "fmi2SerializedFMUstateSize",
-     "SerializeFMUstate": "fmi2SerializeFMUstate"},
+     "SerializeFMUstate": "fmi2SerializeFMUstate", "Reset": "fmi2Reset"},
     {"Real": ("fmi2SetReal", ctypes.c_double), "Integer": ("fmi2SetInteger", ctypes.c_int),
      "Enumeration": ("fmi2SetInteger", ctypes.c_int), "Boolean": ("fmi2SetBoolean", ctypes.c_int),
      "String": ("fmi2SetString", ctypes.c_char_p)},
     tuple("fmi2" + s for s in _STATUS))
 
 FMI3 = FmiCalls(
-    "3.0", fmi3.FMU3Slave,
+    "3.0",
     {"GetReal": "fmi3GetFloat64", "SetReal": "fmi3SetFloat64", "DoStep": "fmi3DoStep",
      "EnterInitializationMode": "fmi3EnterInitializationMode",
      "ExitInitializationMode": "fmi3ExitInitializationMode", "Terminate": "fmi3Terminate",
      "FreeInstance": "fmi3FreeInstance", "GetFMUstate": "fmi3GetFMUState",
      "SetFMUstate": "fmi3SetFMUState", "FreeFMUstate": "fmi3FreeFMUState",
      "SerializedFMUstateSize": "fmi3SerializedFMUStateSize",
-     "SerializeFMUstate": "fmi3SerializeFMUState"},
+     "SerializeFMUstate": "fmi3SerializeFMUState", "Reset": "fmi3Reset"},
     {"Real": ("fmi3SetFloat64", ctypes.c_double), "Integer": ("fmi3SetInt32", ctypes.c_int32),
      "Enumeration": ("fmi3SetInt64", ctypes.c_int64), "Boolean": ("fmi3SetBoolean", ctypes.c_bool),
      "String": ("fmi3SetString", ctypes.c_char_p)},
     tuple("fmi3" + s for s in _STATUS))
 
 
-def calls_for(md: ModelDescription) -> FmiCalls:
+def calls_for(md: Any) -> FmiCalls:
     """The calls of the FMU's FMI version (2.0 or 3.0)."""
     return FMI3 if md.fmiVersion.startswith("3.") else FMI2
 
@@ -126,8 +128,11 @@ def do_step_call(calls: FmiCalls, function: Any, instance: Any, start: ctypes.c_
     return functools.partial(function, instance, start, length, ctypes.c_int(1))
 
 
-#: The FMI 3.0 logger callback type (no varargs: a ctypes callback receives it whole)
-FMI3_LOGGER = fmi3.fmi3LogMessageCallback
-
-#: The NULL intermediate-update callback (providesIntermediateUpdate is false)
-NO_INTERMEDIATE_UPDATE = fmi3.fmi3IntermediateUpdateCallback()
+#: The FMI 3.0 logger callback type (fmi3LogMessageCallback: no varargs, a ctypes callback
+#: receives it whole) and the NULL intermediate-update callback (providesIntermediateUpdate
+#: is false)
+FMI3_LOGGER = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_int, ctypes.c_char_p,
+                               ctypes.c_char_p)
+NO_INTERMEDIATE_UPDATE = ctypes.CFUNCTYPE(
+    None, ctypes.c_void_p, ctypes.c_double, ctypes.c_bool, ctypes.c_bool, ctypes.c_bool,
+    ctypes.c_bool, ctypes.POINTER(ctypes.c_bool), ctypes.POINTER(ctypes.c_double))()

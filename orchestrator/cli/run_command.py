@@ -100,6 +100,8 @@ def check_not_inputs(files: dict[str, Path], inputs: list[Path]) -> None:
 def apply_assignments(system: System, assignments: list[str]) -> None:
     """Apply ``--set component.variable=value`` options, each checked against the FMU
     (flexcosim.system.settings: the one checker of every command's ``--set``)."""
+    if not assignments:  # the checker reads the FMUs with FMPy: only for a --set
+        return
     # deferred: needed only on this branch of a run (start-up time)
     from flexcosim.system.settings import SettingError, checked_setting, parse_assignment
 

@@ -13,16 +13,14 @@ the Python loop (docs/cosimulation.md).
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import os
-import subprocess
 import tempfile
 from collections.abc import Callable, Sequence
 from functools import lru_cache
 from pathlib import Path
 
 from flexcosim.c_toolchain import c_compiler, compiler_name, fmi_headers
-from flexcosim.cache import cache_folder
+from flexcosim.cache import cache_folder, sha256  # not hashlib: its OpenSSL costs 15 ms
 from flexcosim.master.exchange import CompiledExchange, Schedule
 from flexcosim.master.fmu_instance import CosimError, FmuInstance
 from flexcosim.master.recorder import Recorder
@@ -104,7 +102,7 @@ def _library() -> ctypes.PyDLL:
     if compiler is None:
         raise CoreUnavailableError(f"no C compiler ('{compiler_name()}' not found)")
     source = b"".join(path.read_bytes() for path in SOURCES)
-    digest = hashlib.sha256(source + " ".join((compiler, *FLAGS)).encode()).hexdigest()[:16]
+    digest = sha256(source + " ".join((compiler, *FLAGS)).encode()).hexdigest()[:16]
     target = cache_dir() / f"flexcosim_core_{digest}.so"
     if not target.exists():
         _build(compiler, target)
@@ -124,6 +122,8 @@ def _build(compiler: str, target: Path) -> None:
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
         built = Path(tmp) / target.name
         Path(tmp, "csv_format_tables.h").write_text(ryu_tables())
+        import subprocess  # only to build: a cached core starts without it
+
         done = subprocess.run([compiler, *FLAGS, f"-I{fmi_headers()}", f"-I{tmp}",
                                *map(str, SOURCES), "-o", str(built)],
                               capture_output=True, text=True)

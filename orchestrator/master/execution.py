@@ -15,12 +15,11 @@ import sys
 import time as wallclock
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from flexcosim.master import compiled_core as compiled
-from flexcosim.master.adaptive import AdaptiveLoop, AdaptiveSettings, StepLog
 from flexcosim.master.choices import ALGORITHMS, CORES, DEFAULT_ALGORITHM
 from flexcosim.master.exchange import initialise, schedule
 from flexcosim.master.extrapolation import check_order
@@ -38,6 +37,11 @@ from flexcosim.master.stepping import (
 from flexcosim.master.wiring import Wiring, wire
 from flexcosim.system.model import System, SystemDefinitionError, integer_multiple
 
+if TYPE_CHECKING:
+    import numpy as np
+
+    from flexcosim.master.adaptive import AdaptiveLoop, AdaptiveSettings, StepLog
+
 __all__ = ["ALGORITHMS", "CORES", "ExtrapolationUnsupportedError", "Master", "RunResult"]
 
 
@@ -48,9 +52,12 @@ class ExtrapolationUnsupportedError(SystemDefinitionError):
 
 @dataclass
 class RunResult:
-    """What a run produced: the recorded rows, and what ended it early, if anything."""
+    """What a run produced: the recorded rows, and what ended it early, if anything.
 
-    data: np.ndarray
+    ``data``, the rows as a structured numpy array, is made when first read (a run into a file
+    never imports numpy: docs/cosimulation.md, "Start-up")."""
+
+    rows: Callable[[], np.ndarray] = field(repr=False)
     algorithm: str
     step_size: float
     stop_time: float
@@ -69,6 +76,11 @@ class RunResult:
     @property
     def ok(self) -> bool:
         return self.error is None and self.interrupted is None
+
+    @cached_property
+    def data(self) -> np.ndarray:
+        """The recorded rows held in memory (none when they went to ``output``)."""
+        return self.rows()
 
 
 class Master:
@@ -204,6 +216,9 @@ class Master:
             for observe in observers:
                 observe(grid.start, row)
             if settings is not None:
+                # deferred: the adaptive loop only for adaptive runs
+                from flexcosim.master.adaptive import AdaptiveLoop
+
                 adaptive_loop = AdaptiveLoop(wiring, self.system.connections, self.algorithm,
                                              self.step_size, settings, plan)
                 adaptive_loop.run(grid.start, grid.stop, observers, done, progress, stop)
@@ -226,8 +241,8 @@ class Master:
         if recorder is not None and recorder.writer is not None:
             recorder.flush()
             recorder.writer.close()
-        data = recorder.result() if recorder is not None else np.zeros(0, dtype=[("time", float)])
-        return RunResult(data=data, algorithm=self.algorithm, step_size=grid.step,
+        rows = recorder.result if recorder is not None else Recorder([]).result
+        return RunResult(rows=rows, algorithm=self.algorithm, step_size=grid.step,
                          stop_time=grid.stop, n_steps=grid.n_steps,
                          wall_time=wallclock.perf_counter() - wall_start, error=error, log=logs,
                          steps_done=done.steps_done, last_step=grid.last_step,

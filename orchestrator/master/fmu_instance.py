@@ -1,13 +1,14 @@
-"""One FMU instance behind a small, fast interface built on FMPy's low-level functions.
+"""One FMU instance behind a small, fast interface over the FMU's own FMI functions.
 
 ``FmuInstance`` is the master's view of one component: set-up by variable name
 (``set_start_value``, ``prepare``), then a hot-path interface of pre-bound ctypes calls and
 value arrays that the stepping loop uses without any lookup (``do_step_call`` with the
 ``step_start``/``step_length`` cells, ``get_outputs_call`` into ``output_values``,
 ``set_inputs_call`` from ``input_values``, ``check`` on a non-zero status). The calls go
-straight to the ctypes functions FMPy loaded, skipping its per-call Python wrapper.
-FMI 3.0 co-simulation FMUs take the same path through FMPy's fmi3 module: what differs
-(function names, argument lists, instantiation, the logger) is orchestrator.fmi_versions.
+straight to the FMU's functions, loaded with ctypes (flexcosim.master.fmu_binary) and described
+by the cached model description (flexcosim.master.fmu_description), with no FMPy import.
+FMI 3.0 co-simulation FMUs take the same path: what differs (function names, argument lists,
+instantiation, the logger) is flexcosim.fmi_versions.
 
 Any status other than fmi2OK raises ``CosimError`` naming the component, the FMI call, the
 time and the FMU's own log messages (the instance logs and keeps the messages it receives),
@@ -22,9 +23,7 @@ heap); see docs/cosimulation.md.
 
 from __future__ import annotations
 
-import copy
 import ctypes
-import hashlib
 import itertools
 import shutil
 import tempfile
@@ -32,30 +31,29 @@ import weakref
 from pathlib import Path
 from typing import Any
 
-from fmpy import extract
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    fmi2StepFinishedTYPE,
-    printLogMessage,
-)
-from fmpy.model_description import ModelDescription
-
-from flexcosim.cache import cache_folder
+from flexcosim.cache import cache_folder, intact, sha256
 from flexcosim.fmi_versions import (
     FMI3,
     FMI3_LOGGER,
     NO_INTERMEDIATE_UPDATE,
     calls_for,
     do_step_call,
-    read_description,
     values_call,
 )
+from flexcosim.master.fmu_binary import (
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2StepFinishedTYPE,
+    load_functions,
+    logger_proxy,
+)
+from flexcosim.master.fmu_description import FmuDescription, cached_description
 from flexcosim.system.model import Component
-from flexcosim.system.ssp.archive import extract_into_cache, intact
+
+FMI_STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal",
+              5: "fmi2Pending"}
 
 
 class CosimError(RuntimeError):
@@ -76,7 +74,7 @@ _libc.free.argtypes = [ctypes.c_void_p]
 _libc.free.restype = None
 
 
-_EXTRACTED: dict[tuple[str, int, int], tuple[ModelDescription, str]] = {}  # this process's
+_EXTRACTED: dict[tuple[str, int, int], tuple[FmuDescription, str]] = {}  # this process's
 
 
 # -- log messages ------------------------------------------------------------------------------
@@ -92,15 +90,14 @@ _environment_keys = itertools.count(1)
 
 def _dispatch_log(environment: int | None, instance: bytes, status: int, category: bytes,
                   message: bytes) -> None:
-    # pythonfmu calls the logger with a Python exception still set (it flushes its log queue
-    # before clearing it), and Python 3.13 fails any call made then ("SystemError: ...
-    # returned a result with an exception set"): operators only for our instances, no call.
     if environment in _LOGS:
         record = _LOGS[environment]
         if record[1] > 0:
-            record[0] += [message]
+            record[0].append(message)
             record[1] -= 1
-    else:
+    else:  # not one of ours: FMPy's default printer (FMPy loaded only then)
+        from fmpy.fmi1 import printLogMessage
+
         printLogMessage(environment, instance, status, category, message)
 
 
@@ -112,18 +109,13 @@ def _dispatch_log3(environment: int | None, status: int, category: bytes, messag
     if environment in _LOGS:
         record = _LOGS[environment]
         if record[1] > 0:
-            record[0] += [message]
+            record[0].append(message)
             record[1] -= 1
 
 
 _DISPATCH_LOG3 = FMI3_LOGGER(_dispatch_log3)
 
-try:
-    from fmpy import logging as _fmpy_logging
-
-    _add_logger_proxy = _fmpy_logging.addLoggerProxy
-except (ImportError, OSError, AttributeError):  # no proxy library: messages unformatted
-    _add_logger_proxy = None
+_add_logger_proxy = logger_proxy()  # None without the proxy library: messages unformatted
 
 
 class FmuCache:
@@ -138,10 +130,10 @@ class FmuCache:
     """
 
     def __init__(self) -> None:
-        self._entries: dict[Path, tuple[ModelDescription, str]] = {}
+        self._entries: dict[Path, tuple[FmuDescription, str]] = {}
         self._tmp_dirs: list[str] = []
 
-    def get(self, fmu: Path) -> tuple[ModelDescription, str]:
+    def get(self, fmu: Path) -> tuple[FmuDescription, str]:
         key = fmu.resolve()
         if key not in self._entries:
             if not key.exists():
@@ -156,14 +148,18 @@ class FmuCache:
             self._entries[key] = entry
         return self._entries[key]
 
-    def _extract(self, fmu: Path) -> tuple[ModelDescription, str]:
+    def _extract(self, fmu: Path) -> tuple[FmuDescription, str]:
+        digest = content_digest(fmu)
         try:
-            folder = cached_extraction(fmu)
+            folder = cached_extraction(fmu, digest)
         except OSError:  # no writable cache folder: a temporary one, as FMPy does
+            # deferred: the extraction (and the SSP package, lxml) only without a cache folder
+            from flexcosim.system.ssp.archive import extract_checked
+
             folder = Path(tempfile.mkdtemp(prefix="flexcosim_"))
             self._tmp_dirs.append(str(folder))
-            extract(str(fmu), str(folder))
-        return read_description(folder / "modelDescription.xml"), str(folder)
+            extract_checked(fmu, folder, str(fmu), required="modelDescription.xml")
+        return cached_description(folder, digest), str(folder)
 
     def cleanup(self) -> None:
         """Remove the temporary folders (the binaries stay mapped; unlinking is safe on POSIX);
@@ -174,32 +170,45 @@ class FmuCache:
         self._entries.clear()
 
 
-def cached_extraction(fmu: Path) -> Path:
+def content_digest(fmu: Path) -> str:
+    """The FMU's content hash, which names its cache entries."""
+    return sha256(fmu.read_bytes()).hexdigest()[:16]
+
+
+def cached_extraction(fmu: Path, digest: str | None = None) -> Path:
     """The folder of ``fmu`` extracted in the cache (extracted now if absent or not intact)."""
+    target = cache_folder("fmu") / f"{fmu.stem}-{digest or content_digest(fmu)}"
+    if intact(target):  # the common case, without importing the extraction (and lxml)
+        return target
+    # deferred: the extraction (and the SSP package, lxml) only when the cache lacks the FMU
+    from flexcosim.system.ssp.archive import extract_into_cache
 
-    digest = hashlib.sha256(fmu.read_bytes()).hexdigest()[:16]
-    return extract_into_cache(fmu, cache_folder("fmu") / f"{fmu.stem}-{digest}", str(fmu),
-                              required="modelDescription.xml")
+    return extract_into_cache(fmu, target, str(fmu), required="modelDescription.xml")
 
 
-_LOADED: dict[tuple[str, str], FMU2Slave] = {}  # this process's, by folder and model
+_PARKED: dict[tuple[str, str, str], list[tuple[int, fmi2CallbackFunctions, int]]] = {}
+_REUSE = [False]
 
 
-def loaded_slave(md: ModelDescription, unzip_dir: str, name: str) -> FMU2Slave:
-    """FMPy's FMU2Slave (FMU3Slave for FMI 3.0) of an extracted FMU for one more instance.
-    The binary is loaded and its functions wrapped once per process (FMPy inspects the
-    signature of every FMI function, about half of a short run's set-up); each instance gets a
-    shallow copy with its own name and component, sharing the loaded functions."""
+def reuse_instances(on: bool = True) -> None:
+    """Batches (a study's, sweep's or map's worker): from now on, an instance whose run ended
+    well is reset by fmi2Reset and kept instead of freed, and the next run of the same
+    component of the same FMU in this process takes it instead of instantiating anew; the
+    results are those of a fresh instance, to the bit (tests/master/test_instance_reuse.py)."""
+    _REUSE[0] = on
+
+
+_LOADED: dict[tuple[str, str], dict[str, object]] = {}  # this process's, by folder and model
+
+
+def loaded_functions(md: FmuDescription, unzip_dir: str) -> dict[str, object]:
+    """The FMI functions of an extracted FMU for one more instance (flexcosim.master.fmu_binary).
+    The binary is loaded once per process and never unloaded; each instance gets its own
+    copy of the table (a host may wrap calls), sharing the loaded functions."""
     key = (unzip_dir, md.coSimulation.modelIdentifier)
     if key not in _LOADED:
-        _LOADED[key] = calls_for(md).slave_class(guid=md.guid, unzipDirectory=unzip_dir,
-                                 modelIdentifier=md.coSimulation.modelIdentifier,
-                                 instanceName=name)
-    slave = copy.copy(_LOADED[key])
-    slave._functions = dict(slave._functions)  # an instance's own table (a host may wrap calls)
-    slave.instanceName = name
-    slave.component = None
-    return slave
+        _LOADED[key] = load_functions(unzip_dir, md.coSimulation.modelIdentifier, md.fmiVersion)
+    return dict(_LOADED[key])
 
 
 class FmuInstance:
@@ -219,8 +228,10 @@ class FmuInstance:
         self.calls = calls_for(self.md)  # the FMI version's function names and call shapes
         self._raw_log: list[bytes | None] = []
         self.max_log = max_log
-        self.fmu = loaded_slave(self.md, self.unzip_dir, self.name)
-        self._functions = self.fmu._functions
+        try:
+            self._functions = loaded_functions(self.md, self.unzip_dir)
+        except OSError as error:
+            raise CosimError(self.name, "loading the binary", None, str(error)) from None
         self._callbacks = self._make_callbacks()
         self.time = 0.0
         self.input_refs = (ctypes.c_uint * 0)()
@@ -235,14 +246,12 @@ class FmuInstance:
         self.fatal = False   # it returned fmi2Fatal: call nothing on it (or its FMU) any more
 
     # -- logging ---------------------------------------------------------------------------
-    def _make_callbacks(self) -> fmi2CallbackFunctions | int:
-        """The FMU's callbacks: its log messages, formatted, go to ``log`` (for FMI 3.0 the
-        instance environment key: its logger is one function for all)."""
+    def _make_callbacks(self) -> fmi2CallbackFunctions:
+        """The FMU's callbacks: its log messages, formatted, go to ``log``."""
         key = next(_environment_keys)
+        self._log_key = key
         _LOGS[key] = [self._raw_log, self.max_log]
-        weakref.finalize(self, _LOGS.pop, key, None)
-        if self.calls is FMI3:
-            return key
+        self._log_finalizer = weakref.finalize(self, _LOGS.pop, key, None)
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = _DISPATCH_LOG
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
@@ -276,13 +285,8 @@ class FmuInstance:
 
     # -- life cycle --------------------------------------------------------------------------
     def instantiate(self, start_time: float, stop_time: float | None) -> None:
-        if self.calls is FMI3:
-            self._instantiate_fmi3()
-        else:
-            self._instantiate_fmi2()
-        if not self.fmu.component:
-            raise self.failure(self.instantiate_call, None, None)
-        self.c = self.fmu.component
+        if not self._adopt_parked():
+            self._instantiate()
         self._instance.value = self.c
         self.stop_time = stop_time
         if self.calls is not FMI3:  # FMI 3.0: the experiment goes to EnterInitializationMode
@@ -291,24 +295,59 @@ class FmuInstance:
                 self.c, 0, 0.0, start_time, stop_defined, stop_time or 0.0), start_time)
         self.time = start_time
 
-    def _instantiate_fmi2(self) -> None:
-        self.instantiate_call = "fmi2Instantiate"
-        self.fmu.callbacks = self._callbacks
-        self.fmu.component = self._functions["fmi2Instantiate"](
+    def _instantiate(self) -> None:
+        if self.calls is FMI3:
+            self._instantiate_fmi3()
+            return
+        self.c = self._functions["fmi2Instantiate"](
             self.name.encode("utf-8"), 1, self.md.guid.encode("utf-8"),
             Path(self.unzip_dir, "resources").as_uri().encode("utf-8"),
             ctypes.byref(self._callbacks), 0, 1)
+        if not self.c:
+            raise self.failure("fmi2Instantiate", None, None)
 
     def _instantiate_fmi3(self) -> None:
         """fmi3InstantiateCoSimulation: no event mode, no early return, no intermediate
         update (the FMUs declare none), logging on, the logger of this module."""
-        self.instantiate_call = "fmi3InstantiateCoSimulation"
-        self.fmu.logMessage = _DISPATCH_LOG3
-        self.fmu.component = self._functions["fmi3InstantiateCoSimulation"](
+        self.c = self._functions["fmi3InstantiateCoSimulation"](
             self.name.encode("utf-8"), self.md.guid.encode("utf-8"),
             str(Path(self.unzip_dir, "resources")).encode("utf-8") + b"/", False, True, False,
-            False, None, 0, ctypes.c_void_p(self._callbacks), _DISPATCH_LOG3,
-            NO_INTERMEDIATE_UPDATE)
+            False, None, 0, ctypes.c_void_p(self._log_key),
+            ctypes.cast(_DISPATCH_LOG3, ctypes.c_void_p),
+            ctypes.cast(NO_INTERMEDIATE_UPDATE, ctypes.c_void_p))
+        if not self.c:
+            raise self.failure("fmi3InstantiateCoSimulation", None, None)
+
+    # -- reuse in batches (fmi2Reset) ------------------------------------------------------
+    def _park_key(self) -> tuple[str, str, str]:
+        return (self.unzip_dir, self.md.coSimulation.modelIdentifier, self.name)
+
+    def _adopt_parked(self) -> bool:
+        """Take over an instance of the same FMU and name that an earlier run of this process
+        reset and parked (``reuse_instances``): its component, callbacks and log channel."""
+        parked = _PARKED.get(self._park_key())
+        if not parked:
+            return False
+        self.c, self._callbacks, key = parked.pop()
+        self._log_finalizer.detach()
+        _LOGS.pop(self._log_key, None)
+        self._log_key = key
+        _LOGS[key] = [self._raw_log, self.max_log]
+        self._log_finalizer = weakref.finalize(self, _LOGS.pop, key, None)
+        return True
+
+    def _park(self) -> bool:
+        """fmi2Reset a healthy instance and park it for the next run (``reuse_instances``);
+        False where it cannot be (reuse off, a failed instance, no fmi2Reset, a refusal)."""
+        reset = self.calls.name("Reset")
+        if not _REUSE[0] or self.failed or self.fatal or reset not in self._functions:
+            return False
+        if self._functions[reset](self.c) != 0:
+            return False
+        self._log_finalizer.detach()
+        _LOGS[self._log_key] = [[], 0]  # until adopted: nothing kept
+        _PARKED.setdefault(self._park_key(), []).append((self.c, self._callbacks, self._log_key))
+        return True
 
     def enter_initialization_mode(self) -> None:
         name = self.calls.name("EnterInitializationMode")
@@ -327,7 +366,10 @@ class FmuInstance:
     def terminate(self) -> None:
         """fmi2Terminate and fmi2FreeInstance; after fmi2Error fmi2FreeInstance alone, after
         fmi2Fatal no call at all (FMI 2.0, section 2.1.3)."""
-        if getattr(self, "c", None) and not self.fatal:
+        if self.fatal:  # nothing more on any instance of this FMU, parked ones included
+            for key in [k for k in _PARKED if k[0] == self.unzip_dir]:
+                del _PARKED[key]
+        if getattr(self, "c", None) and not self.fatal and not self._park():
             if not self.failed:
                 self._functions[self.calls.name("Terminate")](self.c)
             self._functions[self.calls.name("FreeInstance")](self.c)
@@ -397,14 +439,14 @@ class FmuInstance:
         return ctypes.PYFUNCTYPE(ctypes.c_int)(self.function_address(name))
 
     def set_inputs(self) -> None:
-        """fmi2SetReal (fmi3SetFloat64) of every connected input from ``input_values``."""
+        """fmi2SetReal of every connected input from ``input_values``."""
         if self.n_inputs:
             status = self.set_inputs_call()
             if status:
                 self.check(self.calls.name("SetReal"), status, self.time)
 
     def get_outputs(self) -> None:
-        """fmi2GetReal (fmi3GetFloat64) of every needed output into ``output_values``."""
+        """fmi2GetReal of every needed output into ``output_values``."""
         if self.n_outputs:
             status = self.get_outputs_call()
             if status:

@@ -12,8 +12,10 @@ with the run. If a run fails, the rows recorded so far are in ``result()`` or in
 from __future__ import annotations
 
 from array import array
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 FLUSH_ROWS = 4096  # rows handed to a writer at a time (about 0.7 MB for 21 columns)
 
@@ -61,6 +63,9 @@ class Recorder:
     def result(self) -> np.ndarray:
         """The recorded rows as a structured array with fields time, component.variable...
         (with a writer: the rows not yet handed to it, none after ``flush``)."""
+        # deferred: numpy only for rows kept in memory (a run into a file never loads it)
+        import numpy as np
+
         dtype = np.dtype([("time", np.float64)] + [(name, np.float64) for name in self.columns])
         rows = np.frombuffer(self.buffer, dtype=np.float64).reshape(self._held,
                                                                      len(self.columns) + 1)

@@ -16,13 +16,14 @@ from __future__ import annotations
 import os
 import struct
 import tempfile
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from flexcosim.files import fsync_folder
+
+if TYPE_CHECKING:
+    import numpy as np
 
 FORMATS = (".csv", ".mat", ".npz")
 
@@ -210,11 +211,19 @@ class NpzWriter(ResultWriter):
         self._parts = [tempfile.TemporaryFile(dir=self.path.parent) for _ in self.columns]
 
     def _rows(self, rows: memoryview, n_rows: int) -> None:
+        # deferred: numpy only for .npz and rows read back (a run into a CSV never loads it)
+        import numpy as np
+
         block = np.frombuffer(rows, dtype=np.float64).reshape(n_rows, self.width)
         for index, part in enumerate(self._parts):
             part.write(np.ascontiguousarray(block[:, index]).tobytes())
 
     def _finish(self) -> None:
+        import zipfile
+
+        # deferred: numpy only for .npz and rows read back (a run into a CSV never loads it)
+        import numpy as np
+
         with zipfile.ZipFile(self._file.stream, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
             for name, part in zip(self.columns, self._parts):
                 with zf.open(f"{name}.npy", "w", force_zip64=True) as member:
@@ -246,6 +255,9 @@ def open_writer(path: Path, columns: list[str],
 
 def read_result(path: Path):
     """A result file of any of the formats back as a structured array (time, columns...)."""
+    # deferred: numpy only for .npz and rows read back (a run into a CSV never loads it)
+    import numpy as np
+
     kind = result_format(path)
     if kind == ".csv":
         return read_csv(path)
@@ -268,11 +280,13 @@ def read_result(path: Path):
 
 def write_csv(result: np.ndarray, path: str | Path) -> Path:
     """Write a structured array as CSV in FMPy's format (quoted header, full precision)."""
-
     return _write(result, CsvWriter(Path(path), list(result.dtype.names[1:])))
 
 
 def _write(result: np.ndarray, writer) -> Path:
+    # deferred: numpy only for .npz and rows read back (a run into a CSV never loads it)
+    import numpy as np
+
     names = result.dtype.names
     rows = np.zeros((len(result), len(names)), dtype=np.float64)
     for index, name in enumerate(names):
@@ -283,6 +297,9 @@ def _write(result: np.ndarray, writer) -> Path:
 
 def read_csv(path: str | Path) -> np.ndarray:
     """Read a CSV written by ``write_csv`` (or by FMPy) back into a structured array."""
+    # deferred: numpy only for .npz and rows read back (a run into a CSV never loads it)
+    import numpy as np
+
     with open(path) as handle:
         header = handle.readline().strip()
     names = [name.strip('"') for name in header.split(",")]

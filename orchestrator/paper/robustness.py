@@ -19,6 +19,7 @@ from typing import Any
 from flexcosim.figures.robustness import robustness_figures
 from flexcosim.files import write_atomically
 from flexcosim.paper.examples import Claim, RobustnessRows
+from flexcosim.runs.executor import LocalExecutor
 from flexcosim.studies.robustness import (
     RobustnessConfig,
     RobustnessResult,
@@ -80,6 +81,10 @@ def robustness_section(example: int, build: Path, out: Path, executor=None,
     boundedness, robustness to unknown saturation and to parametric uncertainty per scheme,
     and every law's bounded intervals per scheme).
     """
+    if executor is None:  # one pool for both schemes' maps: its workers start once
+        with LocalExecutor(workers) as own:
+            return robustness_section(example, build, out, own, workers, progress, native,
+                                      stop_time, resolution, algorithms, combined, axes)
 
     folder = build / "ssp" / "native" if native else build / "ssp"
     archives = [folder / f"example{example}-{name}.ssp" for name in PAPER_VARIANTS]

@@ -20,6 +20,7 @@ import numpy as np
 from flexcosim.analysis.metrics import control_metrics
 from flexcosim.files import write_atomically
 from flexcosim.master.execution import Master
+from flexcosim.master.fmu_instance import reuse_instances
 from flexcosim.messages import one_line
 from flexcosim.runs.setup import Roles, SetupError
 from flexcosim.runs.store import STORE_VERSION
@@ -219,7 +220,7 @@ def execute_run(spec: RunSpec, archive: bytes | None = None) -> dict[str, Any]:
     STORE_DT, up to where the run got. Never raises for a failing run: the failure is in the
     record. ``archive``: the .ssp's bytes when the spec's path is not valid here (Dask).
     """
-
+    reuse_instances(True)  # a batch: each instance is reset and kept for the worker's next run
     roles = spec.roles
     record = new_record(spec)
     signals: dict[str, np.ndarray] = {}

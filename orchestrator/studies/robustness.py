@@ -50,6 +50,7 @@ from flexcosim.runs.checks import (
     check_positive,
     check_verdict_options,
 )
+from flexcosim.runs.executor import LocalExecutor
 from flexcosim.runs.run import LOG_LINES, RunSpec, guarded_run, spec_system
 from flexcosim.runs.setup import Roles, SetupError
 from flexcosim.runs.store import RunStore, content_digest, jsonable
@@ -364,8 +365,19 @@ def run_robustness(config: RobustnessConfig, out: Path | None = None, executor=N
     """Run (or resume, from ``out``/runs.jsonl) the maps and locate every boundary.
 
     ``progress``: called with the done fraction; ``on_record``: with each new run's spec and
-    record (as flexcosim.runs.batch.execute does)."""
+    record (as flexcosim.runs.batch.execute does). Without ``executor``, one local pool of
+    ``workers`` serves every round (the grid, each bisection round, the combined points),
+    so that its workers start once and keep their loaded FMUs."""
+    if executor is not None:
+        return _run_robustness(config, out, executor, workers, progress, on_record)
+    with LocalExecutor(workers) as own:
+        return _run_robustness(config, out, own, workers, progress, on_record)
 
+
+def _run_robustness(config: RobustnessConfig, out: Path | None, executor, workers: int | None,
+                    progress: Callable[[float], None] | None,
+                    on_record: Callable[[RunSpec, dict[str, Any]], None] | None
+                    ) -> RobustnessResult:
     start = wallclock.perf_counter()
     _check(config)
     check_output_folder(out)
