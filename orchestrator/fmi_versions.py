@@ -1,7 +1,8 @@
 """What differs between FMI 2.0 and FMI 3.0 co-simulation for the master: one table each.
 
-The master (flexcosim.master.fmu_instance.FmuInstance) runs FMI 2.0 FMUs through FMPy's fmi2 module and
-FMI 3.0 ones through its fmi3 module. Everything else is one code path: the master speaks FMI
+The master (flexcosim.master.fmu_instance.FmuInstance) calls an FMU's functions through its own
+ctypes loader (flexcosim.master.fmu_binary), for FMI 2.0 and FMI 3.0 FMUs alike. Everything
+else is one code path: the master speaks FMI
 2.0's type names (an FMI 3.0 description read here calls Float64 Real and Int32 Integer), and
 an ``FmiCalls`` gives the version's function names and the argument lists that differ (FMI 3.0's
 getters and setters take the number of values; its doStep answers through four pointers; it

@@ -1,7 +1,7 @@
 """The FMI 3.0 builds of the native FMUs: the FMI 2.0 FMUs' results, through FMI 3.0.
 
 References: (1) the native FMI 2.0 FMUs, built from the same model files and the same shared
-glue: every FMI 3.0 archive must give our master (FMPy's fmi3 module) the CSV of the FMI 2.0
+glue: every FMI 3.0 archive must give our master the CSV of the FMI 2.0
 archive byte for byte, both schemes; (2) the FMI 3.0 description must declare the FMI 2.0
 one's variables (the one parameter declaration's) and nothing else but FMI 3.0's ``time``;
 (3) FMPy's own validation. The Model Exchange plant's CVODE agreement is in
