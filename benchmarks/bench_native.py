@@ -177,7 +177,7 @@ def _c_loop(build: Path, folder: Path):
 
     from fmpy import extract, read_model_description
 
-    from flexcosim.build.native import c_compiler, fmi_headers
+    from flexcosim.c_toolchain import c_compiler, fmi_headers
 
     compiler = c_compiler()
     if compiler is None:

@@ -1,4 +1,5 @@
-"""The whole build: the pythonfmu FMUs, the paper's .ssp archives and their native twins.
+"""The whole build: the pythonfmu FMUs, the paper's .ssp archives and their native twins
+(FMI 2.0 and FMI 3.0).
 
 ``flexcosim build`` and :func:`flexcosim.build` call this; docs/fmus.md says what is built.
 """
@@ -9,9 +10,11 @@ from pathlib import Path
 
 from flexcosim.build.fmus import FMU_SPECS, build_fmu, build_systems
 from flexcosim.build.native import build_native
+from flexcosim.build.native_fmi3 import build_native_fmi3
 
 
 def build_all(out: Path) -> list[Path]:
     """Build every FMU into ``out/fmus`` and the paper's .ssp archives into ``out/ssp``."""
     fmus = [build_fmu(spec, out / "fmus") for spec in FMU_SPECS]
-    return fmus + build_systems(out / "ssp", out / "fmus") + build_native(out)
+    return [*fmus, *build_systems(out / "ssp", out / "fmus"), *build_native(out),
+            *build_native_fmi3(out)]

@@ -137,6 +137,7 @@ class Master:
                                  adaptive is not None)
         python_loop = adaptive is not None or self.input_derivatives
         self.compiled = _compiled_core("python" if python_loop else core)
+        self.core_request = core
         self.adaptive = adaptive
         self.system = system
         self.step_size = float(step)
@@ -219,7 +220,7 @@ class Master:
                                              self.step_size, settings, plan,
                                              exchanges.extrapolators)
                 adaptive_loop.run(grid.start, grid.stop, observers, done, progress, stop)
-            elif self.compiled:
+            elif self.compiled and _core_runs(wiring.instances, self.core_request):
                 compiled.CompiledLoop(wiring.instances, wiring.multiples, exchanges, plan,
                                       sample_every, exchanges.extrapolators).run(
                     grid, recorder, done, progress, stop)
@@ -276,6 +277,18 @@ def _check_input_derivatives(asked: bool, extrapolation: int, multi_rate: dict[s
            else None)
     if why:
         raise ExtrapolationUnsupportedError(f"--input-derivatives is not supported with {why}")
+
+
+def _core_runs(instances: list[FmuInstance], core: str) -> bool:
+    """Whether the compiled core can step these instances: it calls FMI 2.0 functions, so FMI
+    3.0 FMUs step on the Python loop (the same results, bit for bit), and an explicit
+    "compiled" with one is refused in one line (docs/hosting.md, "FMI 3.0")."""
+    fmi3 = [i.name for i in instances if i.calls.version != "2.0"]
+    if fmi3 and core == "compiled":
+        raise SystemDefinitionError(f"the compiled stepping core runs FMI 2.0 FMUs only; "
+                                    f"{', '.join(fmi3)} {'is' if len(fmi3) == 1 else 'are'} FMI "
+                                    "3.0 (core 'auto' or 'python' runs them on the Python loop)")
+    return not fmi3
 
 
 def _compiled_core(core: str) -> bool:

@@ -61,20 +61,50 @@ SIGNATURES: dict[str, tuple[object, list[object]]] = {
     "fmi2SerializeFMUstate": (c_int, [_C, c_void_p, POINTER(c_char), c_size_t]),
     "fmi2DeSerializeFMUstate": (c_int, [_C, POINTER(c_char), c_size_t, POINTER(c_void_p)]),
 }
+_B = ctypes.c_bool
+_PB, _PD, _VR3 = POINTER(ctypes.c_bool), POINTER(c_double), POINTER(ctypes.c_uint32)
+#: The same for FMI 3.0's co-simulation (fmi3Functions.h; every value call takes nValues)
+SIGNATURES3: dict[str, tuple[object, list[object]]] = {
+    "fmi3InstantiateCoSimulation": (c_void_p, [c_char_p, c_char_p, c_char_p, _B, _B, _B, _B,
+                                               _VR3, c_size_t, c_void_p, c_void_p, c_void_p]),
+    "fmi3EnterInitializationMode": (c_int, [_C, _B, c_double, c_double, _B, c_double]),
+    "fmi3ExitInitializationMode": (c_int, [_C]),
+    "fmi3Terminate": (c_int, [_C]),
+    "fmi3Reset": (c_int, [_C]),
+    "fmi3FreeInstance": (None, [_C]),
+    "fmi3SetFloat64": (c_int, [_C, _VR3, c_size_t, _PD, c_size_t]),
+    "fmi3GetFloat64": (c_int, [_C, _VR3, c_size_t, _PD, c_size_t]),
+    "fmi3SetInt32": (c_int, [_C, _VR3, c_size_t, POINTER(ctypes.c_int32), c_size_t]),
+    "fmi3SetInt64": (c_int, [_C, _VR3, c_size_t, POINTER(ctypes.c_int64), c_size_t]),
+    "fmi3SetBoolean": (c_int, [_C, _VR3, c_size_t, _PB, c_size_t]),
+    "fmi3SetString": (c_int, [_C, _VR3, c_size_t, POINTER(c_char_p), c_size_t]),
+    "fmi3DoStep": (c_int, [_C, c_double, c_double, _B, _PB, _PB, _PB, _PD]),
+    "fmi3GetFMUState": (c_int, [_C, POINTER(c_void_p)]),
+    "fmi3SetFMUState": (c_int, [_C, c_void_p]),
+    "fmi3FreeFMUState": (c_int, [_C, POINTER(c_void_p)]),
+    "fmi3SerializedFMUStateSize": (c_int, [_C, c_void_p, POINTER(c_size_t)]),
+    "fmi3SerializeFMUState": (c_int, [_C, c_void_p, POINTER(c_char), c_size_t]),
+}
 PLATFORM = {"linux": ("linux64", ".so"), "darwin": ("darwin64", ".dylib"),
             "win32": ("win64", ".dll")}
+#: FMI 3.0's platform tuples (section 2.5.1.2)
+PLATFORM3 = {"linux": "x86_64-linux", "darwin": "x86_64-darwin", "win32": "x86_64-windows"}
 
 
-def binary_path(unzip_dir: str | Path, model_identifier: str) -> Path:
-    """The FMU's shared library for this platform (FMI 2.0, section 2.4: binaries/<platform>)."""
+def binary_path(unzip_dir: str | Path, model_identifier: str, fmi_version: str = "2.0") -> Path:
+    """The FMU's shared library for this platform (FMI 2.0, section 2.4: binaries/<platform>;
+    FMI 3.0: binaries/<platform tuple>)."""
     folder, suffix = PLATFORM.get(sys.platform, PLATFORM["linux"])
+    if fmi_version.startswith("3."):
+        folder = PLATFORM3.get(sys.platform, PLATFORM3["linux"])
     return Path(unzip_dir, "binaries", folder, model_identifier + suffix)
 
 
-def load_functions(unzip_dir: str | Path, model_identifier: str) -> dict[str, object]:
+def load_functions(unzip_dir: str | Path, model_identifier: str,
+                   fmi_version: str = "2.0") -> dict[str, object]:
     """The FMI functions of an extracted FMU, name -> ctypes function with its signature
     (functions the binary lacks are left out); OSError if the binary cannot be loaded."""
-    path = binary_path(unzip_dir, model_identifier)
+    path = binary_path(unzip_dir, model_identifier, fmi_version)
     if not path.is_file():
         raise OSError(f"Cannot find shared library {path}.")
     work_dir = os.getcwd()
@@ -84,7 +114,8 @@ def load_functions(unzip_dir: str | Path, model_identifier: str) -> dict[str, ob
     finally:
         os.chdir(work_dir)
     functions = {}
-    for name, (result, arguments) in SIGNATURES.items():
+    signatures = SIGNATURES3 if fmi_version.startswith("3.") else SIGNATURES
+    for name, (result, arguments) in signatures.items():
         function = getattr(library, name, None)
         if function is not None:
             function.restype, function.argtypes = result, arguments

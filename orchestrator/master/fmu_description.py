@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from flexcosim.cache import cache_folder, load_entry, store_entry
+from flexcosim.fmi_versions import master_type
 from flexcosim.system.model import enumeration_items
 
 #: Bumped when the objects below change, so that older cache entries are not read.
@@ -92,7 +93,7 @@ def _variable(variable: object) -> Variable:
         value = getattr(variable, name, None)
         return None if value is None else str(value)
 
-    return Variable(variable.name, int(variable.valueReference), variable.type,
+    return Variable(variable.name, int(variable.valueReference), master_type(variable.type),
                     variable.causality, variable.variability, text("initial"), text("start"),
                     text("min"), text("max"), text("unit"), text("description"),
                     enumeration_items(variable))

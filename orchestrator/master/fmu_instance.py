@@ -7,6 +7,8 @@ value arrays that the stepping loop uses without any lookup (``do_step_call`` wi
 ``set_inputs_call`` from ``input_values``, ``check`` on a non-zero status). The calls go
 straight to the FMU's functions, loaded with ctypes (flexcosim.master.fmu_binary) and described
 by the cached model description (flexcosim.master.fmu_description), with no FMPy import.
+FMI 3.0 co-simulation FMUs take the same path: what differs (function names, argument lists,
+instantiation, the logger) is flexcosim.fmi_versions.
 
 Any status other than fmi2OK raises ``CosimError`` naming the component, the FMI call, the
 time and the FMU's own log messages (the instance logs and keeps the messages it receives),
@@ -22,7 +24,6 @@ heap); see docs/cosimulation.md.
 from __future__ import annotations
 
 import ctypes
-import functools
 import itertools
 import shutil
 import tempfile
@@ -31,6 +32,14 @@ from pathlib import Path
 from typing import Any
 
 from flexcosim.cache import cache_folder, intact, sha256
+from flexcosim.fmi_versions import (
+    FMI3,
+    FMI3_LOGGER,
+    NO_INTERMEDIATE_UPDATE,
+    calls_for,
+    do_step_call,
+    values_call,
+)
 from flexcosim.master.fmu_binary import (
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
@@ -93,6 +102,18 @@ def _dispatch_log(environment: int | None, instance: bytes, status: int, categor
 
 
 _DISPATCH_LOG = fmi2CallbackLoggerTYPE(_dispatch_log)
+
+
+def _dispatch_log3(environment: int | None, status: int, category: bytes, message: bytes) -> None:
+    """The FMI 3.0 logger: its message is text (no varargs, no proxy needed)."""
+    if environment in _LOGS:
+        record = _LOGS[environment]
+        if record[1] > 0:
+            record[0].append(message)
+            record[1] -= 1
+
+
+_DISPATCH_LOG3 = FMI3_LOGGER(_dispatch_log3)
 
 _add_logger_proxy = logger_proxy()  # None without the proxy library: messages unformatted
 
@@ -186,7 +207,7 @@ def loaded_functions(md: FmuDescription, unzip_dir: str) -> dict[str, object]:
     copy of the table (a host may wrap calls), sharing the loaded functions."""
     key = (unzip_dir, md.coSimulation.modelIdentifier)
     if key not in _LOADED:
-        _LOADED[key] = load_functions(unzip_dir, md.coSimulation.modelIdentifier)
+        _LOADED[key] = load_functions(unzip_dir, md.coSimulation.modelIdentifier, md.fmiVersion)
     return dict(_LOADED[key])
 
 
@@ -204,6 +225,7 @@ class FmuInstance:
         self.component = component
         self.md, self.unzip_dir = cache.get(component.fmu)
         self.variables = {v.name: v for v in self.md.modelVariables}
+        self.calls = calls_for(self.md)  # the FMI version's function names and call shapes
         self._raw_log: list[bytes | None] = []
         self.max_log = max_log
         try:
@@ -251,7 +273,7 @@ class FmuInstance:
                     and m.strip() != "unknown error"]
         detail = messages[-1] if messages else "no message from the FMU"
         if status is not None:
-            detail = f"{FMI_STATUS.get(status, status)}: {detail}"
+            detail = f"{self.calls.status(status)}: {detail}"
         return CosimError(self.name, call, time, detail)
 
     def check(self, call: str, status: int, time: float | None = None) -> None:
@@ -266,18 +288,35 @@ class FmuInstance:
         if not self._adopt_parked():
             self._instantiate()
         self._instance.value = self.c
-        stop_defined = 1 if stop_time is not None else 0
-        self.check("fmi2SetupExperiment", self._functions["fmi2SetupExperiment"](
-            self.c, 0, 0.0, start_time, stop_defined, stop_time or 0.0), start_time)
+        self.stop_time = stop_time
+        if self.calls is not FMI3:  # FMI 3.0: the experiment goes to EnterInitializationMode
+            stop_defined = 1 if stop_time is not None else 0
+            self.check("fmi2SetupExperiment", self._functions["fmi2SetupExperiment"](
+                self.c, 0, 0.0, start_time, stop_defined, stop_time or 0.0), start_time)
         self.time = start_time
 
     def _instantiate(self) -> None:
+        if self.calls is FMI3:
+            self._instantiate_fmi3()
+            return
         self.c = self._functions["fmi2Instantiate"](
             self.name.encode("utf-8"), 1, self.md.guid.encode("utf-8"),
             Path(self.unzip_dir, "resources").as_uri().encode("utf-8"),
             ctypes.byref(self._callbacks), 0, 1)
         if not self.c:
             raise self.failure("fmi2Instantiate", None, None)
+
+    def _instantiate_fmi3(self) -> None:
+        """fmi3InstantiateCoSimulation: no event mode, no early return, no intermediate
+        update (the FMUs declare none), logging on, the logger of this module."""
+        self.c = self._functions["fmi3InstantiateCoSimulation"](
+            self.name.encode("utf-8"), self.md.guid.encode("utf-8"),
+            str(Path(self.unzip_dir, "resources")).encode("utf-8") + b"/", False, True, False,
+            False, None, 0, ctypes.c_void_p(self._log_key),
+            ctypes.cast(_DISPATCH_LOG3, ctypes.c_void_p),
+            ctypes.cast(NO_INTERMEDIATE_UPDATE, ctypes.c_void_p))
+        if not self.c:
+            raise self.failure("fmi3InstantiateCoSimulation", None, None)
 
     # -- reuse in batches (fmi2Reset) ------------------------------------------------------
     def _park_key(self) -> tuple[str, str, str]:
@@ -300,9 +339,10 @@ class FmuInstance:
     def _park(self) -> bool:
         """fmi2Reset a healthy instance and park it for the next run (``reuse_instances``);
         False where it cannot be (reuse off, a failed instance, no fmi2Reset, a refusal)."""
-        if not _REUSE[0] or self.failed or self.fatal or "fmi2Reset" not in self._functions:
+        reset = self.calls.name("Reset")
+        if not _REUSE[0] or self.failed or self.fatal or reset not in self._functions:
             return False
-        if self._functions["fmi2Reset"](self.c) != 0:
+        if self._functions[reset](self.c) != 0:
             return False
         self._log_finalizer.detach()
         _LOGS[self._log_key] = [[], 0]  # until adopted: nothing kept
@@ -310,12 +350,18 @@ class FmuInstance:
         return True
 
     def enter_initialization_mode(self) -> None:
-        self.check("fmi2EnterInitializationMode",
-                    self._functions["fmi2EnterInitializationMode"](self.c), self.time)
+        name = self.calls.name("EnterInitializationMode")
+        if self.calls is FMI3:
+            stop = self.stop_time
+            status = self._functions[name](self.c, False, 0.0, self.time, stop is not None,
+                                           stop or 0.0)
+        else:
+            status = self._functions[name](self.c)
+        self.check(name, status, self.time)
 
     def exit_initialization_mode(self) -> None:
-        self.check("fmi2ExitInitializationMode",
-                    self._functions["fmi2ExitInitializationMode"](self.c), self.time)
+        name = self.calls.name("ExitInitializationMode")
+        self.check(name, self._functions[name](self.c), self.time)
 
     def terminate(self) -> None:
         """fmi2Terminate and fmi2FreeInstance; after fmi2Error fmi2FreeInstance alone, after
@@ -325,8 +371,8 @@ class FmuInstance:
                 del _PARKED[key]
         if getattr(self, "c", None) and not self.fatal and not self._park():
             if not self.failed:
-                self._functions["fmi2Terminate"](self.c)
-            self._functions["fmi2FreeInstance"](self.c)
+                self._functions[self.calls.name("Terminate")](self.c)
+            self._functions[self.calls.name("FreeInstance")](self.c)
         self.c = None
         self._instance.value = None
 
@@ -341,19 +387,21 @@ class FmuInstance:
         """Set a parameter or start value by name, converted to the variable's type."""
         var = self.variable(name)
         vr = (ctypes.c_uint * 1)(var.valueReference)
-        call = f"fmi2Set{var.type} of {name}"
+        function, value_type = self.calls.setters.get(var.type, self.calls.setters["String"])
+        call = f"{function} of {name}"
         if var.type == "Real":
-            status = self._functions["fmi2SetReal"](self.c, vr, 1, (ctypes.c_double * 1)(float(value)))
+            converted = float(value)
         elif var.type in ("Integer", "Enumeration"):
             if float(value) != int(float(value)):
                 raise CosimError(self.name, call, None, f"{name} = {value} is not an integer")
-            status = self._functions["fmi2SetInteger"](self.c, vr, 1, (ctypes.c_int * 1)(int(float(value))))
+            converted = int(float(value))
         elif var.type == "Boolean":
             flag = value if isinstance(value, bool) else str(value).lower() in ("1", "true")
-            status = self._functions["fmi2SetBoolean"](self.c, vr, 1, (ctypes.c_int * 1)(int(flag)))
+            converted = int(flag)
         else:
-            status = self._functions["fmi2SetString"](
-                self.c, vr, 1, (ctypes.c_char_p * 1)(str(value).encode("utf-8")))
+            converted = str(value).encode("utf-8")
+        status = values_call(self.calls, self._functions[function], self.c, vr, 1,
+                             (value_type * 1)(converted))()
         self.check(call, status, self.time)
 
     # -- the fast path -----------------------------------------------------------------------
@@ -373,18 +421,16 @@ class FmuInstance:
         self.output_refs = (ctypes.c_uint * self.n_outputs)(
             *[self.variables[n].valueReference for n in outputs])
         self.output_values = (ctypes.c_double * self.n_outputs)()
-        self._get_real = self._raw("fmi2GetReal")
-        self.set_inputs_call = functools.partial(
-            self._raw("fmi2SetReal"), self._instance, self.input_refs,
-            ctypes.c_size_t(self.n_inputs), self.input_values)
-        self.get_outputs_call = functools.partial(
-            self._get_real, self._instance, self.output_refs, ctypes.c_size_t(self.n_outputs),
-            self.output_values)
+        self._get_real = self._raw(self.calls.name("GetReal"))
+        self.set_inputs_call = values_call(self.calls, self._raw(self.calls.name("SetReal")),
+                                           self._instance, self.input_refs, self.n_inputs,
+                                           self.input_values)
+        self.get_outputs_call = values_call(self.calls, self._get_real, self._instance,
+                                            self.output_refs, self.n_outputs, self.output_values)
         self.step_start = ctypes.c_double()
         self.step_length = ctypes.c_double()
-        self.do_step_call = functools.partial(
-            self._raw("fmi2DoStep"), self._instance, self.step_start, self.step_length,
-            ctypes.c_int(1))
+        self.do_step_call = do_step_call(self.calls, self._raw(self.calls.name("DoStep")),
+                                         self._instance, self.step_start, self.step_length)
 
     def _raw(self, name: str):
         """The FMI function ``name`` as a bare ctypes prototype: the per-step calls pass
@@ -397,27 +443,26 @@ class FmuInstance:
         if self.n_inputs:
             status = self.set_inputs_call()
             if status:
-                self.check("fmi2SetReal", status, self.time)
+                self.check(self.calls.name("SetReal"), status, self.time)
 
     def get_outputs(self) -> None:
         """fmi2GetReal of every needed output into ``output_values``."""
         if self.n_outputs:
             status = self.get_outputs_call()
             if status:
-                self.check("fmi2GetReal", status, self.time)
+                self.check(self.calls.name("GetReal"), status, self.time)
 
     def make_subset_reader(self, names: list[str]):
         """(read, values, refs): a function doing one fmi2GetReal of ``names`` into
         ``values``, and the value references it reads."""
         refs = (ctypes.c_uint * len(names))(*[self.variable(n).valueReference for n in names])
         values = (ctypes.c_double * len(names))()
-        call = functools.partial(self._get_real, self._instance, refs, ctypes.c_size_t(len(names)),
-                                 values)
+        call = values_call(self.calls, self._get_real, self._instance, refs, len(names), values)
 
         def read() -> None:
             status = call()
             if status:
-                self.check("fmi2GetReal", status, self.time)
+                self.check(self.calls.name("GetReal"), status, self.time)
 
         return read, values, refs
 
@@ -445,7 +490,7 @@ class FmuInstance:
         self.step_length.value = step
         status = self.do_step_call()
         if status:
-            self.check("fmi2DoStep", status, time)
+            self.check(self.calls.name("DoStep"), status, time)
         self.time = time + step
 
     # -- FMU state (rollback of the adaptive macro step) ----------------------------------
@@ -457,27 +502,28 @@ class FmuInstance:
     def get_state(self, state: ctypes.c_void_p | None = None) -> ctypes.c_void_p:
         """fmi2GetFMUstate into ``state`` (a new one if None; an old one is overwritten)."""
         state = state if state is not None else ctypes.c_void_p()
-        self.check("fmi2GetFMUstate",
-                   self._functions["fmi2GetFMUstate"](self.c, ctypes.byref(state)), self.time)
+        name = self.calls.name("GetFMUstate")
+        self.check(name, self._functions[name](self.c, ctypes.byref(state)), self.time)
         return state
 
     def set_state(self, state: ctypes.c_void_p) -> None:
-        self.check("fmi2SetFMUstate", self._functions["fmi2SetFMUstate"](self.c, state), self.time)
+        name = self.calls.name("SetFMUstate")
+        self.check(name, self._functions[name](self.c, state), self.time)
 
     def free_state(self, state: ctypes.c_void_p) -> None:
         if state.value and getattr(self, "c", None) and not self.fatal:
-            self._functions["fmi2FreeFMUstate"](self.c, ctypes.byref(state))
+            self._functions[self.calls.name("FreeFMUstate")](self.c, ctypes.byref(state))
 
     def serialized_state(self) -> bytes:
         """The FMU's current state serialised (fmi2SerializeFMUstate): to compare states."""
         state = self.get_state()
         try:
             size = ctypes.c_size_t()
-            self.check("fmi2SerializedFMUstateSize", self._functions["fmi2SerializedFMUstateSize"](
-                self.c, state, ctypes.byref(size)), self.time)
+            name = self.calls.name("SerializedFMUstateSize")
+            self.check(name, self._functions[name](self.c, state, ctypes.byref(size)), self.time)
             buffer = (ctypes.c_char * size.value)()
-            self.check("fmi2SerializeFMUstate", self._functions["fmi2SerializeFMUstate"](
-                self.c, state, buffer, size), self.time)
+            name = self.calls.name("SerializeFMUstate")
+            self.check(name, self._functions[name](self.c, state, buffer, size), self.time)
             return bytes(buffer)
         finally:
             self.free_state(state)
@@ -486,6 +532,7 @@ class FmuInstance:
         """Values by name (set-up and diagnostics, not the hot path)."""
         refs = (ctypes.c_uint * len(names))(*[self.variable(n).valueReference for n in names])
         values = (ctypes.c_double * len(names))()
-        self.check("fmi2GetReal", self._functions["fmi2GetReal"](self.c, refs, len(names), values),
-                    self.time)
+        name = self.calls.name("GetReal")
+        self.check(name, values_call(self.calls, self._functions[name], self.c, refs, len(names),
+                                     values)(), self.time)
         return list(values)
