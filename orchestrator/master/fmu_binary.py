@@ -60,6 +60,10 @@ SIGNATURES: dict[str, tuple[object, list[object]]] = {
     "fmi2SerializedFMUstateSize": (c_int, [_C, c_void_p, POINTER(c_size_t)]),
     "fmi2SerializeFMUstate": (c_int, [_C, c_void_p, POINTER(c_char), c_size_t]),
     "fmi2DeSerializeFMUstate": (c_int, [_C, POINTER(c_char), c_size_t, POINTER(c_void_p)]),
+    "fmi2SetRealInputDerivatives": (c_int, [_C, POINTER(c_uint), c_size_t, POINTER(c_int),
+                                            POINTER(c_double)]),
+    "fmi2GetRealOutputDerivatives": (c_int, [_C, POINTER(c_uint), c_size_t, POINTER(c_int),
+                                             POINTER(c_double)]),
 }
 _B = ctypes.c_bool
 _PB, _PD, _VR3 = POINTER(ctypes.c_bool), POINTER(c_double), POINTER(ctypes.c_uint32)

@@ -18,7 +18,7 @@ from flexcosim.fmi_versions import master_type
 from flexcosim.system.model import enumeration_items
 
 #: Bumped when the objects below change, so that older cache entries are not read.
-FORMAT = 1
+FORMAT = 2
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,8 @@ class CoSimulation:
     canGetAndSetFMUstate: bool = False
     canSerializeFMUstate: bool = False
     canHandleVariableCommunicationStepSize: bool = False
+    canInterpolateInputs: bool = False  # FMI 2.0 only (the master's input derivatives)
+    maxOutputDerivativeOrder: int = 0
 
 
 @dataclass(frozen=True)
@@ -108,7 +110,8 @@ def from_fmpy(md: object) -> FmuDescription:
     cs = md.coSimulation
     co_simulation = None if cs is None else CoSimulation(
         cs.modelIdentifier, bool(cs.canGetAndSetFMUstate), bool(cs.canSerializeFMUstate),
-        bool(cs.canHandleVariableCommunicationStepSize))
+        bool(cs.canHandleVariableCommunicationStepSize), bool(getattr(cs, "canInterpolateInputs", False)),
+        int(getattr(cs, "maxOutputDerivativeOrder", 0) or 0))
     units = tuple(Unit(u.name, None if u.baseUnit is None else BaseUnit(**{
         name: getattr(u.baseUnit, name) for name in BaseUnit.__dataclass_fields__}))
         for u in md.unitDefinitions)

@@ -29,7 +29,7 @@ MAX_ORDER = 2
 def can_interpolate(instance: FmuInstance) -> bool:
     """Whether the instance's FMU declares canInterpolateInputs."""
     co_simulation = instance.md.coSimulation
-    return bool(co_simulation is not None and co_simulation.canInterpolateInputs)
+    return bool(co_simulation is not None and getattr(co_simulation, "canInterpolateInputs", False))
 
 
 def output_order(instance: FmuInstance) -> int:
@@ -39,8 +39,14 @@ def output_order(instance: FmuInstance) -> int:
     return min(declared, MAX_ORDER)
 
 
-def check_system(instances: list[FmuInstance]) -> None:
-    """One line if no instance with inputs declares canInterpolateInputs."""
+def check_takers(instances: list[FmuInstance]) -> None:
+    """One line if an instance is an FMI 3.0 FMU (these are FMI 2.0 calls) or if no instance
+    with inputs declares canInterpolateInputs."""
+    fmi3 = [i.name for i in instances if i.calls.version != "2.0"]
+    if fmi3:
+        raise SystemDefinitionError(
+            f"--input-derivatives: {', '.join(fmi3)} {'is' if len(fmi3) == 1 else 'are'} FMI 3.0; "
+            "the master passes input derivatives to FMI 2.0 FMUs only (fmi2SetRealInputDerivatives)")
     takers = [i for i in instances if i.n_inputs and can_interpolate(i)]
     if not takers:
         names = ", ".join(i.name for i in instances if i.n_inputs) or "none"
@@ -134,7 +140,7 @@ class InputDerivatives:
 def input_derivatives(instances: list[FmuInstance], transfers) -> dict[int, InputDerivatives]:
     """Per instance (by id) that declares canInterpolateInputs and has inputs, its input
     derivatives, with each input's source from the wiring's transfers."""
-    check_system(instances)
+    check_takers(instances)
     source_of: dict[tuple[int, int], _Source] = {}
     for instance, targets in zip(instances, transfers):
         for out_index, target, in_index in targets:

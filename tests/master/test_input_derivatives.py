@@ -155,6 +155,19 @@ def test_pythonfmu_archive_is_refused_in_one_line(built: Path, tmp_path: Path) -
     assert "--input-derivatives: no component with inputs declares canInterpolateInputs" in lines[0]
 
 
+def test_fmi3_archive_is_refused_in_one_line(built: Path, tmp_path: Path) -> None:
+    """The FMI 3.0 twins take no fmi2SetRealInputDerivatives: one line, no file, no traceback."""
+    archive = built / "ssp" / "native" / "fmi3" / "example1-ladrc.ssp"
+    if not archive.is_file():
+        pytest.skip("no FMI 3.0 build: the build found no C compiler")
+    done = _run(archive, tmp_path / "r.csv", "--stop-time", "0.01", "--input-derivatives",
+                "--set", "controller.reading=2")
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode != 0 and len(lines) == 1, done.stderr
+    assert "FMI 3.0; the master passes input derivatives to FMI 2.0 FMUs only" in lines[0]
+    assert not (tmp_path / "r.csv").exists()
+
+
 def _theta(archive: Path, step: float, **options) -> np.ndarray:
     from flexcosim.master.execution import Master
     from flexcosim.runs.checks import read_archive
