@@ -287,6 +287,22 @@ def test_ecospy_without_the_parameter_set_runs_the_archive_values(built: Path) -
             simulation.free()
 
 
+@pytest.mark.parametrize("name", ["example1-cf-atsmc.ssp", "example2-cf-atsmc.ssp"])
+def test_ecospy_runs_the_fmi3_archive_as_the_fmi2_one(built: Path, name: str) -> None:
+    """ecos loads FMI 3.0 FMUs: the FMI 3.0 twin of a native archive gives the FMI 2.0 one's
+    trajectories to the bit in it (docs/hosting.md, "FMI 3.0"; the law it cannot show or
+    set, an FMI 3.0 Enumeration, is the archive's own)."""
+    _import_ecospy()
+    fmi2, fmi3 = built / "ssp" / "native" / name, built / "ssp" / "native" / "fmi3" / name
+    if not fmi3.is_file():
+        pytest.skip("no FMI 3.0 build: the build found no C compiler")
+    first = tools.run_ecospy(fmi2, 1.0, ECOS_RECORDED)
+    second = tools.run_ecospy(fmi3, 1.0, ECOS_RECORDED)
+    for variable in ECOS_RECORDED:
+        assert np.array_equal(first[variable], second[variable]), variable
+    assert np.ptp(first["plant.theta"]) > 0.1  # the loop moved: a real comparison
+
+
 @pytest.mark.parametrize("name", list(ARCHIVES))
 def test_ecospy_agrees_with_our_master(built: Path, ours, name: str) -> None:
     _import_ecospy()
