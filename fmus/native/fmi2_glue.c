@@ -158,16 +158,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
     LIVE_INSTANCE(inst, c, "fmi2SetReal");
-    int status = check_all_settable(inst, vr, nvr, MASK_REAL, "Real");
-    if (status != fmi2OK)
-        return status;
-    for (size_t i = 0; i < nvr; i++) {
-        inst->saved.values.real[vr[i]] = value[i];
-        for (int k = 0; k < MAX_INPUT_DERIVATIVE_ORDER; k++) /* a new value: its derivatives go */
-            inst->saved.values.input_derivative[k][vr[i]] = 0.0;
-    }
-    inst->saved.outputs_stale = 1;
-    return fmi2OK;
+    return set_reals(inst, vr, nvr, value, "Real");
 }
 
 static fmi2Status set_integers(Instance *inst, const fmi2ValueReference vr[], size_t nvr,

@@ -230,14 +230,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
                           const fmi3Float64 values[], size_t nValues) {
     LIVE_INSTANCE(inst, c, "fmi3SetFloat64");
     int status = check_counts(inst, "fmi3SetFloat64", nvr, nValues);
-    if (status == fmi3OK)
-        status = check_all_settable(inst, vr, nvr, MASK_REAL, "Float64");
-    if (status != fmi3OK)
-        return status;
-    for (size_t i = 0; i < nvr; i++)
-        inst->saved.values.real[vr[i]] = values[i];
-    inst->saved.outputs_stale = 1;
-    return fmi3OK;
+    return status == fmi3OK ? set_reals(inst, vr, nvr, values, "Float64") : status;
 }
 
 fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,

@@ -523,9 +523,24 @@ static int check_all_settable(Instance *inst, const unsigned vr[], size_t nvr, i
     return GLUE_OK;
 }
 
+/* Set Real (Float64) variables, all or nothing: every reference checked first. A new value of
+   an input clears that input's derivatives (docs/cosimulation.md#input-derivatives). */
+static int set_reals(Instance *inst, const unsigned vr[], size_t nvr, const double value[],
+                     const char *type_name) {
+    int status = check_all_settable(inst, vr, nvr, MASK_REAL, type_name);
+    if (status != GLUE_OK)
+        return status;
+    for (size_t i = 0; i < nvr; i++) {
+        inst->saved.values.real[vr[i]] = value[i];
+        for (int k = 0; k < MAX_INPUT_DERIVATIVE_ORDER; k++)
+            inst->saved.values.input_derivative[k][vr[i]] = 0.0;
+    }
+    inst->saved.outputs_stale = 1;
+    return GLUE_OK;
+}
+
 /* ---- the step ------------------------------------------------------------------------------ */
 
-/* Advance from the communication point t by h (the version's DoStep, after its own checks). */
 /* After a step of h with input derivatives: each input takes its polynomial's value at the
    step's end and its first derivative the polynomial's slope there, so that the outputs at the
    new point (tau_applied) and a following step without a new set continue the same curve. */
@@ -538,6 +553,7 @@ static void advance_inputs(Values *v, double h) {
     }
 }
 
+/* Advance from the communication point t by h (the version's DoStep, after its own checks). */
 static int glue_do_step(Instance *inst, double t, double h) {
     Values *v = &inst->saved.values;
     char a[32], b[32];
