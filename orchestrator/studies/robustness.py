@@ -360,7 +360,7 @@ def _bisect(runner: _Runner, brackets: dict[tuple[int, str, str], tuple], resolu
 def run_robustness(config: RobustnessConfig, out: Path | None = None, executor=None,
                    workers: int | None = None,
                    progress: Callable[[float], None] | None = None,
-                   on_record: Callable[[RunSpec, dict[str, Any]], None] | None = None
+                   on_record: Callable[[RunSpec, RunRecord], None] | None = None
                    ) -> RobustnessResult:
     """Run (or resume, from ``out``/runs.jsonl) the maps and locate every boundary.
 
@@ -376,7 +376,7 @@ def run_robustness(config: RobustnessConfig, out: Path | None = None, executor=N
 
 def _run_robustness(config: RobustnessConfig, out: Path | None, executor, workers: int | None,
                     progress: Callable[[float], None] | None,
-                    on_record: Callable[[RunSpec, dict[str, Any]], None] | None
+                    on_record: Callable[[RunSpec, RunRecord], None] | None
                     ) -> RobustnessResult:
     start = wallclock.perf_counter()
     _check(config)

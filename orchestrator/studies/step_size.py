@@ -46,7 +46,7 @@ from flexcosim.runs.checks import (
     run_window,
     step_multiple,
 )
-from flexcosim.runs.run import STORE_DT, RunSpec
+from flexcosim.runs.run import STORE_DT, RunRecord, RunSpec
 from flexcosim.runs.setup import STORED_PLANT_SIGNALS, Roles, SetupError
 from flexcosim.runs.store import RunStore, content_digest, jsonable, metric_columns, nan_if_none
 from flexcosim.runs.tables import write_json, write_table
@@ -401,7 +401,7 @@ def _row(spec: RunSpec, record: dict[str, Any], group: float | None) -> dict[str
 def run_study(config: StudyConfig, out: Path | None = None, executor=None,
               workers: int | None = None,
               progress: Callable[[float], None] | None = None,
-              on_record: Callable[[RunSpec, dict[str, Any]], None] | None = None) -> StudyResult:
+              on_record: Callable[[RunSpec, RunRecord], None] | None = None) -> StudyResult:
     """Run (or resume, from ``out``/runs.jsonl) a step-size study and analyse it."""
     start = wallclock.perf_counter()
     if out is not None and config.out is None:

@@ -48,7 +48,7 @@ from flexcosim.runs.checks import (
     run_window,
     step_multiple,
 )
-from flexcosim.runs.run import RunSpec
+from flexcosim.runs.run import RunRecord, RunSpec
 from flexcosim.runs.setup import Roles, SetupError
 from flexcosim.runs.store import RunStore, content_digest, jsonable, metric_columns, nan_if_none
 from flexcosim.runs.tables import write_json, write_table
@@ -362,7 +362,7 @@ def _row(index: int, point: dict[str, ParameterValue], spec: RunSpec,
 def run_sweep(config: SweepConfig, out: Path | None = None, executor=None,
               workers: int | None = None,
               progress: Callable[[float], None] | None = None,
-              on_record: Callable[[RunSpec, dict[str, Any]], None] | None = None) -> SweepResult:
+              on_record: Callable[[RunSpec, RunRecord], None] | None = None) -> SweepResult:
     """Run (or resume, from ``out``/runs.jsonl) a sweep and summarise it."""
     start = wallclock.perf_counter()
     if out is not None and config.out is None:
