@@ -2,7 +2,7 @@
 
 The plant-controller-reference system of Example 1 with the chattering-free law (the
 ``example1-cf-atsmc.ssp`` archive: law 1 diverges under libcosim's Jacobi scheme at 1 ms, see
-orchestrator/master/execution.py), 1 ms over 20 s, measured side by side in one process, interleaved
+flexcosim/master/execution.py), 1 ms over 20 s, measured side by side in one process, interleaved
 round by round, medians:
 
 - ``master_jacobi`` / ``master_gs``: flexcosim.master.execution.Master on the .ssp (recording every

@@ -141,7 +141,7 @@ def _peak_rss(archive: Path, stop: str, output: Path) -> float:
 def run(build: Path) -> dict:
     # the bytecode an installed package has (pip compiles it): without it every start compiles
     # the project's modules anew (as under PYTHONDONTWRITEBYTECODE=1)
-    subprocess.run([sys.executable, "-m", "compileall", "-q", str(REPO / "orchestrator")],
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(REPO / "orchestrator" / "flexcosim")],
                    check=True, capture_output=True)
     with tempfile.TemporaryDirectory(prefix="bench-results-") as tmp:
         folder = Path(tmp)

@@ -116,7 +116,7 @@ class CrossRule:
     """A condition on several parameters, reported on the first name of ``names``.
 
     ``expression`` is the condition written once, in the small subset of Python that
-    ``rule_functions`` and the native build's C translation (orchestrator/build/c_rules.py) both
+    ``rule_functions`` and the native build's C translation (flexcosim/packaging/c_rules.py) both
     read: the parameters by name, the numbers and tuples of ``constants``, arithmetic,
     comparisons, ``and``/``or``/``not``, ``in`` a tuple, a tuple indexed by ``int(...)``, and
     ``abs``, ``max``, ``sqrt``, ``int``. ``check`` is derived from it, so the Python and the

@@ -11,7 +11,7 @@ build`` ships it inside each FMU as ``flexcosim_<folder>_glue``: all pythonfmu F
 process share one interpreter, so the name is FMU-specific.
 
 A failing call raises an exception; the binary as flexcosim build patches it
-(flexcosim.build.pythonfmu_patch) returns it to the host as fmi2Error and keeps the instance
+(flexcosim.packaging.pythonfmu_patch) returns it to the host as fmi2Error and keeps the instance
 intact. After a non-recoverable failure (a step that stopped half-way) doStep is refused
 until the host restores a state (fmi2SetFMUstate) or resets the instance. pythonfmu forwards
 log messages only to hosts that turned logging on, so ``fail`` writes them to stderr as well.
@@ -166,7 +166,7 @@ def reported(method: Any) -> Any:
     """``method`` (an FMI hook pythonfmu's binary calls) with any exception that ``fail`` did
     not report turned into ``fail``'s one line (and standard error), so that a failed call
     says why in the glue's words; the patched binary then adds no line of its own
-    (flexcosim.build.pythonfmu_patch)."""
+    (flexcosim.packaging.pythonfmu_patch)."""
     @functools.wraps(method)
     def hook(self: FlexcosimSlave, *args: Any) -> Any:
         try:

@@ -1,4 +1,4 @@
-"""What the build changes in pythonfmu's FMUs (flexcosim.build.pythonfmu_patch), checked on the
+"""What the build changes in pythonfmu's FMUs (flexcosim.packaging.pythonfmu_patch), checked on the
 built FMUs: the shipped binary is pythonfmu's with exactly the verified patches, which
 disassemble as intended; failing calls return fmi2Error, never crash the host and leave the
 instance usable; two builds of one FMU in one process each run their own code; sys.path is
@@ -25,7 +25,7 @@ import pytest
 from fmpy import read_model_description
 from paths import HELPERS
 
-from flexcosim.build.pythonfmu_patch import (
+from flexcosim.packaging.pythonfmu_patch import (
     INSTANCE_CHECKS,
     INSTANCE_CHECKS_AT,
     INSTANCE_DATA_AT,
@@ -148,13 +148,13 @@ def test_log_filter_disassembles_as_intended(built: Path, tmp_path: Path) -> Non
 
 
 def test_resources_check_is_its_assembly_source_and_is_reached(built: Path, tmp_path: Path) -> None:
-    """RESOURCES_CHECK is orchestrator/build/pythonfmu_resources_check.S assembled (when binutils'
+    """RESOURCES_CHECK is flexcosim/packaging/pythonfmu_resources_check.S assembled (when binutils'
     assembler is here), in the padding of the executable segment, which now covers it, and
     fmi2Instantiate jumps to it first."""
     for tool in ("as", "objcopy", "objdump", "readelf"):
         if shutil.which(tool) is None:
             pytest.skip(f"binutils ({tool}) not installed")
-    source = Path(__file__).parents[2] / "orchestrator" / "build" / "pythonfmu_resources_check.S"
+    source = REPO_ROOT / "orchestrator" / "flexcosim" / "packaging" / "pythonfmu_resources_check.S"
     subprocess.run(["as", "--64", str(source), "-o", str(tmp_path / "check.o")], check=True)
     subprocess.run(["objcopy", "-O", "binary", "-j", ".text", str(tmp_path / "check.o"),
                     str(tmp_path / "check.bin")], check=True)
@@ -178,9 +178,9 @@ def test_resources_check_is_its_assembly_source_and_is_reached(built: Path, tmp_
 
 
 def _assembled_instance_checks(tmp_path: Path) -> tuple[bytes, bytes, dict[str, int]]:
-    """orchestrator/build/pythonfmu_instance_checks.S assembled and linked where the build puts it:
+    """flexcosim/packaging/pythonfmu_instance_checks.S assembled and linked where the build puts it:
     its .text, its .rodata and its symbols' addresses."""
-    source = REPO_ROOT / "orchestrator" / "build" / "pythonfmu_instance_checks.S"
+    source = REPO_ROOT / "orchestrator" / "flexcosim" / "packaging" / "pythonfmu_instance_checks.S"
     linked = tmp_path / "checks.elf"
     subprocess.run(["as", "--64", str(source), "-o", str(tmp_path / "checks.o")], check=True)
     subprocess.run(["ld", f"-Ttext={INSTANCE_CHECKS_AT:#x}",
@@ -198,7 +198,7 @@ def _assembled_instance_checks(tmp_path: Path) -> tuple[bytes, bytes, dict[str, 
 
 def test_instance_checks_are_their_assembly_source_and_are_reached(built: Path,
                                                                    tmp_path: Path) -> None:
-    """INSTANCE_CHECKS and INSTANCE_MESSAGES are orchestrator/build/pythonfmu_instance_checks.S as
+    """INSTANCE_CHECKS and INSTANCE_MESSAGES are flexcosim/packaging/pythonfmu_instance_checks.S as
     binutils assembles and links it at their addresses; the FMU's data (tag, GUID, model) sits
     where that code reads it; fmi2FreeInstance and handle_py_exception reach the code, the
     PyErr_Fetch it moved is gone, and both segments declare what was added to them."""
@@ -467,7 +467,7 @@ def test_two_builds_in_one_process_each_run_their_own_code(built: Path, tmp_path
     build = subprocess.run(
         [sys.executable, "-c", textwrap.dedent(f"""
             from pathlib import Path
-            import flexcosim.build.fmus as build
+            import flexcosim.packaging.fmus as build
             build.FMU_SOURCES = Path({str(sources)!r})
             spec = next(s for s in build.FMU_SPECS if s.model_name == "ReferenceGenerator")
             build.build_fmu(spec, Path({str(tmp_path / 'shifted')!r}))

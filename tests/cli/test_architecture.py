@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
-PACKAGE = Path(__file__).resolve().parents[2] / "orchestrator"
+PACKAGE = Path(__file__).resolve().parents[2] / "orchestrator" / "flexcosim"
 
 #: The rooms from the ground up (docs/architecture.md#the-rooms): a room imports only rooms
 #: below it. "base" is the package's own small modules, "api" its public face.
-LAYERS = ("base", "system", "master", "analysis", "build", "runs", "studies", "figures", "paper",
+LAYERS = ("base", "system", "master", "analysis", "packaging", "runs", "studies", "figures", "paper",
           "cli", "api")
 BASE_MODULES = ("files", "messages", "cache", "models", "c_toolchain", "fmi_versions")
 API_MODULES = ("__init__", "__main__", "api")

@@ -8,7 +8,7 @@ The FMUs are used as they are: their defaults are the paper's Example 1 (plant: 
 0.1 cos t + 0.3 sin theta, saturation [-10.5, 10] N m, theta(0) = theta'(0) = 1; controller:
 Table 1 with lambda = 2, see neso_atsmc_laws), r = sin t, one communication step h = 1 ms.
 
-Initialisation, as every FMI master does it (orchestrator/master/execution.py, libcosim): the connected
+Initialisation, as every FMI master does it (flexcosim/master/execution.py, libcosim): the connected
 inputs of the controller are set in initialisation mode from the plant's outputs at t0, so
 that the controller starts its observer at x1_hat(0) = y(0) = theta(0). (A host that skips it
 leaves y at its start value 0 while theta(0) = 1: measured, law 1 then commands |u| up to
@@ -477,7 +477,7 @@ def _ours_jacobi(archive: Path, tmp_path: Path, stop: float) -> np.ndarray:
 def _zero_start_variant(built: Path, name: str, tmp_path: Path) -> Path:
     """The archive with the plant at rest at 0 and the observer's initial estimates 0: the
     zeros simulate_ssp feeds every input at its first step are then the true values."""
-    from flexcosim.build.fmus import with_start_values
+    from flexcosim.packaging.fmus import with_start_values
     from flexcosim.system.ssp import read_system, write_ssp
 
     system = read_system(built / "ssp" / name)

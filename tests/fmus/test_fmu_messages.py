@@ -2,7 +2,7 @@
 
 FMI 2.0 (2.1.5) makes a logger's message a printf format with variadic arguments: the native
 FMUs pass "%s" and the line, the pythonfmu ones the line itself with a '%' written "%%". Our
-master formats them through FMPy's logger proxy (orchestrator/master/fmu_instance.py), so the error line,
+master formats them through FMPy's logger proxy (flexcosim/master/fmu_instance.py), so the error line,
 the --log file and the records of a map carry the message, never "%s"
 (docs/hosting.md#misuse-and-errors).
 """

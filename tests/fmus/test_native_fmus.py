@@ -22,7 +22,7 @@ from fmpy import extract, read_model_description
 from fmpy.validation import validate_fmu
 from fmu_driver import DrivenFmu, run_failing_in_subprocess
 
-from flexcosim.build.native_me import MODEL_EXCHANGE_MODELS, added_locals
+from flexcosim.packaging.native_me import MODEL_EXCHANGE_MODELS, added_locals
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 MODELS = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator")
@@ -571,7 +571,7 @@ def test_ecos_runs_the_native_archive_without_ld_preload(built: Path, native: Pa
 
 def test_without_a_c_compiler_the_build_says_so_in_one_line(tmp_path: Path, capsys,
                                                             monkeypatch: pytest.MonkeyPatch) -> None:
-    from flexcosim.build.native import build_native
+    from flexcosim.packaging.native import build_native
 
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     assert build_native(tmp_path) == []
@@ -674,14 +674,14 @@ def test_c_cross_rules_are_the_python_ones(built: Path, native: Path, tmp_path: 
     """Every cross-parameter rule, compiled from the header the build generates, gives the
     Python declaration's verdict at 300 points per rule straddling its boundary: a rule
     written in one build only, or translated wrongly, fails here."""
-    from flexcosim.build.native import (
+    from flexcosim.models import cross_rules, parameter_declarations
+    from flexcosim.packaging.native import (
         MODEL_FILES,
         _description,
         c_compiler,
         config_header,
         native_model_description,
     )
-    from flexcosim.models import cross_rules, parameter_declarations
 
     xml, guid = native_model_description(_description(built / "fmus" / f"{model}.fmu")[0],
                                          MODEL_FILES[model])
@@ -720,8 +720,8 @@ def test_the_law_tables_follow_the_python_registry(built: Path, native: Path,
     build at compile time instead of indexing past the C tables."""
     from types import SimpleNamespace
 
-    from flexcosim.build import native as native_build
-    from flexcosim.build.fmus import BuildError
+    from flexcosim.packaging import native as native_build
+    from flexcosim.packaging.fmus import BuildError
 
     laws = native_build.source_module("controller", "neso_control_laws").LAWS
     law = {p.name: p for p in native_build.parameter_declarations("NesoAtsmcController")[0]}["law"]

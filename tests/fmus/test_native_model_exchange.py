@@ -20,7 +20,7 @@ from fmpy.fmi2 import FMU2Model, FMU2Slave
 from fmpy.validation import validate_fmu
 from fmu_driver import DrivenFmu
 
-from flexcosim.build.native_me import max_modes, states
+from flexcosim.packaging.native_me import max_modes, states
 
 PLANT = "FlexibleLinkPlant.fmu"
 

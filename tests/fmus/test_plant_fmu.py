@@ -325,7 +325,7 @@ def test_host_that_unloads_the_binary_exits_cleanly(plant_fmu: Path, tmp_path: P
     """FMPy's simulate_fmu unloads the FMU's binary after the run. With pythonfmu's binary as
     it ships, this very script (the demo's open-loop run and plot) aborted at exit with
     'corrupted double-linked list' (exit status 134) three times out of three: the binary
-    released its interpreter state twice (flexcosim.build.fmus.patch_pythonfmu_binary)."""
+    released its interpreter state twice (flexcosim.packaging.fmus.patch_pythonfmu_binary)."""
     script = textwrap.dedent(f"""
         import numpy as np
         from fmpy import simulate_fmu

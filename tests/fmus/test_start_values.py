@@ -17,7 +17,7 @@ import pytest
 from flexcosim_parameters import parse_start
 from fmpy import read_model_description, simulate_fmu
 
-from flexcosim.build.fmus import EXAMPLE_PARAMETER_SETS, archive_variants, ssp_name
+from flexcosim.packaging.fmus import EXAMPLE_PARAMETER_SETS, archive_variants, ssp_name
 
 #: One communication step of the FMUs' DefaultExperiment: the parameters are read back at
 #: the first output point, so a step is enough (and keeps 84 runs fast).

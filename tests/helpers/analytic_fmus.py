@@ -46,7 +46,7 @@ def build(script: str, folder: Path) -> Path:
     """Build tests/<script>.py into ``folder``, patched, with its dependencies declared."""
     from pythonfmu.builder import FmuBuilder
 
-    from flexcosim.build.pythonfmu_patch import patch_fmu_entries
+    from flexcosim.packaging.pythonfmu_patch import patch_fmu_entries
 
     built = Path(FmuBuilder.build_FMU(HERE / f"{script}.py", dest=folder / "raw"))
     fmu = folder / built.name

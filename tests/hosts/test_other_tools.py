@@ -50,7 +50,7 @@ import other_tools as tools
 import pytest
 from lxml import etree
 
-from flexcosim.build.fmus import archive_variants, law_suffixes, ssp_name
+from flexcosim.packaging.fmus import archive_variants, law_suffixes, ssp_name
 
 THETA_TOL = 1e-11  # rad
 U_TOL = 1e-9       # N.m

@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexcosim.build.fmus import HUB_POWER_BOND
 from flexcosim.master.adaptive import AdaptiveSettings
 from flexcosim.master.execution import Master
+from flexcosim.packaging.fmus import HUB_POWER_BOND
 from flexcosim.system.ssp import read_system
 
 ARCHIVE = "example1-cf-atsmc.ssp"

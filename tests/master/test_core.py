@@ -1,4 +1,4 @@
-"""The compiled stepping core (orchestrator/master/compiled_core.c) against the Python loop, on the real FMUs.
+"""The compiled stepping core (flexcosim/master/compiled_core.c) against the Python loop, on the real FMUs.
 
 Both loops must give bit-identical results: every golden case is run with each core and its
 CSV hash compared with tests/helpers/golden.json (test_golden runs the default, which is the
@@ -140,7 +140,7 @@ def test_the_structures_mirrored_by_ctypes_match_core_c() -> None:
 @pytest.mark.parametrize("order", [1, 2])
 def test_extrapolation_in_the_compiled_core_equals_the_python_loop(built: Path, algorithm: str,
                                                                   order: int) -> None:
-    """The compiled core extrapolates as orchestrator/extrapolation.py, bit for bit, up to a
+    """The compiled core extrapolates as flexcosim/master/extrapolation.py, bit for bit, up to a
     shortened last step (stop 0.3005 s at 1 ms: the mean over the half step)."""
     runs = [Master(loop(built), algorithm=algorithm, core=name, extrapolation=order)
             .run(stop_time=0.3005) for name in ("python", "compiled")]

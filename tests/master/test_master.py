@@ -536,7 +536,7 @@ def test_failed_instances_are_freed_without_harm(fmus: dict[str, Path]) -> None:
     shipped released an instance's Python objects when a call failed (fmi2Fatal) and again in
     fmi2FreeInstance: this script then crashed in gc.collect() 7 times out of 8 (measured,
     SIGSEGV) unless the master called nothing after the failure. The build's patch
-    (flexcosim.build.pythonfmu_patch) makes the failure an fmi2Error with the objects intact, and
+    (flexcosim.packaging.pythonfmu_patch) makes the failure an fmi2Error with the objects intact, and
     the master frees the failed instance (fmi2FreeInstance only). In a subprocess, so that a
     regression cannot take the test session down."""
     completed = subprocess.run(

@@ -160,7 +160,7 @@ def loop_ssp(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """tests/helpers/loop_fmu.py built with pythonfmu (patched as the build patches ours) in an .ssp."""
     from pythonfmu.builder import FmuBuilder
 
-    from flexcosim.build.pythonfmu_patch import patch_fmu_entries
+    from flexcosim.packaging.pythonfmu_patch import patch_fmu_entries
     from flexcosim.system.model import System
     from flexcosim.system.ssp import write_ssp
 

@@ -1,4 +1,4 @@
-"""The compiled stepping core: orchestrator/master/compiled_core.c, built with the system C compiler into a
+"""The compiled stepping core: flexcosim/master/compiled_core.c, built with the system C compiler into a
 cache folder on first use and called through ctypes once per chunk of steps.
 
 ``CompiledLoop`` runs the same loop as ``flexcosim.master.stepping.SteppingLoop`` (same
@@ -142,7 +142,7 @@ def _check_layout(library: ctypes.PyDLL, target: Path) -> None:
              if size != ctypes.sizeof(mirror)]
     if wrong:
         raise CoreUnavailableError(f"the compiled core {target.name} does not match "
-                                   f"orchestrator/core.py: {'; '.join(wrong)}")
+                                   f"flexcosim/master/compiled_core.py: {'; '.join(wrong)}")
 
 
 def _build(compiler: str, target: Path) -> None:

@@ -24,9 +24,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from flexcosim.build.documentation import index_html, model_png
-from flexcosim.build.pythonfmu_patch import patch_fmu_entries
 from flexcosim.models import FMU_SOURCES, REPO_ROOT, source_module
+from flexcosim.packaging.documentation import index_html, model_png
+from flexcosim.packaging.pythonfmu_patch import patch_fmu_entries
 from flexcosim.system.model import PowerBond, PowerBondPort
 from flexcosim.system.ssp import read_ssv, read_system, write_ssp
 
@@ -294,7 +294,7 @@ def _add_entries(fmu_path: Path, entries: dict[str, bytes]) -> None:
 
 
 def _rewrite_model_description(fmu_path: Path, variables: tuple, spec: FmuSpec) -> None:
-    """Complete modelDescription.xml and apply flexcosim.build.pythonfmu_patch to a built FMU."""
+    """Complete modelDescription.xml and apply flexcosim.packaging.pythonfmu_patch to a built FMU."""
     with zipfile.ZipFile(fmu_path) as archive:
         entries = [(info, archive.read(info.filename)) for info in archive.infolist()]
     entries = patch_fmu_entries(entries, spec.model_name)

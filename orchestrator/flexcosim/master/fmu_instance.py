@@ -15,7 +15,7 @@ time and the FMU's own log messages (the instance logs and keeps the messages it
 and ends the run. What the master calls afterwards follows FMI 2.0 (section 2.1.3): after
 fmi2Error only fmi2FreeInstance (no fmi2Terminate); after fmi2Fatal nothing at all, on no
 instance of that FMU. pythonfmu's binary, as ``flexcosim build`` patches it
-(flexcosim.build.pythonfmu_patch), reports a Python exception as fmi2Error and keeps the
+(flexcosim.packaging.pythonfmu_patch), reports a Python exception as fmi2Error and keeps the
 instance's objects until fmi2FreeInstance, so freeing a failed instance is safe. The FMU's
 binary is never unloaded (a pythonfmu binary unloaded from a Python process corrupts the
 heap); see docs/cosimulation.md.

@@ -22,11 +22,11 @@ from pathlib import Path
 import numpy as np
 
 from flexcosim.analysis.metrics import METRIC_UNITS, ControlMetrics, control_metrics
-from flexcosim.build.fmus import law_suffixes, ssp_name
-from flexcosim.build.native import native_archive
 from flexcosim.figures import plots
 from flexcosim.master.execution import Master
 from flexcosim.master.result_files import write_csv
+from flexcosim.packaging.fmus import law_suffixes, ssp_name
+from flexcosim.packaging.native import native_archive
 from flexcosim.system.ssp import read_system
 
 #: The laws of ``flexcosim paper``: the paper's three and the ADRC baseline.
@@ -81,7 +81,7 @@ def run_example(example: int, build: Path, laws: tuple[int, ...] = PAPER_LAWS,
                 algorithm: str = "gauss-seidel", transient: float = 5.0,
                 progress=None, native: bool = False) -> ExampleResult:
     """Run example ``example`` (1 or 2) for each law; ``transient``: RMS window start [s];
-    ``native``: on the native twins of the archives (flexcosim.build.native)."""
+    ``native``: on the native twins of the archives (flexcosim.packaging.native)."""
     if example not in FIGURES:
         raise ValueError(f"example {example} does not exist: the paper has examples 1 and 2")
     runs = []

@@ -143,7 +143,7 @@ class FilePatch:
     what: str
 
 
-#: The check of fmuResourceLocation (orchestrator/build/pythonfmu_resources_check.S, assembled),
+#: The check of fmuResourceLocation (flexcosim/packaging/pythonfmu_resources_check.S, assembled),
 #: with the rel32 of its jump back into fmi2Instantiate left 0 here.
 _RESOURCES_CHECK_CODE = bytes.fromhex(
     "4885c90f848e0000004989ca80392f741d488d05f6000000440fb6184585db740d45381a757148ffc049ffc2"
@@ -167,7 +167,7 @@ RESOURCES_CHECK = (_RESOURCES_CHECK_CODE[:_JUMP_BACK + 1]
                    + _RESOURCES_CHECK_CODE[_JUMP_BACK + 5:])
 
 #: The checks at fmi2Instantiate and fmi2FreeInstance and the flush of handle_py_exception
-#: (orchestrator/build/pythonfmu_instance_checks.S: its .text linked at INSTANCE_CHECKS_AT, right
+#: (flexcosim/packaging/pythonfmu_instance_checks.S: its .text linked at INSTANCE_CHECKS_AT, right
 #: after the resources check; the calls and jumps into pythonfmu's code are resolved there).
 INSTANCE_CHECKS = bytes.fromhex(
     "488d05c99a000083fe01754c4885d2741d4c8d15b49b00004989d3410fb603413802752d49ffc249ffc385c0"
@@ -429,7 +429,7 @@ def rename_imports(source: str, renamed: dict[str, str]) -> str:
 _ENTRY_MODULE = '''"""pythonfmu's entry module for this FMU, executed again at every fmi2Instantiate.
 
 It only imports the adapter class, so that the re-execution defines no new class (see
-orchestrator/build/pythonfmu_patch.py, entry_module).
+flexcosim/packaging/pythonfmu_patch.py, entry_module).
 """
 
 from {adapter} import {model_name}  # noqa: F401

@@ -31,7 +31,7 @@ class CliError(Exception):
 
 def _cmd_build(args: argparse.Namespace) -> None:
     # deferred: a command imports only the machinery it runs (start-up time)
-    from flexcosim.build.project import build_all
+    from flexcosim.packaging.project import build_all
 
     for path in build_all(Path(args.out)):
         print(path)
@@ -108,7 +108,7 @@ def _archive(args: argparse.Namespace, path: str | None = None) -> Path:
     if not args.native:
         return Path(path)
     # deferred: a command imports only the machinery it runs (start-up time)
-    from flexcosim.build.native import native_archive
+    from flexcosim.packaging.native import native_archive
 
     return native_archive(path)
 

@@ -1,5 +1,5 @@
 /* Checks the build adds to pythonfmu 0.7.0's Linux binary after the resources check
-   (orchestrator/build/pythonfmu_patch.py, INSTANCE_CHECKS, INSTANCE_MESSAGES: this file assembled
+   (flexcosim/packaging/pythonfmu_patch.py, INSTANCE_CHECKS, INSTANCE_MESSAGES: this file assembled
    with `as --64`, linked with .text at 0x38cc0 (the padding of the executable segment, after
    the resources check) and .rodata at 0x42790 (the padding of the read-only segment),
    `objcopy -O binary` of each; tests/test_pythonfmu_patch.py does it again and compares).
@@ -28,7 +28,7 @@
      does the glue's when nothing was flushed (at fmi2Instantiate there is no queue yet). */
     .set FMI2_INSTANTIATE_BODY, 0x1a86a   /* fmi2Instantiate after its three pushes */
     .set FMI2_FREE_INSTANCE_BODY, 0x17afd /* fmi2FreeInstance after its test of NULL */
-    .set RESOURCES_CHECK, 0x38b20         /* orchestrator/build/pythonfmu_resources_check.S */
+    .set RESOURCES_CHECK, 0x38b20         /* flexcosim/packaging/pythonfmu_resources_check.S */
     .set PYERR_FETCH, 0x14be0             /* PLT entries */
     .set CLEAR_LOG_BUFFER, 0x146c0
     .set PY_DEALLOC, 0x14520

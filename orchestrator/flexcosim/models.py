@@ -11,7 +11,7 @@ import importlib
 import sys
 from pathlib import Path
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+REPO_ROOT = Path(__file__).resolve().parents[2]
 FMU_SOURCES = REPO_ROOT / "fmus"
 
 #: model -> (folder of fmus/, pure module, its tuples of parameter declarations and then its

@@ -1,6 +1,6 @@
 """The C compiler and the FMI headers: found in one place for every part that compiles C.
 
-The native FMUs (flexcosim.build.native, flexcosim.build.native_fmi3), the compiled stepping
+The native FMUs (flexcosim.packaging.native, flexcosim.packaging.native_fmi3), the compiled stepping
 core (flexcosim.master.compiled_core) and the tests' C host all compile with the system C compiler
 (``$CC``, else ``cc``) against FMPy's copy of the FMI 2.0 and 3.0 headers.
 """

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from flexcosim.build.fmus import FMU_SPECS, build_fmu, build_systems
-from flexcosim.build.native import build_native
-from flexcosim.build.native_fmi3 import build_native_fmi3
+from flexcosim.packaging.fmus import FMU_SPECS, build_fmu, build_systems
+from flexcosim.packaging.native import build_native
+from flexcosim.packaging.native_fmi3 import build_native_fmi3
 
 
 def build_all(out: Path) -> list[Path]:

@@ -22,10 +22,10 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from flexcosim.build import native as nb
-from flexcosim.build.fmus import UNIT_DEFINITIONS, BuildError
 from flexcosim.c_toolchain import c_compiler
 from flexcosim.models import parameter_declarations
+from flexcosim.packaging import native as nb
+from flexcosim.packaging.fmus import UNIT_DEFINITIONS, BuildError
 
 #: FMI 3.0 type of each FMI 2.0 type of the native modelDescription
 TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "Enumeration": "Enumeration"}

@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from flexcosim.build.project import build_all
 from flexcosim.cli import main as cli
 from flexcosim.cli.main import CliError, _cmd_run, load_system, make_parser
 from flexcosim.cli.run_command import RunFailedError
 from flexcosim.master.result_files import read_result
+from flexcosim.packaging.project import build_all
 
 
 class FlexcosimError(Exception):

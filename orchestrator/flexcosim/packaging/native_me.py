@@ -19,8 +19,8 @@ import copy
 from dataclasses import dataclass
 from xml.etree import ElementTree as ET
 
-from flexcosim.build.fmus import UNIT_DEFINITIONS
 from flexcosim.models import source_module
+from flexcosim.packaging.fmus import UNIT_DEFINITIONS
 
 #: The models that also declare Model Exchange; the controller and the reference are sampled
 #: (their state changes at communication points) and stay co-simulation only.

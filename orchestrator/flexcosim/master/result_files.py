@@ -7,7 +7,7 @@ when the run ends, also when it ends early on an FMU error or a signal (the rows
 to then); if writing itself fails (a full disk, a file-size limit) the temporary is removed,
 an earlier file of that name is left as it was, and ``ResultWriteError`` names the file.
 The CSV text is each value's ``repr`` (the shortest text that reads back to the same double),
-formatted in C by the compiled core (orchestrator/master/csv_format.c) or, with the Python loop, by
+formatted in C by the compiled core (flexcosim/master/csv_format.c) or, with the Python loop, by
 Python, to the same bytes. Formats and layouts: docs/cosimulation.md, "Result files".
 """
 

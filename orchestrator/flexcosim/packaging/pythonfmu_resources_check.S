@@ -1,5 +1,5 @@
 /* The check of fmuResourceLocation that the build adds to pythonfmu 0.7.0's Linux binary
-   (orchestrator/build/pythonfmu_patch.py, RESOURCES_CHECK: the bytes of this file assembled with
+   (flexcosim/packaging/pythonfmu_patch.py, RESOURCES_CHECK: the bytes of this file assembled with
    `as --64` and `objcopy -O binary -j .text`; tests/build/test_pythonfmu_patch.py assembles it
    again and compares). fmi2Instantiate jumps here first (rdi instanceName, rcx
    fmuResourceLocation, r8 the callbacks, 8(%rsp) loggingOn). The binary cannot survive a

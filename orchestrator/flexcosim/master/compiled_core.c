@@ -1,9 +1,9 @@
 /* The compiled stepping core of the flexcosim master: the hot loop of
- * orchestrator/master/stepping.py (doStep calls, the exchange's value moves and FMI reads and
+ * flexcosim/master/stepping.py (doStep calls, the exchange's value moves and FMI reads and
  * writes, the recorded rows and their finiteness check) over a chunk of base steps, with
  * the same operations in the same order, so that results are bit-identical to the Python
  * loop. Compile with -ffp-contract=off (no fused multiply-add: t0 + k h must round as in
- * Python). FMPy loads, instantiates and initialises the FMUs; orchestrator/master/compiled_core.py builds
+ * Python). FMPy loads, instantiates and initialises the FMUs; flexcosim/master/compiled_core.py builds
  * the plan below from the master's wiring and schedule and calls fc_run once per chunk.
  * See docs/cosimulation.md.
  */
@@ -11,7 +11,7 @@
 #include <stddef.h>
 #include "fmi2FunctionTypes.h"
 
-/* The master's input extrapolation of one instance (orchestrator/extrapolation.py, the same
+/* The master's input extrapolation of one instance (flexcosim/master/extrapolation.py, the same
    operations in the same order): the last order + 1 exchanged input vectors, newest first,
    and the mean over the coming step of the polynomial through them. */
 #define FC_MAX_POINTS 3

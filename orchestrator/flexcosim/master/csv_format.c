@@ -2,9 +2,9 @@
  * (the shortest decimal that reads back to the same double, closest to it when several are
  * as short; exponent form below 1e-4 and from 1e16 on, "e-05"/"e+16" exponents of two digits
  * at least, "1.0", "-0.0", "inf", "-inf", "nan"), so that the text is byte-identical to the
- * Python writer's (orchestrator/master/result_files.py). The shortest digits come from the Ryu algorithm
+ * Python writer's (flexcosim/master/result_files.py). The shortest digits come from the Ryu algorithm
  * (Ulf Adams, "Ryu: fast float-to-string conversion", PLDI 2018); its two tables of 128-bit
- * multipliers are computed exactly by orchestrator/master/compiled_core.py into csv_format_tables.h when the
+ * multipliers are computed exactly by flexcosim/master/compiled_core.py into csv_format_tables.h when the
  * library is built. See docs/cosimulation.md, "Result files".
  */
 #include <stddef.h>
