@@ -540,7 +540,9 @@ IDENTIFIER = re.compile(r"[a-zA-Z][a-zA-Z0-9_]*")
 
 def _check_omsimulator_form(root: etree._Element) -> None:
     """Identifier model and system names; the system's first annotation OMSimulator's, with a
-    fixed-step master at the OSP base step (OMSimulator reads only the first one)."""
+    fixed-step master at the OSP base step (OMSimulator reads only the first one); no
+    annotation at the root, which OMSimulator refuses ("wrong xml schema detected")."""
+    assert root.find(f"{{{SSD_NS}}}Annotations") is None
     system = root.find(f"{{{SSD_NS}}}System")
     for name in (root.get("name"), system.get("name")):
         assert IDENTIFIER.fullmatch(name), name
@@ -584,3 +586,26 @@ def test_every_built_archive_is_valid_and_in_the_form_omsimulator_loads(built: P
         read_ssd(str(archive), validate=True)
         with zipfile.ZipFile(archive) as zf:
             _check_omsimulator_form(etree.fromstring(zf.read("SystemStructure.ssd")))
+
+
+def test_power_bonds_are_written_in_the_system_and_read_from_the_root_as_before(
+        built: Path, tmp_path: Path) -> None:
+    """The bonds sit in ssd:System's second annotation (OSP), after OMSimulator's; an archive
+    written with them at the root, as before (docs/cosimulation.md#power-bonds), reads the same."""
+    from flexcosim.packaging.fmus import HUB_POWER_BOND
+
+    archive = built / "ssp" / "native" / "example1-cf-atsmc.ssp"
+    with zipfile.ZipFile(archive) as zf:
+        root = etree.fromstring(zf.read("SystemStructure.ssd"))
+    annotations = root.find(f"{{{SSD_NS}}}System/{{{SSD_NS}}}Annotations")
+    kinds = [a.get("type") for a in annotations]
+    assert kinds == ["org.openmodelica", "com.opensimulationplatform"]
+    assert ssp.read_system(archive).power_bonds == [HUB_POWER_BOND]
+    annotations.remove(bonds := annotations[1])
+    etree.SubElement(root, f"{{{SSD_NS}}}Annotations").append(bonds)
+    old = tmp_path / archive.name
+    with zipfile.ZipFile(archive) as zin, zipfile.ZipFile(old, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            zout.writestr(info, etree.tostring(root) if info.filename == "SystemStructure.ssd" else data)
+    assert ssp.read_system(old).power_bonds == [HUB_POWER_BOND]

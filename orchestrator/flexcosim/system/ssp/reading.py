@@ -271,9 +271,11 @@ def _read_default_experiment(root: etree._Element, system: System, where: str) -
             system.step_size = _float_attribute(algorithms[0], "baseStepSize", where)
 
 
-def _read_power_bonds(root: etree._Element, system: System, where: str) -> None:
-    """The OSP annotation's power bonds (written by flexcosim.system.ssp.writing._power_bonds)."""
-    for annotation in _annotations(root, OSP_ANNOTATION):
+def _read_power_bonds(element: etree._Element, system: System, where: str) -> None:
+    """The power bonds of ``element``'s OSP annotation: ssd:System's, where
+    flexcosim.system.ssp.writing._power_bonds writes them, or the root's, where archives written
+    before it did (docs/cosimulation.md#power-bonds)."""
+    for annotation in _annotations(element, OSP_ANNOTATION):
         for bond in annotation.iter(_q(OSP_NAMESPACE, "PowerBond")):
             ports = [PowerBondPort(p.get("element", ""), p.get("effort", ""), p.get("flow", ""))
                      for p in bond.iter(_q(OSP_NAMESPACE, "Port"))]
@@ -299,6 +301,7 @@ def _load(path: str | os.PathLike[str], validate: bool, check_fmus: bool,
     system = System(name=system_element.get("name") or root.get("name") or "system",
                     source=given)
     _read_default_experiment(root, system, where)
+    _read_power_bonds(system_element, system, where)
     _read_power_bonds(root, system, where)
     origins = _Origins()
     bound = _read_elements(system_element, system, origins, location, where, validate, parameter_set)

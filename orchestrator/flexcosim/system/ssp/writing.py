@@ -284,12 +284,15 @@ def _default_experiment(root: etree._Element, system: System) -> None:
                          baseStepSize=_format_double(system.step_size), numWorkerThreads="0")
 
 
-def _power_bonds(root: etree._Element, system: System) -> None:
-    """The system's power bonds, in the root's OSP annotation (docs/cosimulation.md#power-bonds):
+def _power_bonds(system_element: etree._Element, system: System) -> None:
+    """The system's power bonds, in an OSP annotation of ssd:System after OMSimulator's, which
+    must come first (docs/cosimulation.md#power-bonds): OMSimulator refuses root-level
+    annotations other than its own, and SSP 1.0 allows one element per ssc:Annotation.
     ``<osp:PowerBond name=".."><osp:Port element=".." effort=".." flow=".."/> x 2``."""
     if not system.power_bonds:
         return
-    bonds = etree.SubElement(_annotation(root, OSP_ANNOTATION), _q(OSP_NAMESPACE, "PowerBonds"))
+    bonds = etree.SubElement(_annotation(system_element, OSP_ANNOTATION),
+                             _q(OSP_NAMESPACE, "PowerBonds"))
     for bond in system.power_bonds:
         for port in bond.ports:
             if port.component not in system.components:
@@ -324,9 +327,9 @@ def _build_document(system: System, sources: dict[str, str], parameter_sets: Par
             _step_multiple_annotations(element, component.step_multiple, checked.step_size)
     _connections_element(system_element, checked)
     _oms_annotation(system_element, checked.step_size)
+    _power_bonds(system_element, checked)
     _units_element(root, connected, interfaces)
     _default_experiment(root, checked)
-    _power_bonds(root, checked)
     # Our own output must be valid: a failure here is a bug in this module, caught early.
     _validate(root, "ssd", f"{checked.name} ({SSD_FILE_NAME} being written)")
     for relative, ssv in ssv_files.items():
