@@ -21,17 +21,18 @@ SOURCES := $(shell find fmus orchestrator ssp -name '*.py' -o -name '*.ssd' -o -
 
 all: build
 
-# ecospy (an SSP tool the tests cross-check against) needs Debian's libtbb12; installed
-# when missing and apt-get is usable (root), skipped otherwise (those tests then skip).
-SYSTEM_DEPS := libtbb12
+# ecospy (an SSP tool the tests cross-check against) needs Debian's libtbb12, and fmusim
+# (FLEXCOSIM_FMUSIM, docs/hosting.md) Debian's libminizip1 and libxml2; installed when missing
+# and apt-get is usable (root), skipped otherwise (those tests then skip).
+SYSTEM_DEPS := libtbb12 libminizip1 libxml2
 
 $(STAMP): pyproject.toml
 	@if command -v dpkg >/dev/null 2>&1 && ! dpkg -s $(SYSTEM_DEPS) >/dev/null 2>&1; then \
 	  if [ "$$(id -u)" = 0 ]; then \
 	    (apt-get install -y -q $(SYSTEM_DEPS) >/dev/null 2>&1 || \
 	     (apt-get update -q >/dev/null && apt-get install -y -q $(SYSTEM_DEPS) >/dev/null)) \
-	    || echo "warning: could not install $(SYSTEM_DEPS); the ecospy checks will be skipped"; \
-	  else echo "note: $(SYSTEM_DEPS) missing and not root; the ecospy checks will be skipped"; fi; \
+	    || echo "warning: could not install $(SYSTEM_DEPS); the ecospy and fmusim checks will be skipped"; \
+	  else echo "note: $(SYSTEM_DEPS) missing and not root; the ecospy and fmusim checks will be skipped"; fi; \
 	fi
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip

@@ -27,6 +27,15 @@ import pytest  # noqa: E402
 _BUILD_DIGEST = pytest.StashKey[tuple[Path, str]]()
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """The outside hosts' plugin (tests/helpers/outside_hosts.py): a run given OMSimulator or
+    fmusim fails when a test needing it is skipped."""
+    import outside_hosts
+
+    if not config.pluginmanager.has_plugin("outside_hosts"):
+        config.pluginmanager.register(outside_hosts, "outside_hosts")
+
+
 @pytest.fixture(scope="session")
 def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Build every FMU (and .ssp archive) from the current sources, once per test session.

@@ -218,6 +218,7 @@ def test_fmi3_misuse_is_refused_with_a_line_and_the_instance_goes_on(fmi3_build:
     plant.slave.freeInstance()
 
 
+@pytest.mark.host("fmusim")
 def test_fmusim_runs_the_fmi3_plant_me_and_cs(fmi3_build: Path, tmp_path: Path) -> None:
     """The Reference-FMUs' fmusim (FLEXCOSIM_FMUSIM names it): ME with its CVODE against CS
     with the adaptive Dormand-Prince at rtol 1e-11, a constant saturated torque over 1 s. The

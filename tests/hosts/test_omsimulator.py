@@ -1,16 +1,19 @@
 """The archives in OpenModelica's OMSimulator, as they are (docs/hosting.md#omsimulator).
 
-OMSimulator is not installable here from a package: these tests run where it was built from
-its sources and ``FLEXCOSIM_OMSIMULATOR`` names its program (install/bin/OMSimulator), and are
-skipped otherwise. Each kind of archive (pythonfmu FMUs, native FMUs) is run with its .ssv
-bindings changed (theta0 and the reference amplitude, which the FMU copies inside do not start
-from), so a run that ignored the bindings would show it; its theta is compared with our
-Gauss-Seidel run of the same archive.
+OMSimulator has no package that installs here: these tests run where ``FLEXCOSIM_OMSIMULATOR``
+names its program (``.ci/run`` sets it to the prebuilt one), are skipped, with the reason,
+otherwise, and a run given it fails if one of them is skipped (tests/helpers/outside_hosts.py).
+Every FMI 2.0 archive loads and runs; the law-2 archive of each kind (pythonfmu FMUs, native
+FMUs) is run with its .ssv bindings changed (theta0 and the reference amplitude, which the FMU
+copies inside do not start from), so a run that ignored the bindings would show it, and over
+20 s as shipped, against our Gauss-Seidel and Jacobi runs. The FMI 3.0 archives fail on
+OMSimulator's reading of their dependencies: held as the documented behaviour, with its cause.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import os
 import re
 import subprocess
@@ -20,19 +23,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from lxml import etree
+from outside_hosts import host_program
 
 from flexcosim.master.execution import Master
 from flexcosim.system.ssp import read_system
 
-OMSIMULATOR = os.environ.get("FLEXCOSIM_OMSIMULATOR", "")
-pytestmark = pytest.mark.skipif(
-    not (OMSIMULATOR and os.access(OMSIMULATOR, os.X_OK)),
-    reason="OMSimulator not available: set FLEXCOSIM_OMSIMULATOR to its program, built from its "
-           "sources as docs/hosting.md#omsimulator says")
+pytestmark = pytest.mark.host("omsimulator")
 
 ARCHIVE = "example1-cf-atsmc.ssp"   # law 2: continuous, so hosts can be compared closely
 STOP = 2.0
 THETA0, AMPLITUDE = 0.5, 0.5        # the changed bindings (the archive's: 1.0 and 1.0)
+KINDS = {"pythonfmu": "ssp", "native": "ssp/native"}
 
 
 def _libpython() -> str:
@@ -53,13 +55,19 @@ def _rebind(source: Path, target: Path) -> Path:
     return target
 
 
-def _omsimulator(archive: Path, folder: Path) -> dict[str, np.ndarray]:
+def _run(archive: Path, folder: Path, stop: float) -> tuple[subprocess.CompletedProcess[str], Path]:
+    """OMSimulator on ``archive`` in a folder of its own (it unzips there; two runs of one model
+    in one folder at the same second collide on its temporary folder's name)."""
+    folder.mkdir(parents=True, exist_ok=True)
     result = folder / "oms.csv"
     env = dict(os.environ, LD_PRELOAD=_libpython())   # pythonfmu FMUs in a C++ host
-    done = subprocess.run([OMSIMULATOR, str(archive), f"--stopTime={STOP}",
+    done = subprocess.run([host_program("omsimulator"), str(archive), f"--stopTime={stop}",
                            f"--resultFile={result.name}", "--stripRoot=true"],
-                          cwd=folder, env=env, capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stdout + done.stderr
+                          cwd=folder, env=env, capture_output=True, text=True, timeout=900)
+    return done, result
+
+
+def _read(result: Path) -> dict[str, np.ndarray]:
     with result.open() as stream:
         rows = list(csv.reader(stream))
     header = [name.strip().strip('"') for name in rows[0]]
@@ -69,34 +77,140 @@ def _omsimulator(archive: Path, folder: Path) -> dict[str, np.ndarray]:
     return {name: data[last, i] for i, name in enumerate(header)}
 
 
-def _column(result: dict[str, np.ndarray], variable: str) -> np.ndarray:
-    matches = [name for name in result if name == variable or name.endswith("." + variable)]
-    assert len(matches) == 1, f"{variable}: {matches} in {sorted(result)[:20]}"
-    return result[matches[0]]
+def _omsimulator(archive: Path, folder: Path, stop: float = STOP) -> dict[str, np.ndarray]:
+    done, result = _run(archive, folder, stop)
+    output = done.stdout + done.stderr
+    assert done.returncode == 0, output
+    assert not [line for line in output.splitlines() if line.startswith(("error", "warning"))], output
+    return _read(result)
 
 
-@pytest.mark.parametrize("kind", ["pythonfmu", "native"])
+def _ours(archive: Path, algorithm: str, stop: float) -> dict[str, np.ndarray]:
+    run = Master(read_system(archive), algorithm=algorithm,
+                 record=["plant.theta", "reference.r"]).run(stop_time=stop)
+    assert run.ok
+    return run.data
+
+
+def _rms_e(time: np.ndarray, theta: np.ndarray, r: np.ndarray) -> float:
+    after = time >= 5.0 - 1e-9      # the transient window of docs/hosting.md's figures
+    return float(np.sqrt(np.mean((theta[after] - r[after]) ** 2)))
+
+
+def _archive(built: Path, kind: str, name: str = ARCHIVE) -> Path:
+    archive = built / KINDS[kind] / name
+    assert archive.is_file(), archive
+    return archive
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_omsimulator_loads_and_runs_every_fmi2_archive(built: Path, tmp_path: Path,
+                                                       kind: str) -> None:
+    archives = sorted((built / KINDS[kind]).glob("*.ssp"))
+    assert len(archives) == 14
+    for archive in archives:
+        oms = _omsimulator(archive, tmp_path / archive.stem, stop=0.1)
+        assert len(oms["time"]) == 101 and np.isfinite(oms["plant.theta"]).all(), archive.name
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
 def test_omsimulator_runs_the_archive_with_its_bindings_and_tracks(built: Path, tmp_path: Path,
                                                                     kind: str) -> None:
-    folder = built / "ssp" if kind == "pythonfmu" else built / "ssp" / "native"
-    if not (folder / ARCHIVE).is_file():
-        pytest.skip(f"no {kind} archive in {folder}")
-    archive = _rebind(folder / ARCHIVE, tmp_path / ARCHIVE)
-    oms = _omsimulator(archive, tmp_path)
-    time = _column(oms, "time")
-    theta, r = _column(oms, "plant.theta"), _column(oms, "reference.r")
+    archive = _rebind(_archive(built, kind), tmp_path / ARCHIVE)
+    oms = _omsimulator(archive, tmp_path / "run")
+    time, theta, r = oms["time"], oms["plant.theta"], oms["reference.r"]
     assert time[0] == 0.0 and time[-1] == pytest.approx(STOP)
     assert theta[0] == THETA0                       # the .ssv binding, not the FMU's start (1.0)
     assert np.max(np.abs(r)) == pytest.approx(AMPLITUDE * np.max(np.abs(np.sin(time))), rel=1e-9)
-    ours = Master(read_system(archive), algorithm="gauss-seidel",
-                  record=["plant.theta"]).run(stop_time=STOP)
-    assert ours.ok
-    ours_theta = np.interp(time, ours.data["time"], ours.data["plant.theta"])
+    ours = _ours(archive, "gauss-seidel", STOP)
     # OMSimulator's oms-ma exchanges as our Gauss-Seidel does (docs/hosting.md#omsimulator);
     # it passes time as a running sum t += h (off by ~1e-13 s after 2,000 steps), which the
     # continuous law 2 carries into theta at about that size; its CSV prints 12 significant
     # digits (%.12g: 5e-13 rad at |theta| <= 1). Measured: 5e-12 rad over 20 s, both kinds.
-    # 1e-9 rad leaves a wide margin over both and
-    # is far below the 1e-3 rad by which a Jacobi exchange (one step late) or unapplied
-    # bindings (theta0 1.0) would differ.
-    assert np.max(np.abs(theta - ours_theta)) <= 1e-9
+    # 1e-9 rad leaves a wide margin over both and is far below the 1e-3 rad by which a Jacobi
+    # exchange (one step late) or unapplied bindings (theta0 1.0) would differ.
+    assert np.max(np.abs(theta - np.interp(time, ours["time"], ours["plant.theta"]))) <= 1e-9
+
+
+@pytest.mark.parametrize("kind", [pytest.param("pythonfmu", marks=pytest.mark.slow), "native"])
+def test_omsimulator_over_20_s_is_our_gauss_seidel_not_our_jacobi(built: Path, tmp_path: Path,
+                                                                  kind: str) -> None:
+    """docs/hosting.md's figures: 20,001 points, RMS e over 5-20 s 8.70e-5 rad, theta 5e-12 rad
+    from our Gauss-Seidel run and 2.9e-3 rad from our Jacobi run (measured, both kinds)."""
+    archive = _archive(built, kind)
+    oms = _omsimulator(archive, tmp_path, stop=20.0)
+    time, theta = oms["time"], oms["plant.theta"]
+    assert len(time) == 20_001
+    assert _rms_e(time, theta, oms["reference.r"]) == pytest.approx(8.70e-5, abs=0.005e-5)
+    gauss_seidel, jacobi = (_ours(archive, algorithm, 20.0) for algorithm in ("gauss-seidel", "jacobi"))
+    off = {name: np.max(np.abs(theta - np.interp(time, run["time"], run["plant.theta"])))
+           for name, run in (("gauss-seidel", gauss_seidel), ("jacobi", jacobi))}
+    assert off["gauss-seidel"] <= 1e-9              # the margin of the 2 s test above
+    assert 1e-3 <= off["jacobi"] <= 1e-2            # measured 2.9e-3 rad
+
+
+def _rewrite_dependencies(source: Path, target: Path, as_indices: bool) -> Path:
+    """A copy of an FMI 3.0 archive whose FMUs' Output dependencies are dropped, or rewritten
+    as the 1-based ModelVariables indices FMI 2.0 uses (which is how OMSimulator reads them)."""
+    def description(xml: bytes) -> bytes:
+        root = etree.fromstring(xml)
+        index = {v.get("valueReference"): i + 1 for i, v in enumerate(root.find("ModelVariables"))}
+        for output in root.find("ModelStructure").iter("Output"):
+            if as_indices:
+                references = output.get("dependencies").split()
+                output.set("dependencies", " ".join(str(index[d]) for d in references))
+            else:
+                for name in ("dependencies", "dependenciesKind"):
+                    output.attrib.pop(name)
+        return etree.tostring(root, xml_declaration=True, encoding="UTF-8")
+
+    def fmu(data: bytes) -> bytes:
+        buffer = io.BytesIO()
+        with zipfile.ZipFile(io.BytesIO(data)) as zin, zipfile.ZipFile(buffer, "w") as zout:
+            for info in zin.infolist():
+                entry = zin.read(info)
+                zout.writestr(info, description(entry) if info.filename == "modelDescription.xml" else entry)
+        return buffer.getvalue()
+
+    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(target, "w") as zout:
+        for info in zin.infolist():
+            entry = zin.read(info)
+            zout.writestr(info, fmu(entry) if info.filename.endswith(".fmu") else entry)
+    return target
+
+
+def test_omsimulator_fmi3_refuses_the_archives_on_their_dependencies(built: Path,
+                                                                     tmp_path: Path) -> None:
+    """The known behaviour (docs/hosting.md#omsimulator): it reads FMI 3.0 ``dependencies``
+    (value references) as FMI 2.0 indices (1-based), so value reference 0 is no index and the
+    controller is refused; the import fails and the program aborts, no result."""
+    archive = built / "ssp" / "native" / "fmi3" / ARCHIVE
+    done, result = _run(archive, tmp_path, STOP)
+    output = done.stdout + done.stderr
+    assert done.returncode != 0 and not result.exists(), output
+    assert "Output u has bad dependency on variable with index 0 which couldn't be resolved" in output
+    assert ("[initializeDependencyGraph_outputs] controller: erroneous dependencies detected in "
+            "modelDescription.xml") in output
+
+
+def test_omsimulator_fmi3_cause_indices_run_and_no_dependencies_need_derivatives(
+        built: Path, tmp_path: Path) -> None:
+    """The cause, shown both ways: the same dependencies written as FMI 2.0 indices run the
+    FMI 3.0 archive as our Gauss-Seidel (5e-12 rad, as the FMI 2.0 archive); without the
+    attribute (every output depends on every input) its loop solver, KINSOL, asks the plant
+    for directional derivatives at every point and fails, the run goes on with the loop
+    unsolved (exit status 0, 2.9e-3 rad off) -- measured, 2 s."""
+    archive = built / "ssp" / "native" / "fmi3" / ARCHIVE
+    ours = _ours(archive, "gauss-seidel", STOP)
+    indices = _read(_run(_rewrite_dependencies(archive, tmp_path / "indices.ssp", True),
+                         tmp_path / "indices", STOP)[1])
+    assert np.max(np.abs(indices["plant.theta"] - ours["plant.theta"])) <= 1e-9
+    done, result = _run(_rewrite_dependencies(archive, tmp_path / "none.ssp", False),
+                        tmp_path / "none", STOP)
+    output = done.stdout + done.stderr
+    assert done.returncode == 0, output
+    assert output.count("doesn't support directional derivatives "
+                        "(providesDirectionalDerivative = false in modelDescription.xml)") == 2001
+    assert output.count("KINSol failed with flag = -11") == 2001
+    unsolved = _read(result)
+    assert np.max(np.abs(unsolved["plant.theta"] - ours["plant.theta"])) >= 1e-3
