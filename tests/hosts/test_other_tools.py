@@ -40,6 +40,7 @@ archives are also run with use_measured_torque = 1, the observer fed the plant's
 
 from __future__ import annotations
 
+import csv
 import os
 import subprocess
 import zipfile
@@ -210,7 +211,7 @@ def test_libcosim_agrees_with_our_master(built: Path, ours, name: str) -> None:
     _check_parameters(name, theirs.info["parameters"])
     _check_trajectories_show_the_scenario(name, theirs["plant.theta"], theirs["plant.tau_applied"])
     mine = ours(name)
-    assert np.isnan(theirs["plant.theta"][0])  # libcosim reports nothing before its first step
+    assert np.isnan(theirs["plant.theta"][0])  # the helper reads libcosim only after each step
     assert _max_abs(theirs["plant.theta"], mine["plant.theta"]) <= THETA_TOL
     assert _max_abs(theirs["controller.u"], mine["controller.u"]) <= U_TOL
     assert _max_abs(theirs["plant.tau_applied"], mine["plant.tau_applied"]) <= U_TOL
@@ -368,3 +369,66 @@ def test_ecos_program_writes_the_same_trajectories(tmp_path: Path, ours,
     assert _max_abs(data["plant.theta"], mine["plant.theta"]) <= CSV_TOL
     assert _max_abs(data["plant.tau"], mine["controller.u"]) <= CSV_TOL
     assert _max_abs(data["plant.tau_applied"][:-1], mine["plant.tau_applied"][1:]) <= CSV_TOL
+
+
+def test_libcosim_file_observer_writes_a_t0_row_per_component_as_ours(built: Path,
+                                                                       tmp_path: Path) -> None:
+    """docs/hosting.md#libcosim-open-simulation-platform: the file observer of its example
+    writes one CSV per component whose first row is t = 0 (the values after its
+    initialisation), then one per step; every row is our Jacobi run's at the files' six
+    significant digits (rounding: 5e-6 of each value; 6e-6 leaves the runs' own 1e-14)."""
+    pytest.importorskip("libcosimpy")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    archive, stop_time = built / "ssp" / "example1-cf-atsmc.ssp", 0.1
+    log_output_level(CosimLogLevel.WARNING)
+    execution = CosimExecution.from_ssp_file(str(archive))
+    execution.add_observer(CosimObserver.create_to_dir(str(tmp_path)))
+    assert execution.simulate_until(round(stop_time * 1e9))
+    del execution                                      # closes the files
+    variables = {"plant": ["theta", "tau", "tau_applied"], "controller": ["u", "y", "x1_hat"],
+                 "reference": ["r", "dr"]}
+    mine = tools.run_ours(archive, stop_time, [f"{c}.{v}" for c, vs in variables.items() for v in vs])
+    for component, names in variables.items():
+        [path] = list(tmp_path.glob(f"{component}_*[0-9].csv"))
+        theirs = np.genfromtxt(path, delimiter=",", names=True)
+        assert theirs["Time"][0] == 0.0 and theirs["StepCount"][0] == 0, path.name
+        assert np.allclose(theirs["Time"], mine.time, rtol=0, atol=1e-12)
+        for name in names:
+            assert np.allclose(theirs[name], mine[f"{component}.{name}"], rtol=6e-6, atol=1e-12), name
+
+
+def test_ecospy_csv_of_the_fmi3_archive_shares_every_column_but_its_own(built: Path,
+                                                                      tmp_path: Path) -> None:
+    """docs/hosting.md#fmi-30: ecospy's CSV writer, 2 s of example1-cf-atsmc.ssp: the FMI 2.0
+    native archive gives 121 columns, its FMI 3.0 twin 118 -- without the six Enumerations
+    (ecos skips them) and with each FMU's FMI 3.0 ``time`` -- and the 115 they share are the
+    same in every one of the 2001 rows (ecos's six decimals)."""
+    _import_ecospy()
+    from ecospy import EcosSimulation
+
+    tables = {}
+    for kind, folder in (("fmi2", "native"), ("fmi3", "native/fmi3")):
+        simulation = EcosSimulation(ssp_path=str(built / "ssp" / folder / "example1-cf-atsmc.ssp"),
+                                    step_size=1e-3)
+        try:
+            simulation.add_csv_writer(str(tmp_path / f"{kind}.csv"))
+            assert simulation.init(parameter_set="default")
+            simulation.step(2000)
+            simulation.terminate()
+        finally:
+            simulation.free()
+        with (tmp_path / f"{kind}.csv").open() as stream:
+            rows = [[cell.strip() for cell in row] for row in csv.reader(stream)]
+        tables[kind] = {name: [row[i] for row in rows[1:]] for i, name in enumerate(rows[0])}
+    fmi2, fmi3 = tables["fmi2"], tables["fmi3"]
+    assert (len(fmi2), len(fmi3)) == (121, 118)
+    enumerations = {"plant::integrator", "controller::law", "controller::observer",
+                    "controller::obs_discretization", "controller::reading", "reference::shape"}
+    assert {name.split("[")[0] for name in set(fmi2) - set(fmi3)} == enumerations
+    assert set(fmi3) - set(fmi2) == {f"{c}::time[REAL]" for c in ("plant", "controller", "reference")}
+    shared = set(fmi2) & set(fmi3)
+    assert len(shared) == 115 and all(len(fmi2[name]) == 2001 for name in shared)
+    assert [name for name in shared if fmi2[name] != fmi3[name]] == []
