@@ -92,3 +92,32 @@ def test_fmusim_model_exchange_plant_under_cvode_is_the_co_simulation_plant(
     for name in ("theta", "dtheta", "tip_deflection"):
         assert _relative_difference(theirs, ours, name) <= 1e-7, name
     assert _relative_difference(theirs, ours, "theta") > 0.0     # not the co-simulation itself
+
+
+def _fmusim_fails(fmu: Path, options: list[str], folder: Path) -> str:
+    done = subprocess.run([host_program("fmusim"), *options, "--stop-time", "0.1", str(fmu)],
+                          cwd=folder, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 3, done.stdout + done.stderr          # fmusim's status of an error
+    return done.stdout + done.stderr
+
+
+@pytest.mark.parametrize("fmi", ["fmi2", "fmi3"])
+def test_fmusim_refusals_as_documented(built: Path, tmp_path: Path, fmi: str) -> None:
+    """docs/hosting.md#fmi-30: ME of the reference is refused by fmusim itself; its FMU-state
+    file is written, then fmusim hands the state itself to the free function, where the address
+    of its state variable belongs, which the FMU refuses in a line; event mode (FMI 3.0) is
+    refused at instantiation."""
+    folder = built / "fmus" / "native" / ("fmi3" if fmi == "fmi3" else "")
+    output = _fmusim_fails(folder / "ReferenceGenerator.fmu", ["--interface-type", "me"], tmp_path)
+    assert "Selected interface type is not supported by the FMU." in output
+    state = tmp_path / "state.bin"
+    output = _fmusim_fails(folder / "FlexibleLinkPlant.fmu",
+                           ["--interface-type", "cs", "--final-fmu-state-file", str(state)], tmp_path)
+    free = "fmi3FreeFMUState" if fmi == "fmi3" else "fmi2FreeFMUstate"
+    assert (f"FlexibleLinkPlant 'instance1': {free}: given an FMU state where the address of the "
+            "host's state variable belongs (nothing freed or written)") in output
+    assert state.stat().st_size > 0
+    if fmi == "fmi3":
+        output = _fmusim_fails(folder / "FlexibleLinkPlant.fmu",
+                               ["--interface-type", "cs", "--event-mode-used"], tmp_path)
+        assert ("fmi3InstantiateCoSimulation: eventModeUsed, but hasEventMode is false") in output
