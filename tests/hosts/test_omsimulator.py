@@ -149,6 +149,49 @@ def test_omsimulator_over_20_s_is_our_gauss_seidel_not_our_jacobi(built: Path, t
     assert 1e-3 <= off["jacobi"] <= 1e-2            # measured 2.9e-3 rad
 
 
+SSD = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
+
+
+def _altered(source: Path, target: Path, how: str) -> Path:
+    """A copy of the archive with the power bonds' annotation at the root (where archives had
+    it before), without OMSimulator's annotation, or with the names not identifiers."""
+    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(target, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == "SystemStructure.ssd":
+                root = etree.fromstring(data)
+                system = root.find(f"{SSD}System")
+                annotations = system.find(f"{SSD}Annotations")
+                if how == "bonds at the root":
+                    etree.SubElement(root, f"{SSD}Annotations").append(annotations[1])
+                elif how == "no OMSimulator annotation":
+                    annotations.remove(annotations[0])
+                else:
+                    for element in (root, system):
+                        element.set("name", "example1-cf-atsmc")
+                data = etree.tostring(root)
+            zout.writestr(info, data)
+    return target
+
+
+@pytest.mark.parametrize(("how", "errors"), [
+    ("bonds at the root", ["[importFromSnapshot] wrong xml schema detected"]),
+    ("no OMSimulator annotation", ["[NewSystem] internal error",
+                                   '[importFromSnapshot] Unable to add System "example1_cf_atsmc"']),
+    ("names not identifiers", ['[NewModel] "example1-cf-atsmc" is not a valid ident']),
+])
+def test_omsimulator_refuses_what_the_writer_avoids(built: Path, tmp_path: Path, how: str,
+                                                    errors: list[str]) -> None:
+    """docs/hosting.md#omsimulator: each form the writer avoids makes the import fail, and the
+    program then aborts without a result (docs/cosimulation.md#annotations, #power-bonds)."""
+    archive = _altered(_archive(built, "native"), tmp_path / ARCHIVE, how)
+    done, result = _run(archive, tmp_path / "run", STOP)
+    output = done.stdout + done.stderr
+    assert done.returncode != 0 and not result.exists(), output
+    for error in errors:
+        assert error in output
+
+
 def _rewrite_dependencies(source: Path, target: Path, as_indices: bool) -> Path:
     """A copy of an FMI 3.0 archive whose FMUs' Output dependencies are dropped, or rewritten
     as the 1-based ModelVariables indices FMI 2.0 uses (which is how OMSimulator reads them)."""
