@@ -16,6 +16,7 @@ import csv
 import io
 import os
 import re
+import signal
 import subprocess
 import sysconfig
 import zipfile
@@ -187,7 +188,7 @@ def test_omsimulator_refuses_what_the_writer_avoids(built: Path, tmp_path: Path,
     archive = _altered(_archive(built, "native"), tmp_path / ARCHIVE, how)
     done, result = _run(archive, tmp_path / "run", STOP)
     output = done.stdout + done.stderr
-    assert done.returncode != 0 and not result.exists(), output
+    assert done.returncode == -signal.SIGABRT and not result.exists(), output
     for error in errors:
         assert error in output
 
@@ -226,14 +227,16 @@ def test_omsimulator_fmi3_refuses_the_archives_on_their_dependencies(built: Path
                                                                      tmp_path: Path) -> None:
     """The known behaviour (docs/hosting.md#omsimulator): it reads FMI 3.0 ``dependencies``
     (value references) as FMI 2.0 indices (1-based), so value reference 0 is no index and the
-    controller is refused; the import fails and the program aborts, no result."""
-    archive = built / "ssp" / "native" / "fmi3" / ARCHIVE
-    done, result = _run(archive, tmp_path, STOP)
-    output = done.stdout + done.stderr
-    assert done.returncode != 0 and not result.exists(), output
-    assert "Output u has bad dependency on variable with index 0 which couldn't be resolved" in output
-    assert ("[initializeDependencyGraph_outputs] controller: erroneous dependencies detected in "
-            "modelDescription.xml") in output
+    controller is refused; the import fails and the program aborts, no result. All 14."""
+    archives = sorted((built / "ssp" / "native" / "fmi3").glob("*.ssp"))
+    assert len(archives) == 14
+    for archive in archives:
+        done, result = _run(archive, tmp_path / archive.stem, STOP)
+        output = done.stdout + done.stderr
+        assert done.returncode == -signal.SIGABRT and not result.exists(), output
+        assert "Output u has bad dependency on variable with index 0 which couldn't be resolved" in output
+        assert ("[initializeDependencyGraph_outputs] controller: erroneous dependencies detected in "
+                "modelDescription.xml") in output
 
 
 def test_omsimulator_fmi3_cause_indices_run_and_no_dependencies_need_derivatives(
