@@ -82,11 +82,11 @@ def test_a_given_host_that_does_not_run_fails_the_session(tmp_path: Path) -> Non
 @pytest.mark.parametrize("program", ["/no/such/OMSimulator", "/bin/false"])
 def test_the_project_run_fails_with_a_bogus_omsimulator(tmp_path: Path, program: str) -> None:
     """The project's own conftest and OMSimulator tests: a path that does not exist, a program
-    that exits 1 (``/bin/false``)."""
+    that exits 1 (``/bin/false``); found when the tests are collected, before any runs."""
     env = {k: v for k, v in os.environ.items() if k != "PYTEST_ADDOPTS"}
     env["FLEXCOSIM_OMSIMULATOR"] = program
     done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                           "tests/hosts/test_omsimulator.py", "-k", "fmi3"],
+                           "--collect-only", "tests/hosts/test_omsimulator.py"],
                           cwd=REPO_ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 1, done.stdout + done.stderr
     [line] = _error_lines(done)
