@@ -32,7 +32,7 @@ $(STAMP): pyproject.toml
 	    (apt-get install -y -q $(SYSTEM_DEPS) >/dev/null 2>&1 || \
 	     (apt-get update -q >/dev/null && apt-get install -y -q $(SYSTEM_DEPS) >/dev/null)) \
 	    || echo "warning: could not install $(SYSTEM_DEPS); the ecospy checks will be skipped, fmusim will not run"; \
-	  else echo "note: $(SYSTEM_DEPS) missing and not root; the ecospy and fmusim checks will be skipped"; fi; \
+	  else echo "note: $(SYSTEM_DEPS) missing and not root; the ecospy checks will be skipped, fmusim will not run"; fi; \
 	fi
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
