@@ -22,6 +22,12 @@ from outside_hosts import host_program
 
 pytestmark = pytest.mark.host("fmusim")
 
+
+@pytest.fixture(autouse=True)
+def _needs_fmusim() -> None:
+    """Skip (with the reason) before any of our own runs when the host is not given."""
+    host_program("fmusim")
+
 BUILDS = {"pythonfmu": "", "native": "native", "native-fmi3": "native/fmi3"}
 #: Each FMU with constant inputs inside its ranges (the plant's torque beyond its 10 N.m bound).
 FMUS = {

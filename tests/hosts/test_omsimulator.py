@@ -32,6 +32,12 @@ from flexcosim.system.ssp import read_system
 
 pytestmark = pytest.mark.host("omsimulator")
 
+
+@pytest.fixture(autouse=True)
+def _needs_omsimulator() -> None:
+    """Skip (with the reason) before any of our own runs when the host is not given."""
+    host_program("omsimulator")
+
 ARCHIVE = "example1-cf-atsmc.ssp"   # law 2: continuous, so hosts can be compared closely
 STOP = 2.0
 THETA0, AMPLITUDE = 0.5, 0.5        # the changed bindings (the archive's: 1.0 and 1.0)
