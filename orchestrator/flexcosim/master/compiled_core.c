@@ -13,7 +13,8 @@
 
 /* The master's input extrapolation of one instance (flexcosim/master/extrapolation.py, the same
    operations in the same order): the last order + 1 exchanged input vectors, newest first,
-   and the mean over the coming step of the polynomial through them. */
+   the mean over the coming step of the polynomial through them (set after the reads, for the
+   step) and its value at the end of the step it served (Jacobi, before the reads). */
 #define FC_MAX_POINTS 3
 typedef struct {
     int order;                 /* K = 1 or 2 */
@@ -40,11 +41,11 @@ typedef struct {
     fc_extrapolator *extrapolator; /* NULL: the inputs are held as exchanged */
 } fc_instance;
 
-enum { FC_GET = 0, FC_SET = 1, FC_MOVE = 2 };
+enum { FC_GET = 0, FC_SET = 1, FC_MOVE = 2, FC_RECORD = 3, FC_SERVE = 4, FC_PREDICT = 5 };
 
 typedef struct {
     int kind;
-    int instance;                      /* FC_GET, FC_SET */
+    int instance;                      /* every kind but FC_MOVE */
     const fmi2ValueReference *refs;    /* FC_GET */
     size_t n;
     fmi2Real *values;                  /* FC_GET: into; FC_MOVE: from values[index] */
@@ -115,9 +116,9 @@ static void mean_weights(const double *times, int n, double start, double end, d
     }
 }
 
-/* Extrapolator.record and .extrapolated: keep the raw inputs at the instance's time (a second
-   set at the same point replaces the first), the values to set into x->scratch. */
-static const double *extrapolate(fc_instance *in)
+/* Extrapolator.record: keep the raw inputs at the instance's time (a second record at the
+   same point replaces the first). */
+static void record(fc_instance *in)
 {
     fc_extrapolator *x = in->extrapolator;
     size_t n = in->n_inputs;
@@ -133,9 +134,16 @@ static const double *extrapolate(fc_instance *in)
     x->times[0] = in->time;
     for (size_t i = 0; i < n; i++)
         x->values[i] = in->input_values[i];
+}
+
+/* Extrapolator._combined: the mean over [start, end] (the value at start if end == start)
+   of the polynomial through the recorded points, into x->scratch. */
+static const double *combined(fc_instance *in, double start, double end)
+{
+    fc_extrapolator *x = in->extrapolator;
+    size_t n = in->n_inputs;
     double weights[FC_MAX_POINTS];
-    double end = in->time + x->step < x->stop ? in->time + x->step : x->stop;
-    mean_weights(x->times, x->count, in->time, end, weights);
+    mean_weights(x->times, x->count, start, end, weights);
     for (size_t i = 0; i < n; i++) {
         double total = 0.0;
         for (int p = 0; p < x->count; p++)
@@ -143,6 +151,23 @@ static const double *extrapolate(fc_instance *in)
         x->scratch[i] = total;
     }
     return x->scratch;
+}
+
+/* The values an op sets: the exchanged ones (FC_SET, recorded first by an extrapolator), the
+   means over the coming step (FC_SERVE) or the value at the instance's time (FC_PREDICT, once
+   a point exists; NULL: nothing to set). */
+static const double *values_to_set(fc_instance *in, int kind)
+{
+    fc_extrapolator *x = in->extrapolator;
+    if (kind == FC_SERVE) {
+        double end = in->time + x->step < x->stop ? in->time + x->step : x->stop;
+        return combined(in, in->time, end);
+    }
+    if (kind == FC_PREDICT)
+        return x->count ? combined(in, in->time, in->time) : NULL;
+    if (x)
+        record(in);
+    return in->input_values;
 }
 
 static int get_real(fc_instance *in, const fmi2ValueReference *refs, size_t n, fmi2Real *values)
@@ -161,10 +186,12 @@ static int exchange(const fc_plan *plan, const fc_exchange *x, fc_outcome *out)
         } else if (op->kind == FC_GET) {
             if ((status = get_real(in, op->refs, op->n, op->values)) != fmi2OK)
                 out->call = FC_GET_REAL;
+        } else if (op->kind == FC_RECORD) {
+            record(in);
         } else if (in->n_inputs) {
-            const double *values = in->extrapolator ? extrapolate(in) : in->input_values;
-            if ((status = in->set_real(in->component, in->input_refs, in->n_inputs,
-                                       values)) != fmi2OK)
+            const double *values = values_to_set(in, op->kind);
+            if (values && (status = in->set_real(in->component, in->input_refs, in->n_inputs,
+                                                 values)) != fmi2OK)
                 out->call = FC_SET_REAL;
         }
         if (status != fmi2OK) {

@@ -32,7 +32,7 @@ SOURCES = (SOURCE, Path(__file__).with_name("csv_format.c"))  # the stepping loo
 FLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math")
 CALLS = {1: "fmi2DoStep", 2: "fmi2GetReal", 3: "fmi2SetReal"}
 OUTPUT_CHECK = 4
-KIND = {"get": 0, "set": 1, "move": 2}
+KIND = {"get": 0, "set": 1, "move": 2, "record": 3, "serve": 4, "predict": 5}
 
 
 class CoreUnavailableError(RuntimeError):

@@ -26,8 +26,11 @@ Exchange = Callable[[], None]
 @dataclass(frozen=True)
 class Op:
     """One action of an exchange as data, for the compiled stepping core: "get" (one
-    fmi2GetReal of ``refs`` into ``values``), "set" (the instance's connected inputs) or
-    "move" (``values[index]`` into ``target[target_index]``)."""
+    fmi2GetReal of ``refs`` into ``values``), "set" (the instance's connected inputs, recorded
+    first by its extrapolator if it has one), "move" (``values[index]`` into
+    ``target[target_index]``), and for an extrapolated instance "record" (its inputs kept as a
+    point, no FMI call), "serve" (the means over the coming step set) and "predict" (the
+    polynomial's value at the instance's time set, once it has a point)."""
 
     kind: str
     instance: FmuInstance | None = None
@@ -85,11 +88,14 @@ def _set_call(instance: FmuInstance, extrapolators: Extrapolators | None) -> Cal
         extrapolator.wrap(instance.set_inputs_call)
 
 
-def _set_inputs(instance: FmuInstance, extrapolators: Extrapolators | None) -> Callable[[], None]:
-    """``instance.set_inputs`` (status checked), through its extrapolator when there is one."""
-    if id(instance) not in (extrapolators or {}) or not instance.n_inputs:
-        return instance.set_inputs
-    call = _set_call(instance, extrapolators)
+def _extrapolator(instance: FmuInstance, extrapolators: Extrapolators | None) -> Extrapolator | None:
+    """The instance's input extrapolator (not input derivatives), if it has inputs and one."""
+    found = (extrapolators or {}).get(id(instance))
+    return found if isinstance(found, Extrapolator) and instance.n_inputs else None
+
+
+def _checked(call: Callable[[], int], instance: FmuInstance) -> Callable[[], None]:
+    """A set call whose status is checked (fmi2SetReal at the instance's time)."""
 
     def set_inputs() -> None:
         status = call()
@@ -99,26 +105,50 @@ def _set_inputs(instance: FmuInstance, extrapolators: Extrapolators | None) -> C
     return set_inputs
 
 
+def _set_inputs(instance: FmuInstance, extrapolators: Extrapolators | None) -> Callable[[], None]:
+    """``instance.set_inputs`` (status checked): the exchanged values, recorded first by an
+    input extrapolator (whose means are set by ``serve`` at the end of the exchange), or
+    through the input derivatives' setter."""
+    if id(instance) not in (extrapolators or {}) or not instance.n_inputs:
+        return instance.set_inputs
+    extrapolator = _extrapolator(instance, extrapolators)
+    if extrapolator is not None:
+        return _checked(extrapolator.recording(instance.set_inputs_call), instance)
+    return _checked(_set_call(instance, extrapolators), instance)
+
+
 def jacobi_exchange(wiring: Wiring, due: list[bool],
                     extrapolators: Extrapolators | None = None) -> CompiledExchange:
     """Jacobi for one pattern: read every component at a point, pass values, write inputs.
 
     Recorded values are the ones exchanged (read before the new inputs are written), so no
     component is read again for recording: ``reread`` is empty. ``extrapolators``: the
-    instances whose inputs are extrapolated (none by default).
+    instances whose inputs are extrapolated (none by default); their inputs first take the
+    polynomial's value at the end of the step just made, so that their outputs are read at
+    the current inputs' prediction, not at the means they held (flexcosim.master.extrapolation),
+    and after the exchange the means over the coming step.
     """
     instances = wiring.instances
     read = [i for i, d in zip(instances, due) if d and i.n_outputs]
     written = [i for i, d in zip(instances, due) if d and i.n_inputs]
+    extrapolated = [i for i in written if _extrapolator(i, extrapolators) is not None]
+    predicting = [(_extrapolator(i, extrapolators).predict(i.set_inputs_call), i)
+                  for i in extrapolated]
     reading = [(i.get_outputs_call, i) for i in read]
     moves = [(source.output_values, out_index, target.input_values, in_index)
              for source, targets, d in zip(instances, wiring.transfers, due) if d
              for out_index, target, in_index in targets]
     writing = [(_set_call(i, extrapolators), i) for i in written]
-    ops = ([_get(i) for i in read] + [Op("move", None, None, *move) for move in moves]
-           + [Op("set", i) for i in written])
+    ops = ([Op("predict", i) for i in extrapolated] + [_get(i) for i in read]
+           + [Op("move", None, None, *move) for move in moves]
+           + [op for i in written for op in ((Op("record", i), Op("serve", i))
+                                             if i in extrapolated else (Op("set", i),))])
 
     def exchange() -> None:
+        for call, instance in predicting:
+            status = call()
+            if status:
+                instance.check("fmi2SetReal", status, instance.time)
         for call, instance in reading:
             status = call()
             if status:
@@ -175,7 +205,10 @@ def gauss_seidel_exchange(wiring: Wiring, connections: list[Connection],
 
     Returns (exchange, reread): the exchange function, and the instances to read once more
     at recorded steps (``_rereads``); flexcosim.master.coupling plans the order.
-    ``extrapolators``: the instances whose inputs are extrapolated (none by default).
+    ``extrapolators``: the instances whose inputs are extrapolated (none by default). Their
+    inputs are set to the exchanged values, so that every output is read at them; the
+    instances to re-read are read at every point, and the means over the coming step set
+    last (flexcosim.master.extrapolation), so ``reread`` is then empty.
     """
     active = [n for n, d in zip(wiring.names, due) if d]
     links = [(c.start_component, c.start_variable, c.end_component, c.end_variable)
@@ -186,6 +219,8 @@ def gauss_seidel_exchange(wiring: Wiring, connections: list[Connection],
     except AlgebraicLoopError as loop:
         raise SystemDefinitionError(f"{loop}: Gauss-Seidel needs an order; use jacobi") from None
     reread = _rereads(wiring, active, actions, links, dependencies)
+    served = [wiring.by_name[a.component] for a in actions if a.kind == "set"
+              and _extrapolator(wiring.by_name[a.component], extrapolators) is not None]
     last_get = {a.component: i for i, a in enumerate(actions) if a.kind == "get"}
     merged = {n for n in active if n in last_get and wiring.by_name[n] not in reread}
     steps = []
@@ -211,6 +246,15 @@ def gauss_seidel_exchange(wiring: Wiring, connections: list[Connection],
                                   target.input_names.index(link[3])))
         ops += [Op("move", None, None, values, *transfer) for transfer in transfers]
         steps.append((read, values, tuple(transfers)))
+    if served:  # the rows' values at the exchanged inputs, then the means for the step
+        for instance in reread:
+            steps.append((instance.get_outputs, None, ()))
+            ops.append(_get(instance))
+        for instance in served:
+            serve = _extrapolator(instance, extrapolators).serve(instance.set_inputs_call)
+            steps.append((_checked(serve, instance), None, ()))
+            ops.append(Op("serve", instance))
+        reread = []
 
     def exchange() -> None:
         for read, values, transfers in steps:

@@ -10,9 +10,17 @@ a linear ODE through, is then exact to O(h^3)); K = 2 improves the constant furt
 held input cannot give order 3 (docs/cosimulation.md#input-extrapolation). On a uniform grid
 the weights are those of Adams-Bashforth: (1), (3/2, -1/2), (23/12, -16/12, 5/12).
 
+The extrapolated values serve the step only: an FMU's outputs are read at the values it is
+exchanged, never at a mean over the coming step (an output with direct feedthrough read at
+the mean would belong half a step later, an O(h) error that caps every K at order 1). Under
+Gauss-Seidel the exchange sets the exchanged values, reads, and sets the means last
+(``serve``); under Jacobi, whose reads come before the exchange, the inputs take the
+polynomial's value at the end of the step just made (``predict``) before the reads, as an FMU
+given input derivatives ends its step on its polynomial (docs/cosimulation.md#input-extrapolation).
+
 ``mean_weights`` is the pure maths; ``Extrapolator`` applies it to one instance's connected
-inputs at each set of the exchange (flexcosim.master.exchange). Order 0 is today's hold: the
-exchange is then compiled without any extrapolator, so default runs stay bit-identical.
+inputs in the exchange (flexcosim.master.exchange). Order 0 is the hold: the exchange is then
+compiled without any extrapolator, so default runs stay bit-identical.
 """
 
 from __future__ import annotations
@@ -81,10 +89,11 @@ class Extrapolator:
             self.history.pop()
         self.history.append((time, list(values)))
 
-    def extrapolated(self, time: float) -> list[float]:
-        """The values to hold across [time, time + step] (newest point first in the fit)."""
+    def _combined(self, start: float, end: float) -> list[float]:
+        """The mean over [start, end] (the value at start if end == start) of the polynomial
+        through the recorded points, newest point first in the fit."""
         points = list(reversed(self.history))
-        weights = mean_weights([t for t, _ in points], time, min(time + self.step, self.stop))
+        weights = mean_weights([t for t, _ in points], start, end)
         result = []
         for i in range(len(points[0][1])):
             total = 0.0  # left to right, as the compiled core adds (sum() compensates from 3.12)
@@ -93,20 +102,67 @@ class Extrapolator:
             result.append(total)
         return result
 
-    def wrap(self, set_call: Callable[[], int]) -> Callable[[], int]:
-        """The set call with extrapolation around it (status returned as set_call's)."""
+    def extrapolated(self, time: float) -> list[float]:
+        """The values to hold across [time, time + step] (newest point first in the fit)."""
+        return self._combined(time, min(time + self.step, self.stop))
+
+    def predicted(self, time: float) -> list[float]:
+        """The polynomial's value at ``time`` (the end of the step it served)."""
+        return self._combined(time, time)
+
+    def _setting(self, values: Callable[[float], list[float]],
+                 set_call: Callable[[], int]) -> Callable[[], int]:
+        """A set call that writes ``values(time)`` into the inputs, calls ``set_call`` and puts
+        the exchanged values back (so later moves and recorded rows see them)."""
         instance = self.instance
 
         def call() -> int:
-            values = instance.input_values
-            raw = list(values)
-            self.record(instance.time, raw)
-            for i, value in enumerate(self.extrapolated(instance.time)):
-                values[i] = value
+            inputs = instance.input_values
+            raw = list(inputs)
+            for i, value in enumerate(values(instance.time)):
+                inputs[i] = value
             try:
                 return set_call()
             finally:
                 for i, value in enumerate(raw):
-                    values[i] = value
+                    inputs[i] = value
+
+        return call
+
+    def recording(self, set_call: Callable[[], int]) -> Callable[[], int]:
+        """The set call of the exchanged values, which it records first (Gauss-Seidel's set:
+        the outputs read after it belong to these values)."""
+        instance = self.instance
+
+        def call() -> int:
+            self.record(instance.time, instance.input_values)
+            return set_call()
+
+        return call
+
+    def serve(self, set_call: Callable[[], int]) -> Callable[[], int]:
+        """The set call of the means over the coming step, from the points recorded (the
+        exchange's last call: nothing is read at them before the step)."""
+        return self._setting(self.extrapolated, set_call)
+
+    def predict(self, set_call: Callable[[], int]) -> Callable[[], int]:
+        """The set call of the polynomial's value at the end of the step just made (Jacobi,
+        before its reads); nothing to set before the first point."""
+        setting = self._setting(self.predicted, set_call)
+
+        def call() -> int:
+            return setting() if self.history else 0
+
+        return call
+
+    def wrap(self, set_call: Callable[[], int]) -> Callable[[], int]:
+        """Record the exchanged values and set the means over the coming step (status returned
+        as set_call's): what sets an instance's inputs again for a step of another length."""
+        instance = self.instance
+        serve = self.serve(set_call)
+
+        def call() -> int:
+            self.record(instance.time, instance.input_values)
+            return serve()
 
         return call
