@@ -154,3 +154,66 @@ def test_sweep_and_robustness_run_with_the_extrapolation_given(
                  "--out", str(tmp_path)]) == 0
     specs = [json.loads(line)["spec"] for line in (tmp_path / "runs.jsonl").read_text().splitlines()]
     assert specs and all(spec["extrapolation"] == 1 for spec in specs)
+
+
+#: LADRC's continuous reading, 0.1 s: steps 4 us - 0.256 ms (doubling), errors on the 0.256 ms
+#: grid against Gauss-Seidel at 0.5 us with the highest K compared (error 1/64 of the 4 us
+#: run's at order 2 and below)
+LADRC_STEPS = [2.56e-4 / 2 ** j for j in range(6, -1, -1)]
+LADRC_STOP = 0.1
+
+
+def _ladrc_theta(built: Path, step: float, algorithm: str, order: int) -> np.ndarray:
+    system = read_archive(built / "ssp" / "native" / "example1-ladrc.ssp")
+    system.components["controller"].parameters["reading"] = 2
+    result = Master(system, step_size=step, algorithm=algorithm, extrapolation=order,
+                    record=["plant.theta"]).run(stop_time=LADRC_STOP)
+    assert result.ok, result.error
+    grid = np.arange(0.0, LADRC_STOP + 1e-12, LADRC_STEPS[-1])
+    return np.interp(grid, result.data["time"], result.data["plant.theta"])
+
+
+@pytest.fixture(scope="module")
+def ladrc_reference(built: Path) -> np.ndarray:
+    return _ladrc_theta(built, 5e-7, "gauss-seidel", 2)
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+@pytest.mark.parametrize("order", [1, 2])
+def test_extrapolation_is_order_2_asymptotically_on_the_robot(
+        built: Path, ladrc_reference: np.ndarray, algorithm: str, order: int) -> None:
+    """Example 1, LADRC, continuous reading (docs/cosimulation.md#controller-reading), RMS
+    theta error: every local order from 4 us to 0.256 ms is 2 +- 0.1 under both schemes with
+    K = 1 (measured 2.018, 2.004, 2.001, 2.000, 2.001, 2.002), the outputs read at the
+    exchanged inputs. Before, u was read after the means over the coming step were set,
+    half a step late: local orders 0.81 ... 2.25 (Jacobi), 1.20 ... 1.81 (Gauss-Seidel).
+    K = 2 is order 2 as well (measured 2.016 ... 1.982): the torque enters the hub angle
+    through two integrations within a step, and a held mean leaves an O(h^3) local error
+    there, whatever the degree of the extrapolation (docs/cosimulation.md#input-extrapolation)."""
+    errors = [float(np.sqrt(np.mean((_ladrc_theta(built, h, algorithm, order)
+                                     - ladrc_reference) ** 2))) for h in LADRC_STEPS]
+    local = [math.log(errors[i + 1] / errors[i]) / math.log(2.0) for i in range(len(errors) - 1)]
+    assert local == pytest.approx([2.0] * len(local), abs=0.1), local
+    held_error = float(np.sqrt(np.mean((_ladrc_theta(built, LADRC_STEPS[-1], algorithm, 0)
+                                        - ladrc_reference) ** 2)))
+    assert errors[-1] < held_error / 4.0  # measured 6.1x below the hold at 0.256 ms
+
+
+def test_recorded_inputs_are_what_each_scheme_reads_them_at(built: Path) -> None:
+    """With K = 1 a row's plant.tau is the value the plant holds when it is read: under
+    Gauss-Seidel the exchanged controller.u of the same row (the means are set after the
+    reads), under Jacobi, whose reads come first, the line through the two previous exchanged
+    values at the row's time, 2 u[k-1] - u[k-2] (held, K = 0: u[k-1])."""
+    system = read_archive(built / "ssp" / "native" / "example1-ladrc.ssp")
+    system.components["controller"].parameters["reading"] = 2
+    rows = {}
+    for algorithm in ("jacobi", "gauss-seidel"):
+        result = Master(system, step_size=1e-3, algorithm=algorithm, extrapolation=1,
+                        record=["plant.tau", "controller.u"]).run(stop_time=0.05)
+        assert result.ok, result.error
+        rows[algorithm] = result.data["plant.tau"], result.data["controller.u"]
+    tau, u = rows["gauss-seidel"]
+    assert np.array_equal(tau, u)
+    tau, u = rows["jacobi"]
+    assert tau[1] == u[0]
+    assert tau[2:] == pytest.approx(2.0 * u[1:-1] - u[:-2], rel=1e-12, abs=1e-12)

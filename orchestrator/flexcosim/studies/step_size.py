@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from flexcosim.analysis.metrics import METRIC_UNITS, time_grid
+from flexcosim.analysis.orders import ORDER_TOLERANCE, expected_order
 from flexcosim.master.execution import ALGORITHMS
 from flexcosim.master.extrapolation import check_order
 from flexcosim.runs.batch import execute
@@ -50,8 +51,10 @@ from flexcosim.runs.run import STORE_DT, RunRecord, RunSpec
 from flexcosim.runs.setup import STORED_PLANT_SIGNALS, Roles, SetupError
 from flexcosim.runs.store import RunStore, content_digest, jsonable, metric_columns, nan_if_none
 from flexcosim.runs.tables import write_json, write_table
+from flexcosim.studies.axis_checks import model_declarations
 from flexcosim.studies.verification import verify
-from flexcosim.system.model import ParameterValue
+from flexcosim.system.model import ParameterValue, System
+from flexcosim.system.ssp import fmu_variables
 
 #: The plant signals compared with the reference: short name used in results.
 ERROR_SIGNALS = STORED_PLANT_SIGNALS
@@ -72,15 +75,28 @@ DEFINITIONS = {
     "order": "least-squares slope of log(error) against log(step) over the asymptotic range "
              "of one series (algorithm, extrapolation K, controller step), bounded runs with "
              "error > 0; over every such step when there is no asymptotic range "
-             "(asymptotic false); order_all_steps is always the fit over every step",
+             "(asymptotic false, label pre-asymptotic); order_all_steps is always the fit "
+             "over every step",
     "local_orders": "ln(e[i+1] / e[i]) / ln(h[i+1] / h[i]) between consecutive steps",
-    "asymptotic_range": "[h_min, h_max] of the longest run of consecutive local orders (at "
-                        "least two: three steps), all positive and each within 10 % of their "
-                        "mean; ties go to the smaller steps; null if none",
+    "asymptotic_range": "[h_min, h_max] of the longest run of consecutive local orders from "
+                        "the smallest step up (at least two: three steps), all positive, "
+                        "their spread (max - min) at most tolerance times the expected order "
+                        "(their mean where theory gives none) and each within tolerance times "
+                        "the expected order of it; null if none",
+    "expected_order": "the order theory gives the series (docs/cosimulation.md#input-"
+                      "extrapolation): 1 for the sampled controller reading; else 1 held, 2 "
+                      "with input derivatives or extrapolation K >= 1 (a held mean caps K = 2 "
+                      "at 2)",
+    "tolerance": f"the stated tolerance of the range, relative ({ORDER_TOLERANCE:g})",
+    "label": "asymptotic (an asymptotic range) or pre-asymptotic",
+    "trend": "what the local orders do as the step grows, over the range or, without one, "
+             "over every step: steady (they hold an order, or agree with each other away "
+             "from the expected one), rising, falling (monotone) or scattered",
     "order_uncertainty": "largest |local order - order| over the asymptotic range",
-    "gci": "Roache's grid convergence index of each pair in the range, on the finer step: "
-           "safety_factor |e_coarse - e_fine| / (r^order - 1); safety factor 1.25 with three or "
-           "more steps in range, 3 otherwise",
+    "gci": "Roache's grid convergence index of each pair of consecutive steps, on the finer "
+           "step: safety_factor |e_coarse - e_fine| / (r^order - 1); in the asymptotic range "
+           "safety factor 1.25 with the range's order, outside it 3 with the expected order "
+           "(else the fit over every step)",
     "richardson_order": "reference-free order from the differences of consecutive solutions "
                         "d_i = C h_i^p (r_i^p - 1), over the range's steps",
     "richardson_fine_order": "the same from the three smallest steps of the range (Roache's "
@@ -137,6 +153,17 @@ class StudyPlan:
     reference_step: float
     grid: list[tuple[float | None, RunSpec]]
     references: dict[float | None, RunSpec]
+    #: whether the controller is read as the sampled (digital) controller: the theory of the
+    #: series' orders (flexcosim.analysis.orders.expected_order)
+    sampled: bool = False
+
+    def expected_order(self, extrapolation: int, controller_step: float | None = None
+                       ) -> float | None:
+        """The order theory gives the series with extrapolation order K; None with a fixed
+        controller step (refining H then refines the plant's own integration only)."""
+        if controller_step is not None:
+            return None
+        return expected_order(extrapolation, self.sampled, self.config.input_derivatives)
 
 
 def _checked_steps(config: StudyConfig) -> list[float]:
@@ -215,7 +242,28 @@ def plan_study(config: StudyConfig) -> StudyPlan:
                                                 extrapolation=order)))
     config.limits.check_steps([*references.values(), *(spec for _, spec in grid)])
     return StudyPlan(config, float(system.start_time), stop_time, transient, reference_step,
-                     grid, references)
+                     grid, references, controller_sampled(system, roles.controller))
+
+
+def controller_sampled(system: System, controller: str) -> bool:
+    """Whether ``controller`` is read as a sampled (digital) controller: its parameter
+    ``reading`` (as set, else its start value in the FMU) is the item "sampled" of the
+    model's declaration (docs/cosimulation.md#controller-reading); False for an FMU without
+    it (a model of continuous time, as the analytic test FMUs)."""
+    component = system.components[controller]
+    if "reading" not in fmu_variables(component.fmu):
+        return False
+    from fmpy import read_model_description  # deferred: only for a controller with readings
+
+    description = read_model_description(str(component.fmu))
+    parameters, _ = model_declarations(description.modelName)
+    items = next((p.items for p in parameters if p.name == "reading"), None)
+    value = component.parameters.get("reading")
+    if value is None:
+        value = next(v.start for v in description.modelVariables if v.name == "reading")
+    if not items or not 1 <= int(value) <= len(items):
+        return False
+    return items[int(value) - 1][0] == "sampled"
 
 
 def common_multiple(spacings: Iterable[float]) -> float:
@@ -415,7 +463,7 @@ def run_study(config: StudyConfig, out: Path | None = None, executor=None,
     grid_step, exact = error_grid(plan)
     solutions: dict[str, dict[str, np.ndarray]] = {}
     rows = _grid_rows(plan, batch.records, store, reference_signals, grid_step, solutions)
-    orders, boundaries = _orders_and_boundaries(rows, solutions)
+    orders, boundaries = _orders_and_boundaries(rows, solutions, plan.expected_order)
     return StudyResult(_summary(config, plan, grid_step, exact), rows, references, orders,
                        boundaries, batch.executed, batch.reused, wallclock.perf_counter() - start)
 
@@ -463,12 +511,15 @@ def _grid_rows(plan: StudyPlan, records: dict[str, dict[str, Any]], store: RunSt
 
 
 def _orders_and_boundaries(rows: list[dict[str, Any]],
-                           solutions: dict[str, dict[str, np.ndarray]] | None = None
+                           solutions: dict[str, dict[str, np.ndarray]] | None = None,
+                           expected: Callable[[int, float | None], float | None] | None = None
                            ) -> tuple[list[dict], list[dict]]:
     """Per (series, group), in the order of the rows: the verified orders of every error
-    signal and measure (bounded runs only; flexcosim.studies.verification), and the
+    signal and measure (bounded runs only; flexcosim.studies.verification; ``expected``: the
+    order theory gives an extrapolation order K and group, StudyPlan.expected_order), and the
     stability boundary. Each row gets its Richardson error estimates."""
     solutions = solutions or {}
+    expected = expected or (lambda extrapolation, group: None)
     orders = []
     boundaries = []
     pairs = []
@@ -486,7 +537,8 @@ def _orders_and_boundaries(rows: list[dict[str, Any]],
             for measure in ("rms", "max"):
                 column = f"error_{name}_{measure}"
                 found = _fit(good, column, {r["step"]: solutions[r["key"]][name] for r in good
-                                            if r["key"] in solutions}, measure)
+                                            if r["key"] in solutions}, measure,
+                             expected(which["extrapolation"], group))
                 orders.append({**which, "signal": name, "measure": measure, **found})
                 estimated = dict(zip(found["steps"], found["richardson_errors"]))
                 for row in members:
@@ -498,11 +550,12 @@ def _orders_and_boundaries(rows: list[dict[str, Any]],
 
 
 def _fit(good: list[dict[str, Any]], column: str, solutions: dict[float, np.ndarray],
-         measure: str) -> dict[str, Any]:
+         measure: str, expected: float | None = None) -> dict[str, Any]:
     """The verified order of ``column`` against the step (over the asymptotic range if there
     is one, else over every step), the line drawn (intercept, step_min, step_max: the
     range's) and the fields of study_verification.verify."""
-    found = verify([r["step"] for r in good], [r[column] for r in good], solutions, measure)
+    found = verify([r["step"] for r in good], [r[column] for r in good], solutions, measure,
+                   expected)
     low, high = found["asymptotic_range"] or (None, None)
     used = [(h, e) for h, e in zip(found["steps"], found["errors"])
             if low is None or low <= h <= high]
@@ -539,20 +592,31 @@ def write_results(result: StudyResult, out: Path) -> list[Path]:
     return paths
 
 
+TRENDS = {"rising": "rise with the step", "falling": "fall with the step",
+          "scattered": "scatter", "steady": "agree with each other"}
+
+
 def _order_text(row: dict[str, Any]) -> str:
-    """The order of one series for the terminal: verified over its range, or flagged."""
+    """The order of one series for the terminal: asymptotic over its range, beside the
+    expected order, or pre-asymptotic with the trend of its local orders named."""
     local = ", ".join(f"{p:.2f}" for p in row["local_orders"])
+    expected = row.get("expected_order")
+    theory = "" if expected is None else f", expected {expected:g}"
     if len(row["local_orders"]) < 2:
-        return (f"order {row['order']:.3f} (RMS theta error) is not in the asymptotic range: "
-                f"fewer than three bounded steps with an error to compare")
+        return (f"order {row['order']:.3f} (RMS theta error{theory}) pre-asymptotic: fewer "
+                f"than three bounded steps with an error to compare")
     if not row["asymptotic"]:
-        return (f"order {row['order']:.3f} (RMS theta error, fitted over every step) is not in "
-                f"the asymptotic range: the local orders ({local}) do not agree")
+        off = " but not with the expected order" if row["trend"] == "steady" else ""
+        return (f"order {row['order']:.3f} (RMS theta error, fitted over every step{theory}) "
+                f"pre-asymptotic: the local orders ({local}, from the smallest step up) "
+                f"{TRENDS.get(row['trend'], 'differ')}{off}; GCI safety factor "
+                f"{row['safety_factor']:g}")
     low, high = row["asymptotic_range"]
     free = row["richardson_order"]
-    return (f"order {row['order']:.3f} +- {row['order_uncertainty']:.3f} (RMS theta error) over "
-            f"the asymptotic range {low:g}-{high:g} s (local orders {local}; reference-free "
-            f"{free:.3f}; GCI safety factor {row['safety_factor']:g})")
+    return (f"order {row['order']:.3f} +- {row['order_uncertainty']:.3f} (RMS theta error"
+            f"{theory}) asymptotic over {low:g}-{high:g} s (local orders {local}; within "
+            f"{row['tolerance']:.0%}; reference-free {free:.3f}; GCI safety factor "
+            f"{row['safety_factor']:g})")
 
 
 def summary_lines(result: StudyResult) -> list[str]:

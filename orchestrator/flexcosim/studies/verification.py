@@ -3,10 +3,11 @@
 For one series of runs (an algorithm with its extrapolation order and controller step) and
 one error signal and measure, ``verify`` puts together the maths of flexcosim.analysis.orders: the
 analysis of the errors against the reference run (local orders, asymptotic range, the order
-fitted over it, its uncertainty, the GCI), and the reference-free side from the runs'
-solutions themselves (the order of the differences between consecutive solutions over the
-same steps, Richardson's step-zero estimate from the two smallest, and each run's error
-against it). docs/cosimulation.md#verification-grade-orders says what each means.
+fitted over it, its uncertainty, the expected order, the label and trend, the GCI), and the
+reference-free side from the runs' solutions themselves (the order of the differences
+between consecutive solutions over the same steps, Richardson's step-zero estimate from the
+two smallest, and each run's error against it). docs/cosimulation.md#verification-grade-orders
+says what each means.
 """
 
 from __future__ import annotations
@@ -50,11 +51,13 @@ def reference_free(steps: list[float], solutions: list[np.ndarray], norm) -> dic
 
 
 def verify(steps: list[float], errors: list[float | None],
-           solutions: dict[float, np.ndarray], measure: str) -> dict[str, Any]:
+           solutions: dict[float, np.ndarray], measure: str,
+           expected: float | None = None) -> dict[str, Any]:
     """The verification fields of one (series, signal, measure): flexcosim.analysis.orders.analyse
-    of ``errors`` against ``steps``, plus the reference-free fields over the steps of the
-    asymptotic range that have a solution (``solutions``: per step, on the common grid)."""
-    analysis = verification.analyse(steps, errors)
+    of ``errors`` against ``steps`` (``expected``: the order theory gives the series, None
+    where it gives none), plus the reference-free fields over the steps of the asymptotic
+    range that have a solution (``solutions``: per step, on the common grid)."""
+    analysis = verification.analyse(steps, errors, expected=expected)
     chosen = [h for h in _range_steps(analysis.steps, analysis) if h in solutions]
     free = reference_free(chosen, [solutions[h] for h in chosen], NORMS[measure])
     estimated = dict(zip(chosen, free["richardson_errors"]))
