@@ -193,9 +193,11 @@ def test_libcosim_ecco_runs_the_archive_on_its_power_bond(archive: Path) -> None
 def test_extrapolation_over_unequal_steps_lowers_the_adaptive_error(archive: Path) -> None:
     """LADRC read as the continuous law, 0.1 s, rtol = atol = 1e-4, step doubling: with
     --extrapolation 1 (Lagrange through the unequal past points, the mean over each attempt)
-    the RMS error of theta against Gauss-Seidel at 1e-5 s with K = 1 falls more than ten times
-    below that of the held inputs at the same tolerance (measured 3.9e-6 -> 3.1e-8, 127 x, for
-    1.43 x the doSteps: the estimate still assumes the hold's first order, so it is cautious)."""
+    the coupling is second order, so the doubling estimate sees a smaller local error and
+    takes longer steps: the RMS error of theta against Gauss-Seidel at 1e-5 s with K = 1 is
+    below that of the held inputs at the same tolerance for a fraction of the doSteps
+    (measured 3.9e-6 -> 1.6e-6 rad, 20,871 -> 3,861 doSteps; at rtol = atol = 1e-5, K = 1
+    gives 3.4e-7 at 8,244, the held inputs at 1e-6 3.9e-7 at 209,061)."""
     ladrc = archive.with_name("example1-ladrc.ssp")
 
     def system():
@@ -205,10 +207,12 @@ def test_extrapolation_over_unequal_steps_lowers_the_adaptive_error(archive: Pat
 
     fine = Master(system(), step_size=1e-5, algorithm="gauss-seidel", output_interval=1e-3,
                   extrapolation=1).run(stop_time=0.1)
-    errors = []
+    errors, work = [], []
     for order in (0, 1):
         result = Master(system(), algorithm="gauss-seidel", extrapolation=order,
                         adaptive=AdaptiveSettings(rtol=1e-4, atol=1e-4)).run(stop_time=0.1)
         assert result.ok, result.error
         errors.append(_rms_theta(result.data, fine.data))
-    assert errors[1] < errors[0] / 10, errors
+        work.append(result.steps.do_steps)
+    assert errors[1] < errors[0] / 2, errors
+    assert work[1] < work[0] / 3, work

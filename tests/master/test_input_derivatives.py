@@ -185,7 +185,7 @@ def test_input_derivatives_raise_the_order_of_the_continuous_loop(built: Path, n
     as h^2 with --input-derivatives (measured 2.04; tolerance 0.2, the spread of a study's
     local orders over 0.25-4 ms, where the larger steps meet the FMUs' own substep errors) and
     is at least a hundred times below that of --extrapolation 1, the best the master does
-    without them (measured 1090 x)."""
+    without them (measured 1130 x)."""
     archive = built / "ssp" / "native" / "example1-ladrc.ssp"
     reference = _theta(archive, 2.5e-5, input_derivatives=True)[::20]
 

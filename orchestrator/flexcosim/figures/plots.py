@@ -215,7 +215,8 @@ def study_figures(result, out: str | Path) -> list[Path]:
     - study-error-vs-step.png: RMS (filled) and max (open) error against the reference of
       theta, dtheta and tip deflection against the macro step, log-log, with the slopes
       fitted over the asymptotic range (dashed, the range shaded; a series without one says
-      "not in the asymptotic range") and failed runs marked with a cross on the axis;
+      "pre-asymptotic" and the trend of its local orders) and failed runs marked with a
+      cross on the axis;
     - study-control-vs-step.png: control measures against the macro step;
     - study-wall-vs-error.png: wall time against the RMS theta error (the cost of accuracy).
     """
@@ -264,7 +265,7 @@ def _error_curves(axis, result, algorithm: str, group: float | None, name: str) 
            and o["measure"] == "rms"]
     order = fit[0]["order"] if fit else float("nan")
     verified = bool(fit) and fit[0].get("asymptotic", False)
-    note = "" if verified else ", not in the asymptotic range"
+    note = "" if verified else f", pre-asymptotic{_trend(fit)}"
     axis.loglog(h[keep], rms[keep], marker=marker, linestyle=line, color=color,
                 label=f"{_group_label(algorithm, group)} RMS (p = {order:.2f}{note})")
     if verified:  # the asymptotic range, shaded in the series' color
@@ -279,6 +280,12 @@ def _error_curves(axis, result, algorithm: str, group: float | None, name: str) 
     if failed:
         axis.plot(failed, [0.0] * len(failed), "x", color=color, markersize=9,
                   clip_on=False, transform=axis.get_xaxis_transform())
+
+
+def _trend(fit: list[dict]) -> str:
+    """", rising" and the like: the trend of a pre-asymptotic series' local orders."""
+    trend = fit[0].get("trend") if fit else None
+    return f", {trend}" if trend else ""
 
 
 def _study_control_figure(result, out: Path) -> Path:

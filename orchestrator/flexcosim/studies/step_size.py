@@ -15,8 +15,10 @@ flexcosim.runs.batch (stored, resumable, in worker processes). For every run it 
   below ``bound``).
 
 Per (algorithm, controller step) it derives the **observed order of convergence** (least-squares
-slope of log10(error) against log10(H) over the bounded runs) and the **stability boundary**
-(the largest H with every smaller step bounded, and the smallest H that is not). The
+slope of log10(error) against log10(H) over the asymptotic range of the bounded runs, beside
+the order theory expects, or the series labelled pre-asymptotic with the trend of its local
+orders: flexcosim.studies.verification) and the **stability boundary** (the largest H with
+every smaller step bounded, and the smallest H that is not). The
 definitions and their reasons are in docs/cosimulation.md. Studies return data
 (:class:`StudyResult`); :func:`write_results` writes results.csv and results.json;
 flexcosim.figures.plots.study_figures draws the figures; the CLI is a thin layer.
