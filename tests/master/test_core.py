@@ -148,3 +148,26 @@ def test_extrapolation_in_the_compiled_core_equals_the_python_loop(built: Path, 
     assert runs[0].data.tobytes() == runs[1].data.tobytes()
     held = Master(loop(built), algorithm=algorithm, core="compiled").run(stop_time=0.3005)
     assert held.data.tobytes() != runs[1].data.tobytes()
+
+
+@needs_compiler
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+@pytest.mark.parametrize("order", [1, 2])
+def test_extrapolation_of_the_continuous_reading_is_bit_for_bit_in_the_compiled_core(
+        built: Path, algorithm: str, order: int) -> None:
+    """The native LADRC read as the continuous law, where the outputs are read at the
+    exchanged inputs (Gauss-Seidel: the exchanged values set, the re-read plant read at every
+    step, the means set last; Jacobi: the polynomial's value at the point set before the
+    reads): the compiled core's rows equal the Python loop's to the bit, with an output
+    interval and a shortened last step."""
+    from flexcosim.system.ssp import read_system
+
+    def system() -> System:
+        loaded = read_system(built / "ssp" / "native" / "example1-ladrc.ssp")
+        loaded.components["controller"].parameters["reading"] = 2
+        return loaded
+
+    runs = [Master(system(), step_size=1e-3, algorithm=algorithm, core=name, extrapolation=order,
+                   output_interval=3e-3).run(stop_time=0.2005) for name in ("python", "compiled")]
+    assert runs[0].ok and runs[1].ok and runs[0].last_step
+    assert runs[0].data.tobytes() == runs[1].data.tobytes()
