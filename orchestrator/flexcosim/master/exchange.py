@@ -198,6 +198,17 @@ def _rereads(wiring: Wiring, active: list[str], actions, links, dependencies) ->
     return reread
 
 
+def _reads_then_means(reread: list[FmuInstance], served: list[FmuInstance],
+                      extrapolators: Extrapolators | None) -> list[tuple]:
+    """The end of a Gauss-Seidel exchange with extrapolation, as its steps: the components to
+    re-read read at the exchanged inputs, then the means over the coming step set."""
+    steps: list[tuple] = [(instance.get_outputs, None, ()) for instance in reread]
+    for instance in served:
+        serve = _extrapolator(instance, extrapolators).serve(instance.set_inputs_call)
+        steps.append((_checked(serve, instance), None, ()))
+    return steps
+
+
 def gauss_seidel_exchange(wiring: Wiring, connections: list[Connection],
                           due: list[bool],
                           extrapolators: Extrapolators | None = None) -> CompiledExchange:
@@ -247,13 +258,8 @@ def gauss_seidel_exchange(wiring: Wiring, connections: list[Connection],
         ops += [Op("move", None, None, values, *transfer) for transfer in transfers]
         steps.append((read, values, tuple(transfers)))
     if served:  # the rows' values at the exchanged inputs, then the means for the step
-        for instance in reread:
-            steps.append((instance.get_outputs, None, ()))
-            ops.append(_get(instance))
-        for instance in served:
-            serve = _extrapolator(instance, extrapolators).serve(instance.set_inputs_call)
-            steps.append((_checked(serve, instance), None, ()))
-            ops.append(Op("serve", instance))
+        steps += _reads_then_means(reread, served, extrapolators)
+        ops += [_get(i) for i in reread] + [Op("serve", i) for i in served]
         reread = []
 
     def exchange() -> None:
