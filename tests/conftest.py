@@ -91,3 +91,15 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
         print(f"\nerror: a test changed the build folder {before[0]} "
               "(tests must copy what they change)", file=sys.stderr)
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+@pytest.fixture(scope="session")
+def pd_controller(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The PD controller FMU of tests/helpers/byo_fmus.py, built once per session, and its
+    faulty variants: "good", "wrong_unit" (u in rad), "missing" (no tau_applied input)."""
+    from byo_fmus import pd_controller_fmu
+
+    folder = tmp_path_factory.mktemp("pd-controller")
+    return {"good": pd_controller_fmu(folder / "good"),
+            "wrong_unit": pd_controller_fmu(folder / "wrong-unit", unit={"u": "rad"}),
+            "missing": pd_controller_fmu(folder / "missing", rename={"tau_applied": "tau_measured"})}

@@ -10,6 +10,7 @@ import os
 import sys
 from pathlib import Path
 
+from flexcosim.cli.replacing import add_replace_option
 from flexcosim.master.choices import ALGORITHMS, CORES, DEFAULT_ALGORITHM
 from flexcosim.master.extrapolation import EXTRAPOLATION_ORDERS
 from flexcosim.runs.limits import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS
@@ -37,10 +38,13 @@ def _cmd_build(args: argparse.Namespace) -> None:
         print(path)
 
 
-def load_system(path: str, assignments: list[str] | None = None):
-    """Read an .ssp/.ssd (or unpacked folder) and apply ``component.variable=value`` overrides,
-    each checked against the FMU (flexcosim.cli.run_command.apply_assignments)."""
+def load_system(path: str, assignments: list[str] | None = None,
+                replacements: list[str] | None = None):
+    """Read an .ssp/.ssd (or unpacked folder), replace the ``--replace`` components
+    (flexcosim.cli.replacing, each note printed) and apply ``component.variable=value``
+    overrides, each checked against the FMU (flexcosim.cli.run_command.apply_assignments)."""
     # deferred: a command imports only the machinery it runs (start-up time)
+    from flexcosim.cli.replacing import apply_replacements
     from flexcosim.cli.run_command import apply_assignments
     from flexcosim.system.archive_path import archive_path_problem
     from flexcosim.system.system_cache import read_archive
@@ -49,6 +53,8 @@ def load_system(path: str, assignments: list[str] | None = None):
     if problem:
         raise CliError(problem)
     system = read_archive(path)  # an archive read before: from the cache
+    for note in apply_replacements(system, replacements):
+        print(note)
     apply_assignments(system, assignments or [])
     return system
 
@@ -59,7 +65,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
 
     output = Path(args.output) if args.output else Path(Path(args.ssp).stem + ".csv")
     check_outputs(args, output)
-    run_command(args, load_system(args.ssp, args.set), output)
+    run_command(args, load_system(args.ssp, args.set, args.replace), output)
 
 
 def _cmd_paper(args: argparse.Namespace) -> None:
@@ -408,6 +414,7 @@ def _add_run_parser(sub: argparse._SubParsersAction) -> None:
                      help="override a parameter (repeatable)")
     run.add_argument("--component-step", action="append", metavar="COMPONENT=N",
                      help="multi-rate: COMPONENT steps every N macro steps (repeatable)")
+    add_replace_option(run)
     run.add_argument("--core", choices=CORES, default="auto",
                      help="stepping loop: compiled C (built with cc on first use), the Python "
                           "loop, or auto (compiled when a C compiler is there; the default)")

@@ -38,13 +38,18 @@ class Component:
     """One FMU instance in the system.
 
     ``step_multiple``: the component is stepped every ``step_multiple`` base steps (multi-rate;
-    e.g. 5 for a controller sampled at 5 ms over a 1 ms base step).
+    e.g. 5 for a controller sampled at 5 ms over a 1 ms base step). ``implementation``: an
+    in-process component (a Python object with ``do_step(t, h)``) that runs in place of the
+    FMU, whose variables are then ``interface`` (the replaced FMU's connectors the object has;
+    ``fmu`` stays the replaced FMU: docs/cosimulation.md#bring-your-own-controller).
     """
 
     name: str
     fmu: Path
     parameters: dict[str, ParameterValue] = field(default_factory=dict)
     step_multiple: int = 1
+    implementation: object | None = None
+    interface: dict[str, ModelVariable] | None = None
 
 
 @dataclass(frozen=True)
@@ -341,3 +346,98 @@ def check_system(system: System, variables: Mapping[str, Mapping[str, ModelVaria
     (default: SystemDefinitionError(message)); the reader uses it to add file and line."""
     check_connections(system, variables, error)
     return checked_parameters(system, variables, error)
+
+
+# -- bring your own component (docs/cosimulation.md#bring-your-own-controller) ----------------
+#: the variabilities of a signal a connection carries
+SIGNAL_VARIABILITIES = ("continuous", "discrete")
+
+
+@dataclass(frozen=True)
+class Replacement:
+    """What ``replace_component`` did: the component, what runs in its place (an FMU's file
+    name or an object's type), and the archive's parameter values for it kept (names of
+    parameters of the new component) and dropped (names it lacks)."""
+
+    component: str
+    source: str
+    kept: tuple[str, ...] = ()
+    dropped: tuple[str, ...] = ()
+
+    def note(self) -> str:
+        """One line for the run's summary: what replaced what, which values were dropped."""
+        text = f"{self.component}: replaced by {self.source}"
+        if self.dropped:
+            text += (f"; {len(self.dropped)} parameter value(s) bound to it dropped ({self.source} "
+                     f"has no such parameter): {', '.join(self.dropped)}")
+        if self.kept:
+            text += f"; kept: {', '.join(self.kept)}"
+        return text
+
+
+def _connectors_of(system: System, name: str) -> list[tuple[str, str, Connection]]:
+    """(variable, causality it needs, connection) of every connection end at ``name``."""
+    ends = []
+    for connection in system.connections:
+        if connection.start_component == name:
+            ends.append((connection.start_variable, "output", connection))
+        if connection.end_component == name:
+            ends.append((connection.end_variable, "input", connection))
+    return ends
+
+
+def check_replacement(system: System, name: str, source: str,
+                      old: Mapping[str, ModelVariable], new: Mapping[str, ModelVariable]) -> None:
+    """Refuse, in one line naming the component, the variable and what was expected, a
+    component ``new`` (called ``source`` in messages) that does not fit the connections of
+    the component ``name`` whose variables are ``old``: every connected variable exists with
+    the causality of its end, the type and unit of the replaced one (a new variable without a
+    unit is taken as it is), and is a signal (an input stays continuous where it was)."""
+    for variable, wanted, connection in _connectors_of(system, name):
+        what = f"replacing '{name}' by {source}: '{name}.{variable}'"
+        found, expected = new.get(variable), old.get(variable)
+        if found is None:
+            raise SystemDefinitionError(f"{what} is missing (the connection {connection} needs "
+                                        f"an {wanted})")
+        if found.causality != wanted:
+            raise SystemDefinitionError(f"{what} has causality '{found.causality}', expected "
+                                        f"'{wanted}' (the connection {connection})")
+        if expected is not None and found.type != expected.type:
+            raise SystemDefinitionError(f"{what} is {found.type}, expected {expected.type}")
+        if found.variability not in SIGNAL_VARIABILITIES or (
+                wanted == "input" and expected is not None
+                and expected.variability == "continuous" != found.variability):
+            needed = expected.variability if expected is not None else "continuous or discrete"
+            raise SystemDefinitionError(f"{what} has variability '{found.variability}', expected "
+                                        f"'{needed}'")
+        old_unit, new_unit = getattr(expected, "unit", None), getattr(found, "unit", None)
+        if old_unit and new_unit and old_unit != new_unit:
+            raise SystemDefinitionError(f"{what} has unit '{new_unit}', expected '{old_unit}'")
+
+
+def replace_component(system: System, name: str, fmu: str | Path,
+                      old: Mapping[str, ModelVariable], new: Mapping[str, ModelVariable],
+                      implementation: object | None = None) -> Replacement:
+    """Put the FMU ``fmu`` (or, with ``implementation``, an in-process object whose variables
+    are ``new``) in place of the component ``name`` of ``system``, checked first against its
+    connections (``check_replacement``; nothing changes on a refusal).
+
+    The parameter values the system binds to the component are kept where their name is a
+    settable variable of the new component (parameter or input, not constant) and dropped
+    otherwise; the returned ``Replacement`` lists both (docs/cosimulation.md#bring-your-own-controller).
+    """
+    if name not in system.components:
+        raise SystemDefinitionError(f"replacing '{name}': the system has no component '{name}' "
+                                    f"(components: {', '.join(system.components)})")
+    source = Path(fmu).name if implementation is None else type(implementation).__name__
+    check_replacement(system, name, source, old, new)
+    component = system.components[name]
+    settable = {n for n, v in new.items() if v.causality in SETTABLE_CAUSALITIES
+                and v.variability != "constant"}
+    kept = {k: v for k, v in component.parameters.items() if k in settable}
+    dropped = tuple(k for k in component.parameters if k not in settable)
+    component.fmu = Path(fmu)
+    component.parameters = kept
+    component.implementation = implementation
+    component.interface = dict(new) if implementation is not None else None
+    return Replacement(name, source, tuple(kept), dropped)
