@@ -10,7 +10,7 @@ import os
 import sys
 from pathlib import Path
 
-from flexcosim.cli.replacing import add_replace_option
+from flexcosim.cli.replacing import add_export_parser, add_replace_option
 from flexcosim.master.choices import ALGORITHMS, CORES, DEFAULT_ALGORITHM
 from flexcosim.master.extrapolation import EXTRAPOLATION_ORDERS
 from flexcosim.runs.limits import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS
@@ -567,7 +567,8 @@ def make_parser(parser_class: type[argparse.ArgumentParser] | None = None,
 
 SUBCOMMANDS = {"build": _add_build_parser, "run": _add_run_parser, "paper": _add_paper_parser,
                "study": _add_study_parser, "sweep": _add_sweep_parser,
-               "robustness": _add_robustness_parser, "stability": _add_stability_parser}
+               "robustness": _add_robustness_parser, "stability": _add_stability_parser,
+               "export": add_export_parser}
 
 
 def main(argv: list[str] | None = None) -> int:

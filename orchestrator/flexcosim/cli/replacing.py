@@ -44,3 +44,25 @@ def apply_replacements(system: System, texts: list[str] | None) -> list[str]:
     from flexcosim.system.replacement import replace_components
 
     return [done.note() for done in replace_components(system, mapping)]
+
+
+def _cmd_export(args: argparse.Namespace) -> None:
+    """``flexcosim export``: the archive with its replacements, as a new .ssp."""
+    # deferred: the SSP package (lxml) only for an export
+    from flexcosim.system.replacement import export_system
+
+    path, done = export_system(args.ssp, args.out, replacement_mapping(args.replace))
+    for replacement in done:
+        print(replacement.note())
+    print(path)
+
+
+def add_export_parser(sub: argparse._SubParsersAction) -> None:
+    """`flexcosim export`: write a system with replaced components as an .ssp archive."""
+    export = sub.add_parser("export", help="write an archive's system, its components replaced "
+                                           "by other FMUs, as a new .ssp archive")
+    export.add_argument("ssp", help=".ssp archive, .ssd file or unpacked SSP folder")
+    add_replace_option(export)
+    export.add_argument("--out", required=True, metavar="NEW.ssp",
+                        help="the archive to write (the new FMUs inside)")
+    export.set_defaults(func=_cmd_export)

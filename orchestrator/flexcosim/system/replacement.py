@@ -87,3 +87,26 @@ def replace_components(system: System, replacements: Mapping[str, ComponentSourc
             raise SystemDefinitionError(f"replacing '{name}': {type(source).__name__} is neither "
                                         "an FMU path nor an object with do_step(t, h)")
     return done
+
+
+def export_system(archive: str | os.PathLike[str], out: str | os.PathLike[str],
+                  replacements: Mapping[str, str | os.PathLike[str]]) -> tuple[Path, list[Replacement]]:
+    """Write the system of ``archive`` with its components replaced by FMUs as the .ssp
+    archive ``out`` (the new FMUs inside, the kept parameter values bound), for other SSP
+    tools to run; returns its path and the replacements. An in-process component cannot be
+    written into an archive and is refused in one line."""
+    # deferred: the reader and writer of archives only for an export
+    from flexcosim.system.ssp import read_system, write_ssp
+
+    out = Path(out)
+    if out.suffix.lower() != ".ssp":
+        raise SystemDefinitionError(f"--out {out}: give a file name ending in .ssp")
+    if out.exists() and out.resolve() == Path(archive).resolve():
+        raise SystemDefinitionError(f"--out {out}: is the archive read; give another file name")
+    for name, source in replacements.items():
+        if is_in_process(source):
+            raise SystemDefinitionError(f"replacing '{name}': an in-process component cannot be "
+                                        "written into an .ssp archive; give an FMU")
+    system = read_system(archive)
+    done = replace_components(system, replacements)
+    return write_ssp(system, out), done
