@@ -24,6 +24,7 @@ from flexcosim.master.choices import ALGORITHMS, CORES, DEFAULT_ALGORITHM
 from flexcosim.master.exchange import initialise, schedule
 from flexcosim.master.extrapolation import check_order
 from flexcosim.master.fmu_instance import CosimError, FmuCache, FmuInstance
+from flexcosim.master.python_component import IN_PROCESS
 from flexcosim.master.recorder import Recorder
 from flexcosim.master.result_files import open_writer
 from flexcosim.master.stepping import (
@@ -281,14 +282,20 @@ def _check_input_derivatives(asked: bool, extrapolation: int, multi_rate: dict[s
 
 def _core_runs(instances: list[FmuInstance], core: str) -> bool:
     """Whether the compiled core can step these instances: it calls FMI 2.0 functions, so FMI
-    3.0 FMUs step on the Python loop (the same results, bit for bit), and an explicit
-    "compiled" with one is refused in one line (docs/hosting.md, "FMI 3.0")."""
-    fmi3 = [i.name for i in instances if i.calls.version != "2.0"]
+    3.0 FMUs and in-process components step on the Python loop (the same results, bit for
+    bit), and an explicit "compiled" with one is refused in one line (docs/hosting.md,
+    "FMI 3.0"; docs/cosimulation.md#bring-your-own-controller)."""
+    in_process = [i.name for i in instances if i.calls.version == IN_PROCESS]
+    if in_process and core == "compiled":
+        raise SystemDefinitionError(f"the compiled stepping core cannot call Python: "
+                                    f"{', '.join(in_process)} {'is' if len(in_process) == 1 else 'are'} "
+                                    "in-process (core 'auto' or 'python' runs on the Python loop)")
+    fmi3 = [i.name for i in instances if i.calls.version not in ("2.0", IN_PROCESS)]
     if fmi3 and core == "compiled":
         raise SystemDefinitionError(f"the compiled stepping core runs FMI 2.0 FMUs only; "
                                     f"{', '.join(fmi3)} {'is' if len(fmi3) == 1 else 'are'} FMI "
                                     "3.0 (core 'auto' or 'python' runs them on the Python loop)")
-    return not fmi3
+    return not fmi3 and not in_process
 
 
 def _compiled_core(core: str) -> bool:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from flexcosim.master.fmu_instance import FmuCache, FmuInstance
+from flexcosim.master.python_component import PythonComponent
 from flexcosim.system.model import ParameterValue, System, SystemDefinitionError, check_system
 
 #: one transfer: (output index in the source, target instance, input index in the target)
@@ -76,9 +77,11 @@ def _ports(system: System, columns: list[tuple[str, str]]) -> tuple[dict[str, li
 def wire(system: System, cache: FmuCache, record: list[str] | None,
          instances: dict[str, FmuInstance]) -> Wiring:
     """Load an instance per component into ``instances`` (so that the caller can release
-    them whatever fails), check the system against the FMUs and build the transfers."""
+    them whatever fails), check the system against the FMUs and build the transfers. An
+    in-process component (``Component.implementation``) gets a PythonComponent."""
     for name, component in system.components.items():
-        instances[name] = FmuInstance(component, cache)
+        instances[name] = (FmuInstance(component, cache) if component.implementation is None
+                           else PythonComponent(component))
     parameters = check_system(system, {name: i.variables for name, i in instances.items()})
     columns = record_columns(system, instances, record)
     inputs, outputs = _ports(system, columns)
