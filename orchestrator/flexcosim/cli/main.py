@@ -421,6 +421,10 @@ def _add_run_parser(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--extrapolation", type=int, default=0, choices=EXTRAPOLATION_ORDERS,
                      metavar="K", help=EXTRAPOLATION_HELP)
     run.add_argument("--input-derivatives", action="store_true", help=INPUT_DERIVATIVES_HELP)
+    run.add_argument("--real-time", type=float, nargs="?", const=1.0, metavar="FACTOR",
+                     help="pace the macro steps to the wall clock, FACTOR times real time "
+                          "(default 1); the summary adds the factor achieved, the overruns "
+                          "and the jitter of the step starts (docs/cosimulation.md)")
     run.add_argument("--max-steps", type=float, default=MAX_RUN_STEPS,
                      help=f"refuse runs of more base steps than this (default {MAX_RUN_STEPS:g})")
     run.add_argument("--log", metavar="FILE", help="write the FMUs' log messages to FILE")

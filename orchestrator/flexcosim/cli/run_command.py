@@ -193,6 +193,25 @@ def adaptive_settings(args: argparse.Namespace):
                             estimate=args.error_estimate, rollback=not args.no_rollback)
 
 
+def real_time_pacer(args: argparse.Namespace):
+    """The RealTimePacer of ``--real-time [FACTOR]`` (None without it); refused in one line with
+    ``--core compiled``, which tells no observer (docs/cosimulation.md#real-time-pacing)."""
+    factor = getattr(args, "real_time", None)
+    if factor is None:
+        return None
+    # deferred: needed only on this branch of a run (start-up time)
+    from flexcosim.master.pacing import RealTimePacer
+
+    try:
+        pacer = RealTimePacer(factor)
+    except ValueError as error:
+        raise RunOptionError(str(error)) from None
+    if args.core == "compiled":
+        raise RunOptionError(f"--real-time {factor:g}: the compiled stepping core cannot be "
+                             "paced (it tells no observer); use --core auto or python")
+    return pacer
+
+
 def adaptive_summary(result: RunResult, output: Path) -> str:
     """The summary of an adaptive run: accepted and rejected macro steps, doSteps,
     rollbacks, those taken at --min-step above the tolerance, the range of the accepted steps."""
@@ -257,6 +276,7 @@ def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
             raise RunOptionError(f"--core compiled: the compiled stepping core is not available: "
                                  f"{core.unavailable_reason()} (use --core python)")
     adaptive = adaptive_settings(args)
+    pacer = real_time_pacer(args)
     try:
         master = Master(system, step_size=args.step, algorithm=args.algorithm,
                         output_interval=args.output_interval, core=args.core, adaptive=adaptive,
@@ -280,7 +300,7 @@ def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
         try:
             with contextlib.redirect_stderr(fmu_stderr):
                 result = master.run(stop_time=args.stop_time, progress=bar, stop=stop,
-                                    output=output)
+                                    output=output, observers=[pacer] if pacer else [])
         except ResultWriteError as error:
             bar.close()
             raise RunFailedError(str(error)) from None
@@ -291,7 +311,10 @@ def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
             from flexcosim.master.step_log import step_log_path, write_step_log
 
             write_step_log(result.steps, step_log_path(output))
-    print(summary(result, output))
+    pacing = pacer.summary() if pacer is not None else None
+    print(summary(result, output) + (f"; {pacing.text()}" if pacing else ""))
+    if pacing is not None and pacing.warning():
+        print(f"flexcosim run: warning: {pacing.warning()}", file=sys.stderr)
     if args.plot:
         _plot(args, result, output)
     recorded = f"the {result.n_rows} rows recorded up to then are in {output}"

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import sys
 import time as wallclock
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -29,6 +29,7 @@ from flexcosim.master.recorder import Recorder
 from flexcosim.master.result_files import open_writer
 from flexcosim.master.stepping import (
     LoopState,
+    RowObserver,
     RunInterruptedError,
     SteppingLoop,
     StopRequest,
@@ -173,7 +174,8 @@ class Master:
     def run(self, stop_time: float | None = None, start_time: float | None = None,
             progress: Callable[[float], None] | None = None,
             stop: StopRequest | None = None, output: Path | None = None,
-            inspect: Callable[[Wiring], None] | None = None) -> RunResult:
+            inspect: Callable[[Wiring], None] | None = None,
+            observers: Sequence[RowObserver] = ()) -> RunResult:
         """Initialise, step to the stop time, and return the recorded result.
 
         ``inspect`` (tests, diagnostics) sees the wiring, its instances still alive, after
@@ -184,9 +186,12 @@ class Master:
         a ``stop`` request (a signal) ends it with ``RunResult.interrupted`` likewise.
         ``output``: a result file (.csv, .mat, .npz) the rows go to as the run goes instead of
         ``data`` (flexcosim.master.result_files; written also when the run ends early).
+        ``observers``: more row observers after the recorder (e.g. flexcosim.master.pacing's
+        pacer); the compiled core tells none, so a run with them steps on the Python loop.
         """
         grid = self.time_grid(stop_time, start_time)
         sample_every = self.sample_every()
+        extra_observers = list(observers)
         cache = FmuCache()
         instances: dict[str, FmuInstance] = {}
         recorder: Recorder | None = None
@@ -207,7 +212,7 @@ class Master:
             recorder = Recorder(columns, writer=None if output is None else
                                 open_writer(output, columns, format_rows))
             loop = SteppingLoop(wiring.instances, wiring.multiples, exchanges, plan, sample_every)
-            observers = [finite_check(plan), recorder.record]
+            observers = [finite_check(plan), recorder.record, *extra_observers]
             self._initialise(wiring, grid)
             exchanges.final.run()
             row = loop.sample(exchanges.final.reread)
@@ -221,7 +226,8 @@ class Master:
                                              self.step_size, settings, plan,
                                              exchanges.extrapolators)
                 adaptive_loop.run(grid.start, grid.stop, observers, done, progress, stop)
-            elif self.compiled and _core_runs(wiring.instances, self.core_request):
+            elif self.compiled and not extra_observers and _core_runs(wiring.instances,
+                                                                       self.core_request):
                 compiled.CompiledLoop(wiring.instances, wiring.multiples, exchanges, plan,
                                       sample_every, exchanges.extrapolators).run(
                     grid, recorder, done, progress, stop)

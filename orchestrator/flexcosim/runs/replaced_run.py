@@ -18,7 +18,8 @@ from pathlib import Path
 
 from flexcosim.master.choices import DEFAULT_ALGORITHM
 from flexcosim.master.execution import Master, RunResult
-from flexcosim.system.model import Replacement, System
+from flexcosim.master.pacing import RealTimePacer
+from flexcosim.system.model import Replacement, System, SystemDefinitionError
 from flexcosim.system.replacement import ComponentSource, replace_components
 
 
@@ -41,7 +42,8 @@ def run_system(archive: str | os.PathLike[str] | System,
                replace: Mapping[str, ComponentSource] | None = None, *,
                stop_time: float | None = None, step_size: float | None = None,
                algorithm: str = DEFAULT_ALGORITHM, core: str = "auto",
-               record: list[str] | None = None, output: Path | None = None) -> RunResult:
+               record: list[str] | None = None, output: Path | None = None,
+               pacer: RealTimePacer | None = None) -> RunResult:
     """Run ``archive`` with the components of ``replace`` (name -> FMU path or object with
     ``do_step(t, h)``) in place of its own.
 
@@ -49,8 +51,13 @@ def run_system(archive: str | os.PathLike[str] | System,
     "jacobi" or "gauss-seidel"; ``core``: "auto", "python" or "compiled" (an in-process
     component steps on the Python loop: "auto" chooses it, "compiled" is refused in one
     line); ``record``: the 'component.variable' columns (default every Real output);
-    ``output``: a result file the rows go to instead of ``RunResult.data``.
+    ``output``: a result file the rows go to instead of ``RunResult.data``; ``pacer``: a
+    flexcosim.master.pacing.RealTimePacer that paces the run to the wall clock (its
+    ``summary()`` afterwards; the Python loop, "compiled" refused in one line).
     """
+    if pacer is not None and core == "compiled":
+        raise SystemDefinitionError("real-time pacing: the compiled stepping core cannot be paced "
+                                    "(it tells no observer); use core 'auto' or 'python'")
     system, _ = load_replaced(archive, replace)
     master = Master(system, step_size=step_size, algorithm=algorithm, record=record, core=core)
-    return master.run(stop_time=stop_time, output=output)
+    return master.run(stop_time=stop_time, output=output, observers=[pacer] if pacer else [])
