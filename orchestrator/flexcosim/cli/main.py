@@ -10,7 +10,7 @@ import os
 import sys
 from pathlib import Path
 
-from flexcosim.cli.replacing import add_export_parser, add_replace_option
+from flexcosim.cli.replacing import add_export_parser, add_replace_option, replacement_mapping
 from flexcosim.master.choices import ALGORITHMS, CORES, DEFAULT_ALGORITHM
 from flexcosim.master.extrapolation import EXTRAPOLATION_ORDERS
 from flexcosim.runs.limits import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS
@@ -75,6 +75,10 @@ def _cmd_paper(args: argparse.Namespace) -> None:
     from flexcosim.runs.progress import ProgressBar
 
     out = Path(args.out) if args.out else Path("results") / f"example{args.example}"
+    replace = replacement_mapping(args.replace)
+    if replace and not args.robustness:
+        raise CliError(f"--replace {args.replace[0]}: only with --robustness (the paper's "
+                       "figures and metrics are of its own laws)")
     check_output_folder(out)  # before any law runs
     bar = ProgressBar(f"example {args.example}")
     result = run_example(args.example, Path(args.build), step_size=args.step,
@@ -89,7 +93,7 @@ def _cmd_paper(args: argparse.Namespace) -> None:
         bar = ProgressBar(f"example {args.example} robustness")
         paths, rows = robustness_section(args.example, Path(args.build), out / "robustness",
                                          progress=bar, native=args.native,
-                                         stop_time=args.stop_time)
+                                         stop_time=args.stop_time, replace=replace)
         bar.close()
         for path in [*paths, *write_metrics(result, out, rows)]:
             print(path)
@@ -143,9 +147,10 @@ def _cmd_stability(args: argparse.Namespace) -> None:
     from flexcosim.studies import stability as sc
 
     ssp = _archive(args)
-    system = load_system(str(ssp), args.set)
+    system = load_system(str(ssp), args.set, args.replace)
     roles = Roles.for_system(system, plant=args.plant, controller=args.controller,
                              reference=args.reference)
+    sc.check_replaced_roles(replacement_mapping(args.replace), roles.plant, roles.controller)
     config = sc.StabilityConfig(ssp, args.steps, args.algorithms, args.controller_multiples,
                                 args.extrapolation, args.extrapolate_at, args.theta_op,
                                 roles.plant, roles.controller)
@@ -168,7 +173,8 @@ def _cmd_stability(args: argparse.Namespace) -> None:
         _execute_and_report(args, "stability", run_study, study, write, lambda r, o: [],
                             lambda r: [])
         sc.attach_bounded(prediction, kept["runs"])
-        sc.attach_growth(prediction, sc.measure_growth(config, args.growth_time))
+        sc.attach_growth(prediction, sc.measure_growth(config, args.growth_time,
+                                                       replacement_mapping(args.replace)))
     paths = sc.write_tables(prediction, out)
     if not args.no_plots:
         paths += sc.radius_figure(prediction, out)
@@ -179,12 +185,13 @@ def _cmd_stability(args: argparse.Namespace) -> None:
 
 
 def _roles_and_limits(args: argparse.Namespace) -> dict:
-    """The role and limit options shared by study and sweep, as config fields."""
+    """The role, limit and --replace options shared by study and sweep, as config fields."""
     # deferred: a command imports only the machinery it runs (start-up time)
     from flexcosim.runs.checks import Limits
 
     return {"plant": args.plant, "controller": args.controller, "reference": args.reference,
-            "limits": Limits(runs=args.max_runs, steps=args.max_steps)}
+            "limits": Limits(runs=args.max_runs, steps=args.max_steps),
+            "replace": replacement_mapping(args.replace)}
 
 
 def _execute_and_report(args: argparse.Namespace, kind: str, run, config, write, figures,
@@ -280,7 +287,8 @@ def _cmd_robustness(args: argparse.Namespace):
                               combined=args.combined or 0,
                               combined_axes=args.combined_axes.split(",") if args.combined_axes
                               else None,
-                              limits=_roles_and_limits(args)["limits"])
+                              limits=_roles_and_limits(args)["limits"],
+                              replace=replacement_mapping(args.replace))
     args.out = args.out or str(Path("results") / "robustness")
     return _execute_and_report(args, "robustness", run_robustness, config, write_results,
                         robustness_figures, summary_lines)
@@ -347,6 +355,7 @@ def _add_role_options(command: argparse.ArgumentParser) -> None:
         command.add_argument(f"--{role}", metavar="COMPONENT",
                              help=f"the {role} component (default: the one named {role}, else the "
                                   f"one whose FMU has the {role}'s signals)")
+    add_replace_option(command)
 
 
 def _add_limit_options(command: argparse.ArgumentParser) -> None:
@@ -469,6 +478,7 @@ def _add_paper_parser(sub: argparse._SubParsersAction) -> None:
                        help="also map laws 1-4 and the robust variants under Gauss-Seidel and "
                             "Jacobi (about 1,500 runs of 20 s, resumable) into "
                             "OUT/robustness/<scheme>, with the boundedness claims")
+    add_replace_option(paper)
     paper.set_defaults(func=_cmd_paper)
 
 

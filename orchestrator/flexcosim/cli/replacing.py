@@ -22,6 +22,8 @@ def add_replace_option(command: argparse.ArgumentParser) -> None:
 
 def replacement_mapping(texts: list[str] | None) -> dict[str, str]:
     """The ``--replace`` options as {component: FMU path}; a component named twice is refused."""
+    if not texts:  # a run without --replace loads no SSP machinery (start-up time)
+        return {}
     # deferred: the SSP package (lxml) only for a --replace
     from flexcosim.system.replacement import parse_replacement
 

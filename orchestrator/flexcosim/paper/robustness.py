@@ -70,13 +70,16 @@ def robustness_section(example: int, build: Path, out: Path, executor=None,
                        resolution: float = PAPER_RESOLUTION,
                        algorithms: tuple[str, ...] = PAPER_ALGORITHMS,
                        combined: int = PAPER_COMBINED[1],
-                       axes: list | None = None) -> tuple[list[Path], Any]:
+                       axes: list | None = None,
+                       replace: dict[str, Any] | None = None) -> tuple[list[Path], Any]:
     """Map example ``example`` for every variant and scheme into ``out``/<scheme> (resumable
     from its runs.jsonl), the summary into ``out``/robustness.md.
 
     ``native``: the archives of BUILD/ssp/native (the compiled FMUs, same results);
     ``stop_time``: default the archives'; ``combined``: Halton points of the combined mode
-    (0: off); ``axes``: default paper_axes(). Returns (written paths, the
+    (0: off); ``axes``: default paper_axes(); ``replace``: components replaced in every
+    run (flexcosim.runs.replacements), the axes on a replaced component's variables left out
+    (they are the archive's component's, e.g. the observer's start error). Returns (written paths, the
     flexcosim.paper.examples.RobustnessRows of the claims table: Claim rows for Theorem 1's
     boundedness, robustness to unknown saturation and to parametric uncertainty per scheme,
     and every law's bounded intervals per scheme).
@@ -84,13 +87,16 @@ def robustness_section(example: int, build: Path, out: Path, executor=None,
     if executor is None:  # one pool for both schemes' maps: its workers start once
         with LocalExecutor(workers) as own:
             return robustness_section(example, build, out, own, workers, progress, native,
-                                      stop_time, resolution, algorithms, combined, axes)
+                                      stop_time, resolution, algorithms, combined, axes, replace)
 
     folder = build / "ssp" / "native" if native else build / "ssp"
     archives = [folder / f"example{example}-{name}.ssp" for name in PAPER_VARIANTS]
     missing = [str(p) for p in archives if not p.exists()]
     if missing:
         raise FileNotFoundError(f"{missing[0]}: run `flexcosim build` first")
+    replaced = set(replace or {})
+    axes = [axis for axis in axes or paper_axes()
+            if not replaced & {reference.partition(".")[0] for reference in axis.references}]
     paths: list[Path] = []
     results: dict[str, RobustnessResult] = {}
     for index, algorithm in enumerate(algorithms):
@@ -98,10 +104,11 @@ def robustness_section(example: int, build: Path, out: Path, executor=None,
             if progress is not None:
                 progress((index + fraction) / len(algorithms))
 
-        config = RobustnessConfig(archives, axes or paper_axes(), stop_time=stop_time,
+        config = RobustnessConfig(archives, axes, stop_time=stop_time,
                                   resolution=resolution, algorithm=algorithm,
                                   combined=combined,
-                                  combined_axes=list(PAPER_COMBINED[0]) if combined else None)
+                                  combined_axes=list(PAPER_COMBINED[0]) if combined else None,
+                                  replace=dict(replace or {}))
         result = run_robustness(config, out=out / algorithm, executor=executor,
                                 workers=workers, progress=part)
         results[algorithm] = result

@@ -22,10 +22,12 @@ from flexcosim.files import write_atomically
 from flexcosim.master.execution import Master
 from flexcosim.master.fmu_instance import reuse_instances
 from flexcosim.messages import one_line
+from flexcosim.runs.replacements import apply_replacements
 from flexcosim.runs.setup import Roles, SetupError
 from flexcosim.runs.store import STORE_VERSION
 from flexcosim.system.model import ParameterValue, System
-from flexcosim.system.ssp import fmu_variables, read_system
+from flexcosim.system.replacement import component_variables
+from flexcosim.system.ssp import read_system
 
 #: Stored signals keep about one sample per STORE_DT (runs with longer steps keep every point).
 STORE_DT = 1e-3
@@ -90,17 +92,22 @@ class RunSpec:
     parameters: tuple[tuple[str, ParameterValue], ...] = ()
     extrapolation: int = 0
     input_derivatives: bool = False
+    #: components replaced by other FMUs or in-process objects (flexcosim.runs.replacements)
+    replacements: tuple[Any, ...] = ()
 
     def identity(self) -> dict[str, Any]:
         """The fields that make a run what it is (the key is their hash). Default roles keep
         the identity of runs stored before roles existed (only the controller was named), and
         extrapolation 0 that of runs stored before extrapolation existed."""
         identity = {f.name: getattr(self, f.name) for f in fields(self)
-                    if f.name not in ("ssp", "roles", "extrapolation", "input_derivatives")}
+                    if f.name not in ("ssp", "roles", "extrapolation", "input_derivatives",
+                                      "replacements")}
         if self.extrapolation:
             identity["extrapolation"] = self.extrapolation
         if self.input_derivatives:
             identity["input_derivatives"] = True
+        if self.replacements:
+            identity["replace"] = [[r.component, r.digest] for r in self.replacements]
         identity["controller"] = self.roles.controller
         if (self.roles.plant, self.roles.reference) != (Roles.plant, Roles.reference):
             identity["roles"] = asdict(self.roles)
@@ -183,9 +190,11 @@ def guarded_run() -> Iterator[list[str]]:
 
 def spec_system(spec: RunSpec, archive: bytes | None = None) -> System:
     """The system of a run: the spec's archive read (from ``archive``'s bytes on a worker
-    that cannot see the path) with the spec's parameters set."""
+    that cannot see the path), its components replaced as the spec says, with the spec's
+    parameters set."""
 
     system = read_system(_materialize(spec, archive))
+    apply_replacements(system, spec.replacements)
     for reference, value in spec.parameters:
         system.set_parameter(reference, value)
     return system
@@ -230,13 +239,14 @@ def run_measures(data: np.ndarray, roles: Roles) -> dict[str, float]:
 
 
 def _recordable(system: System, columns: list[str]) -> list[str]:
-    """The columns whose component exists and whose FMU has a Real variable of that name."""
+    """The columns whose component exists and has a Real variable of that name (its FMU's,
+    or an in-process component's interface)."""
 
     kept = []
     for column in columns:
         component, _, variable = column.partition(".")
         if component in system.components:
-            declared = fmu_variables(system.components[component].fmu).get(variable)
+            declared = component_variables(system, component).get(variable)
             if declared is not None and declared.type == "Real":
                 kept.append(column)
     return kept

@@ -51,6 +51,7 @@ from flexcosim.runs.checks import (
     check_verdict_options,
 )
 from flexcosim.runs.executor import LocalExecutor
+from flexcosim.runs.replacements import checked_replacements
 from flexcosim.runs.run import LOG_LINES, RunOutcome, RunRecord, RunSpec, guarded_run, spec_system
 from flexcosim.runs.setup import Roles, SetupError
 from flexcosim.runs.store import RunStore, content_digest, jsonable
@@ -130,6 +131,8 @@ class RobustnessConfig:
     combined: int = 0                 # space-filling points of the combined mode (0: off)
     combined_axes: list[str] | None = None   # the axes varied together (default: all)
     limits: Limits = field(default_factory=Limits)
+    #: components replaced by FMU paths or in-process objects (flexcosim.runs.replacements)
+    replace: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -197,6 +200,7 @@ def _describe_archive(path: Path, config: RobustnessConfig) -> _Archive:
 
     check_archive_path(path)
     system = read_system(path)
+    replacements = checked_replacements(system, config.replace)
     parameters = check_overrides(system, config.parameters, "--set")
     step = config.step if config.step is not None else system.step_size
     stop = config.stop_time if config.stop_time is not None else system.stop_time
@@ -223,7 +227,7 @@ def _describe_archive(path: Path, config: RobustnessConfig) -> _Archive:
                                           controller=config.controller,
                                           reference=config.reference),
                    parameters=tuple(sorted(parameters.items())),
-                   extrapolation=check_order(config.extrapolation))
+                   extrapolation=check_order(config.extrapolation), replacements=replacements)
     return _Archive(path.stem, base, nominal, values)
 
 

@@ -272,9 +272,22 @@ def radius_figure(prediction: dict[str, Any], out: Path) -> list[Path]:
     return [path]
 
 
-def measure_growth(config: StabilityConfig, stop_time: float) -> list[dict[str, Any]]:
+def check_replaced_roles(replace: dict[str, Any], plant: str, controller: str) -> None:
+    """The prediction models the archive's own plant and controller (their pure modules and
+    parameters): replacing either is refused in one line; other components may be replaced
+    (docs/cosimulation.md#bring-your-own-controller)."""
+    for name in (plant, controller):
+        if name in replace:
+            raise SetupError(f"--replace {name}={replace[name]}: the prediction linearises the "
+                             f"archive's own {name} (its model and parameters); measure a "
+                             "replaced one with `flexcosim study`")
+
+
+def measure_growth(config: StabilityConfig, stop_time: float,
+                   replace: dict[str, Any] | None = None) -> list[dict[str, Any]]:
     """The perturbation verdict of every scheme and step (flexcosim.studies.stability_measure),
-    with the zero-order hold at the base rate: what the master runs today."""
+    with the zero-order hold at the base rate: what the master runs today; ``replace``: the
+    components replaced in every run."""
 
     check_positive(stop_time, "--growth-time")
     pairs = [(a, h) for a in config.algorithms for h in sorted(set(config.steps))]
@@ -282,7 +295,7 @@ def measure_growth(config: StabilityConfig, stop_time: float) -> list[dict[str, 
     verdicts = []
     for i, (algorithm, h) in enumerate(pairs):
         verdicts.append(perturbation_growth(config.ssp, algorithm, h, stop_time, config.plant,
-                                            config.controller))
+                                            config.controller, replace=replace))
         bar((i + 1) / len(pairs))
     bar.close()
     return verdicts

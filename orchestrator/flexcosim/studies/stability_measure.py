@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from flexcosim.master.execution import Master
+from flexcosim.system.replacement import replace_components
 from flexcosim.system.ssp import read_system
 
 #: Perturbation of the plant's theta0 [rad]: far above rounding, far below the nonlinearities.
@@ -34,10 +35,11 @@ BOUND = 1.0
 
 
 def _theta(ssp: Path, plant: str, controller: str, theta0: float, algorithm: str, step: float,
-           stop_time: float) -> tuple[np.ndarray, np.ndarray]:
-    """(theta, e) of one run with the plant's theta0 set."""
+           stop_time: float, replace: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(theta, e) of one run with the plant's theta0 set (``replace``: components replaced)."""
 
     system = read_system(ssp)
+    replace_components(system, replace or {})
     system.components[plant].parameters["theta0"] = theta0
     result = Master(system, step_size=step, algorithm=algorithm,
                     record=[f"{plant}.theta", f"{controller}.e"]).run(stop_time=stop_time)
@@ -49,16 +51,17 @@ def _theta(ssp: Path, plant: str, controller: str, theta0: float, algorithm: str
 
 def perturbation_growth(ssp: Path, algorithm: str, step: float, stop_time: float,
                         plant: str = "plant", controller: str = "controller",
-                        theta0: float | None = None) -> dict[str, Any]:
+                        theta0: float | None = None, replace: dict | None = None
+                        ) -> dict[str, Any]:
     """The two runs' difference: its envelope per tenth of the run, the measured growth per
     step, and the verdict (stable, or not: growing, or a run that failed)."""
 
     if theta0 is None:
         theta0 = float(read_system(ssp).components[plant].parameters.get("theta0", 1.0))
     try:
-        base, error = _theta(ssp, plant, controller, theta0, algorithm, step, stop_time)
+        base, error = _theta(ssp, plant, controller, theta0, algorithm, step, stop_time, replace)
         moved, _ = _theta(ssp, plant, controller, theta0 + PERTURBATION, algorithm, step,
-                          stop_time)
+                          stop_time, replace)
     except RuntimeError as error:   # an FMU refused or a value left the finite range
         return {"step": step, "algorithm": algorithm, "stable": False, "failed": str(error)}
     difference = np.abs(moved - base)

@@ -46,6 +46,7 @@ from flexcosim.runs.checks import (
     run_window,
     step_multiple,
 )
+from flexcosim.runs.replacements import checked_replacements
 from flexcosim.runs.run import STORE_DT, RunRecord, RunSpec
 from flexcosim.runs.setup import STORED_PLANT_SIGNALS, Roles, SetupError
 from flexcosim.runs.store import RunStore, content_digest, jsonable, metric_columns, nan_if_none
@@ -122,6 +123,8 @@ class StudyConfig:
     reference: str | None = None
     limits: Limits = field(default_factory=Limits)
     out: Path | None = None
+    #: components replaced by FMU paths or in-process objects (flexcosim.runs.replacements)
+    replace: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -171,6 +174,7 @@ def plan_study(config: StudyConfig) -> StudyPlan:
     steps = _checked_steps(config)
     check_output_folder(config.out)
     system = read_archive(config.ssp)
+    replacements = checked_replacements(system, config.replace)
     parameters = check_overrides(system, config.parameters, "--set")
     roles = Roles.for_system(system, plant=config.plant, controller=config.controller,
                              reference=config.reference)
@@ -194,7 +198,7 @@ def plan_study(config: StudyConfig) -> StudyPlan:
                    transient=transient, bound=float(config.bound),
                    analysis_dt=float(config.analysis_dt), roles=roles,
                    parameters=tuple(sorted(parameters.items())),
-                   input_derivatives=bool(config.input_derivatives))
+                   input_derivatives=bool(config.input_derivatives), replacements=replacements)
     grid: list[tuple[float | None, RunSpec]] = []
     references: dict[float | None, RunSpec] = {}
     groups: list[float | None] = controller_steps if controller_steps is not None else [None]

@@ -48,6 +48,7 @@ from flexcosim.runs.checks import (
     run_window,
     step_multiple,
 )
+from flexcosim.runs.replacements import checked_replacements
 from flexcosim.runs.run import RunRecord, RunSpec
 from flexcosim.runs.setup import Roles, SetupError
 from flexcosim.runs.store import RunStore, content_digest, jsonable, metric_columns, nan_if_none
@@ -196,6 +197,8 @@ class SweepConfig:
     reference: str | None = None
     limits: Limits = field(default_factory=Limits)
     out: Path | None = None
+    #: components replaced by FMU paths or in-process objects (flexcosim.runs.replacements)
+    replace: dict[str, Any] = field(default_factory=dict)
 
 
 def sample_points(config: SweepConfig) -> list[dict[str, ParameterValue]]:
@@ -284,6 +287,7 @@ def plan_sweep(config: SweepConfig) -> SweepPlan:
     check_positive(config.analysis_dt, "the analysis grid step")
     check_output_folder(config.out)
     system = read_archive(config.ssp)
+    replacements = checked_replacements(system, config.replace)
     parameters = check_overrides(system, config.parameters, "--set")
     variations = [typed_variation(v, system) for v in config.variations]
     config = replace(config, variations=variations, parameters=parameters)
@@ -301,7 +305,7 @@ def plan_sweep(config: SweepConfig) -> SweepPlan:
                    algorithm=config.algorithm, step=float(step), stop_time=stop_time,
                    transient=transient, bound=float(config.bound),
                    analysis_dt=float(config.analysis_dt), roles=roles,
-                   extrapolation=check_order(config.extrapolation))
+                   extrapolation=check_order(config.extrapolation), replacements=replacements)
     specs = [_point_spec(base, config, point, stop_time - system.start_time) for point in points]
     config.limits.check_steps(specs)
     described = {
