@@ -71,9 +71,21 @@ class FailingLaw(PdLaw):
         return super().do_step(t, h)
 
 
-def test_an_exception_in_do_step_ends_the_run_as_a_failed_fmu_call(archive: Path) -> None:
-    result = run_system(archive, {"controller": FailingLaw()}, stop_time=STOP_TIME)
-    assert str(result.error) == "controller: do_step failed at t = 0.1 s: ZeroDivisionError: no gain left"
+class RefusingLaw(PdLaw):
+    """The PD law, refusing its 101st step (do_step returns False)."""
+
+    def do_step(self, t: float, h: float) -> bool:
+        return t < 0.1 - 1e-9 and super().do_step(t, h)
+
+
+@pytest.mark.parametrize("law, message", [
+    (FailingLaw, "ZeroDivisionError: no gain left"),
+    (RefusingLaw, "RuntimeError: do_step returned False"),
+])
+def test_an_exception_in_do_step_ends_the_run_as_a_failed_fmu_call(archive: Path, law: type,
+                                                                   message: str) -> None:
+    result = run_system(archive, {"controller": law()}, stop_time=STOP_TIME)
+    assert str(result.error) == f"controller: do_step failed at t = 0.1 s: {message}"
     assert result.steps_done == 100 and len(result.data) == 101
 
 

@@ -86,3 +86,16 @@ def test_every_batch_command_takes_replace(built: Path, pd_controller, tmp_path:
     assert completed.stderr.splitlines() == [
         f"flexcosim {command}: error: replacing 'controller' by PdController.fmu: 'controller.u' "
         "has unit 'rad', expected 'N.m'"]
+
+
+def test_an_object_the_workers_cannot_receive_is_refused_in_one_line(built: Path,
+                                                                     tmp_path: Path) -> None:
+    class LocalPd(PdLaw):  # a class local to a function cannot be pickled
+        pass
+
+    with pytest.raises(SetupError) as refusal:
+        _study(built / "ssp" / ARCHIVE, tmp_path / "never", {"controller": LocalPd()})
+    message = str(refusal.value)
+    assert message.startswith("replacing 'controller': a batch's worker processes receive the "
+                              "LocalPd object pickled, and it cannot be (")
+    assert "\n" not in message and not (tmp_path / "never" / "runs.jsonl").exists()
