@@ -127,3 +127,15 @@ def test_state_get_and_set_return_the_object_to_where_it_was(archive: Path,
     assert list(component.output_values) == first and first[0] != 0.0
     component.free_state(state)
     assert law_class is PdLaw or OwnState.calls == 1
+
+
+def test_input_derivatives_go_to_the_fmus_that_take_them_beside_an_object(built: Path) -> None:
+    """The native plant declares canInterpolateInputs; the object's inputs are held."""
+    from flexcosim.master.execution import Master
+
+    native = built / "ssp" / "native" / ARCHIVE
+    if not native.is_file():
+        pytest.skip("no native FMUs: the build found no C compiler")
+    system, _ = load_replaced(native, {"controller": PdLaw()})
+    result = Master(system, algorithm="jacobi", input_derivatives=True).run(stop_time=0.2)
+    assert result.ok and result.input_derivatives and len(result.data) == 201

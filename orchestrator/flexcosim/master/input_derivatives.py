@@ -20,6 +20,7 @@ import ctypes
 from collections.abc import Callable
 
 from flexcosim.master.fmu_instance import FmuInstance
+from flexcosim.master.python_component import IN_PROCESS
 from flexcosim.system.model import SystemDefinitionError
 
 #: the highest derivative order the master passes (the native FMUs take 1 and 2)
@@ -41,8 +42,9 @@ def output_order(instance: FmuInstance) -> int:
 
 def check_takers(instances: list[FmuInstance]) -> None:
     """One line if an instance is an FMI 3.0 FMU (these are FMI 2.0 calls) or if no instance
-    with inputs declares canInterpolateInputs."""
-    fmi3 = [i.name for i in instances if i.calls.version != "2.0"]
+    with inputs declares canInterpolateInputs (an in-process component takes none: its inputs
+    are held, flexcosim.master.python_component)."""
+    fmi3 = [i.name for i in instances if i.calls.version not in ("2.0", IN_PROCESS)]
     if fmi3:
         raise SystemDefinitionError(
             f"--input-derivatives: {', '.join(fmi3)} {'is' if len(fmi3) == 1 else 'are'} FMI 3.0; "
