@@ -78,3 +78,18 @@ def test_run_replace_refuses_a_misfit_in_one_line_before_anything_runs(
     assert completed.returncode == 1
     assert completed.stderr.splitlines() == [f"flexcosim run: error: {message}"]
     assert not output.exists()
+
+
+@pytest.mark.parametrize("texts, message", [
+    (["controller=a.fmu", "controller=b.fmu"],
+     "--replace controller=b.fmu: 'controller' is already replaced by a.fmu; give each "
+     "component once"),
+    (["=a.fmu"], "--replace =a.fmu: expected COMPONENT=PATH.fmu"),
+])
+def test_replace_options_are_checked_as_they_are_parsed(texts: list[str], message: str) -> None:
+    from flexcosim.cli.replacing import replacement_mapping
+    from flexcosim.system.model import SystemDefinitionError
+
+    with pytest.raises(SystemDefinitionError) as refusal:
+        replacement_mapping(texts)
+    assert str(refusal.value) == message
