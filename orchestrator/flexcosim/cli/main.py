@@ -10,6 +10,7 @@ import os
 import sys
 from pathlib import Path
 
+from flexcosim.cli.replacing import add_export_parser, add_replace_option, replacement_mapping
 from flexcosim.master.choices import ALGORITHMS, CORES, DEFAULT_ALGORITHM
 from flexcosim.master.extrapolation import EXTRAPOLATION_ORDERS
 from flexcosim.runs.limits import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS
@@ -37,10 +38,13 @@ def _cmd_build(args: argparse.Namespace) -> None:
         print(path)
 
 
-def load_system(path: str, assignments: list[str] | None = None):
-    """Read an .ssp/.ssd (or unpacked folder) and apply ``component.variable=value`` overrides,
-    each checked against the FMU (flexcosim.cli.run_command.apply_assignments)."""
+def load_system(path: str, assignments: list[str] | None = None,
+                replacements: list[str] | None = None):
+    """Read an .ssp/.ssd (or unpacked folder), replace the ``--replace`` components
+    (flexcosim.cli.replacing, each note printed) and apply ``component.variable=value``
+    overrides, each checked against the FMU (flexcosim.cli.run_command.apply_assignments)."""
     # deferred: a command imports only the machinery it runs (start-up time)
+    from flexcosim.cli.replacing import apply_replacements
     from flexcosim.cli.run_command import apply_assignments
     from flexcosim.system.archive_path import archive_path_problem
     from flexcosim.system.system_cache import read_archive
@@ -49,6 +53,8 @@ def load_system(path: str, assignments: list[str] | None = None):
     if problem:
         raise CliError(problem)
     system = read_archive(path)  # an archive read before: from the cache
+    for note in apply_replacements(system, replacements):
+        print(note)
     apply_assignments(system, assignments or [])
     return system
 
@@ -59,7 +65,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
 
     output = Path(args.output) if args.output else Path(Path(args.ssp).stem + ".csv")
     check_outputs(args, output)
-    run_command(args, load_system(args.ssp, args.set), output)
+    run_command(args, load_system(args.ssp, args.set, args.replace), output)
 
 
 def _cmd_paper(args: argparse.Namespace) -> None:
@@ -69,6 +75,10 @@ def _cmd_paper(args: argparse.Namespace) -> None:
     from flexcosim.runs.progress import ProgressBar
 
     out = Path(args.out) if args.out else Path("results") / f"example{args.example}"
+    replace = replacement_mapping(args.replace)
+    if replace and not args.robustness:
+        raise CliError(f"--replace {args.replace[0]}: only with --robustness (the paper's "
+                       "figures and metrics are of its own laws)")
     check_output_folder(out)  # before any law runs
     bar = ProgressBar(f"example {args.example}")
     result = run_example(args.example, Path(args.build), step_size=args.step,
@@ -83,7 +93,7 @@ def _cmd_paper(args: argparse.Namespace) -> None:
         bar = ProgressBar(f"example {args.example} robustness")
         paths, rows = robustness_section(args.example, Path(args.build), out / "robustness",
                                          progress=bar, native=args.native,
-                                         stop_time=args.stop_time)
+                                         stop_time=args.stop_time, replace=replace)
         bar.close()
         for path in [*paths, *write_metrics(result, out, rows)]:
             print(path)
@@ -137,9 +147,10 @@ def _cmd_stability(args: argparse.Namespace) -> None:
     from flexcosim.studies import stability as sc
 
     ssp = _archive(args)
-    system = load_system(str(ssp), args.set)
+    system = load_system(str(ssp), args.set, args.replace)
     roles = Roles.for_system(system, plant=args.plant, controller=args.controller,
                              reference=args.reference)
+    sc.check_replaced_roles(replacement_mapping(args.replace), roles.plant, roles.controller)
     config = sc.StabilityConfig(ssp, args.steps, args.algorithms, args.controller_multiples,
                                 args.extrapolation, args.extrapolate_at, args.theta_op,
                                 roles.plant, roles.controller)
@@ -162,7 +173,8 @@ def _cmd_stability(args: argparse.Namespace) -> None:
         _execute_and_report(args, "stability", run_study, study, write, lambda r, o: [],
                             lambda r: [])
         sc.attach_bounded(prediction, kept["runs"])
-        sc.attach_growth(prediction, sc.measure_growth(config, args.growth_time))
+        sc.attach_growth(prediction, sc.measure_growth(config, args.growth_time,
+                                                       replacement_mapping(args.replace)))
     paths = sc.write_tables(prediction, out)
     if not args.no_plots:
         paths += sc.radius_figure(prediction, out)
@@ -173,12 +185,13 @@ def _cmd_stability(args: argparse.Namespace) -> None:
 
 
 def _roles_and_limits(args: argparse.Namespace) -> dict:
-    """The role and limit options shared by study and sweep, as config fields."""
+    """The role, limit and --replace options shared by study and sweep, as config fields."""
     # deferred: a command imports only the machinery it runs (start-up time)
     from flexcosim.runs.checks import Limits
 
     return {"plant": args.plant, "controller": args.controller, "reference": args.reference,
-            "limits": Limits(runs=args.max_runs, steps=args.max_steps)}
+            "limits": Limits(runs=args.max_runs, steps=args.max_steps),
+            "replace": replacement_mapping(args.replace)}
 
 
 def _execute_and_report(args: argparse.Namespace, kind: str, run, config, write, figures,
@@ -274,7 +287,8 @@ def _cmd_robustness(args: argparse.Namespace):
                               combined=args.combined or 0,
                               combined_axes=args.combined_axes.split(",") if args.combined_axes
                               else None,
-                              limits=_roles_and_limits(args)["limits"])
+                              limits=_roles_and_limits(args)["limits"],
+                              replace=replacement_mapping(args.replace))
     args.out = args.out or str(Path("results") / "robustness")
     return _execute_and_report(args, "robustness", run_robustness, config, write_results,
                         robustness_figures, summary_lines)
@@ -341,6 +355,7 @@ def _add_role_options(command: argparse.ArgumentParser) -> None:
         command.add_argument(f"--{role}", metavar="COMPONENT",
                              help=f"the {role} component (default: the one named {role}, else the "
                                   f"one whose FMU has the {role}'s signals)")
+    add_replace_option(command)
 
 
 def _add_limit_options(command: argparse.ArgumentParser) -> None:
@@ -408,12 +423,17 @@ def _add_run_parser(sub: argparse._SubParsersAction) -> None:
                      help="override a parameter (repeatable)")
     run.add_argument("--component-step", action="append", metavar="COMPONENT=N",
                      help="multi-rate: COMPONENT steps every N macro steps (repeatable)")
+    add_replace_option(run)
     run.add_argument("--core", choices=CORES, default="auto",
                      help="stepping loop: compiled C (built with cc on first use), the Python "
                           "loop, or auto (compiled when a C compiler is there; the default)")
     run.add_argument("--extrapolation", type=int, default=0, choices=EXTRAPOLATION_ORDERS,
                      metavar="K", help=EXTRAPOLATION_HELP)
     run.add_argument("--input-derivatives", action="store_true", help=INPUT_DERIVATIVES_HELP)
+    run.add_argument("--real-time", type=float, nargs="?", const=1.0, metavar="FACTOR",
+                     help="pace the macro steps to the wall clock, FACTOR times real time "
+                          "(default 1); the summary adds the factor achieved, the overruns "
+                          "and the jitter of the step starts (docs/cosimulation.md)")
     run.add_argument("--max-steps", type=float, default=MAX_RUN_STEPS,
                      help=f"refuse runs of more base steps than this (default {MAX_RUN_STEPS:g})")
     run.add_argument("--log", metavar="FILE", help="write the FMUs' log messages to FILE")
@@ -458,6 +478,7 @@ def _add_paper_parser(sub: argparse._SubParsersAction) -> None:
                        help="also map laws 1-4 and the robust variants under Gauss-Seidel and "
                             "Jacobi (about 1,500 runs of 20 s, resumable) into "
                             "OUT/robustness/<scheme>, with the boundedness claims")
+    add_replace_option(paper)
     paper.set_defaults(func=_cmd_paper)
 
 
@@ -560,7 +581,8 @@ def make_parser(parser_class: type[argparse.ArgumentParser] | None = None,
 
 SUBCOMMANDS = {"build": _add_build_parser, "run": _add_run_parser, "paper": _add_paper_parser,
                "study": _add_study_parser, "sweep": _add_sweep_parser,
-               "robustness": _add_robustness_parser, "stability": _add_stability_parser}
+               "robustness": _add_robustness_parser, "stability": _add_stability_parser,
+               "export": add_export_parser}
 
 
 def main(argv: list[str] | None = None) -> int:
