@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-FOLDERS = [REPO_ROOT / "fmus" / f for f in ("common", "plant", "controller", "reference")]
+FOLDERS = [REPO_ROOT / "fmus" / f for f in ("common", "plant", "controller", "reference", "sensor")]
 for path in [str(folder) for folder in FOLDERS] + [str(REPO_ROOT / "tests" / "helpers")]:
     if path not in sys.path:
         sys.path.insert(0, path)

@@ -21,6 +21,7 @@ DECLARATIONS = {
                           ("RULES", "INTEGRATOR_RULES")),
     "NesoAtsmcController": ("controller", "neso_atsmc_laws", ("PARAMETERS",), ("RULES",)),
     "ReferenceGenerator": ("reference", "reference_trajectories", ("PARAMETERS",), ("RULES",)),
+    "SensorModel": ("sensor", "sensor_model", ("PARAMETERS",), ("RULES",)),
 }
 
 

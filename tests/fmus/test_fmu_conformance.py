@@ -38,6 +38,7 @@ FIXED_PARAMETERS = {
     "FlexibleLinkPlant": (("L", 1.0), ("n_modes", 2)),
     "NesoAtsmcController": (("kp", 15.0), ("law", 1)),
     "ReferenceGenerator": (("omega", 1.0), ("shape", 1)),
+    "SensorModel": (("noise_std", 0.0), ("delay_samples", 0)),
 }
 
 FMUS = {
@@ -64,6 +65,13 @@ FMUS = {
          ("omega", float("nan"), "not finite"),
          ("omega", 1e300, "omega must be in [-1000, 1000]"),  # ddr = inf otherwise
          ("amplitude", 1e305, "a sine (shape 1) needs |amplitude| max(1, omega^2) <= 1e300")],
+    ),
+    "SensorModel": (
+        ["theta", "u"], ["y_measured", "tau_commanded"],
+        [("delay_samples", 1001, "delay_samples must be an integer in 0..1000"),
+         ("counts_per_revolution", -1, "counts_per_revolution must be an integer in 0..2147483647"),
+         ("noise_std", -1e-3, "noise_std must be >= 0"), ("torque_time_constant", -1.0, ">= 0"),
+         ("bias", float("inf"), "not finite")],
     ),
 }
 

@@ -17,9 +17,9 @@ import other_tools as tools
 import pytest
 from fmu_twins import SCENARIOS, run_scenarios
 
-MODELS = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator")
+MODELS = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator", "SensorModel")
 OTHER = {"FlexibleLinkPlant": "ReferenceGenerator", "NesoAtsmcController": "FlexibleLinkPlant",
-         "ReferenceGenerator": "NesoAtsmcController"}
+         "ReferenceGenerator": "NesoAtsmcController", "SensorModel": "FlexibleLinkPlant"}
 
 
 def _applies(scenario: str, name: str) -> bool:

@@ -23,7 +23,7 @@ from fmpy.validation import validate_fmu
 
 from flexcosim import api
 
-MODELS = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator")
+MODELS = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator", "SensorModel")
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +52,8 @@ def test_fmi3_fmus_validate_and_declare_the_fmi2_variables(built: Path, fmi3_bui
         assert (time.causality, time.valueReference) == ("independent", len(fmi2))
         types = {v.name: v.type for v in md3.modelVariables}
         assert types["theta" if model == "FlexibleLinkPlant" else "time"] == "Float64"
-    assert types["shape"] == "Enumeration"  # the reference's shape is declared one
+        if model == "ReferenceGenerator":
+            assert types["shape"] == "Enumeration"  # the reference's shape is declared one
 
 
 def test_fmi3_sources_compile_alone(fmi3_build: Path, tmp_path: Path) -> None:

@@ -25,7 +25,7 @@ from fmu_driver import DrivenFmu, run_failing_in_subprocess
 from flexcosim.packaging.native_me import MODEL_EXCHANGE_MODELS, added_locals
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
-MODELS = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator")
+MODELS = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator", "SensorModel")
 ARCHIVES = tuple(f"example{n}-{law}.ssp" for n in (1, 2)
                  for law in ("atsmc", "cf-atsmc", "astsmc", "ladrc", "pid"))
 
@@ -389,6 +389,10 @@ BAD_VALUES = [
     ("ReferenceGenerator", "duration", 0.0, "parameter"),
     ("ReferenceGenerator", "shape", 7, "parameter"),
     ("ReferenceGenerator", "amplitude", 2e300, "parameter"),
+    ("SensorModel", "delay_samples", 1001, "parameter"),
+    ("SensorModel", "noise_std", -0.1, "parameter"),
+    ("SensorModel", "counts_per_revolution", 2.5, "parameter"),
+    ("SensorModel", "theta", float("nan"), "input"),
 ]
 
 
@@ -688,6 +692,8 @@ def test_c_cross_rules_are_the_python_ones(built: Path, native: Path, tmp_path: 
     (tmp_path / "model_config.h").write_text(config_header(xml, guid))
     parameters = {p.name: p for p in parameter_declarations(model)[0]}
     rules = cross_rules(model)
+    if not rules:
+        pytest.skip(f"{model} declares no cross-parameter rule")
     cases = [(rule, point) for seed, rule in enumerate(rules)
              for point in _rule_points(parameters, rule, 300, seed)]
     rows = [f"    {{{', '.join(f'[VR_{n}] = {v.hex()}' for n, v in point.items())}}}"

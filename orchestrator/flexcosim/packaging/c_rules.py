@@ -139,7 +139,7 @@ def cross_rule_function(rules: Sequence[Any]) -> list[str]:
     lines = ["#include <math.h>", "",
              "static inline double rule_max(double a, double b) { return b > a ? b : a; }", "",
              "static inline int generated_cross_rule_holds(int first_vr, const double *numbers) {",
-             "    (void)numbers;"]
+             "    (void)first_vr;", "    (void)numbers;"]
     for rule in rules:
         condition = c_condition(rule.names, rule.expression, rule.constants)
         comment = rule.expression.replace("*/", "* /")

@@ -60,6 +60,7 @@ FMU_SPECS: tuple[FmuSpec, ...] = (
              "neso_atsmc_laws.py")),
     FmuSpec("ReferenceGenerator", "reference", "reference_generator_fmu.py",
             ("reference_trajectories.py",)),
+    FmuSpec("SensorModel", "sensor", "sensor_model_fmu.py", ("sensor_model.py",)),
 )
 
 #: SI unit definitions: name -> exponents of the FMI base units (kg, m, s, A, K, mol, cd, rad).

@@ -46,6 +46,7 @@ MODEL_FILES = {
     "FlexibleLinkPlant": "plant.c",
     "NesoAtsmcController": "controller.c",
     "ReferenceGenerator": "reference.c",
+    "SensorModel": "sensor.c",
 }
 
 GLUE_FILES = ("glue_common.c", "fmi2_glue.c", "fmi2_model_exchange.c", "model.h")
@@ -76,11 +77,13 @@ CAPABILITIES = {
 #: so the glue answers as declared. The plant integrates its torque inputs as polynomials and
 #: knows the derivatives of theta and tau_applied; the controller uses input derivatives in its
 #: continuous reading and knows none of u; the reference has no inputs and knows all of its
-#: outputs' (docs/cosimulation.md#input-derivatives).
+#: outputs'; the sensor samples its inputs as they are set and knows none of its outputs'
+#: derivatives (docs/cosimulation.md#input-derivatives).
 DERIVATIVE_CAPABILITIES = {
     "FlexibleLinkPlant": (True, 2),
     "NesoAtsmcController": (True, 0),
     "ReferenceGenerator": (False, 2),
+    "SensorModel": (False, 0),
 }
 
 _TYPES = {"Real": "TYPE_REAL", "Integer": "TYPE_INTEGER", "Boolean": "TYPE_BOOLEAN",
@@ -195,6 +198,8 @@ def _c_string(text: str) -> str:
 #: model -> {C macro: constant of its pure module}: numbers the C model shares with Python
 CONSTANTS = {
     "FlexibleLinkPlant": {"PLANT_MODE_ROOTS": "MODE_ROOTS"},
+    "SensorModel": {"SENSOR_DELAY_MAX": "DELAY_MAX", "SENSOR_TWO_PI": "TWO_PI",
+                    "SENSOR_UNIT_53": "UNIT_53"},
 }
 
 
