@@ -22,6 +22,7 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
 from flexcosim import api
+from flexcosim.packaging.fmus import sensed_archive_names
 
 MODELS = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator", "SensorModel")
 
@@ -77,6 +78,8 @@ def test_fmi3_sources_compile_alone(fmi3_build: Path, tmp_path: Path) -> None:
 ARCHIVES = tuple(f"example{n}-{law}{variant}.ssp" for n in (1, 2)
                  for law in ("atsmc", "cf-atsmc", "astsmc", "ladrc", "pid")
                  for variant in ("", "-robust") if variant == "" or law in ("atsmc", "cf-atsmc"))
+#: Of the archives with the sensor, the rig's law 2 runs through both versions too.
+SENSED = ("rig-cf-atsmc.ssp",)
 
 
 def _run(archive: Path, csv: Path, algorithm: str, **options) -> bytes:
@@ -86,11 +89,13 @@ def _run(archive: Path, csv: Path, algorithm: str, **options) -> bytes:
 
 def test_every_fmi3_archive_gives_the_fmi2_results_bit_for_bit(built: Path, fmi3_build: Path,
                                                                tmp_path: Path) -> None:
-    """2 s of every archive (the transient, saturation included), Gauss-Seidel and Jacobi;
-    the FMI 2.0 runs go through the compiled core, the FMI 3.0 ones through the Python loop."""
+    """2 s of every archive without the sensor and of one rig archive (the transient,
+    saturation included), Gauss-Seidel and Jacobi; the FMI 2.0 runs go through the compiled
+    core, the FMI 3.0 ones through the Python loop."""
     native = built / "ssp" / "native"
-    assert sorted(p.name for p in (native / "fmi3").glob("*.ssp")) == sorted(ARCHIVES)
-    for name in ARCHIVES:
+    assert sorted(p.name for p in (native / "fmi3").glob("*.ssp")) == sorted(
+        ARCHIVES + tuple(sensed_archive_names()))
+    for name in ARCHIVES + SENSED:
         for algorithm in ("gauss-seidel", "jacobi"):
             fmi2 = _run(native / name, tmp_path / "fmi2.csv", algorithm)
             fmi3 = _run(native / "fmi3" / name, tmp_path / "fmi3.csv", algorithm)

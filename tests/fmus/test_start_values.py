@@ -17,14 +17,19 @@ import pytest
 from flexcosim_parameters import parse_start
 from fmpy import read_model_description, simulate_fmu
 
-from flexcosim.packaging.fmus import EXAMPLE_PARAMETER_SETS, archive_variants, ssp_name
+from flexcosim.packaging.fmus import (
+    EXAMPLE_PARAMETER_SETS,
+    archive_variants,
+    sensed_archive_names,
+    ssp_name,
+)
 
 #: One communication step of the FMUs' DefaultExperiment: the parameters are read back at
 #: the first output point, so a step is enough (and keeps 84 runs fast).
 STEP = 1e-3
 
 ARCHIVES = [ssp_name(example, law, robust) for example in EXAMPLE_PARAMETER_SETS
-            for law, robust in archive_variants()]
+            for law, robust in archive_variants()] + sensed_archive_names()
 
 #: build -> the folder of its archives in the build
 BUILDS = {"pythonfmu": Path("ssp"), "native": Path("ssp", "native")}
@@ -73,8 +78,9 @@ def test_the_build_writes_these_archives(built: Path) -> None:
 def test_every_fmu_copy_uses_its_declared_starts_in_simulate_fmu(
         built: Path, tmp_path: Path, build: str, archive: str) -> None:
     copies = _copies(_archive(built, build, archive), tmp_path)
+    sensor = ["SensorModel"] if archive in sensed_archive_names() else []
     assert [c.stem for c in copies] == ["FlexibleLinkPlant", "NesoAtsmcController",
-                                        "ReferenceGenerator"]
+                                        "ReferenceGenerator", *sensor]
     assert [line for fmu in copies for line in _read_back(fmu)] == []
 
 

@@ -27,7 +27,7 @@ from xml.etree import ElementTree as ET
 from flexcosim.models import FMU_SOURCES, REPO_ROOT, source_module
 from flexcosim.packaging.documentation import index_html, model_png
 from flexcosim.packaging.pythonfmu_patch import patch_fmu_entries
-from flexcosim.system.model import PowerBond, PowerBondPort
+from flexcosim.system.model import Connection, PowerBond, PowerBondPort, System
 from flexcosim.system.ssp import read_ssv, read_system, write_ssp
 
 
@@ -439,3 +439,84 @@ ROBUST_LAWS = (1, 2)
 def archive_variants() -> list[tuple[int, bool]]:
     """(law, robust) of every archive of an example: each law, then the robust variants."""
     return [(law, False) for law in law_suffixes()] + [(law, True) for law in ROBUST_LAWS]
+
+
+# -- the archives with the sensor between plant and controller (docs/fmus.md#sensormodelfmu) ----
+#: The component name of the SensorModel in an archive.
+SENSOR = "sensor"
+
+#: The connections the sensor replaces, and the pair each becomes: the hub angle goes to the
+#: controller through the sensor, the command to the plant through its torque lag.
+SENSOR_WIRING = {
+    ("plant", "theta", "controller", "y"): (("plant", "theta", SENSOR, "theta"),
+                                             (SENSOR, "y_measured", "controller", "y")),
+    ("controller", "u", "plant", "tau"): (("controller", "u", SENSOR, "u"),
+                                           (SENSOR, "tau_commanded", "plant", "tau")),
+}
+
+#: The scenarios with the sensor: the archive name (``{suffix}``: the law's) -> the parameter
+#: sets of ssp/ of each component, applied in order. ``example1-<law>-sensed.ssp`` is Example 1
+#: with the sensor at its defaults (transparent: the results of example1-<law>.ssp, bit for bit,
+#: docs/fmus.md#the-sensor-in-the-loop); ``rig-<law>.ssp`` the laboratory rig with its
+#: encoder (docs/model.md#the-laboratory-rig, docs/controller.md#gains-for-the-rig).
+SENSED_SCENARIOS = {
+    "example1-{suffix}-sensed": {"plant": ("example1-plant.ssv",),
+                                 "controller": ("example1-controller.ssv",),
+                                 "reference": ("reference-sine.ssv",), SENSOR: ()},
+    "rig-{suffix}": {"plant": ("rig-plant.ssv",),
+                     "controller": ("example1-controller.ssv", "rig-controller.ssv"),
+                     "reference": ("rig-reference.ssv",), SENSOR: ("rig-sensor.ssv",)},
+}
+
+
+def sensed_archive_names() -> list[str]:
+    """The archives with the sensor that ``flexcosim build`` writes, scenario by scenario."""
+    return [f"{pattern.format(suffix=suffix)}.ssp" for pattern in SENSED_SCENARIOS
+            for suffix in law_suffixes().values()]
+
+
+def insert_sensor(system: System, fmu: Path) -> None:
+    """Put a SensorModel (``fmu``) between plant and controller of ``system``: each connection
+    of SENSOR_WIRING becomes its pair through the sensor, the others stay as they are."""
+    system.add_component(SENSOR, fmu)
+    connections = []
+    for connection in system.connections:
+        key = (connection.start_component, connection.start_variable,
+               connection.end_component, connection.end_variable)
+        connections.extend([connection] if key not in SENSOR_WIRING else [
+            Connection(*pair) for pair in SENSOR_WIRING[key]])
+    missing = set(SENSOR_WIRING) - {(c.start_component, c.start_variable, c.end_component,
+                                     c.end_variable) for c in system.connections}
+    if missing:
+        raise BuildError(f"{system.name}: no connection {sorted(missing)[0]} for the sensor to take")
+    system.connections = connections
+
+
+def build_sensed_systems(out: Path, fmu_dir: Path) -> list[Path]:
+    """The archives of SENSED_SCENARIOS, one per law: ssp/closed-loop.ssd with the sensor
+    inserted (``insert_sensor``), each component's parameter sets bound, the law selected, and
+    FMU copies that start from the archive's values (as ``build_systems`` makes them)."""
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    with tempfile.TemporaryDirectory(prefix="flexcosim_ssp_") as tmp:
+        stage = Path(tmp)
+        (stage / "resources").mkdir()
+        shutil.copy2(SSP_SOURCES / "closed-loop.ssd", stage / "SystemStructure.ssd")
+        for spec in FMU_SPECS:
+            shutil.copy2(fmu_dir / f"{spec.model_name}.fmu", stage / "resources")
+        for pattern, sets in SENSED_SCENARIOS.items():
+            for law, suffix in law_suffixes().items():
+                system = read_system(stage)
+                system.name = pattern.format(suffix=suffix)
+                insert_sensor(system, stage / "resources" / "SensorModel.fmu")
+                for component, ssvs in sets.items():
+                    for ssv in ssvs:
+                        system.components[component].parameters.update(read_ssv(SSP_SOURCES / ssv))
+                system.components["controller"].parameters["law"] = law
+                system.power_bonds = [HUB_POWER_BOND]
+                copies = stage / system.name
+                for component in system.components.values():
+                    component.fmu = with_start_values(component.fmu, copies / component.fmu.name,
+                                                      component.parameters)
+                written.append(write_ssp(system, out / f"{system.name}.ssp"))
+    return written
