@@ -70,6 +70,9 @@ def _cmd_paper(args: argparse.Namespace) -> None:
 
     out = Path(args.out) if args.out else Path("results") / f"example{args.example}"
     check_output_folder(out)  # before any law runs
+    if args.sensing:  # docs/paper-examples.md#under-sensing
+        _paper_sensing(args, out)
+        return
     bar = ProgressBar(f"example {args.example}")
     result = run_example(args.example, Path(args.build), step_size=args.step,
                          stop_time=args.stop_time, progress=bar, native=args.native)
@@ -90,6 +93,39 @@ def _cmd_paper(args: argparse.Namespace) -> None:
     failed = [run for run in result.runs if run.error]
     if failed:
         raise CliError("; ".join(f"law {run.law}: {run.error}" for run in failed))
+
+
+def _paper_sensing(args: argparse.Namespace, out: Path) -> None:
+    """`flexcosim paper --sensing P ...`: the example under each profile into OUT/<profile>/,
+    and OUT/sensing.md comparing the laws and the paper's claims across the profiles."""
+    # deferred: a command imports only the machinery it runs (start-up time)
+    from flexcosim.files import write_atomically
+    from flexcosim.paper.examples import check_claims, run_example, write_outputs
+    from flexcosim.paper.sensing import profile_parameters, sensed_archive, sensing_table
+    from flexcosim.runs.progress import ProgressBar
+
+    for profile in args.sensing:  # every option checked before anything runs
+        profile_parameters(profile)
+    sensed_archive(Path(args.build), args.example, "atsmc")
+    results, claims, failed = {}, {}, []
+    for profile in args.sensing:
+        bar = ProgressBar(f"example {args.example}, {profile}")
+        result = run_example(args.example, Path(args.build), step_size=args.step,
+                             stop_time=args.stop_time, progress=bar, native=args.native,
+                             sensing=profile)
+        bar.close()
+        for path in write_outputs(result, out / profile):
+            print(path)
+        results[profile], claims[profile] = result, check_claims(result)
+        failed += [f"{profile}, law {run.law}: {run.error}" for run in result.runs if run.error]
+    lines = [f"# Example {args.example} under sensing", "",
+             "Each profile's SensorModel parameters: docs/paper-examples.md#under-sensing. "
+             "RMS error over t >= 5 s; total variation of u per second over the run.", "",
+             *sensing_table(results, claims)]
+    write_atomically(out / "sensing.md", ("\n".join(lines) + "\n").encode("utf-8"))
+    print(out / "sensing.md")
+    if failed:
+        raise CliError("; ".join(failed))
 
 
 def _overrides(assignments: list[str] | None) -> dict[str, ParameterValue]:
@@ -458,6 +494,10 @@ def _add_paper_parser(sub: argparse._SubParsersAction) -> None:
                        help="also map laws 1-4 and the robust variants under Gauss-Seidel and "
                             "Jacobi (about 1,500 runs of 20 s, resumable) into "
                             "OUT/robustness/<scheme>, with the boundedness claims")
+    paper.add_argument("--sensing", nargs="+", metavar="PROFILE",
+                       help="run the example's archives with the sensor under each profile "
+                            "(ideal, encoder, encoder+noise, encoder+noise+delay) into "
+                            "OUT/<profile>, and OUT/sensing.md comparing them (example 1)")
     paper.set_defaults(func=_cmd_paper)
 
 

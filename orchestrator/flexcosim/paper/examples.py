@@ -27,6 +27,7 @@ from flexcosim.master.execution import Master
 from flexcosim.master.result_files import write_csv
 from flexcosim.packaging.fmus import law_suffixes, ssp_name
 from flexcosim.packaging.native import native_archive
+from flexcosim.paper.sensing import profile_parameters, sensed_archive
 from flexcosim.system.ssp import read_system
 
 #: The laws of ``flexcosim paper``: the paper's three and the ADRC baseline.
@@ -79,21 +80,27 @@ class ExampleResult:
 def run_example(example: int, build: Path, laws: tuple[int, ...] = PAPER_LAWS,
                 step_size: float | None = None, stop_time: float | None = None,
                 algorithm: str = "gauss-seidel", transient: float = 5.0,
-                progress=None, native: bool = False) -> ExampleResult:
+                progress=None, native: bool = False, sensing: str | None = None) -> ExampleResult:
     """Run example ``example`` (1 or 2) for each law; ``transient``: RMS window start [s];
-    ``native``: on the native twins of the archives (flexcosim.packaging.native)."""
+    ``native``: on the native twins of the archives (flexcosim.packaging.native);
+    ``sensing``: a profile of flexcosim.paper.sensing, run on the archives with the sensor."""
     if example not in FIGURES:
         raise ValueError(f"example {example} does not exist: the paper has examples 1 and 2")
+    sensor = profile_parameters(sensing) if sensing is not None else None
     runs = []
     tau_min = tau_max = math.nan
     h = t_stop = math.nan
     for index, law in enumerate(laws):
         archive = build / "ssp" / ssp_name(example, law)
+        if sensor is not None:
+            archive = sensed_archive(build, example, law_suffixes()[law])
         if not archive.exists():
             raise FileNotFoundError(f"{archive}: run `flexcosim build` first")
         if native:
             archive = native_archive(archive)
         system = read_system(archive)
+        if sensor is not None:
+            system.components["sensor"].parameters.update(sensor)
         plant = system.components["plant"].parameters
         tau_min, tau_max = float(plant["tau_min"]), float(plant["tau_max"])
         master = Master(system, step_size=step_size, algorithm=algorithm, record=RECORDED)
