@@ -34,3 +34,24 @@ def test_an_integer_sensor_axis_is_refused_in_one_line(built: Path, tmp_path: Pa
                           capture_output=True, text=True, timeout=120)
     assert done.returncode != 0 and len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert "sensor.delay_samples is Integer in the FMU" in done.stderr
+
+
+def test_the_observer_bandwidth_trades_tracking_for_noise(built: Path, tmp_path: Path) -> None:
+    """Law 4, 20 s: with an exact measurement the faster observer (400 rad/s) tracks better
+    than the slower one (50 rad/s); with 1e-3 rad of noise it makes the control vary more than
+    100 x faster (measured 4520 against 16 N.m/s; docs/robustness.md#the-observers-noise-trade-off)."""
+    archive = built / "ssp" / "native" / "example1-ladrc-sensed.ssp"
+    if not archive.is_file():
+        pytest.skip("no native archives: the build found no C compiler")
+    out = tmp_path / "sweep"
+    done = subprocess.run([sys.executable, "-m", "flexcosim", "sweep", str(archive), "--vary",
+                           "controller.delta=0.0025,0.02", "--vary", "sensor.noise_std=0,0.001",
+                           "--grid", "2", "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    with open(out / "results.csv", newline="") as handle:
+        rows = {(r["controller.delta"], r["sensor.noise_std"]): r for r in csv.DictReader(handle)}
+    rms = {key: float(r["rms_error"]) for key, r in rows.items()}
+    variation = {key: float(r["total_variation_rate"]) for key, r in rows.items()}
+    assert rms[("0.0025", "0")] < rms[("0.02", "0")]
+    assert variation[("0.0025", "0.001")] > 100 * variation[("0.02", "0.001")]
