@@ -15,6 +15,7 @@ import pytest
 
 from flexcosim import api
 from flexcosim.packaging.fmus import SSP_SOURCES, law_suffixes
+from flexcosim.paper.sensing import PROFILE_NAMES, profile_parameters
 from flexcosim.system.ssp import read_ssv
 
 OZ_IN = 0.2780139 * 0.0254  # oz-force inch in N.m (Quanser's K_OZ2N * K_IN2M)
@@ -89,21 +90,33 @@ def api_defaults() -> dict:
     return declared.defaults(neso_atsmc_laws.PARAMETERS)
 
 
-#: law -> the largest RMS error [rad] after 5 s of the rig's 20 s, through its encoder
-#: (measured: docs/controller.md#gains-for-the-rig), and the largest |u| [N.m].
-TRACKING = {"atsmc": 0.1, "cf-atsmc": 1e-3, "astsmc": 3e-3, "ladrc": 1.5e-2, "pid": 2e-2}
+#: (law, profile) -> the RMS error [rad] after 5 s of the rig's 20 s (measured:
+#: docs/controller.md#gains-for-the-rig); a run must stay within 3.5 x it.
+MEASURED = {
+    "atsmc": (1.2e-5, 0.035, 0.035, 0.036), "cf-atsmc": (6.9e-5, 2.9e-4, 4.2e-4, 1.5e-3),
+    "astsmc": (3.6e-3, 8.5e-4, 8.6e-4, 1.8e-3), "ladrc": (4.5e-3, 4.6e-3, 4.6e-3, 4.4e-3),
+    "pid": (6.6e-3, 6.7e-3, 6.7e-3, 6.7e-3)}
 
 
+def _profile(name: str) -> list[str]:
+    """--set options of a sensing profile on a rig archive (whose sensor has the encoder)."""
+    values = profile_parameters(name) or {"counts_per_revolution": 0}
+    return [f"sensor.{key}={value!r}" for key, value in values.items()]
+
+
+@pytest.mark.parametrize("profile", PROFILE_NAMES)
 @pytest.mark.parametrize("suffix", list(law_suffixes().values()))
-def test_every_rig_archive_tracks_through_its_encoder(built: Path, suffix: str) -> None:
+def test_every_rig_archive_tracks_under_every_sensing_profile(built: Path, suffix: str,
+                                                              profile: str) -> None:
     archive = built / "ssp" / "native" / f"rig-{suffix}.ssp"
     if not archive.is_file():
         pytest.skip("no native archives: the build found no C compiler")
-    result = api.run(archive, stop_time=20.0)
+    result = api.run(archive, stop_time=20.0, set=_profile(profile))
     assert result.ok, result.error
     late = result["time"] >= 5.0
     error = (result["plant.theta"] - result["reference.r"])[late]
-    assert np.sqrt(np.mean(error ** 2)) <= TRACKING[suffix]
-    y = result["sensor.y_measured"]
-    assert np.allclose(y / (2 * math.pi / 4096), np.round(y / (2 * math.pi / 4096)), atol=1e-6)
+    assert np.sqrt(np.mean(error ** 2)) <= 3.5 * MEASURED[suffix][PROFILE_NAMES.index(profile)]
     assert np.max(np.abs(result["plant.tau_applied"])) <= 1.285
+    if profile == "encoder":  # the archive as built: every sample a whole count
+        counts = result["sensor.y_measured"] / (2 * math.pi / 4096)
+        assert np.allclose(counts, np.round(counts), atol=1e-6)
