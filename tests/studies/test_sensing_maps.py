@@ -55,3 +55,19 @@ def test_the_observer_bandwidth_trades_tracking_for_noise(built: Path, tmp_path:
     variation = {key: float(r["total_variation_rate"]) for key, r in rows.items()}
     assert rms[("0.0025", "0")] < rms[("0.02", "0")]
     assert variation[("0.0025", "0.001")] > 100 * variation[("0.02", "0.001")]
+
+
+def test_law_2_loses_boundedness_to_a_measurement_delay_of_a_few_samples(built: Path,
+                                                                         tmp_path: Path) -> None:
+    """Example 1, law 2, 20 s: bounded with 2 samples (2 ms) of delay, diverged with 5."""
+    archive = built / "ssp" / "native" / "example1-cf-atsmc-sensed.ssp"
+    if not archive.is_file():
+        pytest.skip("no native archives: the build found no C compiler")
+    out = tmp_path / "sweep"
+    done = subprocess.run([sys.executable, "-m", "flexcosim", "sweep", str(archive), "--vary",
+                           "sensor.delay_samples=2,5", "--grid", "2", "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    with open(out / "results.csv", newline="") as handle:
+        bounded = {r["sensor.delay_samples"]: r["bounded"] for r in csv.DictReader(handle)}
+    assert bounded == {"2": "True", "5": "False"}
