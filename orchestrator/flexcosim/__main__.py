@@ -1,5 +1,5 @@
 """``python -m flexcosim``: the flexcosim command (docs/commands.md)."""
 
-from flexcosim.cli.main import console
+from flexcosim.cli.console import console
 
 console()

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -555,7 +556,16 @@ def make_parser(parser_class: type[argparse.ArgumentParser] | None = None,
     for name, add in SUBCOMMANDS.items():
         if only is None or name == only:
             add(sub)
+    for each in (parser, *sub.choices.values()):
+        each._negative_number_matcher = NEGATIVE_NUMBER  # type: ignore[attr-defined]
     return parser
+
+
+#: what argparse takes for a negative number rather than an option: also ``-1e-3``, ``-.5e2``
+#: and ``-inf`` (Python < 3.13 knows only ``-1`` and ``-1.5``), so that ``--atol -1e-3``
+#: reaches the option's own check
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$",
+                             re.IGNORECASE)
 
 
 SUBCOMMANDS = {"build": _add_build_parser, "run": _add_run_parser, "paper": _add_paper_parser,
@@ -568,14 +578,16 @@ def main(argv: list[str] | None = None) -> int:
     builds that subcommand's parser only (the others' options are not needed to parse it)."""
     argv = sys.argv[1:] if argv is None else list(argv)
     only = argv[0] if argv and argv[0] in SUBCOMMANDS else None
-    args = make_parser(only=only).parse_args(argv)
+    command = only or "command"
     try:
+        args = make_parser(only=only).parse_args(argv)
+        command = args.command
         args.func(args)
     except (CliError, OSError, ValueError, RuntimeError, KeyError) as error:
-        print(f"flexcosim {args.command}: error: {error}", file=sys.stderr)
+        print(f"flexcosim {command}: error: {error}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print(f"flexcosim {args.command}: interrupted", file=sys.stderr)
+        print(f"flexcosim {command}: interrupted", file=sys.stderr)
         return 130
     return 0
 

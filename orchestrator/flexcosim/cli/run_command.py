@@ -16,13 +16,18 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import os
 import signal
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 from flexcosim.master.execution import ExtrapolationUnsupportedError, Master, RunResult
+from flexcosim.master.output_files import (
+    OutputCollisionError,
+    check_distinct,
+    run_output_files,
+    step_figure_path,
+)
 from flexcosim.master.stepping import StopRequest, TimeGrid
 from flexcosim.system.model import System, SystemDefinitionError, integer_multiple
 
@@ -51,8 +56,10 @@ PLOT_FORMATS = (".png", ".pdf", ".svg")
 
 def check_outputs(args: argparse.Namespace, output: Path) -> None:
     """Every file ``flexcosim run`` writes, checked before anything runs: ``--output`` of a
-    known format (by extension), ``--log``, ``--plot`` (a .png, .pdf or .svg), each one that
-    can be written, none of them the archive the run reads or another of them."""
+    known format (by extension), ``--log``, ``--plot`` (a .png, .pdf or .svg), and with
+    ``--adaptive`` the step log and step figure named after them: each one that can be
+    written, none of them the archive the run reads or another of them
+    (flexcosim.master.output_files)."""
     # deferred: needed only on this branch of a run (start-up time)
     from flexcosim.master.result_files import result_format
 
@@ -60,41 +67,24 @@ def check_outputs(args: argparse.Namespace, output: Path) -> None:
         result_format(output)
     except ValueError as error:
         raise RunOptionError(f"--output {output}: {error}") from None
-    files = {"--output": output}
-    if args.log:
-        files["--log"] = Path(args.log)
-    if args.plot:
-        plot = Path(args.plot)
-        if plot.suffix.lower() not in PLOT_FORMATS and not plot.is_dir():
-            raise RunOptionError(f"--plot {plot}: give a file name ending in "
-                                 f"{', '.join(PLOT_FORMATS)}")
-        files["--plot"] = plot
+    plot = Path(args.plot) if args.plot else None
+    if plot is not None and plot.suffix.lower() not in PLOT_FORMATS and not plot.is_dir():
+        raise RunOptionError(f"--plot {plot}: give a file name ending in "
+                             f"{', '.join(PLOT_FORMATS)}")
+    files = run_output_files(output, Path(args.log) if args.log else None, plot,
+                             adaptive=getattr(args, "adaptive", False))
     check_not_inputs(files, [Path(args.ssp)])
     for option, path in files.items():
-        check_output(path, option)
-
-
-def _same_file(a: Path, b: Path) -> bool:
-    try:
-        return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
-    except OSError:
-        return False
+        check_output(path, option if option.startswith("--") else f"{option}:")
 
 
 def check_not_inputs(files: dict[str, Path], inputs: list[Path]) -> None:
-    """Refuse an output that is one of the run's inputs (the archive, its .ssd or FMUs) or
-    the same file as another output."""
-    seen: list[tuple[str, Path]] = []
-    for option, path in files.items():
-        for source in inputs:
-            if _same_file(path, source):
-                raise RunOptionError(f"{option} {path}: is an input of the run ({source}); "
-                                     "give another file name")
-        for other, earlier in seen:
-            if _same_file(path, earlier):
-                raise RunOptionError(f"{option} {path}: is also given to {other}; give each "
-                                     "output its own file")
-        seen.append((option, path))
+    """Refuse an output that is one of the run's inputs or another output
+    (flexcosim.master.output_files.check_distinct) as a RunOptionError."""
+    try:
+        check_distinct(files, inputs)
+    except OutputCollisionError as error:
+        raise RunOptionError(str(error)) from None
 
 
 def apply_assignments(system: System, assignments: list[str]) -> None:
@@ -317,5 +307,5 @@ def _plot(args: argparse.Namespace, result: RunResult, output: Path) -> None:
         # deferred: needed only on this branch of a run (start-up time)
         from flexcosim.figures.plots import plot_step_sizes
 
-        print(plot_step_sizes(result.steps, data, Path(args.plot).with_suffix(".steps.png"),
+        print(plot_step_sizes(result.steps, data, step_figure_path(Path(args.plot)),
                               title=Path(args.ssp).name))

@@ -68,29 +68,44 @@ class AdaptiveSettings:
 
     def resolve(self, base_step: float, span: float) -> AdaptiveSettings:
         """Fill the defaults (initial = base step, min = base / 1000, max = 100 base, cut
-        to the run) and check every value; a refusal names the option."""
+        to the run) and check every value; a refusal names the option the user gave (each
+        given value is checked before a default is derived from it)."""
+        self._check_given()
         initial = self.initial_step if self.initial_step is not None else base_step
         minimum = self.min_step if self.min_step is not None else min(initial, base_step) / 1000
         maximum = self.max_step if self.max_step is not None else max(initial, 100 * base_step)
         maximum = min(maximum, span)
+        for name, value in (("--min-step", minimum), ("--max-step", maximum),
+                            ("--initial-step", initial)):
+            if not (value > 0.0 and math.isfinite(value)):
+                raise SystemDefinitionError(f"{name} {value!r}: must be a positive number of seconds")
+        if not minimum <= maximum:
+            raise SystemDefinitionError(
+                f"--min-step {minimum:g}: must not exceed --max-step {maximum:g}"
+                + ("" if self.max_step is None or self.max_step <= span
+                   else f" (--max-step cut to the run's {span:g} s)"))
+        if not minimum <= initial <= maximum:
+            raise SystemDefinitionError(
+                f"--initial-step {initial:g}: must lie within --min-step {minimum:g} and "
+                f"--max-step {maximum:g}")
+        return AdaptiveSettings(self.rtol, self.atol, minimum, maximum, initial, self.estimate,
+                                self.rollback, self.replay)
+
+    def _check_given(self) -> None:
+        """The values the user gave, each on its own: tolerances finite and >= 0 (not both
+        0), steps finite and > 0, a known estimate."""
         for name, value in (("--rtol", self.rtol), ("--atol", self.atol)):
             if not (value >= 0.0 and math.isfinite(value)):
                 raise SystemDefinitionError(f"{name} {value!r}: must be a finite number >= 0")
         if not self.rtol > 0.0 and not self.atol > 0.0:
             raise SystemDefinitionError("--rtol 0 and --atol 0: at least one must be > 0")
-        for name, value in (("--min-step", minimum), ("--max-step", maximum),
-                            ("--initial-step", initial)):
-            if not (value > 0.0 and math.isfinite(value)):
+        for name, value in (("--initial-step", self.initial_step), ("--min-step", self.min_step),
+                            ("--max-step", self.max_step)):
+            if value is not None and not (value > 0.0 and math.isfinite(value)):
                 raise SystemDefinitionError(f"{name} {value!r}: must be a positive number of seconds")
-        if not minimum <= initial <= maximum:
-            raise SystemDefinitionError(
-                f"--initial-step {initial:g}: must lie within --min-step {minimum:g} and "
-                f"--max-step {maximum:g}")
         if self.estimate not in ESTIMATES:
             raise SystemDefinitionError(f"--error-estimate {self.estimate!r}: choose "
                                         f"{' or '.join(ESTIMATES)}")
-        return AdaptiveSettings(self.rtol, self.atol, minimum, maximum, initial, self.estimate,
-                                self.rollback, self.replay)
 
 
 @dataclass

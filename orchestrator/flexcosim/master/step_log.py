@@ -13,14 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from flexcosim.master.adaptive import StepLog
+from flexcosim.master.output_files import step_log_path  # noqa: F401 (its home; re-exported)
 
 COLUMNS = ("start", "step", "error", "accepted")
-
-
-def step_log_path(output: Path) -> Path:
-    """``run.csv`` -> ``run.steps.csv`` (any extension)."""
-    output = Path(output)
-    return output.with_name(output.stem + ".steps.csv")
 
 
 def write_step_log(log: StepLog, path: Path) -> Path:
