@@ -144,6 +144,7 @@ def _cmd_stability(args: argparse.Namespace) -> None:
     config = sc.StabilityConfig(ssp, args.steps, args.algorithms, args.controller_multiples,
                                 args.extrapolation, args.extrapolate_at, args.theta_op,
                                 roles.plant, roles.controller)
+    sc.check_config(config, system, args.growth_time if args.measure else None, args.max_steps)
     prediction = sc.predict(config, system)
     out = Path(args.out) if args.out else Path("results") / f"stability-{Path(args.ssp).stem}"
     if args.measure:

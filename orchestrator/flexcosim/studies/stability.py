@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -120,17 +121,67 @@ def _variants(config: StabilityConfig) -> list[tuple[str, int, int]]:
             for k in config.extrapolations]
 
 
-def predict(config: StabilityConfig, system: System) -> dict[str, Any]:
-    """Spectral radius per variant and step, and each variant's predicted largest stable step
-    (bisection on rho = 1 after the first given step where rho >= 1)."""
+#: the most matrix products one one-step map may take, in RK4 substeps of the plant or macro
+#: steps of a controller period: about 0.3 s of numpy per map, and a bisection evaluates some
+#: fifty maps per variant (larger values only hang: the laws are unstable at a few ms)
+MAX_MAP_PRODUCTS = 100_000
+
+#: the largest |--theta-op|: the linearisation's central differences step 1e-6 |theta_op|, so
+#: far out they lose the digits of the sin(theta) term (the plant repeats every 2 pi rad)
+MAX_THETA_OP = 1000.0
+
+
+def check_config(config: StabilityConfig, system: System, growth_time: float | None = None,
+                 max_steps: float | None = None) -> None:
+    """Every option of a prediction (and of ``--measure``'s ``--growth-time``, its runs within
+    ``max_steps`` macro steps in all), checked before anything runs or is written: steps and
+    multiples within what one map can take, the extrapolation order and point, the operating
+    point; a SetupError naming the option."""
     for h in config.steps:
         check_positive(h, "--steps")
     for k in config.extrapolations:
         if k not in (0, 1, 2):
             raise SetupError(f"--extrapolation {k}: choose 0, 1 or 2")
     for m in config.multiples:
-        if m < 1:
-            raise SetupError(f"--controller-multiples {m}: must be an integer >= 1")
+        if not 1 <= m <= MAX_MAP_PRODUCTS:
+            raise SetupError(f"--controller-multiples {m}: must be an integer from 1 to "
+                             f"{MAX_MAP_PRODUCTS} (one period is M plant steps, each a matrix "
+                             "product of the prediction)")
+    if not (math.isfinite(config.extrapolate_at) and 0.0 <= config.extrapolate_at <= 1.0):
+        raise SetupError(f"--extrapolate-at {config.extrapolate_at:g}: must be a number from 0 "
+                         "to 1 (where in the period it is held over the torque is evaluated)")
+    if not (math.isfinite(config.theta_op) and abs(config.theta_op) <= MAX_THETA_OP):
+        raise SetupError(f"--theta-op {config.theta_op:g}: must be a finite angle within "
+                         f"+-{MAX_THETA_OP:g} rad (the linearisation's difference step grows "
+                         "with it; the plant repeats every 2 pi rad)")
+    _check_substeps(config, _model_values(system, config.plant, "plant"))
+    check_positive(growth_time, "--growth-time")
+    if growth_time is not None and max_steps is not None:
+        total = 2 * len(config.algorithms) * sum(growth_time / h for h in set(config.steps))
+        if total > max_steps:
+            raise SetupError(f"--growth-time {growth_time:g}: the perturbation runs make "
+                             f"{total:.4g} macro steps in all, more than the limit "
+                             f"{max_steps:.4g}: shorten it or raise the limit with --max-steps")
+
+
+def _check_substeps(config: StabilityConfig, values: dict[str, Any]) -> None:
+    """The largest step in RK4 substeps of the plant's max_internal_step, within the limit."""
+    dynamics = source_module("plant", "flexlink_dynamics")
+    integration = {p.name: values.get(p.name, p.default) for p in dynamics.INTEGRATOR_PARAMETERS}
+    internal = float(integration["max_internal_step"])
+    largest = max(config.steps)
+    substeps = math.ceil(largest / internal - 1e-12)
+    if substeps > MAX_MAP_PRODUCTS:
+        raise SetupError(f"--steps {largest:g}: {float(substeps):.3g} RK4 substeps of the "
+                         f"plant's max_internal_step {internal:g} s in one step's map, more than "
+                         f"{MAX_MAP_PRODUCTS}: give steps up to {MAX_MAP_PRODUCTS * internal:g} s "
+                         "(the laws are unstable at a few ms)")
+
+
+def predict(config: StabilityConfig, system: System) -> dict[str, Any]:
+    """Spectral radius per variant and step, and each variant's predicted largest stable step
+    (bisection on rho = 1 after the first given step where rho >= 1)."""
+    check_config(config, system)
     plant = linear_plant(_model_values(system, config.plant, "plant"), config.theta_op)
     ctrl, law = linear_controller(_model_values(system, config.controller, "controller"))
     steps = sorted(set(config.steps))
