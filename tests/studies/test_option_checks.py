@@ -53,3 +53,23 @@ def test_stability_options_are_refused_before_anything_runs(ladrc: Path, tmp_pat
     for word in words:
         assert word in line, line
     assert list(tmp_path.iterdir()) == []  # not even the default results/ folder
+
+
+@pytest.mark.parametrize("options, words", [
+    (["--axis", "plant.m_tip=0:0.2:1000000000"],
+     ["the grid of the axes makes 1e+09 runs, more than the limit 10000"]),
+    (["--axis", "plant.m_tip=0:0.2:1000000", "--axis", "plant.theta0=0:1:3"],
+     ["the grid of the axes makes 1e+06 runs, more than the limit 10000"]),
+    (["--axis", "plant.m_tip=0:0.2:3", "--axis", "plant.theta0=0:1:3", "--combined",
+      "1000000000"], ["the grid of the axes and --combined makes 1e+09 runs"]),
+])
+def test_robustness_counts_its_runs_before_building_a_grid(built: Path, tmp_path: Path,
+                                                           options: list[str],
+                                                           words: list[str]) -> None:
+    """Refused in seconds (before, a grid of 1e9 points took 7.45 GiB and was killed)."""
+    archive = built / "ssp" / "native" / "example1-atsmc.ssp"
+    line = refusal(flexcosim("robustness", str(archive), *options, "--out", "map", cwd=tmp_path,
+                             timeout=30), "robustness")
+    for word in words:
+        assert word in line, line
+    assert list(tmp_path.iterdir()) == []

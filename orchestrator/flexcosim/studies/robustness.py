@@ -487,6 +487,17 @@ def _check(config: RobustnessConfig) -> None:
     stems = [Path(p).stem for p in config.archives]
     if len(set(stems)) != len(stems):
         raise SetupError("two archives have the same name: give each variant its own file name")
+    _check_run_count(config, combined)
+
+
+def _check_run_count(config: RobustnessConfig, combined: list[str]) -> None:
+    """The runs of the map counted arithmetically, at least each axis' N grid points and the
+    corners and sample of --combined per archive, and refused above --max-runs before any
+    grid is built (a grid of 1e9 points took minutes and gigabytes only to be refused)."""
+    grid = sum(len(set(a.values)) if a.values is not None else a.points for a in config.axes)
+    together = (2 ** len(combined) + config.combined) if combined else 0
+    what = "the grid of the axes" + (" and --combined" if together else "")
+    config.limits.check_runs(len(config.archives) * (grid + together), what)
 
 
 def _axis(config: RobustnessConfig, name: str) -> Axis:
