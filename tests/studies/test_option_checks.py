@@ -73,3 +73,53 @@ def test_robustness_counts_its_runs_before_building_a_grid(built: Path, tmp_path
     for word in words:
         assert word in line, line
     assert list(tmp_path.iterdir()) == []
+
+
+# -- study and sweep: refused before anything runs, and never a verdict without a run ------------
+
+@pytest.mark.parametrize("archive, words", [
+    ("example1-ladrc.ssp", ["--input-derivatives: no component with inputs declares "
+                            "canInterpolateInputs", "use the native build"]),
+    ("native/fmi3/example1-ladrc.ssp", ["--input-derivatives: reference, controller, plant are "
+                                        "FMI 3.0"]),
+])
+def test_study_input_derivatives_are_checked_before_running(built: Path, tmp_path: Path,
+                                                            archive: str,
+                                                            words: list[str]) -> None:
+    """Before, every run failed at set-up, the study exited 0 with the verdict "not bounded
+    already at 0.001 s"; now one line, status 1, and no default results/ folder."""
+    line = refusal(flexcosim("study", str(built / "ssp" / archive), "--steps", "0.001", "0.002",
+                             "--input-derivatives", "--stop-time", "0.5", "--no-plots",
+                             cwd=tmp_path), "study")
+    for word in words:
+        assert word in line, line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_refused_study_or_sweep_leaves_no_default_folder(ladrc: Path, tmp_path: Path) -> None:
+    """The default output folder (results/study-<name>) is created only once runs start."""
+    for command in (["study", str(ladrc), "--steps", "0.001"],
+                    ["sweep", str(ladrc), "--vary", "plant.m_tip=0.05:0.1", "--samples", "2"]):
+        line = refusal(flexcosim(*command, "--set", "plant.nope=1", cwd=tmp_path), command[0])
+        assert "plant.nope" in line, line
+        assert list(tmp_path.iterdir()) == [], command
+
+
+@pytest.mark.parametrize("command", [
+    ["study", "--steps", "0.001", "0.002"],
+    ["sweep", "--vary", "plant.m_tip=0.05:0.1", "--samples", "2"],
+])
+def test_a_batch_whose_every_run_failed_is_an_error_not_a_verdict(ladrc: Path, tmp_path: Path,
+                                                                  command: list[str]) -> None:
+    """Every run refused by the plant at initialisation (tau_min < tau_max, a rule across two
+    parameters): status 1, one line with the first run's message, no summary; the records
+    stay in runs.jsonl."""
+    out = tmp_path / "out"
+    completed = flexcosim(command[0], str(ladrc), *command[1:], "--set", "plant.tau_min=20",
+                          "--stop-time", "0.2", "--workers", "1", "--no-plots", "--out", str(out),
+                          cwd=tmp_path, timeout=120)
+    line = refusal(completed, command[0])
+    assert "runs failed before stepping" in line and "tau_min < tau_max" in line, line
+    assert f"the records are in {out / 'runs.jsonl'}" in line
+    assert completed.stdout == ""
+    assert (out / "runs.jsonl").read_text().count("\n") >= 2

@@ -35,8 +35,8 @@ def _archive(built: Path, suffix: str) -> Path:
     return built / "ssp" / f"example1-{suffix}.ssp"
 
 
-def _cli(*args: str, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "flexcosim", *args], cwd=REPO_ROOT,
+def _cli(*args: str, cwd: Path = REPO_ROOT, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "flexcosim", *args], cwd=cwd,
                           capture_output=True, text=True, **kwargs)
 
 
@@ -112,13 +112,17 @@ def test_fixed_controller_step_exposes_the_plant_integrator_order(built: Path) -
     assert 3.7 <= result.order("gauss-seidel", controller_step=4e-3) <= 4.3
 
 
-def test_controller_step_must_be_a_multiple_of_the_macro_step(built: Path) -> None:
+def test_controller_step_must_be_a_multiple_of_the_macro_step(built: Path, tmp_path: Path
+                                                              ) -> None:
+    """Refused in one line, and the default output folder (results/study-...) is not left
+    behind in the working directory."""
     with pytest.raises(SetupError, match="not an integer multiple"):
         plan_study(StudyConfig(_archive(built, "cf-atsmc"), [1e-3, 2e-3], controller_steps=[3e-3]))
     done = _cli("study", str(_archive(built, "cf-atsmc")), "--steps", "1e-3", "2e-3",
-                "--controller-steps", "3e-3", "--stop-time", "1", "--no-plots")
+                "--controller-steps", "3e-3", "--stop-time", "1", "--no-plots", cwd=tmp_path)
     assert done.returncode == 1
     assert done.stderr.count("\n") == 1 and "not an integer multiple" in done.stderr
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.slow

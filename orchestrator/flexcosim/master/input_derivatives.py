@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import ctypes
 from collections.abc import Callable
+from typing import Any
 
 from flexcosim.master.fmu_instance import FmuInstance
 from flexcosim.system.model import SystemDefinitionError
@@ -42,14 +43,29 @@ def output_order(instance: FmuInstance) -> int:
 def check_takers(instances: list[FmuInstance]) -> None:
     """One line if an instance is an FMI 3.0 FMU (these are FMI 2.0 calls) or if no instance
     with inputs declares canInterpolateInputs."""
-    fmi3 = [i.name for i in instances if i.calls.version != "2.0"]
+    check_described_takers({i.name: (i.calls.version, i.n_inputs > 0, can_interpolate(i))
+                            for i in instances})
+
+
+def check_descriptions(descriptions: dict[str, Any]) -> None:
+    """:func:`check_takers` on the components' model descriptions (FMPy's or the master's,
+    by component name), before any FMU is loaded: what a study checks while planning."""
+    check_described_takers({name: (md.fmiVersion,
+                                   any(v.causality == "input" for v in md.modelVariables),
+                                   bool(getattr(md.coSimulation, "canInterpolateInputs", False)))
+                            for name, md in descriptions.items()})
+
+
+def check_described_takers(components: dict[str, tuple[str, bool, bool]]) -> None:
+    """The rule of both checks, on (FMI version, has inputs, declares canInterpolateInputs)
+    per component name."""
+    fmi3 = [name for name, (version, _, _) in components.items() if version != "2.0"]
     if fmi3:
         raise SystemDefinitionError(
             f"--input-derivatives: {', '.join(fmi3)} {'is' if len(fmi3) == 1 else 'are'} FMI 3.0; "
             "the master passes input derivatives to FMI 2.0 FMUs only (fmi2SetRealInputDerivatives)")
-    takers = [i for i in instances if i.n_inputs and can_interpolate(i)]
-    if not takers:
-        names = ", ".join(i.name for i in instances if i.n_inputs) or "none"
+    if not any(inputs and takes for _, inputs, takes in components.values()):
+        names = ", ".join(name for name, (_, inputs, _) in components.items() if inputs) or "none"
         raise SystemDefinitionError(
             f"--input-derivatives: no component with inputs declares canInterpolateInputs "
             f"(components with inputs: {names}); the pythonfmu FMUs do not (their binary "

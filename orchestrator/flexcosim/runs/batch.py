@@ -8,6 +8,7 @@ and keeps the finished runs stored.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -27,6 +28,36 @@ class Batch:
     records: dict[str, RunRecord]
     executed: int
     reused: int
+
+
+class BatchFailedError(RuntimeError):
+    """Every run of a batch failed before it could step (at set-up or in its worker): there
+    is no result to analyse, and none is returned as if there were (one line)."""
+
+
+#: the failures of a run that never stepped: no verdict about the system, only about the set-up
+NOT_RUN = ("setup", "worker")
+
+
+def never_stepped(record: RunRecord) -> bool:
+    """A run that failed before recording a row: at set-up, in its worker, or an FMU error
+    at initialisation (t_end is NaN, stored as null, when nothing was recorded)."""
+    t_end = record.get("t_end")
+    return record.get("failure") in NOT_RUN or (
+        not record.get("completed") and not (isinstance(t_end, float) and math.isfinite(t_end)))
+
+
+def check_some_ran(records: Iterable[RunRecord], folder: Path | None = None) -> None:
+    """Raise BatchFailedError when every record is of a run that never stepped; its message
+    is the first run's, with where the records are kept (a diverged run is a result)."""
+    records = list(records)
+    if not records or not all(never_stepped(r) for r in records):
+        return
+    kept = f"; the records are in {Path(folder) / 'runs.jsonl'}" if folder is not None else ""
+    first = records[0]
+    raise BatchFailedError(f"every one of the {len(records)} runs failed before stepping "
+                           f"({first.get('failure')}): {first.get('message') or 'no message'}"
+                           f"{kept}")
 
 
 def _worker_failure(spec: RunSpec, message: str) -> RunOutcome:

@@ -7,12 +7,11 @@ option, the value and what is allowed (a :class:`flexcosim.runs.setup.SetupError
 from __future__ import annotations
 
 import math
-import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from flexcosim.messages import one_line
+from flexcosim.files import probe_writable
 from flexcosim.runs.limits import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS  # noqa: F401 (re-exported)
 from flexcosim.runs.run import RunSpec
 from flexcosim.runs.setup import SetupError
@@ -65,17 +64,17 @@ class Limits:
 
 
 def check_output_folder(out: Path | None, option: str = "--out") -> None:
-    """Create ``out`` and prove it is writable now, not after hours of runs."""
+    """Prove that ``out`` can be created and written now, not after hours of runs. The
+    missing folders are created for the proof and removed again (flexcosim.files
+    .probe_writable): a command refused later leaves nothing behind, not even its default
+    results/ folder; the run store creates the folder when it stores the first run."""
     if out is None:
         return
     out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-"):
-            pass
-    except OSError as error:
-        raise SetupError(f"{option} {out}: cannot write there ({error.strerror or one_line(error)})"
-                         ) from None
+    problem = ("it is a file, not a folder" if out.exists() and not out.is_dir()
+               else probe_writable(out / ".write-test"))
+    if problem is not None:
+        raise SetupError(f"{option} {out}: cannot write there ({problem})")
 
 
 def check_positive(value: float | None, option: str, allow_zero: bool = False) -> None:
@@ -113,6 +112,26 @@ def check_overrides(system: System, values: dict[str, ParameterValue],
     try:
         return apply_settings(system, values, option)
     except SettingError as error:
+        raise SetupError(str(error)) from None
+
+
+def check_input_derivatives(system: System, extrapolation: Iterable[int] = (0,)) -> None:
+    """``--input-derivatives``, checked on the FMUs' model descriptions before any run (else
+    every run fails at set-up): FMI 2.0 FMUs, one with inputs that declares
+    canInterpolateInputs (the native build), and no input extrapolation beside them
+    (flexcosim.master.input_derivatives; docs/cosimulation.md#input-derivatives)."""
+    from fmpy import read_model_description  # deferred: FMPy only for this option
+
+    from flexcosim.master.input_derivatives import check_descriptions
+
+    orders = sorted({k for k in extrapolation if k})
+    if orders:
+        raise SetupError(f"--input-derivatives with --extrapolation {orders[0]}: the derivatives "
+                         "replace the extrapolation, give one of the two")
+    try:
+        check_descriptions({name: read_model_description(str(component.fmu))
+                            for name, component in system.components.items()})
+    except SystemDefinitionError as error:
         raise SetupError(str(error)) from None
 
 

@@ -41,7 +41,7 @@ from flexcosim.master.choices import ALGORITHMS, DEFAULT_ALGORITHM
 from flexcosim.master.execution import Master
 from flexcosim.master.extrapolation import check_order
 from flexcosim.messages import one_line
-from flexcosim.runs.batch import execute
+from flexcosim.runs.batch import check_some_ran, execute
 from flexcosim.runs.checks import (
     Limits,
     check_archive_path,
@@ -292,6 +292,8 @@ class _Runner:
 
         batch = execute(specs, self.store, executor=self.executor, workers=self.workers,
                         progress=report, on_record=self.on_record, task=measure_point)
+        if not self.done:  # the grid: a map whose every grid point failed to start has no result
+            check_some_ran(batch.records.values(), self.store.folder)
         self.executed += batch.executed
         self.reused += batch.reused
         self.done += len(specs)

@@ -36,9 +36,10 @@ import numpy as np
 from flexcosim.analysis.metrics import METRIC_UNITS, time_grid
 from flexcosim.master.execution import ALGORITHMS
 from flexcosim.master.extrapolation import check_order
-from flexcosim.runs.batch import execute
+from flexcosim.runs.batch import check_some_ran, execute
 from flexcosim.runs.checks import (
     Limits,
+    check_input_derivatives,
     check_output_folder,
     check_overrides,
     check_positive,
@@ -171,6 +172,8 @@ def plan_study(config: StudyConfig) -> StudyPlan:
     steps = _checked_steps(config)
     check_output_folder(config.out)
     system = read_archive(config.ssp)
+    if config.input_derivatives:
+        check_input_derivatives(system, config.extrapolation)
     parameters = check_overrides(system, config.parameters, "--set")
     roles = Roles.for_system(system, plant=config.plant, controller=config.controller,
                              reference=config.reference)
@@ -411,6 +414,7 @@ def run_study(config: StudyConfig, out: Path | None = None, executor=None,
     specs = list(plan.references.values()) + [spec for _, spec in plan.grid]
     batch = execute(specs, store, executor=executor, workers=workers, progress=progress,
                     on_record=on_record)
+    check_some_ran(batch.records.values(), store.folder)
     references, reference_signals = _reference_rows(plan, batch.records, store)
     grid_step, exact = error_grid(plan)
     solutions: dict[str, dict[str, np.ndarray]] = {}

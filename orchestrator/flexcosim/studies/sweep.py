@@ -38,7 +38,7 @@ import numpy as np
 from flexcosim.analysis.metrics import METRIC_UNITS
 from flexcosim.master.choices import ALGORITHMS, DEFAULT_ALGORITHM
 from flexcosim.master.extrapolation import check_order
-from flexcosim.runs.batch import execute
+from flexcosim.runs.batch import check_some_ran, execute
 from flexcosim.runs.checks import (
     Limits,
     check_output_folder,
@@ -371,6 +371,7 @@ def run_sweep(config: SweepConfig, out: Path | None = None, executor=None,
     store = RunStore(out, kind="sweep")
     batch = execute(plan.specs, store, executor=executor, workers=workers, progress=progress,
                     keep_signals=False, on_record=on_record)
+    check_some_ran(batch.records.values(), store.folder)
     rows = [_row(index, point, spec, batch.records[spec.key])
             for index, (point, spec) in enumerate(zip(plan.points, plan.specs))]
     summary = {name: _statistics([r[name] for r in rows])
