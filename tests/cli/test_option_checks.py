@@ -4,8 +4,10 @@ in one line naming the option, before anything runs and before any file is writt
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -109,3 +111,52 @@ def test_each_adaptive_option_is_blamed_for_itself(archive: Path, tmp_path: Path
     for word in words:
         assert word in line, line
     assert files_in(tmp_path) == []
+
+
+# -- a run killed outright ---------------------------------------------------------------------
+
+def test_the_next_run_removes_the_part_file_a_killed_run_left(archive: Path, tmp_path: Path
+                                                              ) -> None:
+    """SIGKILL cannot be caught: the temporary .r.csv.*.part stays. The next run writing
+    r.csv removes it (it is no live writer's: none holds its lock), and only it."""
+    process = subprocess.Popen([sys.executable, "-m", "flexcosim", "run", str(archive),
+                                "--stop-time", "100000", "--output", "r.csv", "--core", "python"],
+                               cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while not list(tmp_path.glob(".r.csv.*.part")) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    process.kill()
+    process.wait(timeout=30)
+    assert len(list(tmp_path.glob(".r.csv.*.part"))) == 1
+    (tmp_path / ".other.csv.abcd1234.part").write_text("another output's")
+    completed = flexcosim("run", str(archive), "--stop-time", "0.05", "--output", "r.csv",
+                          cwd=tmp_path)
+    assert completed.returncode == 0, completed.stderr
+    assert files_in(tmp_path) == [".other.csv.abcd1234.part", "r.csv"]
+
+
+# -- an archive with a symbolic link -----------------------------------------------------------
+
+def test_an_archive_with_a_symlinked_folder_is_refused_in_one_line(archive: Path,
+                                                                   tmp_path: Path) -> None:
+    """A zip member ``resources`` that is a symbolic link (to /tmp), then the real members
+    under resources/: before, a bare "[Errno 20] Not a directory"."""
+    import stat
+    import zipfile
+
+    linked = tmp_path / "linked.ssp"
+    with zipfile.ZipFile(archive) as source, zipfile.ZipFile(linked, "w") as target:
+        link = zipfile.ZipInfo("resources")
+        link.create_system = 3
+        link.external_attr = (stat.S_IFLNK | 0o777) << 16
+        target.writestr(link, "/tmp")
+        for info in source.infolist():
+            target.writestr(info, source.read(info.filename))
+    completed = subprocess.run([sys.executable, "-m", "flexcosim", "run", str(linked),
+                                "--stop-time", "0.01", "--output", "r.csv"], cwd=tmp_path,
+                               capture_output=True, text=True, timeout=60,
+                               env={**os.environ, "FLEXCOSIM_CACHE_DIR": str(tmp_path / "cache")})
+    line = refusal(completed)
+    assert line.endswith("linked.ssp: archive member 'resources' is a symbolic link; an SSP "
+                         "archive holds files and folders only"), line
+    assert not (tmp_path / "r.csv").exists()

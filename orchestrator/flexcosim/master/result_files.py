@@ -13,6 +13,8 @@ Python, to the same bytes. Formats and layouts: docs/cosimulation.md, "Result fi
 
 from __future__ import annotations
 
+import fcntl
+import glob
 import os
 import struct
 import tempfile
@@ -49,13 +51,20 @@ def python_csv_rows(rows: memoryview, n_rows: int, width: int) -> bytes:
 
 
 class _TemporarySibling:
-    """A temporary file beside ``path``, renamed onto it by ``commit`` (flexcosim.files)."""
+    """A temporary file beside ``path``, renamed onto it by ``commit`` (flexcosim.files).
+
+    The temporary ``.<name>.XXXXXXXX.part`` is locked (flock) while it is written; a run
+    killed outright (SIGKILL, power loss) leaves it behind unlocked, and the next writer of
+    the same ``path`` removes those before it starts (a live writer's stays: it is locked).
+    """
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_parts(self.path)
         handle, name = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".part",
                                         dir=self.path.parent)
+        fcntl.flock(handle, fcntl.LOCK_EX)  # mine while this process lives
         self.temporary = Path(name)
         self.stream = os.fdopen(handle, "w+b", buffering=1 << 20)
 
@@ -76,6 +85,29 @@ class _TemporarySibling:
         except OSError:
             pass
         self.temporary.unlink(missing_ok=True)
+
+
+def remove_stale_parts(path: Path) -> list[Path]:
+    """Remove the temporaries of earlier writers of ``path`` that died: ``.<name>.*.part``
+    files that no live process holds locked. The removed paths."""
+    removed = []
+    for part in Path(path).parent.glob(f".{glob.escape(Path(path).name)}.*.part"):
+        try:
+            handle = os.open(part, os.O_RDONLY)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            continue  # a live writer's
+        finally:
+            os.close(handle)  # (closing also releases a lock just taken)
+        try:
+            part.unlink()
+            removed.append(part)
+        except OSError:
+            pass
+    return removed
 
 
 class ResultWriter:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
+import stat
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
@@ -96,12 +97,31 @@ def extract_checked(archive: Path, folder: Path, where: str, required: str = SSD
                 member = PurePosixPath(name)
                 if member.is_absolute() or ".." in member.parts or ":" in name:
                     _raise(where, None, f"archive member '{name}' points outside the archive")
-            zf.extractall(folder)
+            for info in zf.infolist():
+                if _is_symlink(info):
+                    _raise(where, None, f"archive member '{info.filename}' is a symbolic link; "
+                                        "an SSP archive holds files and folders only")
+                _extract_member(zf, info, folder, where)
     except zipfile.BadZipFile as error:
         _raise(where, None, f"not an SSP archive (zip): {error}")
     write_manifest(folder)
 
 
+
+
+def _is_symlink(info) -> bool:
+    """Whether a zip member is a symbolic link (Unix mode bits in its external attributes)."""
+    return info.create_system == 3 and stat.S_ISLNK(info.external_attr >> 16)
+
+
+def _extract_member(zf, info, folder: Path, where: str) -> None:
+    """Extract one member, an OSError as one line naming it (a member under another that
+    the archive holds as a file gives "Not a directory")."""
+    try:
+        zf.extract(info, folder)
+    except OSError as error:
+        _raise(where, None, f"cannot extract archive member '{info.filename}' "
+                            f"({error.strerror or error})")
 
 
 def write_manifest(folder: Path) -> None:
