@@ -303,6 +303,31 @@ def test_robust_archives_hold_where_the_paper_laws_diverge(
         assert rms < TRACKING
 
 
+#: README's disturbance claim per example: (example, law, nominal d_cos and d_sin, the factor
+#: the robust archives track at, the factor where they no longer can)
+DISTURBANCE_REACH = [(1, "atsmc", (0.1, 0.3), 200.0, None), (1, "cf-atsmc", (0.1, 0.3), 200.0, None),
+                     (2, "atsmc", (1.0, 3.0), 6.0, 10.0), (2, "cf-atsmc", (1.0, 3.0), 6.0, 10.0)]
+
+
+@pytest.mark.parametrize("algorithm", BOTH)
+@pytest.mark.parametrize(("example", "law", "nominal", "tracks", "beyond"), DISTURBANCE_REACH)
+def test_robust_archives_reach_the_disturbance_the_readme_states(
+        built: Path, example: int, law: str, nominal: tuple, tracks: float,
+        beyond: float | None, algorithm: str) -> None:
+    """README: tracking (RMS e over 5-20 s below 5e-3 rad) up to 200 x the disturbance in
+    Example 1 and 6 x in Example 2, diverged at 10 x there (2.41 and 1.31 rad: its 2 N.m
+    actuator holds about 6.5 x, docs/robustness.md)."""
+    archive = _native(built) / f"example{example}-{law}-robust.ssp"
+
+    def scaled(factor: float) -> dict:
+        return {"plant.d_cos": nominal[0] * factor, "plant.d_sin": nominal[1] * factor}
+
+    judged, rms = _measured(archive, scaled(tracks), 1e-3, algorithm, 5.0)
+    assert judged == "bounded" and rms < TRACKING, (judged, rms)
+    if beyond is not None:
+        assert _measured(archive, scaled(beyond), 1e-3, algorithm)[0] == "diverged"
+
+
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("archive", [f"example{n}-{law}" for n in (1, 2) for law in ("atsmc", "cf-atsmc")])
 def test_robust_archives_track_at_the_nominal_point_in_both_schemes(
