@@ -120,7 +120,8 @@ def check_input_derivatives(system: System, extrapolation: Iterable[int] = (0,))
     every run fails at set-up): FMI 2.0 FMUs, one with inputs that declares
     canInterpolateInputs (the native build), and no input extrapolation beside them
     (flexcosim.master.input_derivatives; docs/cosimulation.md#input-derivatives)."""
-    from fmpy import read_model_description  # deferred: FMPy only for this option
+    # deferred: FMPy and the input-derivative machinery only for this option
+    from fmpy import read_model_description
 
     from flexcosim.master.input_derivatives import check_descriptions
 
