@@ -123,3 +123,45 @@ def test_a_batch_whose_every_run_failed_is_an_error_not_a_verdict(ladrc: Path, t
     assert f"the records are in {out / 'runs.jsonl'}" in line
     assert completed.stdout == ""
     assert (out / "runs.jsonl").read_text().count("\n") >= 2
+
+
+@pytest.fixture(scope="module")
+def broken_plant(built: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Example 1's native law-1 archive whose plant FMU carries a binary that is no shared
+    object (a wrong or damaged download): its description reads, its binary never loads."""
+    import io
+    import zipfile
+
+    path = tmp_path_factory.mktemp("broken") / "broken-plant.ssp"
+    with zipfile.ZipFile(built / "ssp" / "native" / "example1-atsmc.ssp") as source, \
+            zipfile.ZipFile(path, "w") as target:
+        for info in source.infolist():
+            data = source.read(info.filename)
+            if info.filename.endswith("FlexibleLinkPlant.fmu"):
+                fmu = io.BytesIO()
+                with zipfile.ZipFile(io.BytesIO(data)) as inner, zipfile.ZipFile(fmu, "w") as out:
+                    for member in inner.infolist():
+                        content = inner.read(member.filename)
+                        out.writestr(member, b"no shared object" if member.filename.endswith(".so")
+                                     else content)
+                data = fmu.getvalue()
+            target.writestr(info, data)
+    return path
+
+
+@pytest.mark.parametrize("command", [
+    ["study", "--steps", "0.001", "0.002"],
+    ["sweep", "--vary", "plant.m_tip=0.05:0.1", "--samples", "2"],
+    ["robustness", "--axis", "plant.m_tip=0.05:0.1:2"],
+])
+def test_a_batch_whose_plant_never_loads_is_an_error_not_a_verdict(broken_plant: Path,
+                                                                   tmp_path: Path,
+                                                                   command: list[str]) -> None:
+    out = tmp_path / "out"
+    completed = flexcosim(command[0], str(broken_plant), *command[1:], "--stop-time", "0.2",
+                          "--workers", "1", "--no-plots", "--out", str(out), cwd=tmp_path,
+                          timeout=120)
+    line = refusal(completed, command[0])
+    assert "runs failed before stepping" in line and "loading the binary failed" in line, line
+    assert completed.stdout == ""
+    assert (out / "runs.jsonl").is_file()
