@@ -96,6 +96,23 @@ def test_study_input_derivatives_are_checked_before_running(built: Path, tmp_pat
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("options, words", [
+    (["--input-derivatives"], ["--input-derivatives with --controller-steps 0.004: the controller "
+                               "would step every 4 macro steps of 0.001 s"]),
+    (["--extrapolation", "0", "1"], ["--extrapolation 1 with --controller-steps 0.004"]),
+])
+def test_study_multi_rate_options_are_checked_before_running(ladrc: Path, tmp_path: Path,
+                                                            options: list[str],
+                                                            words: list[str]) -> None:
+    """Input derivatives and extrapolation need single-rate runs: before, every multi-rate
+    run failed at set-up."""
+    line = refusal(flexcosim("study", str(ladrc), "--steps", "0.001", "0.002", "--controller-steps",
+                             "0.004", *options, "--stop-time", "0.5", cwd=tmp_path), "study")
+    for word in words:
+        assert word in line, line
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_refused_study_or_sweep_leaves_no_default_folder(ladrc: Path, tmp_path: Path) -> None:
     """The default output folder (results/study-<name>) is created only once runs start."""
     for command in (["study", str(ladrc), "--steps", "0.001"],

@@ -216,9 +216,26 @@ def plan_study(config: StudyConfig) -> StudyPlan:
                     grid.append((group, replace(base, algorithm=algorithm, step=h,
                                                 controller_multiple=multiple,
                                                 extrapolation=order)))
+    _check_single_rate_options([*(spec for _, spec in grid), *references.values()])
     config.limits.check_steps([*references.values(), *(spec for _, spec in grid)])
     return StudyPlan(config, float(system.start_time), stop_time, transient, reference_step,
                      grid, references)
+
+
+def _check_single_rate_options(specs: list[RunSpec]) -> None:
+    """--extrapolation K > 0 and --input-derivatives need every component to step every macro
+    step (flexcosim.master.execution): a multi-rate run of --controller-steps with either
+    would fail at set-up, so the study is refused before any runs."""
+    for spec in specs:
+        if spec.controller_multiple not in (None, 1) and (spec.extrapolation
+                                                           or spec.input_derivatives):
+            option = (f"--extrapolation {spec.extrapolation}" if spec.extrapolation
+                      else "--input-derivatives")
+            raise SetupError(f"{option} with --controller-steps "
+                             f"{spec.controller_multiple * spec.step:g}: the controller would "
+                             f"step every {spec.controller_multiple} macro steps of "
+                             f"{spec.step:g} s, and {option.split()[0]} needs every component "
+                             "to step every macro step")
 
 
 def common_multiple(spacings: Iterable[float]) -> float:
