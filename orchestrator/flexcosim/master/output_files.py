@@ -65,9 +65,10 @@ def check_distinct(files: dict[str, Path], inputs: list[Path]) -> None:
                                            f"({source}); give another file name")
         for other, earlier in seen:
             if same_file(path, earlier):
-                raise OutputCollisionError(f"{_named(option, path)}: is also "
-                                           f"{_named(other, earlier)}; give each output its "
-                                           "own file")
+                also = (f"given to {other}" if other.startswith("--")
+                        else _named(other, earlier))
+                raise OutputCollisionError(f"{_named(option, path)}: is also {also}; give "
+                                           "each output its own file")
         seen.append((option, path))
 
 
