@@ -126,20 +126,18 @@ def test_a_refused_study_or_sweep_leaves_no_default_folder(ladrc: Path, tmp_path
     ["study", "--steps", "0.001", "0.002"],
     ["sweep", "--vary", "plant.m_tip=0.05:0.1", "--samples", "2"],
 ])
-def test_a_batch_whose_every_run_failed_is_an_error_not_a_verdict(ladrc: Path, tmp_path: Path,
-                                                                  command: list[str]) -> None:
-    """Every run refused by the plant at initialisation (tau_min < tau_max, a rule across two
-    parameters): status 1, one line with the first run's message, no summary; the records
-    stay in runs.jsonl."""
+def test_a_set_breaking_a_rule_between_parameters_is_refused(ladrc: Path, tmp_path: Path,
+                                                              command: list[str]) -> None:
+    """tau_min < tau_max is a rule across two parameters that no declared range holds: before,
+    the plant refused every run at initialisation, the study exited 0 with the verdict "not
+    bounded already at 0.001 s"; now one line before anything runs (as a map's axes are)."""
     out = tmp_path / "out"
-    completed = flexcosim(command[0], str(ladrc), *command[1:], "--set", "plant.tau_min=20",
-                          "--stop-time", "0.2", "--workers", "1", "--no-plots", "--out", str(out),
-                          cwd=tmp_path, timeout=120)
-    line = refusal(completed, command[0])
-    assert "runs failed before stepping" in line and "tau_min < tau_max" in line, line
-    assert f"the records are in {out / 'runs.jsonl'}" in line
-    assert completed.stdout == ""
-    assert (out / "runs.jsonl").read_text().count("\n") >= 2
+    line = refusal(flexcosim(command[0], str(ladrc), *command[1:], "--set", "plant.tau_min=20",
+                             "--stop-time", "0.2", "--out", str(out), cwd=tmp_path), command[0])
+    assert line.endswith("--set: at the values set (plant.tau_min = 20) tau_min = 20 is out of "
+                         "range: tau_min < tau_max (tau_max = 10); the FMU refuses every run "
+                         "with them"), line
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.fixture(scope="module")

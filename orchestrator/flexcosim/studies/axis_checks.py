@@ -82,8 +82,23 @@ def check_real_variables(system: System, references: Iterable[str], option: str)
                              f"{reference}=V1,V2,...)")
 
 
+def check_settings_rules(system: System, values: dict[str, Any], option: str = "--set") -> None:
+    """Refuse ``--set`` values of a study or sweep that break a rule between parameters (the
+    FMU would refuse every run at initialisation, and the batch would have no result)."""
+    numbers = {}
+    for reference, value in values.items():
+        try:
+            numbers[reference] = float(value)
+        except (TypeError, ValueError):
+            continue  # not a number: not in a rule
+    check_cross_rules(system, option, [("the values set", numbers)],
+                      advice="the FMU refuses every run with them")
+
+
 def check_cross_rules(system: System, option: str,
-                      points: Iterable[tuple[str, dict[str, float]]]) -> None:
+                      points: Iterable[tuple[str, dict[str, float]]],
+                      advice: str = "the FMU refuses such points, keep the axis inside the rule"
+                      ) -> None:
     """Refuse the first point (where it lies on the axis, {reference: value}) that breaks a
     rule between parameters."""
     for where, point in points:
@@ -95,8 +110,7 @@ def check_cross_rules(system: System, option: str,
             problem = cross_rule_problem(system, component, values)
             if problem:
                 values = ", ".join(f"{r} = {v:g}" for r, v in point.items())
-                raise SetupError(f"{option}: at {where} ({values}) {problem}; the FMU refuses "
-                                 "such points, keep the axis inside the rule")
+                raise SetupError(f"{option}: at {where} ({values}) {problem}; {advice}")
 
 
 def check_steps(steps: Iterable[float], duration: float) -> None:

@@ -51,6 +51,7 @@ from flexcosim.runs.run import STORE_DT, RunRecord, RunSpec
 from flexcosim.runs.setup import STORED_PLANT_SIGNALS, Roles, SetupError
 from flexcosim.runs.store import RunStore, content_digest, jsonable, metric_columns, nan_if_none
 from flexcosim.runs.tables import write_json, write_table
+from flexcosim.studies.axis_checks import check_settings_rules
 from flexcosim.studies.verification import verify
 from flexcosim.system.model import ParameterValue
 
@@ -175,6 +176,7 @@ def plan_study(config: StudyConfig) -> StudyPlan:
     if config.input_derivatives:
         check_input_derivatives(system, config.extrapolation)
     parameters = check_overrides(system, config.parameters, "--set")
+    check_settings_rules(system, parameters)
     roles = Roles.for_system(system, plant=config.plant, controller=config.controller,
                              reference=config.reference)
     stop_time, transient = run_window(system, config.stop_time, config.transient, config.bound)

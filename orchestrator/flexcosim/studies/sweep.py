@@ -52,6 +52,7 @@ from flexcosim.runs.run import RunRecord, RunSpec
 from flexcosim.runs.setup import Roles, SetupError
 from flexcosim.runs.store import RunStore, content_digest, jsonable, metric_columns, nan_if_none
 from flexcosim.runs.tables import write_json, write_table
+from flexcosim.studies.axis_checks import check_settings_rules
 from flexcosim.system.model import ParameterValue, System, declared_range, parse_value, range_text
 from flexcosim.system.settings import SettingError, number_text, settable_variable
 from flexcosim.system.ssp import fmu_variables
@@ -285,6 +286,7 @@ def plan_sweep(config: SweepConfig) -> SweepPlan:
     check_output_folder(config.out)
     system = read_archive(config.ssp)
     parameters = check_overrides(system, config.parameters, "--set")
+    check_settings_rules(system, parameters)
     variations = [typed_variation(v, system) for v in config.variations]
     config = replace(config, variations=variations, parameters=parameters)
     points = sample_points(config)
