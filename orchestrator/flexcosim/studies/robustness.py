@@ -41,7 +41,7 @@ from flexcosim.master.choices import ALGORITHMS, DEFAULT_ALGORITHM
 from flexcosim.master.execution import Master
 from flexcosim.master.extrapolation import check_order
 from flexcosim.messages import one_line
-from flexcosim.runs.batch import execute
+from flexcosim.runs.batch import check_some_ran, execute
 from flexcosim.runs.checks import (
     Limits,
     check_archive_path,
@@ -296,6 +296,8 @@ class _Runner:
 
         batch = execute(specs, self.store, executor=self.executor, workers=self.workers,
                         progress=report, on_record=self.on_record, task=measure_point)
+        if not self.done:  # the grid: a map whose every grid point failed to start has no result
+            check_some_ran(batch.records.values(), self.store.folder)
         self.executed += batch.executed
         self.reused += batch.reused
         self.done += len(specs)
@@ -491,6 +493,17 @@ def _check(config: RobustnessConfig) -> None:
     stems = [Path(p).stem for p in config.archives]
     if len(set(stems)) != len(stems):
         raise SetupError("two archives have the same name: give each variant its own file name")
+    _check_run_count(config, combined)
+
+
+def _check_run_count(config: RobustnessConfig, combined: list[str]) -> None:
+    """The runs of the map counted arithmetically, at least each axis' N grid points and the
+    corners and sample of --combined per archive, and refused above --max-runs before any
+    grid is built (a grid of 1e9 points took minutes and gigabytes only to be refused)."""
+    grid = sum(len(set(a.values)) if a.values is not None else a.points for a in config.axes)
+    together = (2 ** len(combined) + config.combined) if combined else 0
+    what = "the grid of the axes" + (" and --combined" if together else "")
+    config.limits.check_runs(len(config.archives) * (grid + together), what)
 
 
 def _axis(config: RobustnessConfig, name: str) -> Axis:

@@ -39,9 +39,10 @@ from flexcosim.analysis.metrics import METRIC_UNITS, time_grid
 from flexcosim.analysis.orders import ORDER_TOLERANCE, expected_order
 from flexcosim.master.execution import ALGORITHMS
 from flexcosim.master.extrapolation import check_order
-from flexcosim.runs.batch import execute
+from flexcosim.runs.batch import check_some_ran, execute
 from flexcosim.runs.checks import (
     Limits,
+    check_input_derivatives,
     check_output_folder,
     check_overrides,
     check_positive,
@@ -54,7 +55,7 @@ from flexcosim.runs.run import STORE_DT, RunRecord, RunSpec
 from flexcosim.runs.setup import STORED_PLANT_SIGNALS, Roles, SetupError
 from flexcosim.runs.store import RunStore, content_digest, jsonable, metric_columns, nan_if_none
 from flexcosim.runs.tables import write_json, write_table
-from flexcosim.studies.axis_checks import model_declarations
+from flexcosim.studies.axis_checks import check_settings_rules, model_declarations
 from flexcosim.studies.verification import verify
 from flexcosim.system.model import ParameterValue, System
 from flexcosim.system.ssp import fmu_variables
@@ -204,7 +205,10 @@ def plan_study(config: StudyConfig) -> StudyPlan:
     check_output_folder(config.out)
     system = read_archive(config.ssp)
     replacements = checked_replacements(system, config.replace)
+    if config.input_derivatives:
+        check_input_derivatives(system, config.extrapolation)
     parameters = check_overrides(system, config.parameters, "--set")
+    check_settings_rules(system, parameters)
     roles = Roles.for_system(system, plant=config.plant, controller=config.controller,
                              reference=config.reference)
     stop_time, transient = run_window(system, config.stop_time, config.transient, config.bound)
@@ -246,6 +250,7 @@ def plan_study(config: StudyConfig) -> StudyPlan:
                     grid.append((group, replace(base, algorithm=algorithm, step=h,
                                                 controller_multiple=multiple,
                                                 extrapolation=order)))
+    _check_single_rate_options([*(spec for _, spec in grid), *references.values()])
     config.limits.check_steps([*references.values(), *(spec for _, spec in grid)])
     return StudyPlan(config, float(system.start_time), stop_time, transient, reference_step,
                      grid, references, controller_sampled(system, roles.controller))
@@ -270,6 +275,22 @@ def controller_sampled(system: System, controller: str) -> bool:
     if not items or not 1 <= int(value) <= len(items):
         return False
     return items[int(value) - 1][0] == "sampled"
+
+
+def _check_single_rate_options(specs: list[RunSpec]) -> None:
+    """--extrapolation K > 0 and --input-derivatives need every component to step every macro
+    step (flexcosim.master.execution): a multi-rate run of --controller-steps with either
+    would fail at set-up, so the study is refused before any runs."""
+    for spec in specs:
+        if spec.controller_multiple not in (None, 1) and (spec.extrapolation
+                                                           or spec.input_derivatives):
+            option = (f"--extrapolation {spec.extrapolation}" if spec.extrapolation
+                      else "--input-derivatives")
+            raise SetupError(f"{option} with --controller-steps "
+                             f"{spec.controller_multiple * spec.step:g}: the controller would "
+                             f"step every {spec.controller_multiple} macro steps of "
+                             f"{spec.step:g} s, and {option.split()[0]} needs every component "
+                             "to step every macro step")
 
 
 def common_multiple(spacings: Iterable[float]) -> float:
@@ -465,6 +486,7 @@ def run_study(config: StudyConfig, out: Path | None = None, executor=None,
     specs = list(plan.references.values()) + [spec for _, spec in plan.grid]
     batch = execute(specs, store, executor=executor, workers=workers, progress=progress,
                     on_record=on_record)
+    check_some_ran(batch.records.values(), store.folder)
     references, reference_signals = _reference_rows(plan, batch.records, store)
     grid_step, exact = error_grid(plan)
     solutions: dict[str, dict[str, np.ndarray]] = {}
