@@ -21,6 +21,34 @@ void model_start(const Values *v, void *state) {
     (void)state;
 }
 
+/* r, r', r'' of the quintic move from offset by amplitude at tau in (0, 1) (_quintic). */
+static void quintic(double offset, double amplitude, double duration, double tau, double *r,
+                    double *dr, double *ddr) {
+    double s = tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * tau * tau);
+    double ds = 30.0 * tau * tau * pow(1.0 - tau, 2.0);
+    double dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau);
+    *r = offset + amplitude * s;
+    *dr = amplitude * ds / duration;
+    *ddr = amplitude * dds / (duration * duration);
+}
+
+/* Where a pick-and-place cycle is at time t (pick_and_place): the start and size of the
+   current move and its tau (>= 1: resting after it); 0 before t_start. */
+static int pick_and_place_phase(const double *x, double t, double *start, double *size,
+                                double *tau) {
+    double elapsed = t - x[VR_t_start];
+    if (elapsed <= 0.0)
+        return 0;
+    double duration = x[VR_duration], cycle = duration + x[VR_dwell];
+    double k = floor(elapsed / cycle);
+    double into = elapsed - k * cycle;
+    int even = fmod(k, 2.0) == 0.0;
+    *start = even ? x[VR_offset] : x[VR_offset] + x[VR_amplitude];
+    *size = even ? x[VR_amplitude] : -x[VR_amplitude];
+    *tau = into / duration;
+    return 1;
+}
+
 void model_compute_outputs(Values *v, void *state) {
     (void)state;
     double *x = v->real;
@@ -41,12 +69,15 @@ void model_compute_outputs(Values *v, void *state) {
         } else if (tau >= 1.0) {
             r = offset + amplitude;
         } else {
-            double s = tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * tau * tau);
-            double ds = 30.0 * tau * tau * pow(1.0 - tau, 2.0);
-            double dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau);
-            r = offset + amplitude * s;
-            dr = amplitude * ds / duration;
-            ddr = amplitude * dds / (duration * duration);
+            quintic(offset, amplitude, duration, tau, &r, &dr, &ddr);
+        }
+    } else if (v->integer[VR_shape] == 4) {
+        double start, size, tau;
+        if (pick_and_place_phase(x, t, &start, &size, &tau)) {
+            if (tau >= 1.0)
+                r = start + size;
+            else
+                quintic(start, size, x[VR_duration], tau, &r, &dr, &ddr);
         }
     }
     x[VR_r] = r;
@@ -55,7 +86,8 @@ void model_compute_outputs(Values *v, void *state) {
 }
 
 /* The k-th derivative of r (k = 3, 4) at the instance's time, as model_compute_outputs
-   differentiates the shape once more (the sine's and the quintic smoothstep's closed forms). */
+   differentiates the shape once more (the sine's and the quintic smoothstep's closed forms, per move of a
+   pick-and-place cycle). */
 static double higher_derivative(const Values *v, int k) {
     const double *x = v->real;
     double amplitude = x[VR_amplitude];
@@ -64,8 +96,10 @@ static double higher_derivative(const Values *v, int k) {
         double power = pow(omega, (double)k);
         return k == 3 ? -amplitude * power * cos(angle) : amplitude * power * sin(angle);
     }
-    if (v->integer[VR_shape] == 2) {
-        double duration = x[VR_duration], tau = (v->time - x[VR_t_start]) / duration;
+    double duration = x[VR_duration], tau = (v->time - x[VR_t_start]) / duration, start;
+    if (v->integer[VR_shape] == 4 && !pick_and_place_phase(x, v->time, &start, &amplitude, &tau))
+        return 0.0;
+    if (v->integer[VR_shape] == 2 || v->integer[VR_shape] == 4) {
         if (tau <= 0.0 || tau >= 1.0)
             return 0.0;
         double ds = k == 3 ? 60.0 - 360.0 * tau + 360.0 * tau * tau : -360.0 + 720.0 * tau;

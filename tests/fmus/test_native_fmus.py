@@ -336,10 +336,10 @@ def test_controller_state_restores_and_deserialises_bit_for_bit(native: Path, la
     driven.close()
 
 
-@pytest.mark.parametrize("shape", [1, 2, 3])
+@pytest.mark.parametrize("shape", [1, 2, 3, 4])
 def test_reference_equals_the_pythonfmu_reference(built: Path, native: Path, shape: int) -> None:
     values = {"shape": shape, "amplitude": 0.7, "omega": 2.0, "phase": 0.3, "offset": 0.1,
-              "t_start": 0.5, "duration": 1.5}
+              "t_start": 0.5, "duration": 0.3, "dwell": 0.45}
     runs = []
     for folder in (native, built / "fmus"):
         driven = DrivenFmu(folder / "ReferenceGenerator.fmu", start_values=values)

@@ -17,14 +17,21 @@ import pytest
 from flexcosim_parameters import parse_start
 from fmpy import read_model_description, simulate_fmu
 
-from flexcosim.packaging.fmus import EXAMPLE_PARAMETER_SETS, archive_variants, ssp_name
+from flexcosim.packaging.fmus import (
+    EXAMPLE_PARAMETER_SETS,
+    archive_variants,
+    scenario_variants,
+    ssp_name,
+)
 
 #: One communication step of the FMUs' DefaultExperiment: the parameters are read back at
 #: the first output point, so a step is enough (and keeps 84 runs fast).
 STEP = 1e-3
 
-ARCHIVES = [ssp_name(example, law, robust) for example in EXAMPLE_PARAMETER_SETS
-            for law, robust in archive_variants()]
+ARCHIVES = ([ssp_name(example, law, robust) for example in EXAMPLE_PARAMETER_SETS
+             for law, robust in archive_variants()]
+            + [ssp_name(example, law, scenario=scenario) for example in EXAMPLE_PARAMETER_SETS
+               for law, scenario in scenario_variants()])
 
 #: build -> the folder of its archives in the build
 BUILDS = {"pythonfmu": Path("ssp"), "native": Path("ssp", "native")}

@@ -50,7 +50,7 @@ import other_tools as tools
 import pytest
 from lxml import etree
 
-from flexcosim.packaging.fmus import archive_variants, law_suffixes, ssp_name
+from flexcosim.packaging.fmus import archive_variants, law_suffixes, scenario_variants, ssp_name
 
 THETA_TOL = 1e-11  # rad
 U_TOL = 1e-9       # N.m
@@ -137,6 +137,8 @@ def _max_abs(a: np.ndarray, b: np.ndarray) -> float:
 def test_every_example_and_law_has_an_archive(built: Path) -> None:
     expected = {ssp_name(example, law, robust) for example in (1, 2)
                 for law, robust in archive_variants()}
+    expected |= {ssp_name(example, law, scenario=scenario) for example in (1, 2)
+                 for law, scenario in scenario_variants()}
     assert {p.name for p in (built / "ssp").glob("*.ssp")} == expected
 
 

@@ -352,10 +352,12 @@ HUB_POWER_BOND = PowerBond("hub_torque", (PowerBondPort("plant", "tau", "dtheta"
                                           PowerBondPort("controller", "u", "x2_hat")))
 
 
-def ssp_name(example: int, law: int, robust: bool = False) -> str:
+def ssp_name(example: int, law: int, robust: bool = False, scenario: str = "") -> str:
     """The archive name of an example and law, e.g. ``example1-cf-atsmc.ssp`` (with
-    ``robust``: ``example1-cf-atsmc-robust.ssp``, docs/robustness.md#robust-archives)."""
-    return f"example{example}-{law_suffixes()[law]}{'-robust' if robust else ''}.ssp"
+    ``robust``: ``example1-cf-atsmc-robust.ssp``, docs/robustness.md#robust-archives; with a
+    ``scenario`` of SCENARIOS: ``example1-cf-atsmc-pick-and-place.ssp``)."""
+    tail = ("-robust" if robust else "") + (f"-{scenario}" if scenario else "")
+    return f"example{example}-{law_suffixes()[law]}{tail}.ssp"
 
 
 def with_start_values(fmu: Path, target: Path, values: dict) -> Path:
@@ -411,21 +413,24 @@ def build_systems(out: Path, fmu_dir: Path) -> list[Path]:
         for spec in FMU_SPECS:
             shutil.copy2(fmu_dir / f"{spec.model_name}.fmu", stage / "resources")
         for example, sets in EXAMPLE_PARAMETER_SETS.items():
-            for law, robust in archive_variants():
+            for law, robust, scenario in _every_archive():
                 system = read_system(stage)
-                system.name = ssp_name(example, law, robust).removesuffix(".ssp")
+                system.name = ssp_name(example, law, robust, scenario).removesuffix(".ssp")
                 for component, ssv in sets.items():
                     system.components[component].parameters.update(read_ssv(SSP_SOURCES / ssv))
                 if robust:  # the safeguards over the example's controller set
                     system.components["controller"].parameters.update(
                         read_ssv(SSP_SOURCES / f"{system.name}.ssv"))
+                if scenario:  # the scenario's sets over the example's
+                    for component, ssv in SCENARIOS[scenario].items():
+                        system.components[component].parameters.update(read_ssv(SSP_SOURCES / ssv))
                 system.components["controller"].parameters["law"] = law
                 system.power_bonds = [HUB_POWER_BOND]
                 copies = stage / system.name
                 for component in system.components.values():
                     component.fmu = with_start_values(component.fmu, copies / component.fmu.name,
                                                       component.parameters)
-                written.append(write_ssp(system, out / ssp_name(example, law, robust)))
+                written.append(write_ssp(system, out / f"{system.name}.ssp"))
     return written
 
 
@@ -435,6 +440,25 @@ def build_systems(out: Path, fmu_dir: Path) -> list[Path]:
 ROBUST_LAWS = (1, 2)
 
 
+#: Scenarios other than the paper's (its reference r = sin t): name -> the parameter sets of
+#: ssp/ bound over the example's; each law of each example gets an archive
+#: example<N>-<suffix>-<name>.ssp. pick-and-place: moves of 0.4 s with rests of 1.5 s
+#: (docs/model.md#reference-trajectories, shape 4), where an adaptive step pays
+#: (docs/cosimulation.md#adaptive-macro-step).
+SCENARIOS = {"pick-and-place": {"reference": "reference-pick-and-place.ssv"}}
+
+
 def archive_variants() -> list[tuple[int, bool]]:
     """(law, robust) of every archive of an example: each law, then the robust variants."""
     return [(law, False) for law in law_suffixes()] + [(law, True) for law in ROBUST_LAWS]
+
+
+def scenario_variants() -> list[tuple[int, str]]:
+    """(law, scenario) of every scenario archive of an example: each law of each SCENARIOS."""
+    return [(law, scenario) for scenario in SCENARIOS for law in law_suffixes()]
+
+
+def _every_archive() -> list[tuple[int, bool, str]]:
+    """(law, robust, scenario) of every archive of an example, in the order they are built."""
+    return ([(law, robust, "") for law, robust in archive_variants()]
+            + [(law, False, scenario) for law, scenario in scenario_variants()])
