@@ -165,7 +165,7 @@ def test_the_run_command_reports_the_counts_and_writes_the_step_log(archive: Pat
     assert stuck.returncode == 1, stuck.stderr
     assert stuck.stderr.strip().splitlines() == [stuck.stderr.strip()]
     assert "at --min-step 0.001 s for 10 steps in a row" in stuck.stderr
-    assert len(np.genfromtxt(csv, delimiter=",", names=True)) == 19  # t = 0, then 9 x 2 halves
+    assert len(np.genfromtxt(csv, delimiter=",", names=True)) == 10  # t = 0, then 9 steps
     refused = _cli(str(archive), "--min-step", "1e-5", "--output", str(csv))
     assert refused.returncode == 1 and "--min-step 1e-05: only with --adaptive" in refused.stderr
 
@@ -208,7 +208,8 @@ def test_extrapolation_over_unequal_steps_lowers_the_adaptive_error(archive: Pat
     errors = []
     for order in (0, 1):
         result = Master(system(), algorithm="gauss-seidel", extrapolation=order,
-                        adaptive=AdaptiveSettings(rtol=1e-4, atol=1e-4)).run(stop_time=0.1)
+                        adaptive=AdaptiveSettings(rtol=1e-4, atol=1e-4, estimate="doubling")
+                        ).run(stop_time=0.1)
         assert result.ok, result.error
         errors.append(_rms_theta(result.data, fine.data))
     assert errors[1] < errors[0] / 10, errors

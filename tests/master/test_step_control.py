@@ -16,6 +16,9 @@ from flexcosim.master.step_control import (
     PIController,
     doubling_error,
     extrapolation_error,
+    predicted,
+    prediction_error,
+    prediction_order,
     scaled_error,
 )
 
@@ -39,6 +42,40 @@ def test_doubling_estimates_the_error_of_the_two_half_steps_of_euler() -> None:
 
 def test_extrapolation_error_is_half_the_jump_of_the_held_input() -> None:
     assert extrapolation_error([2.0], [2.5], rtol=0.0, atol=0.1) == pytest.approx(2.5)
+
+
+def test_prediction_is_the_polynomial_through_the_past_points() -> None:
+    """The hold (one point), a line and a parabola through unequal points, evaluated at a
+    later time: exact for polynomials of their degree, component by component."""
+    assert predicted([0.3], [[2.0, -1.0]], 0.7) == [2.0, -1.0]
+    line = [[1.0 + 2.0 * t, 5.0 - t] for t in (0.1, 0.4)]
+    assert predicted([0.1, 0.4], line, 1.0) == pytest.approx([3.0, 4.0], abs=1e-14)
+    times = [0.0, 0.2, 0.5]
+    parabola = [[t * t - 3.0 * t + 1.0] for t in times]
+    assert predicted(times, parabola, 0.9) == pytest.approx([0.81 - 2.7 + 1.0], abs=1e-14)
+
+
+def test_prediction_error_scales_by_atol_and_rtol_of_the_delivered_value() -> None:
+    # |2.0 - 2.5| / (0.1 + 0.2 * 2.5) = 0.5 / 0.6, weighted by H / h0 = 3; the other smaller
+    assert prediction_error([2.0, 0.0], [2.5, 0.01], rtol=0.2, atol=0.1, weight=3.0) == \
+        pytest.approx(3.0 * 0.5 / 0.6)
+    assert prediction_error([2.0], [2.5], rtol=0.0, atol=0.1) == pytest.approx(5.0)
+    assert prediction_error([2.0], [2.5], rtol=0.1, atol=0.0) == pytest.approx(2.0)
+    assert prediction_error([1.0], [math.nan], 1e-3, 1e-3) == math.inf
+    assert prediction_error([], [], 1e-3, 1e-3) == 0.0
+
+
+def test_the_prediction_error_of_a_hold_shrinks_as_the_step_squared() -> None:
+    """A held input y = sin t: the jump over H times H / h0 is O(H^2), the order the PI
+    controller is given (prediction_order(0) = 2); with a line through two past points,
+    O(H^3) (prediction_order(1) = 3)."""
+    for order in (0, 1):
+        errors = []
+        for h in (1e-3, 5e-4):
+            times = [0.3 - j * h for j in range(order, -1, -1)]
+            guess = predicted(times, [[math.sin(t)] for t in times], 0.3 + h)
+            errors.append(prediction_error(guess, [math.sin(0.3 + h)], 0.0, 1.0, h / 1e-3))
+        assert math.log2(errors[0] / errors[1]) == pytest.approx(prediction_order(order), abs=0.05)
 
 
 @pytest.mark.parametrize("estimate", sorted(ESTIMATES))

@@ -435,9 +435,11 @@ def _add_adaptive_options(run: argparse.ArgumentParser) -> None:
     group.add_argument("--min-step", type=float, help="default: the base step / 1000")
     group.add_argument("--max-step", type=float, help="default: 100 base steps")
     group.add_argument("--initial-step", type=float, help="default: the base step")
-    group.add_argument("--error-estimate", choices=("doubling", "extrapolation"),
-                       default="doubling",
-                       help="step doubling (default) or the jump of the held inputs")
+    group.add_argument("--error-estimate", choices=("prediction", "doubling", "extrapolation"),
+                       default="prediction",
+                       help="each input's prediction against the value delivered at the step's "
+                            "end (default; no extra doSteps), step doubling, or half the jump "
+                            "of the held inputs")
     group.add_argument("--no-rollback", action="store_true",
                        help="never restore FMU states: accept and shrink (what FMUs without "
                             "canGetAndSetFMUstate get)")

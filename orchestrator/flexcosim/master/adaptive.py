@@ -2,11 +2,14 @@
 
 Each macro step from t tries a length H (cut so that it lands on the next sample instant
 of every fixed-period component and on the stop time), estimates its error
-(flexcosim.master.step_control: step doubling or the difference of two input extrapolation
-orders), and accepts it when the scaled error is at most 1; otherwise it restores every
-FMU's state taken at t (fmi2SetFMUstate, with the master's own value arrays) and retries a
-shorter step. Without canGetAndSetFMUstate in every FMU there is no rollback: the step is
-accepted and the next one shrinks. A component with a step multiple m > 1 keeps the fixed
+(flexcosim.master.step_control: by default each input's prediction over the step against
+the value its source delivers at the step's end, which costs no FMU call beyond the step's
+own doSteps; or step doubling, or the difference of two input extrapolation orders), and
+accepts it when the scaled error is at most 1; otherwise it restores every FMU's state taken
+at t (fmi2SetFMUstate, with the master's own value arrays) and retries a shorter step: an
+accepted step costs one doStep per FMU, a rejected one that and a restore. Without
+canGetAndSetFMUstate in every FMU there is no rollback: the step is accepted and the next
+one shrinks. A component with a step multiple m > 1 keeps the fixed
 period m * base step (a digital controller's sampling) and steps only on its instants.
 With input extrapolation (flexcosim.master.extrapolation, Lagrange polynomials through the past
 communication points, which are unequal here) the inputs are set again at the start of every
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -29,6 +33,9 @@ from flexcosim.master.step_control import (
     PIController,
     doubling_error,
     extrapolation_error,
+    predicted,
+    prediction_error,
+    prediction_order,
 )
 from flexcosim.master.stepping import LoopState, RowObserver, RunInterruptedError, StopRequest
 from flexcosim.master.wiring import Wiring
@@ -51,10 +58,10 @@ class MinStepError(CosimError):
 class AdaptiveSettings:
     """The options of an adaptive run (``None``: derived from the base step, see ``resolve``).
 
-    ``estimate``: "doubling" or "extrapolation"; ``rollback``: False never restores a state
-    (accept and shrink), as without canGetAndSetFMUstate; ``replay``: take exactly these
-    communication points, no estimate (to reproduce an adaptive run's accepted steps: its
-    ``StepLog.points``).
+    ``estimate``: "prediction" (the default), "doubling" or "extrapolation"; ``rollback``:
+    False never restores a state (accept and shrink), as without canGetAndSetFMUstate;
+    ``replay``: take exactly these communication points, no estimate (to reproduce an
+    adaptive run's accepted steps: its ``StepLog.points``).
     """
 
     rtol: float = 1e-4
@@ -62,7 +69,7 @@ class AdaptiveSettings:
     min_step: float | None = None
     max_step: float | None = None
     initial_step: float | None = None
-    estimate: str = "doubling"
+    estimate: str = "prediction"
     rollback: bool = True
     replay: tuple[float, ...] | None = None
 
@@ -179,10 +186,16 @@ class AdaptiveLoop:
         self.connections = connections
         self.algorithm = algorithm
         self.settings = settings
+        self.base_step = base_step
         self.periods = [m * base_step if m > 1 else 0.0 for m in wiring.multiples]
         self.plan = [(array, index) for array, index, _ in plan]
         self.exchanges: dict[tuple[bool, ...], CompiledExchange] = {}
-        self.controller = PIController(ESTIMATES[settings.estimate])
+        order = max((e.order for e in self.extrapolators.values()), default=0)
+        self.controller = PIController(prediction_order(order) if settings.estimate == "prediction"
+                                       else ESTIMATES[settings.estimate])
+        #: the exchanged inputs at the last accepted points, the prediction's polynomial
+        self.past: deque[tuple[float, list[float]]] = deque(maxlen=order + 1)
+        self.delivered: tuple[float, list[float]] | None = None
         self.rollback = settings.rollback and all(i.can_get_and_set_state for i in self.instances)
         if settings.estimate == "doubling" and not self.rollback and settings.replay is None:
             lacking = [i.name for i in self.instances if not i.can_get_and_set_state]
@@ -286,6 +299,7 @@ class AdaptiveLoop:
                     if self.rollback else None)
         points = iter(self.settings.replay) if self.settings.replay is not None else None
         t, h, err_prev, grow = t0, self.settings.initial_step, None, True
+        self.past.append((t0, self._held_inputs()))
         next_report = 0.01
         try:
             while t < t_stop:
@@ -344,6 +358,8 @@ class AdaptiveLoop:
             if self.forced_in_a_row >= MAX_FORCED and snapshot is not None:
                 raise MinStepError(t, err, settings.min_step)
             if err <= 1.0 or snapshot is None or forced:
+                if self.delivered is not None:
+                    self.past.append(self.delivered)
                 self.log.forced += forced
                 self.log.add(t, length, err, True)
                 self.log.points += [time for time, _ in rows]
@@ -364,6 +380,8 @@ class AdaptiveLoop:
         """One attempt: (scaled error, the rows to record if it is accepted). Doubling takes
         the whole step, restores the state at t and takes two halves (kept if accepted)."""
         settings = self.settings
+        if settings.estimate == "prediction":
+            return self._predicted_attempt(t, t_end, next_instant)
         if settings.estimate == "extrapolation":
             held = self._held_inputs()
             self.advance(t, t_end, next_instant)
@@ -379,6 +397,20 @@ class AdaptiveLoop:
         self.advance(t_mid, t_end, next_instant)
         rows.append((t_end, self._row()))
         return doubling_error(whole, self._values(), settings.rtol, settings.atol), rows
+
+    def _predicted_attempt(self, t: float, t_end: float, next_instant: list[int]):
+        """The step, and its error: each input's prediction at t_end (the polynomial of the
+        coupling's order through the last accepted points; the held value without
+        extrapolation) against the value delivered there, weighted by H / h0."""
+        settings = self.settings
+        self.advance(t, t_end, next_instant)
+        delivered = self._held_inputs()
+        times = [time for time, _ in self.past]
+        prediction = predicted(times, [values for _, values in self.past], t_end)
+        err = prediction_error(prediction, delivered, settings.rtol, settings.atol,
+                               (t_end - t) / self.base_step)
+        self.delivered = (t_end, delivered)
+        return err, [(t_end, self._row())]
 
     def _row(self) -> list[float]:
         return [array[i] for array, i in self.plan]

@@ -5,7 +5,14 @@ Pure arithmetic, no FMI (docs/cosimulation.md#adaptive-macro-step has the deriva
 - ``scaled_error``: the largest difference of two approximations of the exchanged values,
   each divided by ``atol + rtol * max(|a|, |b|)`` (the infinity norm; 1 means "at the
   tolerance").
-- two error estimates of a macro step of length H:
+- three error estimates of a macro step of length H:
+  ``prediction`` (the default; no FMU call beyond the step's own): each input's prediction
+  over the step (the polynomial of degree K, the coupling's extrapolation order, through
+  its past exchanged values; K = 0: the held value) against the value its source delivers
+  at the step's end, the local coupling error of the co-simulation literature (Kuebler and
+  Schiehlen; Arnold, Clauss and Schierz; Busch), scaled by ``atol + rtol * |value|`` and
+  weighted by H / h0 (h0: the base step): the error of the input's integral over the step,
+  which is what enters the FMU's equations, in units of the tolerance over h0; err ~ H^(K+2);
   ``doubling``: one step of H against two steps of H/2 (Richardson); the zero-order-hold
   coupling is first order, so the difference estimates the error of the two half steps
   (divided by 2^p - 1 = 1);
@@ -16,7 +23,11 @@ Pure arithmetic, no FMI (docs/cosimulation.md#adaptive-macro-step has the deriva
   min_factor, max_factor), the form of libcosim's ecco and of Gustafsson's PI control,
   with kI = 0.3 / k, kP = 0.4 / k for a local error of order k in h (Hairer and Wanner,
   Solving ODE II, IV.2: alpha = 0.7 / k, beta = 0.4 / k). After a rejection the step is cut
-  by max(min_factor, safety * err^(-1/k)) and is not grown on the next step.
+  by max(min_factor, safety * err^(-1/k)) and is not grown on the next step. Safety 0.9 and
+  the limits 0.2 and 2 (Hairer and Wanner's values): a step that grows by 2 raises an error
+  of order 2 by 4 at most, so one growth cannot overshoot the tolerance by more than the next
+  rejection can undo, and a rejection, which costs a whole step of doSteps and a restore,
+  stays rare; the cut to 0.2 at most keeps one noisy estimate from collapsing the step.
 """
 
 from __future__ import annotations
@@ -25,8 +36,15 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-#: the error estimates and the order k of the local error each one measures (err ~ h^k)
-ESTIMATES = {"doubling": 2, "extrapolation": 1}
+#: the error estimates and the order k of the local error each one measures (err ~ h^k), with
+#: held inputs (the prediction's order grows with the extrapolation's: ``prediction_order``)
+ESTIMATES = {"prediction": 2, "doubling": 2, "extrapolation": 1}
+
+
+def prediction_order(extrapolation: int) -> int:
+    """The order k of the prediction estimate (err ~ H^k) with extrapolation of order K:
+    the input's error over the step is O(H^(K+1)), its integral over the step O(H^(K+2))."""
+    return extrapolation + 2
 
 
 def scaled_error(a: Sequence[float], b: Sequence[float], rtol: float, atol: float) -> float:
@@ -89,3 +107,35 @@ class PIController:
         """The step to retry with after a step of ``h`` was rejected with ``err`` > 1."""
         factor = self.safety * err ** (-1.0 / self.k) if math.isfinite(err) else self.min_factor
         return h * min(max(factor, self.min_factor), 1.0)
+
+
+def predicted(times: Sequence[float], values: Sequence[Sequence[float]], at: float) -> list[float]:
+    """The value at ``at`` of the polynomial of degree len(times) - 1 through the points
+    (times[j], values[j]), per component (Lagrange form; one point: its values, the hold)."""
+    weights = []
+    for j, t_j in enumerate(times):
+        basis = 1.0
+        for m, t_m in enumerate(times):
+            if m != j:
+                basis *= (at - t_m) / (t_j - t_m)
+        weights.append(basis)
+    result = []
+    for i in range(len(values[0]) if values else 0):
+        total = 0.0
+        for w, row in zip(weights, values):
+            total += w * row[i]
+        result.append(total)
+    return result
+
+
+def prediction_error(prediction: Sequence[float], delivered: Sequence[float], rtol: float,
+                     atol: float, weight: float = 1.0) -> float:
+    """max_i weight |p_i - d_i| / (atol + rtol |d_i|): each input's prediction over the step
+    against the value its source delivers at the step's end (``weight``: H / h0); a NaN is
+    the worst error; 0 for no inputs."""
+    worst = 0.0
+    for p, d in zip(prediction, delivered):
+        ratio = weight * abs(p - d) / (atol + rtol * abs(d))
+        if ratio > worst or ratio != ratio:
+            worst = ratio if ratio == ratio else math.inf
+    return worst
