@@ -1,19 +1,26 @@
 """Work-precision: RMS error of theta against FMU doSteps and wall time, fixed against adaptive.
 
-Cases: Example 1 with law 2 (``example1-cf-atsmc``), law 4 (``example1-ladrc``), law 1
-(``example1-atsmc``, the switching law) and Example 2 with law 2 (``example2-cf-atsmc``),
-the native archives (the same results as the pythonfmu ones, faster), ``STOP`` seconds.
-Methods: our master at fixed steps (Gauss-Seidel, Jacobi, Gauss-Seidel with input extrapolation
-K = 1; compiled core), adaptive (Gauss-Seidel, each error estimate, rtol = atol over
-``TOLERANCES``, and doubling with K = 1; the Python loop),
-libcosim's fixed-step algorithm (Jacobi) and libcosim's ecco on the archive's power bond
-(tests/helpers/libcosim_runs.py). The error of each run is the RMS of theta - theta_ref over the
-grid t = k * 10 ms (every fixed step here lands on it; adaptive and ecco rows are linearly
-interpolated onto it), against one Gauss-Seidel reference at ``REFERENCE_STEP``.
+Cases: Example 1 with law 2 (``example1-cf-atsmc``) and law 4 (``example1-ladrc``), on the
+paper's sinusoid and on the pick-and-place reference (``-pick-and-place`` archives, the
+default cases), and law 1 (``example1-atsmc``, the switching law) and Example 2 with law 2
+(``example2-cf-atsmc``), the native archives (the same results as the pythonfmu ones,
+faster), ``STOP`` seconds.
+Methods (default): our master at fixed Gauss-Seidel steps (compiled core), adaptive with the
+prediction estimate (Gauss-Seidel, rtol = atol over ``TOLERANCES``; the Python loop) and
+libcosim's ecco on the archive's power bond (tests/helpers/libcosim_runs.py); with
+``--all-methods`` also fixed Jacobi, fixed Gauss-Seidel with input extrapolation K = 1, the
+other error estimates, doubling with K = 1, a hand-made schedule and libcosim's fixed step.
+The error of each run is the RMS of theta - theta_ref over the grid t = k * 10 ms (every
+fixed step here lands on it; adaptive and ecco rows are linearly interpolated onto it),
+against one Gauss-Seidel reference at ``REFERENCE_STEP``.
 doSteps: fmi2DoStep calls over all FMUs, rejected attempts included (fixed: 3 per step).
 
-Usage: python benchmarks/bench_work_precision.py [--build build] [--cases law2 ...]
-(writes benchmarks/results/work_precision.json and work_precision-<case>.png)
+At equal error (``equal_error_ratios``): each adaptive and ecco point's doSteps over those
+fixed Gauss-Seidel needs for the same RMS error (log-log interpolation along the fixed steps).
+
+Usage: python benchmarks/bench_work_precision.py [--build build] [--cases e1-law2 ...]
+[--all-methods] [--stop 5] (writes benchmarks/results/work_precision.json and
+work_precision-<case>.png)
 """
 
 from __future__ import annotations
@@ -31,17 +38,21 @@ HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE.parent), str(HERE.parent / "tests" / "helpers")]
 
 CASES = {"e1-law2": "example1-cf-atsmc", "e1-law4": "example1-ladrc",
+         "e1-law2-pp": "example1-cf-atsmc-pick-and-place",
+         "e1-law4-pp": "example1-ladrc-pick-and-place",
          "e2-law2": "example2-cf-atsmc", "e1-law1": "example1-atsmc"}
+DEFAULT_CASES = ["e1-law2", "e1-law4", "e1-law2-pp", "e1-law4-pp"]
 STOP = 5.0
 REFERENCE_STEP = 1e-5
 GRID = 1e-2
 FIXED_STEPS = [1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3]
 LIBCOSIM_STEPS = [5e-4, 1e-3, 2e-3]
-TOLERANCES = {"doubling": [1e-2, 1e-3, 1e-4], "extrapolation": [1e-1, 1e-2, 1e-3]}
+TOLERANCES = {"prediction": [3e-2, 1e-2, 3e-3, 1e-3], "doubling": [1e-2, 1e-3, 1e-4],
+              "extrapolation": [1e-1, 1e-2, 1e-3]}
 #: adaptive doubling with K = 1: its estimate assumes the hold's first order, so the steps are
 #: cautious and small tolerances cost minutes (1e-2 took 381,303 doSteps on e1-law2)
 TOLERANCES_K1 = [1e-1, 1e-2]
-ECCO_TOLERANCES = [1e-2, 1e-3, 1e-4]
+ECCO_TOLERANCES = [1e-3, 1e-4, 1e-5]
 #: a hand-made two-phase schedule: (step until T, T, step after): where the error arises
 SCHEDULES = [(1e-4, 1.0, 2e-3), (2e-4, 1.0, 5e-3), (5e-4, 1.0, 5e-3)]
 
@@ -54,7 +65,7 @@ def _ours(archive: Path, algorithm: str, step: float, adaptive=None, extrapolati
                     record=["plant.theta"], core="python" if adaptive else "auto", adaptive=adaptive,
                     extrapolation=extrapolation)
     start = time.perf_counter()
-    result = master.run(stop_time=STOP)
+    result = master.run(stop_time=STOP)  # the module's STOP (main's --stop sets it)
     wall = time.perf_counter() - start
     if not result.ok:
         return None
@@ -83,8 +94,9 @@ def _point(label: str, value, outcome, reference) -> dict:
             "rms_theta": _rms(time_, theta, reference), **point}
 
 
-def run_case(archive: Path, progress=print) -> list[dict]:
-    """Every method on one archive: a list of points (method, setting, rms, doSteps, wall)."""
+def run_case(archive: Path, progress=print, all_methods: bool = False) -> list[dict]:
+    """Every method on one archive: a list of points (method, setting, rms, doSteps, wall);
+    the default methods, or with ``all_methods`` every one (the module's docstring)."""
     import libcosim_runs
 
     from flexcosim.master.adaptive import AdaptiveSettings
@@ -92,9 +104,31 @@ def run_case(archive: Path, progress=print) -> list[dict]:
     ref = _ours(archive, "gauss-seidel", REFERENCE_STEP)
     reference = (ref[0], ref[1])
     points = []
-    for algorithm in ("gauss-seidel", "jacobi"):
+    for algorithm in ("gauss-seidel", "jacobi") if all_methods else ("gauss-seidel",):
         for step in FIXED_STEPS:
             points.append(_point(f"fixed {algorithm}", step, _ours(archive, algorithm, step), reference))
+    for tol in TOLERANCES["prediction"]:
+        settings = AdaptiveSettings(rtol=tol, atol=tol, estimate="prediction")
+        points.append(_point("adaptive prediction", tol,
+                             _ours(archive, "gauss-seidel", 1e-3, settings), reference))
+        progress(f"  {archive.stem}: adaptive prediction {tol:g}: {points[-1]}")
+    for tol in ECCO_TOLERANCES:
+        points.append(_point("libcosim ecco", tol, _libcosim(
+            lambda tol=tol: libcosim_runs.run_ecco(archive, STOP, ["plant.theta"], rtol=tol, atol=tol)),
+            reference))
+        progress(f"  {archive.stem}: ecco {tol:g}: {points[-1]}")
+    if all_methods:
+        points += _other_methods(archive, reference, progress)
+    return points
+
+
+def _other_methods(archive: Path, reference, progress) -> list[dict]:
+    """The methods of ``--all-methods`` beyond the default ones."""
+    import libcosim_runs
+
+    from flexcosim.master.adaptive import AdaptiveSettings
+
+    points = []
     for step in FIXED_STEPS:
         points.append(_point("fixed gauss-seidel K=1", step,
                              _ours(archive, "gauss-seidel", step, extrapolation=1), reference))
@@ -117,11 +151,6 @@ def run_case(archive: Path, progress=print) -> list[dict]:
         points.append(_point("libcosim fixed", step, _libcosim(
             lambda step=step: libcosim_runs.run_fixed(archive, step, STOP, ["plant.theta"])),
             reference))
-    for tol in ECCO_TOLERANCES:
-        points.append(_point("libcosim ecco", tol, _libcosim(
-            lambda tol=tol: libcosim_runs.run_ecco(archive, STOP, ["plant.theta"], rtol=tol, atol=tol)),
-            reference))
-        progress(f"  {archive.stem}: ecco {tol:g}: {points[-1]}")
     return points
 
 
@@ -199,11 +228,11 @@ def plot(case: str, points: list[dict], path: Path) -> Path:
     return path
 
 
-def run(build: Path, cases: list[str] | None = None) -> dict:
+def run(build: Path, cases: list[str] | None = None, all_methods: bool = False) -> dict:
     results = {}
-    for case in cases or CASES:
+    for case in cases or DEFAULT_CASES:
         archive = build / "ssp" / "native" / f"{CASES[case]}.ssp"
-        results[case] = run_case(archive)
+        results[case] = run_case(archive, all_methods=all_methods)
         plot(case, results[case], HERE / "results" / f"work_precision-{case}.png")
     return {"stop_time": STOP, "reference_step": REFERENCE_STEP, "cases": results}
 
@@ -220,11 +249,40 @@ def work_at(points: list[dict], method: str, target: float) -> float | None:
     return next((float(w) for e, w in mine if e == target), None)
 
 
+def fixed_work_at(points: list[dict], target: float) -> float | None:
+    """doSteps fixed Gauss-Seidel needs for an RMS error of ``target`` (log-log interpolation
+    between the two fixed steps that bracket it; None outside their range)."""
+    return work_at(points, "fixed gauss-seidel", target)
+
+
+def equal_error_ratios(result: dict, methods=("adaptive prediction", "libcosim ecco")) -> str:
+    """Per case and point of ``methods``: its error, doSteps, and doSteps over fixed
+    Gauss-Seidel's at the same error (< 1: fewer doSteps than the fixed step)."""
+    lines = ["| case | method (setting) | RMS theta [rad] | doSteps | fixed GS at that error | ratio |",
+             "|---|---|---|---|---|---|"]
+    for case, points in result["cases"].items():
+        for p in points:
+            if p["method"] not in methods:
+                continue
+            if not p.get("bounded"):
+                lines.append(f"| {case} | {p['method']} ({p['setting']:g}) | unbounded | | | |")
+                continue
+            fixed = fixed_work_at(points, p["rms_theta"])
+            ratio = f"{p['do_steps'] / fixed:.2f}" if fixed else "out of range"
+            fixed_text = f"{fixed:,.0f}" if fixed else ""
+            lines.append(f"| {case} | {p['method']} ({p['setting']:g}) | {p['rms_theta']:.3g} | "
+                         f"{p['do_steps']:,} | {fixed_text} | {ratio} |")
+    return "\n".join(lines)
+
+
 def equal_error_table(result: dict, reference_step: float = 1e-3) -> str:
     """Per case: the doSteps every method needs at the error of fixed Gauss-Seidel at 1 ms."""
-    methods = ["fixed gauss-seidel", "fixed jacobi", "fixed gauss-seidel K=1", "adaptive doubling",
+    methods = ["fixed gauss-seidel", "adaptive prediction", "fixed jacobi",
+               "fixed gauss-seidel K=1", "adaptive doubling",
                "adaptive extrapolation", "adaptive doubling K=1", "schedule gauss-seidel",
                "libcosim fixed", "libcosim ecco"]
+    ran = {p["method"] for points in result["cases"].values() for p in points}
+    methods = [m for m in methods if m in ran]
     lines = ["| case | RMS theta of fixed GS 1 ms [rad] | " + " | ".join(methods) + " |",
              "|---" * (len(methods) + 2) + "|"]
     for case, points in result["cases"].items():
@@ -255,17 +313,25 @@ def report(result: dict) -> str:
             lines.append(f"| {p['method']} | {p['setting']:g} | {p['rms_theta']:.3g} | "
                          f"{p['do_steps']} | {p.get('rejected', '')} | {p['wall']:.2f} | {best_text} |")
         lines.append("")
-    lines += ["### doSteps at the error of fixed Gauss-Seidel at 1 ms", "", equal_error_table(result)]
+    lines += ["### doSteps at the error of fixed Gauss-Seidel at 1 ms", "", equal_error_table(result),
+              "", "### doSteps over fixed Gauss-Seidel's at equal error", "",
+              equal_error_ratios(result)]
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
+    global STOP
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--build", default="build")
-    parser.add_argument("--cases", nargs="*", choices=sorted(CASES))
+    parser.add_argument("--cases", nargs="*", choices=sorted(CASES),
+                        help=f"default: {' '.join(DEFAULT_CASES)}")
+    parser.add_argument("--all-methods", action="store_true",
+                        help="also Jacobi, K = 1, the other estimates, schedules, libcosim fixed")
+    parser.add_argument("--stop", type=float, default=STOP, help=f"seconds (default {STOP:g})")
     parser.add_argument("--where", choices=sorted(CASES),
                         help="only: where the error of one case arises, per 0.5 s")
     args = parser.parse_args(argv)
+    STOP = args.stop
     (HERE / "results").mkdir(exist_ok=True)
     if args.where:
         rows = where_error_arises(Path(args.build) / "ssp" / "native" / f"{CASES[args.where]}.ssp")
@@ -273,7 +339,7 @@ def main(argv: list[str] | None = None) -> int:
         for name, values in rows.items():
             print(f"{name:20s} " + " ".join(f"{v:.2g}" for v in values))
         return 0
-    result = run(Path(args.build), args.cases)
+    result = run(Path(args.build), args.cases, args.all_methods)
     (HERE / "results" / "work_precision.json").write_text(json.dumps(result, indent=2))
     print(report(result))
     return 0

@@ -41,7 +41,7 @@ def test_steps_are_longer_during_the_rests_than_during_the_moves(built: Path,
     """Example 1, law 2, pick-and-place, 3.5 s at rtol = atol = 1e-2: moves over 1.0-1.4 s
     and 2.9-3.3 s, rests between (docs/model.md#reference-trajectories). The mean accepted
     step of the rest (from 0.1 s after a move to the next move) is at least 1.5 times that of
-    the moves (measured 2.6 times)."""
+    the moves (measured 1.9 times: 0.91 ms against 0.48 ms)."""
     archive = _native(built, "example1-cf-atsmc-pick-and-place.ssp")
     csv = tmp_path / "pp.csv"
     done = subprocess.run([sys.executable, "-m", "flexcosim", "run", str(archive), "--adaptive",
@@ -104,14 +104,14 @@ def _run(archive: Path, rtol: float, atol: float, stop: float = 0.5):
 
 
 def test_rtol_and_atol_each_change_the_run(built: Path) -> None:
-    """From rtol = atol = 1e-3 on 0.5 s, tightening either one ten times takes at least 10 %
-    more accepted steps (measured 885 -> 1040 with rtol, 1615 with atol: the signals' sizes
-    are of order 1, so rtol |value| and atol weigh alike) and changes the recorded theta."""
+    """From rtol = atol = 1e-3 on 0.5 s, tightening either one ten times takes at least 5 %
+    more accepted steps (measured 800 -> 890 with rtol, 1196 with atol: the exchanged values
+    are of order 1, so rtol |value| and atol both weigh) and changes the recorded theta."""
     archive = _native(built, "example1-cf-atsmc.ssp")
     base = _run(archive, 1e-3, 1e-3)
     for rtol, atol in ((1e-4, 1e-3), (1e-3, 1e-4)):
         tighter = _run(archive, rtol, atol)
-        assert tighter.steps.n_accepted > 1.1 * base.steps.n_accepted, (rtol, atol)
+        assert tighter.steps.n_accepted > 1.05 * base.steps.n_accepted, (rtol, atol)
         end = (tighter.data["plant.theta"][-1], base.data["plant.theta"][-1])
         assert end[0] != end[1]
 

@@ -19,6 +19,7 @@ from flexcosim.master.step_control import (
     predicted,
     prediction_error,
     prediction_order,
+    prediction_weight,
     scaled_error,
 )
 
@@ -65,17 +66,19 @@ def test_prediction_error_scales_by_atol_and_rtol_of_the_delivered_value() -> No
     assert prediction_error([], [], 1e-3, 1e-3) == 0.0
 
 
-def test_the_prediction_error_of_a_hold_shrinks_as_the_step_squared() -> None:
-    """A held input y = sin t: the jump over H times H / h0 is O(H^2), the order the PI
-    controller is given (prediction_order(0) = 2); with a line through two past points,
-    O(H^3) (prediction_order(1) = 3)."""
+def test_the_prediction_error_shrinks_with_the_order_the_controller_is_given() -> None:
+    """A held input y = sin t: the jump over H is O(H), times (H / h0)^2 O(H^3), the order
+    the PI controller is given (prediction_order(0) = 3); with a line through two past
+    points, O(H^4) (prediction_order(1) = 4)."""
     for order in (0, 1):
         errors = []
         for h in (1e-3, 5e-4):
             times = [0.3 - j * h for j in range(order, -1, -1)]
             guess = predicted(times, [[math.sin(t)] for t in times], 0.3 + h)
-            errors.append(prediction_error(guess, [math.sin(0.3 + h)], 0.0, 1.0, h / 1e-3))
+            errors.append(prediction_error(guess, [math.sin(0.3 + h)], 0.0, 1.0,
+                                           prediction_weight(h, 1e-3)))
         assert math.log2(errors[0] / errors[1]) == pytest.approx(prediction_order(order), abs=0.05)
+    assert prediction_weight(2e-3, 1e-3) == 4.0
 
 
 @pytest.mark.parametrize("estimate", sorted(ESTIMATES))

@@ -36,6 +36,7 @@ from flexcosim.master.step_control import (
     predicted,
     prediction_error,
     prediction_order,
+    prediction_weight,
 )
 from flexcosim.master.stepping import LoopState, RowObserver, RunInterruptedError, StopRequest
 from flexcosim.master.wiring import Wiring
@@ -401,14 +402,14 @@ class AdaptiveLoop:
     def _predicted_attempt(self, t: float, t_end: float, next_instant: list[int]):
         """The step, and its error: each input's prediction at t_end (the polynomial of the
         coupling's order through the last accepted points; the held value without
-        extrapolation) against the value delivered there, weighted by H / h0."""
+        extrapolation) against the value delivered there, weighted by (H / h0)^2."""
         settings = self.settings
         self.advance(t, t_end, next_instant)
         delivered = self._held_inputs()
         times = [time for time, _ in self.past]
         prediction = predicted(times, [values for _, values in self.past], t_end)
         err = prediction_error(prediction, delivered, settings.rtol, settings.atol,
-                               (t_end - t) / self.base_step)
+                               prediction_weight(t_end - t, self.base_step))
         self.delivered = (t_end, delivered)
         return err, [(t_end, self._row())]
 

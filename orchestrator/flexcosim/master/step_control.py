@@ -11,8 +11,9 @@ Pure arithmetic, no FMI (docs/cosimulation.md#adaptive-macro-step has the deriva
   its past exchanged values; K = 0: the held value) against the value its source delivers
   at the step's end, the local coupling error of the co-simulation literature (Kuebler and
   Schiehlen; Arnold, Clauss and Schierz; Busch), scaled by ``atol + rtol * |value|`` and
-  weighted by H / h0 (h0: the base step): the error of the input's integral over the step,
-  which is what enters the FMU's equations, in units of the tolerance over h0; err ~ H^(K+2);
+  weighted by (H / h0)^INTEGRATIONS (h0: the base step): what the input's error leaves,
+  integrated twice over the step, in a position driven through an acceleration (the hub
+  torque and theta), in units of the tolerance at h0; err ~ H^(K + 1 + INTEGRATIONS);
   ``doubling``: one step of H against two steps of H/2 (Richardson); the zero-order-hold
   coupling is first order, so the difference estimates the error of the two half steps
   (divided by 2^p - 1 = 1);
@@ -25,7 +26,7 @@ Pure arithmetic, no FMI (docs/cosimulation.md#adaptive-macro-step has the deriva
   Solving ODE II, IV.2: alpha = 0.7 / k, beta = 0.4 / k). After a rejection the step is cut
   by max(min_factor, safety * err^(-1/k)) and is not grown on the next step. Safety 0.9 and
   the limits 0.2 and 2 (Hairer and Wanner's values): a step that grows by 2 raises an error
-  of order 2 by 4 at most, so one growth cannot overshoot the tolerance by more than the next
+  of order 3 by 8 at most, so one growth cannot overshoot the tolerance by more than the next
   rejection can undo, and a rejection, which costs a whole step of doSteps and a restore,
   stays rare; the cut to 0.2 at most keeps one noisy estimate from collapsing the step.
 """
@@ -38,13 +39,27 @@ from dataclasses import dataclass
 
 #: the error estimates and the order k of the local error each one measures (err ~ h^k), with
 #: held inputs (the prediction's order grows with the extrapolation's: ``prediction_order``)
-ESTIMATES = {"prediction": 2, "doubling": 2, "extrapolation": 1}
+ESTIMATES = {"prediction": 3, "doubling": 2, "extrapolation": 1}
+
+
+#: How many times a held input's error is integrated over the step on its way to the quantity
+#: whose error matters: 2, a torque or force to a position through an acceleration (the
+#: plant's theta). Measured (docs/cosimulation.md#work-precision): 1 (the input's integral)
+#: spends 1.45 times the fixed step's doSteps at equal error on Example 1, law 2, 4 gives 1.1
+#: there but less on pick-and-place; 2 is between on the sinusoid and the best on
+#: pick-and-place.
+INTEGRATIONS = 2
 
 
 def prediction_order(extrapolation: int) -> int:
     """The order k of the prediction estimate (err ~ H^k) with extrapolation of order K:
-    the input's error over the step is O(H^(K+1)), its integral over the step O(H^(K+2))."""
-    return extrapolation + 2
+    the input's error at the step's end is O(H^(K+1)), each integration adds one."""
+    return extrapolation + 1 + INTEGRATIONS
+
+
+def prediction_weight(step: float, base_step: float) -> float:
+    """(H / h0)^INTEGRATIONS: the weight of a step's prediction error (see the module)."""
+    return (step / base_step) ** INTEGRATIONS
 
 
 def scaled_error(a: Sequence[float], b: Sequence[float], rtol: float, atol: float) -> float:
@@ -131,8 +146,8 @@ def predicted(times: Sequence[float], values: Sequence[Sequence[float]], at: flo
 def prediction_error(prediction: Sequence[float], delivered: Sequence[float], rtol: float,
                      atol: float, weight: float = 1.0) -> float:
     """max_i weight |p_i - d_i| / (atol + rtol |d_i|): each input's prediction over the step
-    against the value its source delivers at the step's end (``weight``: H / h0); a NaN is
-    the worst error; 0 for no inputs."""
+    against the value its source delivers at the step's end (``weight``: prediction_weight);
+    a NaN is the worst error; 0 for no inputs."""
     worst = 0.0
     for p, d in zip(prediction, delivered):
         ratio = weight * abs(p - d) / (atol + rtol * abs(d))
