@@ -19,7 +19,7 @@ At equal error (``equal_error_ratios``): each adaptive and ecco point's doSteps 
 fixed Gauss-Seidel needs for the same RMS error (log-log interpolation along the fixed steps).
 
 Usage: python benchmarks/bench_work_precision.py [--build build] [--cases e1-law2 ...]
-[--all-methods] [--stop 5] (writes benchmarks/results/work_precision.json and
+[--all-methods] [--stop 5] [--integrations 2] (writes benchmarks/results/work_precision.json and
 work_precision-<case>.png)
 """
 
@@ -173,21 +173,29 @@ def _libcosim(call):
 
 
 def where_error_arises(archive: Path, window: float = 0.5) -> dict:
-    """Per window of ``window`` s: the RMS error of theta of fixed Gauss-Seidel at 1 ms, and
-    the accepted steps adaptive doubling (1e-3) and extrapolation (1e-2) take there."""
+    """Per window of ``window`` s: the RMS error of theta of fixed Gauss-Seidel at 1 ms and
+    5 ms, the largest rate of change of the torque u at 0.5 ms, and the accepted steps
+    adaptive prediction (1e-2), doubling (1e-3) and extrapolation (1e-2) take there."""
     from flexcosim.master.adaptive import AdaptiveSettings
     from flexcosim.master.execution import Master
     from flexcosim.system.ssp import read_system
 
     ref = _ours(archive, "gauss-seidel", REFERENCE_STEP)
-    fixed = _ours(archive, "gauss-seidel", 1e-3)
     grid = np.arange(0.0, STOP + GRID / 2, GRID)
-    error = np.interp(grid, fixed[0], fixed[1]) - np.interp(grid, ref[0], ref[1])
     starts = np.arange(0.0, STOP - 1e-12, window)
-    rows = {"window_start": starts.tolist(),
-            "fixed_1ms_rms": [float(np.sqrt(np.mean(error[(grid >= a) & (grid < a + window)] ** 2)))
-                              for a in starts]}
-    for estimate, tol in (("doubling", 1e-3), ("extrapolation", 1e-2)):
+    rows = {"window_start": starts.tolist()}
+    for step, name in ((1e-3, "fixed_1ms_rms"), (5e-3, "fixed_5ms_rms")):
+        fixed = _ours(archive, "gauss-seidel", step)
+        error = np.interp(grid, fixed[0], fixed[1]) - np.interp(grid, ref[0], ref[1])
+        rows[name] = [float(np.sqrt(np.mean(error[(grid >= a) & (grid < a + window)] ** 2)))
+                      for a in starts]
+    torque = Master(read_system(archive), step_size=5e-4, algorithm="gauss-seidel",
+                    record=["controller.u"]).run(STOP).data
+    rate = np.abs(np.diff(torque["controller.u"])) / 5e-4
+    rows["max_du_dt_0.5ms"] = [float(rate[(torque["time"][1:] > a)
+                                          & (torque["time"][1:] <= a + window)].max())
+                               for a in starts]
+    for estimate, tol in (("prediction", 1e-2), ("doubling", 1e-3), ("extrapolation", 1e-2)):
         result = Master(read_system(archive), algorithm="gauss-seidel", record=["plant.theta"],
                         adaptive=AdaptiveSettings(rtol=tol, atol=tol, estimate=estimate)).run(STOP)
         start, ok = np.asarray(result.steps.start), np.asarray(result.steps.accepted)
@@ -328,13 +336,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--all-methods", action="store_true",
                         help="also Jacobi, K = 1, the other estimates, schedules, libcosim fixed")
     parser.add_argument("--stop", type=float, default=STOP, help=f"seconds (default {STOP:g})")
+    parser.add_argument("--integrations", type=int,
+                        help="the prediction estimate's weight exponent "
+                             "(flexcosim.master.step_control.INTEGRATIONS; default: the module's)")
     parser.add_argument("--where", choices=sorted(CASES),
-                        help="only: where the error of one case arises, per 0.5 s")
+                        help="only: where the error of one case arises, per --window s")
+    parser.add_argument("--window", type=float, default=0.5, help="seconds (default 0.5)")
     args = parser.parse_args(argv)
     STOP = args.stop
+    if args.integrations is not None:
+        from flexcosim.master import step_control
+
+        step_control.INTEGRATIONS = args.integrations
     (HERE / "results").mkdir(exist_ok=True)
     if args.where:
-        rows = where_error_arises(Path(args.build) / "ssp" / "native" / f"{CASES[args.where]}.ssp")
+        rows = where_error_arises(Path(args.build) / "ssp" / "native" / f"{CASES[args.where]}.ssp",
+                                  args.window)
         (HERE / "results" / f"work_precision-where-{args.where}.json").write_text(json.dumps(rows))
         for name, values in rows.items():
             print(f"{name:20s} " + " ".join(f"{v:.2g}" for v in values))
