@@ -6,7 +6,8 @@ default cases), and law 1 (``example1-atsmc``, the switching law) and Example 2 
 (``example2-cf-atsmc``), the native archives (the same results as the pythonfmu ones,
 faster), ``STOP`` seconds.
 Methods (default): our master at fixed Gauss-Seidel steps (compiled core), adaptive with the
-prediction estimate (Gauss-Seidel, rtol = atol over ``TOLERANCES``; the Python loop) and
+prediction estimate (Gauss-Seidel, rtol = atol over ``TOLERANCES``; the compiled core, or
+``--core python``) and
 libcosim's ecco on the archive's power bond (tests/helpers/libcosim_runs.py); with
 ``--all-methods`` also fixed Jacobi, fixed Gauss-Seidel with input extrapolation K = 1, the
 other error estimates, doubling with K = 1, a hand-made schedule and libcosim's fixed step.
@@ -42,6 +43,9 @@ CASES = {"e1-law2": "example1-cf-atsmc", "e1-law4": "example1-ladrc",
          "e1-law4-pp": "example1-ladrc-pick-and-place",
          "e2-law2": "example2-cf-atsmc", "e1-law1": "example1-atsmc"}
 DEFAULT_CASES = ["e1-law2", "e1-law4", "e1-law2-pp", "e1-law4-pp"]
+#: the stepping core of the adaptive runs: "auto" steps the prediction estimate in C (the
+#: others on the Python loop), "python" all on the Python loop (the same doSteps and errors)
+CORE = "auto"
 STOP = 5.0
 REFERENCE_STEP = 1e-5
 GRID = 1e-2
@@ -62,7 +66,7 @@ def _ours(archive: Path, algorithm: str, step: float, adaptive=None, extrapolati
     from flexcosim.system.ssp import read_system
 
     master = Master(read_system(archive), step_size=step, algorithm=algorithm,
-                    record=["plant.theta"], core="python" if adaptive else "auto", adaptive=adaptive,
+                    record=["plant.theta"], core=CORE if adaptive else "auto", adaptive=adaptive,
                     extrapolation=extrapolation)
     start = time.perf_counter()
     result = master.run(stop_time=STOP)  # the module's STOP (main's --stop sets it)
@@ -328,7 +332,7 @@ def report(result: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    global STOP
+    global CORE, STOP
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--build", default="build")
     parser.add_argument("--cases", nargs="*", choices=sorted(CASES),
@@ -336,6 +340,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--all-methods", action="store_true",
                         help="also Jacobi, K = 1, the other estimates, schedules, libcosim fixed")
     parser.add_argument("--stop", type=float, default=STOP, help=f"seconds (default {STOP:g})")
+    parser.add_argument("--core", choices=("auto", "python"), default=CORE,
+                        help="the adaptive runs' stepping core (default auto: compiled where it can)")
     parser.add_argument("--integrations", type=int,
                         help="the prediction estimate's weight exponent "
                              "(flexcosim.master.step_control.INTEGRATIONS; default: the module's)")
@@ -343,7 +349,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="only: where the error of one case arises, per --window s")
     parser.add_argument("--window", type=float, default=0.5, help="seconds (default 0.5)")
     args = parser.parse_args(argv)
-    STOP = args.stop
+    STOP, CORE = args.stop, args.core
     if args.integrations is not None:
         from flexcosim.master import step_control
 

@@ -156,8 +156,9 @@ def test_the_run_command_reports_the_counts_and_writes_the_step_log(archive: Pat
     log = np.genfromtxt(tmp_path / "a.steps.csv", delimiter=",", names=True)
     assert set(log.dtype.names) == {"start", "step", "error", "accepted"}
     assert (tmp_path / "a.steps.png").stat().st_size > 10_000
-    refused = _cli(str(archive), "--adaptive", "--core", "compiled", "--output", str(csv))
-    assert refused.returncode == 1 and "fixed macro steps only" in refused.stderr
+    refused = _cli(str(archive), "--adaptive", "--error-estimate", "doubling", "--core",
+                   "compiled", "--output", str(csv))
+    assert refused.returncode == 1 and "not an error estimate other than prediction" in refused.stderr
     assert len(refused.stderr.strip().splitlines()) == 1
     # the error cannot fall below 1 at --min-step: ten steps there, then one line, rows kept
     stuck = _cli(str(archive), "--adaptive", "--rtol", "1e-8", "--atol", "1e-8", "--min-step",

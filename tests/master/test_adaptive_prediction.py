@@ -85,7 +85,9 @@ def test_an_accepted_step_costs_one_do_step_per_fmu(built: Path,
 
     monkeypatch.setattr(adaptive_module.AdaptiveLoop, "__init__", counting)
     settings = AdaptiveSettings(rtol=1e-3, atol=1e-3, initial_step=0.02)
-    result = Master(read_system(archive), adaptive=settings).run(stop_time=0.3)
+    # the Python loop, whose calls go through the instances (the compiled loop takes the
+    # same steps, tests/master/test_compiled_adaptive.py)
+    result = Master(read_system(archive), adaptive=settings, core="python").run(stop_time=0.3)
     assert result.ok, result.error
     log = result.steps
     assert log.n_rejected > 0 and log.n_accepted > 50

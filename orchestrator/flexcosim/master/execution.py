@@ -120,8 +120,7 @@ class Master:
                 raise SystemDefinitionError(
                     f"component '{name}': step_multiple {multiple!r} must be an integer >= 1")
         if adaptive is not None and core == "compiled":
-            raise SystemDefinitionError("the compiled stepping core takes fixed macro steps only: "
-                                        "adaptive runs use the Python loop (core 'auto' or 'python')")
+            _check_compiled_adaptive(adaptive, extrapolation, system)
         if adaptive is not None and output_interval is not None:
             raise SystemDefinitionError("an adaptive run records every accepted step: it takes no "
                                         "output interval")
@@ -137,6 +136,7 @@ class Master:
                                  adaptive is not None)
         python_loop = adaptive is not None or self.input_derivatives
         self.compiled = _compiled_core("python" if python_loop else core)
+        self.compiled_adaptive = adaptive is not None and _compiled_core(core)
         self.core_request = core
         self.adaptive = adaptive
         self.system = system
@@ -219,7 +219,14 @@ class Master:
                 adaptive_loop = AdaptiveLoop(wiring, self.system.connections, self.algorithm,
                                              self.step_size, settings, plan,
                                              exchanges.extrapolators)
-                adaptive_loop.run(grid.start, grid.stop, observers, done, progress, stop)
+                if self.compiled_adaptive and _adaptive_core_runs(adaptive_loop, self.core_request):
+                    # deferred: the compiled adaptive loop only where it steps the run
+                    from flexcosim.master.compiled_adaptive import CompiledAdaptiveLoop
+
+                    CompiledAdaptiveLoop(adaptive_loop, exchanges, plan).run(
+                        grid.start, grid.stop, recorder, done, progress, stop)
+                else:
+                    adaptive_loop.run(grid.start, grid.stop, observers, done, progress, stop)
             elif self.compiled and _core_runs(wiring.instances, self.core_request):
                 compiled.CompiledLoop(wiring.instances, wiring.multiples, exchanges, plan,
                                       sample_every, exchanges.extrapolators).run(
@@ -277,6 +284,39 @@ def _check_input_derivatives(asked: bool, extrapolation: int, multi_rate: dict[s
            else None)
     if why:
         raise ExtrapolationUnsupportedError(f"--input-derivatives is not supported with {why}")
+
+
+def _check_compiled_adaptive(adaptive: AdaptiveSettings, extrapolation: int,
+                             system: System) -> None:
+    """One line for an adaptive run --core compiled cannot step (what the compiled adaptive
+    loop takes: flexcosim.master.compiled_adaptive, docs/cosimulation.md)."""
+    why = ("an error estimate other than prediction" if adaptive.estimate != "prediction"
+           else "a replay" if adaptive.replay is not None
+           else "--no-rollback" if not adaptive.rollback
+           else "--extrapolation" if extrapolation
+           else "multi-rate components" if any(c.step_multiple != 1
+                                                 for c in system.components.values())
+           else "")
+    if why:
+        raise SystemDefinitionError(
+            f"the compiled stepping core takes fixed macro steps, and adaptive ones with the "
+            f"prediction estimate on held single-rate inputs with rollback only, not {why} "
+            "(core 'auto' or 'python' runs it on the Python loop)")
+
+
+def _adaptive_core_runs(loop: AdaptiveLoop, core: str) -> bool:
+    """Whether the compiled adaptive loop steps ``loop``; "compiled" refuses in one line what
+    it cannot (FMUs without state get/set, FMI 3.0, no C compiler)."""
+    # deferred: the compiled adaptive loop only for adaptive runs
+    from flexcosim.master import compiled_adaptive
+
+    why = compiled_adaptive.unsupported(loop) or (
+        "" if compiled_adaptive.available() else "a C compiler that builds it")
+    if why and core == "compiled":
+        raise SystemDefinitionError(f"the compiled stepping core steps this adaptive run only "
+                                    f"with {why} (core 'auto' or 'python' runs it on the Python "
+                                    "loop)")
+    return not why
 
 
 def _core_runs(instances: list[FmuInstance], core: str) -> bool:
