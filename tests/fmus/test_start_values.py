@@ -20,6 +20,7 @@ from fmpy import read_model_description, simulate_fmu
 from flexcosim.packaging.fmus import (
     EXAMPLE_PARAMETER_SETS,
     archive_variants,
+    scenario_variants,
     sensed_archive_names,
     ssp_name,
 )
@@ -28,8 +29,11 @@ from flexcosim.packaging.fmus import (
 #: the first output point, so a step is enough (and keeps 84 runs fast).
 STEP = 1e-3
 
-ARCHIVES = [ssp_name(example, law, robust) for example in EXAMPLE_PARAMETER_SETS
-            for law, robust in archive_variants()] + sensed_archive_names()
+ARCHIVES = ([ssp_name(example, law, robust) for example in EXAMPLE_PARAMETER_SETS
+              for law, robust in archive_variants()]
+             + [ssp_name(example, law, scenario=scenario) for example in EXAMPLE_PARAMETER_SETS
+                for law, scenario in scenario_variants()]
+             + sensed_archive_names())
 
 #: build -> the folder of its archives in the build
 BUILDS = {"pythonfmu": Path("ssp"), "native": Path("ssp", "native")}

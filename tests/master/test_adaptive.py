@@ -156,8 +156,9 @@ def test_the_run_command_reports_the_counts_and_writes_the_step_log(archive: Pat
     log = np.genfromtxt(tmp_path / "a.steps.csv", delimiter=",", names=True)
     assert set(log.dtype.names) == {"start", "step", "error", "accepted"}
     assert (tmp_path / "a.steps.png").stat().st_size > 10_000
-    refused = _cli(str(archive), "--adaptive", "--core", "compiled", "--output", str(csv))
-    assert refused.returncode == 1 and "fixed macro steps only" in refused.stderr
+    refused = _cli(str(archive), "--adaptive", "--error-estimate", "doubling", "--core",
+                   "compiled", "--output", str(csv))
+    assert refused.returncode == 1 and "not an error estimate other than prediction" in refused.stderr
     assert len(refused.stderr.strip().splitlines()) == 1
     # the error cannot fall below 1 at --min-step: ten steps there, then one line, rows kept
     stuck = _cli(str(archive), "--adaptive", "--rtol", "1e-8", "--atol", "1e-8", "--min-step",
@@ -165,7 +166,7 @@ def test_the_run_command_reports_the_counts_and_writes_the_step_log(archive: Pat
     assert stuck.returncode == 1, stuck.stderr
     assert stuck.stderr.strip().splitlines() == [stuck.stderr.strip()]
     assert "at --min-step 0.001 s for 10 steps in a row" in stuck.stderr
-    assert len(np.genfromtxt(csv, delimiter=",", names=True)) == 19  # t = 0, then 9 x 2 halves
+    assert len(np.genfromtxt(csv, delimiter=",", names=True)) == 10  # t = 0, then 9 steps
     refused = _cli(str(archive), "--min-step", "1e-5", "--output", str(csv))
     assert refused.returncode == 1 and "--min-step 1e-05: only with --adaptive" in refused.stderr
 
@@ -210,7 +211,8 @@ def test_extrapolation_over_unequal_steps_lowers_the_adaptive_error(archive: Pat
     errors, work = [], []
     for order in (0, 1):
         result = Master(system(), algorithm="gauss-seidel", extrapolation=order,
-                        adaptive=AdaptiveSettings(rtol=1e-4, atol=1e-4)).run(stop_time=0.1)
+                        adaptive=AdaptiveSettings(rtol=1e-4, atol=1e-4, estimate="doubling")
+                        ).run(stop_time=0.1)
         assert result.ok, result.error
         errors.append(_rms_theta(result.data, fine.data))
         work.append(result.steps.do_steps)
