@@ -168,3 +168,21 @@ def test_fmu_messages_go_to_the_log_unless_asked(archive: Path, tmp_path: Path) 
     assert verbose.returncode == 1
     assert len(verbose.stderr.splitlines()) > 1 and "plant: " in verbose.stderr
 
+
+
+def test_unwritable_cache_folder_is_not_fatal(archive: Path, tmp_path: Path) -> None:
+    """A read-only cache folder ($HOME or a mount; here a path under a file, which fails as
+    root too): the run uses a private folder under the temporary one (with that unwritable
+    too, one line: tests/system/test_ssp.py)."""
+    import os
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    (tmp_path / "tmp").mkdir()
+    env = {**os.environ, "FLEXCOSIM_CACHE_DIR": str(blocker / "cache"), "TMPDIR": str(tmp_path / "tmp")}
+    options = ["--stop-time", "0.05", "--output", str(tmp_path / "out.csv")]
+    done = subprocess.run(command(archive, *options), cwd=REPO_ROOT, capture_output=True, text=True,
+                          timeout=300, env=env)
+    assert done.returncode == 0 and done.stderr == "", done.stderr
+    assert len(read_csv(tmp_path / "out.csv")) == 51
+    assert (tmp_path / "tmp" / f"flexcosim-{os.getuid()}" / "ssp").is_dir()

@@ -584,3 +584,107 @@ def test_every_built_archive_is_valid_and_in_the_form_omsimulator_loads(built: P
         read_ssd(str(archive), validate=True)
         with zipfile.ZipFile(archive) as zf:
             _check_omsimulator_form(etree.fromstring(zf.read("SystemStructure.ssd")))
+
+
+# --------------------------------------------------------------------------------------------
+# Hostile archives and unwritable caches: one line, nothing left behind
+# --------------------------------------------------------------------------------------------
+
+def test_entity_reference_in_the_content_is_one_line(tmp_path: Path, plant_fmu: Path,
+                                                     cache_dir: Path) -> None:
+    """Entities are never expanded; one in the content (even an internal, harmless one) is
+    refused naming the file, the line and the entity, not lxml's internal schema error."""
+    text = HANDMADE_SSD.replace('<?xml version="1.0" encoding="UTF-8"?>\n',
+                                '<?xml version="1.0" encoding="UTF-8"?>\n'
+                                '<!DOCTYPE x [<!ENTITY hello "plant">]>\n')
+    text = text.replace("<ssd:Elements>", "&hello;<ssd:Elements>")
+    message = handmade_error(tmp_path, plant_fmu, cache_dir, text)
+    assert message == (f"{tmp_path / 'example1.ssp'}!/SystemStructure.ssd, line "
+                       f"{line_of(text, '&hello;')}: entity reference &hello; in the content: "
+                       "SSP files are read without expanding entities"), message
+
+
+def _zeros_archive(tmp_path: Path, plant_fmu: Path, size: int) -> Path:
+    """The handmade archive with one more entry of ``size`` zero bytes (deflated to ~1/1000)."""
+    archive = pack(unpacked(tmp_path / "src", plant_fmu), tmp_path / "example1.ssp")
+    with zipfile.ZipFile(archive, "a", compression=zipfile.ZIP_DEFLATED) as zf:
+        with zf.open("resources/zeros.bin", "w") as stream:
+            chunk = bytes(1 << 20)
+            for _ in range(size >> 20):
+                stream.write(chunk)
+    return archive
+
+
+def _leftovers(cache_dir: Path) -> list[Path]:
+    return [p for p in cache_dir.rglob("*") if p.is_file()] if cache_dir.exists() else []
+
+
+def test_archive_expanding_beyond_the_limit_is_refused_before_extracting(
+        tmp_path: Path, plant_fmu: Path, cache_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A zip bomb is refused from the zip directory: nothing is written to the cache."""
+    archive = _zeros_archive(tmp_path, plant_fmu, 8 << 20)
+    monkeypatch.setenv("FLEXCOSIM_MAX_EXTRACT_MB", "4")
+    with pytest.raises(ssp.SspError) as caught:
+        ssp.read_system(archive, cache_dir=cache_dir)
+    assert re.fullmatch(re.escape(f"{archive}: the archive expands to ") + r"8\.\d MiB, more than "
+                        r"the limit of 4 MiB \(FLEXCOSIM_MAX_EXTRACT_MB raises it\)",
+                        str(caught.value)), str(caught.value)
+    assert _leftovers(cache_dir) == []
+    monkeypatch.setenv("FLEXCOSIM_MAX_EXTRACT_MB", "oops")
+    with pytest.raises(ssp.SspError, match=r"FLEXCOSIM_MAX_EXTRACT_MB=oops: must be a number of "
+                                           r"MiB > 0"):
+        ssp.read_system(archive, cache_dir=cache_dir)
+
+
+def test_archive_entry_compressed_beyond_the_ratio_is_refused(
+        tmp_path: Path, plant_fmu: Path, cache_dir: Path) -> None:
+    """32 MiB of zeros deflate about 1000 : 1, far beyond what an FMU or an XML file does."""
+    archive = _zeros_archive(tmp_path, plant_fmu, 32 << 20)
+    with pytest.raises(ssp.SspError) as caught:
+        ssp.read_system(archive, cache_dir=cache_dir)
+    assert re.fullmatch(re.escape(f"{archive}: archive member 'resources/zeros.bin' expands ")
+                        + r"\d+ times \(32\.0 MiB from \d+ bytes\), more than the limit of 200 "
+                        r"times for a member above 1 MiB", str(caught.value)), str(caught.value)
+    assert _leftovers(cache_dir) == []
+
+
+def test_archive_whose_directory_understates_a_size_writes_no_more(
+        tmp_path: Path, plant_fmu: Path, cache_dir: Path) -> None:
+    """The sizes of the zip directory can lie: the extraction counts what it writes and stops
+    at the declared size (one line; the half-extracted folder is removed)."""
+    archive = _zeros_archive(tmp_path, plant_fmu, 2 << 20)
+    data = bytearray(archive.read_bytes())
+    with zipfile.ZipFile(archive) as zf:
+        info = zf.getinfo("resources/zeros.bin")
+    central = data.rfind(b"PK\x01\x02", 0, data.rfind(b"resources/zeros.bin"))
+    assert int.from_bytes(data[central + 24:central + 28], "little") == info.file_size == 2 << 20
+    data[central + 24:central + 28] = (1000).to_bytes(4, "little")  # the directory says 1000 B
+    archive.write_bytes(bytes(data))
+    with pytest.raises(ssp.SspError) as caught:
+        ssp.read_system(archive, cache_dir=cache_dir)
+    assert str(caught.value).startswith(f"{archive}: "), str(caught.value)
+    assert "\n" not in str(caught.value)
+    assert _leftovers(cache_dir) == []
+
+
+def test_unwritable_cache_folder_falls_back_to_a_private_temporary_one(
+        tmp_path: Path, plant_fmu: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A read-only $HOME or cache mount: the archive is extracted under the temporary folder
+    (a folder of this user only); if that fails too, one line naming FLEXCOSIM_CACHE_DIR."""
+    archive = pack(unpacked(tmp_path / "src", plant_fmu), tmp_path / "example1.ssp")
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    unwritable = blocker / "cache"  # mkdir fails there, as on a read-only mount (also as root)
+    monkeypatch.setenv("FLEXCOSIM_CACHE_DIR", str(unwritable))
+    monkeypatch.setattr("tempfile.tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    system = ssp.read_system(archive)
+    assert system.components["plant_a"].fmu.is_relative_to(tmp_path / "tmp")
+    assert (tmp_path / "tmp" / f"flexcosim-{os.getuid()}").stat().st_mode & 0o077 == 0
+    monkeypatch.setattr("tempfile.tempdir", str(blocker / "tmp"))
+    with pytest.raises(ssp.SspError) as caught:
+        ssp.read_system(archive)
+    assert str(caught.value) == (
+        f"{archive}: cannot extract the archive: neither the cache folder {unwritable / 'ssp'} "
+        f"nor {blocker / 'tmp' / f'flexcosim-{os.getuid()}' / 'ssp'} can be written (Not a "
+        "directory); set FLEXCOSIM_CACHE_DIR to a writable folder")

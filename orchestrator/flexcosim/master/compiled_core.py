@@ -20,7 +20,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from flexcosim.c_toolchain import c_compiler, compiler_name, fmi_headers
-from flexcosim.cache import cache_folder, sha256  # not hashlib: its OpenSSL costs 15 ms
+from flexcosim.cache import cache_folder, fallback_root, sha256  # not hashlib: its OpenSSL costs 15 ms
 from flexcosim.master.exchange import CompiledExchange, Schedule
 from flexcosim.master.extrapolation import Extrapolator
 from flexcosim.master.fmu_instance import CosimError, FmuInstance
@@ -111,9 +111,7 @@ def _library() -> ctypes.PyDLL:
         raise CoreUnavailableError(f"no C compiler ('{compiler_name()}' not found)")
     source = b"".join(path.read_bytes() for path in SOURCES)
     digest = sha256(source + " ".join((compiler, *FLAGS)).encode()).hexdigest()[:16]
-    target = cache_dir() / f"flexcosim_core_{digest}.so"
-    if not target.exists():
-        _build(compiler, target)
+    target = _built(compiler, f"flexcosim_core_{digest}.so")
     library = ctypes.PyDLL(str(target))  # keeps the GIL: pythonfmu FMUs run Python inside
     library.fc_run.argtypes = [ctypes.POINTER(_Plan), ctypes.c_longlong, ctypes.c_longlong,
                                ctypes.c_void_p, ctypes.POINTER(_Outcome)]
@@ -125,6 +123,27 @@ def _library() -> ctypes.PyDLL:
     library.fc_struct_sizes.restype = None
     _check_layout(library, target)
     return library
+
+
+def _built(compiler: str, name: str) -> Path:
+    """The core ``name`` in the cache folder, built there if absent; a cache folder that
+    cannot be written falls back to the user's private temporary one (flexcosim.cache)."""
+    target = cache_dir() / name
+    try:
+        if not target.exists():
+            _build(compiler, target)
+        return target
+    except OSError as error:
+        try:
+            target = fallback_root() / "core" / name
+            if not target.exists():
+                _build(compiler, target)
+            return target
+        except OSError:
+            raise CoreUnavailableError(
+                f"the compiled core cannot be written in {cache_dir()} nor in a temporary folder "
+                f"({error.strerror or error}); set FLEXCOSIM_CACHE_DIR to a writable folder"
+            ) from None
 
 
 #: the structures of core.c and their ctypes mirrors, in the order fc_struct_sizes reports them

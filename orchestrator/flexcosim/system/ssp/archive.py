@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from urllib.parse import unquote, urlsplit
 
-from flexcosim.cache import MANIFEST, cache_folder, intact
+from flexcosim.cache import MANIFEST, cache_folder, fallback_root, intact
 from flexcosim.system.ssp.xmltools import SSD_FILE_NAME, _raise
 
 
@@ -62,7 +63,17 @@ def _extract_archive(archive: Path, cache_dir: Path | None) -> Path:
     except OSError as error:
         _raise(where, None, f"cannot read the archive ({error.strerror or error})")
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    return extract_into_cache(archive, root / f"{archive.stem}-{digest.hexdigest()[:16]}", where)
+    name = f"{archive.stem}-{digest.hexdigest()[:16]}"
+    try:
+        return extract_into_cache(archive, root / name, where)
+    except OSError as error:  # a read-only $HOME or mount: the user's private temporary cache
+        fallback = Path(tempfile.gettempdir()) / f"flexcosim-{os.getuid()}" / "ssp"
+        try:
+            return extract_into_cache(archive, fallback_root() / "ssp" / name, where)
+        except OSError:
+            _raise(where, None, f"cannot extract the archive: neither the cache folder {root} "
+                   f"nor {fallback} can be written ({error.strerror or error}); set "
+                   "FLEXCOSIM_CACHE_DIR to a writable folder")
 
 
 def extract_into_cache(source: Path, target: Path, where: str,
@@ -82,26 +93,85 @@ def extract_into_cache(source: Path, target: Path, where: str,
     return target
 
 
+#: What an archive (or FMU) may expand to, in MiB, unless $FLEXCOSIM_MAX_EXTRACT_MB says more.
+MAX_EXTRACT_MB = 2048
+#: The largest expansion of one member above RATIO_FLOOR bytes (deflate reaches about 1000
+#: on zeros; FMU binaries and XML stay far below).
+MAX_RATIO = 200
+RATIO_FLOOR = 1 << 20
+
+
 def extract_checked(archive: Path, folder: Path, where: str, required: str = SSD_FILE_NAME
                     ) -> None:
-    """Extract a zip into ``folder`` (no member outside it) and write its manifest."""
+    """Extract a zip into ``folder`` (no member outside it, no more than the limits allow:
+    checked from its directory first, counted while writing) and write its manifest."""
     import zipfile  # only when extracting: a cached archive starts without it
 
     try:
         with zipfile.ZipFile(archive) as zf:
-            names = zf.namelist()
-            if required not in names:
+            members = zf.infolist()
+            if required not in zf.namelist():
                 _raise(where, None, f"no {required} at the root of the archive")
-            for name in names:
-                member = PurePosixPath(name)
-                if member.is_absolute() or ".." in member.parts or ":" in name:
-                    _raise(where, None, f"archive member '{name}' points outside the archive")
-            zf.extractall(folder)
+            for info in members:
+                member = PurePosixPath(info.filename)
+                if member.is_absolute() or ".." in member.parts or ":" in info.filename:
+                    _raise(where, None, f"archive member '{info.filename}' points outside the "
+                           "archive")
+            budget = _check_expansion(members, where)
+            for info in members:
+                budget -= _extract_member(zf, info, folder, budget, where)
     except zipfile.BadZipFile as error:
         _raise(where, None, f"not an SSP archive (zip): {error}")
     write_manifest(folder)
 
 
+def _limit_bytes(where: str) -> int:
+    text = os.environ.get("FLEXCOSIM_MAX_EXTRACT_MB", "")
+    if not text:
+        return MAX_EXTRACT_MB << 20
+    try:
+        megabytes = float(text)
+    except ValueError:
+        megabytes = float("nan")
+    if not 0 < megabytes < float("inf"):
+        _raise(where, None, f"FLEXCOSIM_MAX_EXTRACT_MB={text}: must be a number of MiB > 0")
+    return int(megabytes * (1 << 20))
+
+
+def _check_expansion(members: list, where: str) -> int:
+    """The bytes the members may expand to, after refusing a zip bomb from the directory: a
+    total above the limit, or a member above RATIO_FLOOR expanding more than MAX_RATIO times."""
+    limit = _limit_bytes(where)
+    total = sum(info.file_size for info in members)
+    if total > limit:
+        _raise(where, None, f"the archive expands to {total / (1 << 20):.1f} MiB, more than the "
+               f"limit of {limit / (1 << 20):g} MiB (FLEXCOSIM_MAX_EXTRACT_MB raises it)")
+    for info in members:
+        if info.file_size > RATIO_FLOOR and info.file_size > MAX_RATIO * info.compress_size:
+            _raise(where, None, f"archive member '{info.filename}' expands "
+                   f"{info.file_size // max(info.compress_size, 1)} times ("
+                   f"{info.file_size / (1 << 20):.1f} MiB from {info.compress_size} bytes), more "
+                   f"than the limit of {MAX_RATIO} times for a member above 1 MiB")
+    return limit
+
+
+def _extract_member(zf: object, info: object, folder: Path, budget: int, where: str) -> int:
+    """Write one member (the bytes counted: never more than its declared size, nor than the
+    budget left); return the bytes written."""
+    target = folder / info.filename
+    if info.is_dir():
+        target.mkdir(parents=True, exist_ok=True)
+        return 0
+    target.parent.mkdir(parents=True, exist_ok=True)
+    allowed, written = min(info.file_size, budget), 0
+    with zf.open(info) as source, target.open("wb") as sink:
+        while chunk := source.read(1 << 20):
+            written += len(chunk)
+            if written > allowed:
+                _raise(where, None, f"archive member '{info.filename}' expands beyond "
+                       f"{'its declared size' if allowed == info.file_size else 'the limit'}")
+            sink.write(chunk)
+    return written
 
 
 def write_manifest(folder: Path) -> None:

@@ -110,8 +110,11 @@ def _validate(root: etree._Element, kind: Literal["ssd", "ssv"], where: str) -> 
     """Validate against the SSP 1.0 schema; raise SspError naming the first violation."""
     schema = _schema(kind)
     with _schema_lock:
-        if schema.validate(root):
-            return
+        try:
+            if schema.validate(root):
+                return
+        except etree.XMLSchemaValidateError as error:  # a tree the validator cannot walk
+            raise SspError(_located(where, None, f"cannot be validated: {error}")) from None
         errors = list(schema.error_log)
     first = errors[0]
     message = _clark_to_prefixed(first.message)
@@ -124,12 +127,23 @@ def _parse_xml(path: Path, where: str) -> etree._Element:
     """Parse an XML file (no entities, no network) or raise a one-line SspError."""
     parser = etree.XMLParser(resolve_entities=False, no_network=True, remove_comments=True)
     try:
-        return etree.parse(str(path), parser).getroot()
+        root = etree.parse(str(path), parser).getroot()
     except etree.XMLSyntaxError as error:
         message = re.sub(r", line \d+, column \d+$", "", error.msg or str(error))
         _raise(where, error.lineno, f"malformed XML: {message}")
     except OSError as error:
         _raise(where, None, f"cannot read the file ({error.strerror or error})")
+    _refuse_entities(root, where)
+    return root
+
+
+def _refuse_entities(root: etree._Element, where: str) -> None:
+    """Entities are never expanded (billion laughs, external files): a reference left in the
+    content, which the schema validator cannot read, is refused in one line."""
+    entity = next(root.iter(etree.Entity), None)
+    if entity is not None:
+        _raise(where, entity.sourceline, f"entity reference {entity.text} in the content: SSP "
+               "files are read without expanding entities")
 
 
 def _raise(where: str, line: int | None, message: str) -> NoReturn:
