@@ -130,6 +130,10 @@ static void sampled_gains(double delta, double h, double gains[3]) {
     }
     double beta = exp(-h / delta);
     double one = 1.0 - beta;
+    if (one == 0.0) { /* h so small that beta rounds to 1: the gains' limit ~ 0 (the twin's) */
+        gains[0] = gains[1] = gains[2] = 0.0;
+        return;
+    }
     gains[0] = 1.0 - pow(beta, 3.0);
     gains[1] = 1.5 * one * one * (1.0 + beta) / h;
     gains[2] = pow(one, 3.0) / (h * h);

@@ -115,6 +115,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
     LIVE_INSTANCE(inst, c, "fmi2GetReal");
+    CHECK_ARRAYS(inst, "fmi2GetReal", nvr, vr, value);
     int status = refresh_if_needed(inst, vr, nvr);
     for (size_t i = 0; i < nvr && status == fmi2OK; i++) {
         status = check_reference(inst, vr[i], MASK_REAL, "Real");
@@ -124,8 +125,9 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     return status;
 }
 
-static fmi2Status get_integers(Instance *inst, const fmi2ValueReference vr[], size_t nvr,
-                               int value[]) {
+static fmi2Status get_integers(Instance *inst, const char *call, const fmi2ValueReference vr[],
+                               size_t nvr, int value[]) {
+    CHECK_ARRAYS(inst, call, nvr, vr, value);
     for (size_t i = 0; i < nvr; i++) {
         int status = check_reference(inst, vr[i], MASK_FMI2_INTEGER, "Integer");
         if (status != fmi2OK)
@@ -138,19 +140,19 @@ static fmi2Status get_integers(Instance *inst, const fmi2ValueReference vr[], si
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Integer value[]) {
     LIVE_INSTANCE(inst, c, "fmi2GetInteger");
-    return get_integers(inst, vr, nvr, value);
+    return get_integers(inst, "fmi2GetInteger", vr, nvr, value);
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Boolean value[]) {
     LIVE_INSTANCE(inst, c, "fmi2GetBoolean");
-    return get_integers(inst, vr, nvr, value);
+    return get_integers(inst, "fmi2GetBoolean", vr, nvr, value);
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          fmi2String value[]) {
     LIVE_INSTANCE(inst, c, "fmi2GetString");
-    (void)value;
+    CHECK_ARRAYS(inst, "fmi2GetString", nvr, vr, value);
     return nvr ? failf(inst, "Variable with valueReference=%u is not of type String!",
                        (unsigned)vr[0]) : fmi2OK;
 }
@@ -158,11 +160,12 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
     LIVE_INSTANCE(inst, c, "fmi2SetReal");
-    return set_reals(inst, vr, nvr, value, "Real");
+    return set_reals(inst, "fmi2SetReal", vr, nvr, value, "Real");
 }
 
-static fmi2Status set_integers(Instance *inst, const fmi2ValueReference vr[], size_t nvr,
-                               const int value[], int boolean) {
+static fmi2Status set_integers(Instance *inst, const char *call, const fmi2ValueReference vr[],
+                               size_t nvr, const int value[], int boolean) {
+    CHECK_ARRAYS(inst, call, nvr, vr, value);
     int status = check_all_settable(inst, vr, nvr, MASK_FMI2_INTEGER, "Integer");
     if (status != fmi2OK)
         return status;
@@ -175,19 +178,19 @@ static fmi2Status set_integers(Instance *inst, const fmi2ValueReference vr[], si
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Integer value[]) {
     LIVE_INSTANCE(inst, c, "fmi2SetInteger");
-    return set_integers(inst, vr, nvr, value, 0);
+    return set_integers(inst, "fmi2SetInteger", vr, nvr, value, 0);
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[]) {
     LIVE_INSTANCE(inst, c, "fmi2SetBoolean");
-    return set_integers(inst, vr, nvr, value, 1);
+    return set_integers(inst, "fmi2SetBoolean", vr, nvr, value, 1);
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          const fmi2String value[]) {
     LIVE_INSTANCE(inst, c, "fmi2SetString");
-    (void)value;
+    CHECK_ARRAYS(inst, "fmi2SetString", nvr, vr, value);
     return nvr ? failf(inst, "Variable with valueReference=%u is not of type String!",
                        (unsigned)vr[0]) : fmi2OK;
 }
@@ -220,6 +223,8 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
         return fail(inst, "fmi2SetRealInputDerivatives: canInterpolateInputs is false");
     if (inst->phase != PHASE_INITIALIZATION && inst->phase != PHASE_STEP)
         return fail(inst, "fmi2SetRealInputDerivatives called outside initialisation and steps");
+    CHECK_ARRAYS(inst, "fmi2SetRealInputDerivatives", nvr, vr, order);
+    CHECK_ARRAYS(inst, "fmi2SetRealInputDerivatives", nvr, value, value);
     for (size_t i = 0; i < nvr; i++) {
         if (vr[i] >= N_VARIABLES || VARIABLES[vr[i]].type != TYPE_REAL
             || VARIABLES[vr[i]].causality != CAUSALITY_INPUT)
@@ -247,6 +252,8 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
         return fail(inst, "fmi2GetRealOutputDerivatives: maxOutputDerivativeOrder is 0");
     if (inst->phase != PHASE_INITIALIZATION && inst->phase != PHASE_STEP)
         return fail(inst, "fmi2GetRealOutputDerivatives called outside initialisation and steps");
+    CHECK_ARRAYS(inst, "fmi2GetRealOutputDerivatives", nvr, vr, order);
+    CHECK_ARRAYS(inst, "fmi2GetRealOutputDerivatives", nvr, value, value);
     for (size_t i = 0; i < nvr; i++) {
         if (vr[i] >= N_VARIABLES || VARIABLES[vr[i]].type != TYPE_REAL
             || VARIABLES[vr[i]].causality != CAUSALITY_OUTPUT)
@@ -297,6 +304,7 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
     LIVE_INSTANCE(inst, c, "fmi2GetRealStatus");
+    CHECK_ARRAYS(inst, "fmi2GetRealStatus", 1, value, value);
     if (s == fmi2LastSuccessfulTime) {
         *value = inst->saved.values.time;
         return fmi2OK;
@@ -313,6 +321,7 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
     LIVE_INSTANCE(inst, c, "fmi2GetBooleanStatus");
+    CHECK_ARRAYS(inst, "fmi2GetBooleanStatus", 1, value, value);
     if (s == fmi2Terminated) {
         *value = fmi2False;
         return fmi2OK;

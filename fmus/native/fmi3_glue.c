@@ -172,6 +172,8 @@ fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
     LIVE_INSTANCE(inst, c, "fmi3GetFloat64");
     int status = check_counts(inst, "fmi3GetFloat64", nvr, nValues);
     if (status == fmi3OK)
+        status = check_arrays(inst, "fmi3GetFloat64", nvr, vr, values);
+    if (status == fmi3OK)
         status = refresh_if_needed(inst, vr, nvr);
     for (size_t i = 0; i < nvr && status == fmi3OK; i++) {
         if (vr[i] == VR_INDEPENDENT_TIME) {
@@ -190,6 +192,8 @@ static int get_integers(Instance *inst, const char *call, const fmi3ValueReferen
                         size_t nvr, size_t n_values, int mask, const char *type_name,
                         void *values, size_t width) {
     int status = check_counts(inst, call, nvr, n_values);
+    if (status == fmi3OK)
+        status = check_arrays(inst, call, nvr, vr, values);
     for (size_t i = 0; i < nvr && status == fmi3OK; i++) {
         status = check_reference(inst, vr[i], mask, type_name);
         if (status != fmi3OK)
@@ -230,13 +234,15 @@ fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
                           const fmi3Float64 values[], size_t nValues) {
     LIVE_INSTANCE(inst, c, "fmi3SetFloat64");
     int status = check_counts(inst, "fmi3SetFloat64", nvr, nValues);
-    return status == fmi3OK ? set_reals(inst, vr, nvr, values, "Float64") : status;
+    return status == fmi3OK ? set_reals(inst, "fmi3SetFloat64", vr, nvr, values, "Float64") : status;
 }
 
 fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                         const fmi3Int32 values[], size_t nValues) {
     LIVE_INSTANCE(inst, c, "fmi3SetInt32");
     int status = check_counts(inst, "fmi3SetInt32", nvr, nValues);
+    if (status == fmi3OK)
+        status = check_arrays(inst, "fmi3SetInt32", nvr, vr, values);
     if (status == fmi3OK)
         status = check_all_settable(inst, vr, nvr, MASK_INTEGER, "Int32");
     if (status != fmi3OK)
@@ -251,6 +257,8 @@ fmi3Status fmi3SetInt64(fmi3Instance c, const fmi3ValueReference vr[], size_t nv
                         const fmi3Int64 values[], size_t nValues) {
     LIVE_INSTANCE(inst, c, "fmi3SetInt64");
     int status = check_counts(inst, "fmi3SetInt64", nvr, nValues);
+    if (status == fmi3OK)
+        status = check_arrays(inst, "fmi3SetInt64", nvr, vr, values);
     if (status == fmi3OK)
         status = check_all_settable(inst, vr, nvr, MASK_ENUMERATION, "Enumeration (Int64)");
     for (size_t i = 0; i < nvr && status == fmi3OK; i++)
@@ -270,6 +278,8 @@ fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t 
     LIVE_INSTANCE(inst, c, "fmi3SetBoolean");
     int status = check_counts(inst, "fmi3SetBoolean", nvr, nValues);
     if (status == fmi3OK)
+        status = check_arrays(inst, "fmi3SetBoolean", nvr, vr, values);
+    if (status == fmi3OK)
         status = check_all_settable(inst, vr, nvr, MASK_BOOLEAN, "Boolean");
     if (status != fmi3OK)
         return status;
@@ -283,6 +293,7 @@ fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t 
 #define NO_VARIABLES_OF_TYPE(function, type_name, ...)                                         \
     fmi3Status function(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, __VA_ARGS__) { \
         LIVE_INSTANCE(inst, c, #function);                                                      \
+        CHECK_ARRAYS(inst, #function, nvr, vr, vr);                                            \
         return nvr ? failf(inst, "Variable with valueReference=%u is not of type " type_name "!", \
                            (unsigned)vr[0]) : fmi3OK;                                          \
     }

@@ -21,8 +21,11 @@
    - every call checks that its instance is a live one of this FMU (NULL, freed or another
      FMU's instance: an error and a line on standard error, no crash where it can be told);
    - a setter checks every value reference first and sets nothing if one is refused.
-   Messages go to the host's logger when logging is on and the category logStatusError is
-   enabled, and always to standard error. Statuses are the values FMI 2.0 and 3.0 share
+   - an array argument given as NULL with a count above 0 is refused (an error and a line;
+     NULL with a count of 0 is accepted, as the FMI reference FMUs do: nothing is read);
+   Messages go to the host's logger when it gave one, logging is on and the category
+   logStatusError is enabled (FMI: the FMU reports through the logger), and to standard error
+   only when there is no logger to use (none given, or logging off), so that no line is lost. Statuses are the values FMI 2.0 and 3.0 share
    (OK 0, Error 3). */
 #ifdef FLEXCOSIM_GLUE /* compiled on its own (a build of every file of sources/) it is empty */
 #include <math.h>
@@ -204,12 +207,15 @@ const char *python_repr(double x, char *buffer) {
     return buffer;
 }
 
-/* One error line: to the host's logger if logging_on and the category allow it (host_log,
-   the version's way), and to standard error. */
+/* One error line: to the host's logger if it gave one and logging_on and the category allow
+   it (host_log, the version's way), else to standard error (a host without a logger, or one
+   that turned logging off, still gets the reason somewhere). */
 static void log_error(GlueLogger logger, void *environment, const char *instance_name,
                       int logging_on, const char *line) {
-    if (logger && logging_on)
+    if (logger && logging_on) {
         host_log(logger, environment, instance_name, line);
+        return;
+    }
     fprintf(stderr, "%s\n", line);
     fflush(stderr);
 }
@@ -248,6 +254,22 @@ static int failf(Instance *inst, const char *format, ...) {
     va_end(args);
     return fail(inst, m.text);
 }
+
+/* GLUE_OK unless n values are asked with an array given as NULL (a and b: the call's arrays;
+   pass the same one twice for a call with one). */
+static int check_arrays(Instance *inst, const char *call, size_t n, const void *a,
+                        const void *b) {
+    if (n == 0 || (a && b))
+        return GLUE_OK;
+    return failf(inst, "%s: no array given (NULL) for %u values", call, (unsigned)n);
+}
+
+#define CHECK_ARRAYS(inst, call, n, a, b)                                                      \
+    do {                                                                                       \
+        int array_status = check_arrays(inst, call, n, a, b);                                  \
+        if (array_status != GLUE_OK)                                                           \
+            return array_status;                                                               \
+    } while (0)
 
 /* ---- the model's life cycle ------------------------------------------------------------- */
 
@@ -525,8 +547,9 @@ static int check_all_settable(Instance *inst, const unsigned vr[], size_t nvr, i
 
 /* Set Real (Float64) variables, all or nothing: every reference checked first. A new value of
    an input clears that input's derivatives (docs/cosimulation.md#input-derivatives). */
-static int set_reals(Instance *inst, const unsigned vr[], size_t nvr, const double value[],
-                     const char *type_name) {
+static int set_reals(Instance *inst, const char *call, const unsigned vr[], size_t nvr,
+                     const double value[], const char *type_name) {
+    CHECK_ARRAYS(inst, call, nvr, vr, value);
     int status = check_all_settable(inst, vr, nvr, MASK_REAL, type_name);
     if (status != GLUE_OK)
         return status;
@@ -553,6 +576,16 @@ static void advance_inputs(Values *v, double h) {
     }
 }
 
+/* The value reference of the first input that is NaN or infinite, or -1. */
+static int nonfinite_input(const Values *v) {
+    for (int vr = 0; vr < N_VARIABLES; vr++) {
+        double x = v->real[vr];
+        if (VARIABLES[vr].causality == CAUSALITY_INPUT && x - x != 0.0)
+            return vr;
+    }
+    return -1;
+}
+
 /* Advance from the communication point t by h (the version's DoStep, after its own checks). */
 static int glue_do_step(Instance *inst, double t, double h) {
     Values *v = &inst->saved.values;
@@ -574,12 +607,10 @@ static int glue_do_step(Instance *inst, double t, double h) {
     if (t + h == t)
         return failf(inst, "communication step size %s at t = %s s is too small to advance the time",
                      python_repr(h, a), python_repr(t, b));
-    for (int vr = 0; vr < N_VARIABLES; vr++) {
-        double x = v->real[vr];
-        if (VARIABLES[vr].causality == CAUSALITY_INPUT && x - x != 0.0)
-            return failf(inst, "input %s = %s is not finite at t = %s s", VARIABLES[vr].name,
-                         python_repr(x, a), python_repr(t, b));
-    }
+    int bad = nonfinite_input(v);
+    if (bad >= 0)
+        return failf(inst, "input %s = %s is not finite at t = %s s", VARIABLES[bad].name,
+                     python_repr(v->real[bad], a), python_repr(t, b));
     Message error = {{0}, 0};
     if (model_advance(v, inst->model, t, h, &error) != 0) {
         message_append(&inst->failure, "step from t = %s s failed: %s", python_repr(t, a),
@@ -793,14 +824,30 @@ static const int STATE_VRS[N_CONTINUOUS_STATES] = {ME_STATE_VRS};
 static const int DERIVATIVE_VRS[N_CONTINUOUS_STATES] = {ME_DERIVATIVE_VRS};
 static const double NOMINALS[N_CONTINUOUS_STATES] = {ME_NOMINALS};
 
-/* The values of the variables vrs (states or derivatives), computed if stale. */
+/* Refused as the co-simulation step refuses it: derivatives of a NaN or infinite input. */
+static int me_check_inputs(Instance *inst, const char *call) {
+    char a[32], b[32];
+    int bad = nonfinite_input(&inst->saved.values);
+    if (bad < 0)
+        return GLUE_OK;
+    return failf(inst, "%s: input %s = %s is not finite at t = %s s", call, VARIABLES[bad].name,
+                 python_repr(inst->saved.values.real[bad], a),
+                 python_repr(inst->saved.values.time, b));
+}
+
+/* The values of the variables vrs (states or derivatives), computed if stale; derivatives
+   only of finite inputs (checked when they are computed: the inputs changed since). */
 static int me_get_computed(Instance *inst, const char *call, const int *vrs, double *out,
                            size_t n) {
     int status = check_me(inst, call, 0);
     if (status == GLUE_OK)
         status = check_size(inst, call, n, N_CONTINUOUS_STATES);
+    if (status == GLUE_OK)
+        status = check_arrays(inst, call, n, out, out);
     if (status == GLUE_OK && inst->phase == PHASE_INSTANTIATED)
         status = failf(inst, "%s called before initialisation started", call);
+    if (status == GLUE_OK && inst->saved.outputs_stale && vrs == DERIVATIVE_VRS)
+        status = me_check_inputs(inst, call);
     if (status == GLUE_OK && inst->saved.outputs_stale)
         status = refresh_outputs(inst);
     for (size_t i = 0; i < n && status == GLUE_OK; i++)
@@ -825,6 +872,8 @@ static int me_set_states(Instance *inst, const char *call, const double x[], siz
     int status = check_me(inst, call, 1);
     if (status == GLUE_OK)
         status = check_size(inst, call, nx, N_CONTINUOUS_STATES);
+    if (status == GLUE_OK)
+        status = check_arrays(inst, call, nx, x, x);
     if (status != GLUE_OK)
         return status;
     for (size_t i = 0; i < nx; i++) /* all or nothing */
@@ -841,6 +890,8 @@ static int me_nominals(Instance *inst, const char *call, double x_nominal[], siz
     int status = check_me(inst, call, 0);
     if (status == GLUE_OK)
         status = check_size(inst, call, nx, N_CONTINUOUS_STATES);
+    if (status == GLUE_OK)
+        status = check_arrays(inst, call, nx, x_nominal, x_nominal);
     for (size_t i = 0; i < nx && status == GLUE_OK; i++)
         x_nominal[i] = NOMINALS[i];
     return status;

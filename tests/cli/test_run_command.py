@@ -186,3 +186,28 @@ def test_unwritable_cache_folder_is_not_fatal(archive: Path, tmp_path: Path) -> 
     assert done.returncode == 0 and done.stderr == "", done.stderr
     assert len(read_csv(tmp_path / "out.csv")) == 51
     assert (tmp_path / "tmp" / f"flexcosim-{os.getuid()}" / "ssp").is_dir()
+
+
+@pytest.mark.parametrize("version, call", [("", "fmi2DoStep"), ("fmi3", "fmi3DoStep")])
+@pytest.mark.parametrize("adaptive", [False, True])
+def test_a_native_fmus_failure_is_one_line_naming_its_fmi_call(built: Path, tmp_path: Path,
+                                                               version: str, call: str,
+                                                               adaptive: bool) -> None:
+    """A native FMU's step that fails (a torque of 1e300 makes its state NaN): our one line,
+    naming the call of the FMU's FMI version; the FMU's own line went to the logger (--log
+    keeps it), never beside ours on the terminal, and the API prints nothing."""
+    archive = built / "ssp" / "native" / version / "example1-atsmc.ssp"
+    if not archive.is_file():
+        pytest.skip("no native archives: the build found no C compiler")
+    options = ["--set", "plant.tau_ext=1e300", "--stop-time", "0.1", *(["--adaptive"] * adaptive)]
+    log = tmp_path / "fmus.log"
+    for extra in ([], ["--log", str(log)]):
+        line = one_line_error(run(archive, *options, "--output", str(tmp_path / "r.csv"), *extra))
+        assert f"plant: {call} failed at t = 0 s: " in line and "state is not finite" in line, line
+    assert "step from t = 0.0 s failed" in log.read_text()
+    script = (f"from flexcosim import api\nresult = api.run({str(archive)!r}, output="
+              f"{str(tmp_path / 'api.csv')!r}, stop_time=0.1, adaptive={adaptive}, "
+              f"set=['plant.tau_ext=1e300'])\nassert '{call} failed' in result.error, result\n")
+    done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300)
+    assert (done.returncode, done.stdout, done.stderr) == (0, "", "")

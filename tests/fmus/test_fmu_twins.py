@@ -62,9 +62,13 @@ def test_both_builds_answer_a_call_sequence_alike(twin_reports: tuple[dict, dict
     assert len(python["calls"]) == len(native["calls"]) > 5
     for ours, theirs in zip(python["calls"], native["calls"]):
         assert ours == theirs, f"{name}, {ours[0]}: pythonfmu {ours[1:]}, native {theirs[1:]}"
-    for report in (python, native):  # every logged line also went to standard error
-        logged = [line[2] for _, _, _, lines in report["calls"] for line in lines]
-        assert set(logged) <= set(_error_lines(report["stderr"], name))
+    logged = [line[2] for _, _, _, lines in python["calls"] for line in lines]
+    assert set(logged) <= set(_error_lines(python["stderr"], name))  # pythonfmu prints them too
+    # the native glue reports through the logger the host gave (FMI); standard error (of the
+    # child, all scenarios) has only the two refusals it could not log: category, logging off
+    assert _error_lines(native["stderr"], name) == [
+        f"{name} 'twin': doStep at t = 5.0 s: the communication point must be the FMU's current "
+        "time t = 0.001 s"] * 2
     calls = {label: (status, values, lines) for label, status, values, lines in python["calls"]}
     if scenario == "state into a fresh instance":
         # The fresh instances continue from the state: the same outputs as the original.
@@ -196,9 +200,10 @@ def test_native_fmus_take_any_resources_uri_and_survive_a_second_free(
             "not one of this FMU"], uri
     done = _probe(c_host, library, "{not-this-fmu}", "NULL")
     assert done.returncode == 0 and done.stdout == "instantiate: NULL\n"
-    assert [line for line in done.stderr.splitlines() if line.startswith("FlexibleLinkPlant")] \
-        == ["FlexibleLinkPlant 'probe': fmi2Instantiate: the GUID does not match this FMU's "
-            "modelDescription.xml"]
+    # the host's logger got the line (it prints it to standard error); the FMU printed nothing
+    assert done.stderr.splitlines() == [
+        "[probe] logStatusError: FlexibleLinkPlant 'probe': fmi2Instantiate: the GUID does not "
+        "match this FMU's modelDescription.xml"]
 
 
 def test_pythonfmu_fmus_refuse_a_bad_resources_uri_with_one_line(c_host: Path,

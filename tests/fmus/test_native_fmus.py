@@ -269,6 +269,22 @@ def test_controller_equals_the_pythonfmu_controller_for_every_observer(built: Pa
             assert runs[0] == runs[1], values
 
 
+@pytest.mark.parametrize("h", [1e-200, 1e-170, 1e-17])
+def test_controller_equals_the_pythonfmu_controller_at_vanishing_steps(built: Path, native: Path,
+                                                                       h: float) -> None:
+    """Macro steps so small that the sampled observer's pole rounds to 1 (h / delta below
+    1e-16) and h * h underflows (below 1.5e-162): the gains' limit 0 on both builds, a finite
+    torque (the native build once gave u = nan with fmi2OK there)."""
+    for law in (1, 2):
+        for observer in (1, 2, 3):
+            values = {"law": law, "observer": observer, "obs_discretization": 1}
+            runs = [_controller_run(DrivenFmu(folder / "NesoAtsmcController.fmu",
+                                              start_values=values), 5, h)
+                    for folder in (native, built / "fmus")]
+            assert np.isfinite(runs[1]).all(), values
+            assert runs[0] == runs[1], values
+
+
 def _jacobi_controller_run(driven: DrivenFmu, steps: int, h: float) -> list[list[float]]:
     """The exchange of a Jacobi host: the outputs read with the last step's inputs still set,
     then the new inputs, the measured torque the previous command clipped to +-0.3 N.m (a

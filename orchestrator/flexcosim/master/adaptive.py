@@ -255,7 +255,7 @@ class AdaptiveLoop:
             status = instance.do_step_call()
             self.log.do_steps += 1
             if status:
-                instance.check("fmi2DoStep", status, t)
+                instance.check(instance.calls.name("DoStep"), status, t)
             instance.time = own_end
         due = []
         for i, period in enumerate(self.periods):

@@ -129,7 +129,7 @@ class SteppingLoop:
                     length.value = own_end - t
                     status = call()
                     if status:
-                        instance.check("fmi2DoStep", status, t)
+                        instance.check(instance.calls.name("DoStep"), status, t)
                     instance.time = own_end
                 phase = 0  # the pattern of the next point (Schedule.pattern, inlined)
                 for bit, multiple in rates:
