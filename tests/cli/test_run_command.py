@@ -117,6 +117,15 @@ def test_a_bad_set_is_reported_as_the_bad_set(archive: Path, tmp_path: Path) -> 
     (["--set", "plant.tau=1"], ["--set plant.tau=1: plant.tau is driven by the connection "
                                 "controller.u -> plant.tau"]),
     (["--set", "plant"], ["--set plant: expected component.variable=value"]),
+    # below the spacing of doubles at the run's end a step cannot advance the time (the native
+    # controller once answered 1e-200 with u = nan and fmi2OK)
+    (["--adaptive", "--initial-step", "1e-200"], [
+        "--initial-step 1e-200: below 7.11e-15 s, the shortest step that advances the time at "
+        "the run's end t = 20 s (a step or its half for the error estimate: the FMUs refuse a "
+        "step that does not advance their time)"]),
+    (["--adaptive", "--stop-time", "100", "--min-step", "1e-15"], [
+        "--min-step 1e-15: below 2.84e-14 s, the shortest step that advances the time at the "
+        "run's end t = 100 s"]),
     # before, 1e300 reached the FMU through ctypes.c_int as 0 ("n_modes = 0 is out of range")
     (["--set", "plant.n_modes=1e300"], ["--set plant.n_modes=1e300: plant.n_modes is Integer in "
                                         "the FMU, and 1e+300 does not fit an fmi2Integer"]),

@@ -271,7 +271,7 @@ def run_command(args: argparse.Namespace, system: System, output: Path) -> None:
     check_component_steps(system, grid)
     if adaptive is not None:
         try:
-            adaptive.resolve(grid.step, grid.stop - grid.start)
+            adaptive.resolve(grid.step, grid.stop - grid.start, grid.stop)
         except SystemDefinitionError as error:
             raise RunOptionError(str(error)) from None
     bar = ProgressBar(f"{Path(args.ssp).name}")  # keeps the real standard error

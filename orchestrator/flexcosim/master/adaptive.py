@@ -66,11 +66,16 @@ class AdaptiveSettings:
     rollback: bool = True
     replay: tuple[float, ...] | None = None
 
-    def resolve(self, base_step: float, span: float) -> AdaptiveSettings:
-        """Fill the defaults (initial = base step, min = base / 1000, max = 100 base, cut
-        to the run) and check every value; a refusal names the option."""
+    def resolve(self, base_step: float, span: float, end: float | None = None
+                ) -> AdaptiveSettings:
+        """Fill the defaults (initial = base step, min = base / 1000 but no shorter than a
+        step that advances the time at the run's ``end``, default ``span``; max = 100 base,
+        cut to the run) and check every value; a refusal names the option."""
         initial = self.initial_step if self.initial_step is not None else base_step
         minimum = self.min_step if self.min_step is not None else min(initial, base_step) / 1000
+        end = span if end is None else end
+        if self.min_step is None and math.isfinite(end) and math.isfinite(minimum):
+            minimum = max(minimum, shortest_step(end))
         maximum = self.max_step if self.max_step is not None else max(initial, 100 * base_step)
         maximum = min(maximum, span)
         for name, value in (("--rtol", self.rtol), ("--atol", self.atol)):
@@ -82,6 +87,7 @@ class AdaptiveSettings:
                             ("--initial-step", initial)):
             if not (value > 0.0 and math.isfinite(value)):
                 raise SystemDefinitionError(f"{name} {value!r}: must be a positive number of seconds")
+        _check_lower_bound(end, initial, self.min_step)
         if not minimum <= initial <= maximum:
             raise SystemDefinitionError(
                 f"--initial-step {initial:g}: must lie within --min-step {minimum:g} and "
@@ -91,6 +97,26 @@ class AdaptiveSettings:
                                         f"{' or '.join(ESTIMATES)}")
         return AdaptiveSettings(self.rtol, self.atol, minimum, maximum, initial, self.estimate,
                                 self.rollback, self.replay)
+
+
+def shortest_step(end: float) -> float:
+    """The shortest macro step that still advances the time at ``end``, its half included
+    (the doubling estimate takes two halves): twice the spacing of doubles there. Below it
+    the FMUs refuse the step (t + h == t), or worse: a native controller's sampled gains
+    once became 0/0 = nan with fmi2OK for h below 1.5e-162 s."""
+    return 2.0 * math.ulp(abs(end))
+
+
+def _check_lower_bound(end: float, initial: float, min_step: float | None) -> None:
+    if not math.isfinite(end):
+        return
+    bound = shortest_step(end)
+    for name, value in (("--initial-step", initial), ("--min-step", min_step)):
+        if value is not None and value < bound:
+            raise SystemDefinitionError(
+                f"{name} {value:g}: below {bound:.3g} s, the shortest step that advances the time "
+                f"at the run's end t = {end:g} s (a step or its half for the error estimate: "
+                "the FMUs refuse a step that does not advance their time)")
 
 
 @dataclass

@@ -191,7 +191,7 @@ class Master:
         recorder: Recorder | None = None
         done = LoopState(0, grid.start)
         error = interrupted = None
-        settings = (self.adaptive.resolve(self.step_size, grid.stop - grid.start)
+        settings = (self.adaptive.resolve(self.step_size, grid.stop - grid.start, grid.stop)
                     if self.adaptive is not None else None)
         adaptive_loop: AdaptiveLoop | None = None
         wall_start = wallclock.perf_counter()
