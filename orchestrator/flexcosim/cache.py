@@ -11,9 +11,13 @@ from __future__ import annotations
 
 import json
 import os
-import pickle
 import tempfile
+from collections.abc import Callable
+from functools import lru_cache
 from pathlib import Path
+from typing import Any, TypeVar
+
+T = TypeVar("T")
 
 #: The file listing an extracted folder's files with their sizes and modification times.
 MANIFEST = ".flexcosim-manifest.json"
@@ -22,6 +26,12 @@ MANIFEST = ".flexcosim-manifest.json"
 def sha256(data: bytes = b""):
     """A SHA-256 hash object: CPython's own implementation where it has one (importing
     hashlib loads OpenSSL, about 15 ms of a 0.1 s start), else hashlib's; same digests."""
+    return _sha256_implementation()(data)
+
+
+@lru_cache(maxsize=1)
+def _sha256_implementation():
+    """Found once (a failed import is tried anew at every call otherwise: 1 ms)."""
     try:
         from _sha2 import sha256 as implementation  # CPython 3.12 and later
     except ImportError:
@@ -29,7 +39,7 @@ def sha256(data: bytes = b""):
             from _sha256 import sha256 as implementation  # CPython 3.10, 3.11
         except ImportError:
             from hashlib import sha256 as implementation
-    return implementation(data)
+    return implementation
 
 
 def cache_root() -> Path:
@@ -77,25 +87,41 @@ def intact(folder: Path) -> bool:
     return True
 
 
-def load_entry(entry: Path) -> object | None:
-    """The value pickled in ``entry`` by ``store_entry``; None if absent or unreadable (a
-    truncated or older entry is read anew by the caller)."""
+#: The format of the JSON entries (``description/``, ``system/``): a header line with this
+#: number and the SHA-256 of the payload line that follows. Format 2 was pickled (loading a
+#: pickle runs code, and a damaged one could raise anything); an older entry is not read.
+FORMAT = 3
+
+#: What reading a damaged entry can raise, decoding included: the entry is then read anew.
+DAMAGED = (OSError, ValueError, TypeError, KeyError, IndexError, AttributeError, RecursionError,
+           MemoryError, OverflowError)
+
+
+def load_entry(entry: Path, decode: Callable[[Any], T]) -> T | None:
+    """``decode`` of the JSON value ``store_entry`` wrote in ``entry``; None if absent, of
+    another format, damaged (its checksum, its JSON or ``decode`` fails): the caller reads
+    anew and stores it again. JSON runs no code, whatever the file holds."""
     try:
-        with entry.open("rb") as stream:
-            return pickle.load(stream)
-    except (OSError, pickle.PickleError, EOFError, AttributeError, ValueError, TypeError,
-            ImportError, IndexError):
+        header, _, payload = entry.read_bytes().partition(b"\n")
+        meta = json.loads(header)
+        if meta.get("format") != FORMAT or meta.get("sha256") != sha256(payload).hexdigest():
+            return None
+        return decode(json.loads(payload))
+    except DAMAGED:
         return None
 
 
-def store_entry(entry: Path, value: object) -> None:
-    """Pickle ``value`` into ``entry`` atomically (readers never see half); a cache folder
-    that cannot be written is skipped (the next run reads anew)."""
+def store_entry(entry: Path, value: Any) -> None:
+    """Write the JSON ``value`` into ``entry`` atomically (readers never see half), under a
+    header with the format and the payload's checksum; a cache folder that cannot be
+    written is skipped (the next run reads anew)."""
+    payload = json.dumps(value, separators=(",", ":")).encode()
+    header = json.dumps({"format": FORMAT, "sha256": sha256(payload).hexdigest()}).encode()
     try:
         entry.parent.mkdir(parents=True, exist_ok=True)
         handle, tmp = tempfile.mkstemp(prefix=".tmp-", dir=entry.parent)
         with os.fdopen(handle, "wb") as stream:
-            pickle.dump(value, stream, protocol=pickle.HIGHEST_PROTOCOL)
+            stream.write(header + b"\n" + payload)
         os.replace(tmp, entry)
     except OSError:
         pass

@@ -108,3 +108,59 @@ def test_the_cached_description_is_fmpys(archive: Path, tmp_path: Path, monkeypa
             [(u.variable.name, None if u.dependencies is None else
               [d.name for d in u.dependencies]) for u in fmpy.outputs]
     assert len(list((tmp_path / "description").iterdir())) == len(system.components)
+
+
+def _entries(cache: Path) -> list[Path]:
+    return sorted([*(cache / "system").iterdir(), *(cache / "description").iterdir()])
+
+
+def _read_all(archive: Path) -> tuple:
+    from flexcosim.master import fmu_instance
+
+    fmu_instance._EXTRACTED.clear()  # this process's memo of what it read: read the cache again
+    system = read_archive(archive)
+    FmuCache = fmu_instance.FmuCache
+    return _shape(system), [FmuCache().get(c.fmu)[0] for c in system.components.values()]
+
+
+def test_a_damaged_cache_entry_is_read_anew(archive: Path, tmp_path: Path, monkeypatch) -> None:
+    """Flipped bytes, a truncation, another JSON value under a valid checksum: never an
+    exception, the entry is read anew from the archive and stored again (then loads)."""
+    import json
+
+    from flexcosim.cache import sha256
+
+    monkeypatch.setenv("FLEXCOSIM_CACHE_DIR", str(tmp_path))
+    expected = _read_all(archive)
+    originals = {entry: entry.read_bytes() for entry in _entries(tmp_path)}
+    assert len(originals) == 4 and all(b.startswith(b'{"format": 3, "sha256": ')
+                                       for b in originals.values())
+    payload = json.dumps({"name": 7, "components": [[1, 2, 3]]}).encode()
+    wrong_types = json.dumps({"format": 3, "sha256": sha256(payload).hexdigest()}).encode()
+    for damage in (lambda b: b[:40] + bytes([b[40] ^ 0x10]) + b[41:],
+                   lambda b: b[:-30] + bytes(b[-30] ^ 0x01 for _ in (0,)) + b[-29:],
+                   lambda b: b[: len(b) // 2], lambda b: b"\xff" * len(b),
+                   lambda b: wrong_types + b"\n" + payload):
+        for entry, data in originals.items():
+            entry.write_bytes(damage(data))
+        assert _read_all(archive) == expected
+        assert {entry: entry.read_bytes() for entry in _entries(tmp_path)} == originals
+
+
+def test_a_cache_entry_runs_no_code(archive: Path, tmp_path: Path, monkeypatch) -> None:
+    """A pickle planted under an entry's name (pickle.load would run it) is only bytes that
+    are not an entry: read anew, nothing run."""
+    import pickle
+
+    monkeypatch.setenv("FLEXCOSIM_CACHE_DIR", str(tmp_path))
+    expected = _read_all(archive)
+    witness = tmp_path / "ran"
+
+    class Planted:
+        def __reduce__(self):
+            return (Path.write_text, (witness, "code ran"))
+
+    for entry in _entries(tmp_path):
+        entry.write_bytes(pickle.dumps(Planted()))
+    assert _read_all(archive) == expected
+    assert not witness.exists()
