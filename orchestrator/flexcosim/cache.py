@@ -51,12 +51,17 @@ def cache_root() -> Path:
     return (Path(xdg) if xdg else Path.home() / ".cache") / "flexcosim"
 
 
+def fallback_folder() -> Path:
+    """The name of ``fallback_root`` (not created here): ``$TMPDIR/flexcosim-<uid>``."""
+    return Path(tempfile.gettempdir()) / f"flexcosim-{os.getuid()}"
+
+
 def fallback_root() -> Path:
     """Where a cache that cannot be written falls back to: a folder of this user only under
     the temporary folder (created with mode 0700; one of another owner or open to others is
     not used, OSError). Content-addressed as the cache, so runs and a study's workers share
     it (docs/cosimulation.md, "Caches")."""
-    folder = Path(tempfile.gettempdir()) / f"flexcosim-{os.getuid()}"
+    folder = fallback_folder()
     folder.mkdir(mode=0o700, exist_ok=True)
     status = folder.lstat()
     if not folder.is_dir() or folder.is_symlink() or status.st_uid != os.getuid() \

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from urllib.parse import unquote, urlsplit
 
-from flexcosim.cache import MANIFEST, cache_folder, fallback_root, intact
+from flexcosim.cache import MANIFEST, cache_folder, fallback_folder, fallback_root, intact
 from flexcosim.system.ssp.xmltools import SSD_FILE_NAME, _raise
 
 
@@ -67,7 +67,7 @@ def _extract_archive(archive: Path, cache_dir: Path | None) -> Path:
     try:
         return extract_into_cache(archive, root / name, where)
     except OSError as error:  # a read-only $HOME or mount: the user's private temporary cache
-        fallback = Path(tempfile.gettempdir()) / f"flexcosim-{os.getuid()}" / "ssp"
+        fallback = fallback_folder() / "ssp"
         try:
             return extract_into_cache(archive, fallback_root() / "ssp" / name, where)
         except OSError:
