@@ -228,8 +228,8 @@ def test_a_damaged_state_is_refused_with_a_message_and_changes_nothing(built: Pa
     """A truncated, bit-flipped, garbled or foreign serialised state: fmi2DeSerializeFMUstate
     (native: the size, header and checksum) or fmi2SetFMUstate (pythonfmu: its JSON, the
     layout of this FMU's state, then the model's part as it is restored) returns fmi2Error,
-    with one line naming the FMU and the instance on stderr and in the FMI log (FMPy prints it
-    on stdout); the instance then steps exactly as a twin that was never given it."""
+    with one line naming the FMU and the instance in the FMI log (FMPy prints it on stdout; the
+    pythonfmu build also on stderr); the instance then steps exactly as a twin that was never given it."""
     path = built / "fmus" / ("native" if native else "") / f"{name}.fmu"
     if not path.is_file():
         pytest.skip("no native FMUs: the build found no C compiler")
@@ -238,10 +238,14 @@ def test_a_damaged_state_is_refused_with_a_message_and_changes_nothing(built: Pa
     assert done.returncode == 0, done.stderr[-2000:]
     report = json.loads(done.stdout.splitlines()[-1])
     assert set(report["statuses"].values()) == {3} and report["untouched"], report
-    refusals = [line for line in done.stderr.splitlines() if f"{name} 'victim': fmi2" in line]
+    # the FMI log, which FMPy prints on stdout; pythonfmu's glue prints each line on stderr too,
+    # the native FMU reports through the logger only (it was given one, logging on)
+    refusals = [line for line in done.stdout.splitlines() if f"{name} 'victim': fmi2" in line]
     assert len(refusals) == len(report["statuses"]) and all("state" in line for line in refusals), \
-        done.stderr
-    assert all(line in done.stdout for line in refusals), done.stdout
+        done.stdout
+    printed = [line for line in done.stderr.splitlines() if f"{name} 'victim': fmi2" in line]
+    assert len(printed) == (0 if native else len(refusals)), done.stderr
+    assert all(line in " ".join(refusals) for line in printed), done.stderr
 
 
 NON_FINITE_CASES = [(name, input_name, value) for name, (inputs, _, _) in sorted(FMUS.items())
