@@ -379,7 +379,8 @@ def test_reset_starts_again_from_the_start_values(native: Path) -> None:
 
 
 def _error_line(done: subprocess.CompletedProcess) -> str:
-    lines = [line for line in done.stderr.splitlines() if "'instance': " in line]
+    """The FMU's first line in the FMI log (FMPy prints it on stdout as "[ERROR] line")."""
+    lines = [line for line in done.stdout.splitlines() if "'instance': " in line]
     assert lines, done.stdout + done.stderr
     return lines[0]
 
@@ -419,6 +420,7 @@ def test_bad_input_gives_the_pythonfmu_message(built: Path, native: Path, model:
         return
     assert "FMI ERROR" in compiled.stdout and "status 3 (error)" in compiled.stdout
     assert _error_line(compiled) == _error_line(python)
+    assert "'instance': " not in compiled.stderr  # reported through the logger only
 
 
 def test_do_step_misuse_is_refused_with_an_error(native: Path) -> None:
