@@ -25,8 +25,8 @@
      NULL with a count of 0 is accepted, as the FMI reference FMUs do: nothing is read);
    Messages go to the host's logger when it gave one, logging is on and the category
    logStatusError is enabled (FMI: the FMU reports through the logger), and to standard error
-   only when there is no logger to use (none given, or logging off), so that no line is lost. Statuses are the values FMI 2.0 and 3.0 share
-   (OK 0, Error 3). */
+   only when there is no logger to use (none given, or logging off), so that no line is lost.
+   Statuses are the values FMI 2.0 and 3.0 share (OK 0, Error 3). */
 #ifdef FLEXCOSIM_GLUE /* compiled on its own (a build of every file of sources/) it is empty */
 #include <math.h>
 #include <stdarg.h>
@@ -836,7 +836,8 @@ static int me_check_inputs(Instance *inst, const char *call) {
 }
 
 /* The values of the variables vrs (states or derivatives), computed if stale; derivatives
-   only of finite inputs (checked when they are computed: the inputs changed since). */
+   only of finite inputs (checked at every call: a getter may have refreshed the outputs since
+   the input was set; a loop over the variables, beside the model's right-hand side). */
 static int me_get_computed(Instance *inst, const char *call, const int *vrs, double *out,
                            size_t n) {
     int status = check_me(inst, call, 0);
@@ -846,7 +847,7 @@ static int me_get_computed(Instance *inst, const char *call, const int *vrs, dou
         status = check_arrays(inst, call, n, out, out);
     if (status == GLUE_OK && inst->phase == PHASE_INSTANTIATED)
         status = failf(inst, "%s called before initialisation started", call);
-    if (status == GLUE_OK && inst->saved.outputs_stale && vrs == DERIVATIVE_VRS)
+    if (status == GLUE_OK && vrs == DERIVATIVE_VRS)
         status = me_check_inputs(inst, call);
     if (status == GLUE_OK && inst->saved.outputs_stale)
         status = refresh_outputs(inst);

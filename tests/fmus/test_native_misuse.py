@@ -89,7 +89,9 @@ FMI2 = _PRELUDE + textwrap.dedent("""
             call(f"fmi2SetReal {name} = nan", dll.fmi2SetReal, me, refs(name), 1,
                  (c_double * 1)(math.nan))
             call(f"fmi2GetDerivatives {name}", dll.fmi2GetDerivatives, me, doubles(nx), c_size_t(nx))
-            call(f"fmi2GetDerivatives {name} again", dll.fmi2GetDerivatives, me, doubles(nx), c_size_t(nx))
+            call(f"fmi2GetReal {name}", dll.fmi2GetReal, me, refs("theta"), c_size_t(1), doubles(1))
+            call(f"fmi2GetDerivatives {name} again", dll.fmi2GetDerivatives, me, doubles(nx),
+                 c_size_t(nx))
             call(f"fmi2SetReal {name} = 1", dll.fmi2SetReal, me, refs(name), 1, (c_double * 1)(1.0))
             call(f"fmi2GetDerivatives {name} of a finite input", dll.fmi2GetDerivatives, me, doubles(nx),
                  c_size_t(nx))
@@ -154,6 +156,8 @@ FMI3 = _PRELUDE + textwrap.dedent("""
                  (c_double * 1)(math.nan), 1)
             call(f"fmi3GetContinuousStateDerivatives {name}", dll.fmi3GetContinuousStateDerivatives, me,
                  doubles(nx), c_size_t(nx))
+            call(f"fmi3GetFloat64 {name}", dll.fmi3GetFloat64, me, refs("theta"), c_size_t(1),
+                 doubles(1), c_size_t(1))
             call(f"fmi3GetContinuousStateDerivatives {name} again", dll.fmi3GetContinuousStateDerivatives,
                  me, doubles(nx), c_size_t(nx))
             call(f"fmi3SetFloat64 {name} = 1", dll.fmi3SetFloat64, me, refs(name), 1,
@@ -203,15 +207,18 @@ def test_null_arrays_are_refused_with_one_line(plants: dict[str, Path], version:
 def test_model_exchange_refuses_derivatives_of_a_nan_input(plants: dict[str, Path],
                                                            version: str) -> None:
     """A NaN tau or tau_ext: the derivatives are refused (one line, as the co-simulation step
-    says it) until the input is finite again; the setter takes it, as in co-simulation."""
+    says it) until the input is finite again, also after a getter refreshed the outputs; the
+    setter and the getters take it, as in co-simulation (where the step refuses it)."""
     calls, _ = _child(FMI2 if version == "2.0" else FMI3, plants[version], "nan")
     prefix = "fmi2" if version == "2.0" else "fmi3"
     derivatives = f"{prefix}GetDerivatives" if version == "2.0" \
         else f"{prefix}GetContinuousStateDerivatives"
     setter = f"{prefix}SetReal" if version == "2.0" else f"{prefix}SetFloat64"
-    assert len(calls) == 10
+    getter = f"{prefix}GetReal" if version == "2.0" else f"{prefix}GetFloat64"
+    assert len(calls) == 12
     for name in ("tau", "tau_ext"):
         assert calls[f"{setter} {name} = nan"] == (0, [])
+        assert calls[f"{getter} {name}"] == (0, [])  # outputs refreshed: still refused below
         line = (f"FlexibleLinkPlant 'probe': {derivatives}: input {name} = nan is not finite at "
                 "t = 0.0 s")
         assert calls[f"{derivatives} {name}"] == (ERROR, [line])
