@@ -1,10 +1,11 @@
 """Bad options to run, study, sweep and robustness, refused before anything runs.
 
-Each case is one a user meets without doing anything unusual: an integer or boolean axis, a
-scale that swaps two bounds, a step longer than the run, a threshold that calls every run
-diverged, a resolution floats cannot reach, a component step the size of the run, a number
-written with underscores, a device as the archive, two kinds of batch in one folder. Each
-must answer with one line naming the option, the value and what is allowed, and exit 1.
+Each case is one a user meets without doing anything unusual: an integer axis with a non-integer
+end, a boolean axis, a scale that swaps two bounds, a step longer than the run, a threshold that
+calls every run diverged, a resolution floats cannot reach, a component step the size of the
+run, a number written with underscores, a device as the archive, two kinds of batch in one
+folder. Each must answer with one line naming the option, the value and what is allowed, and
+exit 1.
 Real FMUs through the ``flexcosim`` entry point.
 """
 
@@ -47,8 +48,11 @@ def _refused(capsys: pytest.CaptureFixture, argv: list[str]) -> str:
 
 # -- robustness maps: axes the FMUs would refuse, thresholds that decide nothing ---------------
 @pytest.mark.parametrize(("options", "says"), [
-    (["--axis", "controller.law=1:5"], "controller.law is Integer in the FMU"),
-    (["--axis", "plant.n_modes=1:3:5"], "plant.n_modes is Integer in the FMU"),
+    (["--axis", "controller.law=1.5:5"], "controller.law is Integer in the FMU, so LOW and HIGH "
+     "must be integers (got 1.5:5)"),
+    (["--axis", "plant.n_modes=1:3.5:5"], "plant.n_modes is Integer in the FMU"),
+    (["--scale", "modes=plant.n_modes:1:2"], "plant.n_modes is Integer in the FMU, and a scale "
+     "multiplies it into non-integers"),
     (["--axis", "controller.use_measured_torque=0:1"],
      "controller.use_measured_torque is Boolean in the FMU"),
     (["--scale", "actuator=plant.tau_min,plant.tau_max:-1:1"],

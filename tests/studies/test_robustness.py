@@ -22,6 +22,7 @@ from flexcosim.studies.robustness import (
     brackets_around,
     combined_points,
     halton,
+    integer_axis,
     narrow,
     parse_axis,
     parse_scale,
@@ -46,6 +47,34 @@ LOOP_ROLES = {"plant": "controller", "reference": "controller"}
 def test_a_range_of_integers_is_a_real_range() -> None:
     axis = parse_axis("plant.m_tip=0:1:5")
     assert axis.grid() == [0.0, 0.25, 0.5, 0.75, 1.0]
+
+
+def test_an_integer_axis_runs_integers_and_stops_between_adjacent_ones() -> None:
+    """A small range is every integer; a wide one N points rounded to distinct integers (in
+    log when wide and positive); bisection points are integers strictly inside a bracket, and
+    a bracket between adjacent integers is resolved whatever the resolution."""
+    small = integer_axis(parse_axis("sensor.delay_samples=0:4"), "sensor.delay_samples", "x")
+    assert small.grid() == [0.0, 1.0, 2.0, 3.0, 4.0]
+    wide = integer_axis(parse_axis("sensor.delay_samples=0:10"), "sensor.delay_samples", "x")
+    assert wide.grid() == [0.0, 2.0, 3.0, 5.0, 7.0, 8.0, 10.0]
+    counts = integer_axis(parse_axis("s.counts=256:65536:5"), "s.counts", "x")
+    assert counts.grid() == [256.0, 1024.0, 4096.0, 16384.0, 65536.0]
+    assert counts.midpoint(256.0, 4096.0) == 1024.0
+    assert wide.midpoint(3.0, 5.0) == 4.0 and wide.midpoint(2.0, 3.0) == 2.0
+    assert not resolved(Bracket(3.0, 5.0), wide, 0.1)
+    assert resolved(Bracket(4.0, 5.0), wide, 1e-6)
+    (band,) = bands(wide, [0.0, 3.0, 4.0, 5.0], [True, True, True, False])
+    assert (band["lower"], band["upper"], band["upper_diverged"]) == (0.0, 4.0, 5.0)
+
+
+@pytest.mark.parametrize(("text", "says"), [
+    ("s.d=0:4.5", "s.d is Integer in the FMU, so LOW and HIGH must be integers (got 0:4.5)"),
+    ("s.d=0.5:4", "s.d is Integer in the FMU, so LOW and HIGH must be integers (got 0.5:4)"),
+])
+def test_a_non_integer_end_of_an_integer_axis_is_refused(text: str, says: str) -> None:
+    with pytest.raises(SetupError, match=r"^--axis .*") as caught:
+        integer_axis(parse_axis(text), "s.d", f"--axis {text}")
+    assert says in str(caught.value) and "\n" not in str(caught.value)
 
 
 def test_wide_positive_ranges_are_log_spaced() -> None:

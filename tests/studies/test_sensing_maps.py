@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 
@@ -27,13 +28,58 @@ def test_law_2_is_bounded_behind_a_torque_lag_of_a_few_ms_only(built: Path, tmp_
     assert 3e-3 <= float(row["upper"]) <= 5e-3
 
 
-def test_an_integer_sensor_axis_is_refused_in_one_line(built: Path, tmp_path: Path) -> None:
+def _run_verdict(archive: Path, delay: int, stop_time: float, out: Path) -> bool:
+    """Whether ``flexcosim run`` at one delay stays bounded by the map's verdict, judged here
+    from its CSV: every value finite and max |theta - r| over the last quarter <= 1 rad
+    (docs/robustness.md#verdicts)."""
+    output = out / f"delay-{delay}.csv"
+    done = subprocess.run([sys.executable, "-m", "flexcosim", "run", str(archive), "--set",
+                           f"sensor.delay_samples={delay}", "--stop-time", str(stop_time),
+                           "--output", str(output)], capture_output=True, text=True, timeout=300)
+    if done.returncode != 0:
+        return False
+    data = np.genfromtxt(output, delimiter=",", names=True)
+    window = data["time"] >= 0.75 * stop_time
+    error = data["planttheta"][window] - data["referencer"][window]
+    return bool(data["time"][-1] >= stop_time - 1e-9 and np.all(np.isfinite(error))
+                and np.max(np.abs(error)) <= 1.0)
+
+
+def test_an_integer_delay_axis_ends_between_adjacent_integers(built: Path, tmp_path: Path) -> None:
+    """Law 2, 10 s: the map over the Integer ``delay_samples`` runs integers only and ends its
+    bounded band between two adjacent integers, whose verdicts two single runs confirm
+    (docs/robustness.md#integer-axes)."""
+    archive = built / "ssp" / "native" / "example1-cf-atsmc-sensed.ssp"
+    if not archive.is_file():
+        pytest.skip("no native archives: the build found no C compiler")
+    out = tmp_path / "map"
+    done = subprocess.run([sys.executable, "-m", "flexcosim", "robustness", str(archive),
+                           "--axis", "sensor.delay_samples=0:10", "--stop-time", "10",
+                           "--out", str(out), "--no-plots"],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    with open(out / "robustness.csv", newline="") as handle:
+        values = [float(r["value"]) for r in csv.DictReader(handle)]
+    assert values and all(v.is_integer() and 0 <= v <= 10 for v in values)
+    with open(out / "boundaries.csv", newline="") as handle:
+        (row,) = list(csv.DictReader(handle))
+    assert row["nominal_bounded"] == "True" and row["lower"] == "0.0" and row["lower_diverged"] == ""
+    bounded, diverged = float(row["upper_bounded"]), float(row["upper_diverged"])
+    assert diverged == bounded + 1 and float(row["upper"]) == bounded
+    assert _run_verdict(archive, int(bounded), 10.0, tmp_path) is True
+    assert _run_verdict(archive, int(diverged), 10.0, tmp_path) is False
+
+
+def test_a_non_integer_end_of_an_integer_axis_is_refused_in_one_line(built: Path,
+                                                                      tmp_path: Path) -> None:
     done = subprocess.run([sys.executable, "-m", "flexcosim", "robustness",
                            str(built / "ssp" / "example1-cf-atsmc-sensed.ssp"), "--axis",
-                           "sensor.delay_samples=0:4", "--out", str(tmp_path / "x")],
+                           "sensor.delay_samples=0:4.5", "--out", str(tmp_path / "x")],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode != 0 and len(done.stderr.strip().splitlines()) == 1, done.stderr
-    assert "sensor.delay_samples is Integer in the FMU" in done.stderr
+    assert ("sensor.delay_samples is Integer in the FMU, so LOW and HIGH must be integers "
+            "(got 0:4.5)") in done.stderr
+    assert not (tmp_path / "x" / "runs.jsonl").exists()
 
 
 def test_the_observer_bandwidth_trades_tracking_for_noise(built: Path, tmp_path: Path) -> None:

@@ -21,7 +21,8 @@ def _figure_name(axis: str) -> str:
 def archive_bands(result, archive: str, axis: dict[str, Any]) -> list[dict[str, Any]]:
     """Every bounded band of an archive on an axis, from its runs (robustness_axes.bands)."""
 
-    line = Axis(axis["name"], axis.get("kind", "parameter"), (), axis["low"], axis["high"])
+    line = Axis(axis["name"], axis.get("kind", "parameter"), (), axis["low"], axis["high"],
+                integer=bool(axis.get("integer", False)))
     rows = [r for r in result.runs if r["archive"] == archive and r["axis"] == axis["name"]]
     return bands(line, [r["value"] for r in rows], [r["verdict"] == "bounded" for r in rows])
 

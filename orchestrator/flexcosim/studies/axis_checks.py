@@ -5,7 +5,8 @@ the FMU accepts: otherwise the FMU refuses the point at initialisation, the map 
 diverged and reports a boundary that is only the edge of what can be set. Refused here, in
 one line naming the option, the value and what is allowed:
 
-- an axis over an Integer, Enumeration or Boolean variable (bisection makes non-integers);
+- an axis over an Enumeration or Boolean variable, a non-integer end of an axis over an
+  Integer one (whose grid and bisection run integers only), a scale over an Integer;
 - a point where the parameters break a rule between several of them (``tau_min <
   tau_max``, ...): the rules are the models' own declarations (fmus/common/
   flexcosim_parameters.py, read from the FMU sources, as the native build reads them);
@@ -67,19 +68,24 @@ def cross_rule_problem(system: System, component: str, values: dict[str, float])
     return None
 
 
-def check_real_variables(system: System, references: Iterable[str], option: str) -> None:
-    """Refuse an axis over a variable that is not Real: a map bisects between real values."""
+def integer_references(system: System, references: Iterable[str], option: str) -> list[str]:
+    """The references of an axis that are Integer in the FMU (a map runs integers only on
+    them); refuse one that is neither Real nor Integer: a map orders and bisects numbers."""
 
+    integers = []
     for reference in references:
         try:
             variable = settable_variable(system, reference, option)
         except SettingError as error:
             raise SetupError(str(error)) from None
-        if variable.type != "Real":
+        if variable.type == "Integer":
+            integers.append(reference)
+        elif variable.type != "Real":
             raise SetupError(f"{option}: {reference} is {variable.type} in the FMU, and a map "
-                             "bisects between real values, so its axes are Real parameters "
-                             f"(map it point by point with flexcosim sweep --vary "
+                             "orders and bisects numbers, so its axes are Real or Integer "
+                             f"parameters (map it point by point with flexcosim sweep --vary "
                              f"{reference}=V1,V2,...)")
+    return integers
 
 
 def check_settings_rules(system: System, values: dict[str, Any], option: str = "--set") -> None:

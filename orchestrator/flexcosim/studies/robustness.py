@@ -56,7 +56,7 @@ from flexcosim.runs.run import LOG_LINES, RunOutcome, RunRecord, RunSpec, guarde
 from flexcosim.runs.setup import Roles, SetupError
 from flexcosim.runs.store import RunStore, content_digest, jsonable
 from flexcosim.runs.tables import write_json, write_table
-from flexcosim.studies.axis_checks import check_cross_rules, check_real_variables, check_steps
+from flexcosim.studies.axis_checks import check_cross_rules, check_steps, integer_references
 from flexcosim.studies.robustness_axes import (  # noqa: F401 (the map's public API)
     Axis,
     Bracket,
@@ -66,6 +66,7 @@ from flexcosim.studies.robustness_axes import (  # noqa: F401 (the map's public 
     brackets_around,
     check_resolution,
     halton,
+    integer_axis,
     narrow,
     parse_axis,
     parse_scale,
@@ -143,6 +144,7 @@ class _Archive:
     base: RunSpec
     nominal: dict[str, float]
     values: dict[str, float]  # nominal value of every scaled or varied parameter
+    axes: list[Axis] = field(default_factory=list)  # the axes, integer where the FMU says so
 
 
 def _start_values(system, reference: str) -> float:
@@ -175,11 +177,21 @@ def _option(axis: Axis) -> str:
     return f"--{'scale' if axis.kind == 'scale' else 'axis'} {axis.name}={axis.low:g}:{axis.high:g}"
 
 
-def _check_axes(system: System, config: RobustnessConfig, values: dict[str, float]) -> None:
+def _typed_axes(system: System, axes: list[Axis]) -> list[Axis]:
+    """The axes, those over an Integer parameter made integer axes (their grid and bisection
+    points integers; docs/robustness.md#integer-axes); Enumeration and Boolean refused."""
+    typed = []
+    for axis in axes:
+        integers = integer_references(system, axis.references, _option(axis))
+        typed.append(integer_axis(axis, integers[0], _option(axis)) if integers else axis)
+    return typed
+
+
+def _check_axes(system: System, axes: list[Axis], values: dict[str, float]) -> None:
     """Refuse an axis that leaves a parameter's declared range, or breaks a rule between
     parameters, before anything runs: the FMU would refuse those points at initialisation,
     and they would count as diverged (flexcosim.studies.axis_checks)."""
-    for axis in config.axes:
+    for axis in axes:
         if axis.kind == "step":
             continue
         option = _option(axis)
@@ -188,7 +200,7 @@ def _check_axes(system: System, config: RobustnessConfig, values: dict[str, floa
                                             {ref: v * factor[ref] for ref in axis.references})
                                            for v in [axis.low, *axis.grid(), axis.high]))
         for reference, ends in _axis_ends(axis, values).items():
-            for value in ends:
+            for value in (int(v) for v in ends) if axis.integer else ends:
                 try:
                     check_overrides(copy.deepcopy(system), {reference: value}, option)
                 except SetupError as error:
@@ -212,12 +224,12 @@ def _describe_archive(path: Path, config: RobustnessConfig) -> _Archive:
     window = config.options.window_for(duration)
     if not 0.0 < window <= duration:
         raise SetupError(f"--window {window:g}: must be in (0, {duration:g}] s")
-    for axis in config.axes:
-        check_real_variables(system, axis.references, _option(axis))
+    axes = _typed_axes(system, config.axes)
+    for axis in axes:
         if axis.kind == "step":
             check_steps(axis.grid(), duration)
-    values = {ref: _start_values(system, ref) for axis in config.axes for ref in axis.references}
-    _check_axes(system, config, values)
+    values = {ref: _start_values(system, ref) for axis in axes for ref in axis.references}
+    _check_axes(system, axes, values)
     nominal = {axis.name: (float(step) if axis.kind == "step" else 1.0 if axis.kind == "scale"
                            else values[axis.references[0]]) for axis in config.axes}
     base = RunSpec(ssp=str(path.resolve()), ssp_digest=content_digest(path),
@@ -228,7 +240,7 @@ def _describe_archive(path: Path, config: RobustnessConfig) -> _Archive:
                                           reference=config.reference),
                    parameters=tuple(sorted(parameters.items())),
                    extrapolation=check_order(config.extrapolation), replacements=replacements)
-    return _Archive(path.stem, base, nominal, values)
+    return _Archive(path.stem, base, nominal, values, axes)
 
 
 def point_spec(archive: _Archive, axis: Axis | tuple, value: float | tuple) -> RunSpec:
@@ -244,7 +256,7 @@ def point_spec(archive: _Archive, axis: Axis | tuple, value: float | tuple) -> R
             continue
         for reference in one.references:
             parameters[reference] = (float(v) * archive.values[reference] if one.kind == "scale"
-                                     else float(v))
+                                     else int(v) if one.integer else float(v))
     return replace(spec, parameters=tuple(sorted(parameters.items())))
 
 
@@ -388,6 +400,7 @@ def _run_robustness(config: RobustnessConfig, out: Path | None, executor, worker
     _check(config)
     check_output_folder(out)
     archives = [_describe_archive(Path(p), config) for p in config.archives]
+    config = replace(config, axes=_same_axes(archives))
     runner = _Runner(config, RunStore(out, kind="robustness"), executor, workers, progress, on_record)
     points = _grid_points(archives, config.axes)
     config.limits.check_runs(len(points), "the grid of the axes")
@@ -410,7 +423,8 @@ def _run_robustness(config: RobustnessConfig, out: Path | None, executor, worker
     described = {"archives": [str(p) for p in config.archives],
                  "axes": [{"name": a.name, "kind": a.kind, "references": list(a.references),
                            "low": a.low, "high": a.high, "points": a.points,
-                           "geometric": a.geometric} for a in config.axes],
+                           "geometric": a.geometric, "integer": a.integer}
+                          for a in config.axes],
                  "combined": config.combined, "combined_axes": _combined_names(config),
                  "algorithm": config.algorithm, "resolution": config.resolution,
                  "bound": config.options.bound, "window": config.options.window,
@@ -420,6 +434,19 @@ def _run_robustness(config: RobustnessConfig, out: Path | None, executor, worker
         progress(1.0)
     return RobustnessResult(described, map_rows, boundaries, combined, shares, runner.executed,
                             runner.reused, wallclock.perf_counter() - start)
+
+
+def _same_axes(archives: list[_Archive]) -> list[Axis]:
+    """The typed axes, the same in every archive (an axis Integer in one FMU and Real in
+    another would be mapped over different values)."""
+    for archive in archives[1:]:
+        for mine, first in zip(archive.axes, archives[0].axes):
+            if mine.integer != first.integer:
+                names = (archive.name, archives[0].name)
+                integer, real = names if mine.integer else names[::-1]
+                raise SetupError(f"{_option(first)}: Integer in {integer} and Real in {real}; "
+                                 "map them apart")
+    return archives[0].axes
 
 
 def _tested(rows: list[dict[str, Any]], archive: _Archive, axis: Axis) -> tuple[list, list]:

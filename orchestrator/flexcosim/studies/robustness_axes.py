@@ -3,7 +3,9 @@
 An axis is a parameter, a factor over several parameters or the macro step, with a grid of
 values; a :class:`Bracket` holds a boundary between a bounded and a diverged value and is
 narrowed by bisection to a resolution stated as a fraction of the axis span
-(docs/robustness.md#maps).
+(docs/robustness.md#maps). An axis over an Integer parameter (``integer``) runs integers only:
+its grid is rounded to distinct integers, its bisection points are integers, and a bracket
+between two adjacent integers is resolved (docs/robustness.md#integer-axes).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ class Axis:
     high: float
     points: int = DEFAULT_POINTS
     values: tuple[float, ...] | None = None
+    integer: bool = False
 
     @property
     def geometric(self) -> bool:
@@ -51,6 +54,8 @@ class Axis:
             return sorted(set(self.values))
         if self.points < 2 or self.high == self.low:
             return [self.low]
+        if self.integer:
+            return integer_grid(self)
         if self.geometric:
             return [float(v) for v in np.geomspace(self.low, self.high, self.points)]
         return [float(v) for v in np.linspace(self.low, self.high, self.points)]
@@ -64,10 +69,42 @@ class Axis:
         return (value - self.low) / (self.high - self.low)
 
     def midpoint(self, a: float, b: float) -> float:
-        """The bisection point of [a, b] (geometric mean on a geometric axis)."""
+        """The bisection point of [a, b] (geometric mean on a geometric axis); on an integer
+        axis the integer nearest to it strictly inside, or ``a`` when a and b are adjacent."""
         if self.geometric and a > 0.0 and b > 0.0:
-            return math.sqrt(a * b)
-        return 0.5 * (a + b)
+            middle = math.sqrt(a * b)
+        else:
+            middle = 0.5 * (a + b)
+        if not self.integer:
+            return middle
+        low, high = min(a, b), max(a, b)
+        if high - low <= 1.0:
+            return a
+        return float(min(max(round(middle), low + 1.0), high - 1.0))
+
+
+def integer_grid(axis: Axis) -> list[float]:
+    """The grid of an integer axis: every integer of [LOW, HIGH] when there are at most N,
+    else the N points (in log on a geometric axis) rounded to distinct integers."""
+    low, high = math.ceil(axis.low), math.floor(axis.high)
+    if high - low + 1 <= axis.points:
+        return [float(v) for v in range(low, high + 1)]
+    spaced = (np.geomspace(low, high, axis.points) if axis.geometric
+              else np.linspace(low, high, axis.points))
+    return sorted({float(round(v)) for v in spaced})
+
+
+def integer_axis(axis: Axis, reference: str, option: str) -> Axis:
+    """The axis as an integer axis (its parameter ``reference`` is an FMU Integer); refuse in
+    one line a non-integer LOW or HIGH, and a scale (a factor times integers makes
+    non-integers)."""
+    if axis.kind != "parameter":
+        raise SetupError(f"{option}: {reference} is Integer in the FMU, and a scale multiplies "
+                         "it into non-integers; give it an --axis of its own")
+    if not (float(axis.low).is_integer() and float(axis.high).is_integer()):
+        raise SetupError(f"{option}: {reference} is Integer in the FMU, so LOW and HIGH must "
+                         f"be integers (got {axis.low:g}:{axis.high:g})")
+    return replace(axis, integer=True)
 
 
 def _range(text: str, option: str) -> tuple[float, float, int]:
@@ -144,7 +181,9 @@ class Bracket:
 def resolved(bracket: Bracket, axis: Axis, resolution: float) -> bool:
     """The bracket is narrower than ``resolution`` (a fraction of the axis span), or so narrow
     that its midpoint is one of its ends (floats cannot split it: bisecting on would run the
-    same point for ever)."""
+    same point for ever); on an integer axis, also when its ends are adjacent integers."""
+    if axis.integer and abs(bracket.bounded - bracket.diverged) <= 1.0:
+        return True
     if bracket.width(axis) <= resolution:
         return True
     middle = axis.midpoint(bracket.bounded, bracket.diverged)
@@ -246,7 +285,8 @@ def _band(axis: Axis, pairs: list[tuple[float, bool]], first: int, last: int) ->
         inside = pairs[index][0]
         outside = pairs[neighbour][0] if 0 <= neighbour < len(pairs) else None
         band[f"{side}_bounded"], band[f"{side}_diverged"] = inside, outside
-        band[side] = inside if outside is None else axis.midpoint(inside, outside)
+        # an integer axis has no value between two integers: its band ends at one it ran
+        band[side] = inside if outside is None or axis.integer else axis.midpoint(inside, outside)
     return band
 
 
