@@ -60,6 +60,9 @@ def test_an_integer_axis_runs_integers_and_stops_between_adjacent_ones() -> None
     counts = integer_axis(parse_axis("s.counts=256:65536:5"), "s.counts", "x")
     assert counts.grid() == [256.0, 1024.0, 4096.0, 16384.0, 65536.0]
     assert counts.midpoint(256.0, 4096.0) == 1024.0
+    # the nominal 0 (an exact encoder) lies beyond LOW of the log axis: measured linearly
+    assert Bracket(0.0, 256.0).width(counts) == pytest.approx(256.0 / 65280.0)
+    assert resolved(Bracket(0.0, 256.0), counts, 0.02)
     assert wide.midpoint(3.0, 5.0) == 4.0 and wide.midpoint(2.0, 3.0) == 2.0
     assert not resolved(Bracket(3.0, 5.0), wide, 0.1)
     assert resolved(Bracket(4.0, 5.0), wide, 1e-6)

@@ -46,8 +46,10 @@ def axis_figure(result, axis: dict[str, Any], path: Path) -> Path:
                   or [1.0]) * 3.0
     for index, archive in enumerate(archives):
         colour = colours[index % len(colours)]
+        # a log axis cannot draw a nominal value <= 0 (an exact encoder: 0 counts)
         rows = sorted((r for r in result.runs if r["archive"] == archive
-                       and r["axis"] == axis["name"]), key=lambda r: r["value"])
+                       and r["axis"] == axis["name"] and (r["value"] > 0 or not axis["geometric"])),
+                      key=lambda r: r["value"])
         # the line breaks at diverged runs (nan), so an island stands alone
         shown = [r["rms_e"] if r["verdict"] == "bounded" and _finite(r["rms_e"]) and r["rms_e"] > 0
                  else math.nan for r in rows]
@@ -57,6 +59,10 @@ def axis_figure(result, axis: dict[str, Any], path: Path) -> Path:
         _shade(plot, archive_bands(result, archive, axis), axis, colour)
     if axis["geometric"]:
         plot.set_xscale("log")
+    if axis.get("integer") and not axis["geometric"]:
+        from matplotlib.ticker import MaxNLocator
+
+        plot.xaxis.set_major_locator(MaxNLocator(integer=True))
     plot.set_yscale("log")
     plot.set_xlabel(axis["name"] + (" (factor)" if axis["kind"] == "scale" else
                                     " [s]" if axis["kind"] == "step" else ""))

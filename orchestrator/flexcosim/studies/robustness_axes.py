@@ -175,6 +175,11 @@ class Bracket:
     diverged: float
 
     def width(self, axis: Axis) -> float:
+        """The bracket's width as a fraction of the axis span (of its log span on a log axis;
+        of its linear span when an end is <= 0, the nominal value beyond LOW, where the log
+        has no value)."""
+        if axis.geometric and min(self.bounded, self.diverged) <= 0.0:
+            return abs(self.bounded - self.diverged) / (axis.high - axis.low)
         return abs(axis.position(self.bounded) - axis.position(self.diverged))
 
 
