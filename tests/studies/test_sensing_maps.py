@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from flexcosim.figures.sweep_curves import curve_groups
+
 
 def test_law_2_is_bounded_behind_a_torque_lag_of_a_few_ms_only(built: Path, tmp_path: Path) -> None:
     """The chattering-free law's bounded band over the actuator's lag ends between 3 and 5 ms
@@ -47,8 +49,8 @@ def _run_verdict(archive: Path, delay: int, stop_time: float, out: Path) -> bool
 
 def test_an_integer_delay_axis_ends_between_adjacent_integers(built: Path, tmp_path: Path) -> None:
     """Law 2, 10 s: the map over the Integer ``delay_samples`` runs integers only and ends its
-    bounded band between two adjacent integers, whose verdicts two single runs confirm
-    (docs/robustness.md#integer-axes)."""
+    bounded band between two adjacent integers (4 and 5 samples, as over 20 s), whose
+    verdicts two single runs confirm (docs/robustness.md#integer-axes)."""
     archive = built / "ssp" / "native" / "example1-cf-atsmc-sensed.ssp"
     if not archive.is_file():
         pytest.skip("no native archives: the build found no C compiler")
@@ -66,6 +68,7 @@ def test_an_integer_delay_axis_ends_between_adjacent_integers(built: Path, tmp_p
     assert row["nominal_bounded"] == "True" and row["lower"] == "0.0" and row["lower_diverged"] == ""
     bounded, diverged = float(row["upper_bounded"]), float(row["upper_diverged"])
     assert diverged == bounded + 1 and float(row["upper"]) == bounded
+    assert bounded == 4.0  # docs/robustness.md#sensing-axes: law 2 bounded to 4 ms of delay
     assert _run_verdict(archive, int(bounded), 10.0, tmp_path) is True
     assert _run_verdict(archive, int(diverged), 10.0, tmp_path) is False
 
@@ -101,6 +104,20 @@ def test_the_observer_bandwidth_trades_tracking_for_noise(built: Path, tmp_path:
     variation = {key: float(r["total_variation_rate"]) for key, r in rows.items()}
     assert rms[("0.0025", "0")] < rms[("0.02", "0")]
     assert variation[("0.0025", "0.001")] > 100 * variation[("0.02", "0.001")]
+    curves = out / "sweep-curves.png"  # the trade-off curves: a grid over two parameters
+    assert curves.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_only_a_grid_of_a_few_lines_gets_curves() -> None:
+    """Curves need 2 to MAX_LINES values of the line parameter, each with two points or more
+    along the other; a random sample has a value per run and gets none."""
+    grid = [{"a": a, "b": b, "status": "ok"} for a in (1.0, 2.0) for b in (0.0, 0.1, 0.2)]
+    groups = curve_groups(grid, "a", "b")
+    assert groups is not None and [[r["b"] for r in rows] for rows in groups.values()] == [
+        [0.0, 0.1, 0.2], [0.0, 0.1, 0.2]]
+    sample = [{"a": 0.1 * i, "b": 0.2 * i, "status": "ok"} for i in range(20)]
+    assert curve_groups(sample, "a", "b") is None
+    assert curve_groups(grid[:4], "a", "b") is None  # a = 2 has one point only
 
 
 def test_law_2_loses_boundedness_to_a_measurement_delay_of_a_few_samples(built: Path,

@@ -342,8 +342,13 @@ def sweep_figures(result, out: str | Path, bins: int = 8) -> list[Path]:
     - sweep-rms-error.png: RMS tracking error against each varied parameter (log y; failed
       runs as red crosses on the top axis);
     - sweep-converged-share.png: the share of runs that converged (bounded), in bins of each
-      varied parameter, with the overall share in the title.
+      varied parameter, with the overall share in the title;
+    - sweep-curves.png, of a grid over two parameters only: the RMS error and the control's
+      total variation against the second, a line per value of the first
+      (flexcosim.figures.sweep_curves).
     """
+    from flexcosim.figures.sweep_curves import curves_figure
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     varied = [name for name in result.varied
@@ -351,8 +356,10 @@ def sweep_figures(result, out: str | Path, bins: int = 8) -> list[Path]:
                      for r in result.runs)]
     if not varied:
         return []
-    return [_sweep_error_figure(result, varied, out),
-            _sweep_share_figure(result, varied, out, bins)]
+    paths = [_sweep_error_figure(result, varied, out),
+             _sweep_share_figure(result, varied, out, bins)]
+    curves = curves_figure(result, out) if varied == result.varied else None
+    return paths if curves is None else [*paths, curves]
 
 
 def _sweep_error_figure(result, varied: list[str], out: Path) -> Path:
