@@ -134,3 +134,19 @@ def test_law_2_loses_boundedness_to_a_measurement_delay_of_a_few_samples(built: 
     with open(out / "results.csv", newline="") as handle:
         bounded = {r["sensor.delay_samples"]: r["bounded"] for r in csv.DictReader(handle)}
     assert bounded == {"2": "True", "5": "False"}
+
+
+def test_law_1_on_the_rig_is_bounded_to_9_samples_of_delay(built: Path, tmp_path: Path) -> None:
+    """The rig preset, law 1, Gauss-Seidel, 20 s: max |e| over 15-20 s crosses the 1 rad bound
+    between 9 and 10 samples of delay (docs/robustness.md#sensing-axes, the rig's table)."""
+    archive = built / "ssp" / "native" / "rig-atsmc.ssp"
+    if not archive.is_file():
+        pytest.skip("no native archives: the build found no C compiler")
+    out = tmp_path / "map"
+    done = subprocess.run([sys.executable, "-m", "flexcosim", "robustness", str(archive),
+                           "--axis", "sensor.delay_samples=0:20", "--out", str(out), "--no-plots"],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    with open(out / "boundaries.csv", newline="") as handle:
+        (row,) = list(csv.DictReader(handle))
+    assert (row["upper_bounded"], row["upper_diverged"], row["islands"]) == ("9.0", "10.0", "0")
