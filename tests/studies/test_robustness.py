@@ -17,6 +17,7 @@ from flexcosim.studies.robustness import (
     Bracket,
     RobustnessConfig,
     VerdictOptions,
+    at_position,
     band_text,
     bands,
     brackets_around,
@@ -66,6 +67,7 @@ def test_an_integer_axis_runs_integers_and_stops_between_adjacent_ones() -> None
     assert wide.midpoint(3.0, 5.0) == 4.0 and wide.midpoint(2.0, 3.0) == 2.0
     assert not resolved(Bracket(3.0, 5.0), wide, 0.1)
     assert resolved(Bracket(4.0, 5.0), wide, 1e-6)
+    assert at_position(wide, 0.34) == 3.0  # the combined mode's sample points are integers
     (band,) = bands(wide, [0.0, 3.0, 4.0, 5.0], [True, True, True, False])
     assert (band["lower"], band["upper"], band["upper_diverged"]) == (0.0, 4.0, 5.0)
 

@@ -326,7 +326,10 @@ def halton(count: int, dimensions: int) -> list[list[float]]:
 
 
 def at_position(axis: Axis, position: float) -> float:
-    """The value at a position in [0, 1] along the axis (in log when log-spaced)."""
+    """The value at a position in [0, 1] along the axis (in log when log-spaced; the nearest
+    integer on an integer axis)."""
     if axis.geometric:
-        return float(axis.low * (axis.high / axis.low) ** position)
-    return float(axis.low + position * (axis.high - axis.low))
+        value = float(axis.low * (axis.high / axis.low) ** position)
+    else:
+        value = float(axis.low + position * (axis.high - axis.low))
+    return float(round(value)) if axis.integer else value
