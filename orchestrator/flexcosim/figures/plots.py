@@ -10,6 +10,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from flexcosim.figures.sweep_curves import curves_figure
+
 if TYPE_CHECKING:
     from flexcosim.master.adaptive import StepLog
 
@@ -347,8 +349,6 @@ def sweep_figures(result, out: str | Path, bins: int = 8) -> list[Path]:
       total variation against the second, a line per value of the first
       (flexcosim.figures.sweep_curves).
     """
-    from flexcosim.figures.sweep_curves import curves_figure
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     varied = [name for name in result.varied
