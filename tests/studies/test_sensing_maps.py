@@ -109,15 +109,17 @@ def test_the_observer_bandwidth_trades_tracking_for_noise(built: Path, tmp_path:
 
 
 def test_only_a_grid_of_a_few_lines_gets_curves() -> None:
-    """Curves need 2 to MAX_LINES values of the line parameter, each with two points or more
-    along the other; a random sample has a value per run and gets none."""
+    """Curves need 2 to MAX_LINES values of the line parameter; a line needs two converged
+    points or more along the other; a random sample has a value per run and gets none."""
     grid = [{"a": a, "b": b, "status": "ok"} for a in (1.0, 2.0) for b in (0.0, 0.1, 0.2)]
     groups = curve_groups(grid, "a", "b")
     assert groups is not None and [[r["b"] for r in rows] for rows in groups.values()] == [
         [0.0, 0.1, 0.2], [0.0, 0.1, 0.2]]
     sample = [{"a": 0.1 * i, "b": 0.2 * i, "status": "ok"} for i in range(20)]
     assert curve_groups(sample, "a", "b") is None
-    assert curve_groups(grid[:4], "a", "b") is None  # a = 2 has one point only
+    assert list(curve_groups(grid[:4], "a", "b")) == [1.0]  # a = 2 has one point only
+    failed = [{**r, "status": "failed"} for r in grid]
+    assert curve_groups(failed, "a", "b") is None
 
 
 def test_law_2_loses_boundedness_to_a_measurement_delay_of_a_few_samples(built: Path,

@@ -28,16 +28,16 @@ def _number(value: Any) -> bool:
 
 def curve_groups(runs: list[dict[str, Any]], line: str, along: str
                  ) -> dict[float, list[dict[str, Any]]] | None:
-    """The converged runs by value of ``line``, each sorted along ``along``; None when the
-    sweep is not a grid of a few lines."""
+    """The converged runs by value of ``line``, each sorted along ``along`` (a value with
+    fewer than two converged runs has no line); None when the sweep is not a grid of a few
+    lines or no line is left."""
     values = sorted({r[line] for r in runs if _number(r.get(line))})
     if not 2 <= len(values) <= MAX_LINES:
         return None
     groups = {v: sorted((r for r in runs if r[line] == v and r["status"] == "ok"
                          and _number(r.get(along))), key=lambda r: r[along]) for v in values}
-    if any(len(rows) < 2 for rows in groups.values()):
-        return None
-    return groups
+    groups = {v: rows for v, rows in groups.items() if len(rows) >= 2}
+    return groups or None
 
 
 def curves_figure(result, out: Path) -> Path | None:
