@@ -22,7 +22,7 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
 from flexcosim import api
-from flexcosim.packaging.fmus import sensed_archive_names
+from flexcosim.packaging.fmus import archive_names
 
 MODELS = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator", "SensorModel")
 
@@ -93,8 +93,7 @@ def test_every_fmi3_archive_gives_the_fmi2_results_bit_for_bit(built: Path, fmi3
     saturation included), Gauss-Seidel and Jacobi; the FMI 2.0 runs go through the compiled
     core, the FMI 3.0 ones through the Python loop."""
     native = built / "ssp" / "native"
-    assert sorted(p.name for p in (native / "fmi3").glob("*.ssp")) == sorted(
-        ARCHIVES + tuple(sensed_archive_names()))
+    assert sorted(p.name for p in (native / "fmi3").glob("*.ssp")) == sorted(archive_names())
     for name in ARCHIVES + SENSED:
         for algorithm in ("gauss-seidel", "jacobi"):
             fmi2 = _run(native / name, tmp_path / "fmi2.csv", algorithm)

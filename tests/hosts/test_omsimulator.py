@@ -28,6 +28,7 @@ from lxml import etree
 from outside_hosts import host_program
 
 from flexcosim.master.execution import Master
+from flexcosim.packaging.fmus import archive_names
 from flexcosim.system.ssp import read_system
 
 pytestmark = pytest.mark.host("omsimulator")
@@ -84,6 +85,25 @@ def _read(result: Path) -> dict[str, np.ndarray]:
     return {name: data[last, i] for i, name in enumerate(header)}
 
 
+#: The archives whose initialisation OMSimulator's loop solver fails (docs/hosting.md#omsimulator):
+#: with the sensor between them, the algebraic loop it finds (u -> sensor -> plant.tau ->
+#: tau_applied -> controller) has five unknowns instead of three, and KINSOL, without
+#: directional derivatives, does not converge for laws 1 and 3 (laws 2, 4 and 5 initialise).
+KINSOL_FAILS = ("example1-atsmc-sensed.ssp", "example1-astsmc-sensed.ssp", "rig-atsmc.ssp")
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_omsimulator_fails_the_sensed_loop_of_three_archives_in_kinsol(built: Path, tmp_path: Path,
+                                                                       kind: str) -> None:
+    """The known behaviour of KINSOL_FAILS, held so that a change of it shows: the
+    initialisation fails with KINSOL's flag -7, no result."""
+    for name in KINSOL_FAILS:
+        done, _ = _run(_archive(built, kind, name), tmp_path / name, 0.1)
+        output = done.stdout + done.stderr
+        assert "KINSol failed with flag = -7" in output, output
+        assert "[initialize] Initialization of system" in output, output
+
+
 def _omsimulator(archive: Path, folder: Path, stop: float = STOP) -> dict[str, np.ndarray]:
     done, result = _run(archive, folder, stop)
     output = done.stdout + done.stderr
@@ -114,8 +134,8 @@ def _archive(built: Path, kind: str, name: str = ARCHIVE) -> Path:
 def test_omsimulator_loads_and_runs_every_fmi2_archive(built: Path, tmp_path: Path,
                                                        kind: str) -> None:
     archives = sorted((built / KINDS[kind]).glob("*.ssp"))
-    assert len(archives) == 14
-    for archive in archives:
+    assert sorted(a.name for a in archives) == sorted(archive_names())
+    for archive in (a for a in archives if a.name not in KINSOL_FAILS):
         oms = _omsimulator(archive, tmp_path / archive.stem, stop=0.1)
         assert len(oms["time"]) == 101 and np.isfinite(oms["plant.theta"]).all(), archive.name
 
@@ -233,9 +253,9 @@ def test_omsimulator_fmi3_refuses_the_archives_on_their_dependencies(built: Path
                                                                      tmp_path: Path) -> None:
     """The known behaviour (docs/hosting.md#omsimulator): it reads FMI 3.0 ``dependencies``
     (value references) as FMI 2.0 indices (1-based), so value reference 0 is no index and the
-    controller is refused; the import fails and the program aborts, no result. All 14."""
+    controller is refused; the import fails and the program aborts, no result. Every archive."""
     archives = sorted((built / "ssp" / "native" / "fmi3").glob("*.ssp"))
-    assert len(archives) == 14
+    assert sorted(a.name for a in archives) == sorted(archive_names())
     for archive in archives:
         done, result = _run(archive, tmp_path / archive.stem, STOP)
         output = done.stdout + done.stderr

@@ -411,8 +411,8 @@ def test_libcosim_file_observer_writes_a_t0_row_per_component_as_ours(built: Pat
 def test_ecospy_csv_of_the_fmi3_archive_shares_every_column_but_its_own(built: Path,
                                                                       tmp_path: Path) -> None:
     """docs/hosting.md#fmi-30: ecospy's CSV writer, 2 s of example1-cf-atsmc.ssp: the FMI 2.0
-    native archive gives 121 columns, its FMI 3.0 twin 118 -- without the six Enumerations
-    (ecos skips them) and with each FMU's FMI 3.0 ``time`` -- and the 115 they share are the
+    native archive gives 122 columns, its FMI 3.0 twin 119 -- without the six Enumerations
+    (ecos skips them) and with each FMU's FMI 3.0 ``time`` -- and the 116 they share are the
     same in every one of the 2001 rows (ecos's six decimals)."""
     _import_ecospy()
     from ecospy import EcosSimulation
@@ -432,11 +432,11 @@ def test_ecospy_csv_of_the_fmi3_archive_shares_every_column_but_its_own(built: P
             rows = [[cell.strip() for cell in row] for row in csv.reader(stream)]
         tables[kind] = {name: [row[i] for row in rows[1:]] for i, name in enumerate(rows[0])}
     fmi2, fmi3 = tables["fmi2"], tables["fmi3"]
-    assert (len(fmi2), len(fmi3)) == (121, 118)
+    assert (len(fmi2), len(fmi3)) == (122, 119)
     enumerations = {"plant::integrator", "controller::law", "controller::observer",
                     "controller::obs_discretization", "controller::reading", "reference::shape"}
     assert {name.split("[")[0] for name in set(fmi2) - set(fmi3)} == enumerations
     assert set(fmi3) - set(fmi2) == {f"{c}::time[REAL]" for c in ("plant", "controller", "reference")}
     shared = set(fmi2) & set(fmi3)
-    assert len(shared) == 115 and all(len(fmi2[name]) == 2001 for name in shared)
+    assert len(shared) == 116 and all(len(fmi2[name]) == 2001 for name in shared)
     assert [name for name in shared if fmi2[name] != fmi3[name]] == []

@@ -499,6 +499,14 @@ def sensed_archive_names() -> list[str]:
             for suffix in law_suffixes().values()]
 
 
+def archive_names() -> list[str]:
+    """Every archive ``flexcosim build`` writes into each of its archive folders: the paper's
+    examples and laws (robust variants included), their scenarios, and the archives with
+    the sensor."""
+    return ([ssp_name(example, law, robust, scenario) for example in EXAMPLE_PARAMETER_SETS
+             for law, robust, scenario in _every_archive()] + sensed_archive_names())
+
+
 def insert_sensor(system: System, fmu: Path) -> None:
     """Put a SensorModel (``fmu``) between plant and controller of ``system``: each connection
     of SENSOR_WIRING becomes its pair through the sensor, the others stay as they are."""
