@@ -62,6 +62,9 @@ CTRL_C_DURING_IMPORT = """
 import signal, sys
 
 MODULE = sys.argv[1]
+# Python's own SIGINT handler, as a terminal gives it: a parent that ignores SIGINT (a job
+# started in the background of a shell without job control) would make the signal do nothing
+signal.signal(signal.SIGINT, signal.default_int_handler)
 
 class CtrlC:
     # a real SIGINT at the moment the command first imports this module: Ctrl-C there
