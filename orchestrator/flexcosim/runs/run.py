@@ -27,7 +27,7 @@ from flexcosim.runs.setup import Roles, SetupError
 from flexcosim.runs.store import STORE_VERSION
 from flexcosim.system.model import ParameterValue, System
 from flexcosim.system.replacement import component_variables
-from flexcosim.system.ssp import read_system
+from flexcosim.system.system_cache import read_kept
 
 #: Stored signals keep about one sample per STORE_DT (runs with longer steps keep every point).
 STORE_DT = 1e-3
@@ -190,10 +190,11 @@ def guarded_run() -> Iterator[list[str]]:
 
 def spec_system(spec: RunSpec, archive: bytes | None = None) -> System:
     """The system of a run: the spec's archive read (from ``archive``'s bytes on a worker
-    that cannot see the path), its components replaced as the spec says, with the spec's
-    parameters set."""
+    that cannot see the path; once per worker process, each run on its own copy:
+    flexcosim.system.system_cache.read_kept), its components replaced as the spec says, with
+    the spec's parameters set."""
 
-    system = read_system(_materialize(spec, archive))
+    system = read_kept(_materialize(spec, archive), spec.ssp_digest)
     apply_replacements(system, spec.replacements)
     for reference, value in spec.parameters:
         system.set_parameter(reference, value)
@@ -243,10 +244,13 @@ def _recordable(system: System, columns: list[str]) -> list[str]:
     or an in-process component's interface)."""
 
     kept = []
+    variables: dict[str, Any] = {}  # per component, looked up once (not once per column)
     for column in columns:
         component, _, variable = column.partition(".")
         if component in system.components:
-            declared = component_variables(system, component).get(variable)
+            if component not in variables:
+                variables[component] = component_variables(system, component)
+            declared = variables[component].get(variable)
             if declared is not None and declared.type == "Real":
                 kept.append(column)
     return kept

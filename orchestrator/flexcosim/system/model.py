@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Protocol
 
@@ -141,6 +141,16 @@ class System:
         connection = Connection(start_component, start_variable, end_component, end_variable)
         self.connections.append(connection)
         return connection
+
+    def copy(self) -> System:
+        """A copy whose components (parameters, step multiples, replacements) change without
+        touching this one; the connections and power bonds (frozen) are shared. A batch's
+        worker reads an archive once and runs each run on a copy (flexcosim.system.system_cache)."""
+        components = {name: replace(c, parameters=dict(c.parameters),
+                                    interface=None if c.interface is None else dict(c.interface))
+                      for name, c in self.components.items()}
+        return replace(self, components=components, connections=list(self.connections),
+                       power_bonds=list(self.power_bonds))
 
     def set_parameter(self, reference: str, value: ParameterValue) -> None:
         """Set a start value, e.g. ``set_parameter('plant.m_tip', 0.05)``."""

@@ -13,6 +13,7 @@ outside itself (``file:`` sources, which its hash does not cover) is never cache
 
 from __future__ import annotations
 
+import os
 from functools import lru_cache
 from pathlib import Path
 
@@ -49,6 +50,36 @@ def read_archive(path: str | Path) -> System:
     if entry is not None:
         _store(entry, system)
     return system
+
+
+#: How many archives a process keeps read (a map's worker runs a few archives many times).
+KEPT_SYSTEMS = 8
+_KEPT: dict[tuple[str, str, int, int, int], System] = {}
+
+
+def read_kept(path: str | Path, digest: str) -> System:
+    """``read_system(path)`` once per process for each archive, and a copy of it for each
+    call (``System.copy``: the caller sets its run's parameters on its own copy).
+
+    A batch's worker runs many runs of one archive, and reading it again (the schemas, the
+    structure, the FMUs' model descriptions) cost about as much as a short run's stepping
+    (docs/cosimulation.md, "Runs of studies and sweeps"). The read system is kept under the
+    archive's absolute path, the content digest its runs carry (``RunSpec.ssp_digest``) and
+    the path's size, modification time and inode: an archive rewritten in place is read again.
+    A failed read is not kept (SspError as read_system raises it, at every call)."""
+    location = os.path.abspath(path)
+    status = os.stat(location)
+    key = (location, digest, status.st_size, status.st_mtime_ns, status.st_ino)
+    system = _KEPT.get(key)
+    if system is None:
+        # deferred: the SSP reader (lxml, FMPy, numpy) only when an archive is first read
+        from flexcosim.system.ssp import read_system
+
+        system = read_system(path)
+        while len(_KEPT) >= KEPT_SYSTEMS:
+            del _KEPT[next(iter(_KEPT))]
+        _KEPT[key] = system
+    return system.copy()
 
 
 def _entry(path: Path) -> Path | None:
