@@ -11,6 +11,7 @@ import shutil
 import stat
 import tempfile
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path, PurePosixPath
 from urllib.parse import unquote, urlsplit
 
@@ -28,10 +29,20 @@ class _Location:
     separator: str             # "!/" inside an archive, "/" on disk
     archive_root: Path | None  # extraction folder of an archive: sources must stay inside
 
+    @cached_property
+    def resolved_base(self) -> Path:
+        """``base`` resolved, once per archive read (not once per file or variable)."""
+        return self.base.resolve()
+
+    @cached_property
+    def resolved_root(self) -> Path | None:
+        """``archive_root`` resolved, once per archive read."""
+        return None if self.archive_root is None else self.archive_root.resolve()
+
     def name(self, path: Path) -> str:
         """The message name of a file under ``base`` (else its own path)."""
         try:
-            relative = path.resolve().relative_to(self.base.resolve())
+            relative = path.resolve().relative_to(self.resolved_base)
         except ValueError:
             return str(path)
         if self.label in ("", "."):
@@ -254,7 +265,7 @@ def _resolve_uri(uri: str, location: _Location, where: str, line: int | None, wh
     resolved = (location.base / unquote(parts.path)).resolve()
     if location.archive_root is not None:
         try:
-            resolved.relative_to(location.archive_root.resolve())
+            resolved.relative_to(location.resolved_root)
         except ValueError:
             _raise(where, line, f"{what}: source '{uri}' points outside the archive")
     return resolved
