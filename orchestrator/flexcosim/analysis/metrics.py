@@ -49,20 +49,28 @@ def time_grid(t0: float, t_end: float, dt: float) -> np.ndarray:
     return t0 + dt * np.arange(max(n, 0))
 
 
-def _grid(data: np.ndarray, dt: float) -> np.ndarray:
-    t = data["time"]
-    return time_grid(float(t[0]), float(t[-1]), dt)
+class _OnGrid:
+    """A run's recorded columns sampled on the analysis grid. What every column shares is
+    found once per run, not once per column: the recorded times as one contiguous array, and
+    the zero-order hold's row per grid time (a search over all of them)."""
 
+    def __init__(self, data: np.ndarray, dt: float) -> None:
+        self.data = data
+        self.time = np.ascontiguousarray(data["time"], dtype=float)
+        self.grid = time_grid(float(self.time[0]), float(self.time[-1]), dt)
+        self._held_rows: np.ndarray | None = None
 
-def _linear(data: np.ndarray, name: str, grid: np.ndarray) -> np.ndarray:
-    return np.interp(grid, data["time"], data[name])
+    def linear(self, name: str) -> np.ndarray:
+        """The column linearly interpolated onto the grid."""
+        return np.interp(self.grid, self.time, self.data[name])
 
-
-def _hold(data: np.ndarray, name: str, grid: np.ndarray) -> np.ndarray:
-    """Zero-order hold: the last recorded value at or before each grid time."""
-    t = data["time"]
-    index = np.searchsorted(t, grid + 1e-12 * max(1.0, abs(t[-1])), side="right") - 1
-    return data[name][np.clip(index, 0, len(t) - 1)]
+    def hold(self, name: str) -> np.ndarray:
+        """Zero-order hold: the last recorded value at or before each grid time."""
+        if self._held_rows is None:
+            t = self.time
+            index = np.searchsorted(t, self.grid + 1e-12 * max(1.0, abs(t[-1])), side="right") - 1
+            self._held_rows = np.clip(index, 0, len(t) - 1)
+        return self.data[name][self._held_rows]
 
 
 def control_metrics(data: np.ndarray, transient: float = 5.0, band: float = 0.02,
@@ -77,14 +85,15 @@ def control_metrics(data: np.ndarray, transient: float = 5.0, band: float = 0.02
     where the applied torque differs from the command (the bound was hit).
     """
     plant, controller, reference = prefix
-    grid = _grid(data, dt)
-    error = _tracking_error(data, grid, plant, controller, reference)
+    sampled = _OnGrid(data, dt)
+    grid = sampled.grid
+    error = _tracking_error(sampled, plant, controller, reference)
     abs_error = np.abs(error)
     after = _after_transient(grid, transient)
-    u = _hold(data, f"{controller}.u", grid) if _has(data, f"{controller}.u") else np.zeros_like(grid)
-    at_bound = _at_bound(data, grid, u, f"{plant}.tau_applied", tau_min, tau_max)
+    u = sampled.hold(f"{controller}.u") if _has(data, f"{controller}.u") else np.zeros_like(grid)
+    at_bound = _at_bound(sampled, u, f"{plant}.tau_applied", tau_min, tau_max)
     duration = grid[-1] - grid[0]
-    tip = (np.abs(_linear(data, f"{plant}.tip_deflection", grid)[after]).max()
+    tip = (np.abs(sampled.linear(f"{plant}.tip_deflection")[after]).max()
            if _has(data, f"{plant}.tip_deflection") else float("nan"))
     return ControlMetrics(
         iae=float(np.sum(abs_error) * dt),
@@ -97,7 +106,7 @@ def control_metrics(data: np.ndarray, transient: float = 5.0, band: float = 0.02
         saturated_time=float(np.count_nonzero(at_bound) * dt),
         control_effort=float(np.sum(u ** 2) * dt),
         total_variation_rate=float(np.sum(np.abs(np.diff(u))) / duration) if duration > 0 else 0.0,
-        rms_observer_error=_rms_observer_error(data, grid, after, plant, controller),
+        rms_observer_error=_rms_observer_error(sampled, after, plant, controller),
         max_abs_tip_deflection=float(tip),
     )
 
@@ -106,12 +115,12 @@ def _has(data: np.ndarray, column: str) -> bool:
     return column in data.dtype.names
 
 
-def _tracking_error(data: np.ndarray, grid: np.ndarray, plant: str, controller: str,
+def _tracking_error(sampled: _OnGrid, plant: str, controller: str,
                     reference: str) -> np.ndarray:
     """The controller's recorded e, else theta - r from the plant and the reference."""
-    if _has(data, f"{controller}.e"):
-        return _linear(data, f"{controller}.e", grid)
-    return _linear(data, f"{plant}.theta", grid) - _linear(data, f"{reference}.r", grid)
+    if _has(sampled.data, f"{controller}.e"):
+        return sampled.linear(f"{controller}.e")
+    return sampled.linear(f"{plant}.theta") - sampled.linear(f"{reference}.r")
 
 
 def _after_transient(grid: np.ndarray, transient: float) -> np.ndarray:
@@ -122,12 +131,12 @@ def _after_transient(grid: np.ndarray, transient: float) -> np.ndarray:
     return after
 
 
-def _at_bound(data: np.ndarray, grid: np.ndarray, u: np.ndarray, applied_column: str,
+def _at_bound(sampled: _OnGrid, u: np.ndarray, applied_column: str,
               tau_min: float | None, tau_max: float | None) -> np.ndarray:
     """Where the applied torque is at a saturation bound (given), or differs from the command."""
-    if not _has(data, applied_column):
-        return np.zeros_like(grid, dtype=bool)
-    applied = _hold(data, applied_column, grid)
+    if not _has(sampled.data, applied_column):
+        return np.zeros_like(sampled.grid, dtype=bool)
+    applied = sampled.hold(applied_column)
     if tau_min is not None and tau_max is not None:
         return (applied <= tau_min + 1e-12) | (applied >= tau_max - 1e-12)
     return np.abs(applied - u) > 1e-12
@@ -143,11 +152,12 @@ def _settling_time(grid: np.ndarray, abs_error: np.ndarray, band: float) -> floa
     return float(grid[outside[-1] + 1] - grid[0])
 
 
-def _rms_observer_error(data: np.ndarray, grid: np.ndarray, after: np.ndarray, plant: str,
+def _rms_observer_error(sampled: _OnGrid, after: np.ndarray, plant: str,
                         controller: str) -> float:
     """RMS of Omega_hat - Omega after the transient (nan without both signals)."""
-    if not (_has(data, f"{controller}.Omega_hat") and _has(data, f"{plant}.Omega")):
+    if not (_has(sampled.data, f"{controller}.Omega_hat")
+            and _has(sampled.data, f"{plant}.Omega")):
         return float("nan")
-    observer_error = (_linear(data, f"{controller}.Omega_hat", grid)
-                      - _linear(data, f"{plant}.Omega", grid))
+    observer_error = (sampled.linear(f"{controller}.Omega_hat")
+                      - sampled.linear(f"{plant}.Omega"))
     return float(np.sqrt(np.mean(observer_error[after] ** 2)))
