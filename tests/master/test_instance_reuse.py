@@ -18,6 +18,7 @@ STOP = 0.3  # s: 300 steps at 1 ms, past the first transient of the controller
 
 @pytest.fixture
 def reuse():
+    slave._PARKED.clear()  # what earlier batch runs of this process parked (a map's measure_point)
     slave.reuse_instances(True)
     try:
         yield slave._PARKED

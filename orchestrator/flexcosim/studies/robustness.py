@@ -40,6 +40,7 @@ from flexcosim.analysis.verdict import (  # noqa: F401 (the map's public API)
 from flexcosim.master.choices import ALGORITHMS, DEFAULT_ALGORITHM
 from flexcosim.master.execution import Master
 from flexcosim.master.extrapolation import check_order
+from flexcosim.master.fmu_instance import reuse_instances
 from flexcosim.messages import one_line
 from flexcosim.runs.batch import check_some_ran, execute
 from flexcosim.runs.checks import (
@@ -84,6 +85,7 @@ def measure_point(spec: RunSpec, archive: bytes | None = None) -> RunOutcome:
     failure is in the record, and the measures cover the rows recorded up to it.
     """
 
+    reuse_instances(True)  # a batch: each instance is reset and kept for the worker's next run
     record: RunRecord = {"key": spec.key, "status": "failed", "failure": None,
                          "message": "", "completed": False, "t_end": math.nan}
     result = None
