@@ -2,7 +2,10 @@
 value arrays of every instance and the transfers between them (docs/cosimulation.md).
 
 Everything here runs once, before the first FMI call of the run; names are resolved to
-indices so that the stepping loop looks nothing up.
+indices so that the stepping loop looks nothing up. What depends on the system's structure
+alone (the connections checked, the recorded columns, the ports) is planned once per process
+for each structure and set of FMU descriptions: a batch's worker wires the same system for
+every run, only the parameter values change.
 """
 
 from __future__ import annotations
@@ -11,7 +14,13 @@ from dataclasses import dataclass
 
 from flexcosim.master.fmu_instance import FmuCache, FmuInstance
 from flexcosim.master.python_component import PythonComponent
-from flexcosim.system.model import ParameterValue, System, SystemDefinitionError, check_system
+from flexcosim.system.model import (
+    ParameterValue,
+    System,
+    SystemDefinitionError,
+    check_connections,
+    checked_parameters,
+)
 
 #: one transfer: (output index in the source, target instance, input index in the target)
 Transfer = tuple[int, FmuInstance, int]
@@ -74,17 +83,74 @@ def _ports(system: System, columns: list[tuple[str, str]]) -> tuple[dict[str, li
     return inputs, outputs
 
 
+@dataclass(frozen=True)
+class _Structure:
+    """What wiring a system finds from its structure alone: its connections checked against
+    the FMUs, the recorded columns, each component's ports. The FMUs' descriptions it was
+    planned with are kept: a plan serves only instances of the very same descriptions."""
+
+    descriptions: tuple[object, ...]
+    columns: list[tuple[str, str]]
+    inputs: dict[str, list[str]]
+    outputs: dict[str, list[str]]
+
+
+#: Plans by system structure (this process's): a batch's worker wires the same system for
+#: every run, with only parameter values changed.
+_PLANS: dict[tuple, _Structure] = {}
+KEPT_PLANS = 16
+
+
+def _structure_key(system: System, instances: dict[str, FmuInstance],
+                   record: list[str] | None) -> tuple | None:
+    """What a structural plan depends on; None with in-process components (their interfaces
+    are the objects', planned at every run)."""
+    if any(c.implementation is not None for c in system.components.values()):
+        return None
+    return (tuple(system.connections), tuple(instances),
+            tuple(id(i.md) for i in instances.values()),
+            None if record is None else tuple(record))
+
+
+def _kept_structure(key: tuple | None, instances: dict[str, FmuInstance]) -> _Structure | None:
+    plan = None if key is None else _PLANS.get(key)
+    if plan is None or not all(a is i.md for a, i in zip(plan.descriptions, instances.values())):
+        return None
+    return plan
+
+
+def _keep_structure(key: tuple | None, plan: _Structure) -> None:
+    if key is not None:
+        while len(_PLANS) >= KEPT_PLANS:
+            del _PLANS[next(iter(_PLANS))]
+        _PLANS[key] = plan
+
+
 def wire(system: System, cache: FmuCache, record: list[str] | None,
          instances: dict[str, FmuInstance]) -> Wiring:
     """Load an instance per component into ``instances`` (so that the caller can release
     them whatever fails), check the system against the FMUs and build the transfers. An
-    in-process component (``Component.implementation``) gets a PythonComponent."""
+    in-process component (``Component.implementation``) gets a PythonComponent. The
+    structural part (connections checked, recorded columns, ports) is planned once per
+    structure and FMU descriptions in a process (a batch's worker), the parameters at every
+    run."""
     for name, component in system.components.items():
         instances[name] = (FmuInstance(component, cache) if component.implementation is None
                            else PythonComponent(component))
-    parameters = check_system(system, {name: i.variables for name, i in instances.items()})
-    columns = record_columns(system, instances, record)
-    inputs, outputs = _ports(system, columns)
+    variables = {name: i.variables for name, i in instances.items()}
+    key = _structure_key(system, instances, record)
+    plan = _kept_structure(key, instances)
+    if plan is None:  # checked in the order of check_system, then the recorded columns
+        check_connections(system, variables)
+        parameters = checked_parameters(system, variables)
+        columns = record_columns(system, instances, record)
+        plan = _Structure(tuple(i.md for i in instances.values()), columns, *_ports(system, columns))
+        _keep_structure(key, plan)  # a system failing a check is never kept
+    else:
+        parameters = checked_parameters(system, variables)  # the run's own values
+    columns = list(plan.columns)  # each run's own lists: the plan stays as planned
+    inputs = {name: list(ports) for name, ports in plan.inputs.items()}
+    outputs = {name: list(ports) for name, ports in plan.outputs.items()}
     names = list(instances)
     for name in names:
         instances[name].prepare(inputs[name], outputs[name])
