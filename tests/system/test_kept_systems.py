@@ -53,6 +53,16 @@ def test_an_archive_rewritten_in_place_is_read_again(archive: Path, built: Path)
     assert again.components["controller"].fmu != kept.components["controller"].fmu
 
 
+def test_an_extraction_no_longer_intact_is_read_again(archive: Path) -> None:
+    """An FMU of the archive's extracted folder edited (or removed): the archive is read and
+    extracted again, as read_system does, and the run's FMU is the archive's own again."""
+    fmu = read_kept(archive, _digest(archive)).components["plant"].fmu
+    original = fmu.read_bytes()
+    fmu.write_bytes(original + b"edited")
+    again = read_kept(archive, _digest(archive)).components["plant"].fmu
+    assert again.read_bytes() == original
+
+
 def test_a_failed_read_is_not_kept(tmp_path: Path) -> None:
     broken = tmp_path / "broken.ssp"
     broken.write_bytes(b"not a zip")

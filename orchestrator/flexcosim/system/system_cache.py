@@ -54,7 +54,7 @@ def read_archive(path: str | Path) -> System:
 
 #: How many archives a process keeps read (a map's worker runs a few archives many times).
 KEPT_SYSTEMS = 8
-_KEPT: dict[tuple[str, str, int, int, int], System] = {}
+_KEPT: dict[tuple[str, str, int, int, int], tuple[System, Path | None]] = {}
 
 
 def read_kept(path: str | Path, digest: str) -> System:
@@ -65,21 +65,29 @@ def read_kept(path: str | Path, digest: str) -> System:
     structure, the FMUs' model descriptions) cost about as much as a short run's stepping
     (docs/cosimulation.md, "Runs of studies and sweeps"). The read system is kept under the
     archive's absolute path, the content digest its runs carry (``RunSpec.ssp_digest``) and
-    the path's size, modification time and inode: an archive rewritten in place is read again.
-    A failed read is not kept (SspError as read_system raises it, at every call)."""
+    the path's size, modification time and inode: an archive rewritten in place is read again,
+    and so is one whose extracted folder is no longer intact (as read_system would extract it
+    anew). A failed read is not kept (SspError as read_system raises it, at every call)."""
     location = os.path.abspath(path)
     status = os.stat(location)
     key = (location, digest, status.st_size, status.st_mtime_ns, status.st_ino)
-    system = _KEPT.get(key)
-    if system is None:
+    kept = _KEPT.get(key)
+    if kept is None or (kept[1] is not None and not intact(kept[1])):
         # deferred: the SSP reader (lxml, FMPy, numpy) only when an archive is first read
         from flexcosim.system.ssp import read_system
 
         system = read_system(path)
+        _KEPT.pop(key, None)
         while len(_KEPT) >= KEPT_SYSTEMS:
             del _KEPT[next(iter(_KEPT))]
-        _KEPT[key] = system
-    return system.copy()
+        kept = _KEPT[key] = (system, _extraction(system))
+    return kept[0].copy()
+
+
+def _extraction(system: System) -> Path | None:
+    """The extracted folder (with a manifest) the system's FMUs are in, if any."""
+    fmus = [component.fmu for component in system.components.values()]
+    return next((p for p in fmus[0].parents if (p / MANIFEST).is_file()), None) if fmus else None
 
 
 def _entry(path: Path) -> Path | None:
