@@ -1,13 +1,15 @@
 """flexcosim: co-simulation of a flexible-link robot with the NESO-ATSMC controller.
 
-The public Python API (docs/python-api.md): ``build``, ``load``, ``run``, ``study``, ``sweep``
-and ``robustness`` take the options of the commands of the same names. The sub-packages are
-the rooms of the house (docs/architecture.md): ``system`` (the system model and SSP),
-``master`` (one co-simulation run), ``build`` (FMUs and archives), ``runs`` (runs as data and
-their execution), ``analysis`` (measures on recorded arrays), ``studies`` (step-size studies,
-sweeps, robustness maps), ``paper`` (the paper's examples), ``figures`` and ``cli``.
+The public Python API (docs/python-api.md, the sub-package ``api``): ``load``, ``run``,
+``study``, ``sweep``, ``robustness``, ``stability`` and ``build_fmus`` take typed keyword
+parameters, one per option of the command of the same name. The sub-packages are the rooms of
+the house (docs/architecture.md): ``system`` (the system model and SSP), ``master`` (one
+co-simulation run), ``packaging`` (FMUs and archives), ``runs`` (runs as data and their
+execution), ``analysis`` (measures on recorded arrays), ``studies`` (step-size studies,
+sweeps, robustness maps), ``paper`` (the paper's examples), ``figures``, ``api`` (the library)
+and ``cli`` (the command line, written on it).
 
-The API is imported on first use, so that ``flexcosim.cli`` starts without it.
+The API's names are imported on first use, so that ``import flexcosim`` does no work.
 """
 
 from __future__ import annotations
@@ -16,17 +18,35 @@ from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
 
-__all__ = ["FlexcosimError", "RunResult", "__version__", "build", "load", "robustness", "run",
-           "study", "sweep"]
+__all__ = ["BuildOptions", "FlexcosimError", "RobustnessOptions", "RunOptions", "RunResult",
+           "StabilityOptions", "StudyOptions", "SweepOptions", "__version__", "build",
+           "build_fmus", "load", "robustness", "run", "stability", "study", "sweep"]
 
 if TYPE_CHECKING:
-    from flexcosim.api import FlexcosimError, RunResult, build, load, robustness, run, study, sweep
+    from flexcosim.api import (
+        BuildOptions,
+        FlexcosimError,
+        RobustnessOptions,
+        RunOptions,
+        RunResult,
+        StabilityOptions,
+        StudyOptions,
+        SweepOptions,
+        build,
+        build_fmus,
+        load,
+        robustness,
+        run,
+        stability,
+        study,
+        sweep,
+    )
 
 
 def __getattr__(name: str) -> object:
     """The API's names, imported from flexcosim.api when first asked for."""
     if name in __all__:
-        # deferred: the API loads the commands' machinery, which flexcosim.cli does not need
+        # deferred: ``import flexcosim`` does no work until a name of the API is asked for
         from flexcosim import api
 
         return getattr(api, name)

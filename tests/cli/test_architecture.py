@@ -11,11 +11,12 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[2] / "orchestrator" / "flexcosim"
 
 #: The rooms from the ground up (docs/architecture.md#the-rooms): a room imports only rooms
-#: below it. "base" is the package's own small modules, "api" its public face.
+#: below it. "base" is the package's own small modules, "api" the library, "cli" the command
+#: line written on it, "top" the package's ``__init__`` and ``__main__``.
 LAYERS = ("base", "system", "master", "analysis", "packaging", "runs", "studies", "figures", "paper",
-          "cli", "api")
+          "api", "cli", "top")
 BASE_MODULES = ("files", "messages", "cache", "models", "c_toolchain", "fmi_versions")
-API_MODULES = ("__init__", "__main__", "api")
+TOP_MODULES = ("__init__", "__main__")
 #: How a deferred project import inside a function is marked, on the line above its block.
 DEFERRED = "# deferred:"
 
@@ -36,7 +37,7 @@ MODULES = _modules()
 def _room(module: str) -> str:
     parts = module.split(".")
     if len(parts) == 2:
-        return "api" if parts[1] in API_MODULES else "base"
+        return "top" if parts[1] in TOP_MODULES else "base" if parts[1] in BASE_MODULES else parts[1]
     return parts[1]
 
 
@@ -146,5 +147,6 @@ def test_the_checks_see_a_cycle_and_a_wrong_way_import() -> None:
     assert _wrong_way({"flexcosim.master.execution": {"flexcosim.cli.main"}}) == [
         "flexcosim.master.execution imports flexcosim.cli.main"]
     assert _room("flexcosim.files") == "base" and _room("flexcosim.api") == "api"
+    assert _room("flexcosim.api.running") == "api" and _room("flexcosim.__main__") == "top"
     tree = ast.parse("from flexcosim.master.execution import Master\nimport flexcosim.system.ssp\n")
     assert [t for _, t in _imports(tree)] == ["flexcosim.master.execution", "flexcosim.system.ssp"]

@@ -60,13 +60,13 @@ def test_a_failed_run_returns_its_rows_and_the_command_lines_message(built: Path
                           "--output", str(tmp_path / "cli.csv")], capture_output=True, text=True)
     result = flexcosim.run(archive, stop_time=0.5, set={"plant.tau_min": 11})
     assert cli.returncode == 1 and not result.ok
-    assert cli.stderr.strip().splitlines()[-1] == f"flexcosim run: error: {result.error}".replace(
-        str(result.options["output"]), str(tmp_path / "cli.csv"))
+    rows = f"(the {len(result.data)} rows recorded up to then are in {tmp_path / 'cli.csv'})"
+    assert cli.stderr.strip().splitlines()[-1] == f"flexcosim run: error: {result.error} {rows}"
 
 
 def test_unknown_keywords_and_wrong_values_are_refused(built: Path) -> None:
     archive = built / "ssp" / "example1-cf-atsmc.ssp"
-    with pytest.raises(flexcosim.FlexcosimError, match="no option stop_tme="):
+    with pytest.raises(TypeError, match="unexpected keyword argument 'stop_tme'"):
         flexcosim.run(archive, stop_tme=1)
     with pytest.raises(flexcosim.FlexcosimError, match="--algorithm: invalid choice"):
         flexcosim.run(archive, algorithm="gauss")
@@ -88,3 +88,101 @@ def test_version() -> None:
 
     assert flexcosim.__version__ == flexcosim.__version__
     assert re.fullmatch(r"\d+\.\d+\.\d+", flexcosim.__version__)
+
+
+# -- the typed library -------------------------------------------------------------------------
+
+def test_the_functions_list_their_parameters_with_defaults_and_types() -> None:
+    """Every option of a command is a keyword of its function, with the option's default and
+    an annotation, and the keywords are the options' fields (flexcosim.api.library.OPTIONS_OF)."""
+    import dataclasses
+    import inspect
+
+    from flexcosim.api.library import CALLER_KEYWORDS, OPTIONS_OF
+
+    for function, options in OPTIONS_OF.items():
+        parameters = inspect.signature(function).parameters
+        assert all(p.annotation is not inspect.Parameter.empty for p in parameters.values())
+        keywords = {name for name in parameters if name not in CALLER_KEYWORDS}
+        fields = {f.name: f.default for f in dataclasses.fields(options)}
+        assert keywords == set(fields), function.__name__
+        for name, default in fields.items():
+            if parameters[name].default is not inspect.Parameter.empty:
+                assert parameters[name].default == default, (function.__name__, name)
+        documented = function.__doc__ + (flexcosim.study.__doc__ if "workers" in fields else "")
+        assert [name for name in keywords if name not in documented] == [], function.__name__
+
+
+@pytest.mark.parametrize("keyword, value, expected", [
+    ("adaptive", 0, "adaptive=0: expected True or False"),
+    ("adaptive", "false", "adaptive='false': expected True or False"),
+    ("adaptive", [], "adaptive=[]: expected True or False"),
+    ("stop_time", [0.1, 0.3], "stop_time=[0.1, 0.3]: expected a number or None"),
+    ("extrapolation", 1.0, "extrapolation=1.0: expected an integer"),
+    ("set", "plant.m_tip=0.1", "set='plant.m_tip=0.1': expected a mapping"),
+])
+def test_a_wrong_type_is_refused_in_one_line(built: Path, keyword: str, value: object,
+                                             expected: str) -> None:
+    archive = built / "ssp" / "native" / "example1-cf-atsmc.ssp"
+    with pytest.raises(flexcosim.FlexcosimError) as refusal:
+        flexcosim.run(archive, **{"stop_time": 0.01, keyword: value})
+    assert str(refusal.value).startswith(f"flexcosim run: error: {expected}")
+    assert "\n" not in str(refusal.value)
+
+
+def test_batch_options_are_typed_too(built: Path) -> None:
+    archive = built / "ssp" / "native" / "example1-ladrc.ssp"
+    with pytest.raises(flexcosim.FlexcosimError, match=r"^flexcosim study: error: steps=0\.001: "
+                                                       r"expected a list of numbers$"):
+        flexcosim.study(archive, steps=0.001)
+    with pytest.raises(flexcosim.FlexcosimError, match="argument --algorithms: invalid choice"):
+        flexcosim.study(archive, steps=[1e-3], algorithms=["gauss"])
+
+
+def test_four_threads_at_once_give_the_sequential_results(built: Path) -> None:
+    """No signal handler, no redirection, no shared state: 4 runs on 4 threads at once, each
+    equal to the bit to the same run alone (two archives, both schemes)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    cases = [(built / "ssp" / "native" / "example1-cf-atsmc.ssp", "jacobi"),
+             (built / "ssp" / "native" / "example1-cf-atsmc.ssp", "gauss-seidel"),
+             (built / "ssp" / "example1-ladrc.ssp", "jacobi"),
+             (built / "ssp" / "example1-ladrc.ssp", "gauss-seidel")]
+
+    def one(case: tuple[Path, str]) -> flexcosim.RunResult:
+        return flexcosim.run(case[0], stop_time=0.3, algorithm=case[1])
+
+    alone = [one(case) for case in cases]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        together = list(pool.map(one, cases))
+    for a, b in zip(alone, together):
+        assert a.ok and b.ok and a.columns == b.columns and len(a.data) == 301
+        assert a.data.tobytes() == b.data.tobytes()
+
+
+def test_a_stop_event_ends_a_run_at_the_next_step(built: Path) -> None:
+    import threading
+
+    stop = threading.Event()
+    stop.set()
+    result = flexcosim.run(built / "ssp" / "native" / "example1-cf-atsmc.ssp", stop_time=1.0,
+                           stop=stop)
+    assert not result.ok and result.interrupted and 1 < len(result.data) < 1001
+    assert result.error is None
+
+
+def test_to_pandas_gives_the_same_columns(built: Path) -> None:
+    pandas = pytest.importorskip("pandas")
+    result = flexcosim.run(built / "ssp" / "native" / "example1-cf-atsmc.ssp", stop_time=0.01)
+    frame = result.to_pandas()
+    assert isinstance(frame, pandas.DataFrame) and list(frame.columns) == result.columns
+    assert (frame["plant.theta"].to_numpy() == result["plant.theta"]).all()
+
+
+def test_build_is_a_deprecated_name_of_build_fmus() -> None:
+    import inspect
+
+    assert inspect.signature(flexcosim.build) == inspect.signature(flexcosim.build_fmus)
+    with pytest.warns(DeprecationWarning, match="build_fmus"), \
+            pytest.raises(flexcosim.FlexcosimError, match="out=3: expected a text or a path"):
+        flexcosim.build(out=3)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import ctypes
 import os
 import tempfile
+import threading
 from collections.abc import Callable, Sequence
 from functools import lru_cache
 from pathlib import Path
@@ -164,16 +165,19 @@ def _build(compiler: str, target: Path) -> None:
 
 def format_csv_rows(rows: memoryview, n_rows: int, width: int) -> bytes:
     """``n_rows`` rows of ``width`` C doubles as CSV lines, each value as ``repr`` writes it
-    (csv_format.c); raises CoreUnavailableError without a C compiler."""
+    (csv_format.c); raises CoreUnavailableError without a C compiler. The one text buffer is
+    held by one run at a time (runs on several threads write CSV files at once)."""
     library = _library()
     room = n_rows * (CSV_ROOM * width + 1)
-    text = _text_buffer(room)
-    source = (ctypes.c_char * len(rows)).from_buffer(rows) if len(rows) else None
-    n = library.fc_format_csv(ctypes.addressof(source) if source is not None else None, n_rows,
-                              width, text)
-    return ctypes.string_at(text, n)
+    with _TEXT_LOCK:
+        text = _text_buffer(room)
+        source = (ctypes.c_char * len(rows)).from_buffer(rows) if len(rows) else None
+        n = library.fc_format_csv(ctypes.addressof(source) if source is not None else None,
+                                  n_rows, width, text)
+        return ctypes.string_at(text, n)
 
 
+_TEXT_LOCK = threading.Lock()
 CSV_ROOM = 25  # characters a value takes at most, with its separator ("-2.2250738585072014e-308,")
 
 

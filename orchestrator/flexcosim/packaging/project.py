@@ -1,7 +1,7 @@
 """The whole build: the pythonfmu FMUs, the paper's .ssp archives and their native twins
 (FMI 2.0 and FMI 3.0).
 
-``flexcosim build`` and :func:`flexcosim.build` call this; docs/fmus.md says what is built.
+``flexcosim build`` and :func:`flexcosim.build_fmus` call this; docs/fmus.md says what is built.
 """
 
 from __future__ import annotations

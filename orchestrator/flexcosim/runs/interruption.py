@@ -13,23 +13,28 @@ runs.jsonl lines are fsynced as each run ends). See docs/cosimulation.md.
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import os
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 #: How long a waiting loop blocks before it looks at the flag again [s].
 POLL_INTERVAL = 0.2
 
 _CAUGHT = (signal.SIGINT, signal.SIGTERM)
 _pending: list[int] = []  # the signals received inside interruptible(), oldest first
+#: the stop of the library's caller in this thread (stopped_by), read by check()
+_caller_stop: contextvars.ContextVar[Callable[[], bool] | None] = contextvars.ContextVar(
+    "flexcosim_caller_stop", default=None)
 
 
 class Interrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM arrived: finished runs are stored, the rest is dropped."""
+    """SIGINT or SIGTERM arrived (``signum``), or the caller's stop (``signum`` 0: see
+    :func:`stopped_by`): finished runs are stored, the rest is dropped."""
 
     def __init__(self, signum: int) -> None:
-        super().__init__(signal.Signals(signum).name)
+        super().__init__(signal.Signals(signum).name if signum else "a stop request")
         self.signum = signum
 
     @property
@@ -53,9 +58,25 @@ def requested() -> int | None:
 
 
 def check() -> None:
-    """Raise :class:`Interrupted` if a signal arrived (call it where no lock is held)."""
+    """Raise :class:`Interrupted` if a signal arrived or the caller of this thread asked to
+    stop (call it where no lock is held)."""
     if _pending:
         raise Interrupted(_pending[0])
+    asked = _caller_stop.get()
+    if asked is not None and asked():
+        raise Interrupted(0)
+
+
+@contextlib.contextmanager
+def stopped_by(asked: Callable[[], bool] | None) -> Iterator[None]:
+    """Inside the block, :func:`check` in this thread (and context) also raises
+    :class:`Interrupted` once ``asked()`` is true: the library's stop without a signal
+    handler (a threading.Event's ``is_set``, from a GUI or a server thread)."""
+    token = _caller_stop.set(asked)
+    try:
+        yield
+    finally:
+        _caller_stop.reset(token)
 
 
 @contextlib.contextmanager
