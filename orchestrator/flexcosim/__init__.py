@@ -1,6 +1,7 @@
 """flexcosim: co-simulation of a flexible-link robot with the NESO-ATSMC controller.
 
-The public Python API (docs/python-api.md, the sub-package ``api``): ``load``, ``run``,
+The public Python API (docs/python-api.md, the sub-package ``api``): ``open`` (a session
+stepped from Python), ``load``, ``run``,
 ``study``, ``sweep``, ``robustness``, ``stability`` and ``build_fmus`` take typed keyword
 parameters, one per option of the command of the same name. The sub-packages are the rooms of
 the house (docs/architecture.md): ``system`` (the system model and SSP), ``master`` (one
@@ -19,8 +20,12 @@ from typing import TYPE_CHECKING
 __version__ = "0.1.0"
 
 __all__ = ["BuildOptions", "FlexcosimError", "RobustnessOptions", "RunOptions", "RunResult",
-           "StabilityOptions", "StudyOptions", "SweepOptions", "__version__", "build",
-           "build_fmus", "load", "robustness", "run", "stability", "study", "sweep"]
+           "Session", "SessionState", "StabilityOptions", "StudyOptions", "SweepOptions",
+           "__version__", "build", "build_fmus", "load", "robustness", "run", "stability", "study",
+           "sweep"]
+#: the API's names: __all__ and ``open``, which ``from flexcosim import *`` leaves out (it
+#: would hide the built-in open of the importing module)
+_API_NAMES = (*__all__, "open")
 
 if TYPE_CHECKING:
     from flexcosim.api import (
@@ -29,12 +34,15 @@ if TYPE_CHECKING:
         RobustnessOptions,
         RunOptions,
         RunResult,
+        Session,
+        SessionState,
         StabilityOptions,
         StudyOptions,
         SweepOptions,
         build,
         build_fmus,
         load,
+        open,  # noqa: F401 (a name of the API, not in __all__)
         robustness,
         run,
         stability,
@@ -45,7 +53,7 @@ if TYPE_CHECKING:
 
 def __getattr__(name: str) -> object:
     """The API's names, imported from flexcosim.api when first asked for."""
-    if name in __all__:
+    if name in _API_NAMES:
         # deferred: ``import flexcosim`` does no work until a name of the API is asked for
         from flexcosim import api
 

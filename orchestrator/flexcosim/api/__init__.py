@@ -1,6 +1,7 @@
 """flexcosim's Python API, the library the command line is written on (docs/python-api.md).
 
-``run``, ``load``, ``study``, ``sweep``, ``robustness``, ``stability`` and ``build_fmus``
+``open`` (a session stepped from Python, flexcosim.api.session), ``run``, ``load``,
+``study``, ``sweep``, ``robustness``, ``stability`` and ``build_fmus``
 (flexcosim.api.library) take typed keyword parameters, one per option of the command of the
 same name; the options objects (flexcosim.api.options) are what the command line parses its
 arguments into. Refusals and failures raise :class:`FlexcosimError` with the command line's
@@ -29,7 +30,8 @@ from flexcosim.api.options import (
     SweepOptions,
 )
 from flexcosim.api.running import RunResult
+from flexcosim.api.session import Session, SessionState, open
 
 __all__ = ["BuildOptions", "FlexcosimError", "RobustnessOptions", "RunOptions", "RunResult",
-           "StabilityOptions", "StudyOptions", "SweepOptions", "build", "build_fmus", "load",
-           "robustness", "run", "stability", "study", "sweep"]
+           "Session", "SessionState", "StabilityOptions", "StudyOptions", "SweepOptions", "build",
+           "build_fmus", "load", "open", "robustness", "run", "stability", "study", "sweep"]

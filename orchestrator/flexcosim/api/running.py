@@ -145,7 +145,7 @@ def execute(archive: str | Path, options: RunOptions, progress: Callable[[float]
         output = Path(options.output) if options.output is not None else None
         check_outputs(options, archive, output)
         system = load_system(archive, options.set)
-        master = _checked_master(system, options, output)
+        master = checked_master(system, options, output)
     # deferred: needed only once a run starts (start-up time)
     from flexcosim.master.result_files import ResultWriteError
 
@@ -168,7 +168,7 @@ def execute(archive: str | Path, options: RunOptions, progress: Callable[[float]
     return done
 
 
-def _checked_master(system: System, options: RunOptions, output: Path | None) -> Master:
+def checked_master(system: System, options: RunOptions, output: Path | None) -> Master:
     """The master of the run, every option checked against the system (one line each)."""
     # deferred: the master only once the files and the archive are checked (start-up time)
     from flexcosim.master.execution import ExtrapolationUnsupportedError, Master

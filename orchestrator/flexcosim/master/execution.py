@@ -21,13 +21,14 @@ from typing import TYPE_CHECKING
 
 from flexcosim.master import compiled_core as compiled
 from flexcosim.master.choices import ALGORITHMS, CORES, DEFAULT_ALGORITHM
-from flexcosim.master.exchange import initialise, schedule
+from flexcosim.master.exchange import Schedule, initialise, schedule
 from flexcosim.master.extrapolation import check_order
 from flexcosim.master.fmu_instance import CosimError, FmuCache, FmuInstance
 from flexcosim.master.recorder import Recorder
 from flexcosim.master.result_files import open_writer
 from flexcosim.master.stepping import (
     LoopState,
+    RowObserver,
     RunInterruptedError,
     SteppingLoop,
     StopRequest,
@@ -42,7 +43,7 @@ if TYPE_CHECKING:
 
     from flexcosim.master.adaptive import AdaptiveLoop, AdaptiveSettings, StepLog
 
-__all__ = ["ALGORITHMS", "CORES", "ExtrapolationUnsupportedError", "Master", "RunResult"]
+__all__ = ["ALGORITHMS", "CORES", "Execution", "ExtrapolationUnsupportedError", "Master", "RunResult"]
 
 
 class ExtrapolationUnsupportedError(SystemDefinitionError):
@@ -82,6 +83,38 @@ class RunResult:
     def data(self) -> np.ndarray:
         """The recorded rows held in memory (none when they went to ``output``)."""
         return self.rows()
+
+
+@dataclass
+class Execution:
+    """One run while it is executed: its grid, its instances (alive until :meth:`release`),
+    the planned exchanges and recording, what the loop has done, and what ended it."""
+
+    grid: TimeGrid
+    sample_every: int
+    cache: FmuCache
+    instances: dict[str, FmuInstance] = field(default_factory=dict)
+    settings: object = None            # the resolved AdaptiveSettings of an adaptive run
+    done: LoopState = field(default_factory=LoopState)
+    wall_start: float = 0.0
+    wiring: Wiring | None = None
+    exchanges: Schedule | None = None
+    plan: list = field(default_factory=list)
+    recorder: Recorder | None = None
+    loop: SteppingLoop | None = None
+    observers: list[RowObserver] = field(default_factory=list)
+    adaptive_loop: AdaptiveLoop | None = None
+    error: CosimError | None = None
+    interrupted: RunInterruptedError | None = None
+    logs: dict[str, list[str]] = field(default_factory=dict)
+
+    def release(self, discard: bool = False) -> None:
+        """Keep the FMUs' messages, terminate and free every instance; ``discard``: an
+        unexpected error (a write failure) leaves no result file."""
+        self.logs = {name: list(instance.log) for name, instance in self.instances.items()}
+        _release(self.instances.values(), self.cache)
+        if discard and self.recorder is not None and self.recorder.writer is not None:
+            self.recorder.writer.discard()
 
 
 class Master:
@@ -183,69 +216,99 @@ class Master:
         a ``stop`` request (a signal) ends it with ``RunResult.interrupted`` likewise.
         ``output``: a result file (.csv, .mat, .npz) the rows go to as the run goes instead of
         ``data`` (flexcosim.master.result_files; written also when the run ends early).
+
+        The parts, in order, are those a step-wise session calls one by one
+        (flexcosim.api.session): :meth:`set_up`, :meth:`start`, :meth:`initialise`, the steps,
+        :meth:`Execution.release` and :meth:`finish`.
         """
+        execution = self.set_up(stop_time, start_time)
+        try:
+            self.start(execution, output)
+            self.initialise(execution)
+            self._step_to_stop(execution, progress, stop)
+            if inspect is not None:
+                inspect(execution.wiring)
+        except CosimError as failure:
+            execution.error = failure
+        except RunInterruptedError as request:
+            execution.interrupted = request
+        finally:
+            execution.release(discard=sys.exc_info()[0] is not None)
+        return self.finish(execution, output)
+
+    def set_up(self, stop_time: float | None = None, start_time: float | None = None) -> Execution:
+        """The checked time grid and an execution with nothing loaded yet."""
         grid = self.time_grid(stop_time, start_time)
         sample_every = self.sample_every()
-        cache = FmuCache()
-        instances: dict[str, FmuInstance] = {}
-        recorder: Recorder | None = None
-        done = LoopState(0, grid.start)
-        error = interrupted = None
         settings = (self.adaptive.resolve(self.step_size, grid.stop - grid.start)
                     if self.adaptive is not None else None)
-        adaptive_loop: AdaptiveLoop | None = None
-        wall_start = wallclock.perf_counter()
-        try:
-            wiring = wire(self.system, cache, self.record_request, instances)
-            exchanges = schedule(wiring, self.system.connections, self.algorithm,
-                                 self.extrapolation, grid.step, grid.stop,
-                                 self.input_derivatives)
-            plan = wiring.record_plan()
-            columns = [f"{c}.{v}" for c, v in wiring.columns]
-            format_rows = compiled.format_csv_rows if self.compiled else None
-            recorder = Recorder(columns, writer=None if output is None else
-                                open_writer(output, columns, format_rows))
-            loop = SteppingLoop(wiring.instances, wiring.multiples, exchanges, plan, sample_every)
-            observers = [finite_check(plan), recorder.record]
-            self._initialise(wiring, grid)
-            exchanges.final.run()
-            row = loop.sample(exchanges.final.reread)
-            for observe in observers:
-                observe(grid.start, row)
-            if settings is not None:
-                # deferred: the adaptive loop only for adaptive runs
-                from flexcosim.master.adaptive import AdaptiveLoop
+        return Execution(grid, sample_every, FmuCache(), settings=settings,
+                         done=LoopState(0, grid.start), wall_start=wallclock.perf_counter())
 
-                adaptive_loop = AdaptiveLoop(wiring, self.system.connections, self.algorithm,
-                                             self.step_size, settings, plan,
-                                             exchanges.extrapolators)
-                adaptive_loop.run(grid.start, grid.stop, observers, done, progress, stop)
-            elif self.compiled and _core_runs(wiring.instances, self.core_request):
-                compiled.CompiledLoop(wiring.instances, wiring.multiples, exchanges, plan,
-                                      sample_every, exchanges.extrapolators).run(
-                    grid, recorder, done, progress, stop)
-            else:
-                loop.run(grid, observers, done, progress, stop)
-            if inspect is not None:
-                inspect(wiring)
-        except CosimError as failure:
-            error = failure
-        except RunInterruptedError as request:
-            interrupted = request
-        finally:
-            logs = {name: list(instance.log) for name, instance in instances.items()}
-            _release(instances.values(), cache)
-            if recorder is not None and recorder.writer is not None and sys.exc_info()[0]:
-                recorder.writer.discard()  # an unexpected error (a write failure): no file
+    def start(self, execution: Execution, output: Path | None = None) -> None:
+        """Load an instance per component, plan the exchanges and the recording."""
+        grid = execution.grid
+        wiring = execution.wiring = wire(self.system, execution.cache, self.record_request,
+                                         execution.instances)
+        exchanges = execution.exchanges = schedule(
+            wiring, self.system.connections, self.algorithm, self.extrapolation, grid.step,
+            grid.stop, self.input_derivatives)
+        plan = execution.plan = wiring.record_plan()
+        columns = [f"{c}.{v}" for c, v in wiring.columns]
+        format_rows = compiled.format_csv_rows if self.compiled else None
+        recorder = execution.recorder = Recorder(columns, writer=None if output is None else
+                                                 open_writer(output, columns, format_rows))
+        execution.loop = SteppingLoop(wiring.instances, wiring.multiples, exchanges, plan,
+                                      execution.sample_every)
+        execution.observers = [finite_check(plan), recorder.record]
+
+    def initialise(self, execution: Execution) -> None:
+        """Initialise the instances, exchange at the start, record the first row."""
+        wiring, exchanges, grid = execution.wiring, execution.exchanges, execution.grid
+        assert wiring is not None and exchanges is not None and execution.loop is not None
+        self._initialise(wiring, grid)
+        exchanges.final.run()
+        row = execution.loop.sample(exchanges.final.reread)
+        for observe in execution.observers:
+            observe(grid.start, row)
+
+    def _step_to_stop(self, execution: Execution, progress: Callable[[float], None] | None,
+                      stop: StopRequest | None) -> None:
+        """Every step to the stop time: the adaptive loop, the compiled core or the Python loop."""
+        grid, wiring, exchanges = execution.grid, execution.wiring, execution.exchanges
+        assert wiring is not None and exchanges is not None and execution.loop is not None
+        if execution.settings is not None:
+            # deferred: the adaptive loop only for adaptive runs
+            from flexcosim.master.adaptive import AdaptiveLoop
+
+            execution.adaptive_loop = AdaptiveLoop(wiring, self.system.connections,
+                                                   self.algorithm, self.step_size,
+                                                   execution.settings, execution.plan,
+                                                   exchanges.extrapolators)
+            execution.adaptive_loop.run(grid.start, grid.stop, execution.observers,
+                                        execution.done, progress, stop)
+        elif self.compiled and _core_runs(wiring.instances, self.core_request):
+            compiled.CompiledLoop(wiring.instances, wiring.multiples, exchanges, execution.plan,
+                                  execution.sample_every, exchanges.extrapolators).run(
+                grid, execution.recorder, execution.done, progress, stop)
+        else:
+            execution.loop.run(grid, execution.observers, execution.done, progress, stop)
+
+    def finish(self, execution: Execution, output: Path | None = None) -> RunResult:
+        """Close the result file (the instances released before) and say what the run did."""
+        recorder, grid, done = execution.recorder, execution.grid, execution.done
         if recorder is not None and recorder.writer is not None:
             recorder.flush()
             recorder.writer.close()
         rows = recorder.result if recorder is not None else Recorder([]).result
+        adaptive_loop = execution.adaptive_loop
         return RunResult(rows=rows, algorithm=self.algorithm, step_size=grid.step,
                          stop_time=grid.stop, n_steps=grid.n_steps,
-                         wall_time=wallclock.perf_counter() - wall_start, error=error, log=logs,
+                         wall_time=wallclock.perf_counter() - execution.wall_start,
+                         error=execution.error, log=execution.logs,
                          steps_done=done.steps_done, last_step=grid.last_step,
-                         interrupted=interrupted, n_rows=recorder.n_rows if recorder else 0,
+                         interrupted=execution.interrupted,
+                         n_rows=recorder.n_rows if recorder else 0,
                          output=output if recorder is not None else None,
                          steps=adaptive_loop.log if adaptive_loop is not None else None,
                          extrapolation=self.extrapolation,

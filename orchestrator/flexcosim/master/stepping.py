@@ -105,20 +105,23 @@ class SteppingLoop:
 
     def run(self, grid: TimeGrid, row_observers: list[RowObserver], done: LoopState,
             progress: Callable[[float], None] | None = None,
-            stop: StopRequest | None = None) -> None:
+            stop: StopRequest | None = None, first: int = 0, until: int | None = None) -> None:
         """Step from the grid's start to its stop; ``done`` gets the steps completed (with
-        their exchange and sample), also when an error or a stop request ends the run."""
+        their exchange and sample), also when an error or a stop request ends the run.
+        ``first``, ``until``: only the base steps first, ..., until - 1 of the grid (a step-wise
+        session steps one at a time, the same code as a whole run)."""
         t0, h, t_stop, n_points = grid.start, grid.step, grid.stop, grid.n_steps
         stepping, sample_every, plan = self.stepping, self.sample_every, self.plan
         rates = self.schedule.rates
-        phase = len(stepping) - 1  # the pattern of the start: every component at a point
+        phase = self.schedule.pattern(first)  # the pattern at the first point (the start: all)
+        until = n_points if until is None else until
         after = [(e.run, e.reread) for e in self.schedule.after]
         final = (self.schedule.final.run, self.schedule.final.reread)
         progress_every = max(1, n_points // 100) if progress is not None else n_points + 1
         stop = stop or StopRequest()
-        k = 0
+        k = first
         try:
-            for k in range(n_points):
+            for k in range(first, until):
                 t = t0 + k * h
                 k_next = k + 1
                 last = k_next == n_points
@@ -148,6 +151,6 @@ class SteppingLoop:
                 if stop.signal is not None and not last:
                     k = k_next
                     raise RunInterruptedError(end, stop.signal)
-            k = n_points
+            k = until
         finally:
             done.steps_done, done.time = k, (t_stop if k == n_points else t0 + k * h)
