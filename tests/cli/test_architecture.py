@@ -60,11 +60,12 @@ def _type_only(tree: ast.Module) -> set[ast.AST]:
             and getattr(block.test, "id", "") == "TYPE_CHECKING" for n in ast.walk(block)}
 
 
-def _graph() -> dict[str, set[str]]:
+def _graph(type_only: bool = False) -> dict[str, set[str]]:
+    """Module -> the project modules it imports (``type_only``: those under TYPE_CHECKING too)."""
     graph = {}
     for module, path in MODULES.items():
         tree = ast.parse(path.read_text())
-        skip = _type_only(tree)
+        skip = set() if type_only else _type_only(tree)
         graph[module] = {target for node, target in _imports(tree)
                          if node not in skip and target in MODULES and target != module}
     return graph
@@ -98,11 +99,12 @@ def _cycle(graph: dict[str, set[str]]) -> list[str]:
 
 
 def test_rooms_import_only_the_rooms_below_them() -> None:
-    assert not _wrong_way(_graph())
+    assert not _wrong_way(_graph(type_only=True))
 
 
 def test_no_module_imports_itself_through_others() -> None:
-    assert not _cycle(_graph())
+    """Not even through an import for type checking only: the types then live below both."""
+    assert not _cycle(_graph(type_only=True))
 
 
 def _import_runs(function: ast.AST) -> list[list[ast.stmt]]:
@@ -142,6 +144,7 @@ def test_imports_inside_functions_are_marked_deferred(module: str) -> None:
 def test_the_checks_see_a_cycle_and_a_wrong_way_import() -> None:
     """The checks above on made-up graphs, so that they cannot pass by seeing nothing."""
     assert len(_graph()) == len(MODULES) > 40
+    assert _graph(type_only=True)["flexcosim.api.running"] > _graph()["flexcosim.api.running"]
     assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert _cycle({"a": {"b"}, "b": set()}) == []
     assert _wrong_way({"flexcosim.master.execution": {"flexcosim.cli.main"}}) == [

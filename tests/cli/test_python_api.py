@@ -1,6 +1,6 @@
 """The Python API (flexcosim.api, installed as ``flexcosim``): the examples of
-docs/python-api.md run as they are written, and the API refuses what the command line
-refuses, with the same one-line message."""
+docs/python-api.md run as they are written, as plain scripts; the functions are typed, refuse
+what the command line refuses with the same one-line message, and run from several threads."""
 
 from __future__ import annotations
 
@@ -22,19 +22,23 @@ def _examples() -> list[str]:
 
 
 def test_the_page_has_examples() -> None:
-    assert len(_examples()) >= 5
+    examples = _examples()
+    assert len(examples) >= 9 and all(e.startswith(("import", "from")) for e in examples)
 
 
-def test_the_examples_of_docs_python_api_run(built: Path, tmp_path: Path,
-                                             monkeypatch: pytest.MonkeyPatch) -> None:
-    """Every example, in order, in one namespace, from a folder whose build/ is the build."""
+@pytest.mark.parametrize("number", range(1, len(_examples()) + 1))
+def test_the_examples_of_docs_python_api_run_as_plain_scripts(built: Path, tmp_path: Path,
+                                                              number: int) -> None:
+    """Each example as it is written, a script of its own run by a Python process of its own
+    (no ``if __name__ == "__main__":``), from a folder whose build/ is the build; it writes
+    nothing there."""
     (tmp_path / "build").symlink_to(built.resolve(), target_is_directory=True)
-    monkeypatch.chdir(tmp_path)
-    namespace: dict = {}
-    for number, example in enumerate(_examples(), start=1):
-        exec(compile(example, f"docs/python-api.md example {number}", "exec"), namespace)
-    assert namespace["result"].ok
-    assert not list(tmp_path.glob("*.csv"))  # nothing written without output=
+    script = tmp_path / f"example{number}.py"
+    script.write_text(_examples()[number - 1])
+    done = subprocess.run([sys.executable, script.name], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["build", script.name]
 
 
 def _cli_run(archive: Path, *options: str) -> subprocess.CompletedProcess:
@@ -84,10 +88,10 @@ def test_output_keeps_the_rows_in_the_format_of_its_extension(built: Path, tmp_p
 
 
 def test_version() -> None:
-    import flexcosim
-
-    assert flexcosim.__version__ == flexcosim.__version__
     assert re.fullmatch(r"\d+\.\d+\.\d+", flexcosim.__version__)
+    done = subprocess.run([sys.executable, "-m", "flexcosim", "--version"], capture_output=True,
+                          text=True)
+    assert done.returncode == 0 and done.stdout == f"flexcosim {flexcosim.__version__}\n"
 
 
 # -- the typed library -------------------------------------------------------------------------
@@ -186,3 +190,15 @@ def test_build_is_a_deprecated_name_of_build_fmus() -> None:
     with pytest.warns(DeprecationWarning, match="build_fmus"), \
             pytest.raises(flexcosim.FlexcosimError, match="out=3: expected a text or a path"):
         flexcosim.build(out=3)
+
+
+def test_a_stop_event_ends_a_batch_with_one_line(built: Path, tmp_path: Path) -> None:
+    import threading
+
+    stop = threading.Event()
+    stop.set()
+    with pytest.raises(flexcosim.FlexcosimError, match=r"^flexcosim study: error: stopped by the "
+                                                       r"caller: the finished runs are kept in "):
+        flexcosim.study(built / "ssp" / "native" / "example1-ladrc.ssp", steps=[2e-3],
+                        algorithms=["jacobi"], stop_time=0.2, workers=1, out=tmp_path / "out",
+                        stop=stop)

@@ -105,6 +105,21 @@ def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: i
             release_store(lock)
             if own:
                 executor.close()
+    _check_not_all_died([records[spec.key] for spec in missing])
     return Batch(records, executed=len(missing), reused=reused)
+
+
+class WorkersDiedError(RuntimeError):
+    """Every run executed died in its worker: nothing was computed (no result to return)."""
+
+
+def _check_not_all_died(executed: list[RunRecord]) -> None:
+    """Refuse a batch whose every new run failed in its worker (a task that raised there or a
+    worker that died), in one line with the first reason: never a result of only failures.
+    The records stay in the store and the next call runs them again."""
+    if executed and all(record.get("failure") == "worker" for record in executed):
+        first = executed[0].get("message") or "no message"
+        raise WorkersDiedError(f"all {len(executed)} runs failed in their worker processes, "
+                               f"nothing was computed (the first: {first})")
 
 

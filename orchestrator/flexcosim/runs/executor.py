@@ -11,14 +11,17 @@ task at a time; the parent process only submits, collects and stores.
 
 - :class:`LocalExecutor` (the default): a ``concurrent.futures.ProcessPoolExecutor`` started
   with the ``spawn`` context (a forked child would inherit a parent's half-used pythonfmu
-  interpreter state). Workers are reused across tasks unless ``max_tasks_per_worker`` says
-  otherwise (1: a fresh process for every task). If a worker dies (a crash inside an FMU's
-  binary), the unfinished tasks are run again one by one, each in a fresh process, so that
-  the task that crashes is reported as failed and the others complete. The pool has at
-  most one process per core this process may use and per task (``capped_from`` keeps a
-  larger number asked for, for the caller to say so). A worker never
-  outlives the process that started it, however that process dies (SIGKILL included): it
-  asks the kernel for a parent-death signal and polls its parent's pid. Workers ignore
+  interpreter state). Its workers never import the parent's ``__main__``: the task functions
+  are module-level functions of flexcosim, so a plain script that calls ``flexcosim.study``
+  without ``if __name__ == "__main__":`` is not run again in every worker (which is what
+  ``spawn`` does by default, and every run would fail). Workers are reused across tasks
+  unless ``max_tasks_per_worker`` says otherwise (1: a fresh process for every task). If a
+  worker dies (a crash inside an FMU's binary), the unfinished tasks are run again one by
+  one, each in a fresh process, so that the task that crashes is reported as failed and the
+  others complete. The pool has at most one process per core this process may use and per
+  task (``capped_from`` keeps a larger number asked for, for the caller to say so). A worker
+  never outlives the process that started it, however that process dies (SIGKILL included):
+  it asks the kernel for a parent-death signal and polls its parent's pid. Workers ignore
   SIGINT; the parent stops them (:meth:`Executor.abort`) when it is interrupted. The parent
   waits in short slices and looks at the interruption flag between them
   (flexcosim.runs.interruption), so a signal is never raised inside ``wait``.
@@ -39,6 +42,8 @@ from __future__ import annotations
 
 import ctypes
 import multiprocessing
+import multiprocessing.context
+import multiprocessing.spawn
 import os
 import signal
 import sys
@@ -94,6 +99,48 @@ def _worker_started(parent: int) -> None:
         os._exit(1)
 
     threading.Thread(target=watch, name="flexcosim-parent-watch", daemon=True).start()
+
+
+#: The name of every local worker process starts so: their start never imports __main__.
+WORKER_NAME = "flexcosim-worker"
+_install_lock = threading.Lock()
+
+
+def _without_main(original: Callable[[str], dict]) -> Callable[[str], dict]:
+    """``multiprocessing.spawn.get_preparation_data`` leaving the parent's ``__main__`` out
+    of what a flexcosim worker is told to import first (other processes are untouched)."""
+
+    def preparation(name: str) -> dict:
+        data = original(name)
+        if str(name).startswith(WORKER_NAME):
+            data.pop("init_main_from_path", None)
+            data.pop("init_main_from_name", None)
+        return data
+
+    preparation.flexcosim_without_main = True  # type: ignore[attr-defined]
+    return preparation
+
+
+def _spawn_without_main() -> None:
+    """Install :func:`_without_main` once (idempotent, from any thread)."""
+    with _install_lock:
+        current = multiprocessing.spawn.get_preparation_data
+        if not getattr(current, "flexcosim_without_main", False):
+            multiprocessing.spawn.get_preparation_data = _without_main(current)
+
+
+class _WorkerProcess(multiprocessing.context.SpawnProcess):
+    """A spawned worker named ``flexcosim-worker-...``: started without the parent's __main__."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.name = f"{WORKER_NAME}-{self.name}"
+
+
+class _WorkerContext(multiprocessing.context.SpawnContext):
+    """The spawn context whose processes are :class:`_WorkerProcess`."""
+
+    Process = _WorkerProcess
 
 
 def available_cores() -> int:
@@ -159,7 +206,11 @@ class LocalExecutor(Executor):
         self._isolated: ProcessPoolExecutor | None = None
 
     def _new_pool(self, workers: int, isolated: bool = False) -> ProcessPoolExecutor:
-        context = multiprocessing.get_context(self.start_method)
+        if self.start_method == "spawn":
+            _spawn_without_main()
+            context: Any = _WorkerContext()
+        else:
+            context = multiprocessing.get_context(self.start_method)
         kwargs: dict[str, Any] = {}
         per_worker = 1 if isolated else self.max_tasks_per_worker
         if per_worker is not None:

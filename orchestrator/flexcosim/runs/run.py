@@ -13,7 +13,7 @@ import threading
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import Any, TypedDict
+from typing import Any
 
 import numpy as np
 
@@ -22,6 +22,7 @@ from flexcosim.files import write_atomically
 from flexcosim.master.execution import Master
 from flexcosim.master.fmu_instance import reuse_instances
 from flexcosim.messages import one_line
+from flexcosim.runs.records import RunOutcome, RunRecord
 from flexcosim.runs.setup import Roles, SetupError
 from flexcosim.runs.store import STORE_VERSION
 from flexcosim.system.model import ParameterValue, System
@@ -32,41 +33,6 @@ STORE_DT = 1e-3
 
 
 # -- one run -----------------------------------------------------------------------------------
-class RunRecord(TypedDict, total=False):
-    """A finished run as the store keeps it (one JSON line of ``runs.jsonl``; its signals are in
-    ``runs/<key>.npz``). docs/cosimulation.md#runs-of-studies-and-sweeps says what each means."""
-
-    key: str
-    status: str                    # "ok" or "failed"
-    failure: str | None            # None, "setup", "fmu", "unbounded" or "worker"
-    message: str                   # one line: why it failed
-    completed: bool                # reached the stop time
-    t_end: float
-    bounded: bool
-    max_tracking_error: float
-    wall_time: float
-    n_steps: int
-    controller_step: float | None  # the controller's period where it is multi-rate
-    metrics: dict[str, float]      # flexcosim.analysis.metrics.ControlMetrics
-    measures: dict[str, float]     # run_measures
-    log: list[str]                 # the FMUs' last log lines
-    spec: dict[str, Any]           # RunSpec.identity()
-    has_signals: bool
-    # a robustness map's run (flexcosim.analysis.verdict.measures)
-    rms_e: float
-    max_abs_e_window: float
-    max_abs_tau_applied: float
-    max_abs_u: float
-    max_theta_hat: float
-
-
-class RunOutcome(TypedDict):
-    """What a run's task returns to the batch: its record and its stored signals."""
-
-    record: RunRecord
-    signals: dict[str, np.ndarray]
-
-
 @dataclass(frozen=True)
 class RunSpec:
     """Everything that defines one run; its :attr:`key` identifies it in the store.

@@ -9,17 +9,15 @@ import os
 import sys
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from flexcosim.analysis.metrics import METRIC_UNITS
 from flexcosim.files import atomic_file, write_atomically
 from flexcosim.messages import one_line
+from flexcosim.runs.records import RunRecord
 from flexcosim.runs.setup import SetupError
-
-if TYPE_CHECKING:
-    from flexcosim.runs.run import RunRecord
 
 #: Bump when the meaning of a stored run changes, so that old runs.jsonl lines are not reused.
 STORE_VERSION = 1
