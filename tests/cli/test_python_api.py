@@ -202,3 +202,19 @@ def test_a_stop_event_ends_a_batch_with_one_line(built: Path, tmp_path: Path) ->
         flexcosim.study(built / "ssp" / "native" / "example1-ladrc.ssp", steps=[2e-3],
                         algorithms=["jacobi"], stop_time=0.2, workers=1, out=tmp_path / "out",
                         stop=stop)
+
+
+def test_a_study_runs_from_a_thread_that_is_not_the_main_one(built: Path) -> None:
+    import threading
+
+    found: dict = {}
+
+    def study() -> None:
+        found["runs"] = flexcosim.study(built / "ssp" / "native" / "example1-ladrc.ssp",
+                                        steps=[4e-3], algorithms=["jacobi"], stop_time=0.2,
+                                        workers=1).runs
+
+    thread = threading.Thread(target=study)
+    thread.start()
+    thread.join(timeout=300)
+    assert [run.get("failure") for run in found["runs"]] == [None]  # one step, one scheme

@@ -82,6 +82,7 @@ class Session:
     def __init__(self, archive: Path, options: RunOptions) -> None:
         self.options = options
         self._states: list[tuple[FmuInstance, Any]] = []
+        self._readers: dict[str, tuple[Any, Any]] = {}  # reference -> (read, its values)
         self._closed = False
         with refusals(COMMAND):
             options.check()
@@ -156,13 +157,20 @@ class Session:
         return instance, variable
 
     def __getitem__(self, reference: str) -> float:
-        """The value of ``component.variable`` now (fmi2GetReal of the FMU)."""
-        instance, variable = self._variable(reference)
-        if instance.variables[variable].type != "Real":
-            raise FlexcosimError(COMMAND, f"{reference!r}: reads Real variables only "
-                                          f"({variable} is {instance.variables[variable].type})")
+        """The value of ``component.variable`` now (one fmi2GetReal of the FMU, its
+        arguments built on the first read of that variable)."""
+        reader = self._readers.get(reference)
+        if reader is None:
+            instance, variable = self._variable(reference)
+            if instance.variables[variable].type != "Real":
+                raise FlexcosimError(COMMAND, f"{reference!r}: reads Real variables only "
+                                              f"({variable} is {instance.variables[variable].type})")
+            read, values, _ = instance.make_subset_reader([variable])
+            reader = self._readers[reference] = (read, values)
+        self._live()
         with refusals(COMMAND):
-            return instance.get_real([variable])[0]
+            reader[0]()
+            return reader[1][0]
 
     def set(self, reference: str, value: float | int | bool | str) -> None:
         """Set ``component.variable``: a connected input holds the value until the next
