@@ -66,6 +66,7 @@ def run(archive: PathArg, *, stop_time: float | None = None, step: float | None 
         atol: float | None = None, min_step: float | None = None,
         max_step: float | None = None, initial_step: float | None = None,
         error_estimate: str = "doubling", no_rollback: bool = False,
+        # replace=, real_time=: the places of the options to come (RunOptions says what)
         progress: Progress | None = None, stop: Stop = None) -> RunResult:
     """One co-simulation of an SSP system (``flexcosim run``; docs/cosimulation.md#the-run-command).
 

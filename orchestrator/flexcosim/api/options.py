@@ -82,7 +82,8 @@ class RunOptions(Options):
     """``flexcosim run``: one co-simulation (docs/cosimulation.md#the-run-command).
 
     The places of ``replace=`` (bring your own component) and ``real_time=`` (pacing to the
-    wall clock) are kept for the work that adds them: after ``log``.
+    wall clock) are kept for the work that adds them: after ``no_rollback``, here, in
+    flexcosim.api.library.run and flexcosim.api.session.open.
     """
 
     stop_time: float | None = None
@@ -106,6 +107,8 @@ class RunOptions(Options):
     initial_step: float | None = None
     error_estimate: str = "doubling"
     no_rollback: bool = False
+    # replace: {component: FMU path or in-process object}, bring your own component (to come)
+    # real_time: the pacing factor of the macro steps to the wall clock (to come)
 
     CHOICES: ClassVar[Mapping[str, Sequence[Any]]] = {
         "algorithm": ALGORITHMS, "core": CORES, "extrapolation": EXTRAPOLATION_ORDERS,

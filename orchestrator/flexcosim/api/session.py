@@ -58,7 +58,9 @@ class SessionState:
 def open(archive: PathArg, *, step: float | None = None, algorithm: str = DEFAULT_ALGORITHM,
          stop_time: float | None = None, set: Assignments | None = None,
          component_step: Mapping[str, int] | Sequence[str] | None = None,
-         extrapolation: int = 0, output_interval: float | None = None) -> Session:
+         extrapolation: int = 0, output_interval: float | None = None,
+         # replace=, real_time=: the places of the options to come (RunOptions says what)
+         ) -> Session:
     """A session on an .ssp archive (or .ssd file, unpacked folder), initialised at its start
     time: a context manager that closes the FMUs on leaving.
 
