@@ -134,6 +134,22 @@ def test_a_wrong_type_is_refused_in_one_line(built: Path, keyword: str, value: o
     assert "\n" not in str(refusal.value)
 
 
+def test_the_type_check_reads_annotations_as_written() -> None:
+    """Unions, lists (a numpy vector too), mappings; a bool is no number, an int is a float."""
+    from collections.abc import Mapping, Sequence
+
+    import numpy as np
+
+    from flexcosim.api.checked_types import describe, matches
+
+    assert matches(3, float) and matches(np.float64(0.1), float) and not matches(True, float)
+    assert matches(np.int64(2), int) and not matches(2.0, int) and not matches(0, bool)
+    assert matches(np.array([1e-3, 2e-3]), Sequence[float]) and not matches("ab", Sequence[str])
+    assert matches({"plant.m_tip": 0.1}, Mapping[str, object]) and not matches([1], Mapping[str, int])
+    assert matches(None, float | None) and not matches([0.1, 0.3], float | None)
+    assert describe(Sequence[float] | None) == "a list of numbers or None"
+
+
 def test_batch_options_are_typed_too(built: Path) -> None:
     archive = built / "ssp" / "native" / "example1-ladrc.ssp"
     with pytest.raises(flexcosim.FlexcosimError, match=r"^flexcosim study: error: steps=0\.001: "

@@ -57,6 +57,8 @@ def matches(value: Any, kind: Any) -> bool:
         return value in get_args(kind)
     if origin in (list, Sequence, tuple):
         item = (get_args(kind) or (Any,))[0]
+        if type(value).__name__ == "ndarray" and getattr(value, "ndim", 0) == 1:
+            value = value.tolist()  # a numpy vector of steps is a list of numbers
         return (isinstance(value, (list, tuple)) and not isinstance(value, str)
                 and all(matches(v, item) for v in value))
     if origin in (dict, Mapping):
