@@ -234,3 +234,30 @@ def test_a_study_runs_from_a_thread_that_is_not_the_main_one(built: Path) -> Non
     thread.start()
     thread.join(timeout=300)
     assert [run.get("failure") for run in found["runs"]] == [None]  # one step, one scheme
+
+
+def test_the_command_line_parses_into_the_librarys_options() -> None:
+    """Every option of a command is a field of its options' dataclass, with the same default
+    (the argparse namespace of ``flexcosim COMMAND`` becomes the same object)."""
+    import dataclasses
+
+    from flexcosim.api import options as typed
+    from flexcosim.cli import reference
+    from flexcosim.cli.main import make_parser
+
+    classes = {"run": typed.RunOptions, "study": typed.StudyOptions, "sweep": typed.SweepOptions,
+               "robustness": typed.RobustnessOptions, "stability": typed.StabilityOptions,
+               "build": typed.BuildOptions}
+    cli_only = {"help", "ssp", "verbose"}  # the archive is a positional; verbose prints
+    for name, (_, command) in reference._subcommands(make_parser()).items():
+        if name not in classes:
+            continue
+        fields = {f.name: f.default for f in dataclasses.fields(classes[name])}
+        for action in command._actions:
+            if action.dest in cli_only:
+                continue
+            assert action.dest in fields, (name, action.dest)
+            default = action.default if not isinstance(action.default, list) else tuple(action.default)
+            assert action.required or fields[action.dest] == default, (name, action.dest)
+        dests = {action.dest for action in command._actions}
+        assert set(fields) <= dests, (name, set(fields) - dests)

@@ -131,17 +131,18 @@ def study(archive: PathArg, steps: Sequence[float], *,
           on_record: OnRecord | None = None, stop: Stop = None) -> StudyResult:
     """A step-size study (``flexcosim study``; docs/cosimulation.md#step-size-studies).
 
-    steps: the macro steps [s]; algorithms: the coupling schemes; controller_steps: controller
-    sample times (integer multiples of every step); extrapolation: orders, one series each;
-    input_derivatives: FMI input derivatives in every series; reference_step: the Gauss-Seidel
-    reference run's step (default: the smallest step / 10); error_grid: the common grid of the
-    errors [s]. The batch options (all batches): stop_time; transient: excluded from RMS, max
-    and boundedness [s]; bound [rad]; plant, controller, reference: the components of the
-    roles; max_runs, max_steps: the largest batch allowed; set: parameter overrides in every
-    run; native: the native twin of the archive; out: the folder of results.json, the tables,
-    figures and runs.jsonl (a second call resumes; default: a temporary folder, nothing kept,
-    no figures); workers: local processes (default one per core); scheduler: a Dask address;
-    no_plots; progress, on_record (each run's spec and record as it ends), stop (as in run).
+    steps: the macro steps [s]; algorithms: the coupling schemes; controller_steps:
+    controller sample times (integer multiples of every step); extrapolation: orders, one
+    series each; input_derivatives: FMI input derivatives in every series; reference_step:
+    the Gauss-Seidel reference run's step (default: the smallest step / 10); error_grid: the
+    common grid of the errors [s]; transient: excluded from RMS, max and boundedness [s]
+    (study, sweep, stability). The batch options (all batches): stop_time; bound [rad];
+    plant, controller, reference: the components of the roles; max_runs, max_steps: the
+    largest batch allowed; set: parameter overrides in every run; native: the native twin of
+    the archive; out: the folder of results.json, the tables, figures and runs.jsonl (a
+    second call resumes; default: a temporary folder, nothing kept, no figures); workers:
+    local processes (default one per core); scheduler: a Dask address; no_plots; progress,
+    on_record (each run's spec and record as it ends), stop (as in run).
 
     Returns the study: ``runs``, ``orders`` (verification-grade, per scheme), ``boundaries``.
     """
@@ -178,7 +179,7 @@ def robustness(archives: PathArg | Sequence[PathArg], *, axis: Sequence[str] | N
                drift: float = 0.05, step: float | None = None, algorithm: str = DEFAULT_ALGORITHM,
                combined: int | None = None, combined_axes: str | None = None,
                extrapolation: int = 0, stop_time: float | None = None,
-               transient: float | None = None, bound: float = 1.0, plant: str | None = None,
+               bound: float = 1.0, plant: str | None = None,
                controller: str | None = None, reference: str | None = None,
                max_runs: int = MAX_RUNS, max_steps: float = MAX_STEPS,
                set: Assignments | None = None, native: bool = False, out: PathArg | None = None,

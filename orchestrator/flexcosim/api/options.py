@@ -121,7 +121,6 @@ class BatchOptions(Options):
     limits and where the runs execute (docs/cosimulation.md#runs-of-studies-and-sweeps)."""
 
     stop_time: float | None = None
-    transient: float | None = None
     bound: float = 1.0
     plant: str | None = None
     controller: str | None = None
@@ -140,6 +139,7 @@ class BatchOptions(Options):
 class StudyOptions(BatchOptions):
     """``flexcosim study``: a step-size study (docs/cosimulation.md#step-size-studies)."""
 
+    transient: float | None = None  # excluded from RMS, max and boundedness [s]
     steps: Sequence[float] = ()
     algorithms: Sequence[str] = ALGORITHMS
     controller_steps: Sequence[float] | None = None
@@ -156,6 +156,7 @@ class StudyOptions(BatchOptions):
 class SweepOptions(BatchOptions):
     """``flexcosim sweep``: Monte Carlo or grid sweeps (docs/cosimulation.md#parameter-sweeps)."""
 
+    transient: float | None = None  # excluded from RMS, max and boundedness [s]
     vary: Sequence[str] = ()
     samples: int | None = None
     grid: int | None = None
@@ -173,6 +174,7 @@ class SweepOptions(BatchOptions):
 class StabilityOptions(BatchOptions):
     """``flexcosim stability``: predicted stability limits (docs/cosimulation.md#predicted-stability)."""
 
+    transient: float | None = None  # excluded from RMS, max and boundedness [s]
     steps: Sequence[float] = ()
     algorithms: Sequence[str] = ALGORITHMS
     controller_multiples: Sequence[int] = (1,)
