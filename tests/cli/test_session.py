@@ -83,3 +83,13 @@ def test_a_session_refuses_in_one_line(built: Path) -> None:
         session.step()
     with pytest.raises(flexcosim.FlexcosimError, match=r"^flexcosim open: error: adaptive|algorithm"):
         flexcosim.open(archive, algorithm="gauss")
+
+
+def test_an_fmu_that_fails_to_start_is_one_line_and_its_rows_stay(built: Path) -> None:
+    """tau_min = 11 > tau_max passes set's range check and fails in the FMU at the start."""
+    archive = built / "ssp" / "native" / "example1-cf-atsmc.ssp"
+    with pytest.raises(flexcosim.FlexcosimError, match=r"^flexcosim open: error: plant: .*tau_min"):
+        flexcosim.open(archive, stop_time=0.5, set={"plant.tau_min": 11})
+    with flexcosim.open(archive, stop_time=0.01) as session:
+        session.step()
+    assert len(session.result().data) == 2  # readable after the session closed
