@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-FOLDERS = [REPO_ROOT / "fmus" / f for f in ("common", "plant", "controller", "reference")]
+FOLDERS = [REPO_ROOT / "fmus" / f for f in ("common", "plant", "controller", "reference", "sensor")]
 for path in [str(folder) for folder in FOLDERS] + [str(REPO_ROOT / "tests" / "helpers")]:
     if path not in sys.path:
         sys.path.insert(0, path)
@@ -25,6 +25,15 @@ import subprocess  # noqa: E402
 import pytest  # noqa: E402
 
 _BUILD_DIGEST = pytest.StashKey[tuple[Path, str]]()
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """The outside hosts' plugin (tests/helpers/outside_hosts.py): a run given OMSimulator or
+    fmusim fails when a test needing it is skipped."""
+    import outside_hosts
+
+    if not config.pluginmanager.has_plugin("outside_hosts"):
+        config.pluginmanager.register(outside_hosts, "outside_hosts")
 
 
 @pytest.fixture(scope="session")
@@ -91,3 +100,15 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
         print(f"\nerror: a test changed the build folder {before[0]} "
               "(tests must copy what they change)", file=sys.stderr)
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+@pytest.fixture(scope="session")
+def pd_controller(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The PD controller FMU of tests/helpers/byo_fmus.py, built once per session, and its
+    faulty variants: "good", "wrong_unit" (u in rad), "missing" (no tau_applied input)."""
+    from byo_fmus import pd_controller_fmu
+
+    folder = tmp_path_factory.mktemp("pd-controller")
+    return {"good": pd_controller_fmu(folder / "good"),
+            "wrong_unit": pd_controller_fmu(folder / "wrong-unit", unit={"u": "rad"}),
+            "missing": pd_controller_fmu(folder / "missing", rename={"tau_applied": "tau_measured"})}

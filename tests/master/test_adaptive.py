@@ -156,8 +156,9 @@ def test_the_run_command_reports_the_counts_and_writes_the_step_log(archive: Pat
     log = np.genfromtxt(tmp_path / "a.steps.csv", delimiter=",", names=True)
     assert set(log.dtype.names) == {"start", "step", "error", "accepted"}
     assert (tmp_path / "a.steps.png").stat().st_size > 10_000
-    refused = _cli(str(archive), "--adaptive", "--core", "compiled", "--output", str(csv))
-    assert refused.returncode == 1 and "fixed macro steps only" in refused.stderr
+    refused = _cli(str(archive), "--adaptive", "--error-estimate", "doubling", "--core",
+                   "compiled", "--output", str(csv))
+    assert refused.returncode == 1 and "not an error estimate other than prediction" in refused.stderr
     assert len(refused.stderr.strip().splitlines()) == 1
     # the error cannot fall below 1 at --min-step: ten steps there, then one line, rows kept
     stuck = _cli(str(archive), "--adaptive", "--rtol", "1e-8", "--atol", "1e-8", "--min-step",
@@ -165,7 +166,7 @@ def test_the_run_command_reports_the_counts_and_writes_the_step_log(archive: Pat
     assert stuck.returncode == 1, stuck.stderr
     assert stuck.stderr.strip().splitlines() == [stuck.stderr.strip()]
     assert "at --min-step 0.001 s for 10 steps in a row" in stuck.stderr
-    assert len(np.genfromtxt(csv, delimiter=",", names=True)) == 19  # t = 0, then 9 x 2 halves
+    assert len(np.genfromtxt(csv, delimiter=",", names=True)) == 10  # t = 0, then 9 steps
     refused = _cli(str(archive), "--min-step", "1e-5", "--output", str(csv))
     assert refused.returncode == 1 and "--min-step 1e-05: only with --adaptive" in refused.stderr
 
@@ -193,9 +194,11 @@ def test_libcosim_ecco_runs_the_archive_on_its_power_bond(archive: Path) -> None
 def test_extrapolation_over_unequal_steps_lowers_the_adaptive_error(archive: Path) -> None:
     """LADRC read as the continuous law, 0.1 s, rtol = atol = 1e-4, step doubling: with
     --extrapolation 1 (Lagrange through the unequal past points, the mean over each attempt)
-    the RMS error of theta against Gauss-Seidel at 1e-5 s with K = 1 falls more than ten times
-    below that of the held inputs at the same tolerance (measured 3.9e-6 -> 3.1e-8, 127 x, for
-    1.43 x the doSteps: the estimate still assumes the hold's first order, so it is cautious)."""
+    the coupling is second order, so the doubling estimate sees a smaller local error and
+    takes longer steps: the RMS error of theta against Gauss-Seidel at 1e-5 s with K = 1 is
+    below that of the held inputs at the same tolerance for a fraction of the doSteps
+    (measured 3.9e-6 -> 1.6e-6 rad, 20,871 -> 3,861 doSteps; at rtol = atol = 1e-5, K = 1
+    gives 3.4e-7 at 8,244, the held inputs at 1e-6 3.9e-7 at 209,061)."""
     ladrc = archive.with_name("example1-ladrc.ssp")
 
     def system():
@@ -205,10 +208,13 @@ def test_extrapolation_over_unequal_steps_lowers_the_adaptive_error(archive: Pat
 
     fine = Master(system(), step_size=1e-5, algorithm="gauss-seidel", output_interval=1e-3,
                   extrapolation=1).run(stop_time=0.1)
-    errors = []
+    errors, work = [], []
     for order in (0, 1):
         result = Master(system(), algorithm="gauss-seidel", extrapolation=order,
-                        adaptive=AdaptiveSettings(rtol=1e-4, atol=1e-4)).run(stop_time=0.1)
+                        adaptive=AdaptiveSettings(rtol=1e-4, atol=1e-4, estimate="doubling")
+                        ).run(stop_time=0.1)
         assert result.ok, result.error
         errors.append(_rms_theta(result.data, fine.data))
-    assert errors[1] < errors[0] / 10, errors
+        work.append(result.steps.do_steps)
+    assert errors[1] < errors[0] / 2, errors
+    assert work[1] < work[0] / 3, work

@@ -24,6 +24,7 @@ from flexcosim.api.options import (
     StudyOptions,
     SweepOptions,
     assignment_texts,
+    replacement_sources,
 )
 from flexcosim.system.model import ParameterValue
 
@@ -41,12 +42,14 @@ class Batch:
 @dataclass
 class Hooks:
     """The caller's part in a batch: progress (a fraction), each run's record as it ends,
-    a stop (flexcosim.api.stopping), the command line's notices."""
+    a stop (flexcosim.api.stopping), the command line's notices (on standard error) and
+    the notes of what a replacement kept and dropped (on standard output)."""
 
     progress: Callable[[float], None] | None = None
     on_record: Callable[[Any, Any], None] | None = None
     stop: Any = None
     notify: Notify | None = None
+    note: Notify | None = None
 
 
 def overrides(options: BatchOptions) -> dict[str, ParameterValue]:
@@ -69,13 +72,14 @@ def archive_of(options: BatchOptions, path: str | Path) -> Path:
 
 
 def roles_and_limits(options: BatchOptions) -> dict[str, Any]:
-    """The role and limit options shared by the batches, as config fields."""
+    """The role, limit and ``replace`` options shared by the batches, as config fields."""
     # deferred: a command imports only the machinery it runs (start-up time)
     from flexcosim.runs.checks import Limits
 
     return {"plant": options.plant, "controller": options.controller,
             "reference": options.reference,
-            "limits": Limits(runs=options.max_runs, steps=options.max_steps)}
+            "limits": Limits(runs=options.max_runs, steps=options.max_steps),
+            "replace": replacement_sources(options.replace)}
 
 
 def execute_batch(kind: str, run: Callable[..., Any], config: Any, options: BatchOptions,
@@ -163,7 +167,7 @@ def robustness_batch(archives: list[str | Path], options: RobustnessOptions, out
         resolution=options.resolution, options=verdict, parameters=overrides(options),
         combined=options.combined or 0,
         combined_axes=options.combined_axes.split(",") if options.combined_axes else None,
-        limits=roles_and_limits(options)["limits"])
+        limits=roles_and_limits(options)["limits"], replace=replacement_sources(options.replace))
     return execute_batch("robustness", maps.run_robustness, config, options, out,
                          maps.write_results, robustness_figures, hooks)
 
@@ -178,13 +182,17 @@ def stability_batch(archive: str | Path, options: StabilityOptions, out: Path,
     from flexcosim.studies import stability as sc
 
     ssp = archive_of(options, archive)
-    system = load_system(ssp, options.set)
+    replace = replacement_sources(options.replace)
+    system = load_system(ssp, options.set, replace, hooks.note)
     roles = Roles.for_system(system, plant=options.plant, controller=options.controller,
                              reference=options.reference)
+    sc.check_replaced_roles(replace, roles.plant, roles.controller)
     config = sc.StabilityConfig(ssp, list(options.steps), list(options.algorithms),
                                 list(options.controller_multiples), list(options.extrapolation),
                                 options.extrapolate_at, options.theta_op, roles.plant,
                                 roles.controller)
+    sc.check_config(config, system, options.growth_time if options.measure else None,
+                    options.max_steps)
     prediction = sc.predict(config, system)
     paths: list[Path] = []
     if options.measure:
@@ -210,7 +218,8 @@ def _measure_stability(ssp: Path, options: StabilityOptions, out: Path, hooks: H
     batch = execute_batch("stability", run_study, study, options, out, write_results,
                           lambda result, folder: [], hooks)
     sc.attach_bounded(prediction, batch.result.runs)
-    sc.attach_growth(prediction, sc.measure_growth(config, options.growth_time))
+    sc.attach_growth(prediction, sc.measure_growth(config, options.growth_time,
+                                                   replacement_sources(options.replace)))
     return batch.paths
 
 

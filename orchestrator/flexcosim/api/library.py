@@ -27,6 +27,7 @@ from flexcosim.api.options import (
     BuildOptions,
     Options,
     PathArg,
+    Replacements,
     RobustnessOptions,
     RunOptions,
     StabilityOptions,
@@ -65,8 +66,8 @@ def run(archive: PathArg, *, stop_time: float | None = None, step: float | None 
         log: PathArg | None = None, adaptive: bool = False, rtol: float | None = None,
         atol: float | None = None, min_step: float | None = None,
         max_step: float | None = None, initial_step: float | None = None,
-        error_estimate: str = "doubling", no_rollback: bool = False,
-        # replace=, real_time=: the places of the options to come (RunOptions says what)
+        error_estimate: str = "prediction", no_rollback: bool = False,
+        replace: Replacements | None = None, real_time: float | None = None,
         progress: Progress | None = None, stop: Stop = None) -> RunResult:
     """One co-simulation of an SSP system (``flexcosim run``; docs/cosimulation.md#the-run-command).
 
@@ -86,6 +87,12 @@ def run(archive: PathArg, *, stop_time: float | None = None, step: float | None 
     log: a file for the FMUs' log messages (they are in ``result.log`` anyway).
     adaptive, rtol, atol, min_step, max_step, initial_step, error_estimate, no_rollback: the
         adaptive macro step with rollback and its settings (docs/cosimulation.md).
+    replace: components of one's own in place of the archive's, {"controller": PATH.fmu} or
+        {"controller": an object with do_step(t, h) and the connectors as attributes},
+        checked against the replaced component's connections before anything runs
+        (docs/python-api.md#your-own-controller).
+    real_time: pace the macro steps to the wall clock, this many times real time (1: real
+        time); ``result.pacing`` says the factor achieved, the overruns and the jitter.
     progress: called with the fraction done (every 1 %).
     stop: a threading.Event or a callable; once set / true the run ends at the next step
         with the rows recorded so far (``result.interrupted`` says when).
@@ -127,7 +134,8 @@ def study(archive: PathArg, steps: Sequence[float], *,
           plant: str | None = None, controller: str | None = None, reference: str | None = None,
           max_runs: int = MAX_RUNS, max_steps: float = MAX_STEPS, set: Assignments | None = None,
           native: bool = False, out: PathArg | None = None, workers: int | None = None,
-          scheduler: str | None = None, no_plots: bool = False, progress: Progress | None = None,
+          scheduler: str | None = None, no_plots: bool = False,
+          replace: Replacements | None = None, progress: Progress | None = None,
           on_record: OnRecord | None = None, stop: Stop = None) -> StudyResult:
     """A step-size study (``flexcosim study``; docs/cosimulation.md#step-size-studies).
 
@@ -141,8 +149,10 @@ def study(archive: PathArg, steps: Sequence[float], *,
     largest batch allowed; set: parameter overrides in every run; native: the native twin of
     the archive; out: the folder of results.json, the tables, figures and runs.jsonl (a
     second call resumes; default: a temporary folder, nothing kept, no figures); workers:
-    local processes (default one per core); scheduler: a Dask address; no_plots; progress,
-    on_record (each run's spec and record as it ends), stop (as in run).
+    local processes (default one per core); scheduler: a Dask address; no_plots; replace:
+    components replaced in every run by FMU paths or in-process objects (as in run; an object
+    travels pickled to the worker processes); progress, on_record (each run's spec and record
+    as it ends), stop (as in run).
 
     Returns the study: ``runs``, ``orders`` (verification-grade, per scheme), ``boundaries``.
     """
@@ -158,7 +168,8 @@ def sweep(archive: PathArg, vary: Sequence[str], *, samples: int | None = None,
           plant: str | None = None, controller: str | None = None, reference: str | None = None,
           max_runs: int = MAX_RUNS, max_steps: float = MAX_STEPS, set: Assignments | None = None,
           native: bool = False, out: PathArg | None = None, workers: int | None = None,
-          scheduler: str | None = None, no_plots: bool = False, progress: Progress | None = None,
+          scheduler: str | None = None, no_plots: bool = False,
+          replace: Replacements | None = None, progress: Progress | None = None,
           on_record: OnRecord | None = None, stop: Stop = None) -> SweepResult:
     """A Monte Carlo or grid sweep of parameters (``flexcosim sweep``;
     docs/cosimulation.md#parameter-sweeps).
@@ -184,7 +195,8 @@ def robustness(archives: PathArg | Sequence[PathArg], *, axis: Sequence[str] | N
                max_runs: int = MAX_RUNS, max_steps: float = MAX_STEPS,
                set: Assignments | None = None, native: bool = False, out: PathArg | None = None,
                workers: int | None = None, scheduler: str | None = None, no_plots: bool = False,
-               progress: Progress | None = None, on_record: OnRecord | None = None,
+               replace: Replacements | None = None, progress: Progress | None = None,
+               on_record: OnRecord | None = None,
                stop: Stop = None) -> RobustnessResult:
     """Maps of where each archive's controller stays bounded (``flexcosim robustness``;
     docs/robustness.md#maps).
@@ -212,7 +224,8 @@ def stability(archive: PathArg, steps: Sequence[float], *,
               max_runs: int = MAX_RUNS, max_steps: float = MAX_STEPS,
               set: Assignments | None = None, native: bool = False, out: PathArg | None = None,
               workers: int | None = None, scheduler: str | None = None, no_plots: bool = False,
-              progress: Progress | None = None, on_record: OnRecord | None = None,
+              replace: Replacements | None = None, progress: Progress | None = None,
+              on_record: OnRecord | None = None,
               stop: Stop = None) -> dict[str, Any]:
     """The largest stable macro step of a linear law (4, 5) predicted from the spectral radius
     of one co-simulation step (``flexcosim stability``; docs/cosimulation.md#predicted-stability).

@@ -26,8 +26,11 @@ from flexcosim.runs.limits import MAX_RUN_STEPS, MAX_RUNS, MAX_STEPS
 PathArg = str | os.PathLike
 #: ``--set component.variable=value`` options: {reference: value} or the "reference=value" texts.
 Assignments = Mapping[str, Any] | Sequence[str]
+#: ``replace``: {component: an FMU's path or an in-process object with ``do_step(t, h)``}, or
+#: the command line's ``COMPONENT=PATH.fmu`` texts (docs/python-api.md#your-own-controller)
+Replacements = Mapping[str, str | os.PathLike | object] | Sequence[str]
 
-ERROR_ESTIMATES = ("doubling", "extrapolation")
+ERROR_ESTIMATES = ("prediction", "doubling", "extrapolation")
 
 
 class OptionChoiceError(ValueError):
@@ -48,6 +51,19 @@ def assignment_texts(given: Assignments | None) -> list[str]:
     if isinstance(given, Mapping):
         return [f"{name}={_value_text(value)}" for name, value in given.items()]
     return list(given)
+
+
+def replacement_sources(given: Replacements | None) -> dict[str, Any]:
+    """``replace=`` as {component: FMU path or object}: a mapping as given, the command line's
+    ``COMPONENT=PATH.fmu`` texts parsed (a component named twice refused in one line)."""
+    if not given:
+        return {}
+    if isinstance(given, Mapping):
+        return dict(given)
+    # deferred: the SSP package (lxml) only for a replacement
+    from flexcosim.system.replacement import replacement_mapping
+
+    return dict(replacement_mapping(list(given)))
 
 
 def _value_text(value: Any) -> str:
@@ -81,9 +97,9 @@ class Options:
 class RunOptions(Options):
     """``flexcosim run``: one co-simulation (docs/cosimulation.md#the-run-command).
 
-    The places of ``replace=`` (bring your own component) and ``real_time=`` (pacing to the
-    wall clock) are kept for the work that adds them: after ``no_rollback``, here, in
-    flexcosim.api.library.run and flexcosim.api.session.open.
+    ``replace``: components replaced by other FMUs or in-process objects
+    (docs/cosimulation.md#bring-your-own-controller); ``real_time``: the macro steps paced to
+    the wall clock at that factor of real time (docs/cosimulation.md#real-time-pacing).
     """
 
     stop_time: float | None = None
@@ -105,10 +121,10 @@ class RunOptions(Options):
     min_step: float | None = None
     max_step: float | None = None
     initial_step: float | None = None
-    error_estimate: str = "doubling"
+    error_estimate: str = "prediction"
     no_rollback: bool = False
-    # replace: {component: FMU path or in-process object}, bring your own component (to come)
-    # real_time: the pacing factor of the macro steps to the wall clock (to come)
+    replace: Replacements | None = None
+    real_time: float | None = None
 
     CHOICES: ClassVar[Mapping[str, Sequence[Any]]] = {
         "algorithm": ALGORITHMS, "core": CORES, "extrapolation": EXTRAPOLATION_ORDERS,
@@ -133,6 +149,7 @@ class BatchOptions(Options):
     workers: int | None = None
     scheduler: str | None = None
     no_plots: bool = False
+    replace: Replacements | None = None
 
 
 @dataclass
@@ -217,4 +234,4 @@ class BuildOptions(Options):
 
 
 __all__ = ["BatchOptions", "BuildOptions", "RobustnessOptions", "RunOptions", "StabilityOptions",
-           "StudyOptions", "SweepOptions", "assignment_texts"]
+           "StudyOptions", "SweepOptions", "assignment_texts", "replacement_sources"]

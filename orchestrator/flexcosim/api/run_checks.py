@@ -10,7 +10,6 @@ See docs/cosimulation.md#the-run-command.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -21,6 +20,7 @@ from flexcosim.system.model import System, SystemDefinitionError, integer_multip
 if TYPE_CHECKING:
     from flexcosim.master.adaptive import AdaptiveSettings
     from flexcosim.master.execution import Master
+    from flexcosim.master.pacing import RealTimePacer
 
 
 class RunOptionError(ValueError):
@@ -43,52 +43,40 @@ PLOT_FORMATS = (".png", ".pdf", ".svg")
 
 def check_outputs(args: RunOptions, archive: Path, output: Path | None) -> None:
     """Every file a run writes, checked before anything runs: ``--output`` of a
-    known format (by extension), ``--log``, ``--plot`` (a .png, .pdf or .svg), each one that
-    can be written, none of them the archive the run reads or another of them."""
+    known format (by extension), ``--log``, ``--plot`` (a .png, .pdf or .svg), and with
+    ``--adaptive`` the step log and step figure named after them: each one that can be
+    written, none of them the archive the run reads or another of them
+    (flexcosim.master.output_files)."""
     # deferred: needed only on this branch of a run (start-up time)
+    from flexcosim.master.output_files import run_output_files
     from flexcosim.master.result_files import result_format
 
-    files = {}
     if output is not None:
         try:
             result_format(output)
         except ValueError as error:
             raise RunOptionError(f"--output {output}: {error}") from None
-        files["--output"] = output
-    if args.log:
-        files["--log"] = Path(args.log)
-    if args.plot:
-        plot = Path(args.plot)
-        if plot.suffix.lower() not in PLOT_FORMATS and not plot.is_dir():
-            raise RunOptionError(f"--plot {plot}: give a file name ending in "
-                                 f"{', '.join(PLOT_FORMATS)}")
-        files["--plot"] = plot
+    plot = Path(args.plot) if args.plot else None
+    if plot is not None and plot.suffix.lower() not in PLOT_FORMATS and not plot.is_dir():
+        raise RunOptionError(f"--plot {plot}: give a file name ending in "
+                             f"{', '.join(PLOT_FORMATS)}")
+    files = run_output_files(output, Path(args.log) if args.log else None, plot,
+                             adaptive=bool(args.adaptive))
     check_not_inputs(files, [archive])
     for option, path in files.items():
-        check_output(path, option)
-
-
-def _same_file(a: Path, b: Path) -> bool:
-    try:
-        return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
-    except OSError:
-        return False
+        check_output(path, option if option.startswith("--") else f"{option}:")
 
 
 def check_not_inputs(files: dict[str, Path], inputs: list[Path]) -> None:
-    """Refuse an output that is one of the run's inputs (the archive, its .ssd or FMUs) or
-    the same file as another output."""
-    seen: list[tuple[str, Path]] = []
-    for option, path in files.items():
-        for source in inputs:
-            if _same_file(path, source):
-                raise RunOptionError(f"{option} {path}: is an input of the run ({source}); "
-                                     "give another file name")
-        for other, earlier in seen:
-            if _same_file(path, earlier):
-                raise RunOptionError(f"{option} {path}: is also given to {other}; give each "
-                                     "output its own file")
-        seen.append((option, path))
+    """Refuse an output that is one of the run's inputs or another output
+    (flexcosim.master.output_files.check_distinct) as a RunOptionError."""
+    # deferred: needed only on this branch of a run (start-up time)
+    from flexcosim.master.output_files import OutputCollisionError, check_distinct
+
+    try:
+        check_distinct(files, inputs)
+    except OutputCollisionError as error:
+        raise RunOptionError(str(error)) from None
 
 
 def apply_assignments(system: System, assignments: list[str]) -> None:
@@ -174,3 +162,22 @@ def adaptive_settings(args: RunOptions) -> AdaptiveSettings | None:
                             min_step=args.min_step,
                             max_step=args.max_step, initial_step=args.initial_step,
                             estimate=args.error_estimate, rollback=not args.no_rollback)
+
+
+def real_time_pacer(args: RunOptions) -> RealTimePacer | None:
+    """The RealTimePacer of ``--real-time [FACTOR]`` (None without it); refused in one line with
+    ``--core compiled``, which tells no observer (docs/cosimulation.md#real-time-pacing)."""
+    factor = args.real_time
+    if factor is None:
+        return None
+    # deferred: needed only on this branch of a run (start-up time)
+    from flexcosim.master.pacing import RealTimePacer
+
+    try:
+        pacer = RealTimePacer(factor)
+    except ValueError as error:
+        raise RunOptionError(str(error)) from None
+    if args.core == "compiled":
+        raise RunOptionError(f"--real-time {factor:g}: the compiled stepping core cannot be "
+                             "paced (it tells no observer); use --core auto or python")
+    return pacer

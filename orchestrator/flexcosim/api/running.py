@@ -17,7 +17,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from flexcosim.api.errors import FlexcosimError, refusals
-from flexcosim.api.options import Assignments, RunOptions, assignment_texts
+from flexcosim.api.options import (
+    Assignments,
+    Replacements,
+    RunOptions,
+    assignment_texts,
+    replacement_sources,
+)
 from flexcosim.api.run_checks import (
     RunOptionError,
     adaptive_settings,
@@ -27,6 +33,7 @@ from flexcosim.api.run_checks import (
     check_not_inputs,
     check_outputs,
     check_times,
+    real_time_pacer,
     time_options,
 )
 from flexcosim.api.stopping import Stop, stop_request
@@ -38,19 +45,28 @@ if TYPE_CHECKING:
     from flexcosim.master.adaptive import StepLog
     from flexcosim.master.execution import Master
     from flexcosim.master.execution import RunResult as MasterResult
+    from flexcosim.master.pacing import PacingSummary
+
+Notify = Callable[[str], None]
 
 
-def load(archive: str | Path, set: Assignments | None = None) -> System:
+def load(archive: str | Path, set: Assignments | None = None,
+         replace: Replacements | None = None) -> System:
     """An .ssp archive, .ssd file or unpacked SSP folder as the system model the runs use
-    (components, connections, parameter values), with the ``set`` overrides checked
-    against the FMUs as ``--set`` is ({"plant.m_tip": 0.1} or ["plant.m_tip=0.1"])."""
+    (components, connections, parameter values), the components of ``replace`` replaced
+    (by FMU paths or in-process objects, checked against their connections), with the
+    ``set`` overrides checked against the FMUs as ``--set`` is ({"plant.m_tip": 0.1} or
+    ["plant.m_tip=0.1"])."""
     with refusals("run"):
-        return load_system(Path(archive), set)
+        return load_system(Path(archive), set, replace)
 
 
-def load_system(archive: Path, assignments: Assignments | None = None) -> System:
-    """The system of ``archive`` (from the cache when read before), ``assignments`` applied;
-    one-line refusals as ValueError (flexcosim.api.run_checks, flexcosim.system.settings)."""
+def load_system(archive: Path, assignments: Assignments | None = None,
+                replace: Replacements | None = None, notify: Notify | None = None) -> System:
+    """The system of ``archive`` (from the cache when read before), its components replaced
+    (each replacement's note to ``notify``: the parameter values kept and dropped), then
+    ``assignments`` applied; one-line refusals as ValueError (flexcosim.api.run_checks,
+    flexcosim.system.replacement, flexcosim.system.settings)."""
     # deferred: the archive machinery only once a run is past its option checks (start-up)
     from flexcosim.system.archive_path import archive_path_problem
     from flexcosim.system.system_cache import read_archive
@@ -59,6 +75,14 @@ def load_system(archive: Path, assignments: Assignments | None = None) -> System
     if problem:
         raise RunOptionError(problem)
     system = read_archive(str(archive))  # an archive read before: from the cache
+    sources = replacement_sources(replace)
+    if sources:
+        # deferred: the SSP package (lxml) only for a replacement
+        from flexcosim.system.replacement import replace_components
+
+        for done in replace_components(system, sources):
+            if notify is not None:
+                notify(done.note())
     apply_assignments(system, assignment_texts(assignments))
     return system
 
@@ -72,7 +96,9 @@ class RunResult:
     ended early (component, FMI call, time), None if it did not; ``interrupted``: the stop
     that ended it (``stop=``, or a signal of the command line); ``log``: the FMUs' messages
     by component; ``summary``: what the command line prints after the file name;
-    ``master``: the master's own account (steps done, wall time, an adaptive run's steps).
+    ``master``: the master's own account (steps done, wall time, an adaptive run's steps);
+    ``pacing``: a ``real_time`` run's achieved factor, overruns and jitter
+    (flexcosim.master.pacing.PacingSummary; its ``warning()`` when the machine fell behind).
     """
 
     master: MasterResult = field(repr=False)
@@ -81,6 +107,7 @@ class RunResult:
     output: Path | None = None
     figures: list[Path] = field(default_factory=list)
     log_error: str | None = None  # ``log`` could not be written (the run itself went on)
+    pacing: PacingSummary | None = None
 
     @property
     def data(self) -> np.ndarray:
@@ -135,25 +162,32 @@ class RunResult:
 
 
 def execute(archive: str | Path, options: RunOptions, progress: Callable[[float], None] | None = None,
-            stop: Stop = None, captured: Callable[[], str] | None = None) -> RunResult:
+            stop: Stop = None, captured: Callable[[], str] | None = None,
+            notify: Notify | None = None, started: Callable[[], None] | None = None) -> RunResult:
     """Check ``options``, run, write what they ask for; FlexcosimError for a refusal or a
     result file that cannot be written. ``captured``: the FMUs' own error prints a caller
-    collected (the command line's), added to the ``log`` file after the messages."""
+    collected (the command line's), added to the ``log`` file after the messages;
+    ``notify``: told each replacement's note before the run (the command line prints them);
+    ``started``: called once every check has passed, as the run starts (the command line
+    installs its signal handlers then)."""
     archive = Path(archive)
     with refusals("run"):
         options.check()
         output = Path(options.output) if options.output is not None else None
         check_outputs(options, archive, output)
-        system = load_system(archive, options.set)
+        system = load_system(archive, options.set, options.replace, notify)
+        pacer = real_time_pacer(options)
         master = checked_master(system, options, output)
     # deferred: needed only once a run starts (start-up time)
     from flexcosim.master.result_files import ResultWriteError
 
     with refusals("run"):  # what the master refuses once the FMUs are loaded, in one line
         request = stop_request(stop)
+        if started is not None:
+            started()
         try:
             result = master.run(stop_time=options.stop_time, progress=progress, stop=request,
-                                output=output)
+                                output=output, observers=[pacer] if pacer else [])
         except ResultWriteError as error:
             raise FlexcosimError("run", str(error)) from None
     log_error = _write_log(result, captured() if captured else "", options)
@@ -162,7 +196,9 @@ def execute(archive: str | Path, options: RunOptions, progress: Callable[[float]
         from flexcosim.master.step_log import step_log_path, write_step_log
 
         write_step_log(result.steps, step_log_path(output))
-    done = RunResult(result, summary_text(result), options, output, log_error=log_error)
+    pacing = pacer.summary() if pacer is not None else None
+    summary = summary_text(result) + (f"; {pacing.text()}" if pacing is not None else "")
+    done = RunResult(result, summary, options, output, log_error=log_error, pacing=pacing)
     if options.plot is not None:
         done.figures = _plot(done, archive)
     return done
@@ -258,11 +294,12 @@ def _plot(done: RunResult, archive: Path) -> list[Path]:
     """``plot``: the main signals (and an adaptive run's step sizes beside them)."""
     # deferred: matplotlib only for a plot
     from flexcosim.figures.plots import plot_run, plot_step_sizes
+    from flexcosim.master.output_files import step_figure_path
 
     data, plot, result = done.data, Path(done.options.plot or ""), done.master
     paths = [plot_run(data, plot, title=f"{archive.name} "
                       f"({result.algorithm}, h = {result.step_size:g} s)")]
     if result.steps is not None:
-        paths.append(plot_step_sizes(result.steps, data, plot.with_suffix(".steps.png"),
+        paths.append(plot_step_sizes(result.steps, data, step_figure_path(plot),
                                      title=archive.name))
     return paths

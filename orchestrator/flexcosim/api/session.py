@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from flexcosim.api.errors import FlexcosimError, refusals
-from flexcosim.api.options import Assignments, PathArg, RunOptions
+from flexcosim.api.options import Assignments, PathArg, Replacements, RunOptions
 from flexcosim.api.running import RunResult, checked_master, load_system, summary_text
 from flexcosim.master.choices import DEFAULT_ALGORITHM
 from flexcosim.master.fmu_instance import CosimError, FmuInstance
@@ -59,8 +59,7 @@ def open(archive: PathArg, *, step: float | None = None, algorithm: str = DEFAUL
          stop_time: float | None = None, set: Assignments | None = None,
          component_step: Mapping[str, int] | Sequence[str] | None = None,
          extrapolation: int = 0, output_interval: float | None = None,
-         # replace=, real_time=: the places of the options to come (RunOptions says what)
-         ) -> Session:
+         replace: Replacements | None = None) -> Session:
     """A session on an .ssp archive (or .ssd file, unpacked folder), initialised at its start
     time: a context manager that closes the FMUs on leaving.
 
@@ -68,13 +67,14 @@ def open(archive: PathArg, *, step: float | None = None, algorithm: str = DEFAUL
     "jacobi"; stop_time: the last communication point the session may reach (default: the
     archive's DefaultExperiment); set: parameter overrides, checked as ``run``'s;
     component_step: multi-rate step multiples; extrapolation: order 0, 1 or 2 of the input
-    extrapolation; output_interval: seconds between recorded rows. The places of
-    ``replace=`` and ``real_time=`` are after ``output_interval``.
+    extrapolation; output_interval: seconds between recorded rows; replace: components of
+    one's own, {"controller": PATH.fmu or an object with do_step(t, h)}, as ``run``'s (an
+    in-process object steps in the session, its copy's state in get_state/set_state).
     Refusals raise FlexcosimError with ``run``'s one-line messages.
     """
     options = RunOptions(stop_time=stop_time, step=step, algorithm=algorithm, set=set,
                          component_step=component_step, extrapolation=extrapolation,
-                         output_interval=output_interval, core="python")
+                         output_interval=output_interval, core="python", replace=replace)
     return Session(Path(archive), options)
 
 
@@ -88,7 +88,7 @@ class Session:
         self._closed = False
         with refusals(COMMAND):
             options.check()
-            system = load_system(archive, options.set)
+            system = load_system(archive, options.set, options.replace)
             self.master: Master = checked_master(system, options, None)
             self._execution: Execution = self.master.set_up(options.stop_time)
         try:

@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from flexcosim.cli.replacing import add_replace_option
 from flexcosim.runs.limits import MAX_RUNS, MAX_STEPS
 
 EXTRAPOLATION_HELP = ("order K of the master's input extrapolation: 0 holds the exchanged "
@@ -37,6 +38,7 @@ def add_role_options(command: argparse.ArgumentParser) -> None:
         command.add_argument(f"--{role}", metavar="COMPONENT",
                              help=f"the {role} component (default: the one named {role}, else the "
                                   f"one whose FMU has the {role}'s signals)")
+    add_replace_option(command)
 
 
 def add_limit_options(command: argparse.ArgumentParser) -> None:
@@ -102,7 +104,8 @@ def report_batch(args: argparse.Namespace, kind: str, make: Callable[..., Any], 
             lines = "".join(f"  {line}\n" for line in record["log"])
             sys.stderr.write(f"run {record['key']} ({spec.algorithm}, h = {spec.step:g} s):\n{lines}")
 
-    hooks = Hooks(progress=bar, on_record=show_log, notify=lambda line: print(line, file=sys.stderr))
+    hooks = Hooks(progress=bar, on_record=show_log, notify=lambda line: print(line, file=sys.stderr),
+                  note=print)
     try:
         with interruptible():
             batch = make(target, options, out, hooks)

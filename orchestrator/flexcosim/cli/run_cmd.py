@@ -14,10 +14,11 @@ import contextlib
 import io
 import signal
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from flexcosim.cli.common import EXTRAPOLATION_HELP, INPUT_DERIVATIVES_HELP, CliError
+from flexcosim.cli.replacing import add_replace_option
 from flexcosim.master.choices import ALGORITHMS, CORES, DEFAULT_ALGORITHM
 from flexcosim.master.extrapolation import EXTRAPOLATION_ORDERS
 from flexcosim.master.stepping import StopRequest
@@ -25,15 +26,22 @@ from flexcosim.runs.limits import MAX_RUN_STEPS
 
 
 @contextlib.contextmanager
-def stop_on_signals() -> Iterator[StopRequest]:
-    """SIGINT and SIGTERM set a stop request instead of raising inside an FMI call."""
+def stop_on_signals() -> Iterator[tuple[StopRequest, Callable[[], None]]]:
+    """SIGINT and SIGTERM set a stop request instead of raising inside an FMI call, from when
+    the second item is called (as the run starts: a Ctrl-C during the imports and checks before
+    is the console's one line and 130, with nothing written) to the end of the block."""
     request = StopRequest()
-    previous = {number: signal.signal(number, request) for number in (signal.SIGINT, signal.SIGTERM)}
+    previous: dict[int, object] = {}
+
+    def install() -> None:
+        for number in (signal.SIGINT, signal.SIGTERM):
+            previous[number] = signal.signal(number, request)
+
     try:
-        yield request
+        yield request, install
     finally:
         for number, handler in previous.items():
-            signal.signal(number, handler)
+            signal.signal(number, handler)  # type: ignore[arg-type]
 
 
 def cmd_run(args: argparse.Namespace) -> None:
@@ -48,17 +56,19 @@ def cmd_run(args: argparse.Namespace) -> None:
     options.output = output
     bar = ProgressBar(f"{Path(args.ssp).name}")  # keeps the real standard error
     fmu_stderr = io.StringIO()  # the FMUs print their errors to stderr too, for hosts without a log
-    with stop_on_signals() as stop:
+    with stop_on_signals() as (stop, install):
         try:
             with contextlib.redirect_stderr(fmu_stderr):
                 result = execute(args.ssp, options, progress=bar, stop=stop,
-                                 captured=fmu_stderr.getvalue)
+                                 captured=fmu_stderr.getvalue, notify=print, started=install)
         finally:
             bar.close()
     text = fmu_messages(result.master, fmu_stderr.getvalue())
     if args.verbose and text:
         sys.stderr.write(text)
     print(f"{output}: {result.summary}")
+    if result.pacing is not None and result.pacing.warning():
+        print(f"flexcosim run: warning: {result.pacing.warning()}", file=sys.stderr)
     for path in result.figures:
         print(path)
     recorded = f"the {result.master.n_rows} rows recorded up to then are in {output}"
@@ -88,12 +98,17 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:
                      help="override a parameter (repeatable)")
     run.add_argument("--component-step", action="append", metavar="COMPONENT=N",
                      help="multi-rate: COMPONENT steps every N macro steps (repeatable)")
+    add_replace_option(run)
     run.add_argument("--core", choices=CORES, default="auto",
                      help="stepping loop: compiled C (built with cc on first use), the Python "
                           "loop, or auto (compiled when a C compiler is there; the default)")
     run.add_argument("--extrapolation", type=int, default=0, choices=EXTRAPOLATION_ORDERS,
                      metavar="K", help=EXTRAPOLATION_HELP)
     run.add_argument("--input-derivatives", action="store_true", help=INPUT_DERIVATIVES_HELP)
+    run.add_argument("--real-time", type=float, nargs="?", const=1.0, metavar="FACTOR",
+                     help="pace the macro steps to the wall clock, FACTOR times real time "
+                          "(default 1); the summary adds the factor achieved, the overruns "
+                          "and the jitter of the step starts (docs/cosimulation.md)")
     run.add_argument("--max-steps", type=float, default=MAX_RUN_STEPS,
                      help=f"refuse runs of more base steps than this (default {MAX_RUN_STEPS:g})")
     run.add_argument("--log", metavar="FILE", help="write the FMUs' log messages to FILE")
@@ -115,9 +130,11 @@ def _add_adaptive_options(run: argparse.ArgumentParser) -> None:
     group.add_argument("--min-step", type=float, help="default: the base step / 1000")
     group.add_argument("--max-step", type=float, help="default: 100 base steps")
     group.add_argument("--initial-step", type=float, help="default: the base step")
-    group.add_argument("--error-estimate", choices=("doubling", "extrapolation"),
-                       default="doubling",
-                       help="step doubling (default) or the jump of the held inputs")
+    group.add_argument("--error-estimate", choices=("prediction", "doubling", "extrapolation"),
+                       default="prediction",
+                       help="each input's prediction against the value delivered at the step's "
+                            "end (default; no extra doSteps), step doubling, or half the jump "
+                            "of the held inputs")
     group.add_argument("--no-rollback", action="store_true",
                        help="never restore FMU states: accept and shrink (what FMUs without "
                             "canGetAndSetFMUstate get)")

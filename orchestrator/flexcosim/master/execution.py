@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import sys
 import time as wallclock
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -24,6 +24,7 @@ from flexcosim.master.choices import ALGORITHMS, CORES, DEFAULT_ALGORITHM
 from flexcosim.master.exchange import Schedule, initialise, schedule
 from flexcosim.master.extrapolation import check_order
 from flexcosim.master.fmu_instance import CosimError, FmuCache, FmuInstance
+from flexcosim.master.python_component import IN_PROCESS
 from flexcosim.master.recorder import Recorder
 from flexcosim.master.result_files import open_writer
 from flexcosim.master.stepping import (
@@ -103,6 +104,7 @@ class Execution:
     recorder: Recorder | None = None
     loop: SteppingLoop | None = None
     observers: list[RowObserver] = field(default_factory=list)
+    extra_observers: list[RowObserver] = field(default_factory=list)  # beyond check and recorder
     adaptive_loop: AdaptiveLoop | None = None
     error: CosimError | None = None
     interrupted: RunInterruptedError | None = None
@@ -153,8 +155,7 @@ class Master:
                 raise SystemDefinitionError(
                     f"component '{name}': step_multiple {multiple!r} must be an integer >= 1")
         if adaptive is not None and core == "compiled":
-            raise SystemDefinitionError("the compiled stepping core takes fixed macro steps only: "
-                                        "adaptive runs use the Python loop (core 'auto' or 'python')")
+            _check_compiled_adaptive(adaptive, extrapolation, system)
         if adaptive is not None and output_interval is not None:
             raise SystemDefinitionError("an adaptive run records every accepted step: it takes no "
                                         "output interval")
@@ -170,6 +171,7 @@ class Master:
                                  adaptive is not None)
         python_loop = adaptive is not None or self.input_derivatives
         self.compiled = _compiled_core("python" if python_loop else core)
+        self.compiled_adaptive = adaptive is not None and _compiled_core(core)
         self.core_request = core
         self.adaptive = adaptive
         self.system = system
@@ -205,7 +207,8 @@ class Master:
     def run(self, stop_time: float | None = None, start_time: float | None = None,
             progress: Callable[[float], None] | None = None,
             stop: StopRequest | None = None, output: Path | None = None,
-            inspect: Callable[[Wiring], None] | None = None) -> RunResult:
+            inspect: Callable[[Wiring], None] | None = None,
+            observers: Sequence[RowObserver] = ()) -> RunResult:
         """Initialise, step to the stop time, and return the recorded result.
 
         ``inspect`` (tests, diagnostics) sees the wiring, its instances still alive, after
@@ -216,6 +219,8 @@ class Master:
         a ``stop`` request (a signal) ends it with ``RunResult.interrupted`` likewise.
         ``output``: a result file (.csv, .mat, .npz) the rows go to as the run goes instead of
         ``data`` (flexcosim.master.result_files; written also when the run ends early).
+        ``observers``: more row observers after the recorder (e.g. flexcosim.master.pacing's
+        pacer); the compiled cores tell none, so a run with them steps on the Python loop.
 
         The parts, in order, are those a step-wise session calls one by one
         (flexcosim.api.session): :meth:`set_up`, :meth:`start`, :meth:`initialise`, the steps,
@@ -223,7 +228,7 @@ class Master:
         """
         execution = self.set_up(stop_time, start_time)
         try:
-            self.start(execution, output)
+            self.start(execution, output, observers)
             self.initialise(execution)
             self._step_to_stop(execution, progress, stop)
             if inspect is not None:
@@ -245,8 +250,10 @@ class Master:
         return Execution(grid, sample_every, FmuCache(), settings=settings,
                          done=LoopState(0, grid.start), wall_start=wallclock.perf_counter())
 
-    def start(self, execution: Execution, output: Path | None = None) -> None:
-        """Load an instance per component, plan the exchanges and the recording."""
+    def start(self, execution: Execution, output: Path | None = None,
+              observers: Sequence[RowObserver] = ()) -> None:
+        """Load an instance per component, plan the exchanges and the recording; ``observers``
+        are told every row after the recorder."""
         grid = execution.grid
         wiring = execution.wiring = wire(self.system, execution.cache, self.record_request,
                                          execution.instances)
@@ -260,7 +267,8 @@ class Master:
                                                  open_writer(output, columns, format_rows))
         execution.loop = SteppingLoop(wiring.instances, wiring.multiples, exchanges, plan,
                                       execution.sample_every)
-        execution.observers = [finite_check(plan), recorder.record]
+        execution.extra_observers = list(observers)
+        execution.observers = [finite_check(plan), recorder.record, *observers]
 
     def initialise(self, execution: Execution) -> None:
         """Initialise the instances, exchange at the start, record the first row."""
@@ -281,13 +289,21 @@ class Master:
             # deferred: the adaptive loop only for adaptive runs
             from flexcosim.master.adaptive import AdaptiveLoop
 
-            execution.adaptive_loop = AdaptiveLoop(wiring, self.system.connections,
-                                                   self.algorithm, self.step_size,
-                                                   execution.settings, execution.plan,
-                                                   exchanges.extrapolators)
-            execution.adaptive_loop.run(grid.start, grid.stop, execution.observers,
-                                        execution.done, progress, stop)
-        elif self.compiled and _core_runs(wiring.instances, self.core_request):
+            adaptive_loop = execution.adaptive_loop = AdaptiveLoop(
+                wiring, self.system.connections, self.algorithm, self.step_size,
+                execution.settings, execution.plan, exchanges.extrapolators)
+            if (self.compiled_adaptive and not execution.extra_observers
+                    and _adaptive_core_runs(adaptive_loop, self.core_request)):
+                # deferred: the compiled adaptive loop only where it steps the run
+                from flexcosim.master.compiled_adaptive import CompiledAdaptiveLoop
+
+                CompiledAdaptiveLoop(adaptive_loop, exchanges, execution.plan).run(
+                    grid.start, grid.stop, execution.recorder, execution.done, progress, stop)
+            else:
+                adaptive_loop.run(grid.start, grid.stop, execution.observers, execution.done,
+                                  progress, stop)
+        elif (self.compiled and not execution.extra_observers
+              and _core_runs(wiring.instances, self.core_request)):
             compiled.CompiledLoop(wiring.instances, wiring.multiples, exchanges, execution.plan,
                                   execution.sample_every, exchanges.extrapolators).run(
                 grid, execution.recorder, execution.done, progress, stop)
@@ -342,16 +358,55 @@ def _check_input_derivatives(asked: bool, extrapolation: int, multi_rate: dict[s
         raise ExtrapolationUnsupportedError(f"--input-derivatives is not supported with {why}")
 
 
+def _check_compiled_adaptive(adaptive: AdaptiveSettings, extrapolation: int,
+                             system: System) -> None:
+    """One line for an adaptive run --core compiled cannot step (what the compiled adaptive
+    loop takes: flexcosim.master.compiled_adaptive, docs/cosimulation.md)."""
+    why = ("an error estimate other than prediction" if adaptive.estimate != "prediction"
+           else "a replay" if adaptive.replay is not None
+           else "--no-rollback" if not adaptive.rollback
+           else "--extrapolation" if extrapolation
+           else "multi-rate components" if any(c.step_multiple != 1
+                                                 for c in system.components.values())
+           else "")
+    if why:
+        raise SystemDefinitionError(
+            f"the compiled stepping core takes fixed macro steps, and adaptive ones with the "
+            f"prediction estimate on held single-rate inputs with rollback only, not {why} "
+            "(core 'auto' or 'python' runs it on the Python loop)")
+
+
+def _adaptive_core_runs(loop: AdaptiveLoop, core: str) -> bool:
+    """Whether the compiled adaptive loop steps ``loop``; "compiled" refuses in one line what
+    it cannot (FMUs without state get/set, FMI 3.0, no C compiler)."""
+    # deferred: the compiled adaptive loop only for adaptive runs
+    from flexcosim.master import compiled_adaptive
+
+    why = compiled_adaptive.unsupported(loop) or (
+        "" if compiled_adaptive.available() else "a C compiler that builds it")
+    if why and core == "compiled":
+        raise SystemDefinitionError(f"the compiled stepping core steps this adaptive run only "
+                                    f"with {why} (core 'auto' or 'python' runs it on the Python "
+                                    "loop)")
+    return not why
+
+
 def _core_runs(instances: list[FmuInstance], core: str) -> bool:
     """Whether the compiled core can step these instances: it calls FMI 2.0 functions, so FMI
-    3.0 FMUs step on the Python loop (the same results, bit for bit), and an explicit
-    "compiled" with one is refused in one line (docs/hosting.md, "FMI 3.0")."""
-    fmi3 = [i.name for i in instances if i.calls.version != "2.0"]
+    3.0 FMUs and in-process components step on the Python loop (the same results, bit for
+    bit), and an explicit "compiled" with one is refused in one line (docs/hosting.md,
+    "FMI 3.0"; docs/cosimulation.md#bring-your-own-controller)."""
+    in_process = [i.name for i in instances if i.calls.version == IN_PROCESS]
+    if in_process and core == "compiled":
+        raise SystemDefinitionError(f"the compiled stepping core cannot call Python: "
+                                    f"{', '.join(in_process)} {'is' if len(in_process) == 1 else 'are'} "
+                                    "in-process (core 'auto' or 'python' runs on the Python loop)")
+    fmi3 = [i.name for i in instances if i.calls.version not in ("2.0", IN_PROCESS)]
     if fmi3 and core == "compiled":
         raise SystemDefinitionError(f"the compiled stepping core runs FMI 2.0 FMUs only; "
                                     f"{', '.join(fmi3)} {'is' if len(fmi3) == 1 else 'are'} FMI "
                                     "3.0 (core 'auto' or 'python' runs them on the Python loop)")
-    return not fmi3
+    return not fmi3 and not in_process
 
 
 def _compiled_core(core: str) -> bool:

@@ -41,7 +41,7 @@ from flexcosim.master.choices import ALGORITHMS, DEFAULT_ALGORITHM
 from flexcosim.master.execution import Master
 from flexcosim.master.extrapolation import check_order
 from flexcosim.messages import one_line
-from flexcosim.runs.batch import execute
+from flexcosim.runs.batch import check_some_ran, execute
 from flexcosim.runs.checks import (
     Limits,
     check_archive_path,
@@ -51,6 +51,7 @@ from flexcosim.runs.checks import (
     check_verdict_options,
 )
 from flexcosim.runs.executor import LocalExecutor
+from flexcosim.runs.replacements import checked_replacements
 from flexcosim.runs.run import LOG_LINES, RunOutcome, RunRecord, RunSpec, guarded_run, spec_system
 from flexcosim.runs.setup import Roles, SetupError
 from flexcosim.runs.store import RunStore, content_digest, jsonable
@@ -130,6 +131,8 @@ class RobustnessConfig:
     combined: int = 0                 # space-filling points of the combined mode (0: off)
     combined_axes: list[str] | None = None   # the axes varied together (default: all)
     limits: Limits = field(default_factory=Limits)
+    #: components replaced by FMU paths or in-process objects (flexcosim.runs.replacements)
+    replace: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -197,6 +200,7 @@ def _describe_archive(path: Path, config: RobustnessConfig) -> _Archive:
 
     check_archive_path(path)
     system = read_system(path)
+    replacements = checked_replacements(system, config.replace)
     parameters = check_overrides(system, config.parameters, "--set")
     step = config.step if config.step is not None else system.step_size
     stop = config.stop_time if config.stop_time is not None else system.stop_time
@@ -223,7 +227,7 @@ def _describe_archive(path: Path, config: RobustnessConfig) -> _Archive:
                                           controller=config.controller,
                                           reference=config.reference),
                    parameters=tuple(sorted(parameters.items())),
-                   extrapolation=check_order(config.extrapolation))
+                   extrapolation=check_order(config.extrapolation), replacements=replacements)
     return _Archive(path.stem, base, nominal, values)
 
 
@@ -292,6 +296,8 @@ class _Runner:
 
         batch = execute(specs, self.store, executor=self.executor, workers=self.workers,
                         progress=report, on_record=self.on_record, task=measure_point)
+        if not self.done:  # the grid: a map whose every grid point failed to start has no result
+            check_some_ran(batch.records.values(), self.store.folder)
         self.executed += batch.executed
         self.reused += batch.reused
         self.done += len(specs)
@@ -487,6 +493,17 @@ def _check(config: RobustnessConfig) -> None:
     stems = [Path(p).stem for p in config.archives]
     if len(set(stems)) != len(stems):
         raise SetupError("two archives have the same name: give each variant its own file name")
+    _check_run_count(config, combined)
+
+
+def _check_run_count(config: RobustnessConfig, combined: list[str]) -> None:
+    """The runs of the map counted arithmetically, at least each axis' N grid points and the
+    corners and sample of --combined per archive, and refused above --max-runs before any
+    grid is built (a grid of 1e9 points took minutes and gigabytes only to be refused)."""
+    grid = sum(len(set(a.values)) if a.values is not None else a.points for a in config.axes)
+    together = (2 ** len(combined) + config.combined) if combined else 0
+    what = "the grid of the axes" + (" and --combined" if together else "")
+    config.limits.check_runs(len(config.archives) * (grid + together), what)
 
 
 def _axis(config: RobustnessConfig, name: str) -> Axis:

@@ -38,7 +38,7 @@ import numpy as np
 from flexcosim.analysis.metrics import METRIC_UNITS
 from flexcosim.master.choices import ALGORITHMS, DEFAULT_ALGORITHM
 from flexcosim.master.extrapolation import check_order
-from flexcosim.runs.batch import execute
+from flexcosim.runs.batch import check_some_ran, execute
 from flexcosim.runs.checks import (
     Limits,
     check_output_folder,
@@ -48,10 +48,12 @@ from flexcosim.runs.checks import (
     run_window,
     step_multiple,
 )
+from flexcosim.runs.replacements import checked_replacements
 from flexcosim.runs.run import RunRecord, RunSpec
 from flexcosim.runs.setup import Roles, SetupError
 from flexcosim.runs.store import RunStore, content_digest, jsonable, metric_columns, nan_if_none
 from flexcosim.runs.tables import write_json, write_table
+from flexcosim.studies.axis_checks import check_settings_rules
 from flexcosim.system.model import ParameterValue, System, declared_range, parse_value, range_text
 from flexcosim.system.settings import SettingError, number_text, settable_variable
 from flexcosim.system.ssp import fmu_variables
@@ -196,6 +198,8 @@ class SweepConfig:
     reference: str | None = None
     limits: Limits = field(default_factory=Limits)
     out: Path | None = None
+    #: components replaced by FMU paths or in-process objects (flexcosim.runs.replacements)
+    replace: dict[str, Any] = field(default_factory=dict)
 
 
 def sample_points(config: SweepConfig) -> list[dict[str, ParameterValue]]:
@@ -284,7 +288,9 @@ def plan_sweep(config: SweepConfig) -> SweepPlan:
     check_positive(config.analysis_dt, "the analysis grid step")
     check_output_folder(config.out)
     system = read_archive(config.ssp)
+    replacements = checked_replacements(system, config.replace)
     parameters = check_overrides(system, config.parameters, "--set")
+    check_settings_rules(system, parameters)
     variations = [typed_variation(v, system) for v in config.variations]
     config = replace(config, variations=variations, parameters=parameters)
     points = sample_points(config)
@@ -301,7 +307,7 @@ def plan_sweep(config: SweepConfig) -> SweepPlan:
                    algorithm=config.algorithm, step=float(step), stop_time=stop_time,
                    transient=transient, bound=float(config.bound),
                    analysis_dt=float(config.analysis_dt), roles=roles,
-                   extrapolation=check_order(config.extrapolation))
+                   extrapolation=check_order(config.extrapolation), replacements=replacements)
     specs = [_point_spec(base, config, point, stop_time - system.start_time) for point in points]
     config.limits.check_steps(specs)
     described = {
@@ -371,6 +377,7 @@ def run_sweep(config: SweepConfig, out: Path | None = None, executor=None,
     store = RunStore(out, kind="sweep")
     batch = execute(plan.specs, store, executor=executor, workers=workers, progress=progress,
                     keep_signals=False, on_record=on_record)
+    check_some_ran(batch.records.values(), store.folder)
     rows = [_row(index, point, spec, batch.records[spec.key])
             for index, (point, spec) in enumerate(zip(plan.points, plan.specs))]
     summary = {name: _statistics([r[name] for r in rows])
