@@ -4,8 +4,9 @@ that the runs in worker processes replace what the parent checked
 (docs/cosimulation.md#bring-your-own-controller).
 
 An FMU's digest is its content hash; an in-process object's the hash of its pickle, the form
-it travels to the local worker processes in (an object that cannot be pickled is refused in
-one line). With a Dask scheduler the FMU's path must be valid on the workers too.
+it travels to the local worker processes in (an object that cannot be pickled, or whose class
+a script's ``__main__`` defines, which the workers never import, is refused in one line).
+With a Dask scheduler the FMU's path must be valid on the workers too.
 """
 
 from __future__ import annotations
@@ -36,6 +37,12 @@ class ComponentReplacement:
 def _digest(name: str, source: ComponentSource) -> str:
     if not is_in_process(source):
         return content_digest(Path(source))[:20]
+    kind = type(source)
+    if kind.__module__ == "__main__":  # flexcosim.runs.executor: workers never import it
+        raise SetupError(f"replacing '{name}': a batch's worker processes do not run the "
+                         f"script again, so they cannot rebuild a {kind.__name__} object whose "
+                         f"class the script defines; define {kind.__name__} in a module of its "
+                         "own and import it from there")
     try:
         return "python-" + hashlib.sha256(pickle.dumps(source)).hexdigest()[:20]
     except Exception as error:  # pickle raises several kinds
