@@ -114,3 +114,18 @@ def test_a_batch_refuses_an_object_whose_class_the_script_defines(built: Path,
         "flexcosim study: error: replacing 'controller': a batch's worker processes do not run "
         "the script again, so they cannot rebuild a Law object whose class the script defines; "
         "define Law in a module of its own and import it from there"]
+
+
+def test_a_session_paces_its_steps_with_real_time(built: Path) -> None:
+    """Each step of a paced session waits until its time is due: 0.2 s of steps take at
+    least 0.2 s of wall time, every step counted; the rows are the unpaced run's."""
+    archive = built / "ssp" / "native" / ARCHIVE
+    started = time.perf_counter()
+    with flexcosim.open(archive, stop_time=0.2, real_time=1.0) as session:
+        session.step_until(0.2)
+        waited = time.perf_counter() - started
+        pacing, result = session.pacing, session.result()
+    assert waited >= 0.2
+    assert pacing is not None and pacing.steps == 200 and pacing.factor == 1.0
+    assert result.summary.endswith("; " + pacing.text())
+    assert result.data.tobytes() == flexcosim.run(archive, stop_time=0.2).data.tobytes()

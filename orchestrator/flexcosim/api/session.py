@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 from flexcosim.api.errors import FlexcosimError, refusals
 from flexcosim.api.options import Assignments, PathArg, Replacements, RunOptions
+from flexcosim.api.run_checks import real_time_pacer
 from flexcosim.api.running import RunResult, checked_master, load_system, summary_text
 from flexcosim.master.choices import DEFAULT_ALGORITHM
 from flexcosim.master.fmu_instance import CosimError, FmuInstance
@@ -36,6 +37,7 @@ if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
 
     from flexcosim.master.execution import Execution, Master
+    from flexcosim.master.pacing import PacingSummary, RealTimePacer
 
 COMMAND = "open"
 
@@ -59,7 +61,7 @@ def open(archive: PathArg, *, step: float | None = None, algorithm: str = DEFAUL
          stop_time: float | None = None, set: Assignments | None = None,
          component_step: Mapping[str, int] | Sequence[str] | None = None,
          extrapolation: int = 0, output_interval: float | None = None,
-         replace: Replacements | None = None) -> Session:
+         replace: Replacements | None = None, real_time: float | None = None) -> Session:
     """A session on an .ssp archive (or .ssd file, unpacked folder), initialised at its start
     time: a context manager that closes the FMUs on leaving.
 
@@ -69,12 +71,15 @@ def open(archive: PathArg, *, step: float | None = None, algorithm: str = DEFAUL
     component_step: multi-rate step multiples; extrapolation: order 0, 1 or 2 of the input
     extrapolation; output_interval: seconds between recorded rows; replace: components of
     one's own, {"controller": PATH.fmu or an object with do_step(t, h)}, as ``run``'s (an
-    in-process object steps in the session, its copy's state in get_state/set_state).
-    Refusals raise FlexcosimError with ``run``'s one-line messages.
+    in-process object steps in the session, its copy's state in get_state/set_state);
+    real_time: each step waits until its time is due on the wall clock, this many times real
+    time (``session.pacing``: the factor achieved, overruns, jitter; set_state restarts the
+    clock at the restored time). Refusals raise FlexcosimError with ``run``'s one-line messages.
     """
     options = RunOptions(stop_time=stop_time, step=step, algorithm=algorithm, set=set,
                          component_step=component_step, extrapolation=extrapolation,
-                         output_interval=output_interval, core="python", replace=replace)
+                         output_interval=output_interval, core="python", replace=replace,
+                         real_time=real_time)
     return Session(Path(archive), options)
 
 
@@ -86,13 +91,15 @@ class Session:
         self._states: list[tuple[FmuInstance, Any]] = []
         self._readers: dict[str, tuple[Any, Any]] = {}  # reference -> (read, its values)
         self._closed = False
+        self._pacer: RealTimePacer | None = None
         with refusals(COMMAND):
             options.check()
             system = load_system(archive, options.set, options.replace)
+            self._pacer = real_time_pacer(options)
             self.master: Master = checked_master(system, options, None)
             self._execution: Execution = self.master.set_up(options.stop_time)
         try:
-            self.master.start(self._execution)
+            self.master.start(self._execution, observers=[self._pacer] if self._pacer else [])
             self.master.initialise(self._execution)
         except BaseException as error:
             self._execution.release()
@@ -117,6 +124,11 @@ class Session:
     @property
     def steps_done(self) -> int:
         return self._execution.done.steps_done
+
+    @property
+    def pacing(self) -> PacingSummary | None:
+        """With ``real_time``: how the steps so far kept to the wall clock (None without)."""
+        return self._pacer.summary() if self._pacer is not None else None
 
     def step(self) -> float:
         """One macro step (components, exchange, recorded row); the new time. An FMU error
@@ -240,6 +252,8 @@ class Session:
                     extrapolator.history = deque(state.histories.get(name, []),
                                                  maxlen=extrapolator.history.maxlen)
         execution.done.steps_done, execution.done.time = state.steps_done, state.time
+        if self._pacer is not None:
+            self._pacer.start(state.time)  # the restored time is now on the wall clock
         recorder = execution.recorder
         if recorder is not None:
             del recorder.buffer[state.n_rows * (len(recorder.columns) + 1):]
@@ -252,7 +266,9 @@ class Session:
         execution = self._execution
         execution.logs = {name: list(i.log) for name, i in execution.instances.items()}
         done = self.master.finish(execution)
-        return RunResult(done, summary_text(done), self.options)
+        pacing = self.pacing
+        summary = summary_text(done) + (f"; {pacing.text()}" if pacing is not None else "")
+        return RunResult(done, summary, self.options, pacing=pacing)
 
     def close(self) -> None:
         """Free the saved states and the FMUs (the rows stay readable in result())."""
