@@ -56,6 +56,21 @@ def test_study_takes_the_pd_object_and_the_pd_fmu_alike(built: Path, pd_controll
     assert repr(by_object) == repr(by_fmu)
 
 
+def test_robustness_takes_the_pd_object_and_the_pd_fmu_alike(built: Path, pd_controller) -> None:
+    archive = built / "ssp" / ARCHIVE
+
+    def bands(source: object) -> tuple[list, list]:
+        result = flexcosim.robustness(archive, axis=["plant.m_tip=0:0.2:3"], stop_time=STOP,
+                                      resolution=0.1, workers=1, replace={"controller": source})
+        runs = [{k: v for k, v in row.items() if k not in ("key", "wall_time")}
+                for row in result.runs]
+        return runs, result.boundaries
+
+    by_object, by_fmu = bands(PdLaw()), bands(pd_controller["good"])
+    assert len(by_object[0]) >= 3
+    assert repr(by_object) == repr(by_fmu)
+
+
 def test_a_session_steps_the_pd_object_as_run_does(built: Path) -> None:
     """The in-process controller stepped one base step at a time in a session: run's rows to
     the bit; its state saved and restored with the FMUs'."""
