@@ -152,7 +152,7 @@ static double rejected_step(const fa_plan *a, double h, double err)
 }
 
 /* The recorded row at time t (finiteness checked), as the master's observers take it. */
-static int record(const fa_plan *a, double t, double *row, fa_outcome *out)
+static int record_row(const fa_plan *a, double t, double *row, fa_outcome *out)
 {
     const fc_plan *plan = a->plan;
     for (size_t c = 0; c < plan->n_columns; c++) {
@@ -206,7 +206,7 @@ int fa_run(fa_plan *a, long long max_accepted, long long max_attempts, double *r
         if (err <= 1.0 || forced) {
             out->forced += forced;
             log_attempt(log, out, t, t_end, err, 1);
-            if (record(a, t_end, rows + out->core.rows * width, out))
+            if (record_row(a, t_end, rows + out->core.rows * width, out))
                 return 1;
             out->core.rows++;
             double h_next = err <= 1.0 ? accepted_step(a, length, err) : rejected_step(a, length, err);
