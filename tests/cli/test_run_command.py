@@ -117,6 +117,15 @@ def test_a_bad_set_is_reported_as_the_bad_set(archive: Path, tmp_path: Path) -> 
     (["--set", "plant.tau=1"], ["--set plant.tau=1: plant.tau is driven by the connection "
                                 "controller.u -> plant.tau"]),
     (["--set", "plant"], ["--set plant: expected component.variable=value"]),
+    # below the spacing of doubles at the run's end a step cannot advance the time (the native
+    # controller once answered 1e-200 with u = nan and fmi2OK)
+    (["--adaptive", "--initial-step", "1e-200"], [
+        "--initial-step 1e-200: below 7.11e-15 s, the shortest step that advances the time at "
+        "the run's end t = 20 s (a step or its half for the error estimate: the FMUs refuse a "
+        "step that does not advance their time)"]),
+    (["--adaptive", "--stop-time", "100", "--min-step", "1e-15"], [
+        "--min-step 1e-15: below 2.84e-14 s, the shortest step that advances the time at the "
+        "run's end t = 100 s"]),
     # before, 1e300 reached the FMU through ctypes.c_int as 0 ("n_modes = 0 is out of range")
     (["--set", "plant.n_modes=1e300"], ["--set plant.n_modes=1e300: plant.n_modes is Integer in "
                                         "the FMU, and 1e+300 does not fit an fmi2Integer"]),
@@ -168,3 +177,46 @@ def test_fmu_messages_go_to_the_log_unless_asked(archive: Path, tmp_path: Path) 
     assert verbose.returncode == 1
     assert len(verbose.stderr.splitlines()) > 1 and "plant: " in verbose.stderr
 
+
+
+def test_unwritable_cache_folder_is_not_fatal(archive: Path, tmp_path: Path) -> None:
+    """A read-only cache folder ($HOME or a mount; here a path under a file, which fails as
+    root too): the run uses a private folder under the temporary one (with that unwritable
+    too, one line: tests/system/test_ssp.py)."""
+    import os
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    (tmp_path / "tmp").mkdir()
+    env = {**os.environ, "FLEXCOSIM_CACHE_DIR": str(blocker / "cache"), "TMPDIR": str(tmp_path / "tmp")}
+    options = ["--stop-time", "0.05", "--output", str(tmp_path / "out.csv")]
+    done = subprocess.run(command(archive, *options), cwd=REPO_ROOT, capture_output=True, text=True,
+                          timeout=300, env=env)
+    assert done.returncode == 0 and done.stderr == "", done.stderr
+    assert len(read_csv(tmp_path / "out.csv")) == 51
+    assert (tmp_path / "tmp" / f"flexcosim-{os.getuid()}" / "ssp").is_dir()
+
+
+@pytest.mark.parametrize("version, call", [("", "fmi2DoStep"), ("fmi3", "fmi3DoStep")])
+@pytest.mark.parametrize("adaptive", [False, True])
+def test_a_native_fmus_failure_is_one_line_naming_its_fmi_call(built: Path, tmp_path: Path,
+                                                               version: str, call: str,
+                                                               adaptive: bool) -> None:
+    """A native FMU's step that fails (a torque of 1e300 makes its state NaN): our one line,
+    naming the call of the FMU's FMI version; the FMU's own line went to the logger (--log
+    keeps it), never beside ours on the terminal, and the API prints nothing."""
+    archive = built / "ssp" / "native" / version / "example1-atsmc.ssp"
+    if not archive.is_file():
+        pytest.skip("no native archives: the build found no C compiler")
+    options = ["--set", "plant.tau_ext=1e300", "--stop-time", "0.1", *(["--adaptive"] * adaptive)]
+    log = tmp_path / "fmus.log"
+    for extra in ([], ["--log", str(log)]):
+        line = one_line_error(run(archive, *options, "--output", str(tmp_path / "r.csv"), *extra))
+        assert f"plant: {call} failed at t = 0 s: " in line and "state is not finite" in line, line
+    assert "step from t = 0.0 s failed" in log.read_text()
+    script = (f"from flexcosim import api\nresult = api.run({str(archive)!r}, output="
+              f"{str(tmp_path / 'api.csv')!r}, stop_time=0.1, adaptive={adaptive}, "
+              f"set=['plant.tau_ext=1e300'])\nassert '{call} failed' in result.error, result\n")
+    done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300)
+    assert (done.returncode, done.stdout, done.stderr) == (0, "", "")

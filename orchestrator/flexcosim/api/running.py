@@ -235,7 +235,7 @@ def checked_master(system: System, options: RunOptions, output: Path | None) -> 
     check_component_steps(system, grid)
     if adaptive is not None:
         try:
-            adaptive.resolve(grid.step, grid.stop - grid.start)
+            adaptive.resolve(grid.step, grid.stop - grid.start, grid.stop)
         except SystemDefinitionError as error:
             raise RunOptionError(str(error)) from None
     return master

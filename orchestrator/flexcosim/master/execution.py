@@ -245,7 +245,7 @@ class Master:
         """The checked time grid and an execution with nothing loaded yet."""
         grid = self.time_grid(stop_time, start_time)
         sample_every = self.sample_every()
-        settings = (self.adaptive.resolve(self.step_size, grid.stop - grid.start)
+        settings = (self.adaptive.resolve(self.step_size, grid.stop - grid.start, grid.stop)
                     if self.adaptive is not None else None)
         return Execution(grid, sample_every, FmuCache(), settings=settings,
                          done=LoopState(0, grid.start), wall_start=wallclock.perf_counter())
