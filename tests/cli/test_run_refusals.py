@@ -82,7 +82,8 @@ runpy.run_module("flexcosim", run_name="__main__")
 
 
 @pytest.mark.parametrize("module", ["flexcosim.cli.main", "argparse", "flexcosim.master.choices",
-                                    "flexcosim.cli.run_command", "flexcosim.master.execution",
+                                    "flexcosim.cli.run_cmd", "flexcosim.api.running",
+                                    "flexcosim.master.execution",
                                     "flexcosim.runs.progress"])
 def test_ctrl_c_at_start_is_one_line_and_130(archive: Path, tmp_path: Path, module: str) -> None:
     """SIGINT while the command imports its machinery (the first ~0.15 s of a run, before

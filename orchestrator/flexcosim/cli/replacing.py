@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import argparse
 
-from flexcosim.system.model import System, SystemDefinitionError
+from flexcosim.system.model import System
 
 REPLACE_HELP = ("run the FMU PATH in place of the archive's COMPONENT, checked against its "
                 "connections (names, causality, variability, units); the parameter values "
@@ -21,20 +21,14 @@ def add_replace_option(command: argparse.ArgumentParser) -> None:
 
 
 def replacement_mapping(texts: list[str] | None) -> dict[str, str]:
-    """The ``--replace`` options as {component: FMU path}; a component named twice is refused."""
+    """The ``--replace`` options as {component: FMU path}; a component named twice is refused
+    (flexcosim.system.replacement.replacement_mapping)."""
     if not texts:  # a run without --replace loads no SSP machinery (start-up time)
         return {}
     # deferred: the SSP package (lxml) only for a --replace
-    from flexcosim.system.replacement import parse_replacement
+    from flexcosim.system.replacement import replacement_mapping as parsed
 
-    mapping: dict[str, str] = {}
-    for text in texts or []:
-        name, path = parse_replacement(text)
-        if name in mapping:
-            raise SystemDefinitionError(f"--replace {text}: '{name}' is already replaced by "
-                                        f"{mapping[name]}; give each component once")
-        mapping[name] = path
-    return mapping
+    return parsed(texts)
 
 
 def apply_replacements(system: System, texts: list[str] | None) -> list[str]:

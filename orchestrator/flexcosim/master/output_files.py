@@ -29,16 +29,19 @@ def step_figure_path(plot: Path) -> Path:
     return Path(plot).with_suffix(".steps.png")
 
 
-def run_output_files(output: Path, log: Path | None = None, plot: Path | None = None,
+def run_output_files(output: Path | None, log: Path | None = None, plot: Path | None = None,
                      adaptive: bool = False) -> dict[str, Path]:
     """Every file a run writes, keyed by how a message names it; the files named after
-    another option come first, so that a collision is reported on the option the user gave."""
+    another option come first, so that a collision is reported on the option the user gave.
+    ``output`` None: the rows stay in memory (a run of the library), no step log is written."""
     files: dict[str, Path] = {}
     if adaptive:
-        files[f"the step log of --adaptive --output {output}"] = step_log_path(output)
+        if output is not None:
+            files[f"the step log of --adaptive --output {output}"] = step_log_path(output)
         if plot is not None:
             files[f"the step figure of --adaptive --plot {plot}"] = step_figure_path(plot)
-    files["--output"] = Path(output)
+    if output is not None:
+        files["--output"] = Path(output)
     if log is not None:
         files["--log"] = Path(log)
     if plot is not None:

@@ -34,6 +34,19 @@ def parse_replacement(text: str) -> tuple[str, str]:
     return name, path
 
 
+def replacement_mapping(texts: list[str]) -> dict[str, str]:
+    """``--replace COMPONENT=PATH.fmu`` texts as {component: FMU path}; a component named
+    twice is refused in one line."""
+    mapping: dict[str, str] = {}
+    for text in texts:
+        name, path = parse_replacement(text)
+        if name in mapping:
+            raise SystemDefinitionError(f"--replace {text}: '{name}' is already replaced by "
+                                        f"{mapping[name]}; give each component once")
+        mapping[name] = path
+    return mapping
+
+
 def is_in_process(source: object) -> bool:
     """Whether ``source`` is an in-process component (an object with a ``do_step`` method)."""
     return not isinstance(source, str | os.PathLike) and callable(getattr(source, "do_step", None))
