@@ -11,6 +11,7 @@ descriptions are declared once.
 from __future__ import annotations
 
 import ast
+import contextlib
 import functools
 import importlib
 import importlib.util
@@ -20,6 +21,7 @@ import shutil
 import sys
 import tempfile
 import zipfile
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -394,6 +396,32 @@ def _replace_starts(xml_text: bytes, values: dict, fmu_name: str) -> bytes:
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 
 
+@contextlib.contextmanager
+def _staged_template(fmu_dir: Path) -> Iterator[Path]:
+    """A temporary folder holding ssp/closed-loop.ssd as SystemStructure.ssd and every built
+    FMU in resources/: the template read (and its connectors checked) with the FMUs beside it."""
+    with tempfile.TemporaryDirectory(prefix="flexcosim_ssp_") as tmp:
+        stage = Path(tmp)
+        (stage / "resources").mkdir()
+        shutil.copy2(SSP_SOURCES / "closed-loop.ssd", stage / "SystemStructure.ssd")
+        for spec in FMU_SPECS:
+            shutil.copy2(fmu_dir / f"{spec.model_name}.fmu", stage / "resources")
+        yield stage
+
+
+def _write_archive(system: System, law: int, stage: Path, out: Path) -> Path:
+    """``system`` with ``law`` selected and the hub's power bond, written as OUT/<name>.ssp with
+    FMU copies that start from its parameter values (``with_start_values``, for the hosts that
+    ignore the bindings)."""
+    system.components["controller"].parameters["law"] = law
+    system.power_bonds = [HUB_POWER_BOND]
+    copies = stage / system.name
+    for component in system.components.values():
+        component.fmu = with_start_values(component.fmu, copies / component.fmu.name,
+                                          component.parameters)
+    return write_ssp(system, out / f"{system.name}.ssp")
+
+
 def build_systems(out: Path, fmu_dir: Path) -> list[Path]:
     """One .ssp archive per paper example and law, from ssp/closed-loop.ssd and the .ssv sets.
 
@@ -407,12 +435,7 @@ def build_systems(out: Path, fmu_dir: Path) -> list[Path]:
 
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    with tempfile.TemporaryDirectory(prefix="flexcosim_ssp_") as tmp:
-        stage = Path(tmp)
-        (stage / "resources").mkdir()
-        shutil.copy2(SSP_SOURCES / "closed-loop.ssd", stage / "SystemStructure.ssd")
-        for spec in FMU_SPECS:
-            shutil.copy2(fmu_dir / f"{spec.model_name}.fmu", stage / "resources")
+    with _staged_template(fmu_dir) as stage:
         for example, sets in EXAMPLE_PARAMETER_SETS.items():
             for law, robust, scenario in _every_archive():
                 system = read_system(stage)
@@ -425,13 +448,7 @@ def build_systems(out: Path, fmu_dir: Path) -> list[Path]:
                 if scenario:  # the scenario's sets over the example's
                     for component, ssv in SCENARIOS[scenario].items():
                         system.components[component].parameters.update(read_ssv(SSP_SOURCES / ssv))
-                system.components["controller"].parameters["law"] = law
-                system.power_bonds = [HUB_POWER_BOND]
-                copies = stage / system.name
-                for component in system.components.values():
-                    component.fmu = with_start_values(component.fmu, copies / component.fmu.name,
-                                                      component.parameters)
-                written.append(write_ssp(system, out / f"{system.name}.ssp"))
+                written.append(_write_archive(system, law, stage, out))
     return written
 
 
@@ -530,12 +547,7 @@ def build_sensed_systems(out: Path, fmu_dir: Path) -> list[Path]:
     FMU copies that start from the archive's values (as ``build_systems`` makes them)."""
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    with tempfile.TemporaryDirectory(prefix="flexcosim_ssp_") as tmp:
-        stage = Path(tmp)
-        (stage / "resources").mkdir()
-        shutil.copy2(SSP_SOURCES / "closed-loop.ssd", stage / "SystemStructure.ssd")
-        for spec in FMU_SPECS:
-            shutil.copy2(fmu_dir / f"{spec.model_name}.fmu", stage / "resources")
+    with _staged_template(fmu_dir) as stage:
         for pattern, sets in SENSED_SCENARIOS.items():
             for law, suffix in law_suffixes().items():
                 system = read_system(stage)
@@ -544,11 +556,5 @@ def build_sensed_systems(out: Path, fmu_dir: Path) -> list[Path]:
                 for component, ssvs in sets.items():
                     for ssv in ssvs:
                         system.components[component].parameters.update(read_ssv(SSP_SOURCES / ssv))
-                system.components["controller"].parameters["law"] = law
-                system.power_bonds = [HUB_POWER_BOND]
-                copies = stage / system.name
-                for component in system.components.values():
-                    component.fmu = with_start_values(component.fmu, copies / component.fmu.name,
-                                                      component.parameters)
-                written.append(write_ssp(system, out / f"{system.name}.ssp"))
+                written.append(_write_archive(system, law, stage, out))
     return written
