@@ -17,7 +17,8 @@ from flexcosim.paper.sensing import PROFILE_NAMES, profile_parameters
 def test_profiles_add_one_effect_each() -> None:
     """The rig's encoder, then noise as large as its quantisation error, then one sample."""
     profiles = [profile_parameters(name) for name in PROFILE_NAMES]
-    assert profiles[0] == {} and profiles[1] == {"counts_per_revolution": 4096}
+    assert profiles[0] == {"counts_per_revolution": 0, "noise_std": 0.0, "delay_samples": 0}
+    assert profiles[1] == {**profiles[0], "counts_per_revolution": 4096}
     assert profiles[2]["noise_std"] == pytest.approx(2 * math.pi / 4096 / math.sqrt(12))
     assert profiles[3] == {**profiles[2], "delay_samples": 1}
     with pytest.raises(ValueError, match="--sensing perfect: not a sensing profile"):
@@ -60,3 +61,33 @@ def test_the_command_refuses_a_profile_and_example_2_in_one_line(built: Path, tm
                               capture_output=True, text=True, timeout=120)
         assert done.returncode == 1 and len(done.stderr.strip().splitlines()) == 1, done.stderr
         assert words in done.stderr
+
+
+def test_the_rig_under_sensing_writes_its_claims_per_profile(built: Path, tmp_path: Path) -> None:
+    """``--rig``: the laboratory rig's archives under the profiles, with the paper's claims per
+    profile; its ``ideal`` profile is the rig with an exact measurement (the encoder off) and
+    its ``encoder`` profile the rig as built."""
+    out = tmp_path / "rig"
+    done = subprocess.run([sys.executable, "-m", "flexcosim", "paper", "--example", "1", "--rig",
+                           "--build", str(built), "--native", "--stop-time", "1",
+                           "--sensing", "ideal", "encoder", "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    table = (out / "sensing.md").read_text()
+    assert table.startswith("# The laboratory rig under sensing")
+    assert table.count("| encoder | ") == 4 and "| claim | ideal | encoder |" in table
+    as_built = run_example(1, built, laws=(2,), stop_time=1.0, native=True, sensing="encoder",
+                           rig=True)
+    exact = run_example(1, built, laws=(2,), stop_time=1.0, native=True, sensing="ideal", rig=True)
+    assert as_built.runs[0].metrics.total_variation_rate > exact.runs[0].metrics.total_variation_rate
+
+
+def test_rig_needs_sensing_and_example_1_in_one_line(built: Path, tmp_path: Path) -> None:
+    for args, words in ((["--example", "1", "--rig"], "--rig: only with --sensing"),
+                        (["--example", "2", "--rig", "--sensing", "ideal"], "scale Example 1")):
+        done = subprocess.run([sys.executable, "-m", "flexcosim", "paper", *args, "--build",
+                               str(built), "--out", str(tmp_path / "x")],
+                              capture_output=True, text=True, timeout=120)
+        assert done.returncode == 1 and len(done.stderr.strip().splitlines()) == 1, done.stderr
+        assert words in done.stderr
+        assert not (tmp_path / "x").exists()

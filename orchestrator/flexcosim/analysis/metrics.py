@@ -76,8 +76,13 @@ class _OnGrid:
 def control_metrics(data: np.ndarray, transient: float = 5.0, band: float = 0.02,
                     dt: float = 1e-3, tau_min: float | None = None,
                     tau_max: float | None = None, prefix: tuple[str, str, str] = (
-                        "plant", "controller", "reference")) -> ControlMetrics:
+                        "plant", "controller", "reference"),
+                    measured_error: bool = True) -> ControlMetrics:
     """All measures of one run recorded with the column names of our systems.
+
+    ``measured_error``: the tracking error is the controller's recorded ``e`` (what it
+    measures); False takes the plant's true ``theta - r``, as a run with a sensor between
+    plant and controller must (its ``e`` is the quantised, noisy, delayed measurement's).
 
     ``transient``: the window excluded from RMS/max measures [s] (the paper's comparisons use
     the last 15 of 20 s). ``band``: settling band on |e| [rad]. The saturation bounds default to the extreme
@@ -87,7 +92,7 @@ def control_metrics(data: np.ndarray, transient: float = 5.0, band: float = 0.02
     plant, controller, reference = prefix
     sampled = _OnGrid(data, dt)
     grid = sampled.grid
-    error = _tracking_error(sampled, plant, controller, reference)
+    error = _tracking_error(sampled, plant, controller if measured_error else "", reference)
     abs_error = np.abs(error)
     after = _after_transient(grid, transient)
     u = sampled.hold(f"{controller}.u") if _has(data, f"{controller}.u") else np.zeros_like(grid)
@@ -117,8 +122,9 @@ def _has(data: np.ndarray, column: str) -> bool:
 
 def _tracking_error(sampled: _OnGrid, plant: str, controller: str,
                     reference: str) -> np.ndarray:
-    """The controller's recorded e, else theta - r from the plant and the reference."""
-    if _has(sampled.data, f"{controller}.e"):
+    """The controller's recorded e (``controller`` empty: not asked), else theta - r from
+    the plant and the reference."""
+    if controller and _has(sampled.data, f"{controller}.e"):
         return sampled.linear(f"{controller}.e")
     return sampled.linear(f"{plant}.theta") - sampled.linear(f"{reference}.r")
 

@@ -25,7 +25,11 @@ def cmd_paper(args: argparse.Namespace) -> None:
     from flexcosim.runs.checks import check_output_folder
     from flexcosim.runs.progress import ProgressBar
 
-    out = Path(args.out) if args.out else Path("results") / f"example{args.example}"
+    if args.rig and not args.sensing:
+        raise CliError("--rig: only with --sensing (the rig's archives are compared under the "
+                       "sensing profiles)")
+    default = "rig" if args.rig else f"example{args.example}"
+    out = Path(args.out) if args.out else Path("results") / default
     replace = replacement_mapping(args.replace)
     if replace and not args.robustness:
         raise CliError(f"--replace {args.replace[0]}: only with --robustness (the paper's "
@@ -67,19 +71,23 @@ def _paper_sensing(args: argparse.Namespace, out: Path) -> None:
 
     for profile in args.sensing:  # every option checked before anything runs
         profile_parameters(profile)
-    sensed_archive(Path(args.build), args.example, "atsmc")
+    try:
+        sensed_archive(Path(args.build), args.example, "atsmc", args.rig)
+    except ValueError as error:
+        raise CliError(str(error)) from None
+    title = "The laboratory rig" if args.rig else f"Example {args.example}"
     results, claims, failed = {}, {}, []
     for profile in args.sensing:
         bar = ProgressBar(f"example {args.example}, {profile}")
         result = run_example(args.example, Path(args.build), step_size=args.step,
                              stop_time=args.stop_time, progress=bar, native=args.native,
-                             sensing=profile)
+                             sensing=profile, rig=args.rig)
         bar.close()
         for path in write_outputs(result, out / profile):
             print(path)
         results[profile], claims[profile] = result, check_claims(result)
         failed += [f"{profile}, law {run.law}: {run.error}" for run in result.runs if run.error]
-    lines = [f"# Example {args.example} under sensing", "",
+    lines = [f"# {title} under sensing", "",
              "Each profile's SensorModel parameters: docs/paper-examples.md#under-sensing. "
              "RMS error over t >= 5 s; total variation of u per second over the run.", "",
              *sensing_table(results, claims)]
@@ -116,4 +124,7 @@ def add_paper_parser(sub: argparse._SubParsersAction) -> None:
                        help="run the example's archives with the sensor under each profile "
                             "(ideal, encoder, encoder+noise, encoder+noise+delay) into "
                             "OUT/<profile>, and OUT/sensing.md comparing them (example 1)")
+    paper.add_argument("--rig", action="store_true",
+                       help="with --sensing and --example 1: the laboratory rig's archives "
+                            "(rig-<law>.ssp) instead of Example 1's (default OUT: results/rig)")
     paper.set_defaults(func=cmd_paper)

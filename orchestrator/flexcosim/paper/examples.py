@@ -80,10 +80,12 @@ class ExampleResult:
 def run_example(example: int, build: Path, laws: tuple[int, ...] = PAPER_LAWS,
                 step_size: float | None = None, stop_time: float | None = None,
                 algorithm: str = "gauss-seidel", transient: float = 5.0,
-                progress=None, native: bool = False, sensing: str | None = None) -> ExampleResult:
+                progress=None, native: bool = False, sensing: str | None = None,
+                rig: bool = False) -> ExampleResult:
     """Run example ``example`` (1 or 2) for each law; ``transient``: RMS window start [s];
     ``native``: on the native twins of the archives (flexcosim.packaging.native);
-    ``sensing``: a profile of flexcosim.paper.sensing, run on the archives with the sensor."""
+    ``sensing``: a profile of flexcosim.paper.sensing, run on the archives with the sensor
+    (with ``rig``: on the laboratory rig's, docs/controller.md#gains-for-the-rig)."""
     if example not in FIGURES:
         raise ValueError(f"example {example} does not exist: the paper has examples 1 and 2")
     sensor = profile_parameters(sensing) if sensing is not None else None
@@ -92,8 +94,8 @@ def run_example(example: int, build: Path, laws: tuple[int, ...] = PAPER_LAWS,
     h = t_stop = math.nan
     for index, law in enumerate(laws):
         archive = build / "ssp" / ssp_name(example, law)
-        if sensor is not None:
-            archive = sensed_archive(build, example, law_suffixes()[law])
+        if sensor is not None or rig:
+            archive = sensed_archive(build, example, law_suffixes()[law], rig)
         if not archive.exists():
             raise FileNotFoundError(f"{archive}: run `flexcosim build` first")
         if native:
@@ -111,8 +113,9 @@ def run_example(example: int, build: Path, laws: tuple[int, ...] = PAPER_LAWS,
 
         result = master.run(stop_time=stop_time, progress=report)
         h, t_stop = result.step_size, result.stop_time
+        # with a sensor the controller's e is its measurement's: the true error is theta - r
         metrics = control_metrics(result.data, transient=transient, tau_min=tau_min,
-                                  tau_max=tau_max)
+                                  tau_max=tau_max, measured_error="sensor" not in system.components)
         runs.append(LawRun(law, LAW_NAMES[law], result.data, metrics,
                            str(result.error) if result.error else None))
     return ExampleResult(example, runs, tau_min, tau_max, h, t_stop)

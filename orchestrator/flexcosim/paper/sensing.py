@@ -5,6 +5,8 @@ the archives with the sensor (``example1-<law>-sensed.ssp``): ``ideal`` (the sen
 defaults: the paper's exact measurement), ``encoder`` (the laboratory rig's encoder,
 ssp/rig-sensor.ssv), ``encoder+noise`` (plus white noise as large as the quantisation's own
 error, c / sqrt(12) for a count c) and ``encoder+noise+delay`` (plus one sample of delay).
+Each profile sets all three of those parameters, so that it means the same on the rig's
+archives (``rig-<law>.ssp``, whose sensor is the encoder as built).
 ``sensing_table`` compares the laws across profiles (docs/paper-examples.md#under-sensing).
 """
 
@@ -25,9 +27,10 @@ PROFILE_NAMES = ("ideal", "encoder", "encoder+noise", "encoder+noise+delay")
 def sensing_profiles() -> dict[str, dict[str, float]]:
     """Profile name -> the SensorModel parameters it sets (read from ssp/ on first use)."""
     counts = int(read_ssv(SSP_SOURCES / "rig-sensor.ssv")["counts_per_revolution"])
-    encoder = {"counts_per_revolution": counts}
+    ideal = {"counts_per_revolution": 0, "noise_std": 0.0, "delay_samples": 0}
+    encoder = {**ideal, "counts_per_revolution": counts}
     noise = {**encoder, "noise_std": 2 * math.pi / counts / math.sqrt(12.0)}
-    return dict(zip(PROFILE_NAMES, ({}, encoder, noise, {**noise, "delay_samples": 1})))
+    return dict(zip(PROFILE_NAMES, (ideal, encoder, noise, {**noise, "delay_samples": 1})))
 
 
 def profile_parameters(name: str) -> dict[str, float]:
@@ -60,9 +63,13 @@ def sensing_table(results: dict, claims: dict) -> list[str]:
     return lines
 
 
-def sensed_archive(build: Path, example: int, suffix: str) -> Path:
-    """The archive with the sensor of an example and law; FileNotFoundError in one line."""
-    archive = build / "ssp" / f"example{example}-{suffix}-sensed.ssp"
+def sensed_archive(build: Path, example: int, suffix: str, rig: bool = False) -> Path:
+    """The archive with the sensor of an example and law (with ``rig``: the laboratory rig's,
+    ``rig-<law>.ssp``, which scales Example 1); FileNotFoundError in one line."""
+    if rig and example != 1:
+        raise ValueError(f"--rig with --example {example}: the rig's archives scale Example 1")
+    name = f"rig-{suffix}.ssp" if rig else f"example{example}-{suffix}-sensed.ssp"
+    archive = build / "ssp" / name
     if not archive.exists():
         raise FileNotFoundError(f"--sensing: {archive} does not exist (the archives with the "
                                 "sensor are Example 1's; run `flexcosim build` first)")
