@@ -20,8 +20,8 @@ At equal error (``equal_error_ratios``): each adaptive and ecco point's doSteps 
 fixed Gauss-Seidel needs for the same RMS error (log-log interpolation along the fixed steps).
 
 Usage: python benchmarks/bench_work_precision.py [--build build] [--cases e1-law2 ...]
-[--all-methods] [--stop 5] [--integrations 2] (writes benchmarks/results/work_precision.json and
-work_precision-<case>.png)
+[--all-methods] [--stop 5] [--integrations 2] [--set NAME=VALUE] (writes
+benchmarks/results/work_precision.json and work_precision-<case>.png)
 """
 
 from __future__ import annotations
@@ -59,13 +59,25 @@ TOLERANCES_K1 = [1e-1, 1e-2]
 ECCO_TOLERANCES = [1e-3, 1e-4, 1e-5]
 #: a hand-made two-phase schedule: (step until T, T, step after): where the error arises
 SCHEDULES = [(1e-4, 1.0, 2e-3), (2e-4, 1.0, 5e-3), (5e-4, 1.0, 5e-3)]
+#: parameter values set on every run of ours (``--set``, e.g. controller.reading=2, the
+#: controller's continuous reading); libcosim's runs take the archive as it is, so with any
+#: set they are left out
+PARAMETERS: dict[str, int | float] = {}
+
+
+def _system(archive: Path):
+    from flexcosim.system.ssp import read_system
+
+    system = read_system(archive)
+    for reference, value in PARAMETERS.items():
+        system.set_parameter(reference, value)
+    return system
 
 
 def _ours(archive: Path, algorithm: str, step: float, adaptive=None, extrapolation: int = 0):
     from flexcosim.master.execution import Master
-    from flexcosim.system.ssp import read_system
 
-    master = Master(read_system(archive), step_size=step, algorithm=algorithm,
+    master = Master(_system(archive), step_size=step, algorithm=algorithm,
                     record=["plant.theta"], core=CORE if adaptive else "auto", adaptive=adaptive,
                     extrapolation=extrapolation)
     start = time.perf_counter()
@@ -116,7 +128,7 @@ def run_case(archive: Path, progress=print, all_methods: bool = False) -> list[d
         points.append(_point("adaptive prediction", tol,
                              _ours(archive, "gauss-seidel", 1e-3, settings), reference))
         progress(f"  {archive.stem}: adaptive prediction {tol:g}: {points[-1]}")
-    for tol in ECCO_TOLERANCES:
+    for tol in ECCO_TOLERANCES if not PARAMETERS else ():
         points.append(_point("libcosim ecco", tol, _libcosim(
             lambda tol=tol: libcosim_runs.run_ecco(archive, STOP, ["plant.theta"], rtol=tol, atol=tol)),
             reference))
@@ -151,7 +163,9 @@ def _other_methods(archive: Path, reference, progress) -> list[dict]:
         points.append(_point("schedule gauss-seidel", fine, _ours(
             archive, "gauss-seidel", 1e-3, AdaptiveSettings(replay=_schedule(fine, switch, coarse))),
             reference))
-    for step in LIBCOSIM_STEPS:
+    if _moves(archive):
+        points += _move_schedules(archive, reference, progress)
+    for step in LIBCOSIM_STEPS if not PARAMETERS else ():
         points.append(_point("libcosim fixed", step, _libcosim(
             lambda step=step: libcosim_runs.run_fixed(archive, step, STOP, ["plant.theta"])),
             reference))
@@ -163,6 +177,53 @@ def _schedule(fine: float, switch: float, coarse: float) -> tuple[float, ...]:
     n_fine, n_coarse = round(switch / fine), round((STOP - switch) / coarse)
     return tuple([k * fine for k in range(1, n_fine + 1)]
                  + [switch + k * coarse for k in range(1, n_coarse + 1)])
+
+
+#: pick-and-place schedules that know the moves: (step in the moves and AFTER_MOVE s after
+#: each, step in the rests)
+MOVE_SCHEDULES = [(1e-4, 2e-3), (2e-4, 1e-3), (2e-4, 2e-3), (2e-4, 5e-3), (5e-4, 2e-3),
+                  (5e-4, 5e-3)]
+AFTER_MOVE = 0.2
+
+
+def _moves(archive: Path) -> list[tuple[float, float]]:
+    """The reference's moves, (start, end) where r' is not 0 at 1 ms, the first AFTER_MOVE s
+    counted as one (the start-up); none for a reference that always moves (the sinusoid)."""
+    rows = _signals(archive, 1e-3, ["reference.dr"])
+    moving = np.abs(rows["reference.dr"]) > 0.0
+    if moving.all() or not moving.any():
+        return []
+    edges = np.flatnonzero(np.diff(moving.astype(int))) + 1
+    bounds = [0, *edges.tolist(), len(moving)]
+    times = rows["time"]
+    return [(0.0, 0.0)] + [(float(times[a]), float(times[min(b, len(times) - 1)]))
+                           for a, b in itertools.pairwise(bounds) if moving[a]]
+
+
+def _move_points(moves: list[tuple[float, float]], fine: float, coarse: float) -> tuple[float, ...]:
+    """Communication points: every ``fine`` within each move and AFTER_MOVE s after it,
+    every ``coarse`` elsewhere, landing on every window's ends."""
+    windows = [(a, b + AFTER_MOVE) for a, b in moves]
+    edges = sorted({min(x, STOP) for w in windows for x in w} | {STOP})
+    points, t = [], 0.0
+    while t < STOP - 1e-12:
+        step = fine if any(a - 1e-12 <= t < b - 1e-12 for a, b in windows) else coarse
+        t = min([t + step] + [e for e in edges if e > t + 1e-12])
+        points.append(t)
+    return tuple(points)
+
+
+def _move_schedules(archive: Path, reference, progress) -> list[dict]:
+    from flexcosim.master.adaptive import AdaptiveSettings
+
+    moves, points = _moves(archive), []
+    for fine, coarse in MOVE_SCHEDULES:
+        replay = AdaptiveSettings(replay=_move_points(moves, fine, coarse))
+        points.append(_point("schedule moves", fine, _ours(archive, "gauss-seidel", 1e-3, replay),
+                             reference))
+        points[-1]["rest_step"] = coarse
+        progress(f"  {archive.stem}: moves at {fine:g}, rests at {coarse:g}: {points[-1]}")
+    return points
 
 
 def _libcosim(call):
@@ -178,34 +239,50 @@ def _libcosim(call):
 
 def where_error_arises(archive: Path, window: float = 0.5) -> dict:
     """Per window of ``window`` s: the RMS error of theta of fixed Gauss-Seidel at 1 ms and
-    5 ms, the largest rate of change of the torque u at 0.5 ms, and the accepted steps
-    adaptive prediction (1e-2), doubling (1e-3) and extrapolation (1e-2) take there."""
+    5 ms, that of dtheta and the error of the law's adaptive gain theta_hat at the window's
+    end at 1 ms (what carries the reaching transient's error: docs/cosimulation.md#work-precision),
+    the largest rate of change of the torque u at 0.5 ms, and the accepted steps adaptive
+    prediction (1e-2), doubling (1e-3) and extrapolation (1e-2) take there."""
     from flexcosim.master.adaptive import AdaptiveSettings
     from flexcosim.master.execution import Master
-    from flexcosim.system.ssp import read_system
 
-    ref = _ours(archive, "gauss-seidel", REFERENCE_STEP)
+    signals = ["plant.theta", "plant.dtheta", "controller.theta_hat", "controller.u"]
+    ref = _signals(archive, REFERENCE_STEP, signals)
     grid = np.arange(0.0, STOP + GRID / 2, GRID)
     starts = np.arange(0.0, STOP - 1e-12, window)
+    in_window = [(grid >= a) & (grid < a + window) for a in starts]
     rows = {"window_start": starts.tolist()}
-    for step, name in ((1e-3, "fixed_1ms_rms"), (5e-3, "fixed_5ms_rms")):
-        fixed = _ours(archive, "gauss-seidel", step)
-        error = np.interp(grid, fixed[0], fixed[1]) - np.interp(grid, ref[0], ref[1])
-        rows[name] = [float(np.sqrt(np.mean(error[(grid >= a) & (grid < a + window)] ** 2)))
-                      for a in starts]
-    torque = Master(read_system(archive), step_size=5e-4, algorithm="gauss-seidel",
-                    record=["controller.u"]).run(STOP).data
+    for step, label in ((1e-3, "1ms"), (5e-3, "5ms")):
+        run = _signals(archive, step, signals)
+        errors = {name: np.interp(grid, run["time"], run[name])
+                  - np.interp(grid, ref["time"], ref[name]) for name in signals}
+        rows[f"fixed_{label}_rms"] = [float(np.sqrt(np.mean(errors["plant.theta"][w] ** 2)))
+                                      for w in in_window]
+        if label == "1ms":
+            rows["dtheta_1ms_rms"] = [float(np.sqrt(np.mean(errors["plant.dtheta"][w] ** 2)))
+                                      for w in in_window]
+            rows["theta_hat_1ms_end"] = [float(errors["controller.theta_hat"][w][-1])
+                                         for w in in_window]
+    torque = _signals(archive, 5e-4, ["controller.u"])
     rate = np.abs(np.diff(torque["controller.u"])) / 5e-4
     rows["max_du_dt_0.5ms"] = [float(rate[(torque["time"][1:] > a)
                                           & (torque["time"][1:] <= a + window)].max())
                                for a in starts]
     for estimate, tol in (("prediction", 1e-2), ("doubling", 1e-3), ("extrapolation", 1e-2)):
-        result = Master(read_system(archive), algorithm="gauss-seidel", record=["plant.theta"],
+        result = Master(_system(archive), algorithm="gauss-seidel", record=["plant.theta"],
                         adaptive=AdaptiveSettings(rtol=tol, atol=tol, estimate=estimate)).run(STOP)
         start, ok = np.asarray(result.steps.start), np.asarray(result.steps.accepted)
         rows[f"{estimate}_steps"] = [int(np.sum(ok & (start >= a) & (start < a + window)))
                                      for a in starts]
     return rows
+
+
+def _signals(archive: Path, step: float, names: list[str]):
+    """A fixed Gauss-Seidel run of ``STOP`` s recording ``names`` (its structured rows)."""
+    from flexcosim.master.execution import Master
+
+    return Master(_system(archive), step_size=step, algorithm="gauss-seidel",
+                  record=names).run(STOP).data
 
 
 def best_fixed_at(points: list[dict], target: float) -> dict | None:
@@ -267,7 +344,8 @@ def fixed_work_at(points: list[dict], target: float) -> float | None:
     return work_at(points, "fixed gauss-seidel", target)
 
 
-def equal_error_ratios(result: dict, methods=("adaptive prediction", "libcosim ecco")) -> str:
+def equal_error_ratios(result: dict, methods=("adaptive prediction", "libcosim ecco",
+                                             "schedule moves")) -> str:
     """Per case and point of ``methods``: its error, doSteps, and doSteps over fixed
     Gauss-Seidel's at the same error (< 1: fewer doSteps than the fixed step)."""
     lines = ["| case | method (setting) | RMS theta [rad] | doSteps | fixed GS at that error | ratio |",
@@ -282,7 +360,8 @@ def equal_error_ratios(result: dict, methods=("adaptive prediction", "libcosim e
             fixed = fixed_work_at(points, p["rms_theta"])
             ratio = f"{p['do_steps'] / fixed:.2f}" if fixed else "out of range"
             fixed_text = f"{fixed:,.0f}" if fixed else ""
-            lines.append(f"| {case} | {p['method']} ({p['setting']:g}) | {p['rms_theta']:.3g} | "
+            setting = f"{p['setting']:g}" + (f" / {p['rest_step']:g}" if "rest_step" in p else "")
+            lines.append(f"| {case} | {p['method']} ({setting}) | {p['rms_theta']:.3g} | "
                          f"{p['do_steps']:,} | {fixed_text} | {ratio} |")
     return "\n".join(lines)
 
@@ -292,6 +371,7 @@ def equal_error_table(result: dict, reference_step: float = 1e-3) -> str:
     methods = ["fixed gauss-seidel", "adaptive prediction", "fixed jacobi",
                "fixed gauss-seidel K=1", "adaptive doubling",
                "adaptive extrapolation", "adaptive doubling K=1", "schedule gauss-seidel",
+               "schedule moves",
                "libcosim fixed", "libcosim ecco"]
     ran = {p["method"] for points in result["cases"].values() for p in points}
     methods = [m for m in methods if m in ran]
@@ -331,6 +411,14 @@ def report(result: dict) -> str:
     return "\n".join(lines)
 
 
+def _parameter(text: str) -> tuple[str, int | float]:
+    name, _, value = text.partition("=")
+    try:
+        return name, int(value) if value.strip().lstrip("+-").isdigit() else float(value)
+    except ValueError:
+        raise SystemExit(f"--set {text!r}: expected NAME=NUMBER, e.g. controller.reading=2") from None
+
+
 def main(argv: list[str] | None = None) -> int:
     global CORE, STOP
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -348,8 +436,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--where", choices=sorted(CASES),
                         help="only: where the error of one case arises, per --window s")
     parser.add_argument("--window", type=float, default=0.5, help="seconds (default 0.5)")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="a parameter of every run of ours, e.g. controller.reading=2 (the "
+                             "continuous reading); libcosim's runs are then left out")
     args = parser.parse_args(argv)
     STOP, CORE = args.stop, args.core
+    PARAMETERS.update(_parameter(text) for text in args.set)
     if args.integrations is not None:
         from flexcosim.master import step_control
 

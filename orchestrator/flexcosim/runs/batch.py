@@ -75,6 +75,20 @@ def _shared_archive(specs: list[RunSpec]) -> bytes:
     return path.read_bytes()
 
 
+def execute_stored(specs: Iterable[RunSpec], out: Path | None, kind: str, executor=None,
+                   workers: int | None = None,
+                   progress: Callable[[float], None] | None = None, keep_signals: bool = True,
+                   on_record: Callable[[RunSpec, RunRecord], None] | None = None
+                   ) -> tuple[RunStore, Batch]:
+    """A study's or sweep's runs: its store under ``out`` (of ``kind``), the runs it lacks
+    executed (:func:`execute`), and :class:`BatchFailedError` when none of them stepped."""
+    store = RunStore(out, kind=kind)
+    batch = execute(specs, store, executor=executor, workers=workers, progress=progress,
+                    keep_signals=keep_signals, on_record=on_record)
+    check_some_ran(batch.records.values(), store.folder)
+    return store, batch
+
+
 def execute(specs: Iterable[RunSpec], store: RunStore, executor=None, workers: int | None = None,
             progress: Callable[[float], None] | None = None, keep_signals: bool = True,
             on_record: Callable[[RunSpec, RunRecord], None] | None = None,

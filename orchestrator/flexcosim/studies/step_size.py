@@ -39,7 +39,7 @@ from flexcosim.analysis.metrics import METRIC_UNITS, time_grid
 from flexcosim.analysis.orders import ORDER_TOLERANCE, expected_order
 from flexcosim.master.execution import ALGORITHMS
 from flexcosim.master.extrapolation import check_order
-from flexcosim.runs.batch import check_some_ran, execute
+from flexcosim.runs.batch import execute_stored
 from flexcosim.runs.checks import (
     Limits,
     check_input_derivatives,
@@ -482,11 +482,9 @@ def run_study(config: StudyConfig, out: Path | None = None, executor=None,
     if out is not None and config.out is None:
         config = replace(config, out=Path(out))
     plan = plan_study(config)
-    store = RunStore(out, kind="study")
     specs = list(plan.references.values()) + [spec for _, spec in plan.grid]
-    batch = execute(specs, store, executor=executor, workers=workers, progress=progress,
-                    on_record=on_record)
-    check_some_ran(batch.records.values(), store.folder)
+    store, batch = execute_stored(specs, out, "study", executor, workers, progress,
+                                  on_record=on_record)
     references, reference_signals = _reference_rows(plan, batch.records, store)
     grid_step, exact = error_grid(plan)
     solutions: dict[str, dict[str, np.ndarray]] = {}

@@ -38,7 +38,7 @@ import numpy as np
 from flexcosim.analysis.metrics import METRIC_UNITS
 from flexcosim.master.choices import ALGORITHMS, DEFAULT_ALGORITHM
 from flexcosim.master.extrapolation import check_order
-from flexcosim.runs.batch import check_some_ran, execute
+from flexcosim.runs.batch import execute_stored
 from flexcosim.runs.checks import (
     Limits,
     check_output_folder,
@@ -51,7 +51,7 @@ from flexcosim.runs.checks import (
 from flexcosim.runs.replacements import checked_replacements
 from flexcosim.runs.run import RunRecord, RunSpec
 from flexcosim.runs.setup import Roles, SetupError
-from flexcosim.runs.store import RunStore, content_digest, jsonable, metric_columns, nan_if_none
+from flexcosim.runs.store import content_digest, jsonable, metric_columns, nan_if_none
 from flexcosim.runs.tables import write_json, write_table
 from flexcosim.studies.axis_checks import check_settings_rules
 from flexcosim.system.model import ParameterValue, System, declared_range, parse_value, range_text
@@ -374,10 +374,8 @@ def run_sweep(config: SweepConfig, out: Path | None = None, executor=None,
     if out is not None and config.out is None:
         config = replace(config, out=Path(out))
     plan = plan_sweep(config)
-    store = RunStore(out, kind="sweep")
-    batch = execute(plan.specs, store, executor=executor, workers=workers, progress=progress,
-                    keep_signals=False, on_record=on_record)
-    check_some_ran(batch.records.values(), store.folder)
+    _, batch = execute_stored(plan.specs, out, "sweep", executor, workers, progress,
+                              keep_signals=False, on_record=on_record)
     rows = [_row(index, point, spec, batch.records[spec.key])
             for index, (point, spec) in enumerate(zip(plan.points, plan.specs))]
     summary = {name: _statistics([r[name] for r in rows])
