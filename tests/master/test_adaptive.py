@@ -177,6 +177,7 @@ def test_libcosim_ecco_runs_the_archive_on_its_power_bond(archive: Path) -> None
     RMS at rtol = atol = 1e-4 (measured 7.7e-4; Gauss-Seidel at 1 ms is itself 3.8e-4 rad from
     a run at 1e-5 s, Jacobi at 1 ms 1.5e-3 rad; at rtol 1e-3 ecco's steps reach 8 ms and
     its error 2.9e-3 rad)."""
+    pytest.importorskip("libcosimpy")  # no wheel of 0.0.6 or newer for Python 3.10
     from libcosim_runs import run_ecco
 
     assert read_system(archive).power_bonds == [HUB_POWER_BOND]

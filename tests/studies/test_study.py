@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from flexcosim.master.execution import Master
-from flexcosim.runs.executor import LocalExecutor, TaskFailure
+from flexcosim.runs.executor import WORKERS_RENEWABLE, LocalExecutor, TaskFailure
 from flexcosim.runs.run import boundedness
 from flexcosim.runs.setup import SetupError
 from flexcosim.studies.step_size import StudyConfig, plan_study, run_study
@@ -211,6 +211,23 @@ def test_local_executor_survives_a_crashing_worker() -> None:
     assert [outcomes[i] for i in (0, 1, 3)] == [0, 10, 30]
     assert isinstance(outcomes[2], TaskFailure) and "died" in outcomes[2].message
     assert isinstance(outcomes[4], TaskFailure) and "bad task" in outcomes[4].message
+
+
+def _worker_pid(task: int, shared: object) -> int:
+    return os.getpid()
+
+
+def test_max_tasks_per_worker_gives_each_task_a_fresh_process_or_is_refused_before_3_11() -> None:
+    """ProcessPoolExecutor's max_tasks_per_child is Python 3.11's: with it, one task per
+    worker runs every task in a process of its own; without it (3.10) the option is refused
+    in one line, and a crashed task's isolated pool still works (the test above)."""
+    if not WORKERS_RENEWABLE:
+        with pytest.raises(ValueError, match=r"max_tasks_per_worker=1: needs Python 3\.11"):
+            LocalExecutor(1, max_tasks_per_worker=1)
+        return
+    with LocalExecutor(1, max_tasks_per_worker=1) as executor:
+        pids = dict(executor.map(_worker_pid, [0, 1, 2]))
+    assert len(set(pids.values())) == 3 and os.getpid() not in pids.values()
 
 
 @pytest.mark.slow

@@ -58,6 +58,10 @@ from typing import Any
 from flexcosim.messages import one_line
 from flexcosim.runs import interruption
 
+#: ProcessPoolExecutor's max_tasks_per_child is Python 3.11's; on 3.10 a pool's workers live
+#: as long as it does (the isolated pools of a crash's tasks serve one task each anyway)
+WORKERS_RENEWABLE = sys.version_info >= (3, 11)
+
 TaskFunction = Callable[[Any, Any], Any]
 
 
@@ -193,6 +197,9 @@ class LocalExecutor(Executor):
         if start_method == "fork":
             raise ValueError("the 'fork' start method is refused: pythonfmu FMUs must not be "
                              "forked mid-use (use 'spawn' or 'forkserver')")
+        if max_tasks_per_worker is not None and not WORKERS_RENEWABLE:
+            raise ValueError(f"max_tasks_per_worker={max_tasks_per_worker}: needs Python 3.11 or "
+                             f"newer (this is {sys.version.split()[0]})")
         cores = available_cores()
         count = workers if workers is not None else cores
         if count < 1:
@@ -213,7 +220,7 @@ class LocalExecutor(Executor):
             context = multiprocessing.get_context(self.start_method)
         kwargs: dict[str, Any] = {}
         per_worker = 1 if isolated else self.max_tasks_per_worker
-        if per_worker is not None:
+        if per_worker is not None and WORKERS_RENEWABLE:
             kwargs["max_tasks_per_child"] = per_worker
         return ProcessPoolExecutor(max_workers=workers, mp_context=context,
                                    initializer=_worker_started, initargs=(os.getpid(),), **kwargs)
