@@ -232,7 +232,29 @@ def _fill_model_structure(structure: ET.Element, variables: tuple, index_of: dic
     if initial:
         initial_element = ET.SubElement(structure, "InitialUnknowns")
         for var in sorted(initial, key=lambda v: index_of[v.name]):
-            ET.SubElement(initial_element, "Unknown", index=str(index_of[var.name]))
+            deps = sorted(index_of[name] for name in initial_dependencies(var, variables))
+            ET.SubElement(initial_element, "Unknown", index=str(index_of[var.name]),
+                          dependencies=" ".join(map(str, deps)),
+                          dependenciesKind=" ".join("dependent" for _ in deps))
+
+
+def initial_dependencies(var: object, variables: tuple) -> tuple[str, ...]:
+    """The knowns an initial unknown ``var`` depends on in initialisation mode: the inputs it
+    depends on at a communication point (its ``depends_on``) and every parameter.
+
+    Why these (docs/hosting.md#what-the-fmus-declare): in initialisation mode the glue computes
+    the outputs with the adapter's one ``compute_outputs``, from the model the parameters
+    build (the plant's start state theta0, dtheta0 included) and the inputs set so far, so an
+    output depends on the same inputs as at a communication point: the plant's theta or energy
+    on no input, its tau_applied on tau. FMI 2.0 (ModelStructure, InitialUnknowns) counts as
+    knowns the inputs and the variables with initial="exact": our parameters (fixed, exact by
+    default). Every parameter is listed (a superset where an output ignores some: the
+    integrator's settings, a law's unused gains), since only the inputs' absence matters to a
+    host's loop detection; without the attribute FMI 2.0 takes every input, and a host such as
+    OMSimulator finds an algebraic loop at initialisation that is not there.
+    """
+    parameters = tuple(v.name for v in variables if v.causality == "parameter")
+    return (*var.depends_on, *parameters)
 
 
 _SHARED_PARAMETERS_IMPORT = re.compile(r"^(\s*(?:import|from)\s+)flexcosim_parameters\b", re.M)

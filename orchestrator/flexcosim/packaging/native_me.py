@@ -43,6 +43,10 @@ ME_CAPABILITIES = {
 #: less: 0.1 m sits among them, 1 m/s among their rates (docs/hosting.md, "Model Exchange").
 NOMINALS = {"theta": 1.0, "dtheta": 1.0, "delta": 0.1, "delta_dot": 1.0}
 
+#: The plant's output that the ME state derivatives' linear solve gives with the modal
+#: accelerations (the derivative of dtheta).
+ACCELERATION = "ddtheta"
+
 
 @dataclass(frozen=True)
 class Local:
@@ -75,7 +79,7 @@ def added_locals() -> list[Local]:
 def states() -> list[tuple[str, str, float]]:
     """(state, its derivative, nominal) in the order of the ME state vector."""
     n = range(1, max_modes() + 1)
-    return [("theta", "dtheta", NOMINALS["theta"]), ("dtheta", "ddtheta", NOMINALS["dtheta"]),
+    return [("theta", "dtheta", NOMINALS["theta"]), ("dtheta", ACCELERATION, NOMINALS["dtheta"]),
             *((f"delta_{i}", f"delta_dot_{i}", NOMINALS["delta"]) for i in n),
             *((f"delta_dot_{i}", f"delta_ddot_{i}", NOMINALS["delta_dot"]) for i in n)]
 
@@ -118,10 +122,15 @@ def _structure(root: ET.Element) -> None:
     initial = structure.find("InitialUnknowns")
     if initial is None:
         initial = ET.SubElement(structure, "InitialUnknowns")
-    listed = {u.get("index") for u in initial}
+    listed = {u.get("index"): u for u in initial}
+    # The modal accelerations come out of the one solve that gives the hub's (plant.c,
+    # ``derivatives``): in initialisation mode they depend on the knowns ddtheta depends on.
+    solved_with = listed[index[ACCELERATION]]
     for local in added_locals():
         if local.start is None and index[local.name] not in listed:
-            ET.SubElement(initial, "Unknown", index=index[local.name])
+            ET.SubElement(initial, "Unknown", index=index[local.name],
+                          dependencies=solved_with.get("dependencies"),
+                          dependenciesKind=solved_with.get("dependenciesKind"))
     initial[:] = sorted(initial, key=lambda u: int(u.get("index")))
 
 
