@@ -246,12 +246,14 @@ def initial_dependencies(var: object, variables: tuple) -> tuple[str, ...]:
     the outputs with the adapter's one ``compute_outputs``, from the model the parameters
     build (the plant's start state theta0, dtheta0 included) and the inputs set so far, so an
     output depends on the same inputs as at a communication point: the plant's theta or energy
-    on no input, its tau_applied on tau. FMI 2.0 (ModelStructure, InitialUnknowns) counts as
-    knowns the inputs and the variables with initial="exact": our parameters (fixed, exact by
-    default). Every parameter is listed (a superset where an output ignores some: the
-    integrator's settings, a law's unused gains), since only the inputs' absence matters to a
-    host's loop detection; without the attribute FMI 2.0 takes every input, and a host such as
-    OMSimulator finds an algebraic loop at initialisation that is not there.
+    on no input, its tau_applied on tau (tests/fmus/test_initial_dependencies.py sets each
+    input in initialisation mode: an output it moved that this omits fails there). FMI 2.0
+    (ModelStructure, InitialUnknowns) counts as knowns the inputs and the variables with
+    initial="exact": our parameters (fixed, exact by default). Every parameter is listed (a
+    superset where an output ignores some: the integrator's settings, a law's unused gains),
+    since only the inputs' absence matters to a host's loop detection; without the attribute
+    FMI 2.0 takes every input, and a host such as OMSimulator finds an algebraic loop at
+    initialisation that is not there.
     """
     parameters = tuple(v.name for v in variables if v.causality == "parameter")
     return (*var.depends_on, *parameters)
