@@ -2,11 +2,11 @@
 
 References: (1) FMI 2.0's rule for ModelStructure/InitialUnknowns (the knowns in
 initialisation mode are the inputs, the variables with initial="exact" and the independent
-variable; dependenciesKind "dependent" or "constant"), checked on every built FMU (pythonfmu,
-native, FMI 3.0); (2) the FMUs themselves, measured in initialisation mode through FMPy: an
-input an initial unknown is declared not to depend on leaves it bit for bit where it was, so
-a host that trusts the declaration (OMSimulator, which builds its initial algebraic loops from
-it) finds no loop that is not there.
+variable, which only the FMI 3.0 builds declare; dependenciesKind "dependent" or "constant"),
+checked on every built FMU (pythonfmu, native, FMI 3.0); (2) the FMUs themselves, measured
+in initialisation mode through FMPy: an input an initial unknown is declared not to depend
+on leaves it bit for bit where it was, so a host that trusts the declaration (OMSimulator,
+which builds its initial algebraic loops from it) finds no loop that is not there.
 """
 
 from __future__ import annotations
@@ -51,7 +51,8 @@ def test_every_initial_unknown_declares_knowns_only(built: Path, folder: str, mo
         assert unknown.dependencies is not None, name
         assert unknown.dependenciesKind == ["dependent"] * len(unknown.dependencies), name
         for known in unknown.dependencies:
-            assert known.causality == "input" or known.initial == "exact", (name, known.name)
+            assert (known.causality in ("input", "independent") or known.initial == "exact"), \
+                (name, known.name)
         if name in direct:
             assert _input_dependencies(unknown) == direct[name], name
         if name in NO_INPUT.get(model, ()):

@@ -26,6 +26,8 @@ from flexcosim.c_toolchain import c_compiler
 from flexcosim.models import parameter_declarations
 from flexcosim.packaging import native as nb
 from flexcosim.packaging.fmus import UNIT_DEFINITIONS, BuildError
+from flexcosim.packaging.native_me import MODEL_EXCHANGE_MODELS, traced_knowns
+from flexcosim.packaging.traced_dependencies import TIME
 
 #: FMI 3.0 type of each FMI 2.0 type of the native modelDescription
 TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "Enumeration": "Enumeration"}
@@ -48,6 +50,14 @@ CS_CAPABILITIES = {
 }
 ME_CAPABILITIES = {key: CS_CAPABILITIES[key] for key in list(CS_CAPABILITIES)[:6]}
 ME_CAPABILITIES["needsCompletedIntegratorStep"] = "false"
+
+#: The co-simulation models whose outputs the glue computes from the time it keeps
+#: (``compute_outputs(time)``): the reference's r(t), r'(t), r''(t) and the controller's
+#: transient profile in u and s. Every output of these lists ``time``: a superset where a
+#: parameter makes one constant (the constant reference) or where the model gives no finer
+#: fact (the controller's other outputs). The sensor's outputs read no time; the plant's are
+#: traced through its equations (native_me.traced_knowns).
+FUNCTIONS_OF_TIME = ("ReferenceGenerator", "NesoAtsmcController")
 
 #: Where an FMI 3.0 FMU keeps its Linux binary
 BINARY_FOLDER = "binaries/x86_64-linux"
@@ -105,17 +115,34 @@ def _variable(scalar: ET.Element, vr_of_index: dict[str, str], model: str,
     return ET.Element(kind, attributes)
 
 
-def _model_structure(structure: ET.Element, vr_of_index: dict[str, str]) -> ET.Element:
-    """Outputs, continuous-state derivatives and initial unknowns, by value reference."""
+def time_dependent(model: str, scalars: list[ET.Element]) -> set[str]:
+    """The variables of ``model`` whose value at a communication point (or in continuous-time
+    mode, or at the start time) depends on the independent variable."""
+    if model in MODEL_EXCHANGE_MODELS:
+        return {name for name, knowns in traced_knowns().items() if TIME in knowns}
+    if model in FUNCTIONS_OF_TIME:
+        return {s.get("name") for s in scalars if s.get("causality") == "output"}
+    return set()
+
+
+def _model_structure(structure: ET.Element, vr_of_index: dict[str, str],
+                     on_time: set[str], time_vr: str) -> ET.Element:
+    """Outputs, continuous-state derivatives and initial unknowns, by value reference; the
+    value references ``on_time`` also list ``time_vr`` (FMI 3.0 counts the independent
+    variable among the knowns of each: docs/hosting.md#what-the-fmus-declare)."""
     result = ET.Element("ModelStructure")
     for section, tag in (("Outputs", "Output"), ("Derivatives", "ContinuousStateDerivative"),
                          ("InitialUnknowns", "InitialUnknown")):
         for unknown in structure.findall(f"{section}/Unknown"):
-            element = ET.SubElement(result, tag, valueReference=vr_of_index[unknown.get("index")])
+            vr = vr_of_index[unknown.get("index")]
+            element = ET.SubElement(result, tag, valueReference=vr)
             if unknown.get("dependencies") is not None:
-                element.set("dependencies", " ".join(vr_of_index[i] for i in
-                                                     unknown.get("dependencies").split()))
-                element.set("dependenciesKind", unknown.get("dependenciesKind", ""))
+                dependencies = [vr_of_index[i] for i in unknown.get("dependencies").split()]
+                kinds = unknown.get("dependenciesKind", "").split()
+                if vr in on_time:
+                    dependencies, kinds = [*dependencies, time_vr], [*kinds, "dependent"]
+                element.set("dependencies", " ".join(dependencies))
+                element.set("dependenciesKind", " ".join(kinds))
     return result
 
 
@@ -155,7 +182,10 @@ def fmi3_model_description(fmi2_xml: bytes, token: str) -> bytes:
                   description="Simulation time", causality="independent",
                   variability="continuous", unit="s")
     variables.extend(_variable(s, vr_of_index, model, enumerations) for s in scalars)
-    out.append(_model_structure(root.find("ModelStructure"), vr_of_index))
+    on_time = {s.get("valueReference") for s in scalars
+               if s.get("name") in time_dependent(model, scalars)}
+    out.append(_model_structure(root.find("ModelStructure"), vr_of_index, on_time,
+                                str(len(scalars))))
     _ensure_unit(out.find("UnitDefinitions"), "s")
     ET.indent(out)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(out, encoding="utf-8")

@@ -20,7 +20,8 @@ from dataclasses import dataclass
 from xml.etree import ElementTree as ET
 
 from flexcosim.models import source_module
-from flexcosim.packaging.fmus import UNIT_DEFINITIONS
+from flexcosim.packaging.fmus import UNIT_DEFINITIONS, BuildError
+from flexcosim.packaging.traced_dependencies import TIME, plant_dependencies
 
 #: The models that also declare Model Exchange; the controller and the reference are sampled
 #: (their state changes at communication points) and stay co-simulation only.
@@ -84,6 +85,30 @@ def states() -> list[tuple[str, str, float]]:
             *((f"delta_dot_{i}", f"delta_ddot_{i}", NOMINALS["delta_dot"]) for i in n)]
 
 
+def traced_knowns() -> dict[str, frozenset[str]]:
+    """Each output and state derivative of the ME plant -> the states, inputs and ``TIME``
+    it depends on, traced through the plant's equations (traced_dependencies)."""
+    outputs, derivatives = plant_dependencies([name for name, _, _ in states()])
+    knowns = dict(outputs)
+    for (_, derivative, _), derivative_knowns in zip(states(), derivatives):
+        if knowns.setdefault(derivative, derivative_knowns) != derivative_knowns:
+            raise BuildError(f"FlexibleLinkPlant: {derivative} traces to two sets of knowns")
+    return knowns
+
+
+def _declare_dependencies(unknown: ET.Element, knowns: frozenset[str], index: dict[str, str],
+                          inputs: set[str]) -> None:
+    """``unknown``'s dependencies: its traced states and inputs (FMI 2.0 declares no
+    independent variable here); the inputs must be those the adapter declares."""
+    declared = {i for i in (unknown.get("dependencies") or "").split() if i in inputs}
+    listed = sorted(int(index[name]) for name in knowns - {TIME})
+    if unknown.get("dependencies") is not None and declared != {str(i) for i in listed} & inputs:
+        raise BuildError(f"FlexibleLinkPlant: variable {unknown.get('index')} is declared to "
+                         f"depend on inputs {sorted(declared)}, its equations on others")
+    unknown.set("dependencies", " ".join(map(str, listed)))
+    unknown.set("dependenciesKind", " ".join("dependent" for _ in listed))
+
+
 def _add_units(units: ET.Element) -> None:
     """The locals' units among the UnitDefinitions (the build's table), kept in name order."""
     known = {u.get("name") for u in units}
@@ -107,17 +132,24 @@ def _add_locals(variables: ET.Element) -> None:
 
 
 def _structure(root: ET.Element) -> None:
-    """Derivatives (in state order) and the new derivatives among the InitialUnknowns."""
+    """Outputs' and Derivatives' (in state order) dependencies on states and inputs, and the
+    new derivatives among the InitialUnknowns."""
     variables = list(root.find("ModelVariables"))
     index = {v.get("name"): str(i + 1) for i, v in enumerate(variables)}
     for name, derivative, nominal in states():
         variables[int(index[derivative]) - 1].find("Real").set("derivative", index[name])
         variables[int(index[name]) - 1].find("Real").set("nominal", repr(nominal))
+    inputs = {index[v.get("name")] for v in variables if v.get("causality") == "input"}
+    name_of = {i: name for name, i in index.items()}
+    knowns = traced_knowns()
     structure = root.find("ModelStructure")
     outputs = structure.find("Outputs")
+    for unknown in outputs if outputs is not None else ():
+        _declare_dependencies(unknown, knowns[name_of[unknown.get("index")]], index, inputs)
     derivatives = ET.Element("Derivatives")
     for _, derivative, _ in states():
-        ET.SubElement(derivatives, "Unknown", index=index[derivative])
+        unknown = ET.SubElement(derivatives, "Unknown", index=index[derivative])
+        _declare_dependencies(unknown, knowns[derivative], index, inputs)
     structure.insert(list(structure).index(outputs) + 1 if outputs is not None else 0, derivatives)
     initial = structure.find("InitialUnknowns")
     if initial is None:
