@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import ctypes
 from pathlib import Path
+from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
@@ -21,7 +22,9 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Model
 from fmpy.fmi3 import FMU3Model
 
-from flexcosim.packaging.native_me import max_modes
+from flexcosim.packaging.fmus import BuildError
+from flexcosim.packaging.native_me import declare_dependencies, max_modes
+from flexcosim.packaging.traced_dependencies import Traced, knowns_of
 
 MODELS = ("FlexibleLinkPlant", "NesoAtsmcController", "ReferenceGenerator", "SensorModel")
 FOLDERS = {"pythonfmu": "fmus", "native": "fmus/native", "fmi3": "fmus/native/fmi3"}
@@ -200,3 +203,21 @@ def test_a_known_moves_exactly_what_is_declared_to_depend_on_it(built: Path, fol
             assert view.moved_by(known) == declared, known
     finally:
         view.close()
+
+
+def test_the_trace_refuses_a_branch_on_a_known() -> None:
+    """A comparison of a traced number raises (traced_dependencies): a new branch on a state,
+    an input or the time fails the build rather than hiding the branch it did not take."""
+    x = Traced(frozenset({"theta"})) * 2.0 + 1.0
+    assert knowns_of(x) == {"theta"}
+    with pytest.raises(TypeError, match="branch on a traced known"):
+        bool(x > 0.0)
+
+
+def test_the_build_refuses_inputs_the_equations_do_not_confirm() -> None:
+    """An adapter declaring tau_applied to depend on tau_ext (its equations: on tau only)
+    stops the build with a message naming the variable."""
+    unknown = ET.Element("Unknown", index="8", dependencies="2", dependenciesKind="dependent")
+    with pytest.raises(BuildError, match="variable 8 is declared to depend on inputs"):
+        declare_dependencies(unknown, frozenset({"tau"}), {"tau": "1", "tau_ext": "2"},
+                              {"1", "2"})

@@ -96,7 +96,7 @@ def traced_knowns() -> dict[str, frozenset[str]]:
     return knowns
 
 
-def _declare_dependencies(unknown: ET.Element, knowns: frozenset[str], index: dict[str, str],
+def declare_dependencies(unknown: ET.Element, knowns: frozenset[str], index: dict[str, str],
                           inputs: set[str]) -> None:
     """``unknown``'s dependencies: its traced states and inputs (FMI 2.0 declares no
     independent variable here); the inputs must be those the adapter declares."""
@@ -145,11 +145,11 @@ def _structure(root: ET.Element) -> None:
     structure = root.find("ModelStructure")
     outputs = structure.find("Outputs")
     for unknown in outputs if outputs is not None else ():
-        _declare_dependencies(unknown, knowns[name_of[unknown.get("index")]], index, inputs)
+        declare_dependencies(unknown, knowns[name_of[unknown.get("index")]], index, inputs)
     derivatives = ET.Element("Derivatives")
     for _, derivative, _ in states():
         unknown = ET.SubElement(derivatives, "Unknown", index=index[derivative])
-        _declare_dependencies(unknown, knowns[derivative], index, inputs)
+        declare_dependencies(unknown, knowns[derivative], index, inputs)
     structure.insert(list(structure).index(outputs) + 1 if outputs is not None else 0, derivatives)
     initial = structure.find("InitialUnknowns")
     if initial is None:
