@@ -2,8 +2,9 @@
 
 References: (1) the standards' ModelStructure rules: in FMI 2.0 the knowns of an Output or
 Derivative are the inputs, the continuous states and the independent variable, and a listed
-set is complete; FMI 3.0 adds the parameters and says the independent variable "should be
-treated as any other variable when it comes to dependencies"; (2) the plant's equations as
+set is complete; FMI 3.0 adds the parameters (a known not listed has a partial derivative
+identically zero) and says the independent variable "should be treated as any other
+variable when it comes to dependencies"; (2) the plant's equations as
 docs/model.md writes them, read here by hand (independent of the build, which traces them):
 which state and input enters which output; (3) the FMUs themselves through FMPy: in the ME
 plant's continuous-time mode, a state, an input or the time changed moves exactly the outputs
@@ -63,18 +64,22 @@ def _names(unknown) -> set[str]:
 @pytest.mark.parametrize("model", MODELS)
 def test_outputs_and_derivatives_list_knowns_only(built: Path, folder: str, model: str) -> None:
     """Each Output and Derivative lists its dependencies, each an input, a continuous state
-    or (FMI 3.0) the independent variable; the inputs are the same in every build."""
+    or (FMI 3.0) a parameter or the independent variable; FMI 3.0 lists every parameter; the
+    inputs are the same in every build."""
     md = _description(built, folder, model)
     reference = {u.variable.name: {v.name for v in u.dependencies if v.causality == "input"}
                  for u in _description(built, "pythonfmu", model).outputs}
     states = {d.variable.derivative.name for d in md.derivatives}
+    fmi3_knowns = ("parameter", "independent") if folder == "fmi3" else ()
+    parameters = {v.name for v in md.modelVariables if v.causality == "parameter"}
     for unknown in [*md.outputs, *md.derivatives]:
         name = unknown.variable.name
         assert unknown.dependencies is not None, name
         assert unknown.dependenciesKind == ["dependent"] * len(unknown.dependencies), name
         for known in unknown.dependencies:
             assert (known.causality == "input" or known.name in states
-                    or (folder == "fmi3" and known.causality == "independent")), (name, known)
+                    or known.causality in fmi3_knowns), (name, known.name)
+        assert (parameters <= _names(unknown)) == (folder == "fmi3"), name
         if unknown in md.outputs:
             inputs = {v.name for v in unknown.dependencies if v.causality == "input"}
             assert inputs == reference[name], name
@@ -84,7 +89,9 @@ def test_outputs_and_derivatives_list_knowns_only(built: Path, folder: str, mode
 def test_the_me_plant_lists_the_states_and_inputs_of_its_equations(built: Path,
                                                                    folder: str) -> None:
     md = _description(built, folder, "FlexibleLinkPlant")
-    listed = {u.variable.name: _names(u) - {"time"} for u in [*md.outputs, *md.derivatives]}
+    parameters = {v.name for v in md.modelVariables if v.causality == "parameter"}
+    listed = {u.variable.name: _names(u) - {"time"} - parameters
+              for u in [*md.outputs, *md.derivatives]}
     assert listed == PLANT
 
 

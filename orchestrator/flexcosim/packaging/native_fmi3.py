@@ -125,11 +125,13 @@ def time_dependent(model: str, scalars: list[ET.Element]) -> set[str]:
     return set()
 
 
-def _model_structure(structure: ET.Element, vr_of_index: dict[str, str],
-                     on_time: set[str], time_vr: str) -> ET.Element:
-    """Outputs, continuous-state derivatives and initial unknowns, by value reference; the
-    value references ``on_time`` also list ``time_vr`` (FMI 3.0 counts the independent
-    variable among the knowns of each: docs/hosting.md#what-the-fmus-declare)."""
+def _model_structure(structure: ET.Element, vr_of_index: dict[str, str], on_time: set[str],
+                     time_vr: str, parameters: list[str]) -> ET.Element:
+    """Outputs, continuous-state derivatives and initial unknowns, by value reference. FMI
+    3.0 counts more knowns than FMI 2.0 for an Output or a ContinuousStateDerivative (the
+    parameters, the independent variable; docs/hosting.md#what-the-fmus-declare): these list
+    every parameter (a superset), and the value references ``on_time`` (any element) also
+    ``time_vr``."""
     result = ET.Element("ModelStructure")
     for section, tag in (("Outputs", "Output"), ("Derivatives", "ContinuousStateDerivative"),
                          ("InitialUnknowns", "InitialUnknown")):
@@ -137,12 +139,15 @@ def _model_structure(structure: ET.Element, vr_of_index: dict[str, str],
             vr = vr_of_index[unknown.get("index")]
             element = ET.SubElement(result, tag, valueReference=vr)
             if unknown.get("dependencies") is not None:
-                dependencies = [vr_of_index[i] for i in unknown.get("dependencies").split()]
-                kinds = unknown.get("dependenciesKind", "").split()
+                pairs = dict(zip((vr_of_index[i] for i in unknown.get("dependencies").split()),
+                                 unknown.get("dependenciesKind", "").split()))
+                if section != "InitialUnknowns":
+                    pairs.update((known, "dependent") for known in parameters)
                 if vr in on_time:
-                    dependencies, kinds = [*dependencies, time_vr], [*kinds, "dependent"]
-                element.set("dependencies", " ".join(dependencies))
-                element.set("dependenciesKind", " ".join(kinds))
+                    pairs[time_vr] = "dependent"
+                ordered = sorted(pairs, key=int)
+                element.set("dependencies", " ".join(ordered))
+                element.set("dependenciesKind", " ".join(pairs[known] for known in ordered))
     return result
 
 
@@ -184,8 +189,9 @@ def fmi3_model_description(fmi2_xml: bytes, token: str) -> bytes:
     variables.extend(_variable(s, vr_of_index, model, enumerations) for s in scalars)
     on_time = {s.get("valueReference") for s in scalars
                if s.get("name") in time_dependent(model, scalars)}
+    parameters = [s.get("valueReference") for s in scalars if s.get("causality") == "parameter"]
     out.append(_model_structure(root.find("ModelStructure"), vr_of_index, on_time,
-                                str(len(scalars))))
+                                str(len(scalars)), parameters))
     _ensure_unit(out.find("UnitDefinitions"), "s")
     ET.indent(out)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(out, encoding="utf-8")
