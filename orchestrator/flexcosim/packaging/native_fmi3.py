@@ -6,7 +6,9 @@ flexcosim_parameters.py): the same variables with the same value references, uni
 starts and descriptions, written in FMI 3.0's terms (Real -> Float64, Integer -> Int32,
 Boolean -> Boolean, and Enumeration where the declaration declares one, with its items),
 dependencies and derivatives by value reference, plus the independent variable ``time`` FMI
-3.0 requires (value reference N, after the others). No variable is listed a second time.
+3.0 requires (value reference N, after the others). The dependencies add the knowns FMI 3.0
+counts and FMI 2.0 does not: the parameters and ``time`` (``_model_structure``). No variable
+is listed a second time.
 The binary is the same model file with the FMI 3.0 glue (fmus/native/fmi3_glue.c) and the
 same generated header, compiled with the same flags (docs/hosting.md, "FMI 3.0").
 """
