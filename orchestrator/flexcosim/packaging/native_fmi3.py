@@ -6,7 +6,9 @@ flexcosim_parameters.py): the same variables with the same value references, uni
 starts and descriptions, written in FMI 3.0's terms (Real -> Float64, Integer -> Int32,
 Boolean -> Boolean, and Enumeration where the declaration declares one, with its items),
 dependencies and derivatives by value reference, plus the independent variable ``time`` FMI
-3.0 requires (value reference N, after the others). No variable is listed a second time.
+3.0 requires (value reference N, after the others). The dependencies add the knowns FMI 3.0
+counts and FMI 2.0 does not: the parameters and ``time`` (``_model_structure``). No variable
+is listed a second time.
 The binary is the same model file with the FMI 3.0 glue (fmus/native/fmi3_glue.c) and the
 same generated header, compiled with the same flags (docs/hosting.md, "FMI 3.0").
 """
@@ -26,6 +28,8 @@ from flexcosim.c_toolchain import c_compiler
 from flexcosim.models import parameter_declarations
 from flexcosim.packaging import native as nb
 from flexcosim.packaging.fmus import UNIT_DEFINITIONS, BuildError
+from flexcosim.packaging.native_me import MODEL_EXCHANGE_MODELS, traced_knowns
+from flexcosim.packaging.traced_dependencies import TIME
 
 #: FMI 3.0 type of each FMI 2.0 type of the native modelDescription
 TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "Enumeration": "Enumeration"}
@@ -48,6 +52,14 @@ CS_CAPABILITIES = {
 }
 ME_CAPABILITIES = {key: CS_CAPABILITIES[key] for key in list(CS_CAPABILITIES)[:6]}
 ME_CAPABILITIES["needsCompletedIntegratorStep"] = "false"
+
+#: The co-simulation models whose outputs the glue computes from the time it keeps
+#: (``compute_outputs(time)``): the reference's r(t), r'(t), r''(t) and the controller's
+#: transient profile in u and s. Every output of these lists ``time``: a superset where a
+#: parameter makes one constant (the constant reference) or where the model gives no finer
+#: fact (the controller's other outputs). The sensor's outputs read no time; the plant's are
+#: traced through its equations (native_me.traced_knowns).
+FUNCTIONS_OF_TIME = ("ReferenceGenerator", "NesoAtsmcController")
 
 #: Where an FMI 3.0 FMU keeps its Linux binary
 BINARY_FOLDER = "binaries/x86_64-linux"
@@ -105,17 +117,39 @@ def _variable(scalar: ET.Element, vr_of_index: dict[str, str], model: str,
     return ET.Element(kind, attributes)
 
 
-def _model_structure(structure: ET.Element, vr_of_index: dict[str, str]) -> ET.Element:
-    """Outputs, continuous-state derivatives and initial unknowns, by value reference."""
+def time_dependent(model: str, scalars: list[ET.Element]) -> set[str]:
+    """The variables of ``model`` whose value at a communication point (or in continuous-time
+    mode, or at the start time) depends on the independent variable."""
+    if model in MODEL_EXCHANGE_MODELS:
+        return {name for name, knowns in traced_knowns().items() if TIME in knowns}
+    if model in FUNCTIONS_OF_TIME:
+        return {s.get("name") for s in scalars if s.get("causality") == "output"}
+    return set()
+
+
+def _model_structure(structure: ET.Element, vr_of_index: dict[str, str], on_time: set[str],
+                     time_vr: str, parameters: list[str]) -> ET.Element:
+    """Outputs, continuous-state derivatives and initial unknowns, by value reference. FMI
+    3.0 counts more knowns than FMI 2.0 for an Output or a ContinuousStateDerivative (the
+    parameters, the independent variable; docs/hosting.md#what-the-fmus-declare): these list
+    every parameter (a superset), and the value references ``on_time`` (any element) also
+    ``time_vr``."""
     result = ET.Element("ModelStructure")
     for section, tag in (("Outputs", "Output"), ("Derivatives", "ContinuousStateDerivative"),
                          ("InitialUnknowns", "InitialUnknown")):
         for unknown in structure.findall(f"{section}/Unknown"):
-            element = ET.SubElement(result, tag, valueReference=vr_of_index[unknown.get("index")])
+            vr = vr_of_index[unknown.get("index")]
+            element = ET.SubElement(result, tag, valueReference=vr)
             if unknown.get("dependencies") is not None:
-                element.set("dependencies", " ".join(vr_of_index[i] for i in
-                                                     unknown.get("dependencies").split()))
-                element.set("dependenciesKind", unknown.get("dependenciesKind", ""))
+                pairs = dict(zip((vr_of_index[i] for i in unknown.get("dependencies").split()),
+                                 unknown.get("dependenciesKind", "").split()))
+                if section != "InitialUnknowns":
+                    pairs.update((known, "dependent") for known in parameters)
+                if vr in on_time:
+                    pairs[time_vr] = "dependent"
+                ordered = sorted(pairs, key=int)
+                element.set("dependencies", " ".join(ordered))
+                element.set("dependenciesKind", " ".join(pairs[known] for known in ordered))
     return result
 
 
@@ -155,7 +189,11 @@ def fmi3_model_description(fmi2_xml: bytes, token: str) -> bytes:
                   description="Simulation time", causality="independent",
                   variability="continuous", unit="s")
     variables.extend(_variable(s, vr_of_index, model, enumerations) for s in scalars)
-    out.append(_model_structure(root.find("ModelStructure"), vr_of_index))
+    on_time = {s.get("valueReference") for s in scalars
+               if s.get("name") in time_dependent(model, scalars)}
+    parameters = [s.get("valueReference") for s in scalars if s.get("causality") == "parameter"]
+    out.append(_model_structure(root.find("ModelStructure"), vr_of_index, on_time,
+                                str(len(scalars)), parameters))
     _ensure_unit(out.find("UnitDefinitions"), "s")
     ET.indent(out)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(out, encoding="utf-8")
