@@ -83,14 +83,17 @@ def plant_dependencies(state_names: list[str]) -> tuple[dict[str, frozenset[str]
     state vector is ``state_names`` (theta, dtheta, the modal coordinates, their rates); the
     knowns are named by state, input (tau, tau_ext) and ``TIME``."""
     dyn = source_module("plant", "flexlink_dynamics")
-    dyn.math = _TRACED_MATH
     n_modes = int(next(p for p in dyn.PARAMETERS if p.name == "n_modes").maximum)
     model = _unsaturated(dyn.FlexibleLinkModel)({**dyn.DEFAULT_PARAMETERS, "n_modes": n_modes,
                                                   "m_tip": 1.0})
     if 2 + 2 * model.n != len(state_names):
         raise ValueError(f"the plant has {2 + 2 * model.n} states, not {len(state_names)}")
     x = [Traced(frozenset({name})) for name in state_names]
-    values, derivative = model.outputs_and_derivatives(
-        Traced(frozenset({TIME})), x, Traced(frozenset({"tau"})), Traced(frozenset({"tau_ext"})))
+    real_math, dyn.math = dyn.math, _TRACED_MATH
+    try:  # the module may be one a loaded plant FMU also runs on: its math is put back
+        values, derivative = model.outputs_and_derivatives(
+            Traced(frozenset({TIME})), x, Traced(frozenset({"tau"})), Traced(frozenset({"tau_ext"})))
+    finally:
+        dyn.math = real_math
     outputs = {name: knowns_of(value) for name, value in zip(dyn.OUTPUT_NAMES, values)}
     return outputs, [knowns_of(value) for value in derivative]
