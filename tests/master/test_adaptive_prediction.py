@@ -147,3 +147,21 @@ def test_a_rejection_then_a_shorter_step_equals_a_run_of_the_accepted_steps(
     assert np.array_equal(np.diff(replay.data["time"]), np.diff(adaptive.data["time"]))
     assert adaptive.data.tobytes() == replay.data.tobytes()
     assert states == replay_states
+
+
+@pytest.mark.parametrize("core", ["python", "compiled"])
+def test_a_tolerance_means_the_same_whatever_step_the_run_is_given(built: Path, core: str) -> None:
+    """The weight (H / h0)^2 takes h0 from the archive's own step (1 ms), not from the run's:
+    with the initial, smallest and largest steps given, runs given 0.5, 1 and 2 ms take the
+    same steps to the bit (before, their mean steps were 0.30, 0.48 and 0.76 ms at 1e-3)."""
+    archive = _native(built, "example1-cf-atsmc.ssp")
+    settings = AdaptiveSettings(rtol=1e-3, atol=1e-3, initial_step=1e-3, min_step=1e-6,
+                                max_step=0.1)
+    logs = []
+    for step in (5e-4, 1e-3, 2e-3):
+        result = Master(read_system(archive), step_size=step, adaptive=settings,
+                        core=core).run(stop_time=0.5)
+        assert result.ok, result.error
+        logs.append((result.steps.length, result.steps.error))
+    assert read_system(archive).step_size == 1e-3
+    assert logs[0] == logs[1] == logs[2] and len(logs[0][0]) > 100

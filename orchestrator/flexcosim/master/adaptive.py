@@ -215,7 +215,11 @@ class AdaptiveLoop:
 
     def __init__(self, wiring: Wiring, connections, algorithm: str, base_step: float,
                  settings: AdaptiveSettings, plan,
-                 extrapolators: dict[int, Extrapolator] | None = None) -> None:
+                 extrapolators: dict[int, Extrapolator] | None = None,
+                 weight_step: float | None = None) -> None:
+        """``base_step``: the run's step (the fixed periods' unit); ``weight_step``: h0 of the
+        prediction estimate's weight (H / h0)^2, the archive's own step, so that a tolerance
+        means the same whatever step the run is given (default: ``base_step``)."""
         self.wiring = wiring
         self.extrapolators = extrapolators or {}
         if self.extrapolators and any(m > 1 for m in wiring.multiples):
@@ -228,6 +232,7 @@ class AdaptiveLoop:
         self.algorithm = algorithm
         self.settings = settings
         self.base_step = base_step
+        self.weight_step = weight_step if weight_step is not None else base_step
         self.periods = [m * base_step if m > 1 else 0.0 for m in wiring.multiples]
         self.plan = [(array, index) for array, index, _ in plan]
         self.exchanges: dict[tuple[bool, ...], CompiledExchange] = {}
@@ -449,7 +454,7 @@ class AdaptiveLoop:
         times = [time for time, _ in self.past]
         prediction = predicted(times, [values for _, values in self.past], t_end)
         err = prediction_error(prediction, delivered, settings.rtol, settings.atol,
-                               prediction_weight(t_end - t, self.base_step))
+                               prediction_weight(t_end - t, self.weight_step))
         self.delivered = (t_end, delivered)
         return err, [(t_end, self._row())]
 

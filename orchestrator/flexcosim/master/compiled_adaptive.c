@@ -18,7 +18,7 @@ typedef struct {
     double *const *inputs;             /* the inputs the estimate is on */
     size_t n_inputs;
     double *held;                      /* n_inputs: their values at the step's start */
-    double rtol, atol, min_step, max_step, base_step, t_stop, integrations;
+    double rtol, atol, min_step, max_step, weight_step, t_stop, integrations;
     double safety, min_factor, max_factor, k;
     long long max_forced;
     /* carried between chunks */
@@ -196,7 +196,7 @@ int fa_run(fa_plan *a, long long max_accepted, long long max_attempts, double *r
             a->held[i] = *a->inputs[i];
         if (advance(a, t, t_end, out))
             return 1;
-        double err = prediction_error(a, pow(length / a->base_step, a->integrations));
+        double err = prediction_error(a, pow(length / a->weight_step, a->integrations));
         int forced = err > 1.0 && (h < length ? h : length) <= a->min_step * (1 + 1e-9);
         a->forced_in_a_row = forced ? a->forced_in_a_row + 1 : 0;
         if (a->forced_in_a_row >= a->max_forced) {

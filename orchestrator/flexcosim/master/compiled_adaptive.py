@@ -41,7 +41,7 @@ class _AdaptivePlan(ctypes.Structure):
                 ("saved_times", ctypes.c_void_p), ("inputs", ctypes.c_void_p),
                 ("n_inputs", ctypes.c_size_t), ("held", ctypes.c_void_p),
                 *[(name, ctypes.c_double) for name in (
-                    "rtol", "atol", "min_step", "max_step", "base_step", "t_stop", "integrations",
+                    "rtol", "atol", "min_step", "max_step", "weight_step", "t_stop", "integrations",
                     "safety", "min_factor", "max_factor", "k")],
                 ("max_forced", ctypes.c_longlong), ("t", ctypes.c_double), ("h", ctypes.c_double),
                 ("err_prev", ctypes.c_double), ("has_prev", ctypes.c_int), ("grow", ctypes.c_int),
@@ -144,7 +144,7 @@ class CompiledAdaptiveLoop:
             ctypes.addressof(set_state), ctypes.addressof(self.states), ctypes.addressof(saved),
             ctypes.addressof(times), ctypes.addressof(inputs), len(loop.inputs),
             ctypes.addressof(held), settings.rtol, settings.atol, settings.min_step,
-            settings.max_step, loop.base_step, 0.0, float(step_control.INTEGRATIONS), pi.safety,
+            settings.max_step, loop.weight_step, 0.0, float(step_control.INTEGRATIONS), pi.safety,
             pi.min_factor, pi.max_factor, float(pi.k), MAX_FORCED, 0.0, 0.0, 0.0, 0, 1, 0)
 
     def run(self, t0: float, t_stop: float, recorder: Recorder, done: LoopState,

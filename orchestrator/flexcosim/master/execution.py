@@ -291,7 +291,8 @@ class Master:
 
             adaptive_loop = execution.adaptive_loop = AdaptiveLoop(
                 wiring, self.system.connections, self.algorithm, self.step_size,
-                execution.settings, execution.plan, exchanges.extrapolators)
+                execution.settings, execution.plan, exchanges.extrapolators,
+                weight_step=self.system.step_size or self.step_size)
             if (self.compiled_adaptive and not execution.extra_observers
                     and _adaptive_core_runs(adaptive_loop, self.core_request)):
                 # deferred: the compiled adaptive loop only where it steps the run

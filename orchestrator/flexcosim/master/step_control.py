@@ -11,7 +11,7 @@ Pure arithmetic, no FMI (docs/cosimulation.md#adaptive-macro-step has the deriva
   its past exchanged values; K = 0: the held value) against the value its source delivers
   at the step's end, the local coupling error of the co-simulation literature (Kuebler and
   Schiehlen; Arnold, Clauss and Schierz; Busch), scaled by ``atol + rtol * |value|`` and
-  weighted by (H / h0)^INTEGRATIONS (h0: the base step): what the input's error leaves,
+  weighted by (H / h0)^INTEGRATIONS (h0: the archive's own step): what the input's error leaves,
   integrated twice over the step, in a position driven through an acceleration (the hub
   torque and theta), in units of the tolerance at h0; err ~ H^(K + 1 + INTEGRATIONS);
   ``doubling``: one step of H against two steps of H/2 (Richardson); the zero-order-hold
